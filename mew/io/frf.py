@@ -1,0 +1,230 @@
+"""FRF estimation from impact (hammer) time histories, with the noise model the diagnosis needs.
+
+Windows (applied here, before the spectra):
+
+- force window: 1 on a span centred on each hit's force peak, raised-cosine tapers either side, 0
+  elsewhere; it removes the force channel's noise between hits;
+- exponential window ``exp(-(t - t_peak)/tau)`` on the responses *and* the force. Applied to both
+  it is exact: ``x w = (h e^{-t/tau}) * (f w)`` for any t, so the estimate is the FRF of the system
+  whose impulse response is ``h(t) e^{-t/tau}``: every pole moves left by 1/tau, which adds
+  ``1/(tau omega_n)`` to each damping ratio (undo it with :func:`remove_window_damping`).
+
+Spectra and the H1 estimator averaged over hits come from pyFRF (``pyFRF.FRF`` with
+``window='none'``). Our own windows are used instead of pyFRF's because pyFRF 1.5.0's 'force'
+window is a rectangle from the start of the record (no taper, the hit must be at t = 0), and its
+'exponential' window multiplies the FRF by an amplitude normalisation (N / sum(w)) meant for
+stationary signals, which biases an impact FRF by a constant factor (~4.6 for 'exponential:0.01').
+pyFRF only accepts an integer ``sampling_freq`` and it cancels in H1 and coherence (ratios of
+spectra), so 1 is passed and the frequency axis is built here. pyFRF removes each record's mean
+(detrend='constant') before the FFT, so the 0 Hz line carries no information and is dropped.
+
+Noise model (per frequency line, per sensor), for noise on the responses (H1 is then unbiased):
+``noise_var`` is the variance of each of Re H and Im H of the averaged estimate, from the
+hit-to-hit scatter, weighted by the force spectra (least squares over hits):
+
+    noise_var = sum_k |X_k - H F_k|^2 / (2 (n - 1) sum_k |F_k|^2)
+
+which is ``var_k(H_k) / (2 n)`` (complex variance of the per-hit FRFs over n, halved) when all
+hits have the same force spectrum. ``noise_var_coherence`` = (1 - g^2) / (2 n g^2) |H|^2 (Bendat &
+Piersol). For H1 with one input the two are tied exactly: noise_var_coherence = (n - 1)/n *
+noise_var (because sum |X_k|^2 - |H|^2 sum |F_k|^2 is the same residual), i.e. the coherence form
+is biased low by (n - 1)/n; the scatter form is unbiased.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mew.errors import MewInputError
+from mew.io.types import QUANTITY_ORDER, FrfData, TimeData
+
+
+@dataclass(frozen=True)
+class ImpactWindow:
+    """Windows for impact testing (all times in s).
+
+    ``force_width_s``: length of the flat part of the force window, centred on the force peak;
+    None: 3 times the pulse duration (where |f| > 5 % of its peak), at least 8 samples.
+    ``force_taper_s``: raised-cosine taper on each side; None: a quarter of the flat width.
+    ``exp_tau_s``: exponential window time constant on all channels; None: no exponential window.
+    ``use_force_window``: False leaves the force as recorded.
+    """
+
+    force_width_s: float | None = None
+    force_taper_s: float | None = None
+    exp_tau_s: float | None = None
+    use_force_window: bool = True
+
+
+def _pulse_duration(f: np.ndarray, p: int) -> int:
+    """Samples around peak ``p`` where |f| stays above 5 % of the peak."""
+    a = np.abs(f)
+    thr = 0.05 * a[p]
+    lo = p
+    while lo > 0 and a[lo - 1] > thr:
+        lo -= 1
+    hi = p
+    while hi < len(a) - 1 and a[hi + 1] > thr:
+        hi += 1
+    return hi - lo + 1
+
+
+def force_window(force: np.ndarray, fs: float, width_s: float | None = None,
+                 taper_s: float | None = None) -> np.ndarray:
+    """Force window for one record ``force`` (samples) at ``fs`` [Hz]: 1 on ``width_s`` [s] centred
+    on the peak of |force|, raised-cosine tapers of ``taper_s`` [s] each side, 0 elsewhere."""
+    n = len(force)
+    p = int(np.argmax(np.abs(force)))
+    w_flat = (max(3 * _pulse_duration(force, p), 8) if width_s is None else max(int(round(width_s * fs)), 1))
+    n_tap = int(round(w_flat / 4)) if taper_s is None else max(int(round(taper_s * fs)), 0)
+    t = np.arange(n) - p
+    half = w_flat / 2.0
+    w = np.zeros(n)
+    w[np.abs(t) <= half] = 1.0
+    if n_tap > 0:
+        d = np.abs(t) - half
+        m = (d > 0) & (d < n_tap)
+        w[m] = 0.5 * (1.0 + np.cos(np.pi * d[m] / n_tap))
+    return w
+
+
+def exponential_window(n: int, fs: float, tau_s: float, t_ref_s: float) -> np.ndarray:
+    """exp(-(t - t_ref)/tau) on ``n`` samples at ``fs`` [Hz] (t = 0 at the first sample)."""
+    t = np.arange(n) / fs
+    return np.exp(-(t - t_ref_s) / tau_s)
+
+
+def window_damping(f_hz: float | np.ndarray, tau_s: float) -> float | np.ndarray:
+    """Damping ratio [-] an exponential window of time constant ``tau_s`` [s] adds to a mode at
+    ``f_hz`` [Hz]: 1/(tau omega_n) (small-damping form; see remove_window_damping for the exact)."""
+    return 1.0 / (tau_s * 2.0 * np.pi * np.asarray(f_hz, dtype=float))
+
+
+def remove_window_damping(f_hz: float | np.ndarray, zeta: float | np.ndarray, tau_s: float | None
+                          ) -> tuple[np.ndarray, np.ndarray]:
+    """Undo an exponential window: the identified pole s = -zeta w + i w sqrt(1 - zeta^2) is moved
+    right by 1/tau (exact: the window shifts the real part, not the damped frequency).
+    Returns (f_hz, zeta) of the unwindowed system; unchanged when ``tau_s`` is None."""
+    f = np.asarray(f_hz, dtype=float)
+    z = np.asarray(zeta, dtype=float)
+    if tau_s is None:
+        return f.copy(), z.copy()
+    w = 2 * np.pi * f
+    sigma = z * w - 1.0 / tau_s
+    wd = w * np.sqrt(np.clip(1 - z ** 2, 0.0, None))
+    wn = np.hypot(sigma, wd)
+    return wn / (2 * np.pi), sigma / wn
+
+
+def convert_frf(H: np.ndarray, freq: np.ndarray, from_quantity: str, to_quantity: str) -> np.ndarray:
+    """Convert an FRF between displacement, velocity and acceleration: multiply by (i omega)^k with
+    k = order(to) - order(from), omega = 2 pi freq [rad/s]. Lines at 0 Hz become NaN when k < 0."""
+    for q in (from_quantity, to_quantity):
+        if q not in QUANTITY_ORDER:
+            raise MewInputError(f"{q!r} is not one of {', '.join(QUANTITY_ORDER)}", where="quantity")
+    k = QUANTITY_ORDER[to_quantity] - QUANTITY_ORDER[from_quantity]
+    iw = 1j * 2 * np.pi * np.asarray(freq, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        fac = iw ** k
+    if k < 0:
+        fac = np.where(iw == 0, np.nan, fac)
+    return np.asarray(H) * fac
+
+
+def frf_as_quantity(frf: FrfData, quantity: str) -> FrfData:
+    """The same FRFs with every row converted to ``quantity``; noise variances scale by |omega|^(2k)."""
+    if not frf.quantities:
+        raise MewInputError("FRF rows have no quantities to convert from", where="frf.quantities")
+    H = np.empty_like(frf.H)
+    nv = None if frf.noise_var is None else np.empty_like(frf.noise_var)
+    nvc = None if frf.noise_var_coherence is None else np.empty_like(frf.noise_var_coherence)
+    for i, q in enumerate(frf.quantities):
+        H[i] = convert_frf(frf.H[i], frf.freq, q, quantity)
+        g = np.abs(convert_frf(np.ones(len(frf.freq)), frf.freq, q, quantity)) ** 2
+        if nv is not None:
+            nv[i] = frf.noise_var[i] * g
+        if nvc is not None:
+            nvc[i] = frf.noise_var_coherence[i] * g
+    return FrfData(freq=frf.freq.copy(), H=H, sensors=frf.sensors, quantities=(quantity,) * len(frf.sensors),
+                   coherence=None if frf.coherence is None else frf.coherence.copy(), noise_var=nv,
+                   noise_var_coherence=nvc, n_hits=frf.n_hits, exp_tau_s=frf.exp_tau_s,
+                   node_coords=frf.node_coords)
+
+
+def _spectra(force: np.ndarray, resp: np.ndarray, fft_len: int):
+    """pyFRF object for hits ``force`` (hits, N) and ``resp`` (hits, n_resp, N)."""
+    import pyFRF
+
+    # sampling_freq=1: pyFRF wants an int, and it cancels in H1 and coherence (see module doc)
+    return pyFRF.FRF(sampling_freq=1, exc=force, resp=resp, exc_type="f", resp_type="d", window="none",
+                     fft_len=fft_len, frf_estimator="H1")
+
+
+def estimate_frf(data: TimeData, window: ImpactWindow | None = ImpactWindow(), n_freq: int | None = None,
+                 f_max: float | None = None) -> FrfData:
+    """H1 FRFs [response unit per N] of every sensor from impact time histories, averaged over hits.
+
+    ``window``: see ImpactWindow (None: no window at all). ``n_freq``: number of lines returned
+    from df to fs/2 with df = fs / (2 n_freq): records are zero-padded or cut to 2 n_freq samples
+    (cutting is harmless only if the (windowed) responses have decayed); None: df = fs / N.
+    ``f_max`` [Hz]: drop lines above it. The 0 Hz line is not returned (module doc). Returns
+    FrfData with coherence, ``noise_var`` (hit-to-hit scatter; None for one hit),
+    ``noise_var_coherence`` and ``exp_tau_s``.
+    """
+    if data.force is None:
+        raise MewInputError("the run has no measured force: FRFs need an excitation", where="time data")
+    names = list(data.responses)
+    F = np.asarray(data.force, dtype=float).copy()
+    X = np.stack([np.asarray(data.responses[n], dtype=float) for n in names], axis=1)  # (hits, s, N)
+    n_hits, n_s, N = X.shape
+    if F.shape != (n_hits, N):
+        raise MewInputError(f"force has shape {F.shape}, responses ({n_hits}, {N})", where="time data")
+    tau = None
+    if window is not None:
+        tau = window.exp_tau_s
+        if tau is not None and not tau > 0:
+            raise MewInputError(f"{tau!r} must be > 0", where="window.exp_tau_s")
+        for k in range(n_hits):
+            p = int(np.argmax(np.abs(F[k])))
+            if window.use_force_window:
+                F[k] *= force_window(F[k], data.fs, window.force_width_s, window.force_taper_s)
+            if tau is not None:
+                w = exponential_window(N, data.fs, tau, p / data.fs)
+                F[k] *= w
+                X[k] *= w
+    fft_len = N if n_freq is None else 2 * int(n_freq)
+    if fft_len < 4:
+        raise MewInputError(f"{n_freq!r} is too small", where="n_freq")
+    if fft_len % 2:
+        fft_len += 1  # even length so that the last line is fs/2
+    frf = _spectra(F, X, fft_len)
+    H = frf.get_H1()[:, 0, :]
+    coh = np.real(frf.get_coherence())
+    freq = np.fft.rfftfreq(fft_len, 1.0 / data.fs)
+    if np.any(frf.S_FF[0, 0, 1:].real <= 0):
+        raise MewInputError("the force spectrum is zero on some lines (no hit in a record?)", where="force")
+    noise = None
+    if n_hits > 1:
+        resid = np.zeros((n_s, len(freq)))
+        sff = np.zeros(len(freq))
+        for k in range(n_hits):
+            fk = _spectra(F[k:k + 1], X[k:k + 1], fft_len)
+            s_ff = fk.S_FF[0, 0].real
+            s_fx = fk.S_FX[0]  # (s, freq): X_k conj(F_k)
+            s_xx = np.real(np.einsum("iif->if", fk.S_XX))
+            resid += s_xx - 2 * np.real(np.conj(H) * s_fx) + np.abs(H) ** 2 * s_ff
+            sff += s_ff
+        noise = np.clip(resid, 0.0, None) / (2 * (n_hits - 1) * sff)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        g2 = np.clip(coh, 1e-300, 1.0)
+        noise_coh = (1 - g2) / (2 * n_hits * g2) * np.abs(H) ** 2
+    keep = freq > 0
+    if f_max is not None:
+        keep &= freq <= f_max
+    return FrfData(freq=freq[keep], H=H[:, keep], sensors=tuple(names),
+                   quantities=tuple(data.quantities.get(n, "") for n in names) if data.quantities else (),
+                   coherence=coh[:, keep], noise_var=None if noise is None else noise[:, keep],
+                   noise_var_coherence=noise_coh[:, keep], n_hits=n_hits, exp_tau_s=tau,
+                   node_coords=data.node_coords)

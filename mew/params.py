@@ -1,0 +1,198 @@
+"""Wheel parameters (SI) with validation, the paper's default wheel and hinge-count scaling.
+
+Table 1 of the paper gives the geometry and density; the identified k_r, k_v and EI (Sec. 4.3) belong
+to the 12-hinge wheel. Both foundation stiffnesses are the hinges smeared round the circumference, so
+both scale with the hinge count N (per-hinge stiffness times N / (2 pi R)); EI is the ring's and does
+not. Damping defaults come from the Table 4 calibration in :mod:`mew.damping`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields, replace
+from typing import Any
+
+from mew.errors import MewInputError
+
+PAPER_HINGES = 12
+
+
+@dataclass(frozen=True)
+class SensorMass:
+    """A point mass fixed on the ring (an accelerometer): angle [deg, ring frame] and mass [kg]."""
+
+    angle_deg: float
+    mass: float
+
+
+@dataclass(frozen=True)
+class WheelParams:
+    """Parameters of the ring-on-elastic-foundation wheel, SI units.
+
+    rho [kg/m^3], h, b, R [m], EI [N m^2]; k_r, k_v [N/m^2] and c_r, c_v [N s/m^2] per unit length of ring
+    for ``hinges`` hinges; ``c_r``/``c_v`` None means "calibrated on Table 4 for this hinge count".
+    hub_mass [kg], hub_inertia [kg m^2] (used by the ``hub_mass`` term); sigma0 [Pa] hoop pre-stress
+    (``pretension``); eta [-] structural loss factor (``hysteretic_damping``); hinge_width_deg [deg]
+    angular width of each clasp, hinge_offset_deg [deg] angle of the first hinge (``discrete_hinges``);
+    hinge_pretension [N] tension of each hinge at rest (``slack_hinges``); sensor_masses (``sensor_mass``).
+    """
+
+    rho: float = 2560.0
+    h: float = 0.05
+    b: float = 0.317
+    R: float = 0.425
+    EI: float = 1218.22
+    k_r: float = 2.229e7
+    k_v: float = -1.898e7
+    c_r: float | None = None
+    c_v: float | None = None
+    hinges: int = PAPER_HINGES
+    hub_mass: float = 20.0
+    hub_inertia: float = 0.5
+    sigma0: float = 0.0
+    eta: float = 0.0
+    hinge_width_deg: float = 0.0
+    hinge_offset_deg: float = 0.0
+    hinge_pretension: float = 2000.0
+    sensor_masses: tuple[SensorMass, ...] = field(default_factory=tuple)
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+    # --- derived quantities ----------------------------------------------------------------------
+    @property
+    def A(self) -> float:
+        """Ring cross-section area b*h [m^2]."""
+        return self.b * self.h
+
+    @property
+    def rhoA(self) -> float:
+        """Mass per unit length of ring [kg/m]."""
+        return self.rho * self.A
+
+    @property
+    def ring_mass(self) -> float:
+        """Ring mass 2 pi R rho A [kg]."""
+        return 2 * math.pi * self.R * self.rhoA
+
+    def damping(self) -> tuple[float, float]:
+        """(c_r, c_v) [N s/m^2]: the given values, or the Table 4 law for this hinge count."""
+        if self.c_r is not None and self.c_v is not None:
+            return float(self.c_r), float(self.c_v)
+        from mew.damping import damping_for_hinges
+
+        cr, cv = damping_for_hinges(self.hinges)
+        return (float(self.c_r) if self.c_r is not None else cr, float(self.c_v) if self.c_v is not None else cv)
+
+    def per_hinge(self) -> tuple[float, float]:
+        """Per-hinge radial and tangential stiffness [N/m]: k * 2 pi R / N."""
+        s = 2 * math.pi * self.R / self.hinges
+        return self.k_r * s, self.k_v * s
+
+    def with_hinges(self, hinges: int) -> WheelParams:
+        """The same wheel with another hinge count: k_r, k_v scale with N, EI does not.
+
+        Damping given explicitly is kept per hinge too (scaled with N); None stays None (Table 4 law).
+        """
+        _check_hinges(hinges)
+        s = hinges / self.hinges
+        return replace(
+            self,
+            hinges=int(hinges),
+            k_r=self.k_r * s,
+            k_v=self.k_v * s,
+            c_r=None if self.c_r is None else self.c_r * s,
+            c_v=None if self.c_v is None else self.c_v * s,
+        )
+
+    def undamped(self) -> WheelParams:
+        """The same wheel without viscous or structural damping."""
+        return replace(self, c_r=0.0, c_v=0.0, eta=0.0)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dictionary (``mew.model/1`` params)."""
+        d = asdict(self)
+        d["sensor_masses"] = [asdict(s) for s in self.sensor_masses]
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], where: str = "params") -> WheelParams:
+        """Build from a ``mew.model/1`` params dictionary; unknown keys and bad values are MewInputError.
+
+        A given ``A`` must equal b*h (it is derived, not free).
+        """
+        if not isinstance(d, dict):
+            raise MewInputError("must be an object", where=where)
+        known = {f.name for f in fields(cls)}
+        kw: dict[str, Any] = {}
+        for k, v in d.items():
+            if k == "A":
+                continue
+            if k not in known:
+                raise MewInputError(f"unknown parameter {k!r} (known: {', '.join(sorted(known))})", where=where)
+            if k == "sensor_masses":
+                try:
+                    v = tuple(SensorMass(float(s["angle_deg"]), float(s["mass"])) for s in v)
+                except (TypeError, KeyError, ValueError) as exc:
+                    raise MewInputError(
+                        "must be a list of {angle_deg, mass}", where=f"{where}.sensor_masses"
+                    ) from exc
+            elif k == "hinges":
+                if isinstance(v, bool) or not isinstance(v, int | float) or v != int(v):
+                    raise MewInputError(f"must be a whole number, got {v!r}", where=f"{where}.hinges")
+                v = int(v)
+            elif v is not None:
+                if isinstance(v, bool) or not isinstance(v, int | float):
+                    raise MewInputError(f"must be a number, got {v!r}", where=f"{where}.{k}")
+                v = float(v)
+            kw[k] = v
+        try:
+            p = cls(**kw)
+        except MewInputError as exc:
+            raise MewInputError(str(exc), where=where) from None
+        if "A" in d and d["A"] is not None and not math.isclose(float(d["A"]), p.A, rel_tol=1e-3):
+            raise MewInputError(f"A = {d['A']} differs from b*h = {p.A:.6g}", where=f"{where}.A")
+        return p
+
+
+def paper_wheel(hinges: int = PAPER_HINGES, **overrides: Any) -> WheelParams:
+    """The paper's wheel (Table 1 and the identified k_r, k_v, EI) scaled to ``hinges`` hinges."""
+    base = WheelParams(**overrides) if overrides else WheelParams()
+    return base if hinges == base.hinges else base.with_hinges(hinges)
+
+
+def _check_hinges(n: Any) -> None:
+    if isinstance(n, bool) or not isinstance(n, int) or n < 3:
+        raise MewInputError(f"hinges must be a whole number >= 3, got {n!r}")
+
+
+def validate(p: WheelParams) -> None:
+    """Raise MewInputError naming the first bad parameter."""
+    _check_hinges(p.hinges)
+    for name in ("rho", "h", "b", "R", "EI"):
+        v = getattr(p, name)
+        if not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
+            raise MewInputError(f"{name} must be a finite positive number, got {v!r}")
+    for name in ("k_r", "k_v", "sigma0", "hinge_offset_deg"):
+        v = getattr(p, name)
+        if not isinstance(v, int | float) or not math.isfinite(v):
+            raise MewInputError(f"{name} must be a finite number, got {v!r}")
+    if p.k_r <= 0:
+        raise MewInputError(f"k_r must be positive, got {p.k_r!r}")
+    for name in ("c_r", "c_v"):
+        v = getattr(p, name)
+        if v is not None and (not isinstance(v, int | float) or not math.isfinite(v)):
+            raise MewInputError(f"{name} must be a finite number or null, got {v!r}")
+    for name in ("hub_mass", "hub_inertia", "eta", "hinge_width_deg", "hinge_pretension"):
+        v = getattr(p, name)
+        if not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
+            raise MewInputError(f"{name} must be a finite number >= 0, got {v!r}")
+    if p.hinge_width_deg >= 360.0 / p.hinges:
+        raise MewInputError(
+            f"hinge_width_deg = {p.hinge_width_deg} must be less than the hinge pitch 360/{p.hinges}"
+        )
+    if p.eta > 1:
+        raise MewInputError(f"eta (loss factor) = {p.eta} is above 1: not a structural loss factor")
+    for i, s in enumerate(p.sensor_masses):
+        if not (math.isfinite(s.angle_deg) and math.isfinite(s.mass) and s.mass >= 0):
+            raise MewInputError(f"sensor_masses[{i}] must have a finite angle and a mass >= 0, got {s}")

@@ -1,0 +1,95 @@
+"""``discrete_hinges`` and ``slack_hinges``: the N hinges as springs at their own angles.
+
+Each hinge j at ring angle theta_j = offset + 2 pi j / N joins the hub to the ring with a radial spring
+kappa_r and a tangential spring kappa_v [N/m], and dashpots gamma_r, gamma_v [N s/m]: the smeared
+values times the hinge pitch 2 pi R / N, so that the two models carry the same total stiffness. A
+clasp of angular width delta spreads the spring uniformly over [theta_j - delta/2, theta_j + delta/2]
+(Gauss-Legendre quadrature of the shape functions over the width: exact to machine precision for the
+harmonics used, since delta < 2 pi / N). Zero width is a point hinge.
+
+Because the hinges sit at N angles, harmonics n and p couple when n +- p is a multiple of N, and the
+degenerate pair of harmonic n splits when N divides 2n.
+
+``slack_hinges``: the same hinges, tension-only with a pre-tension T0 [N] each: hinge j carries tension
+T_j = T0 + kappa_r w(theta_j) (w is its elongation) and goes slack (carries nothing, radial or
+tangential) when T_j <= 0. Linearised about a static state, only the taut hinges contribute stiffness
+(``Context.taut``); all taut it equals ``discrete_hinges``. :func:`hinge_forces` is the nonlinear force
+law for time-domain runs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mew.terms.base import Context, Matrices, gauss_points
+
+
+def hinge_rows(ctx: Context, j: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Quadrature points' (Pv, Pw) rows (relative to hub) and weights for hinge j."""
+    th = ctx.hinge_angles()[j]
+    pts, wts = gauss_points(th, np.deg2rad(ctx.params.hinge_width_deg))
+    pv, pw = ctx.basis.shapes(pts, absolute=False)
+    return pv, pw, wts
+
+
+def hinge_constants(ctx: Context) -> tuple[float, float, float, float]:
+    """Per-hinge (kappa_r, kappa_v [N/m], gamma_r, gamma_v [N s/m])."""
+    pitch = 2 * np.pi * ctx.params.R / ctx.params.hinges
+    return ctx.params.k_r * pitch, ctx.params.k_v * pitch, ctx.c_r * pitch, ctx.c_v * pitch
+
+
+def _add(ctx: Context, m: Matrices, mask: np.ndarray | None) -> None:
+    kr, kv, cr, cv = hinge_constants(ctx)
+    for j in range(ctx.params.hinges):
+        if mask is not None and not mask[j]:
+            continue
+        pv, pw, wts = hinge_rows(ctx, j)
+        Sw = (pw * wts[:, None]).T @ pw
+        Sv = (pv * wts[:, None]).T @ pv
+        m.K += kr * Sw + kv * Sv
+        m.C += cr * Sw + cv * Sv
+
+
+def add_discrete_hinges(ctx: Context, m: Matrices) -> None:
+    _add(ctx, m, None)
+
+
+def add_slack_hinges(ctx: Context, m: Matrices) -> None:
+    """Taut hinges' springs, and the pre-tension of the taut ones as the static force f0."""
+    mask = ctx.taut if ctx.taut is not None else np.ones(ctx.params.hinges, dtype=bool)
+    _add(ctx, m, mask)
+    T0 = ctx.params.hinge_pretension
+    for j in range(ctx.params.hinges):
+        if mask[j]:
+            _, pw, wts = hinge_rows(ctx, j)
+            m.f0 -= T0 * (wts @ pw)  # tension pulls the ring inward (-w)
+
+
+def hinge_tensions(ctx: Context, q: np.ndarray) -> np.ndarray:
+    """Tension T0 + kappa_r w(theta_j) of every hinge [N] for ring coordinates q (relative to hub)."""
+    kr = hinge_constants(ctx)[0]
+    out = np.empty(ctx.params.hinges)
+    for j in range(ctx.params.hinges):
+        _, pw, wts = hinge_rows(ctx, j)
+        out[j] = ctx.params.hinge_pretension + kr * float(wts @ (pw @ q))
+    return out
+
+
+def hinge_forces(ctx: Context, q: np.ndarray, qdot: np.ndarray) -> np.ndarray:
+    """Nonlinear generalised force [N] of tension-only hinges (large amplitude, time domain).
+
+    Radial: -max(0, T0 + kappa_r w + gamma_r w_dot) (a hinge cannot push); tangential spring and dashpot
+    only while the hinge is taut.
+    """
+    kr, kv, cr, cv = hinge_constants(ctx)
+    T0 = ctx.params.hinge_pretension
+    f = np.zeros_like(q)
+    for j in range(ctx.params.hinges):
+        pv, pw, wts = hinge_rows(ctx, j)
+        for pvk, pwk, wk in zip(pv, pw, wts):
+            w, wd = pwk @ q, pwk @ qdot
+            tension = T0 + kr * w + cr * wd
+            if tension > 0:
+                v, vd = pvk @ q, pvk @ qdot
+                f -= wk * (tension * pwk + (kv * v + cv * vd) * pvk)
+    return f
