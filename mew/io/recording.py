@@ -299,9 +299,9 @@ def _read_uff_sets(path: Path) -> list[dict]:
     if not stripped:
         raise MewInputError("file is empty", where=label)
     # pyuff silently drops a dataset without its closing '    -1' line, so a file cut short would
-    # lose its last records without a word: check the end marker ourselves.
-    last_line = stripped.splitlines()[-1].strip()
-    if last_line != b"-1":
+    # lose its last records without a word: check the end marker ourselves (I6 '    -1'; in 58b
+    # files it follows the binary block without a line break).
+    if not stripped.endswith(b"    -1"):
         raise MewInputError("file is truncated or not UFF: the last dataset has no closing '-1' line",
                             where=label)
     try:

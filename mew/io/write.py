@@ -9,6 +9,8 @@ What the formats keep (the round-trip precision the tests check):
   spacing that is not a short decimal comes back rounded to 6 digits.
 - CSV: every value with 17 significant digits (exact for float64).
 - Noise variance of FRFs has no UFF slot and is not written; coherence is (function type 6).
+- pyuff's ``write_sets`` replaces NaN by 0 and inf by +-1.8e308 without a word (np.nan_to_num), so
+  non-finite data is refused here.
 """
 
 from __future__ import annotations
@@ -89,6 +91,10 @@ def _rec58(*, func_type: int, name: str, node: int, dir_: int, ref: Excitation |
            data: np.ndarray, abscissa_type: int, abscissa_lab: str, abscissa_unit: str, ord_type: int,
            ord_unit: str, denom_type: int, denom_unit: str, id1: str) -> dict:
     n = len(data)
+    if not np.all(np.isfinite(data)):
+        # pyuff's write_sets would silently write NaN as 0 (np.nan_to_num): refuse instead
+        raise MewInputError(f"{int(np.sum(~np.isfinite(data)))} NaN/inf values cannot be written to UFF",
+                            where=f"channel {name!r}")
     return {
         "type": 58, "binary": 0, "func_type": func_type, "id1": id1[:80], "rsp_ent_name": name[:10],
         "rsp_node": int(node), "rsp_dir": int(dir_),
