@@ -102,7 +102,7 @@ def _newton(basis, K, f0, load, th, Fi, depth, tol, max_iter):
     R = basis.R
     m = th.size
     x = np.concatenate([Fi, th, [depth]])
-    for it in range(1, max_iter + 1):
+    for it in range(1, max_iter + 1):  # noqa: B007 (it is returned)
         F, t, d = x[:m], x[m : 2 * m], x[2 * m]
         h = basis.down_gradient(t, 0)[:, :nr]
         h1 = basis.down_gradient(t, 1)[:, :nr]

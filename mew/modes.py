@@ -109,7 +109,66 @@ def eigenvalues(system: System, method: str = "dense", k: int = 12, sigma: float
     nu, V = spla.eigs(op, k=nev, which="LM", tol=1e-13, ncv=min(A.shape[0], max(2 * nev + 1, 40)))
     keep = np.abs(nu) > 0
     s = sigma + 1.0 / nu[keep]
-    return s, V[:n, keep]
+    return _complete_degenerate(system, s, V[:n, keep])
+
+
+def partner_map(system: System) -> np.ndarray:
+    """Rotation by a quarter wave of each harmonic: (a_n, b_n) -> (-b_n, a_n), hub (x, z) -> (z, -x).
+
+    For an axisymmetric wheel without contact it maps a mode shape onto its degenerate partner.
+    """
+    b = system.basis
+    P = np.zeros((b.size, b.size))
+    if b.include_n0:
+        P[0, 0] = 1.0
+    for n in range(1, b.n_max + 1):
+        i, j = b.pair(n)
+        P[i, j] = -1.0
+        P[j, i] = 1.0
+    names = b.names
+    if "hub_x" in names and "hub_z" in names:
+        ix, iz = names.index("hub_x"), names.index("hub_z")
+        P[ix, iz] = 1.0
+        P[iz, ix] = -1.0
+    if "hub_psi" in names:
+        k = names.index("hub_psi")
+        P[k, k] = 1.0
+    return P
+
+
+def _complete_degenerate(system: System, s: np.ndarray, V: np.ndarray):
+    """A Krylov method finds one vector per multiple eigenvalue: rebuild the degenerate pairs.
+
+    For an axisymmetric wheel without contact, every eigenvalue of harmonic n >= 1 is double (cos and
+    sin partners). Within each cluster of equal eigenvalues the vectors are replaced by an orthonormal
+    basis of span(V, P V) (P the quarter-wave rotation), which is the whole eigenspace.
+    """
+    if system.contact is not None or not system.axisymmetric:
+        return s, V
+    P = partner_map(system)
+    order = np.argsort(s.imag)
+    s, V = s[order], V[:, order]
+    out_s, out_V = [], []
+    i = 0
+    tol = 1e-7
+    while i < s.size:
+        j = i + 1
+        while j < s.size and abs(s[j] - s[i]) <= tol * max(abs(s[i]), 1.0):
+            j += 1
+        block = V[:, i:j]
+        span = np.hstack([block, P @ block])
+        U, sv, _ = np.linalg.svd(span, full_matrices=False)
+        r = int(np.sum(sv > 1e-6 * sv[0]))
+        # the partner is an eigenvector only if the eigenvalue really is double: check the residual
+        Q = s[i] ** 2 * system.M + s[i] * system.C + system.K
+        good = [U[:, k] for k in range(r)
+                if np.linalg.norm(Q @ U[:, k]) <= 1e-6 * np.linalg.norm(system.K @ U[:, k]) + 1e-30]
+        vecs = good if len(good) >= (j - i) else [V[:, k] for k in range(i, j)]
+        for v in vecs:
+            out_s.append(s[i])
+            out_V.append(v)
+        i = j
+    return np.asarray(out_s), np.array(out_V).T
 
 
 def null_basis(system: System) -> np.ndarray:
