@@ -120,7 +120,7 @@ def build(system: System, inputs, outputs, T: np.ndarray | None = None) -> Secon
     contact = system.contact is not None
     if T is None:
         T = sla.null_space(system.contact.H.T) if contact else np.eye(n)
-    cols, names, units, Qu = [], [], [], []
+    names, units, Qu = [], [], []
     f_cols, ext_cols = [], []  # projected forcing per input; external generalised force per input
     for u in inputs:
         if u == ROAD:
