@@ -303,8 +303,9 @@ def test_road_inputs_on_a_sinusoid():
     np.testing.assert_allclose(inp.z_dot, a * k * v * np.cos(k * xs), atol=1e-3 * a * k * v)
     np.testing.assert_allclose(inp.z_ddot, -a * (k * v) ** 2 * np.sin(k * xs), atol=1e-3 * a * (k * v) ** 2)
     z, dz, d2z = road.evaluate(10.0)
-    assert (z, dz, d2z) == pytest.approx((a * np.sin(10 * k), a * k * np.cos(10 * k), -a * k * k * np.sin(10 * k)),
-                                         abs=1e-3 * a * k * k)
+    assert (z, dz, d2z) == pytest.approx(
+        (a * np.sin(10 * k), a * k * np.cos(10 * k), -a * k * k * np.sin(10 * k)), abs=1e-3 * a * k * k
+    )
     assert road.slope(10.0) == pytest.approx(dz) and road.curvature(10.0) == pytest.approx(d2z)
 
 

@@ -143,7 +143,9 @@ class RoadProfile:
         except (TypeError, ValueError) as exc:
             raise MewInputError(f"x and z must be numeric arrays ({exc})", where="RoadProfile") from None
         if x.ndim != 1 or z.ndim != 1:
-            raise MewInputError(f"x and z must be 1-D, got shapes {x.shape} and {z.shape}", where="RoadProfile")
+            raise MewInputError(
+                f"x and z must be 1-D, got shapes {x.shape} and {z.shape}", where="RoadProfile"
+            )
         if x.size != z.size:
             raise MewInputError(f"x has {x.size} samples but z has {z.size}", where="RoadProfile")
         if x.size < 2:
@@ -151,7 +153,9 @@ class RoadProfile:
         for name, arr in (("x", x), ("z", z)):
             bad = np.flatnonzero(~np.isfinite(arr))
             if bad.size:
-                raise MewInputError(f"sample {bad[0]} is {arr[bad[0]]} (not finite)", where=f"RoadProfile.{name}")
+                raise MewInputError(
+                    f"sample {bad[0]} is {arr[bad[0]]} (not finite)", where=f"RoadProfile.{name}"
+                )
         step = np.diff(x)
         bad = np.flatnonzero(step <= 0.0)
         if bad.size:
@@ -199,7 +203,8 @@ class RoadProfile:
         if q.size and (q.min() < self.x[0] - tol or q.max() > self.x[-1] + tol):
             raise MewInputError(
                 f"distances [{q.min():.6g}, {q.max():.6g}] m leave the road"
-                f"{' ' + repr(self.label) if self.label else ''}, defined on [{self.x[0]:.6g}, {self.x[-1]:.6g}] m",
+                f"{' ' + repr(self.label) if self.label else ''}, "
+                f"defined on [{self.x[0]:.6g}, {self.x[-1]:.6g}] m",
                 where=name,
             )
         return np.clip(q, self.x[0], self.x[-1])
@@ -516,7 +521,8 @@ def read_road_csv(path: str | Path, interpolation: str = "cubic") -> RoadProfile
                     missing = [c for c in _CSV_COLUMNS if c not in header]
                     if missing:
                         raise MewInputError(
-                            f"line {line}: header lacks column(s) {', '.join(missing)}; found {', '.join(header)}",
+                            f"line {line}: header lacks column(s) {', '.join(missing)}; "
+                            f"found {', '.join(header)}",
                             where=where,
                         )
                     cols = (header.index(_CSV_COLUMNS[0]), header.index(_CSV_COLUMNS[1]))
@@ -529,7 +535,9 @@ def read_road_csv(path: str | Path, interpolation: str = "cubic") -> RoadProfile
                     try:
                         v = float(cell)
                     except ValueError:
-                        raise MewInputError(f"line {line}: {name} {cell!r} is not a number", where=where) from None
+                        raise MewInputError(
+                            f"line {line}: {name} {cell!r} is not a number", where=where
+                        ) from None
                     if math.isnan(v):
                         raise MewInputError(f"line {line}: {name} is NaN (gap in the profile)", where=where)
                     if not math.isfinite(v):
@@ -595,8 +603,14 @@ def road_psd(
     if noverlap is not None and not 0 <= int(noverlap) < seg:
         raise MewInputError(f"must be in [0, {seg - 1}], got {noverlap}", where="noverlap")
     n, gd = signal.welch(
-        z, fs=1.0 / dx, window=window, nperseg=seg, noverlap=noverlap, detrend="constant",
-        return_onesided=True, scaling="density",
+        z,
+        fs=1.0 / dx,
+        window=window,
+        nperseg=seg,
+        noverlap=noverlap,
+        detrend="constant",
+        return_onesided=True,
+        scaling="density",
     )
     return n, gd
 
