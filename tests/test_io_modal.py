@@ -1,0 +1,96 @@
+"""Modal extraction on FRFs synthesised from known poles: 6 modes (one pair 2 % apart, like a split
+n = 5 peak), 8 sensors round the ring, 1 % complex Gaussian noise relative to each FRF's RMS."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from mew.errors import MewInputError  # noqa: E402
+from mew.io.modal import (  # noqa: E402
+    extract_modes,
+    plot_stabilisation,
+    select_stable_poles,
+    stabilisation_diagram,
+)
+from mew.io.types import FrfData  # noqa: E402
+
+F_HZ = np.array([48.3, 101.3, 122.2, 148.9, 187.7, 191.6])
+ZETA = np.array([0.02, 0.015, 0.012, 0.01, 0.008, 0.008])
+
+
+def _system():
+    ang = np.deg2rad(45.0 * np.arange(8))
+    n = [1, 2, 3, 4, 5]
+    phi = np.array([np.cos(k * ang + 0.3 * i) for i, k in enumerate(n)] + [np.sin(5 * ang)]).T  # (8, 6)
+    w = 2 * np.pi * F_HZ
+    wd = w * np.sqrt(1 - ZETA ** 2)
+    s = -ZETA * w + 1j * wd
+    A = phi * phi[1][None, :] / (2j * wd)[None, :]  # hit at 45 deg, where every mode is excited
+    return s, A
+
+
+def _frf(noise_rel: float, seed: int = 3, quantity: str = "displacement") -> tuple[FrfData, np.ndarray]:
+    s, A = _system()
+    freq = np.arange(1, 1025) * 0.25
+    iw = 2j * np.pi * freq[None, :, None]
+    H = np.sum(A[:, None, :] / (iw - s) + np.conj(A)[:, None, :] / (iw - np.conj(s)), axis=2)
+    k = {"displacement": 0, "velocity": 1, "acceleration": 2}[quantity]
+    H = H * (2j * np.pi * freq) ** k
+    rng = np.random.default_rng(seed)
+    rms = np.sqrt(np.mean(np.abs(H) ** 2, axis=1, keepdims=True))
+    H = H + noise_rel * rms * (rng.normal(size=H.shape) + 1j * rng.normal(size=H.shape)) / np.sqrt(2)
+    return FrfData(freq=freq, H=H, sensors=tuple(f"s{i}" for i in range(8)), quantities=(quantity,) * 8), A
+
+
+def _mac(a, b):
+    return abs(np.vdot(a, b)) ** 2 / (np.vdot(a, a).real * np.vdot(b, b).real)
+
+
+@pytest.mark.parametrize("quantity, seed", [("displacement", 3), ("acceleration", 4)])
+def test_modes_from_noisy_frfs(quantity, seed):
+    frf, A = _frf(0.01, seed=seed, quantity=quantity)
+    modes, diag = extract_modes(frf, 30.0, 230.0, max_order=25, return_diagram=True)
+    assert len(modes) == 6
+    f = np.array([m.f_hz for m in modes])
+    z = np.array([m.zeta for m in modes])
+    # measured: frequencies within 0.002 %, damping within 0.1 % (LSCF alone: 12 % on the close pair)
+    np.testing.assert_allclose(f, F_HZ, rtol=1e-3)
+    np.testing.assert_allclose(z, ZETA, rtol=0.05)
+    for k, m in enumerate(modes):
+        assert _mac(m.shape, A[:, k]) > 0.999  # shapes are the receptance residues
+        assert np.vdot(A[:, k], m.shape) / np.vdot(A[:, k], A[:, k]) == pytest.approx(1.0, abs=0.02)
+    assert len(diag.orders) == 25 and all(len(p) == len(fz) for p, fz in zip(diag.poles, diag.f_hz))
+
+
+def test_lscf_alone_is_exact_without_noise():
+    frf, _ = _frf(0.0)
+    modes = extract_modes(frf, 30.0, 230.0, max_order=25, refine=False)
+    np.testing.assert_allclose([m.f_hz for m in modes], F_HZ, rtol=1e-6)
+    np.testing.assert_allclose([m.zeta for m in modes], ZETA, rtol=1e-4)
+
+
+def test_cluster_width_decides_whether_the_close_pair_is_resolved():
+    frf, _ = _frf(0.01)
+    diag = stabilisation_diagram(frf, 30.0, 230.0, max_order=25)
+    fine = select_stable_poles(diag)  # default 0.3 %: the 2 % pair stays two modes
+    assert [round(f, 0) for f, _, _ in fine] == [48, 101, 122, 149, 188, 192]
+    coarse = select_stable_poles(diag, cluster_rel=0.05)  # 5 %: the pair is one cluster
+    assert len(coarse) == 5 and all(n >= 5 for _, _, n in coarse)
+
+
+def test_stabilisation_plot():
+    frf, _ = _frf(0.01)
+    modes, diag = extract_modes(frf, 30.0, 230.0, max_order=12, return_diagram=True)
+    ax = plot_stabilisation(diag, frf, modes)
+    assert ax.get_xlabel() == "frequency [Hz]" and len(ax.lines) >= 2 * len(diag.orders)
+
+
+def test_bad_band_is_refused():
+    frf, _ = _frf(0.0)
+    with pytest.raises(MewInputError, match="band"):
+        extract_modes(frf, 30.0, 900.0)
