@@ -84,6 +84,7 @@ def solve_static_contact(basis, K: np.ndarray, f0: np.ndarray, load: float, *, g
         break
     else:  # pragma: no cover - the active set always terminates for a positive definite compliance
         raise MewPhysicsError("static contact: the active-set search did not settle")
+    _check_deflection(basis, np.linalg.solve(K, f0 - Hg.T @ F), load)
     # clusters of neighbouring active grid points -> contact points
     A = np.array(sorted(active))
     clusters: list[list[int]] = [[int(A[0])]]
@@ -95,6 +96,18 @@ def solve_static_contact(basis, K: np.ndarray, f0: np.ndarray, load: float, *, g
     Fi = np.array([np.sum(F[c]) for c in clusters])
     th, Fi, depth, q, it = _newton(basis, K, f0, load, th, Fi, depth, newton_tol, max_newton)
     return th, Fi, depth, q, it
+
+
+def _check_deflection(basis, q_ring: np.ndarray, load: float) -> None:
+    q = np.zeros(basis.size)
+    q[: basis.n_ring] = q_ring
+    w = ring_field_uniform(basis, q, VERIFY_POINTS)[2]
+    wmax = float(np.max(np.abs(w)))
+    if wmax > MAX_DEFLECTION_FRACTION * basis.R or not np.isfinite(wmax):
+        raise MewInputError(
+            f"load_n = {load:g} N is beyond what the linear ring model can hold: the largest radial "
+            f"deflection would be {wmax * 1e3:.1f} mm, over {MAX_DEFLECTION_FRACTION:.0%} of R"
+        )
 
 
 def _newton(basis, K, f0, load, th, Fi, depth, tol, max_iter):
@@ -130,7 +143,8 @@ def _newton(basis, K, f0, load, th, Fi, depth, tol, max_iter):
         if np.max(np.abs(dx) / scale) < tol:
             break
     else:
-        raise MewPhysicsError("static contact: Newton did not converge")
+        raise MewInputError(f"load_n = {load:g} N: the static contact did not converge (Newton, {max_iter} "
+                            "iterations); the load is beyond what the solver can hold")
     F, t, d = x[:m], x[m : 2 * m], x[2 * m]
     h = basis.down_gradient(t, 0)[:, :nr]
     q = np.linalg.solve(K, f0 - h.T @ F)
@@ -150,12 +164,7 @@ def contact_for_system(system, load: float):
     tv, v, w = ring_field_uniform(b, qfull, VERIFY_POINTS)  # 0.05 deg grid round the whole ring
     gap = depth - ((b.R + w) * np.cos(tv) - v * np.sin(tv))
     min_gap = float(gap.min())
-    wmax = float(np.max(np.abs(w)))
-    if wmax > MAX_DEFLECTION_FRACTION * b.R or not np.isfinite(wmax):
-        raise MewInputError(
-            f"load_n = {load:g} N is beyond what the linear ring model can hold: the largest radial "
-            f"deflection would be {wmax * 1e3:.1f} mm, over {MAX_DEFLECTION_FRACTION:.0%} of R"
-        )
+    _check_deflection(b, q_ring, load)
     if F.min() < -1e-9 * load or min_gap < -1e-9 * b.R:
         raise MewPhysicsError(
             f"static contact failed its check: min force {F.min():g} N, min gap {min_gap:g} m"

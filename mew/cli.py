@@ -1,0 +1,192 @@
+"""The ``mew`` command: one front for the wheel model, the FMU, the ride study and the diagnosis.
+
+Exit status 0 on success, 2 on bad input (a one-line message naming the file, field or value), 1 on an
+internal failure. The upper layers (fmu_src, vehicle, diagnose) are imported inside the subcommands
+that need them, so ``mew modes`` works without them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import warnings
+from pathlib import Path
+
+from mew.errors import MewInputError, MewPhysicsError, MewWarning
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # argparse's own usage errors: exit 2 without traceback
+        self.print_usage(sys.stderr)
+        print(f"mew: error: {message}", file=sys.stderr)
+        raise SystemExit(2)
+
+
+def _positive_int(s: str) -> int:
+    try:
+        v = int(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{s!r} is not a whole number") from None
+    return v
+
+
+def _float(s: str) -> float:
+    try:
+        return float(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{s!r} is not a number") from None
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="mew", description="Vibration of non-pneumatic mechanical elastic wheels (MEW).")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    m = sub.add_parser("modes", help="mode table: frequencies, damping, labels (free, rotating or loaded)")
+    m.add_argument("--hinges", type=_positive_int, default=12, help="hinge count (default 12)")
+    m.add_argument("--load-n", type=_float, default=0.0, help="static vertical load [N] (0 = free wheel)")
+    m.add_argument("--speed-kmh", type=_float, default=0.0, help="speed [km/h]")
+    m.add_argument("--frame", choices=("ring", "ground"), default=None,
+                   help="frame of the frequencies (default: ring when free, ground when loaded)")
+    m.add_argument("--harmonics", type=_positive_int, default=None, help="highest harmonic (default 20, 60 loaded)")
+    m.add_argument("--f-max", type=_float, default=250.0, help="list modes up to this frequency [Hz]")
+    m.add_argument("--model", type=Path, default=None, help="model description (mew.model/1 JSON)")
+    m.add_argument("--undamped", action="store_true", help="drop all damping")
+    m.add_argument("--no-hoop-tension", action="store_true", help="rotation without centrifugal hoop tension")
+    m.add_argument("--json", action="store_true", help="print JSON instead of a table")
+
+    f = sub.add_parser("fmu", help="the wheel FMU (FMI 2.0 co-simulation)")
+    fsub = f.add_subparsers(dest="fmu_command", required=True, parser_class=_Parser)
+    fb = fsub.add_parser("build", help="build the wheel FMU")
+    fb.add_argument("-o", "--output", type=Path, default=Path("dist/MEWWheel.fmu"))
+    fsub.add_parser("env", help="print the environment lines a non-Python FMI host needs")
+
+    r = sub.add_parser("ride", help="quarter-car ride study through the wheel FMU")
+    r.add_argument("--hinges", type=_positive_int, nargs="+", default=[6, 9, 12, 18])
+    r.add_argument("--road-class", nargs="+", default=["C"])
+    r.add_argument("--speed-kmh", type=_float, nargs="+", default=[60.0])
+    r.add_argument("--seeds", type=_positive_int, nargs="+", default=[1, 2, 3])
+    r.add_argument("--duration", type=_float, default=10.0, help="simulated time per case [s]")
+    r.add_argument("--step", type=_float, default=1e-3, help="communication step [s]")
+    g = r.add_mutually_exclusive_group()
+    g.add_argument("--workers", type=_positive_int, default=None, help="local worker processes")
+    g.add_argument("--scheduler", default=None, help="Dask scheduler address")
+    r.add_argument("--out", type=Path, default=Path("results/ride"))
+
+    d = sub.add_parser("diagnose", help="model-vs-test diagnosis of a recording directory")
+    d.add_argument("recording", type=Path)
+    d.add_argument("--model", type=Path, default=None)
+    d.add_argument("--out", type=Path, default=Path("results/diagnosis"))
+
+    de = sub.add_parser("demo", help="the main job: build the FMU and run the hinge-count ride study")
+    de.add_argument("--out", type=Path, default=Path("results"))
+    de.add_argument("--quick", action="store_true", help="a short study (fewer seeds, shorter runs)")
+    return p
+
+
+def cmd_modes(a: argparse.Namespace) -> int:
+    from mew.model import load_model
+    from mew.modes import modes, unstable_n0_frequency
+    from mew.params import paper_wheel
+    from mew.system import assemble
+
+    if a.model is not None:
+        md = load_model(a.model)
+        params, physics = md.params, list(md.physics)
+        if a.hinges != 12 or "--hinges" in sys.argv:
+            params = params.with_hinges(a.hinges)
+    else:
+        params, physics = paper_wheel(a.hinges), ["ring", "smeared_foundation"]
+    if a.undamped:
+        params = params.undamped()
+    for name, v in (("--load-n", a.load_n), ("--speed-kmh", a.speed_kmh), ("--f-max", a.f_max)):
+        if not (v == v and abs(v) != float("inf")) or v < 0:
+            raise MewInputError(f"{name} must be a finite number >= 0, got {v}")
+    loaded = a.load_n > 0
+    frame = a.frame or ("ground" if loaded else "ring")
+    if a.speed_kmh > 0 and "rotation" not in physics:
+        physics.append("rotation")
+    if loaded and "ground_contact" not in physics:
+        physics.append("ground_contact")
+    harmonics = a.harmonics or (60 if loaded else 20)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", MewWarning)
+        system = assemble(params, physics, harmonics=harmonics, frame=frame, speed_kmh=a.speed_kmh,
+                          load_n=a.load_n, hoop_tension=not a.no_hoop_tension)
+    ms = modes(system, f_max=a.f_max)
+    notes = list(system.notes)
+    if params.k_v < 0:
+        notes.append(f"the excluded n = 0 mode would be at {unstable_n0_frequency(params).imag:.1f}j Hz (unstable)")
+    if system.contact is not None:
+        c = system.contact
+        notes.append(f"static contact: {c.count} point(s) at {', '.join(f'{x:.2f}' for x in c.theta * 57.29577951308232)}"
+                     f" deg, forces {', '.join(f'{x:.1f}' for x in c.force)} N")
+    if a.speed_kmh > 0:
+        notes.append("rotation " + ("with" if not a.no_hoop_tension else "without") + " centrifugal hoop tension")
+    doc = {"schema": "mew.modes/1", "hinges": params.hinges, "load_n": a.load_n, "speed_kmh": a.speed_kmh,
+           "frame": frame, "harmonics": harmonics, "physics": list(system.physics),
+           "modes": [m.to_dict() for m in ms], "notes": notes}
+    if a.json:
+        print(json.dumps(doc, indent=2))
+        return 0
+    print(f"MEW modes: {params.hinges} hinges, load {a.load_n:g} N, speed {a.speed_kmh:g} km/h, "
+          f"{frame}-fixed frame, harmonics 1..{harmonics}")
+    print(f"{'mode':<16}{'f [Hz]':>10}{'zeta [%]':>10}  frame")
+    for m in ms:
+        print(f"{m.label:<16}{m.f_hz:>10.2f}{100 * m.zeta:>10.2f}  {m.frame}")
+    for n in notes:
+        print(f"note: {n}")
+    return 0
+
+
+def cmd_fmu(a: argparse.Namespace) -> int:
+    from fmu_src import cli as fmu_cli
+
+    return fmu_cli.run(a)
+
+
+def cmd_ride(a: argparse.Namespace) -> int:
+    from vehicle import cli as ride_cli
+
+    return ride_cli.run(a)
+
+
+def cmd_diagnose(a: argparse.Namespace) -> int:
+    from mew.diagnose import cli as diag_cli
+
+    return diag_cli.run(a)
+
+
+def cmd_demo(a: argparse.Namespace) -> int:
+    try:
+        from vehicle import cli as ride_cli
+    except ImportError:
+        ride_cli = None
+    if ride_cli is None or not hasattr(ride_cli, "demo"):
+        # until the ride study exists: the mode table of the paper's wheel for 6, 9, 12, 18 hinges
+        for n in (6, 9, 12, 18):
+            cmd_modes(build_parser().parse_args(["modes", "--hinges", str(n)]))
+            print()
+        return 0
+    return ride_cli.demo(a)
+
+
+COMMANDS = {"modes": cmd_modes, "fmu": cmd_fmu, "ride": cmd_ride, "diagnose": cmd_diagnose, "demo": cmd_demo}
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except (MewInputError, MewPhysicsError) as exc:
+        print(f"mew: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    except BrokenPipeError:  # output piped into head & co.
+        sys.stderr.close()
+        return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
