@@ -192,17 +192,32 @@ def attach_contact(system, load: float):
 
         taut = np.ones(system.params.hinges, dtype=bool)
         base = [t for t in system.physics if t != "ground_contact"]
+        seen: dict[bytes, tuple[float, object, object, np.ndarray]] = {}
         for _ in range(4 * system.params.hinges):
             sys_t = assemble(system.params, base, harmonics=system.basis.n_max, include_n0=system.basis.include_n0,
                              frame=system.frame, omega=system.omega, hoop_tension=system.hoop_tension,
                              hub_dofs=system.basis.hub_dofs, taut=taut, warn=False)
             c = contact_for_system(sys_t, load)
             T = hinge_tensions(sys_t.context(), c.q)
-            new = T > 0
-            if np.array_equal(new, taut):
+            # violations: a taut hinge under compression, a slack hinge that would be stretched
+            viol = np.where(taut, np.maximum(-T, 0.0), np.maximum(T, 0.0))
+            if viol.max() <= 1e-9 * max(load, system.params.hinge_pretension, 1.0):
                 break
-            # release the most compressed taut hinge first, re-tension the most stretched slack one
-            taut = new
+            key = taut.tobytes()
+            if key in seen:
+                # a cycle: some hinge sits exactly at its slack point (T0 + kappa w = 0), where on/off
+                # states cannot settle; keep the state with the smallest violation and say so
+                best = min(seen.values(), key=lambda v: v[0])
+                _, sys_t, c, taut = best
+                system.notes.append(
+                    f"slack hinges: a hinge sits at its slack point (tension violation {best[0]:.3g} N kept)"
+                )
+                break
+            seen[key] = (float(viol.max()), sys_t, c, taut.copy())
+            # change one hinge at a time (the worst violation): a simultaneous update can cycle
+            j = int(np.argmax(viol))
+            taut = taut.copy()
+            taut[j] = not taut[j]
         else:
             raise MewPhysicsError("slack hinges: the taut/slack iteration did not settle")
         system = replace(sys_t, physics=system.physics, notes=system.notes)

@@ -211,13 +211,19 @@ def modes(system: System, *, method: str = "auto", k: int | None = None, f_max: 
     Refuses an unstable system (an eigenvalue with Re(s) > 0) with MewPhysicsError.
     """
     if method == "auto":
-        method = "arnoldi" if (k is not None or f_max is not None) else "dense"
+        # Arnoldi for the loaded (descriptor) problem when the count is limited; the free systems are
+        # small and the dense solve is as fast and finds every degenerate pair directly
+        method = "arnoldi" if (k is not None or f_max is not None) and system.contact is not None else "dense"
     if method == "dense":
         s, V = eigenvalues(system, "dense")
     else:
         kk = k or 12
         while True:
-            s, V = eigenvalues(system, "arnoldi", k=kk)
+            try:
+                s, V = eigenvalues(system, "arnoldi", k=kk)
+            except spla.ArpackNoConvergence:
+                s, V = eigenvalues(system, "dense")  # ARPACK gave up: the dense route always answers
+                break
             if f_max is None or np.max(np.abs(s.imag)) / (2 * np.pi) > f_max or 2 * kk >= 2 * system.size - 2:
                 break
             kk *= 2

@@ -85,8 +85,11 @@ def simulate_nonlinear(system: System, t: np.ndarray, force_rows: np.ndarray, u:
     if "slack_hinges" not in system.physics or system.contact is not None:
         raise MewInputError("simulate_nonlinear needs 'slack_hinges' and no ground contact")
     others = [p for p in system.physics if p not in ("slack_hinges",)] + ["discrete_hinges"]
-    bare = assemble(system.params.__class__(**{**system.params.__dict__, "k_r": 1e-300, "k_v": 0.0,
-                                               "c_r": 0.0, "c_v": 0.0}),
+    # the linear part without the hinges' radial springs (a k_v < 0 stays smeared, as in the hinge term)
+    c_r, c_v = system.params.damping()
+    kv_smeared = system.params.k_v if system.params.k_v < 0 else 0.0
+    bare = assemble(system.params.__class__(**{**system.params.__dict__, "k_r": 1e-300, "k_v": kv_smeared,
+                                               "c_r": 0.0, "c_v": c_v if kv_smeared else 0.0}),
                     others, harmonics=system.basis.n_max, include_n0=system.basis.include_n0,
                     hub_dofs=system.basis.hub_dofs or None, warn=False)
     M, C, K = bare.M, bare.C, np.real(bare.mats.K)

@@ -191,6 +191,7 @@ def assemble(
             fn(ctx, mats)
     if frame == "ground":
         to_ground_frame(ctx, mats)
+    notes += [n for n in ctx.notes if n not in notes]
     system = System(params, basis, physics, frame, float(omega), hoop_tension, mats, None, notes)
     if contact_on:
         from mew.contact import attach_contact

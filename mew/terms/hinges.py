@@ -24,6 +24,10 @@ import numpy as np
 from mew.terms.base import Context, Matrices, gauss_points
 
 
+KV_NOTE = ("k_v < 0 is kept smeared in the discrete-hinge model (a negative spring at N points is "
+           "unstable); the hinges' radial stiffness is discrete")
+
+
 def hinge_rows(ctx: Context, j: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Quadrature points' (Pv, Pw) rows (relative to hub) and weights for hinge j."""
     th = ctx.hinge_angles()[j]
@@ -40,6 +44,17 @@ def hinge_constants(ctx: Context) -> tuple[float, float, float, float]:
 
 def _add(ctx: Context, m: Matrices, mask: np.ndarray | None) -> None:
     kr, kv, cr, cv = hinge_constants(ctx)
+    if kv < 0:
+        # A negative tangential stiffness (the published k_v) cannot be a spring at N points: it makes
+        # the ring's local deformation between hinges unstable. It is a smeared fit parameter, so it
+        # stays smeared here (and so does c_v) and only the radial part is discrete.
+        from mew.terms.base import harmonic_diag
+
+        m.K += harmonic_diag(ctx.basis, lambda n: ctx.piR * ctx.params.k_v)
+        m.C += harmonic_diag(ctx.basis, lambda n: ctx.piR * ctx.c_v)
+        kv = cv = 0.0
+        if KV_NOTE not in ctx.notes:
+            ctx.notes.append(KV_NOTE)
     for j in range(ctx.params.hinges):
         if mask is not None and not mask[j]:
             continue
@@ -55,14 +70,19 @@ def add_discrete_hinges(ctx: Context, m: Matrices) -> None:
 
 
 def add_slack_hinges(ctx: Context, m: Matrices) -> None:
-    """Taut hinges' springs, and the pre-tension of the taut ones as the static force f0."""
+    """Taut hinges' springs; a slack hinge's lost pre-tension as the static force f0.
+
+    At rest every hinge pulls the ring inward with T0, balanced by the ring's hoop compression (the
+    reference state is an equilibrium). A hinge that goes slack stops pulling: relative to the
+    reference that is an outward force T0 at the hinge.
+    """
     mask = ctx.taut if ctx.taut is not None else np.ones(ctx.params.hinges, dtype=bool)
     _add(ctx, m, mask)
     T0 = ctx.params.hinge_pretension
     for j in range(ctx.params.hinges):
-        if mask[j]:
+        if not mask[j]:
             _, pw, wts = hinge_rows(ctx, j)
-            m.f0 -= T0 * (wts @ pw)  # tension pulls the ring inward (-w)
+            m.f0 += T0 * (wts @ pw)
 
 
 def hinge_tensions(ctx: Context, q: np.ndarray) -> np.ndarray:
@@ -82,6 +102,8 @@ def hinge_forces(ctx: Context, q: np.ndarray, qdot: np.ndarray) -> np.ndarray:
     only while the hinge is taut.
     """
     kr, kv, cr, cv = hinge_constants(ctx)
+    if kv < 0:  # smeared tangential part, as in the linear term
+        kv = cv = 0.0
     T0 = ctx.params.hinge_pretension
     f = np.zeros_like(q)
     for j in range(ctx.params.hinges):
