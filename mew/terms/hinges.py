@@ -23,7 +23,6 @@ import numpy as np
 
 from mew.terms.base import Context, Matrices, gauss_points
 
-
 KV_NOTE = ("k_v < 0 is kept smeared in the discrete-hinge model (a negative spring at N points is "
            "unstable); the hinges' radial stiffness is discrete")
 
