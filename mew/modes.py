@@ -229,7 +229,13 @@ def modes(system: System, *, method: str = "auto", k: int | None = None, f_max: 
             kk *= 2
     out: list[Mode] = []
     scale = max(1.0, float(np.max(np.abs(s))) if s.size else 1.0)
+    hysteretic = np.iscomplexobj(system.K)
     for sj, xj in zip(s, V.T):
+        if hysteretic and sj.imag < 0 and abs(sj) > 2 * np.pi * RIGID_HZ:
+            # K (1 + i eta) holds for positive frequencies: s^2 = -w^2 (1 + i eta) has the physical root
+            # s = i w sqrt(1 + i eta) (Im > 0, Re < 0) and a mirror -i w sqrt(1 + i eta) with Re > 0
+            # (the non-causal side of the model; the physical one's conjugate stands for it). Not unstable.
+            continue
         if sj.real > 1e-9 * scale and abs(sj) > 2 * np.pi * RIGID_HZ:
             f = abs(sj) / (2 * np.pi)
             raise MewPhysicsError(
