@@ -41,9 +41,11 @@ def plot_campbell(data: dict, path) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 5))
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for label, f in sorted(data["curves"].items()):
         if f.size == data["speed_kmh"].size:
-            ax.plot(data["speed_kmh"], f, label=label, lw=1.4 if "lower" in label else 1.0,
+            n = int(label.split()[0][2:])
+            ax.plot(data["speed_kmh"], f, label=label, color=colors[(n - 1) % len(colors)],
                     ls="-" if "lower" in label else "--")
     ax.set_xlabel("speed [km/h]")
     ax.set_ylabel(f"frequency [Hz], {data['frame']}-fixed frame")

@@ -55,6 +55,13 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--no-hoop-tension", action="store_true", help="rotation without centrifugal hoop tension")
     m.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
+    c = sub.add_parser("campbell", help="Campbell diagram of the free wheel (PNG and JSON)")
+    c.add_argument("--hinges", type=_positive_int, default=12)
+    c.add_argument("--frame", choices=("ring", "ground"), default="ground")
+    c.add_argument("--max-speed-kmh", type=_float, default=150.0)
+    c.add_argument("--no-hoop-tension", action="store_true")
+    c.add_argument("--out", type=Path, default=Path("results/campbell.png"))
+
     f = sub.add_parser("fmu", help="the wheel FMU (FMI 2.0 co-simulation)")
     fsub = f.add_subparsers(dest="fmu_command", required=True, parser_class=_Parser)
     fb = fsub.add_parser("build", help="build the wheel FMU")
@@ -139,6 +146,25 @@ def cmd_modes(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_campbell(a: argparse.Namespace) -> int:
+    import numpy as np
+
+    from mew.campbell import campbell, plot_campbell
+    from mew.params import paper_wheel
+
+    if not (0 < a.max_speed_kmh < 1000):
+        raise MewInputError(f"--max-speed-kmh must be in (0, 1000), got {a.max_speed_kmh}")
+    data = campbell(paper_wheel(a.hinges), np.linspace(0.0, a.max_speed_kmh, 31), frame=a.frame,
+                    hoop_tension=not a.no_hoop_tension)
+    a.out.parent.mkdir(parents=True, exist_ok=True)
+    plot_campbell(data, a.out)
+    doc = {"schema": "mew.campbell/1", "frame": a.frame, "hinges": a.hinges,
+           "speed_kmh": data["speed_kmh"].tolist(), "curves_hz": {k: v.tolist() for k, v in data["curves"].items()}}
+    a.out.with_suffix(".json").write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+    print(f"Campbell diagram ({a.frame} frame, 0-{a.max_speed_kmh:g} km/h) written to {a.out}")
+    return 0
+
+
 def cmd_fmu(a: argparse.Namespace) -> int:
     from fmu_src import cli as fmu_cli
 
@@ -171,7 +197,7 @@ def cmd_demo(a: argparse.Namespace) -> int:
     return ride_cli.demo(a)
 
 
-COMMANDS = {"modes": cmd_modes, "fmu": cmd_fmu, "ride": cmd_ride, "diagnose": cmd_diagnose, "demo": cmd_demo}
+COMMANDS = {"modes": cmd_modes, "campbell": cmd_campbell, "fmu": cmd_fmu, "ride": cmd_ride, "diagnose": cmd_diagnose, "demo": cmd_demo}
 
 
 def main(argv: list[str] | None = None) -> int:
