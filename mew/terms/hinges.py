@@ -98,7 +98,10 @@ def hinge_forces(ctx: Context, q: np.ndarray, qdot: np.ndarray) -> np.ndarray:
     """Nonlinear generalised force [N] of tension-only hinges (large amplitude, time domain).
 
     Radial: -max(0, T0 + kappa_r w + gamma_r w_dot) (a hinge cannot push); tangential spring and dashpot
-    only while the hinge is taut.
+    only while the hinge is taut. As in :func:`add_slack_hinges`, the force is relative to the rest state,
+    where every hinge's pull T0 is balanced by the ring's hoop compression: a taut hinge adds
+    -(kappa_r w + gamma_r w_dot), a slack one gives back its lost pull, +T0 outward. (So q = 0 is at rest
+    and, all hinges taut, the law is exactly the linear discrete_hinges force.)
     """
     kr, kv, cr, cv = hinge_constants(ctx)
     if kv < 0:  # smeared tangential part, as in the linear term
@@ -112,5 +115,7 @@ def hinge_forces(ctx: Context, q: np.ndarray, qdot: np.ndarray) -> np.ndarray:
             tension = T0 + kr * w + cr * wd
             if tension > 0:
                 v, vd = pvk @ q, pvk @ qdot
-                f -= wk * (tension * pwk + (kv * v + cv * vd) * pvk)
+                f -= wk * ((tension - T0) * pwk + (kv * v + cv * vd) * pvk)
+            else:
+                f += wk * T0 * pwk
     return f
