@@ -106,7 +106,8 @@ def eigenvalues(system: System, method: str = "dense", k: int = 12, sigma: float
     # the shift-invert operator (A - sigma E)^-1 E, formed once: the systems here are small and dense
     Op = sla.lu_solve(sla.lu_factor(A - sigma * E), E.astype(A.dtype))
     op = spla.aslinearoperator(Op)
-    nu, V = spla.eigs(op, k=nev, which="LM", tol=1e-13, ncv=min(A.shape[0], max(2 * nev + 1, 40)))
+    v0 = np.random.default_rng(0).standard_normal(A.shape[0])  # a fixed start: reproducible bases
+    nu, V = spla.eigs(op, k=nev, which="LM", tol=1e-13, ncv=min(A.shape[0], max(2 * nev + 1, 40)), v0=v0)
     keep = np.abs(nu) > 0
     s = sigma + 1.0 / nu[keep]
     return _complete_degenerate(system, s, V[:n, keep])

@@ -115,14 +115,21 @@ def reduce(system: System, inputs, outputs, *, n_modes: int | None = None, f_max
     fixed-interface modes kept (the lowest n_modes, or all up to f_max). States are
     [p, p'] with p the Ritz coordinates [m-ish, M-normalised].
     """
+    return reduce_with_basis(system, inputs, outputs, n_modes=n_modes, f_max=f_max, name=name)[0]
+
+
+def reduce_with_basis(system: System, inputs, outputs, *, n_modes: int | None = None,
+                      f_max: float | None = 400.0, name: str = "mew") -> tuple[control.StateSpace, np.ndarray]:
+    """:func:`reduce` and its Ritz basis T (full coordinates q = T p + road mode z_road)."""
     if n_modes is None and f_max is None:
         raise MewInputError("give n_modes or f_max for the reduction")
-    if any(np.iscomplexobj(x) for x in (system.K,)):
+    if np.iscomplexobj(system.K):
         raise MewInputError("hysteretic damping has no real state space: use viscous damping for reduction")
     T = ritz_basis(system, inputs, n_modes, f_max)
     model = build(system, inputs, outputs, T)
     A, B, C, D = state_space_matrices(model)
-    return control.ss(A, B, C, D, inputs=model.input_names, outputs=model.output_names, name=name)
+    ss = control.ss(A, B, C, D, inputs=model.input_names, outputs=model.output_names, name=name)
+    return ss, T
 
 
 def full_state_space(system: System, inputs, outputs):
@@ -132,4 +139,4 @@ def full_state_space(system: System, inputs, outputs):
     return A, B, C, D, model.input_names, model.output_names
 
 
-__all__ = ["reduce", "full_state_space", "ritz_basis", "fixed_interface_modes", "ROAD"]
+__all__ = ["reduce", "reduce_with_basis", "full_state_space", "ritz_basis", "fixed_interface_modes", "ROAD"]
