@@ -132,7 +132,9 @@ def test_hysteretic_damping_ratio_is_exact_complex_stiffness_root(eta):
     #   zeta = -Re(s)/|s| = sin(phi / 2)            (~ eta / 2 for small eta)
     #   f    = Im(s)/2 pi = f_n (1 + eta^2)^(1/4) cos(phi / 2)
     p = replace(paper_wheel().undamped(), eta=eta)
-    ms = modes(assemble(p, ["ring", "smeared_foundation", "hysteretic_damping"], harmonics=20), method="dense")
+    ms = modes(
+        assemble(p, ["ring", "smeared_foundation", "hysteretic_damping"], harmonics=20), method="dense"
+    )
     assert len(ms) == 40  # the mirror roots (Re > 0, Im < 0) of the non-causal model are not modes
     phi = math.atan(eta)
     fn = np.repeat(eq10_omega(p, np.arange(1, 21)) / (2 * np.pi), 2)
@@ -190,6 +192,8 @@ def test_sensor_mass_at_zero_matches_secular_equation():
     # and the modes of the a-family really have a radial node at the mass
     pw = s.basis.shapes(0.0)[1][0]
     for m in ms[:10]:
-        node = abs(pw @ m.shape) < 1e-9 * np.max(np.abs(s.basis.shapes(np.linspace(0, 6.28, 64))[1] @ m.shape))
+        node = abs(pw @ m.shape) < 1e-9 * np.max(
+            np.abs(s.basis.shapes(np.linspace(0, 6.28, 64))[1] @ m.shape)
+        )
         in_a = np.min(np.abs(fa - m.f_hz)) < 1e-9 * m.f_hz
         assert node == in_a
