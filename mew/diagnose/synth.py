@@ -1,0 +1,592 @@
+"""Synthetic hammer-test recordings from a TRUTH model with one physics effect switched on.
+
+The proof of the diagnosis (DESIGN.md section 8) needs data generated from a model the diagnosis is
+not told about. :func:`make_recording` writes a ``mew.recording/1`` directory (UFF 58 ASCII time
+histories, function type 1: the force and every accelerometer, several hits of varying amplitude per
+run; optionally FRF runs, function type 4) and returns the truth as a dictionary (which the recording
+itself does not contain).
+
+Truth model
+-----------
+The baseline is the paper's REF wheel (``paper_wheel(hinges)``, ring + smeared foundation, Table 4
+damping). The truth differs from it by
+
+* parameter error: k_r, k_v, EI, c_r, c_v each off by a seeded random factor 1 + U(-e, e), e = 3 %
+  by default (recalibration is supposed to absorb this: it is not missing physics);
+* at most one effect (``EFFECTS``), whose strength is CALIBRATED per seed on the truth's own
+  parameters so that its visible size equals the concealment level (``LEVELS``):
+
+  ============================  ==================================  ====================================
+  effect                        calibrated parameter                size measured as
+  ============================  ==================================  ====================================
+  ``hysteretic_damping``        loss factor eta                     largest relative change of a damping
+                                                                    ratio (damping pattern), in band
+  ``discrete_hinges``           clasp width hinge_width_deg (the    largest split of a mode pair, in
+                                narrower the clasp, the larger the  half-power bandwidths 2 zeta f
+                                n = N/2 split); random offset
+  ``sensor_mass``               mass of each accelerometer [kg]     largest shift of a mode [bandwidths]
+  ``hub_mass``                  hub mass [kg] (free hub x, z)       largest shift of a mode [bandwidths]
+  ``rotation``                  speed of the fastest run [km/h]     largest forward/backward split
+  ``pretension``                hoop pre-stress sigma0 [Pa]         largest shift of a mode [bandwidths]
+  ``slack_hinges``              hinge pre-tension T0 [N]            largest shift of a mode in the
+                                                                    nominal hard hit [bandwidths]
+  ============================  ==================================  ====================================
+
+  "In band" means every non-rigid mode up to ``f_band`` (360 Hz: n = 1..8 of the 12-hinge wheel,
+  clear of n = 9 near 400 Hz for any
+  parameter error). The size is measured
+  between the truth with and without the effect (modes from :func:`mew.modes.modes`, matched in
+  frequency order), bandwidths those of the mode without it; the parameter is solved by brentq.
+
+Where the effect shows: rotation only in the runs at speed (a run at rest and two at half and full
+calibrated speed, sensors and hammer ring-fixed, ring-frame physics); slack hinges only in the hard
+hits (the soft hits are checked to leave every hinge taut); every other effect in all runs (two runs
+at rest, soft and hard hits: the same linear truth, different force levels).
+
+Slack hinges: EQUIVALENT LINEARISATION per hit. The truth is ``slack_hinges`` with clasps of 0.999
+times the hinge pitch (so that, all taut, it is the smeared foundation to within 0.01 bandwidths) and
+a hinge at the hammer (0 deg). For each hit the linear all-taut response gives every hinge's peak
+inward deflection a_j (relative radial displacement at the hinge); the hinge's spring and dashpot are
+scaled by the describing-function gain of a tension-only spring with pre-deflection x0 = T0 / kappa_r
+under a sinusoid of amplitude a_j: g = 1 for a_j <= x0, else 1/2 + alpha/pi + r cos(alpha)/pi with
+r = x0 / a_j, alpha = asin r (g -> 1/2 for a hinge slack half of each cycle). One pass, no iteration.
+(:func:`mew.simulate.simulate_nonlinear` would be the exact route; it is too slow for a benchmark of
+hundreds of recordings.)
+
+Time histories (exact for a linear truth)
+-----------------------------------------
+The hammer is a half-sine (:func:`mew.simulate.hammer_hit`, radial, inward, at 0 deg). Responses are
+computed EXACTLY in the frequency domain on a zero-padded grid (FFT length >= 2x the record):
+y = IRFFT(G H F), with F the half-sine's exact continuous spectrum and H the FRF of the truth
+(:func:`mew.frf.frf`, radial acceleration per N). G is the anti-alias filter of the acquisition, the
+same for the force channel (recorded force = IRFFT(G F)): zero phase, 1 up to ``0.2 fs``, raised
+cosine down to 1e-6 at fs/2, so the H1 FRF of noise-free data is H itself and the filtered force
+stays a few samples long. The part of the padded response after the record must be below 1e-4 of its
+peak (the response decays within the record; otherwise the call is refused), so the wrap-around of
+the circular convolution is negligible (checked against :func:`mew.simulate.simulate` in the tests).
+
+Noise: Gaussian, independent per channel and hit, standard deviation ``noise`` times the RMS of that
+channel's noise-free response over the record (1 % milder, 3 % concealed), plus force noise of
+``force_noise`` (0.2 %) of the hit's peak force.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.optimize import brentq
+
+from mew.errors import MewInputError
+from mew.frf import frf
+from mew.io.types import Excitation, FrfData, Run, Sensor, TimeData
+from mew.io.write import write_recording
+from mew.linear import PointForce, PointResponse
+from mew.modes import Mode, modes
+from mew.params import SensorMass, WheelParams, paper_wheel
+from mew.simulate import HalfSine
+from mew.system import System, assemble
+from mew.terms.hinges import hinge_constants, hinge_rows
+
+#: effects the generator can switch on (names are the physics-term vocabulary)
+EFFECTS: tuple[str, ...] = ("hysteretic_damping", "discrete_hinges", "sensor_mass", "hub_mass", "rotation",
+                            "pretension", "slack_hinges")
+
+#: concealment level -> (split/shift in half-power bandwidths, relative damping-pattern change, noise)
+LEVELS: dict[str, tuple[float, float, float]] = {
+    "milder": (0.5, 0.20, 0.01),
+    "concealed": (0.25, 0.10, 0.03),
+}
+
+#: how each effect's size is measured (see module docstring)
+METRIC: dict[str, str] = {
+    "hysteretic_damping": "damping", "discrete_hinges": "split", "sensor_mass": "shift",
+    "hub_mass": "shift", "rotation": "split", "pretension": "shift", "slack_hinges": "shift",
+}
+
+BASE_PHYSICS: tuple[str, ...] = ("ring", "smeared_foundation")
+#: recalibrated parameters (the ones the truth gets wrong on purpose)
+ERROR_PARAMS: tuple[str, ...] = ("k_r", "k_v", "EI", "c_r", "c_v")
+#: the default sensor layout: 10 radial accelerometers at irregular ring angles [deg]
+DEFAULT_ANGLES_10: tuple[float, ...] = (3.0, 41.0, 77.0, 118.0, 152.0, 196.0, 231.0, 262.0, 301.0, 337.0)
+#: clasp width of the slack-hinge truth, as a fraction of the hinge pitch (nearly smeared when taut)
+SLACK_WIDTH_SHARE = 0.999
+HAMMER_DEG = 0.0
+EXC_NODE = 100
+
+
+@dataclass(frozen=True)
+class RunPlan:
+    """One run to synthesise: id, speed [km/h], nominal peak force [N], and whether the effect is on."""
+
+    id: str
+    speed_kmh: float
+    amplitude_n: float
+    effect_on: bool
+    level: str  # "soft" | "hard"
+
+
+# ------------------------------------------------------------------------------------------------
+# layout, parameters
+# ------------------------------------------------------------------------------------------------
+
+
+def sensor_angles(n_sensors: int = 10) -> tuple[float, ...]:
+    """Irregular (not uniformly symmetric) ring angles [deg] for ``n_sensors`` radial accelerometers.
+
+    10 sensors: ``DEFAULT_ANGLES_10``; otherwise a deterministic jittered layout
+    360 (k + 0.3 sin(2.1 k + 0.7)) / n + 3 deg.
+    """
+    if not isinstance(n_sensors, int) or not 3 <= n_sensors <= 32:
+        raise MewInputError(f"n_sensors must be a whole number in 3..32, got {n_sensors!r}")
+    if n_sensors == 10:
+        return DEFAULT_ANGLES_10
+    k = np.arange(n_sensors)
+    a = 360.0 * (k + 0.3 * np.sin(2.1 * k + 0.7)) / n_sensors + 3.0
+    return tuple(float(round(x % 360.0, 1)) for x in a)
+
+
+def baseline_params(hinges: int = 12) -> WheelParams:
+    """The diagnosis's baseline: the paper's REF wheel for ``hinges`` hinges, damping made explicit."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        p = paper_wheel(hinges)
+        c_r, c_v = p.damping()
+    return replace(p, c_r=c_r, c_v=c_v)
+
+
+def perturbed_params(base: WheelParams, rng: np.random.Generator, rel: float = 0.03
+                     ) -> tuple[WheelParams, dict[str, float]]:
+    """The truth's parameters: k_r, k_v, EI, c_r, c_v times 1 + U(-rel, rel) (seeded)."""
+    err = {k: float(rng.uniform(-rel, rel)) for k in ERROR_PARAMS}
+    return replace(base, **{k: getattr(base, k) * (1.0 + e) for k, e in err.items()}), err
+
+
+# ------------------------------------------------------------------------------------------------
+# truth systems
+# ------------------------------------------------------------------------------------------------
+
+
+def _assemble(params: WheelParams, physics, harmonics: int, **kw: Any) -> System:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return assemble(params, tuple(physics), harmonics=harmonics, warn=False, **kw)
+
+
+def truth_physics(effect: str | None) -> tuple[str, ...]:
+    """Physics list of the truth model for an effect (None: the baseline's)."""
+    if effect is None:
+        return BASE_PHYSICS
+    if effect in ("discrete_hinges", "slack_hinges"):
+        return ("ring", effect)
+    if effect not in EFFECTS:
+        raise MewInputError(f"unknown effect {effect!r} (known: {', '.join(EFFECTS)}, or None)")
+    return (*BASE_PHYSICS, effect)
+
+
+def _effect_params(params: WheelParams, effect: str | None, value: float, angles: tuple[float, ...],
+                   offset_deg: float) -> WheelParams:
+    """params with the effect's calibrated parameter set to ``value``."""
+    pitch = 360.0 / params.hinges
+    if effect == "hysteretic_damping":
+        return replace(params, eta=value)
+    if effect == "discrete_hinges":
+        return replace(params, hinge_width_deg=value, hinge_offset_deg=offset_deg)
+    if effect == "sensor_mass":
+        return replace(params, sensor_masses=tuple(SensorMass(a, value) for a in angles))
+    if effect == "hub_mass":
+        return replace(params, hub_mass=value)
+    if effect == "pretension":
+        return replace(params, sigma0=value)
+    if effect == "slack_hinges":
+        return replace(params, hinge_pretension=value, hinge_width_deg=SLACK_WIDTH_SHARE * pitch,
+                       hinge_offset_deg=0.0)
+    return params
+
+
+def truth_system(params: WheelParams, effect: str | None, *, harmonics: int = 16, speed_kmh: float = 0.0
+                 ) -> System:
+    """The linear truth system (slack hinges: all taut; see :func:`slack_system` for a hit)."""
+    physics = truth_physics(effect)
+    kw: dict[str, Any] = {}
+    if effect == "hub_mass":
+        kw["hub_dofs"] = ("x", "z")
+    if effect == "rotation":
+        kw["speed_kmh"] = speed_kmh
+        kw["frame"] = "ring"
+    return _assemble(params, physics, harmonics, **kw)
+
+
+def describing_gain(a: np.ndarray, x0: float) -> np.ndarray:
+    """First-harmonic gain [-] of a tension-only spring with pre-deflection x0 [m] under amplitude a [m].
+
+    Force max(0, k (x0 + a sin phi)); gain 1 while a <= x0, else 1/2 + alpha/pi + r cos(alpha)/pi,
+    r = x0 / a, alpha = asin r.
+    """
+    a = np.asarray(a, dtype=float)
+    g = np.ones_like(a)
+    m = a > x0
+    r = np.clip(x0 / np.where(m, a, 1.0), 0.0, 1.0)
+    al = np.arcsin(r)
+    g[m] = (0.5 + al / np.pi + r * np.cos(al) / np.pi)[m]
+    return g
+
+
+def hinge_gain_system(system: System, gains: np.ndarray) -> System:
+    """The slack-hinge system with hinge j's spring and dashpot scaled by gains[j] (1 = taut, 0 = slack)."""
+    ctx = system.context()
+    kr, kv, cr, cv = hinge_constants(ctx)
+    mats = system.mats.copy()
+    for j, g in enumerate(np.asarray(gains, dtype=float)):
+        if g == 1.0:
+            continue
+        pv, pw, wts = hinge_rows(ctx, j)
+        Sw = (pw * wts[:, None]).T @ pw
+        Sv = (pv * wts[:, None]).T @ pv
+        mats.K -= (1.0 - g) * (kr * Sw + kv * Sv)
+        mats.C -= (1.0 - g) * (cr * Sw + cv * Sv)
+    return replace(system, mats=mats)
+
+
+def hinge_peak_deflection(system: System, hit: HalfSine, fs: float, n_fft: int) -> np.ndarray:
+    """Peak inward deflection [m] (max of -w_rel over time, >= 0) at every hinge for one hit."""
+    ctx = system.context()
+    ang = np.rad2deg(ctx.hinge_angles())
+    outs = [PointResponse(float(a), "radial", "displacement", relative=True) for a in ang]
+    f = np.fft.rfftfreq(n_fft, 1.0 / fs)
+    f[0] = 1e-3 * f[1]
+    H = frf(system, f, [PointForce(HAMMER_DEG, "radial")], outs)[:, 0, :]
+    x = np.fft.irfft(H * hit.spectrum(f)[None, :] * fs, n=n_fft, axis=1)
+    return np.clip(-x.min(axis=1), 0.0, None)
+
+
+def slack_system(system: System, hit: HalfSine, fs: float, n_fft: int) -> tuple[System, np.ndarray]:
+    """Equivalent linearisation of the slack-hinge truth for one hit: (system, hinge gains)."""
+    a = hinge_peak_deflection(system, hit, fs, n_fft)
+    kr = hinge_constants(system.context())[0]
+    g = describing_gain(a, system.params.hinge_pretension / kr)
+    return hinge_gain_system(system, g), g
+
+
+# ------------------------------------------------------------------------------------------------
+# effect size
+# ------------------------------------------------------------------------------------------------
+
+
+def _band_modes(system: System, f_max: float) -> list[Mode]:
+    return [m for m in modes(system, method="dense") if m.kind != "rigid" and 0 < m.f_hz <= f_max]
+
+
+def effect_size(ref: System, eff: System, metric: str, f_band: float = 360.0) -> tuple[float, dict[str, Any]]:
+    """Size of an effect (see module docstring) and where: (value, {mode, f_hz, bandwidth_hz}).
+
+    ``split``: largest (f_hi - f_lo) / (2 zeta f) over the mode pairs of the axisymmetric ``ref``;
+    ``shift``: largest |f_eff - f_ref| / (2 zeta f) over modes matched in frequency order;
+    ``damping``: largest |zeta_eff - zeta_ref| / zeta_ref. Bandwidths are those of ``ref``.
+    """
+    mr = _band_modes(ref, f_band)
+    me = _band_modes(eff, 1.3 * f_band)
+    if len(me) < len(mr):
+        raise MewInputError(f"effect moved modes out of the band: {len(me)} modes vs {len(mr)}")
+    me = me[: len(mr)]
+    fr = np.array([m.f_hz for m in mr])
+    fe = np.array([m.f_hz for m in me])
+    zr = np.array([m.zeta for m in mr])
+    ze = np.array([m.zeta for m in me])
+    bw = 2 * zr * np.array([m.f_undamped_hz for m in mr])
+    if metric == "split":
+        if len(mr) % 2:
+            raise MewInputError("split metric needs mode pairs in the reference")
+        s = (fe[1::2] - fe[0::2]) / (0.5 * (bw[0::2] + bw[1::2]))
+        k = int(np.argmax(np.abs(s)))
+        i = 2 * k
+        return float(abs(s[k])), {"mode": mr[i].label.split()[0], "f_hz": float(fr[i]),
+                                  "bandwidth_hz": float(0.5 * (bw[i] + bw[i + 1]))}
+    if metric == "shift":
+        s = np.abs(fe - fr) / bw
+    elif metric == "damping":
+        s = np.abs(ze - zr) / zr
+    else:
+        raise ValueError(f"unknown metric {metric!r}")
+    i = int(np.argmax(s))
+    return float(s[i]), {"mode": mr[i].label, "f_hz": float(fr[i]), "bandwidth_hz": float(bw[i])}
+
+
+def _n_fft(fs: float, duration: float) -> int:
+    n = int(round(fs * duration))
+    return 1 << int(math.ceil(math.log2(2 * n)))
+
+
+def calibrate(params: WheelParams, effect: str, target: float, *, angles: tuple[float, ...],
+              harmonics: int = 16, f_band: float = 360.0, offset_deg: float = 0.0,
+              hard_hit: HalfSine | None = None, fs: float = 2048.0, n_fft: int = 16384
+              ) -> tuple[float, dict[str, Any]]:
+    """Solve the effect's parameter so that its size equals ``target`` (brentq, log-parameter).
+
+    Returns (parameter value, {metric, target, achieved, mode, f_hz, bandwidth_hz, parameter}).
+    ``hard_hit``: the nominal hard hit (slack hinges only).
+    """
+    metric = METRIC[effect]
+    pitch = 360.0 / params.hinges
+    if effect == "rotation":
+        ref = truth_system(params, effect, harmonics=harmonics, speed_kmh=0.0)
+
+        def build(v: float) -> System:
+            return truth_system(params, effect, harmonics=harmonics, speed_kmh=v)
+
+        lo, hi, name = 1e-3, 200.0, "speed_kmh"
+    elif effect == "slack_hinges":
+        if hard_hit is None:
+            raise MewInputError("slack_hinges calibration needs the hard hit")
+        taut = truth_system(_effect_params(params, effect, 1.0, angles, 0.0), effect, harmonics=harmonics)
+        ref = taut
+        a = hinge_peak_deflection(taut, hard_hit, fs, n_fft)
+        kr = hinge_constants(taut.context())[0]
+
+        def build(v: float) -> System:
+            g = describing_gain(a, v / kr)
+            return hinge_gain_system(replace(taut, params=replace(taut.params, hinge_pretension=v)), g)
+
+        lo, hi, name = 1e-4 * kr * a.max(), kr * a.max(), "hinge_pretension"
+    else:
+        ref = truth_system(params, None, harmonics=harmonics)
+
+        def build(v: float) -> System:
+            return truth_system(_effect_params(params, effect, v, angles, offset_deg), effect,
+                                harmonics=harmonics)
+
+        lo, hi, name = {
+            "hysteretic_damping": (1e-6, 0.5, "eta"),
+            "discrete_hinges": (0.6 * pitch, 0.99999 * pitch, "hinge_width_deg"),
+            "sensor_mass": (1e-6, 50.0, "sensor_mass_kg"),
+            "hub_mass": (0.5, 1e8, "hub_mass"),
+            "pretension": (1.0, 1e7, "sigma0"),
+        }[effect]
+
+    def g(logv: float) -> float:
+        try:
+            return effect_size(ref, build(math.exp(logv)), metric, f_band)[0] - target
+        except MewInputError:  # so strong that modes left the band: larger than any target
+            return 1e3
+
+    a_, b_ = math.log(lo), math.log(hi)
+    ga, gb = g(a_), g(b_)
+    if ga * gb > 0:
+        raise MewInputError(f"cannot calibrate {effect} to {target} ({metric}): size {ga + target:.3g} .. "
+                            f"{gb + target:.3g} over {name} in [{lo:.3g}, {hi:.3g}]")
+    logv = brentq(g, a_, b_, xtol=1e-10, rtol=1e-10)
+    v = math.exp(logv)
+    size, where = effect_size(ref, build(v), metric, f_band)
+    return v, {"metric": metric, "target": target, "achieved": size, "parameter": name, "value": v, **where}
+
+
+# ------------------------------------------------------------------------------------------------
+# time histories
+# ------------------------------------------------------------------------------------------------
+
+
+def antialias(freqs_hz: np.ndarray, fs: float) -> np.ndarray:
+    """Zero-phase anti-alias filter G(f): 1 up to fs/5, raised cosine down to 1e-6 at fs/2."""
+    f = np.abs(np.asarray(freqs_hz, dtype=float))
+    f1, f2 = 0.2 * fs, 0.5 * fs
+    g = np.ones_like(f)
+    m = f > f1
+    g[m] = 0.5 * (1.0 + np.cos(np.pi * np.clip((f[m] - f1) / (f2 - f1), 0.0, 1.0)))
+    return np.maximum(g, 1e-6)
+
+
+def synth_hit(system: System, hit: HalfSine, angles: tuple[float, ...], fs: float, n_samples: int,
+              n_fft: int, *, quantity: str = "acceleration", decay_tol: float = 1e-4,
+              H: np.ndarray | None = None, filtered: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Exact noise-free (force [N], responses [n_sensors, n_samples]) of one hit, sample 0 at t = 0.
+
+    y = IRFFT(G H F) on an n_fft grid (``filtered=False``: G = 1, force the raw half-sine samples).
+    Raises MewInputError when the response has not decayed to ``decay_tol`` of its peak by the end of
+    the record. ``H`` (n_sensors, n_fft // 2 + 1) may be passed to reuse an FRF.
+    """
+    if n_fft < n_samples:
+        raise MewInputError(f"n_fft = {n_fft} is shorter than the record ({n_samples} samples)")
+    f = np.fft.rfftfreq(n_fft, 1.0 / fs)
+    if H is None:
+        H = grid_frf(system, angles, f, quantity)
+    F = hit.spectrum(f) * fs  # DFT of the samples of the continuous pulse, alias-free part
+    G = antialias(f, fs) if filtered else np.ones_like(f)
+    y = np.fft.irfft(H * (G * F)[None, :], n=n_fft, axis=1)
+    peak = float(np.max(np.abs(y))) or 1.0
+    tail = float(np.max(np.abs(y[:, n_samples:]))) if n_fft > n_samples else 0.0
+    if tail > decay_tol * peak:
+        raise MewInputError(f"the response has not decayed within the record ({tail / peak:.2g} of its peak "
+                            f"after {n_samples / fs:g} s): use a longer duration")
+    if filtered:
+        force = np.fft.irfft(G * F, n=n_fft)[:n_samples]
+    else:
+        t = np.arange(n_samples) / fs
+        force = np.array([hit(tt) for tt in t])
+    return force, y[:, :n_samples]
+
+
+def grid_frf(system: System, angles: tuple[float, ...], f: np.ndarray, quantity: str = "acceleration"
+             ) -> np.ndarray:
+    """H[sensor, line] radial ``quantity`` per N of the hammer (0 deg, radial) on grid f [Hz].
+
+    The 0 Hz line is evaluated at 1e-3 of the first line (a free hub has rigid modes at 0 Hz).
+    """
+    f = np.array(f, dtype=float)
+    f[0] = 1e-3 * f[1]
+    outs = [PointResponse(float(a), "radial", quantity) for a in angles]
+    return frf(system, f, [PointForce(HAMMER_DEG, "radial")], outs)[:, 0, :]
+
+
+def run_plans(effect: str | None, speed_kmh: float = 0.0, *, soft_n: float = 150.0, hard_n: float = 1500.0
+              ) -> list[RunPlan]:
+    """The runs of a recording for an effect (see module docstring)."""
+    if effect == "rotation":
+        return [RunPlan("rest", 0.0, soft_n, False, "soft"),
+                RunPlan("speed_half", 0.5 * speed_kmh, soft_n, True, "soft"),
+                RunPlan("speed_full", speed_kmh, soft_n, True, "soft")]
+    return [RunPlan("soft", 0.0, soft_n, effect not in (None, "slack_hinges"), "soft"),
+            RunPlan("hard", 0.0, hard_n, effect is not None, "hard")]
+
+
+def make_recording(out_dir: str | Path, effect: str | None, level: str = "milder", seed: int = 0, *,
+                   n_sensors: int = 10, fs: float = 2048.0, duration: float = 4.0, hits: int = 3,
+                   hinges: int = 12, noise: float | None = None, force_noise: float = 0.002,
+                   param_error: float = 0.03, harmonics: int = 16, f_band: float = 360.0,
+                   pulse_s: float = 1.2e-3, soft_n: float = 150.0, hard_n: float = 1500.0,
+                   frf_runs: bool = False, angles: tuple[float, ...] | None = None
+                   ) -> tuple[Path, dict[str, Any]]:
+    """Write a synthetic ``mew.recording/1`` directory; return (path of recording.json, truth).
+
+    effect: one of ``EFFECTS`` or None (parameter error only); level: 'milder' or 'concealed'
+    (``LEVELS``: effect size and default noise); seed: everything random (parameter error, hinge
+    offset, hit amplitudes +-20 %, pulse durations +-10 %, noise) follows from it. n_sensors radial
+    accelerometers (``sensor_angles``; or ``angles`` [deg]); fs [Hz]; duration [s] per record; hits
+    per run; noise: response noise as a fraction of each channel's RMS (None: the level's);
+    force_noise: fraction of the peak force; param_error: relative error bound of k_r, k_v, EI, c_r,
+    c_v; harmonics of the truth; f_band [Hz]: modes considered by the calibration; pulse_s [s]:
+    nominal hammer pulse; soft_n / hard_n [N]: nominal peak forces; frf_runs: also write, per run,
+    an FRF run (UFF type 4, '<id>_frf') of the truth's exact FRF plus complex noise.
+    """
+    if level not in LEVELS:
+        raise MewInputError(f"level must be one of {tuple(LEVELS)}, got {level!r}")
+    if effect is not None and effect not in EFFECTS:
+        raise MewInputError(f"unknown effect {effect!r} (known: {', '.join(EFFECTS)}, or None)")
+    if not isinstance(hits, int) or hits < 1:
+        raise MewInputError(f"hits must be a whole number >= 1, got {hits!r}")
+    size_bw, size_damp, level_noise = LEVELS[level]
+    noise = level_noise if noise is None else float(noise)
+    rng = np.random.default_rng([int(seed), EFFECTS.index(effect) + 1 if effect else 0,
+                                 list(LEVELS).index(level)])
+    angles = tuple(float(a) for a in (angles if angles is not None else sensor_angles(n_sensors)))
+    base = baseline_params(hinges)
+    params, err = perturbed_params(base, rng, param_error)
+    offset = float(rng.uniform(0.0, 360.0 / hinges))
+    n_samples = int(round(fs * duration))
+    n_fft = _n_fft(fs, duration)
+    pretrig = 0.05
+    hard_hit = HalfSine(-hard_n, pulse_s, pretrig)
+
+    calib: dict[str, Any] | None = None
+    speed = 0.0
+    truth_p = params
+    if effect is not None:
+        target = size_damp if METRIC[effect] == "damping" else size_bw
+        value, calib = calibrate(params, effect, target, angles=angles, harmonics=harmonics, f_band=f_band,
+                                 offset_deg=offset, hard_hit=hard_hit, fs=fs, n_fft=n_fft)
+        if effect == "rotation":
+            speed = value
+        else:
+            truth_p = _effect_params(params, effect, value, angles, offset)
+
+    plans = run_plans(effect, speed, soft_n=soft_n, hard_n=hard_n)
+    sensors = [Sensor(name=f"a{k + 1:02d}", node=k + 1, dir=1, angle_deg=a) for k, a in enumerate(angles)]
+    exc = Excitation(name="force", node=EXC_NODE, dir=1, angle_deg=HAMMER_DEG)
+    f = np.fft.rfftfreq(n_fft, 1.0 / fs)
+    runs: list[tuple[Run, TimeData | FrfData | None]] = []
+    run_truth: list[dict[str, Any]] = []
+    for plan in plans:
+        on = plan.effect_on
+        sys_p = truth_p if on else params
+        eff = effect if on else None
+        if effect == "slack_hinges":  # slack truth in every run (taut in soft hits), see docstring
+            sys_p, eff = truth_p, effect
+        system = truth_system(sys_p, eff, harmonics=harmonics, speed_kmh=plan.speed_kmh)
+        H_run = None if effect == "slack_hinges" else grid_frf(system, angles, f)
+        force = np.empty((hits, n_samples))
+        resp = np.empty((len(angles), hits, n_samples))
+        hit_info = []
+        for k in range(hits):
+            amp = plan.amplitude_n * (1.0 + rng.uniform(-0.2, 0.2))
+            hit = HalfSine(-amp, pulse_s * (1.0 + rng.uniform(-0.1, 0.1)), pretrig)
+            info: dict[str, Any] = {"peak_n": amp, "pulse_s": hit.duration}
+            sys_k, H_k = system, H_run
+            if effect == "slack_hinges":
+                sys_k, gains = slack_system(system, hit, fs, n_fft)
+                info["hinge_gains"] = [float(x) for x in gains]
+                if plan.level == "soft" and np.any(gains < 1.0):
+                    raise MewInputError("a soft hit slackened a hinge: lower soft_n")
+                H_k = grid_frf(sys_k, angles, f)
+            fk, yk = synth_hit(sys_k, hit, angles, fs, n_samples, n_fft, H=H_k)
+            rms = np.sqrt(np.mean(yk**2, axis=1))
+            force[k] = fk + rng.normal(0.0, force_noise * amp, n_samples)
+            resp[:, k] = yk + rng.normal(0.0, 1.0, yk.shape) * (noise * rms)[:, None]
+            hit_info.append(info)
+        td = TimeData(fs=fs, force=force, responses={s.name: resp[i] for i, s in enumerate(sensors)},
+                      quantities={s.name: "acceleration" for s in sensors})
+        cond = {"hinges": hinges, "support": "free", "load_n": 0.0, "speed_kmh": round(plan.speed_kmh, 6),
+                "excitation_level": plan.level}
+        runs.append((Run(id=plan.id, condition=cond, excitation=exc, file=f"{plan.id}.uff"), td))
+        run_truth.append({"id": plan.id, "effect_on": bool(on and effect is not None), "hits": hit_info,
+                          "speed_kmh": plan.speed_kmh})
+        if frf_runs:
+            fr = f[1:][f[1:] <= 0.4 * fs]
+            Hx = grid_frf(system if effect != "slack_hinges" else sys_k, angles, np.concatenate([[0.0], fr]))[:, 1:]
+            scale = noise * np.sqrt(np.mean(np.abs(Hx) ** 2, axis=1)) / math.sqrt(2 * hits)
+            Hn = Hx + (rng.normal(size=Hx.shape) + 1j * rng.normal(size=Hx.shape)) * scale[:, None]
+            fd = FrfData(freq=fr, H=Hn, sensors=tuple(s.name for s in sensors),
+                         quantities=("acceleration",) * len(sensors), n_hits=hits)
+            runs.append((Run(id=f"{plan.id}_frf", condition=cond, excitation=exc, file=f"{plan.id}_frf.uff"), fd))
+
+    desc = f"synthetic free-suspension hammer test, {hinges} hinges, {len(angles)} radial accelerometers"
+    path = write_recording(out_dir, desc, sensors, runs)
+    truth: dict[str, Any] = {
+        "schema": "mew.synth_truth/1",
+        "effect": effect,
+        "level": level,
+        "seed": int(seed),
+        "physics": list(truth_physics(effect)),
+        "baseline_physics": list(BASE_PHYSICS),
+        "calibration": calib,
+        "param_error": err,
+        "params": truth_p.to_dict(),
+        "baseline_params": base.to_dict(),
+        "noise": noise,
+        "force_noise": force_noise,
+        "fs": fs,
+        "duration": duration,
+        "harmonics": harmonics,
+        "f_band": f_band,
+        "sensor_angles_deg": list(angles),
+        "hammer_deg": HAMMER_DEG,
+        "runs": run_truth,
+        "slack_linearisation": "describing-function gain per hinge from the linear peak deflection"
+        if effect == "slack_hinges" else None,
+    }
+    return path, truth
+
+
+def write_truth(path: str | Path, truth: dict[str, Any]) -> Path:
+    """Write a truth dictionary as JSON (keep it OUTSIDE the recording directory)."""
+    p = Path(path)
+    p.write_text(json.dumps(truth, indent=2) + "\n", encoding="utf-8")
+    return p
+
+
+__all__ = ["EFFECTS", "LEVELS", "METRIC", "make_recording", "calibrate", "effect_size", "synth_hit",
+           "grid_frf", "sensor_angles", "baseline_params", "perturbed_params", "truth_system",
+           "slack_system", "describing_gain", "hinge_gain_system", "antialias", "run_plans", "write_truth"]
