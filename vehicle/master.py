@@ -1,0 +1,152 @@
+"""Co-simulation master: the quarter car's body (plain Python) coupled to the wheel (FMU) step by step.
+
+Every communication step ``[t_k, t_k + dt]`` (``dt`` chosen by the user):
+
+1. strut force ``F_k = F(s_k, v_k)`` from the body state and the hub motion at ``t_k``
+   (:mod:`vehicle.quarter_car`), the body acceleration ``a_b = -F_k / m_b`` at ``t_k``;
+2. the wheel gets ``F_susp = m_b g - F_k`` (total, down +) and the road height, vertical velocity
+   and acceleration under the contact point at ``t_k`` (``vehicle.roads.road_inputs`` for the
+   profile at the constant speed), all held over the step; ``do_step(t_k, dt)``;
+3. the hub motion at ``t_k + dt`` is read back and the body is advanced over the same step with the
+   hub motion interpolated between its two samples (exact for the linear strut).
+
+The coupling is explicit and first order: over a step the wheel sees the suspension force of the
+step's start, so the global error of the co-simulation falls about linearly with ``dt`` (the
+benchmark and the tests measure it against :mod:`vehicle.monolithic`). No algebraic loop exists:
+the wheel takes force and returns motion, the strut force has no feedthrough from the force.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mew.errors import MewInputError
+from vehicle.quarter_car import QuarterCar
+from vehicle.roads import RoadProfile, road_inputs
+from vehicle.slaves import I_CONTACT, I_HUB_V, I_HUB_Z, I_LOST, OUTPUTS, StepRejected, WheelSlave
+
+KMH = 1.0 / 3.6
+
+
+@dataclass
+class RideResult:
+    """Time histories of one quarter-car run, sampled at ``t`` [s] (``n_steps + 1`` samples).
+
+    body_z [m], body_v [m/s], body_a [m/s^2]: body motion about static equilibrium (up +);
+    hub_z, hub_v, hub_a: hub motion; contact_force [N]: total upward contact force;
+    contact_lost [bool]; travel [m]: strut extension ``z_b - z_h``; f_susp [N]: suspension force on
+    the hub (total, down +) applied over the step starting at each sample (last one: at the end);
+    road_z [m]; w (n, 4) [m]: ring deflections w_0, w_90, w_180, w_270; load_n [N] static load.
+    """
+
+    t: np.ndarray
+    body_z: np.ndarray
+    body_v: np.ndarray
+    body_a: np.ndarray
+    hub_z: np.ndarray
+    hub_v: np.ndarray
+    hub_a: np.ndarray
+    contact_force: np.ndarray
+    contact_lost: np.ndarray
+    travel: np.ndarray
+    f_susp: np.ndarray
+    road_z: np.ndarray
+    w: np.ndarray
+    load_n: float
+    dt: float
+    info: dict = field(default_factory=dict)
+
+    @property
+    def fs(self) -> float:
+        """Sampling rate [Hz]."""
+        return 1.0 / self.dt
+
+
+def time_grid(duration_s: float, dt: float) -> tuple[int, float]:
+    """Number of steps and step [s] for ``duration_s`` [s] at step ``dt`` [s]; both positive and finite,
+    the duration a whole number of steps (to 1e-6 relative)."""
+    for name, v in (("duration", duration_s), ("step", dt)):
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
+            raise MewInputError(f"must be a finite positive number of seconds, got {v!r}", where=name)
+    n = round(duration_s / dt)
+    if n < 1 or abs(n * dt - duration_s) > 1e-6 * duration_s:
+        raise MewInputError(f"duration {duration_s:g} s is not a whole number of steps of {dt:g} s", where="step")
+    return n, float(dt)
+
+
+def cosimulate(car: QuarterCar, wheel: WheelSlave, road: RoadProfile, speed_kmh: float, duration_s: float,
+               dt: float = 1e-3, *, x0_m: float = 0.0, hold: str = "foh", substeps: int = 4,
+               progress: Callable[[int], None] | None = None) -> RideResult:
+    """Run the quarter car over ``road`` at ``speed_kmh`` [km/h] for ``duration_s`` [s] at step ``dt`` [s].
+
+    ``wheel``: any :class:`vehicle.slaves.WheelSlave` (the FMU or the stand-in), already initialised
+    at the static load ``car.static_load(wheel.hub_mass, wheel.ring_mass)``. The body starts at
+    static equilibrium, the vehicle at road distance ``x0_m`` [m]. ``hold``/``substeps``: the body
+    step (:class:`vehicle.quarter_car.BodyStepper`). ``progress(k)`` is called every 1000 steps.
+
+    Raises :class:`MewInputError` for bad arguments, a road too short for the run, a load that does
+    not match the car, or a step the wheel rejects (e.g. contact lost with a bilateral wheel, or a
+    step size the FMU refuses); the message names the time and the wheel's own log.
+    """
+    n, dt = time_grid(duration_s, dt)
+    if isinstance(speed_kmh, bool) or not isinstance(speed_kmh, int | float) or not math.isfinite(speed_kmh) \
+            or speed_kmh < 0:
+        raise MewInputError(f"must be a finite number >= 0, got {speed_kmh!r}", where="speed_kmh")
+    load = car.static_load(wheel.hub_mass, wheel.ring_mass)
+    if not math.isclose(load, wheel.load_n, rel_tol=1e-6):
+        raise MewInputError(f"the wheel was built for {wheel.load_n:g} N but the car puts {load:g} N on it "
+                            "((m_body + m_hub + m_ring) g)", where="load_n")
+    t = np.arange(n + 1) * dt
+    r = road_inputs(road, speed_kmh * KMH, t, x0_m=x0_m)
+    rz, rzd, rzdd = r.z.tolist(), r.z_dot.tolist(), r.z_ddot.tolist()
+
+    stepper = car.stepper(dt, hold=hold, substeps=substeps)
+    step = stepper.step
+    strut = car.strut_force
+    m_b = car.body_mass
+    f_static = car.static_suspension_force()
+
+    Y = np.empty((n + 1, len(OUTPUTS)))
+    body = np.empty((n + 1, 3))
+    f_susp = np.empty(n + 1)
+    y = wheel.outputs()
+    Y[0] = y
+    zh, vh = float(y[I_HUB_Z]), float(y[I_HUB_V])
+    zb = vb = 0.0
+    set_inputs, do_step, outputs = wheel.set_inputs, wheel.do_step, wheel.outputs
+    for k in range(n):
+        f = strut(zb - zh, vb - vh)
+        body[k, 0] = zb
+        body[k, 1] = vb
+        body[k, 2] = -f / m_b
+        fs = f_static - f
+        f_susp[k] = fs
+        set_inputs(fs, rz[k], rzd[k], rzdd[k])
+        try:
+            do_step(k * dt, dt)
+        except StepRejected as exc:
+            raise MewInputError(f"{exc}; the run stops at t = {k * dt:.6g} s (try a smaller step, a smoother "
+                                "road, or the unilateral wheel)", where="wheel") from None
+        y = outputs()
+        Y[k + 1] = y
+        zh1, vh1 = y[I_HUB_Z], y[I_HUB_V]
+        zb, vb = step(zb, vb, zh, vh, zh1, vh1)
+        zh, vh = zh1, vh1
+        if progress is not None and (k + 1) % 1000 == 0:
+            progress(k + 1)
+    f = strut(zb - zh, vb - vh)
+    body[n] = (zb, vb, -f / m_b)
+    f_susp[n] = f_static - f
+    if not np.all(np.isfinite(body)):
+        raise MewInputError("the body motion is not finite: the step is too large for the coupling", where="step")
+    return RideResult(
+        t=t, body_z=body[:, 0], body_v=body[:, 1], body_a=body[:, 2],
+        hub_z=Y[:, 0], hub_v=Y[:, 1], hub_a=Y[:, 2], contact_force=Y[:, I_CONTACT],
+        contact_lost=Y[:, I_LOST] > 0.5, travel=body[:, 0] - Y[:, 0], f_susp=f_susp, road_z=r.z,
+        w=Y[:, I_LOST + 1:], load_n=float(wheel.load_n), dt=dt,
+        info={"method": "co-simulation", "speed_kmh": float(speed_kmh), "hold": hold},
+    )

@@ -1,0 +1,357 @@
+"""The wheel as seen by the quarter-car master: one small interface, two implementations.
+
+The master (:mod:`vehicle.master`) talks to the wheel only through :class:`WheelSlave`:
+
+* ``set_inputs(f_susp, z_road, z_road_dot, z_road_ddot)``: the inputs of the next step, held
+  constant over it (zero-order hold);
+* ``do_step(t, dt)``: advance from ``t`` to ``t + dt`` [s]; a rejected step raises :class:`StepRejected`;
+* ``outputs()``: the outputs at the current time as a float array in the order of :data:`OUTPUTS`.
+
+Variables (the wheel FMU's, ``fmu_src/MEWWheel.py``; SI units, heights up positive):
+
+inputs   F_susp [N]        force of the suspension ON the hub, positive DOWNWARD, total (not a
+                           perturbation): at static equilibrium ``load_n - (hub_mass + ring_mass) g``
+         z_road [m], z_road_dot [m/s], z_road_ddot [m/s^2]   road under the contact point
+outputs  hub_z [m], hub_v [m/s], hub_a [m/s^2]   hub motion about its static equilibrium
+         contact_force [N]  total upward contact force (= load_n at rest)
+         contact_lost [-]   1.0 when the contact force went negative (unilateral wheel in flight)
+         w_0, w_90, w_180, w_270 [m]   radial ring deflections
+
+:class:`FmuWheel` is the real thing: the wheel FMU loaded with fmpy (``FMU2Slave``), extracted into a
+private temporary directory (so every process or case has its own copy), value references looked up
+once, inputs and outputs moved with preallocated ctypes arrays (one ``fmi2SetReal``, one
+``fmi2DoStep``, one ``fmi2GetReal`` and one ``fmi2GetBoolean`` per step).
+
+:class:`StateSpaceWheel` is an equivalent pure-Python stand-in built from
+:func:`mew.wheel.loaded_wheel` and discretised exactly with a zero-order hold, for tests and for
+checking the FMU itself; it is bilateral only (a negative contact force rejects the step, like the
+FMU with ``unilateral = false``).
+"""
+
+from __future__ import annotations
+
+import atexit
+import ctypes
+import math
+import os
+import shutil
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from scipy.linalg import expm
+
+from mew.errors import MewInputError
+from mew.params import WheelParams, paper_wheel
+
+G = 9.81
+#: Names of the wheel's outputs in the order :meth:`WheelSlave.outputs` returns them.
+OUTPUTS: tuple[str, ...] = (
+    "hub_z", "hub_v", "hub_a", "contact_force", "contact_lost", "w_0", "w_90", "w_180", "w_270",
+)
+#: Names of the wheel's inputs in the order :meth:`WheelSlave.set_inputs` takes them.
+INPUTS: tuple[str, ...] = ("F_susp", "z_road", "z_road_dot", "z_road_ddot")
+I_HUB_Z, I_HUB_V, I_HUB_A, I_CONTACT, I_LOST = 0, 1, 2, 3, 4
+
+
+class StepRejected(RuntimeError):
+    """The wheel refused a step (fmi2Discard or worse); ``messages`` holds what it logged."""
+
+    def __init__(self, message: str, messages: Sequence[str] = ()) -> None:
+        self.messages = list(messages)
+        super().__init__(message + (": " + " | ".join(self.messages) if self.messages else ""))
+
+
+@runtime_checkable
+class WheelSlave(Protocol):
+    """What the master needs from a wheel (see the module docstring for the variables)."""
+
+    load_n: float
+    hub_mass: float
+    ring_mass: float
+
+    def set_inputs(self, f_susp: float, z_road: float, z_road_dot: float, z_road_ddot: float) -> None:
+        """Inputs for the next step [N, m, m/s, m/s^2], held constant over it."""
+
+    def do_step(self, t: float, dt: float) -> None:
+        """Advance from ``t`` to ``t + dt`` [s]; raise :class:`StepRejected` if refused."""
+
+    def outputs(self) -> np.ndarray:
+        """Outputs at the current time in the order of :data:`OUTPUTS` (contact_lost as 0.0/1.0)."""
+
+    def close(self) -> None:
+        """Release the wheel (terminate, free, delete temporary files). Idempotent."""
+
+
+def static_suspension_force(load_n: float, hub_mass: float, ring_mass: float) -> float:
+    """F_susp [N] at static equilibrium: the load minus the wheel's own weight (hub + ring) [N]."""
+    return load_n - (hub_mass + ring_mass) * G
+
+
+def _check(name: str, value: float, *, positive: bool = False, non_negative: bool = False) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise MewInputError(f"must be a number, got {value!r}", where=name) from None
+    if not math.isfinite(v):
+        raise MewInputError(f"must be finite, got {v}", where=name)
+    if positive and v <= 0:
+        raise MewInputError(f"must be positive, got {v:g}", where=name)
+    if non_negative and v < 0:
+        raise MewInputError(f"must be >= 0, got {v:g}", where=name)
+    return v
+
+
+# --------------------------------------------------------------------------------------------------
+# pure-Python stand-in
+# --------------------------------------------------------------------------------------------------
+class StateSpaceWheel:
+    """The wheel's reduced state space (``mew.wheel.loaded_wheel``) advanced with an exact ZOH.
+
+    Same variables and conventions as the FMU (module docstring). ``params`` [WheelParams] (its
+    ``hub_mass`` is the hub's), ``load_n`` [N] static contact load, ``speed_kmh`` [km/h], ``n_modes``
+    fixed-interface modes kept. The discrete matrices are cached per step size.
+    """
+
+    def __init__(self, params: WheelParams, load_n: float, speed_kmh: float = 0.0, *, n_modes: int = 20) -> None:
+        from mew.wheel import loaded_wheel
+
+        self.params = params
+        self.load_n = _check("load_n", load_n, positive=True)
+        self.speed_kmh = _check("speed_kmh", speed_kmh, non_negative=True)
+        self.hub_mass = float(params.hub_mass)
+        self.ring_mass = float(params.ring_mass)
+        ss = loaded_wheel(params, self.load_n, self.speed_kmh, n_modes=n_modes).ss
+        names = list(ss.output_labels)
+        order = [names.index(n) for n in ("hub_z", "hub_v", "hub_a", "contact_force")]
+        order += [names.index(n) for n in OUTPUTS[5:]]
+        self._A = np.asarray(ss.A, dtype=float)
+        self._B = np.asarray(ss.B, dtype=float)
+        self._C = np.asarray(ss.C, dtype=float)[order]
+        self._D = np.asarray(ss.D, dtype=float)[order]
+        self.n_states = self._A.shape[0]
+        self._x = np.zeros(self.n_states)
+        self._u = np.zeros(4)
+        self._f_static = static_suspension_force(self.load_n, self.hub_mass, self.ring_mass)
+        self._cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self._y = np.zeros(len(OUTPUTS))
+        self._update_outputs(self._x, self._u)
+
+    def set_inputs(self, f_susp: float, z_road: float, z_road_dot: float, z_road_ddot: float) -> None:
+        """Inputs of the next step (see module docstring); F_susp converted to the upward perturbation."""
+        self._u[0] = self._f_static - f_susp
+        self._u[1] = z_road
+        self._u[2] = z_road_dot
+        self._u[3] = z_road_ddot
+
+    def _discrete(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        got = self._cache.get(dt)
+        if got is None:
+            n, m = self._B.shape
+            M = np.zeros((n + m, n + m))
+            M[:n, :n] = self._A
+            M[:n, n:] = self._B
+            E = expm(M * dt)
+            got = (E[:n, :n].copy(), E[:n, n:].copy())
+            self._cache[dt] = got
+        return got
+
+    def _update_outputs(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        y = np.empty(len(OUTPUTS))
+        lin = self._C @ x + self._D @ u
+        y[:4] = lin[:4]
+        y[I_CONTACT] += self.load_n
+        y[I_LOST] = 1.0 if y[I_CONTACT] < 0 else 0.0
+        y[5:] = lin[4:]
+        return y
+
+    def do_step(self, t: float, dt: float) -> None:
+        """Exact ZOH step; a non-finite input or a negative contact force rejects it (state kept)."""
+        if not (dt > 0 and math.isfinite(dt)):
+            raise StepRejected(f"step size {dt!r} s at t = {t:g} s must be finite and positive")
+        if not np.all(np.isfinite(self._u)):
+            raise StepRejected(f"non-finite input at t = {t:g} s: {self._u.tolist()}")
+        Ad, Bd = self._discrete(float(dt))
+        x = Ad @ self._x + Bd @ self._u
+        y = self._update_outputs(x, self._u)
+        if y[I_CONTACT] < 0:
+            raise StepRejected(f"contact force would go negative ({y[I_CONTACT]:.1f} N) at t = {t + dt:.6g} s")
+        self._x, self._y = x, y
+
+    def outputs(self) -> np.ndarray:
+        """Outputs at the current time (order of :data:`OUTPUTS`)."""
+        return self._y.copy()
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+
+# --------------------------------------------------------------------------------------------------
+# the wheel FMU through fmpy
+# --------------------------------------------------------------------------------------------------
+_EXTRACTED: dict[tuple[str, int, float], str] = {}
+
+
+def _remove_extracted() -> None:
+    for d in _EXTRACTED.values():
+        shutil.rmtree(d, ignore_errors=True)
+    _EXTRACTED.clear()
+
+
+atexit.register(_remove_extracted)
+
+
+def extracted_fmu(fmu_path: str | Path) -> str:
+    """This process's private extraction of ``fmu_path`` (``fmpy.extract`` into a temp dir), cached.
+
+    Keyed by (path, process id, modification time): a rebuilt FMU or a forked worker gets a new copy.
+    """
+    from fmpy import extract
+
+    path = Path(fmu_path).resolve()
+    key = (str(path), os.getpid(), path.stat().st_mtime)
+    d = _EXTRACTED.get(key)
+    if d is None or not Path(d).is_dir():
+        d = tempfile.mkdtemp(prefix=f"mew_fmu_{os.getpid()}_")
+        extract(str(path), unzipdir=d)
+        _EXTRACTED[key] = d
+    return d
+
+
+class FmuWheel:
+    """The wheel FMU (FMI 2.0 co-simulation) through fmpy's ``FMU2Slave``.
+
+    ``fmu_path`` the ``.fmu`` file; ``hinges`` hinge count; ``load_n`` [N] static contact load;
+    ``speed_kmh`` [km/h]; ``hub_mass`` [kg]; ``n_modes`` modes kept; ``unilateral`` switch to flight
+    on contact loss instead of rejecting the step. The FMU is extracted once per process into a
+    private temporary directory (:func:`extracted_fmu`, removed at process exit), so every worker
+    process loads its own copy; pythonfmu keeps the slave module imported for the life of the
+    process, so the copy must outlive each instance. The ring
+    mass, which the FMU does not report, is ``mew.params.paper_wheel(hinges).ring_mass``.
+
+    Raises :class:`MewInputError` when the FMU is missing, lacks a variable of the interface, or
+    refuses the parameters at initialisation.
+    """
+
+    PARAMETERS = ("hinges", "load_n", "speed_kmh", "hub_mass", "n_modes", "unilateral")
+
+    def __init__(self, fmu_path: str | Path, hinges: int, load_n: float, speed_kmh: float = 0.0, *,
+                 hub_mass: float = 20.0, n_modes: int = 20, unilateral: bool = False,
+                 instance_name: str = "wheel") -> None:
+        from fmpy import read_model_description
+        from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+
+        path = Path(fmu_path)
+        if not path.is_file():
+            raise MewInputError("no such FMU file (build it with `mew fmu build`)", where=str(path))
+        self.load_n = _check("load_n", load_n, positive=True)
+        self.speed_kmh = _check("speed_kmh", speed_kmh, non_negative=True)
+        self.hub_mass = _check("hub_mass", hub_mass, positive=True)
+        self.ring_mass = float(paper_wheel(int(hinges)).ring_mass)
+        self.messages: list[str] = []
+        self._fmu = None
+        try:
+            md = read_model_description(str(path))
+            vars_ = {v.name: v for v in md.modelVariables}
+            missing = [n for n in (*self.PARAMETERS, *INPUTS, *OUTPUTS) if n not in vars_]
+            if missing:
+                raise MewInputError(f"the FMU lacks variable(s) {', '.join(missing)}", where=str(path))
+            self._tmp = extracted_fmu(path)
+
+            def _log(env, instance, status, category, message) -> None:  # noqa: ANN001
+                text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
+                self.messages.append(text)
+
+            self._callbacks = fmi2CallbackFunctions()
+            self._callbacks.logger = fmi2CallbackLoggerTYPE(_log)
+            from fmpy import calloc, free
+            from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
+
+            self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+            self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+            fmu = FMU2Slave(guid=md.guid, unzipDirectory=self._tmp,
+                            modelIdentifier=md.coSimulation.modelIdentifier, instanceName=instance_name)
+            fmu.instantiate(loggingOn=True, callbacks=self._callbacks)
+            self._fmu = fmu
+            vr = {n: vars_[n].valueReference for n in vars_}
+            f_static = static_suspension_force(self.load_n, self.hub_mass, self.ring_mass)
+            try:
+                fmu.setupExperiment(startTime=0.0)
+                fmu.enterInitializationMode()
+                fmu.setInteger([vr["hinges"], vr["n_modes"]], [int(hinges), int(n_modes)])
+                fmu.setReal([vr["load_n"], vr["speed_kmh"], vr["hub_mass"]],
+                            [self.load_n, self.speed_kmh, self.hub_mass])
+                fmu.setBoolean([vr["unilateral"]], [bool(unilateral)])
+                fmu.setReal([vr[n] for n in INPUTS], [f_static, 0.0, 0.0, 0.0])
+                fmu.exitInitializationMode()
+            except Exception as exc:
+                raise MewInputError(
+                    f"the wheel FMU refused hinges={hinges}, load_n={self.load_n:g} N, "
+                    f"speed_kmh={self.speed_kmh:g}, hub_mass={self.hub_mass:g} kg, n_modes={n_modes} ({exc})"
+                    + (": " + " | ".join(self.messages) if self.messages else ""), where=str(path)) from None
+            self._comp = fmu.component
+            self._set_real = fmu.fmi2SetReal
+            self._do_step = fmu.fmi2DoStep
+            self._get_real = fmu.fmi2GetReal
+            self._get_bool = fmu.fmi2GetBoolean
+            real_out = [n for n in OUTPUTS if n != "contact_lost"]
+            self._in_vr = (ctypes.c_uint * 4)(*[vr[n] for n in INPUTS])
+            self._in_val = (ctypes.c_double * 4)()
+            self._out_vr = (ctypes.c_uint * len(real_out))(*[vr[n] for n in real_out])
+            self._out_val = (ctypes.c_double * len(real_out))()
+            self._lost_vr = (ctypes.c_uint * 1)(vr["contact_lost"])
+            self._lost_val = (ctypes.c_int * 1)()
+            self._n_out = len(real_out)
+        except BaseException:
+            self.close()
+            raise
+
+    def set_inputs(self, f_susp: float, z_road: float, z_road_dot: float, z_road_ddot: float) -> None:
+        """Write F_susp [N, down +, total], z_road [m], z_road_dot [m/s], z_road_ddot [m/s^2]."""
+        v = self._in_val
+        v[0] = f_susp
+        v[1] = z_road
+        v[2] = z_road_dot
+        v[3] = z_road_ddot
+        self._set_real(self._comp, self._in_vr, 4, v)
+
+    def do_step(self, t: float, dt: float) -> None:
+        """``fmi2DoStep(t, dt)``; fmi2Discard or worse raises :class:`StepRejected` with the FMU's log."""
+        n_before = len(self.messages)
+        try:
+            self._do_step(self._comp, t, dt, 1)
+        except Exception as exc:
+            raise StepRejected(f"the wheel FMU rejected the step t = {t:.6g} s, dt = {dt:g} s ({exc})",
+                               self.messages[n_before:]) from None
+
+    def outputs(self) -> np.ndarray:
+        """Current outputs (order of :data:`OUTPUTS`)."""
+        self._get_real(self._comp, self._out_vr, self._n_out, self._out_val)
+        self._get_bool(self._comp, self._lost_vr, 1, self._lost_val)
+        y = np.empty(len(OUTPUTS))
+        vals = self._out_val
+        y[:I_LOST] = vals[:I_LOST]
+        y[I_LOST] = 1.0 if self._lost_val[0] else 0.0
+        y[I_LOST + 1:] = vals[I_LOST:]
+        return y
+
+    def close(self) -> None:
+        """Terminate and free the instance (the process's extracted copy stays for the next one)."""
+        fmu, self._fmu = self._fmu, None
+        if fmu is not None:
+            try:
+                fmu.terminate()
+            except Exception:  # noqa: BLE001 - a failed instance may refuse terminate; still free it
+                pass
+            try:
+                fmu.freeInstance()
+            except Exception:  # noqa: BLE001
+                pass
+
+    def __enter__(self) -> FmuWheel:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

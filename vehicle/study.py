@@ -1,0 +1,463 @@
+"""The hinge-count ride study: quarter-car cases through the wheel FMU, metrics, sweeps, summary, files.
+
+A case (:class:`RideCase`) is one hinge count, speed, ISO 8608 road class and road seed. Its road is
+``iso8608_road(class, seed=seed)`` long enough for the run, shifted to start at height 0 and faded in
+with a half-cosine over the first ``run_in_s`` seconds of travel (so the car starts at rest on a
+level road instead of being kicked by a step); the metrics leave out the first ``discard_s`` seconds
+(run-in and the Wk filter's transient). The same seed gives the same road for every hinge count, so
+hinge counts are compared on identical roads (paired).
+
+Metrics per case (one row of ``ride.csv`` / ``ride.json``):
+
+awk_rms [m/s^2]     ISO 2631-1 Wk-weighted RMS body acceleration
+rms [m/s^2]         unweighted RMS body acceleration
+vdv [m/s^1.75]      Wk-weighted vibration dose value over the analysed span
+crest_factor [-]    of the Wk-weighted body acceleration
+dlc [-]             dynamic load coefficient rms(F - F_static) / F_static of the contact force
+contact_loss_s [s]  time with contact force <= 0 (flight, unilateral wheel), contact_loss_events
+working_space_pp [m] peak-to-peak suspension travel, travel_rms [m]
+
+Sweeps run serially, on local processes (``concurrent.futures.ProcessPoolExecutor``) or on a Dask
+cluster (a ``distributed.Client`` for a scheduler address or a given cluster): the FMU file is sent
+to the workers as bytes, and each worker process writes and extracts its own copy once
+(:func:`vehicle.slaves.extracted_fmu`), so no shared file system is needed.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import math
+import os
+import shutil
+import tempfile
+import time
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mew.errors import MewInputError
+from mew.params import paper_wheel
+from vehicle import comfort
+from vehicle.master import RideResult, cosimulate, time_grid
+from vehicle.quarter_car import QuarterCar
+from vehicle.roads import ISO8608_GD_N0, RoadProfile, iso8608_road
+from vehicle.slaves import FmuWheel, StateSpaceWheel
+
+SCHEMA = "mew.ride/1"
+#: Columns of ride.csv, in order.
+COLUMNS: tuple[str, ...] = (
+    "hinges", "speed_kmh", "road_class", "seed", "awk_rms", "rms", "vdv", "crest_factor", "dlc",
+    "contact_loss_s", "contact_loss_events", "working_space_pp", "travel_rms", "load_n",
+    "duration_s", "step_s", "wall_s",
+)
+#: The stand-in wheel (pure-Python state space) instead of an FMU, for tests without the FMU.
+STATESPACE = "statespace"
+DX_ROAD = 0.02
+
+
+@dataclass(frozen=True)
+class RideCase:
+    """One quarter-car run: ``hinges``, ``speed_kmh`` [km/h] > 0, ISO 8608 ``road_class`` (A-H), road
+    ``seed``; ``duration_s`` [s], communication step ``dt`` [s], ``discard_s`` [s] left out of the
+    metrics, ``run_in_s`` [s] road fade-in, the ``car``, wheel ``n_modes``, ``unilateral`` wheel
+    (flight on contact loss), ``keep_trace`` return the time histories."""
+
+    hinges: int
+    speed_kmh: float
+    road_class: str
+    seed: int
+    duration_s: float = 10.0
+    dt: float = 1e-3
+    discard_s: float = 1.0
+    run_in_s: float = 0.5
+    car: QuarterCar = field(default_factory=QuarterCar)
+    n_modes: int = 20
+    unilateral: bool = True
+    keep_trace: bool = False
+
+    def __post_init__(self) -> None:
+        validate_case(self)
+
+    @property
+    def label(self) -> str:
+        """Short name, e.g. ``N12_C_60kmh_s1``."""
+        return f"N{self.hinges}_{self.road_class}_{self.speed_kmh:g}kmh_s{self.seed}"
+
+
+def validate_case(c: RideCase) -> None:
+    """Raise :class:`MewInputError` naming the first bad field of ``c``."""
+    if isinstance(c.hinges, bool) or not isinstance(c.hinges, int) or c.hinges < 3:
+        raise MewInputError(f"must be a whole number >= 3, got {c.hinges!r}", where="hinges")
+    if not isinstance(c.road_class, str) or c.road_class.upper() not in ISO8608_GD_N0:
+        raise MewInputError(f"unknown ISO 8608 road class {c.road_class!r}; valid: "
+                            f"{', '.join(ISO8608_GD_N0)}", where="road_class")
+    if c.road_class != c.road_class.upper():
+        object.__setattr__(c, "road_class", c.road_class.upper())
+    v = c.speed_kmh
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
+        raise MewInputError(f"must be a finite positive speed in km/h, got {v!r}", where="speed_kmh")
+    if isinstance(c.seed, bool) or not isinstance(c.seed, int) or c.seed < 0:
+        raise MewInputError(f"must be a whole number >= 0, got {c.seed!r}", where="seed")
+    time_grid(c.duration_s, c.dt)
+    if c.dt > 0.01:
+        raise MewInputError(f"{c.dt:g} s is too coarse for ride comfort (Wk needs content to 80 Hz: "
+                            "use a step of at most 0.01 s)", where="step")
+    for name in ("discard_s", "run_in_s"):
+        x = getattr(c, name)
+        if not isinstance(x, int | float) or not math.isfinite(x) or x < 0:
+            raise MewInputError(f"must be a finite number >= 0, got {x!r}", where=name)
+    if c.discard_s >= c.duration_s - 0.5:
+        raise MewInputError(f"duration {c.duration_s:g} s leaves less than 0.5 s after the {c.discard_s:g} s "
+                            "run-in left out of the metrics", where="duration")
+    if not isinstance(c.car, QuarterCar):
+        raise MewInputError(f"must be a QuarterCar, got {type(c.car).__name__}", where="car")
+
+
+def make_cases(hinges: Iterable[int], speeds_kmh: Iterable[float], road_classes: Iterable[str],
+               seeds: Iterable[int], **common: Any) -> list[RideCase]:
+    """Every combination (hinges outermost, then road class, speed, seed); ``common``: other
+    :class:`RideCase` fields. The first seed of every (hinges, class, speed) keeps its trace."""
+    out = []
+    seeds = list(seeds)
+    keep = common.pop("keep_trace", None)
+    for n in hinges:
+        for rc in road_classes:
+            for v in speeds_kmh:
+                for i, s in enumerate(seeds):
+                    out.append(RideCase(hinges=n, speed_kmh=v, road_class=rc, seed=s,
+                                        keep_trace=(i == 0) if keep is None else bool(keep), **common))
+    if not out:
+        raise MewInputError("no cases: give at least one hinge count, speed, road class and seed", where="sweep")
+    return out
+
+
+def case_road(case: RideCase) -> RoadProfile:
+    """The case's road: ISO 8608 class and seed, starting level at height 0, faded in over ``run_in_s``."""
+    v = case.speed_kmh / 3.6
+    length = v * case.duration_s + 4 * DX_ROAD + 1.0
+    road = iso8608_road(case.road_class, length_m=length, dx_m=DX_ROAD, seed=case.seed)
+    x = road.x
+    z = road.z - road.z[0]
+    ramp = v * case.run_in_s
+    if ramp > 0:
+        s = np.clip((x - x[0]) / ramp, 0.0, 1.0)
+        z = z * (0.5 - 0.5 * np.cos(np.pi * s))
+    return RoadProfile(x, z, label=f"ISO 8608 {case.road_class}, seed {case.seed}")
+
+
+def case_metrics(case: RideCase, r: RideResult) -> dict[str, Any]:
+    """The metric row of one run (module docstring), without wall time."""
+    fs = r.fs
+    i0 = int(round(case.discard_s / r.dt))
+    a = r.body_a
+    cf = r.contact_force[i0:]
+    travel = r.travel[i0:]
+    loss = comfort.contact_loss_time(cf, r.dt)
+    ws = comfort.working_space(travel)
+    aw_rms = comfort.weighted_rms(a, fs, "Wk", discard_s=case.discard_s)
+    return {
+        "hinges": case.hinges, "speed_kmh": float(case.speed_kmh), "road_class": case.road_class,
+        "seed": case.seed, "awk_rms": aw_rms,
+        "rms": comfort.weighted_rms(a, fs, None, discard_s=case.discard_s),
+        "vdv": comfort.vdv(a, fs, "Wk", discard_s=case.discard_s),
+        "crest_factor": comfort.crest_factor(a, fs, "Wk", discard_s=case.discard_s) if aw_rms > 0 else 0.0,
+        "dlc": comfort.dynamic_load_coefficient(cf, r.load_n),
+        "contact_loss_s": loss.seconds, "contact_loss_events": loss.n_events,
+        "working_space_pp": ws.peak_to_peak, "travel_rms": ws.rms, "load_n": r.load_n,
+        "duration_s": float(case.duration_s), "step_s": float(case.dt),
+    }
+
+
+@dataclass
+class CaseResult:
+    """A case, its metric row, the PSD of its body acceleration after the run-in (``psd_f`` [Hz],
+    ``psd`` [(m/s^2)^2/Hz]) and, if kept, its time histories (``trace``: t, body_a, contact_force,
+    travel, road_z)."""
+
+    case: RideCase
+    row: dict[str, Any]
+    psd_f: np.ndarray
+    psd: np.ndarray
+    trace: dict[str, np.ndarray] | None = None
+
+
+_FMU_FILES: dict[str, str] = {}
+
+
+def _fmu_file(data: bytes) -> str:
+    """This process's copy of an FMU given as bytes (written once per content hash)."""
+    key = hashlib.sha1(data).hexdigest()
+    p = _FMU_FILES.get(key)
+    if p is None or not Path(p).is_file():
+        d = tempfile.mkdtemp(prefix=f"mew_fmu_file_{os.getpid()}_")
+        p = str(Path(d) / "MEWWheel.fmu")
+        Path(p).write_bytes(data)
+        _FMU_FILES[key] = p
+    return p
+
+
+def open_wheel(case: RideCase, wheel: str | Path | bytes | None):
+    """The case's wheel: the FMU (path or bytes) or, for :data:`STATESPACE`, the stand-in."""
+    params = paper_wheel(case.hinges)
+    load = case.car.static_load(params.hub_mass, params.ring_mass)
+    if wheel is None or wheel == STATESPACE:
+        if case.unilateral:
+            raise MewInputError("the state-space stand-in is bilateral: set unilateral=False", where="wheel")
+        return StateSpaceWheel(params, load, case.speed_kmh, n_modes=case.n_modes)
+    path = _fmu_file(wheel) if isinstance(wheel, bytes) else Path(wheel)
+    return FmuWheel(path, case.hinges, load, case.speed_kmh, hub_mass=params.hub_mass, n_modes=case.n_modes,
+                    unilateral=case.unilateral, instance_name=case.label)
+
+
+def run_case(case: RideCase, wheel: str | Path | bytes | None = STATESPACE) -> CaseResult:
+    """Run one case through ``wheel`` (FMU path or bytes, or :data:`STATESPACE`) and measure it.
+
+    Raises :class:`MewInputError` (message prefixed with the case label) for a rejected step or
+    bad input."""
+    t0 = time.perf_counter()
+    try:
+        w = open_wheel(case, wheel)
+        try:
+            r = cosimulate(case.car, w, case_road(case), case.speed_kmh, case.duration_s, case.dt)
+        finally:
+            w.close()
+    except MewInputError as exc:
+        raise MewInputError(str(exc), where=f"case {case.label}") from None
+    row = case_metrics(case, r)
+    row["wall_s"] = time.perf_counter() - t0
+    i0 = int(round(case.discard_s / r.dt))
+    f, p = comfort.psd(r.body_a[i0:], r.fs, nperseg=min(2048, r.body_a.size - i0))
+    trace = None
+    if case.keep_trace:
+        trace = {"t": r.t, "body_a": r.body_a, "contact_force": r.contact_force, "travel": r.travel,
+                 "road_z": r.road_z}
+    return CaseResult(case, row, f, p, trace)
+
+
+# --------------------------------------------------------------------------------------------------
+# sweeps
+# --------------------------------------------------------------------------------------------------
+def _progress(total: int, enabled: bool):
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="case", desc="ride", leave=True)
+
+
+def run_sweep(cases: Sequence[RideCase], wheel: str | Path | None = STATESPACE, *, workers: int | None = 1,
+              scheduler: str | None = None, cluster: Any = None, progress: bool = True) -> list[CaseResult]:
+    """Run ``cases`` and return their results in the order given.
+
+    ``wheel``: an FMU path, or :data:`STATESPACE`. Parallelism: ``scheduler`` (a Dask scheduler
+    address) or ``cluster`` (a ``distributed`` cluster object, e.g. ``LocalCluster``) run the cases on
+    Dask; otherwise ``workers`` > 1 uses that many local processes, ``workers`` 1 or None runs here.
+    ``progress`` shows a tqdm bar. The first failing case aborts the sweep with its message.
+    """
+    cases = list(cases)
+    if not cases:
+        raise MewInputError("no cases to run", where="sweep")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise MewInputError(f"must be a whole number >= 1, got {workers!r}", where="workers")
+    payload: str | bytes | None
+    if wheel is None or wheel == STATESPACE:
+        payload = STATESPACE
+    else:
+        path = Path(wheel)
+        if not path.is_file():
+            raise MewInputError("no such FMU file (build it with `mew fmu build`)", where=str(path))
+        payload = str(path.resolve())
+    bar = _progress(len(cases), progress)
+    results: list[CaseResult | None] = [None] * len(cases)
+    try:
+        if scheduler is not None or cluster is not None:
+            _run_dask(cases, payload, results, scheduler, cluster, bar)
+        elif workers is None or workers == 1 or len(cases) == 1:
+            for i, c in enumerate(cases):
+                results[i] = run_case(c, payload)
+                if bar is not None:
+                    bar.update(1)
+        else:
+            from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+
+            with ProcessPoolExecutor(max_workers=min(workers, len(cases))) as ex:
+                futs = {ex.submit(run_case, c, payload): i for i, c in enumerate(cases)}
+                pending = set(futs)
+                while pending:
+                    done, pending = wait(pending, return_when=FIRST_EXCEPTION)
+                    for fu in done:
+                        exc = fu.exception()
+                        if exc is not None:
+                            for p in pending:
+                                p.cancel()
+                            raise exc
+                        results[futs[fu]] = fu.result()
+                        if bar is not None:
+                            bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+    return [r for r in results if r is not None]
+
+
+def _run_dask(cases: list[RideCase], payload: str | bytes | None, results: list, scheduler: str | None,
+              cluster: Any, bar: Any) -> None:
+    from distributed import Client, as_completed
+
+    if scheduler is not None:
+        try:
+            client = Client(scheduler, timeout="10s")
+        except OSError as exc:
+            raise MewInputError(f"cannot reach the Dask scheduler ({exc})", where=f"--scheduler {scheduler}") from None
+    else:
+        client = Client(cluster)
+    try:
+        data: Any = payload
+        if isinstance(payload, str) and payload != STATESPACE:
+            # ship the FMU itself: the workers need no shared file system
+            data = client.scatter(Path(payload).read_bytes(), broadcast=True)
+        futs = [client.submit(run_case, c, data, pure=False) for c in cases]
+        index = {f.key: i for i, f in enumerate(futs)}
+        for fu in as_completed(futs):
+            if fu.status == "error":
+                exc = fu.exception()
+                client.cancel(futs)
+                raise exc
+            results[index[fu.key]] = fu.result()
+            if bar is not None:
+                bar.update(1)
+    finally:
+        client.close()
+
+
+# --------------------------------------------------------------------------------------------------
+# summary
+# --------------------------------------------------------------------------------------------------
+def summarize(rows: Sequence[dict[str, Any]], metric: str = "awk_rms") -> tuple[dict[str, Any], str]:
+    """Which hinge count rides best (lowest mean ``metric``) per road class and speed, by how much,
+    and whether that exceeds the seed-to-seed scatter.
+
+    For each (road class, speed) group: mean and sample std of ``metric`` over seeds per hinge
+    count; the best and the runner-up; difference of means vs the pooled seed-to-seed standard
+    deviation of the two; and, because every hinge count rides the same seeded roads, a paired
+    t-test on the per-seed differences (``scipy.stats.ttest_rel``; needs >= 2 common seeds).
+    ``significant`` means p < 0.05 and the difference exceeds the pooled std. Returns (JSON-ready
+    dict, readable text).
+    """
+    from scipy import stats
+
+    groups: dict[tuple[str, float], dict[int, dict[int, float]]] = {}
+    for r in rows:
+        g = groups.setdefault((r["road_class"], float(r["speed_kmh"])), {})
+        g.setdefault(int(r["hinges"]), {})[int(r["seed"])] = float(r[metric])
+    out: list[dict[str, Any]] = []
+    lines = [f"Ride comfort by hinge count ({metric}: Wk-weighted RMS body acceleration, m/s^2; lower is better)"]
+    for (rc, v), by_h in sorted(groups.items()):
+        table = {h: (float(np.mean(list(s.values()))), float(np.std(list(s.values()), ddof=1)) if len(s) > 1 else 0.0,
+                     len(s)) for h, s in sorted(by_h.items())}
+        ranked = sorted(table, key=lambda h: table[h][0])
+        best = ranked[0]
+        entry: dict[str, Any] = {"road_class": rc, "speed_kmh": v, "metric": metric,
+                                 "per_hinges": {str(h): {"mean": m, "std": s, "n": n} for h, (m, s, n) in table.items()},
+                                 "best_hinges": best}
+        lines.append(f"road class {rc}, {v:g} km/h: " + ", ".join(
+            f"N={h}: {m:.4f} +- {s:.4f}" for h, (m, s, _) in table.items()))
+        if len(ranked) == 1:
+            entry.update(runner_up=None)
+            lines.append(f"  only one hinge count ({best}): nothing to compare")
+            out.append(entry)
+            continue
+        second, worst = ranked[1], ranked[-1]
+        mb, sb, _ = table[best]
+        m2, s2, _ = table[second]
+        pooled = math.sqrt(0.5 * (sb * sb + s2 * s2))
+        diff = m2 - mb
+        common = sorted(set(by_h[best]) & set(by_h[second]))
+        p_value = None
+        if len(common) >= 2:
+            d = np.array([by_h[second][s] - by_h[best][s] for s in common])
+            # identical per-seed differences: no scatter at all, the difference is certain (p = 0)
+            p_value = float(stats.ttest_rel(d, np.zeros_like(d)).pvalue) if np.std(d) > 0 else 0.0
+        exceeds = diff > pooled if pooled > 0 else None
+        significant = bool(exceeds) and p_value is not None and p_value < 0.05
+        entry.update(runner_up=second, worst_hinges=worst, diff=diff, diff_pct=100 * diff / m2 if m2 else 0.0,
+                     diff_to_worst_pct=100 * (table[worst][0] - mb) / table[worst][0] if table[worst][0] else 0.0,
+                     pooled_std=pooled, exceeds_scatter=exceeds, paired_t_p=p_value, n_seeds=len(common),
+                     significant=significant)
+        verdict = ("exceeds" if exceeds else "does not exceed") if exceeds is not None else "cannot be compared with"
+        ptxt = f"paired t-test over {len(common)} seeds p = {p_value:.3g}" if p_value is not None else \
+            "no paired t-test (fewer than 2 common seeds)"
+        lines.append(
+            f"  best: {best} hinges, {diff:.4f} m/s^2 ({entry['diff_pct']:.1f} %) below the runner-up ({second} "
+            f"hinges) and {entry['diff_to_worst_pct']:.1f} % below the worst ({worst} hinges); the difference "
+            f"{verdict} the seed-to-seed scatter (pooled std {pooled:.4f} m/s^2); {ptxt}: "
+            + ("a real difference." if significant else "not a demonstrated difference."))
+        out.append(entry)
+    return {"metric": metric, "groups": out}, "\n".join(lines)
+
+
+# --------------------------------------------------------------------------------------------------
+# files
+# --------------------------------------------------------------------------------------------------
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def write_outputs(results: Sequence[CaseResult], out_dir: str | Path, config: dict[str, Any] | None = None,
+                  *, plots: bool = True, extra: Callable[[Path], None] | None = None) -> Path:
+    """Write ride.csv, ride.json, summary.txt and the plots into ``out_dir``, atomically.
+
+    Everything goes into a temporary sibling directory first, which replaces ``out_dir`` only when
+    complete; on any failure it is removed and an existing ``out_dir`` is left untouched. ``extra``
+    may add files to the temporary directory. Returns ``out_dir``.
+    """
+    out = Path(out_dir)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    rows = [r.row for r in results]
+    summary, text = summarize(rows)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    try:
+        with open(tmp / "ride.csv", "w", newline="", encoding="utf-8") as fh:
+            w = csv.DictWriter(fh, fieldnames=list(COLUMNS), extrasaction="ignore")
+            w.writeheader()
+            for r in rows:
+                w.writerow({k: (f"{v:.9g}" if isinstance(v, float) else v) for k, v in r.items()})
+        cars = {json.dumps(asdict(r.case.car), sort_keys=True) for r in results}
+        doc = {"schema": SCHEMA, "config": _jsonable(config or {}),
+               "car": [json.loads(c) for c in sorted(cars)], "columns": list(COLUMNS),
+               "units": {"awk_rms": "m/s^2", "rms": "m/s^2", "vdv": "m/s^1.75", "dlc": "1", "contact_loss_s": "s",
+                         "working_space_pp": "m", "travel_rms": "m", "load_n": "N", "speed_kmh": "km/h",
+                         "duration_s": "s", "step_s": "s", "wall_s": "s"},
+               "cases": _jsonable(rows), "summary": _jsonable(summary)}
+        (tmp / "ride.json").write_text(json.dumps(doc, indent=2), encoding="utf-8")
+        (tmp / "summary.txt").write_text(text + "\n", encoding="utf-8")
+        if plots:
+            from vehicle import plots as ride_plots
+
+            ride_plots.write_all(results, tmp)
+        if extra is not None:
+            extra(tmp)
+        old = None
+        if out.exists():
+            old = out.parent / f".{out.name}.old-{os.getpid()}-{time.time_ns()}"
+            out.rename(old)
+        tmp.rename(out)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out
