@@ -1,0 +1,218 @@
+"""The measured side of the diagnosis: a recording turned into FRF and modal-table observations.
+
+Each FRF run becomes an :class:`FrfObs` (lines in the band, complex H per sensor, the noise model,
+the selected line grid used by the fit and its split into fit / held-out blocks); each modal-table
+run a :class:`ModalObs` (frequencies and damping ratios with an *assumed* scatter, since tables carry
+no noise estimate). Time histories are turned into FRFs with :func:`mew.io.estimate_frf`.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mew.diagnose.noise import NoiseModel, noise_model
+from mew.errors import MewInputError
+from mew.io import FrfData, ImpactWindow, Recording, TimeData, estimate_frf, load_run
+from mew.io.recording import parse_recording
+
+#: assumed scatter of tabulated modal data (relative, 1 sigma): stated in every report
+TABLE_SIGMA_F_REL = 0.01
+TABLE_SIGMA_ZETA_REL = 0.10
+#: width [Hz] of the alternating frequency blocks that split FRF lines into fit and held-out sets
+BLOCK_HZ = 3.0
+
+
+@dataclass
+class Channel:
+    name: str
+    angle_deg: float
+    direction: str
+    quantity: str
+    frame: str
+
+
+@dataclass
+class FrfObs:
+    """One FRF run: ``freq`` the selected lines [Hz], ``H`` (sensors, lines), ``sigma`` the noise
+    std of Re and Im of each line; ``heldout`` boolean per line (alternating BLOCK_HZ blocks)."""
+
+    run_id: str
+    condition: dict[str, Any]
+    exc_angle_deg: float
+    exc_direction: str
+    exc_frame: str
+    channels: list[Channel]
+    freq: np.ndarray
+    H: np.ndarray
+    sigma: np.ndarray
+    noise: NoiseModel
+    heldout: np.ndarray
+    full: FrfData  # the whole band (for mode extraction and plots)
+    full_sigma: np.ndarray
+    level: float | None = None  # excitation level: peak hit force [N] or condition["level"]
+    exp_tau_s: float | None = None
+    kind: str = "frf"
+
+
+@dataclass
+class ModalRow:
+    n: int | None
+    f_hz: float | None
+    zeta: float | None
+    heldout: bool = False
+
+
+@dataclass
+class ModalObs:
+    run_id: str
+    condition: dict[str, Any]
+    rows: list[ModalRow]
+    sigma_f_rel: float = TABLE_SIGMA_F_REL
+    sigma_zeta_rel: float = TABLE_SIGMA_ZETA_REL
+    kind: str = "modal"
+
+
+@dataclass
+class Observations:
+    recording: Recording
+    frf: list[FrfObs] = field(default_factory=list)
+    modal: list[ModalObs] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def runs(self) -> list:
+        return [*self.frf, *self.modal]
+
+    @property
+    def sensor_angles(self) -> dict[str, float]:
+        return {s.name: s.angle_deg for s in self.recording.sensors}
+
+
+def read_recording_tolerant(path: str | Path) -> Recording:
+    """Read ``recording.json``; a ``modes`` entry may give ``f_hz: null`` (e.g. a damping table
+    without frequencies): it is read with a placeholder frequency and ``extra['f_hz_known'] = False``."""
+    p = Path(path)
+    jf = p / "recording.json" if p.is_dir() else p
+    if not jf.is_file():
+        raise MewInputError("no such file", where=str(jf))
+    try:
+        doc = json.loads(jf.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as e:
+        raise MewInputError(f"not valid JSON (line {e.lineno}, column {e.colno}: {e.msg})", where=str(jf)) from None
+    except UnicodeDecodeError:
+        raise MewInputError("not a UTF-8 text file", where=str(jf)) from None
+    doc2 = copy.deepcopy(doc)
+    if isinstance(doc2, dict) and isinstance(doc2.get("runs"), list):
+        for r in doc2["runs"]:
+            if isinstance(r, dict) and isinstance(r.get("modes"), list):
+                for m in r["modes"]:
+                    if isinstance(m, dict) and "f_hz" in m and m["f_hz"] is None:
+                        m["f_hz"] = 1.0
+                        m["f_hz_known"] = False
+    return parse_recording(doc2, file=str(jf), root=jf.parent)
+
+
+def _selected_lines(freq: np.ndarray, H: np.ndarray, sigma: np.ndarray, band: tuple[float, float],
+                    model_peaks: list[tuple[float, float]], coarse: int) -> np.ndarray:
+    """Lines within +-3 half-power bandwidths of each peak (measured or model) plus every
+    ``coarse``-th line elsewhere, inside ``band``."""
+    from scipy.signal import find_peaks
+
+    inb = (freq >= band[0]) & (freq <= band[1])
+    keep = np.zeros(len(freq), dtype=bool)
+    idx = np.flatnonzero(inb)
+    keep[idx[::coarse]] = True
+    snr = np.sum(np.abs(H) ** 2 / sigma ** 2, axis=0)
+    s = np.log(np.maximum(snr, 1e-30))
+    df = freq[1] - freq[0] if len(freq) > 1 else 1.0
+    pk, _ = find_peaks(np.where(inb, s, -np.inf), prominence=1.0, distance=max(int(1.0 / df), 1))
+    peaks = [(float(freq[i]), max(0.03 * freq[i], 4 * df)) for i in pk]
+    for f0, bw in [*peaks, *model_peaks]:
+        keep |= inb & (np.abs(freq - f0) <= 3 * bw)
+    return keep
+
+
+def frf_obs(run, data: FrfData, recording: Recording, band: tuple[float, float],
+            model_peaks: list[tuple[float, float]], *, level: float | None = None,
+            max_lines: int = 500) -> FrfObs:
+    sens = {s.name: s for s in recording.sensors}
+    names = [n for n in data.sensors if n in sens]
+    if not names:
+        raise MewInputError("no FRF row belongs to a sensor of the recording", where=f"run {run.id!r}")
+    rows = [data.row(n) for n in names]
+    H = data.H[rows]
+    if data.quantities and len(data.quantities) == len(data.sensors):
+        qty = [data.quantities[r] or sens[n].quantity for r, n in zip(rows, names)]
+    else:
+        qty = [sens[n].quantity for n in names]
+    sub = FrfData(freq=data.freq, H=H, sensors=tuple(names), quantities=tuple(qty),
+                  coherence=None if data.coherence is None else data.coherence[rows],
+                  noise_var=None if data.noise_var is None else data.noise_var[rows],
+                  noise_var_coherence=None if data.noise_var_coherence is None else data.noise_var_coherence[rows],
+                  n_hits=data.n_hits, exp_tau_s=data.exp_tau_s)
+    nm = noise_model(sub)
+    if not np.all(np.isfinite(H)):
+        raise MewInputError("FRF has NaN/inf values", where=f"run {run.id!r}")
+    df = float(np.median(np.diff(data.freq))) if len(data.freq) > 1 else 1.0
+    n_band = int(np.sum((data.freq >= band[0]) & (data.freq <= band[1])))
+    coarse = max(4, int(np.ceil(n_band / max(max_lines // 3, 1))))
+    keep = _selected_lines(data.freq, H, nm.sigma, band, model_peaks, coarse)
+    if keep.sum() > max_lines:  # thin uniformly, keeping the line structure
+        idx = np.flatnonzero(keep)
+        step = int(np.ceil(len(idx) / max_lines))
+        keep[:] = False
+        keep[idx[::step]] = True
+    if keep.sum() < 10:
+        raise MewInputError(f"fewer than 10 FRF lines in {band[0]:g}..{band[1]:g} Hz (line spacing {df:g} Hz)",
+                            where=f"run {run.id!r}")
+    f = data.freq[keep]
+    heldout = (np.floor(f / BLOCK_HZ).astype(int) % 2) == 1
+    ch = [Channel(n, sens[n].angle_deg, sens[n].direction, q, sens[n].frame) for n, q in zip(names, qty)]
+    exc = run.excitation
+    if exc is None:
+        raise MewInputError("an FRF run needs its excitation (angle and direction)", where=f"run {run.id!r}")
+    lvl = run.condition.get("level", run.condition.get("excitation_level", level))
+    return FrfObs(run.id, dict(run.condition), exc.angle_deg, exc.direction, exc.frame, ch, f, H[:, keep],
+                  nm.sigma[:, keep], nm, heldout, sub, nm.sigma, None if lvl is None else float(lvl),
+                  data.exp_tau_s)
+
+
+def modal_obs(run, modes) -> ModalObs:
+    rows = []
+    for m in modes:
+        known = m.extra.get("f_hz_known", True) is not False
+        rows.append(ModalRow(m.n, float(m.f_hz) if known else None, m.zeta))
+    # held-out rows: every other row in order of (n, f)
+    order = sorted(range(len(rows)), key=lambda i: (rows[i].n if rows[i].n is not None else 99, rows[i].f_hz or 0))
+    for k, i in enumerate(order):
+        rows[i].heldout = k % 2 == 1
+    return ModalObs(run.id, dict(run.condition), rows)
+
+
+def load_observations(recording: Recording, band: tuple[float, float],
+                      model_peaks_for=lambda run: [], window: ImpactWindow | None = None) -> Observations:
+    """Read every run: time histories -> H1 FRFs (force window, and an exponential window with
+    tau = record length / 4 so that short records do not leak), FRFs as given, modal tables."""
+    obs = Observations(recording)
+    for run in recording.runs:
+        data = load_run(recording, run)
+        if isinstance(data, list):
+            obs.modal.append(modal_obs(run, data))
+            continue
+        level = None
+        if isinstance(data, TimeData):
+            if data.force is None:
+                raise MewInputError("time data without a force channel: FRFs need the excitation",
+                                    where=f"{run.file}")
+            T = data.n_samples / data.fs
+            w = window or ImpactWindow(exp_tau_s=T / 4)
+            level = float(np.median(np.max(np.abs(data.force), axis=1)))
+            data = estimate_frf(data, w, f_max=min(data.fs / 2, 2 * band[1]))
+        obs.frf.append(frf_obs(run, data, recording, band, model_peaks_for(run), level=level))
+    return obs

@@ -1,0 +1,376 @@
+"""The diagnosis: ``diagnose(recording, model=None, *, out_dir=None) -> dict`` (``mew.diagnosis/1``).
+
+Steps (DESIGN.md section 8):
+
+1. read the recording; time histories -> H1 FRFs; FRFs and modal tables as given; noise model
+   (:mod:`mew.diagnose.noise`); selected lines around the measured and model peaks, split into
+   alternating 3 Hz blocks: even blocks are fitted, odd blocks are *held out* (modal tables: every
+   other row). Frequency blocks rather than every other sensor: interleaved sensors alias harmonics.
+2. recalibrate the baseline's own k_r, k_v, EI, c_r, c_v on the fit blocks (a parameter error is not
+   missing physics);
+3. locate the remaining whitened residual (:mod:`mew.diagnose.locate`);
+4. every candidate of the library (:mod:`mew.diagnose.hypotheses`): add it, fit its parameters with
+   the baseline's, score on the held-out blocks. A term is accepted when (a) the held-out chi^2 drop
+   passes an F-test, F = (drop / k) / (chi2_held / n_held) with k the extra parameter count (1 for a
+   term without parameters), at p < 1 % / (number of candidates) (Bonferroni), and (b) BIC on the
+   fit data (n ln(chi2/n) + k ln n) drops by more than 10. Greedy forward selection: the best accepted
+   term is added and the remaining candidates are tried again on top of it (pairs, triples);
+5. adequacy: chi2/dof of the best model on the held-out data against its 99 % sampling band;
+   outside it, ``unexplained: true`` with the located residual of the final model;
+6. report effects the recording cannot tell apart (held-out scores statistically equal; members of a
+   split pair the sensor layout cannot see) and write diagnosis.json, report.md and plots.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import tempfile
+import time
+import warnings
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.stats import f as f_dist
+
+from mew.diagnose.data import (
+    TABLE_SIGMA_F_REL,
+    TABLE_SIGMA_ZETA_REL,
+    Observations,
+    load_observations,
+    read_recording_tolerant,
+)
+from mew.diagnose.evaluate import ModelSpec, _rows, model_modes, run_system
+from mew.diagnose.fit import FitResult, fit, score
+from mew.diagnose.hypotheses import Hypothesis, baseline_free, combine, library
+from mew.diagnose.locate import locate
+from mew.diagnose.noise import ERROR_MEASURE, chi2_band
+from mew.errors import MewInputError, MewWarning
+from mew.io import Recording
+from mew.model import ModelDescription, load_model, model_from_dict
+
+SCHEMA = "mew.diagnosis/1"
+ALPHA = 0.01
+BIC_MIN = 10.0
+MAX_TERMS = 3
+
+
+def _spec_from(model) -> ModelSpec:
+    if model is None:
+        md = ModelDescription()
+    elif isinstance(model, ModelDescription):
+        md = model
+    elif isinstance(model, dict):
+        md = model_from_dict(model)
+    else:
+        md = load_model(model)
+    p = md.params
+    c_r, c_v = p.damping()
+    p = replace(p, c_r=c_r, c_v=c_v)
+    opts = {k: v for k, v in md.options.items() if k in ("harmonics", "hoop_tension")}
+    return ModelSpec(p, tuple(md.physics), opts)
+
+
+def _band(obs_rec: Recording, spec: ModelSpec, f_max: float | None) -> tuple[float, float]:
+    return (5.0, float(f_max) if f_max else 250.0)
+
+
+def _fmt(v: float) -> float:
+    return float(f"{v:.6g}") if v == v and math.isfinite(v) else None  # type: ignore[return-value]
+
+
+class _Candidate:
+    def __init__(self, hyp: Hypothesis, res: FitResult, held: dict) -> None:
+        self.hyp, self.res, self.held = hyp, res, held
+
+
+def _test(base_held: dict, base_fit: FitResult, cand: _Candidate, n_cands: int) -> dict:
+    k = max(cand.hyp.k, 1)
+    drop = base_held["chi2"] - cand.held["chi2"]
+    nh = max(cand.held["n"], 1)
+    F = (drop / k) / max(cand.held["chi2"] / nh, 1e-300)
+    p = float(f_dist.sf(F, k, nh)) if drop > 0 else 1.0
+    bic_drop = base_fit.bic() - cand.res.bic()
+    accept = p < ALPHA / max(n_cands, 1) and bic_drop > BIC_MIN
+    return {"heldout_chi2_drop": _fmt(drop), "F": _fmt(F), "p_value": _fmt(p), "bic_drop": _fmt(bic_drop),
+            "k": cand.hyp.k, "accepted": bool(accept)}
+
+
+def _fit_hyp(spec: ModelSpec, hyp: Hypothesis, obs: Observations, base_free_names, max_nfev: int) -> _Candidate:
+    s = hyp.apply(spec)
+    if hyp.fixed:
+        s = replace(s, params=replace(s.params, **{k: v for k, v in hyp.fixed.items()}))
+    free = [*baseline_free(s), *hyp.free]
+    res = fit(s, free, obs, part="fit", max_nfev=max_nfev, starts=list(hyp.starts) or None)
+    held = score(res.spec, obs, "heldout")
+    return _Candidate(hyp, res, held)
+
+
+def _blind_pairs(spec: ModelSpec, obs: Observations, f_hi: float) -> list[str]:
+    """Split pairs of the model whose one member the sensor layout cannot see (all sensors near its nodes)."""
+    notes = []
+    for o in obs.frf[:1]:
+        system = run_system(spec, o.condition, sensor_frame=o.channels[0].frame)
+        from mew.modes import modes
+
+        ms = [m for m in modes(system, method="dense", include_rigid=False) if m.f_hz < f_hi]
+        R = np.array([_rows(system, c.angle_deg, c.direction) for c in o.channels])
+        e = _rows(system, o.exc_angle_deg, o.exc_direction)
+        amp = [(m, float(np.linalg.norm(R @ m.shape[: R.shape[1]])), abs(e @ m.shape[: R.shape[1]])) for m in ms]
+        if not amp:
+            continue
+        for _i, (m, a, ea) in enumerate(amp):
+            full = np.linalg.norm(m.shape[: R.shape[1]]) * np.sqrt(len(o.channels) / 2)
+            if full > 0 and a < 0.05 * full and m.n >= 1:
+                notes.append(f"the {m.label} mode at {m.f_hz:.1f} Hz has its nodes at every sensor: this layout "
+                             "cannot see it (nor tell a split of its pair)")
+            elif full > 0 and ea < 0.05 * np.linalg.norm(m.shape[: R.shape[1]]) and m.n >= 1:
+                notes.append(f"the {m.label} mode at {m.f_hz:.1f} Hz is not excited from {o.exc_angle_deg:g} deg "
+                             "(node at the excitation)")
+    return sorted(set(notes))
+
+
+def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None, plots: bool = True,
+             max_nfev: int = 12) -> dict:
+    """Diagnose a recording (directory path or :class:`mew.io.Recording`) against a model
+    (``mew.model/1`` path, dict or ModelDescription; None: the paper's REF model). Returns the
+    ``mew.diagnosis/1`` document; with ``out_dir`` writes diagnosis.json, report.md and plots there
+    (through a temporary directory moved into place)."""
+    t0 = time.perf_counter()
+    timings: dict[str, float] = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", MewWarning)
+        warnings.simplefilter("ignore", RuntimeWarning)
+        rec = recording if isinstance(recording, Recording) else read_recording_tolerant(recording)
+        spec0 = _spec_from(model)
+        band = _band(rec, spec0, f_max)
+
+        def peaks_for(run):
+            try:
+                ms = model_modes(spec0, run.condition, f_max=band[1] * 1.1)
+            except Exception:  # noqa: BLE001 - peaks only guide the line selection
+                return []
+            return [(m.f_hz, max(m.zeta, 0.01) * m.f_hz) for m in ms if m.kind != "hub"]
+
+        obs = load_observations(rec, band, peaks_for)
+        timings["load_s"] = time.perf_counter() - t0
+        if not obs.frf and not obs.modal:
+            raise MewInputError("no usable run", where=str(getattr(rec, "path", "recording")))
+        has_tables = bool(obs.modal)
+
+        # 2. the baseline as given, then recalibrated
+        before_all = score(spec0, obs, "all")
+        before_held = score(spec0, obs, "heldout")
+        base_free = baseline_free(spec0)
+        base = fit(spec0, base_free, obs, part="fit", max_nfev=max_nfev * 2)
+        base_held = score(base.spec, obs, "heldout")
+        base_all = score(base.spec, obs, "all")
+        timings["recalibrate_s"] = time.perf_counter() - t0
+
+        # 3. locate
+        mismatch, tables = locate(base.spec, obs, f_hi=band[1])
+        timings["locate_s"] = time.perf_counter() - t0
+
+        # 4. candidates, greedy forward selection
+        hyps = library(spec0, obs)
+        n_cands = max(len(hyps), 1)
+        cands = [_fit_hyp(spec0, h, obs, None, max_nfev) for h in hyps]
+        timings["candidates_s"] = time.perf_counter() - t0
+        tests = {c.hyp.name: _test(base_held, base, c, n_cands) for c in cands}
+        accepted: list[_Candidate] = []
+        current_fit, current_held, _current_spec = base, base_held, base.spec
+        pool = list(cands)
+        rounds: list[dict] = []
+        while pool and len(accepted) < MAX_TERMS:
+            trial = {c.hyp.name: _test(current_held, current_fit, c, n_cands) for c in pool}
+            good = [c for c in pool if trial[c.hyp.name]["accepted"]]
+            if not good:
+                break
+            best = min(good, key=lambda c: c.held["chi2"])
+            accepted.append(best)
+            rounds.append({"added": best.hyp.name, **trial[best.hyp.name]})
+            current_fit, current_held = best.res, best.held
+            pool = [c for c in pool if c is not best]
+            if not pool or len(accepted) >= MAX_TERMS:
+                break
+            combo = combine(*[a.hyp for a in accepted])
+            # the remaining candidates on top of what is accepted
+            pool = [_fit_hyp(spec0, combine(combo, c.hyp), obs, None, max_nfev) for c in pool
+                    if not (set(c.hyp.replaces) & set(combo.replaces))]
+            for c in pool:
+                c.hyp = replace(c.hyp, name=c.hyp.name)  # keep the combined name for the tests
+        final = accepted[-1] if accepted else None
+        final_spec = final.res.spec if final else base.spec
+        final_fit = final.res if final else base
+        final_held = final.held if final else base_held
+        timings["select_s"] = time.perf_counter() - t0
+
+        # 5. adequacy of the best model
+        n_h = max(final_held["n"], 1)
+        lo, hi = chi2_band(n_h)
+        red_h = final_held["chi2"] / n_h
+        unexplained = not (red_h <= hi)
+        residual_after = []
+        if unexplained:
+            residual_after, _ = locate(final_spec, obs, f_hi=band[1], tables={} if accepted else tables)
+
+        # 6. indistinguishable effects
+        notes: list[str] = list(obs.notes)
+        cannot: list[str] = []
+        if final is not None:
+            for c in cands:
+                if c.hyp.name == accepted[0].hyp.name:
+                    continue
+                d = c.held["chi2"] - accepted[0].held["chi2"]
+                thr = 2 * math.sqrt(2 * max(accepted[0].held["n"], 1)) * max(accepted[0].held["chi2"] / n_h, 1)
+                if abs(d) < min(thr, 0.1 * max(base_held["chi2"] - accepted[0].held["chi2"], 0)) and tests[c.hyp.name]["accepted"]:
+                    cannot.append(f"{accepted[0].hyp.name} and {c.hyp.name} explain the held-out data equally well "
+                                  f"(held-out chi2 {accepted[0].held['chi2']:.0f} vs {c.held['chi2']:.0f})")
+        if obs.frf:
+            try:
+                cannot += _blind_pairs(final_spec, obs, band[1])
+            except Exception:  # noqa: BLE001 - a note, not a result
+                pass
+
+    # the document
+    def findings_entry(c: _Candidate) -> dict:
+        t = tests[c.hyp.name]
+        ex = {k: _fmt(v) for k, v in c.res.values.items() if k in {p.name for p in c.hyp.free}}
+        ex.update({k: v for k, v in c.hyp.fixed.items()})
+        unc = {k: _fmt(v) for k, v in c.res.sigma.items() if k in {p.name for p in c.hyp.free}}
+        unc.update({k: 0 for k in c.hyp.fixed})
+        ev = _evidence(c, t, mismatch, base_held)
+        return {"physics": c.hyp.name, "parameters": ex, "uncertainty": unc,
+                "recalibrated": {k: _fmt(v) for k, v in c.res.values.items() if k not in ex},
+                "error_before": _fmt(base.error), "error_after": _fmt(c.res.error),
+                "heldout_error_before": _fmt(base_held["error"]), "heldout_error_after": _fmt(c.held["error"]),
+                "score": {**t, "chi2_fit": _fmt(c.res.chi2), "n_fit": c.res.n, "chi2_heldout": _fmt(c.held["chi2"]),
+                          "n_heldout": c.held["n"]},
+                "accepted": any(a.hyp.name == c.hyp.name for a in accepted[:1]) or t["accepted"] and False,
+                "relevant_runs": list(c.hyp.relevant), "evidence": ev}
+
+    findings = [findings_entry(c) for c in cands]
+    acc_names = [a.hyp.name for a in accepted]
+    for f in findings:
+        f["accepted"] = f["physics"] in acc_names
+    findings.sort(key=lambda f: (not f["accepted"], -(f["score"]["heldout_chi2_drop"] or -1e300)))
+    for r in rounds[1:]:
+        findings.insert(len(acc_names), {"physics": r["added"], "parameters": {}, "uncertainty": {},
+                                          "score": r, "accepted": True, "evidence": "added on top of the terms above"})
+    # confidence: accepted -> 1 - p of the weakest accepted step; none -> smallest p among candidates
+    if accepted:
+        conf = 1.0 - max(r["p_value"] or 0.0 for r in rounds)
+        verdict_physics = [a.hyp.name.split("+")[-1] for a in accepted]
+    else:
+        ps = [t["p_value"] for t in tests.values() if t["p_value"] is not None]
+        conf = min(ps) if ps else 1.0
+        verdict_physics = ["none"]
+    if unexplained:
+        conf *= 0.5
+    doc: dict[str, Any] = {
+        "schema": SCHEMA,
+        "recording": str(getattr(rec, "path", "") or ""),
+        "error_measure": ERROR_MEASURE if obs.frf else
+        "mean squared relative error of tabulated frequencies and damping ratios (0 perfect, 1 = predicting zero)",
+        "baseline": {"physics": list(spec0.physics),
+                     "recalibrated": {k: _fmt(v) for k, v in base.values.items()},
+                     "uncertainty": {k: _fmt(v) for k, v in base.sigma.items()},
+                     "given": {p.name: _fmt(_given(spec0, p.name)) for p in base_free},
+                     "error_as_given": _fmt(before_all["error"]), "heldout_error_as_given": _fmt(before_held["error"]),
+                     "error": _fmt(base.error), "heldout_error": _fmt(base_held["error"]),
+                     "error_all": _fmt(base_all["error"]),
+                     "chi2_fit": _fmt(base.chi2), "n_fit": base.n, "chi2_heldout": _fmt(base_held["chi2"]),
+                     "n_heldout": base_held["n"]},
+        "mismatch": mismatch,
+        "findings": findings,
+        "verdict": {"physics": verdict_physics, "confidence": round(float(min(max(conf, 0.0), 0.999)), 3),
+                    "unexplained": bool(unexplained),
+                    "heldout_chi2_per_dof": _fmt(red_h), "noise_band_99": [_fmt(lo), _fmt(hi)],
+                    "residual_after": residual_after,
+                    "final_parameters": {k: _fmt(v) for k, v in final_fit.values.items()}},
+        "cannot_tell_apart": cannot,
+        "noise": [{"run": o.run_id, "source": o.noise.source, "dof": _fmt(o.noise.nu),
+                   "chi2_inflation": _fmt(o.noise.inflation), "lines": int(len(o.freq)),
+                   "heldout_lines": int(o.heldout.sum())} for o in obs.frf]
+        + [{"run": o.run_id, "source": f"assumed table scatter: {100 * TABLE_SIGMA_F_REL:g} % on frequencies, "
+            f"{100 * TABLE_SIGMA_ZETA_REL:g} % on damping ratios (tables carry no noise estimate)"} for o in obs.modal],
+        "heldout": "alternating 3 Hz frequency blocks of every FRF run (odd blocks held out); every other row of modal tables",
+        "acceptance": f"held-out F-test p < {ALPHA:g}/{n_cands} (Bonferroni over the candidates) and BIC drop > {BIC_MIN:g}",
+        "mode_tables": {rid: [{k: v for k, v in r.items()} for r in rows] for rid, rows in tables.items()},
+        "band_hz": list(band),
+        "notes": notes + (["modal tables: significance judged against the assumed table scatter above"]
+                          if has_tables else []),
+        "timings_s": {k: round(v, 2) for k, v in timings.items()},
+    }
+    doc["timings_s"]["total_s"] = round(time.perf_counter() - t0, 2)
+    doc = _jsonable(doc)
+    if out_dir is not None:
+        write_outputs(doc, Path(out_dir), obs=obs, spec_before=base.spec, spec_after=final_spec, plots=plots)
+    return doc
+
+
+def _given(spec: ModelSpec, name: str) -> float:
+    from mew.diagnose.evaluate import get_value
+
+    return get_value(spec, name)
+
+
+def _evidence(c: _Candidate, t: dict, mismatch: list[dict], base_held: dict) -> str:
+    parts = []
+    rel = [m for m in mismatch if set(m["runs"]) & set(c.hyp.relevant)]
+    if rel:
+        m = rel[0]
+        parts.append(f"residual at {m['mode']} ({m['band_hz'][0]:g}-{m['band_hz'][1]:g} Hz, {m['signature']}, "
+                     f"share {100 * m['share']:.0f} %)")
+    parts.append(f"held-out chi2 {base_held['chi2']:.0f} -> {c.held['chi2']:.0f} (F = {t['F']:.3g}, p = {t['p_value']:.2g})")
+    parts.append(f"BIC drop {t['bic_drop']:.1f}")
+    parts.append("accepted" if t["accepted"] else "not significant")
+    return "; ".join(parts)
+
+
+def _jsonable(o):
+    if isinstance(o, dict):
+        return {str(k): _jsonable(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_jsonable(v) for v in o]
+    if isinstance(o, (np.floating,)):
+        return _fmt(float(o))
+    if isinstance(o, float):
+        return _fmt(o)
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    if isinstance(o, (np.bool_,)):
+        return bool(o)
+    if isinstance(o, np.ndarray):
+        return _jsonable(o.tolist())
+    return o
+
+
+def write_outputs(doc: dict, out_dir: Path, *, obs=None, spec_before=None, spec_after=None, plots=True) -> Path:
+    """diagnosis.json, report.md and plots into ``out_dir``, written in a temporary sibling directory
+    first and moved into place (nothing half-written looks complete)."""
+    from mew.diagnose.report import make_plots, report_md
+
+    out_dir = Path(out_dir)
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    try:
+        figs = make_plots(doc, tmp, obs, spec_before, spec_after) if plots and obs is not None else []
+        (tmp / "report.md").write_text(report_md(doc, figs), encoding="utf-8")
+        (tmp / "diagnosis.json").write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+        if out_dir.exists():
+            old = out_dir.with_name(out_dir.name + ".old")
+            if old.exists():
+                shutil.rmtree(old)
+            out_dir.rename(old)
+            tmp.rename(out_dir)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            tmp.rename(out_dir)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out_dir

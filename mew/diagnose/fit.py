@@ -1,0 +1,220 @@
+"""Weighted least-squares fit of a model's parameters to measured FRFs and modal tables.
+
+Residuals: for FRF runs the whitened complex residual (H_meas - H_model) / sigma (Re and Im stacked)
+on the selected lines of each run (:mod:`mew.diagnose.data`); for modal-table runs
+(f_meas - f_model) / (s_f f_meas) and (zeta_meas - zeta_model) / (s_z zeta_meas) with the assumed
+table scatter s_f, s_z. Both are divided by sqrt of the noise model's chi^2 inflation, so that a model
+consistent with the noise has chi2/dof = 1.
+
+Parameters: positive ones are fitted in log(p / p0), signed ones (k_v, c_v, hinge_offset_deg) in
+(p - p0) / scale; bounds in the same coordinates. ``scipy.optimize.least_squares`` (trf, 2-point
+Jacobian, few evaluations); the covariance is (J^T J)^-1 chi2/dof at the solution, mapped back to the
+parameters (sigma_p = p sigma_x for log parameters).
+"""
+
+from __future__ import annotations
+
+from contextlib import nullcontext
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from mew.diagnose.evaluate import ModelSpec, get_value, predict_frf, predict_modal, with_values
+from mew.errors import MewInputError, MewPhysicsError
+
+SIGNED = ("k_v", "c_v", "hinge_offset_deg")
+
+
+@dataclass(frozen=True)
+class FreeParam:
+    """A parameter to fit: ``name`` (WheelParams field or ``sensor_mass`` / ``sensor_mass:<sensor>``),
+    bounds [lo, hi] in the parameter's unit, optional start ``x0`` (None: the model's value),
+    ``log`` (None: log unless the name is signed), ``scale`` for linear parameters."""
+
+    name: str
+    lo: float
+    hi: float
+    x0: float | None = None
+    log: bool | None = None
+    scale: float | None = None
+
+    def is_log(self) -> bool:
+        return self.log if self.log is not None else self.name not in SIGNED and self.lo > 0
+
+
+@dataclass
+class FitResult:
+    spec: ModelSpec
+    values: dict[str, float]
+    sigma: dict[str, float]
+    covariance: np.ndarray
+    names: list[str]
+    chi2: float
+    n: int
+    dof: int
+    error: float  # normalised FRF error on the data used (see noise.ERROR_MEASURE); nan without FRFs
+    nfev: int
+    success: bool
+    message: str = ""
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def k(self) -> int:
+        return len(self.names)
+
+    def bic(self) -> float:
+        """n ln(chi2/n) + k ln n on the fitted data."""
+        n = max(self.n, 1)
+        return float(n * np.log(max(self.chi2, 1e-300) / n) + self.k * np.log(n))
+
+
+def _one_blas_thread():
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        return nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
+
+
+def _select(obs, part: str):
+    if part == "all":
+        return np.ones(len(obs.freq), dtype=bool)
+    return obs.heldout if part == "heldout" else ~obs.heldout
+
+
+def residuals(spec: ModelSpec, obs, part: str = "all", runs=None) -> tuple[np.ndarray, float, float]:
+    """(whitened residual vector, numerator, denominator of the normalised error) on ``part`` ('all',
+    'fit' or 'heldout') of the runs (ids) given (all when None). The error is the FRF one
+    (noise.ERROR_MEASURE) when there are FRF runs, else the mean squared relative error of the
+    tabulated frequencies and damping ratios (also 0 = perfect, 1 = predicting zero)."""
+    out, num, den = [], 0.0, 0.0
+    num_m, den_m = 0.0, 0.0
+    for o in obs.frf:
+        if runs is not None and o.run_id not in runs:
+            continue
+        m = _select(o, part)
+        if not np.any(m):
+            continue
+        Hm = predict_frf(spec, o, o.freq[m])
+        d = o.H[:, m] - Hm
+        r = d / o.sigma[:, m] / np.sqrt(o.noise.inflation)
+        out += [r.real.ravel(), r.imag.ravel()]
+        num += float(np.sum(np.abs(d) ** 2))
+        den += float(np.sum(np.abs(o.H[:, m]) ** 2))
+    for o in obs.modal:
+        if runs is not None and o.run_id not in runs:
+            continue
+        paired = predict_modal(spec, o)
+        rr = []
+        for row, mm in zip(o.rows, paired):
+            if part != "all" and row.heldout != (part == "heldout"):
+                continue
+            if mm is None:
+                continue
+            if row.f_hz is not None:
+                rr.append((row.f_hz - mm.f_hz) / (o.sigma_f_rel * row.f_hz))
+                num_m += ((row.f_hz - mm.f_hz) / row.f_hz) ** 2
+                den_m += 1
+            if row.zeta is not None and row.zeta > 0:
+                rr.append((row.zeta - mm.zeta) / (o.sigma_zeta_rel * row.zeta))
+                num_m += ((row.zeta - mm.zeta) / row.zeta) ** 2
+                den_m += 1
+        out.append(np.asarray(rr, dtype=float))
+    v = np.concatenate(out) if out else np.zeros(0)
+    if den == 0:
+        num, den = num_m, den_m
+    return v, num, den
+
+
+def _to_x(p: FreeParam, v: float, v0: float) -> float:
+    if p.is_log():
+        return float(np.log(max(v, 1e-300) / v0))
+    return float((v - v0) / _scale(p, v0))
+
+
+def _from_x(p: FreeParam, x: float, v0: float) -> float:
+    return float(v0 * np.exp(x)) if p.is_log() else float(v0 + x * _scale(p, v0))
+
+
+def _scale(p: FreeParam, v0: float) -> float:
+    if p.scale is not None:
+        return p.scale
+    return abs(v0) if v0 != 0 else max(abs(p.hi - p.lo) / 10, 1e-12)
+
+
+def fit(spec: ModelSpec, free: list[FreeParam], obs, *, part: str = "all", sensor_angles=None,
+        max_nfev: int = 20, starts: list[dict[str, float]] | None = None) -> FitResult:
+    """Fit ``free`` parameters of ``spec`` to ``obs`` (Observations) on ``part`` of the data.
+
+    ``starts``: optional list of alternative starting points (name -> value); the best by cost after
+    one evaluation each is used."""
+    sensor_angles = sensor_angles if sensor_angles is not None else obs.sensor_angles
+    names = [p.name for p in free]
+    ref = {}
+    for p in free:
+        v = get_value(spec, p.name) if p.x0 is None else p.x0
+        if p.is_log() and v <= 0:
+            v = p.x0 if p.x0 and p.x0 > 0 else np.sqrt(p.lo * p.hi)
+        ref[p.name] = min(max(v, p.lo), p.hi) if p.is_log() else v
+    lo = np.array([_to_x(p, p.lo, ref[p.name]) for p in free])
+    hi = np.array([_to_x(p, p.hi, ref[p.name]) for p in free])
+
+    bad_penalty = [None]
+
+    def model(x):
+        return with_values(spec, {p.name: _from_x(p, xi, ref[p.name]) for p, xi in zip(free, x)}, sensor_angles)
+
+    def fun(x):
+        try:
+            r, _, _ = residuals(model(x), obs, part)
+        except (MewInputError, MewPhysicsError, np.linalg.LinAlgError, ValueError):
+            if bad_penalty[0] is None:
+                return np.full(_n_resid(), 1e6)
+            return bad_penalty[0] * 10
+        if bad_penalty[0] is None or len(bad_penalty[0]) != len(r):
+            bad_penalty[0] = np.abs(r) + 1.0
+        return r
+
+    def _n_resid():
+        r, _, _ = residuals(spec, obs, part)
+        return len(r)
+
+    x0 = np.clip(np.zeros(len(free)), lo + 1e-9, hi - 1e-9) if free else np.zeros(0)
+    with _one_blas_thread():
+        if starts:
+            cands = [x0] + [np.clip(np.array([_to_x(p, s.get(p.name, ref[p.name]), ref[p.name]) for p in free]),
+                                    lo + 1e-9, hi - 1e-9) for s in starts]
+            costs = [float(np.sum(fun(c) ** 2)) for c in cands]
+            x0 = cands[int(np.argmin(costs))]
+        if free:
+            sol = least_squares(fun, x0, bounds=(lo, hi), method="trf", max_nfev=max_nfev, x_scale=1.0,
+                                diff_step=1e-3)
+            x, J, nfev, ok, msg = sol.x, sol.jac, sol.nfev, sol.success, sol.message
+        else:
+            x, J, nfev, ok, msg = x0, np.zeros((0, 0)), 1, True, "no free parameters"
+        final = model(x)
+        r, num, den = residuals(final, obs, part)
+    chi2 = float(np.sum(r ** 2))
+    n = len(r)
+    dof = max(n - len(free), 1)
+    cov_x = np.zeros((len(free), len(free)))
+    if free:
+        try:
+            cov_x = np.linalg.pinv(J.T @ J) * max(chi2 / dof, 1.0)
+        except np.linalg.LinAlgError:
+            cov_x = np.full((len(free), len(free)), np.nan)
+    vals = {p.name: _from_x(p, xi, ref[p.name]) for p, xi in zip(free, x)}
+    sig = {}
+    for i, p in enumerate(free):
+        sx = float(np.sqrt(max(cov_x[i, i], 0.0)))
+        sig[p.name] = vals[p.name] * sx if p.is_log() else sx * _scale(p, ref[p.name])
+    err = num / den if den > 0 else float("nan")
+    return FitResult(final, vals, sig, cov_x, names, chi2, n, dof, err, int(nfev), bool(ok), str(msg))
+
+
+def score(spec: ModelSpec, obs, part: str) -> dict:
+    """chi2, n and normalised error of a fixed model on ``part`` of the data."""
+    with _one_blas_thread():
+        r, num, den = residuals(spec, obs, part)
+    return {"chi2": float(np.sum(r ** 2)), "n": int(len(r)), "error": num / den if den > 0 else float("nan")}

@@ -1,0 +1,149 @@
+"""The candidate library: every physics term a baseline model may have left out, as a hypothesis.
+
+Kept apart from the fitting (like pysindy's feature libraries): a :class:`Hypothesis` says which terms
+it adds (and which foundation it replaces), which extra parameters it brings with bounds and starting
+values, and which runs it can matter for. :func:`library` builds the candidates for a baseline and a
+set of observations; :func:`combine` makes a pair (or more) when one term alone is not enough.
+
+    from mew.diagnose.hypotheses import library, combine
+    hyps = library(baseline_spec, observations)        # list[Hypothesis]
+    h = combine(hyps[0], hyps[1])                       # the two together
+
+Baseline recalibration parameters (a parameter error is not missing physics) are in
+:func:`baseline_free`: k_r, k_v, EI, c_r, c_v.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from mew.diagnose.evaluate import ModelSpec, get_value
+from mew.diagnose.fit import FreeParam
+
+FOUNDATION_REPLACING = ("discrete_hinges", "slack_hinges")
+
+
+@dataclass(frozen=True)
+class Hypothesis:
+    """A candidate: ``name`` (term name, or names joined by '+'), ``terms`` added, ``replaces``
+    (terms removed: the smeared foundation when the hinges become discrete), ``free`` parameters,
+    ``fixed`` parameter values, alternative ``starts``, ``relevant`` run ids (where it can change the
+    prediction), ``hub_dofs`` for hub_mass, and a one-line ``why`` (what it models)."""
+
+    name: str
+    terms: tuple[str, ...]
+    replaces: tuple[str, ...] = ()
+    free: tuple[FreeParam, ...] = ()
+    fixed: dict[str, Any] = field(default_factory=dict)
+    starts: tuple[dict[str, float], ...] = ()
+    relevant: tuple[str, ...] = ()
+    hub_dofs: tuple[str, ...] | None = None
+    why: str = ""
+
+    def apply(self, spec: ModelSpec) -> ModelSpec:
+        from dataclasses import replace
+
+        s = spec.with_physics(add=self.terms, remove=self.replaces)
+        if self.hub_dofs is not None:
+            s = replace(s, hub_dofs=self.hub_dofs)
+        return s
+
+    @property
+    def k(self) -> int:
+        return len(self.free)
+
+
+def baseline_free(spec: ModelSpec, *, damping: bool = True) -> list[FreeParam]:
+    """The baseline's own parameters (recalibration): stiffnesses within a factor 3 (k_v signed,
+    within +-3 |k_v|), viscous damping within a factor 20 (c_v signed)."""
+    p = spec.params
+    out = [FreeParam("k_r", p.k_r / 3, p.k_r * 3), FreeParam("EI", p.EI / 3, p.EI * 3)]
+    kv = p.k_v
+    s = max(abs(kv), 0.05 * p.k_r)
+    out.append(FreeParam("k_v", kv - 3 * s, kv + 3 * s, scale=s))
+    if damping:
+        cr, cv = p.damping()
+        cr = cr if cr > 0 else 1000.0
+        out.append(FreeParam("c_r", cr / 20, cr * 20))
+        sc = max(abs(cv), 0.2 * cr)
+        out.append(FreeParam("c_v", cv - 20 * sc, cv + 20 * sc, scale=sc))
+    return out
+
+
+def library(spec: ModelSpec, obs, *, per_sensor_masses: bool = False) -> list[Hypothesis]:
+    """Candidates for the terms not in ``spec.physics`` that can matter for some run of ``obs``."""
+    have = set(spec.physics)
+    runs = obs.runs
+    ids = lambda pred: tuple(r.run_id for r in runs if pred(r.condition))  # noqa: E731
+    frf_ids = tuple(o.run_id for o in obs.frf)
+    out: list[Hypothesis] = []
+    N = spec.params.hinges
+    pitch = 360.0 / N
+    foundation_free = not (have & set(FOUNDATION_REPLACING))
+
+    rel = ids(lambda c: c.get("speed_kmh", 0) > 0)
+    if "rotation" not in have and rel:
+        out.append(Hypothesis("rotation", ("rotation",), relevant=rel,
+                              why="spin: Coriolis and centrifugal terms with hoop tension (ring frame)"))
+    if "pretension" not in have:
+        out.append(Hypothesis("pretension", ("pretension",),
+                              free=(FreeParam("sigma0", -1e6, 5e6, x0=0.0, log=False, scale=1e5),),
+                              relevant=tuple(r.run_id for r in runs),
+                              why="hoop pre-stress sigma0: stiffens n >= 2 as (n^2 - 1)^2"))
+    if "discrete_hinges" not in have and foundation_free:
+        starts = tuple({"hinge_offset_deg": pitch * f, "hinge_width_deg": w}
+                       for f in (0.125, 0.375, 0.625, 0.875) for w in (0.1 * pitch,))
+        out.append(Hypothesis(
+            "discrete_hinges", ("discrete_hinges",), replaces=("smeared_foundation",),
+            free=(FreeParam("hinge_offset_deg", -0.01, pitch + 0.01, x0=0.25 * pitch, log=False, scale=2.0),
+                  FreeParam("hinge_width_deg", 0.0, 0.7 * pitch, x0=0.1 * pitch, log=False, scale=2.0)),
+            fixed={"hinges": N}, starts=starts, relevant=tuple(r.run_id for r in runs),
+            why=f"{N} hinges at their own angles: couples n, p with n +- p a multiple of N, splits pairs with N | 2n"))
+    rel = ids(lambda c: c.get("support") == "ground" and c.get("load_n", 0) > 0)
+    if "slack_hinges" not in have and foundation_free and rel:
+        out.append(Hypothesis(
+            "slack_hinges", ("slack_hinges", "ground_contact"), replaces=("smeared_foundation",),
+            free=(FreeParam("hinge_pretension", 10.0, 1e5, x0=max(get_value(spec, "hinge_pretension"), 10.0)),
+                  FreeParam("hinge_offset_deg", -0.01, pitch + 0.01, x0=0.5 * pitch, log=False, scale=2.0)),
+            relevant=rel, why="tension-only hinges: the lower ones go slack under load"))
+    if "hysteretic_damping" not in have:
+        out.append(Hypothesis("hysteretic_damping", ("hysteretic_damping",),
+                              free=(FreeParam("eta", 1e-4, 0.3, x0=0.01),),
+                              relevant=tuple(r.run_id for r in runs),
+                              why="structural damping, loss factor eta: a damping ratio nearly flat in frequency"))
+    rel = ids(lambda c: c.get("support") == "free")
+    if "hub_mass" not in have and rel:
+        out.append(Hypothesis("hub_mass", ("hub_mass",),
+                              free=(FreeParam("hub_mass", 0.5, 500.0, x0=max(get_value(spec, "hub_mass"), 1.0)),),
+                              relevant=rel, hub_dofs=("x", "z"),
+                              why="free-suspension test: the hub moves (n = 1 rises to the reduced-mass frequency)"))
+    if "sensor_mass" not in have and frf_ids:
+        if per_sensor_masses:
+            free = tuple(FreeParam(f"sensor_mass:{s.name}", 1e-4, 1.0, x0=0.02) for s in obs.recording.sensors)
+        else:
+            free = (FreeParam("sensor_mass", 1e-4, 1.0, x0=0.02),)
+        out.append(Hypothesis("sensor_mass", ("sensor_mass",), free=free, relevant=frf_ids,
+                              why="accelerator masses at the sensor angles (common mass)"))
+    rel = ids(lambda c: c.get("support") == "ground" and c.get("load_n", 0) > 0)
+    if "ground_contact" not in have and rel:
+        out.append(Hypothesis("ground_contact", ("ground_contact",), relevant=rel,
+                              why="static contact with the floor and its linearised constraints (pinned contact)"))
+    return out
+
+
+def combine(*hyps: Hypothesis) -> Hypothesis:
+    """Several hypotheses together (their terms, parameters and relevant runs united)."""
+    terms, repl, free, fixed, rel, starts = [], [], [], {}, [], []
+    hub = None
+    for h in hyps:
+        terms += [t for t in h.terms if t not in terms]
+        repl += [t for t in h.replaces if t not in repl]
+        names = {p.name for p in free}
+        free += [p for p in h.free if p.name not in names]
+        fixed.update(h.fixed)
+        rel += [r for r in h.relevant if r not in rel]
+        starts += list(h.starts)
+        hub = h.hub_dofs if h.hub_dofs is not None else hub
+    return Hypothesis("+".join(h.name for h in hyps), tuple(terms), tuple(repl), tuple(free), fixed,
+                      tuple(starts), tuple(rel), hub, "; ".join(h.why for h in hyps))

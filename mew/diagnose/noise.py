@@ -1,0 +1,116 @@
+"""Noise model of measured FRFs and the whitened residuals the diagnosis works on.
+
+Per FRF line and sensor, ``sigma`` is the standard deviation of each of Re H and Im H of the
+averaged estimate (so E|H_est - H|^2 = 2 sigma^2). Sources, best first:
+
+1. ``FrfData.noise_var`` (hit-to-hit scatter, unbiased; n hits give 2(n - 1) degrees of freedom per
+   line);
+2. ``FrfData.noise_var_coherence`` scaled by n/(n - 1) (the coherence form is biased low by (n-1)/n,
+   see :mod:`mew.io.frf`);
+3. for FRFs given without either (UFF FRF files carry no noise slot), the local roughness of H: the
+   second difference across lines, Delta2 H = H[k-1] - 2 H[k] + H[k+1], has E|Delta2|^2 = 12 sigma^2
+   for white noise and nearly no contribution from the FRF itself wherever a mode spans many lines;
+   the median over a window (robust to the few lines at sharp peaks) divided by ln 2 (median of an
+   exponential variable) gives the variance.
+
+Few-hits inflation: a variance estimated with nu degrees of freedom makes the whitened chi^2 of a
+perfect model come out inflated by nu / (nu - 2) (the mean of 1/chi2_nu). With 3 hits nu = 4 per line,
+an inflation of 2. So the per-line variances are pooled over +-k neighbouring lines (a running mean
+of the variance): nu grows to about 2 (n - 1) (2 k + 1) and the inflation to a few percent;
+:func:`expected_chi2_per_component` returns the factor that remains and the diagnosis divides by it.
+
+Error measure reported everywhere: the normalised squared error
+``||H_meas - H_model||^2 / ||H_meas||^2`` over the lines used (0 = perfect, 1 = as bad as predicting
+zero response).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.ndimage import median_filter, uniform_filter1d
+
+from mew.io.types import FrfData
+
+#: default half-width (lines) of the pooling window of the variance estimate
+POOL_LINES = 4
+#: variance floor as a fraction of the row's median variance (no line may claim a perfect measurement)
+FLOOR_REL = 0.05
+
+ERROR_MEASURE = "normalised squared error ||H_meas - H_model||^2 / ||H_meas||^2 (0 perfect, 1 = predicting zero)"
+
+
+@dataclass
+class NoiseModel:
+    """sigma (n_sensors, n_freq): std of Re and of Im of each line; ``nu``: degrees of freedom of
+    the pooled variance estimate (inf when the noise is known); ``source``: where it came from."""
+
+    sigma: np.ndarray
+    nu: float
+    source: str
+
+    @property
+    def inflation(self) -> float:
+        return expected_chi2_per_component(self.nu)
+
+
+def expected_chi2_per_component(nu: float) -> float:
+    """E[x^2 / s^2] for x ~ N(0, 1) and s^2 an independent variance estimate with nu dof: nu/(nu - 2)."""
+    if not np.isfinite(nu):
+        return 1.0
+    return float(nu / (nu - 2)) if nu > 2 else 10.0
+
+
+def pool(var: np.ndarray, k: int = POOL_LINES) -> np.ndarray:
+    """Running mean of a variance over +-k lines along the last axis (edges reflected)."""
+    if k <= 0:
+        return np.asarray(var, dtype=float)
+    return uniform_filter1d(np.asarray(var, dtype=float), size=2 * k + 1, axis=-1, mode="nearest")
+
+
+def roughness_variance(H: np.ndarray, window: int = 41) -> np.ndarray:
+    """Per-line variance of each of Re and Im from the second difference of H (module doc, source 3)."""
+    H = np.atleast_2d(H)
+    d2 = np.zeros(H.shape)
+    d2[:, 1:-1] = np.abs(H[:, :-2] - 2 * H[:, 1:-1] + H[:, 2:]) ** 2
+    d2[:, 0], d2[:, -1] = d2[:, 1], d2[:, -2]
+    med = median_filter(d2, size=(1, min(window, H.shape[1]) | 1), mode="nearest")
+    return med / np.log(2.0) / 12.0
+
+
+def noise_model(frf: FrfData, k: int = POOL_LINES, *, window: int = 41) -> NoiseModel:
+    """Noise model of an FRF set (module doc): pooled per-line sigma, its dof and its source."""
+    n = max(int(frf.n_hits), 1)
+    if frf.noise_var is not None and n > 1:
+        var, nu, src = pool(frf.noise_var, k), 2.0 * (n - 1) * (2 * k + 1), f"hit-to-hit scatter ({n} hits)"
+    elif frf.noise_var_coherence is not None and n > 1:
+        var = pool(frf.noise_var_coherence * n / (n - 1), k)
+        nu, src = 2.0 * (n - 1) * (2 * k + 1), f"coherence ({n} hits)"
+    else:
+        var = roughness_variance(frf.H, window)
+        # the median over `window` lines of |Delta2|^2 (2 dof each, neighbours correlated): ~window/3 independent
+        nu, src = 2.0 * window / 3.0, "line-to-line roughness (no hit scatter or coherence in the data)"
+    var = np.asarray(var, dtype=float)
+    floor = FLOOR_REL * np.median(var, axis=1, keepdims=True)
+    var = np.maximum(var, np.maximum(floor, 1e-300))
+    return NoiseModel(np.sqrt(var), float(nu), src)
+
+
+def whitened(H_meas: np.ndarray, H_model: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+    """Complex whitened residual r = (H_meas - H_model) / sigma (Re and Im each ~ N(0, 1) if right)."""
+    return (H_meas - H_model) / sigma
+
+
+def normalised_error(H_meas: np.ndarray, H_model: np.ndarray) -> float:
+    """||H_meas - H_model||^2 / ||H_meas||^2 (see ERROR_MEASURE)."""
+    den = float(np.sum(np.abs(H_meas) ** 2))
+    return float(np.sum(np.abs(H_meas - H_model) ** 2) / den) if den > 0 else float("nan")
+
+
+def chi2_band(dof: int, level: float = 0.99) -> tuple[float, float]:
+    """Two-sided sampling band of chi2/dof for a model consistent with the noise."""
+    from scipy.stats import chi2
+
+    a = (1 - level) / 2
+    return float(chi2.ppf(a, dof) / dof), float(chi2.ppf(1 - a, dof) / dof)

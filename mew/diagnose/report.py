@@ -1,0 +1,129 @@
+"""report.md and the plots of a diagnosis (matplotlib, Agg backend)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+def _num(v, fmt=".4g"):
+    return "-" if v is None else format(v, fmt)
+
+
+def report_md(doc: dict, figs: list[str]) -> str:
+    b, v = doc["baseline"], doc["verdict"]
+    L = ["# MEW model-vs-test diagnosis", "", f"Recording: `{doc.get('recording', '')}`", "",
+         f"**Verdict: {', '.join(v['physics'])}** (confidence {v['confidence']:.3g}; "
+         f"{'a residual above the noise remains unexplained' if v['unexplained'] else 'the remaining residual is consistent with the noise'}).",
+         "", f"Error measure: {doc['error_measure']}.", f"Held-out data: {doc['heldout']}.",
+         f"Acceptance rule: {doc['acceptance']}.", "",
+         "## Baseline", "", f"Physics: {', '.join(b['physics'])}.", "",
+         "| parameter | given | recalibrated | 1 sigma |", "|---|---|---|---|"]
+    for k, val in b["recalibrated"].items():
+        L.append(f"| {k} | {_num(b['given'].get(k))} | {_num(val)} | {_num(b['uncertainty'].get(k))} |")
+    L += ["", f"Error as given {_num(b['error_as_given'])} (held-out {_num(b['heldout_error_as_given'])}); "
+          f"recalibrated {_num(b['error'])} (held-out {_num(b['heldout_error'])}).", "",
+          "## Where the recalibrated baseline misses", ""]
+    if doc["mismatch"]:
+        L += ["| band [Hz] | mode | runs | sensors | share | signature |", "|---|---|---|---|---|---|"]
+        for m in doc["mismatch"]:
+            L.append(f"| {m['band_hz'][0]:g}-{m['band_hz'][1]:g} | {m['mode']} | {', '.join(m['runs'])} | "
+                     f"{', '.join(m['sensors'][:6])} | {100 * m['share']:.0f} % | {m['signature']} |")
+    else:
+        L.append("Nowhere significantly: the residual is within the noise.")
+    L += ["", "## Candidates (best first)", "",
+          "| physics | accepted | parameters | held-out error before -> after | held-out chi2 drop | p | BIC drop |",
+          "|---|---|---|---|---|---|---|"]
+    for f in doc["findings"]:
+        s = f["score"]
+        pars = ", ".join(f"{k} = {_num(val)} +- {_num(f['uncertainty'].get(k))}" for k, val in f["parameters"].items())
+        L.append(f"| {f['physics']} | {'yes' if f['accepted'] else 'no'} | {pars} | "
+                 f"{_num(f.get('heldout_error_before'))} -> {_num(f.get('heldout_error_after'))} | "
+                 f"{_num(s.get('heldout_chi2_drop'))} | {_num(s.get('p_value'), '.2g')} | {_num(s.get('bic_drop'))} |")
+    L += ["", "## Adequacy", "",
+          f"Held-out chi2/dof of the final model {_num(v['heldout_chi2_per_dof'])}; 99 % band for a model "
+          f"consistent with the noise {_num(v['noise_band_99'][0])}..{_num(v['noise_band_99'][1])}."]
+    if v["unexplained"] and v.get("residual_after"):
+        L.append("Remaining residual: " + "; ".join(f"{m['mode']} {m['band_hz'][0]:g}-{m['band_hz'][1]:g} Hz "
+                                                     f"({m['signature']}, {100 * m['share']:.0f} %)" for m in v["residual_after"]))
+    if doc.get("cannot_tell_apart"):
+        L += ["", "## What this recording cannot tell apart", ""] + [f"- {c}" for c in doc["cannot_tell_apart"]]
+    L += ["", "## Mode tables (model after recalibration vs measured)", ""]
+    for rid, rows in doc.get("mode_tables", {}).items():
+        L += [f"Run `{rid}`:", "", "| n | model f [Hz] | model zeta [%] | measured f [Hz] | measured zeta [%] | MAC |",
+              "|---|---|---|---|---|---|"]
+        for r in rows:
+            ms = r["measured"] or [{"f_hz": None, "zeta": None, "mac": None}]
+            for m in ms:
+                L.append(f"| {r['n']} | {r['f_model']:.2f} | {100 * r['zeta_model']:.2f} | {_num(m['f_hz'], '.2f')} | "
+                         f"{_num(None if m['zeta'] is None else 100 * m['zeta'], '.2f')} | {_num(m['mac'], '.2f')} |")
+        L.append("")
+    L += ["## Noise model", ""] + [f"- {n['run']}: {n['source']}" for n in doc["noise"]]
+    if doc.get("notes"):
+        L += ["", "## Notes", ""] + [f"- {n}" for n in doc["notes"]]
+    if figs:
+        L += ["", "## Plots", ""] + [f"![{Path(f).stem}]({f})" for f in figs]
+    L.append("")
+    return "\n".join(L)
+
+
+def make_plots(doc: dict, out: Path, obs, spec_before, spec_after) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from mew.diagnose.evaluate import predict_frf
+
+    figs = []
+    for o in obs.frf[:3]:
+        idx = list(range(len(o.channels)))[:: max(1, len(o.channels) // 3)][:3]
+        f = o.full.freq
+        m = (f >= doc["band_hz"][0]) & (f <= doc["band_hz"][1])
+        f = f[m]
+        Hb = predict_frf(spec_before, o, f)
+        Ha = predict_frf(spec_after, o, f)
+        fig, axes = plt.subplots(len(idx), 1, figsize=(8, 2.6 * len(idx)), squeeze=False)
+        for ax, i in zip(axes[:, 0], idx):
+            ax.semilogy(f, np.abs(o.full.H[i, m]), "k", lw=0.8, label="measured")
+            ax.semilogy(f, np.abs(Hb[i]), "b--", lw=0.8, label="baseline (recalibrated)")
+            ax.semilogy(f, np.abs(Ha[i]), "r", lw=0.8, label="final model")
+            ax.set_ylabel(f"|H| {o.channels[i].name}")
+        axes[0, 0].legend(fontsize=7)
+        axes[0, 0].set_title(f"run {o.run_id}")
+        axes[-1, 0].set_xlabel("frequency [Hz]")
+        fig.tight_layout()
+        name = f"frf_{o.run_id}.png"
+        fig.savefig(out / name, dpi=90)
+        plt.close(fig)
+        figs.append(name)
+    if obs.frf:
+        fig, ax = plt.subplots(figsize=(8, 3))
+        for o in obs.frf:
+            for spec, ls in ((spec_before, "--"), (spec_after, "-")):
+                H = predict_frf(spec, o)
+                r = np.sum(np.abs((o.H - H) / o.sigma) ** 2, axis=0) / (2 * len(o.channels) * o.noise.inflation)
+                ax.semilogy(o.freq, r, ls, lw=0.8, label=f"{o.run_id} {'baseline' if ls == '--' else 'final'}")
+        ax.axhline(1.0, color="k", lw=0.5)
+        ax.set_xlabel("frequency [Hz]")
+        ax.set_ylabel("whitened residual / line")
+        ax.legend(fontsize=6)
+        fig.tight_layout()
+        fig.savefig(out / "residual.png", dpi=90)
+        plt.close(fig)
+        figs.append("residual.png")
+    pars = doc["verdict"].get("final_parameters", {})
+    if pars:
+        fig, ax = plt.subplots(figsize=(6, 0.4 * len(pars) + 1))
+        given = doc["baseline"]["given"]
+        names = list(pars)
+        ratio = [pars[k] / given[k] if given.get(k) not in (None, 0) else 1.0 for k in names]
+        ax.barh(names, ratio)
+        ax.axvline(1.0, color="k", lw=0.5)
+        ax.set_xlabel("final / given")
+        fig.tight_layout()
+        fig.savefig(out / "parameters.png", dpi=90)
+        plt.close(fig)
+        figs.append("parameters.png")
+    return figs
