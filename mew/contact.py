@@ -192,6 +192,7 @@ def attach_contact(system, load: float):
 
         taut = np.ones(system.params.hinges, dtype=bool)
         base = [t for t in system.physics if t != "ground_contact"]
+        nr = system.basis.n_ring
         seen: dict[bytes, tuple[float, object, object, np.ndarray]] = {}
         for _ in range(4 * system.params.hinges):
             sys_t = assemble(system.params, base, harmonics=system.basis.n_max, include_n0=system.basis.include_n0,
@@ -208,6 +209,17 @@ def attach_contact(system, load: float):
                 # a cycle: some hinge sits exactly at its slack point (T0 + kappa w = 0), where on/off
                 # states cannot settle; keep the state with the smallest violation and say so
                 best = min(seen.values(), key=lambda v: v[0])
+                if best[0] > 1e-3 * max(load, system.params.hinge_pretension, 1.0):
+                    # not a hinge at its slack point: no taut/slack set obeys the tension-only law
+                    kmin = float(np.linalg.eigvalsh(np.real(best[1].mats.K[:nr, :nr]))[0])
+                    why = (f"; with hinges slack the ring's static stiffness is not positive definite (lowest "
+                           f"eigenvalue {kmin:.3g} N/m): the static state would be unstable"
+                           + (f" (k_v = {system.params.k_v:g} N/m^2 < 0 is only held by all hinges together)"
+                              if system.params.k_v < 0 else "")) if kmin <= 0 else ""
+                    raise MewPhysicsError(
+                        f"slack hinges at load_n = {load:g} N: no taut/slack state satisfies the tension-only "
+                        f"law (smallest tension violation {best[0]:.3g} N){why}"
+                    )
                 _, sys_t, c, taut = best
                 system.notes.append(
                     f"slack hinges: a hinge sits at its slack point (tension violation {best[0]:.3g} N kept)"
