@@ -32,9 +32,9 @@ damping). The truth differs from it by
                                                                     nominal hard hit [bandwidths]
   ============================  ==================================  ====================================
 
-  "In band" means every non-rigid mode up to ``f_band`` (360 Hz: n = 1..8 of the 12-hinge wheel,
-  clear of n = 9 near 400 Hz for any
-  parameter error). The size is measured
+  "In band" means every non-rigid mode up to ``f_band`` (230 Hz: n = 1..6 of the 12-hinge wheel, the
+  modes of the paper's Table 4, clear of n = 7 near 257 Hz for any parameter error; modes above
+  the band may show the effect more strongly). The size is measured
   between the truth with and without the effect (modes from :func:`mew.modes.modes`, matched in
   frequency order), bandwidths those of the mode without it; the parameter is solved by brentq.
 
@@ -82,7 +82,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import brentq
 
-from mew.errors import MewInputError
+from mew.errors import MewInputError, MewPhysicsError
 from mew.frf import frf
 from mew.io.types import Excitation, FrfData, Run, Sensor, TimeData
 from mew.io.write import write_recording
@@ -91,7 +91,7 @@ from mew.modes import Mode, modes
 from mew.params import SensorMass, WheelParams, paper_wheel
 from mew.simulate import HalfSine
 from mew.system import System, assemble
-from mew.terms.hinges import hinge_constants, hinge_rows
+from mew.terms.hinges import hinge_constants
 
 #: effects the generator can switch on (names are the physics-term vocabulary)
 EFFECTS: tuple[str, ...] = ("hysteretic_damping", "discrete_hinges", "sensor_mass", "hub_mass", "rotation",
@@ -237,19 +237,36 @@ def describing_gain(a: np.ndarray, x0: float) -> np.ndarray:
     return g
 
 
-def hinge_gain_system(system: System, gains: np.ndarray) -> System:
-    """The slack-hinge system with hinge j's spring and dashpot scaled by gains[j] (1 = taut, 0 = slack)."""
-    ctx = system.context()
-    kr, kv, cr, cv = hinge_constants(ctx)
+def hinge_contributions(system: System) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(K_j, C_j) that hinge j adds to a slack-hinge system: all taut minus all taut but j.
+
+    Taken as differences of assemblies (not rebuilt here), so they follow the term's own rules (e.g.
+    a negative k_v kept smeared).
+    """
+    if "slack_hinges" not in system.physics:
+        raise MewInputError("hinge contributions need the 'slack_hinges' term")
+    n = system.params.hinges
+    out = []
+    for j in range(n):
+        mask = np.ones(n, dtype=bool)
+        mask[j] = False
+        other = _assemble(system.params, system.physics, system.basis.n_max, taut=mask,
+                          hub_dofs=system.basis.hub_dofs or None)
+        out.append((system.mats.K - other.mats.K, system.mats.C - other.mats.C))
+    return out
+
+
+def hinge_gain_system(system: System, gains: np.ndarray,
+                      contributions: list[tuple[np.ndarray, np.ndarray]] | None = None) -> System:
+    """The all-taut slack-hinge ``system`` with hinge j's spring and dashpot scaled by gains[j]
+    (1 = taut, 0 = slack); ``contributions`` from :func:`hinge_contributions` (computed if None)."""
+    if contributions is None:
+        contributions = hinge_contributions(system)
     mats = system.mats.copy()
-    for j, g in enumerate(np.asarray(gains, dtype=float)):
-        if g == 1.0:
-            continue
-        pv, pw, wts = hinge_rows(ctx, j)
-        Sw = (pw * wts[:, None]).T @ pw
-        Sv = (pv * wts[:, None]).T @ pv
-        mats.K -= (1.0 - g) * (kr * Sw + kv * Sv)
-        mats.C -= (1.0 - g) * (cr * Sw + cv * Sv)
+    for g, (Kj, Cj) in zip(np.asarray(gains, dtype=float), contributions):
+        if g != 1.0:
+            mats.K -= (1.0 - g) * Kj
+            mats.C -= (1.0 - g) * Cj
     return replace(system, mats=mats)
 
 
@@ -265,12 +282,13 @@ def hinge_peak_deflection(system: System, hit: HalfSine, fs: float, n_fft: int) 
     return np.clip(-x.min(axis=1), 0.0, None)
 
 
-def slack_system(system: System, hit: HalfSine, fs: float, n_fft: int) -> tuple[System, np.ndarray]:
-    """Equivalent linearisation of the slack-hinge truth for one hit: (system, hinge gains)."""
+def slack_system(system: System, hit: HalfSine, fs: float, n_fft: int,
+                 contributions: list[tuple[np.ndarray, np.ndarray]] | None = None) -> tuple[System, np.ndarray]:
+    """Equivalent linearisation of the (all-taut) slack-hinge truth for one hit: (system, hinge gains)."""
     a = hinge_peak_deflection(system, hit, fs, n_fft)
     kr = hinge_constants(system.context())[0]
     g = describing_gain(a, system.params.hinge_pretension / kr)
-    return hinge_gain_system(system, g), g
+    return hinge_gain_system(system, g, contributions), g
 
 
 # ------------------------------------------------------------------------------------------------
@@ -282,7 +300,7 @@ def _band_modes(system: System, f_max: float) -> list[Mode]:
     return [m for m in modes(system, method="dense") if m.kind != "rigid" and 0 < m.f_hz <= f_max]
 
 
-def effect_size(ref: System, eff: System, metric: str, f_band: float = 360.0) -> tuple[float, dict[str, Any]]:
+def effect_size(ref: System, eff: System, metric: str, f_band: float = 230.0) -> tuple[float, dict[str, Any]]:
     """Size of an effect (see module docstring) and where: (value, {mode, f_hz, bandwidth_hz}).
 
     ``split``: largest (f_hi - f_lo) / (2 zeta f) over the mode pairs of the axisymmetric ``ref``;
@@ -323,7 +341,7 @@ def _n_fft(fs: float, duration: float) -> int:
 
 
 def calibrate(params: WheelParams, effect: str, target: float, *, angles: tuple[float, ...],
-              harmonics: int = 16, f_band: float = 360.0, offset_deg: float = 0.0,
+              harmonics: int = 16, f_band: float = 230.0, offset_deg: float = 0.0,
               hard_hit: HalfSine | None = None, fs: float = 2048.0, n_fft: int = 16384
               ) -> tuple[float, dict[str, Any]]:
     """Solve the effect's parameter so that its size equals ``target`` (brentq, log-parameter).
@@ -347,10 +365,11 @@ def calibrate(params: WheelParams, effect: str, target: float, *, angles: tuple[
         ref = taut
         a = hinge_peak_deflection(taut, hard_hit, fs, n_fft)
         kr = hinge_constants(taut.context())[0]
+        contrib = hinge_contributions(taut)
 
         def build(v: float) -> System:
             g = describing_gain(a, v / kr)
-            return hinge_gain_system(replace(taut, params=replace(taut.params, hinge_pretension=v)), g)
+            return hinge_gain_system(replace(taut, params=replace(taut.params, hinge_pretension=v)), g, contrib)
 
         lo, hi, name = 1e-4 * kr * a.max(), kr * a.max(), "hinge_pretension"
     else:
@@ -371,7 +390,7 @@ def calibrate(params: WheelParams, effect: str, target: float, *, angles: tuple[
     def g(logv: float) -> float:
         try:
             return effect_size(ref, build(math.exp(logv)), metric, f_band)[0] - target
-        except MewInputError:  # so strong that modes left the band: larger than any target
+        except (MewInputError, MewPhysicsError):  # modes left the band or went unstable: too strong
             return 1e3
 
     a_, b_ = math.log(lo), math.log(hi)
@@ -456,7 +475,7 @@ def run_plans(effect: str | None, speed_kmh: float = 0.0, *, soft_n: float = 150
 def make_recording(out_dir: str | Path, effect: str | None, level: str = "milder", seed: int = 0, *,
                    n_sensors: int = 10, fs: float = 2048.0, duration: float = 4.0, hits: int = 3,
                    hinges: int = 12, noise: float | None = None, force_noise: float = 0.002,
-                   param_error: float = 0.03, harmonics: int = 16, f_band: float = 360.0,
+                   param_error: float = 0.03, harmonics: int = 16, f_band: float = 230.0,
                    pulse_s: float = 1.2e-3, soft_n: float = 150.0, hard_n: float = 1500.0,
                    frf_runs: bool = False, angles: tuple[float, ...] | None = None
                    ) -> tuple[Path, dict[str, Any]]:
@@ -517,6 +536,7 @@ def make_recording(out_dir: str | Path, effect: str | None, level: str = "milder
             sys_p, eff = truth_p, effect
         system = truth_system(sys_p, eff, harmonics=harmonics, speed_kmh=plan.speed_kmh)
         H_run = None if effect == "slack_hinges" else grid_frf(system, angles, f)
+        contrib = hinge_contributions(system) if effect == "slack_hinges" else None
         force = np.empty((hits, n_samples))
         resp = np.empty((len(angles), hits, n_samples))
         hit_info = []
@@ -526,7 +546,7 @@ def make_recording(out_dir: str | Path, effect: str | None, level: str = "milder
             info: dict[str, Any] = {"peak_n": amp, "pulse_s": hit.duration}
             sys_k, H_k = system, H_run
             if effect == "slack_hinges":
-                sys_k, gains = slack_system(system, hit, fs, n_fft)
+                sys_k, gains = slack_system(system, hit, fs, n_fft, contrib)
                 info["hinge_gains"] = [float(x) for x in gains]
                 if plan.level == "soft" and np.any(gains < 1.0):
                     raise MewInputError("a soft hit slackened a hinge: lower soft_n")
@@ -539,7 +559,7 @@ def make_recording(out_dir: str | Path, effect: str | None, level: str = "milder
         td = TimeData(fs=fs, force=force, responses={s.name: resp[i] for i, s in enumerate(sensors)},
                       quantities={s.name: "acceleration" for s in sensors})
         cond = {"hinges": hinges, "support": "free", "load_n": 0.0, "speed_kmh": round(plan.speed_kmh, 6),
-                "excitation_level": plan.level}
+                "excitation_level": float(plan.amplitude_n)}  # nominal peak force [N]
         runs.append((Run(id=plan.id, condition=cond, excitation=exc, file=f"{plan.id}.uff"), td))
         run_truth.append({"id": plan.id, "effect_on": bool(on and effect is not None), "hits": hit_info,
                           "speed_kmh": plan.speed_kmh})
@@ -589,4 +609,4 @@ def write_truth(path: str | Path, truth: dict[str, Any]) -> Path:
 
 __all__ = ["EFFECTS", "LEVELS", "METRIC", "make_recording", "calibrate", "effect_size", "synth_hit",
            "grid_frf", "sensor_angles", "baseline_params", "perturbed_params", "truth_system",
-           "slack_system", "describing_gain", "hinge_gain_system", "antialias", "run_plans", "write_truth"]
+           "slack_system", "describing_gain", "hinge_gain_system", "hinge_contributions", "antialias", "run_plans", "write_truth"]
