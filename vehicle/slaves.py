@@ -136,8 +136,7 @@ class StateSpaceWheel:
         self._u = np.zeros(4)
         self._f_static = static_suspension_force(self.load_n, self.hub_mass, self.ring_mass)
         self._cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
-        self._y = np.zeros(len(OUTPUTS))
-        self._update_outputs(self._x, self._u)
+        self._y = self._update_outputs(self._x, self._u)
 
     def set_inputs(self, f_susp: float, z_road: float, z_road_dot: float, z_road_ddot: float) -> None:
         """Inputs of the next step (see module docstring); F_susp converted to the upward perturbation."""
