@@ -226,9 +226,8 @@ class LinearModalSlave(TableSlave):
         # two-sided bands go into the step matrix (rows r); one-sided ones are checked in Python
         self._band_rows: list[tuple[str, int, float, float, str, str]] = []  # (kind, index, lo, hi, name, unit)
         self._open_bands: list[tuple[int, float, float, str, str]] = []
-        candidates = [("y", j, s) for j, s in enumerate(self._outputs)]
-        if self.check_input_range:
-            candidates += [("u", k, s) for k, s in enumerate(self._inputs)]
+        candidates = [("u", k, s) for k, s in enumerate(self._inputs)] if self.check_input_range else []
+        candidates += [("y", j, s) for j, s in enumerate(self._outputs)]  # causes before effects
         for kind, idx, s in candidates:
             lo, hi = float(s.min), float(s.max)
             where = (ya + idx) if kind == "y" else (n + idx)
@@ -310,13 +309,20 @@ class LinearModalSlave(TableSlave):
         self._buf[: ss.n_states] = x0
 
     def _refresh_outputs(self) -> None:
-        """Outputs for the present state and inputs (after ``set_real`` changed an input)."""
+        """Outputs for the present state and inputs (after ``set_real`` changed an input).
+
+        With a non-finite input the outputs keep their last values (the next ``do_step`` reports
+        the input and returns fmi2Discard), so no NaN ever reaches the importer.
+        """
         buf, z, wy, _ = self._views[self._k]
-        np.dot(self._CDy, z, out=wy)
-        jf = self._jf
-        if jf >= 0:
-            buf[self._i_flag] = 1.0 if buf[self._ya + jf] < 0.0 else 0.0
-        self._tail = buf[self._ya :].tolist()
+        with np.errstate(invalid="ignore", over="ignore"):
+            y = self._CDy @ z
+        if math.isfinite(float(np.sum(y))):
+            wy[:] = y
+            jf = self._jf
+            if jf >= 0:
+                buf[self._i_flag] = 1.0 if buf[self._ya + jf] < 0.0 else 0.0
+            self._tail = buf[self._ya :].tolist()
         self._stale = False
 
     def _fail(self, message: str) -> None:
