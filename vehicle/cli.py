@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import os
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from mew.errors import MewInputError
@@ -50,9 +51,11 @@ def find_fmu() -> Path:
 
 
 def _sweep(hinges, classes, speeds, seeds, duration: float, step: float, workers: int | None,
-           scheduler: str | None, out: Path, fmu: Path) -> int:
+           scheduler: str | None, out: Path, fmu: Path | Callable[[], Path]) -> int:
     classes = [str(c).upper() for c in classes]
-    cases = make_cases(hinges, speeds, classes, seeds, duration_s=duration, dt=step)
+    cases = make_cases(hinges, speeds, classes, seeds, duration_s=duration, dt=step)  # validates first
+    if callable(fmu):
+        fmu = fmu()
     if workers is None and scheduler is None:
         workers = max(1, min(os.cpu_count() or 1, len(cases)))
     t0 = time.perf_counter()
@@ -71,7 +74,7 @@ def _sweep(hinges, classes, speeds, seeds, duration: float, step: float, workers
 def run(args: argparse.Namespace) -> int:
     """``mew ride`` (module docstring)."""
     return _sweep(args.hinges, args.road_class, args.speed_kmh, args.seeds, args.duration, args.step,
-                  args.workers, args.scheduler, Path(args.out), find_fmu())
+                  args.workers, args.scheduler, Path(args.out), find_fmu)
 
 
 def demo(args: argparse.Namespace) -> int:

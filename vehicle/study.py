@@ -382,7 +382,8 @@ def summarize(rows: Sequence[dict[str, Any]], metric: str = "awk_rms") -> tuple[
         if len(common) >= 2:
             d = np.array([by_h[second][s] - by_h[best][s] for s in common])
             # identical per-seed differences: no scatter at all, the difference is certain (p = 0)
-            p_value = float(stats.ttest_rel(d, np.zeros_like(d)).pvalue) if np.std(d) > 0 else 0.0
+            certain = np.std(d) <= 1e-12 * max(abs(float(np.mean(d))), 1e-300)
+            p_value = 0.0 if certain else float(stats.ttest_rel(d, np.zeros_like(d)).pvalue)
         exceeds = diff > pooled if pooled > 0 else None
         significant = bool(exceeds) and p_value is not None and p_value < 0.05
         entry.update(runner_up=second, worst_hinges=worst, diff=diff, diff_pct=100 * diff / m2 if m2 else 0.0,
