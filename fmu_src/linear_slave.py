@@ -245,6 +245,9 @@ class LinearModalSlave(TableSlave):
         buf[n + m] = 1.0
         self._bufs[1][n + m] = 1.0
         self._views = tuple((b, b[:nz], b[ya : ya + p], b[ya:]) for b in self._bufs)
+        # per current buffer k: (next buffer, its tail view, current [x; u; 1] view, next k)
+        self._plan = tuple((self._views[1 - k][0], self._views[1 - k][3], self._views[k][1], 1 - k)
+                           for k in (0, 1))
         self._tail = buf[ya:].tolist()
         self._q0 = p + 1  # start of [c, r, -r] in the tail list
         self._in_slot = {self._vr[s.name]: n + k for k, s in enumerate(self._inputs)}
@@ -327,6 +330,7 @@ class LinearModalSlave(TableSlave):
 
     def _fail(self, message: str) -> None:
         self._failure = message
+        self._h = math.nan
         self.log(message, Fmi2Status.error)
 
     # ------------------------------------------------------------------ FMI life cycle
@@ -353,14 +357,11 @@ class LinearModalSlave(TableSlave):
     def do_step(self, current_time: float, step_size: float) -> bool:
         """Advance the state exactly over ``step_size`` seconds with the inputs held (ZOH)."""
         try:
-            if self._failure is not None:
-                self.log(self._failure, Fmi2Status.error)
-                return False
+            # a failed instance keeps _h = NaN, so it always takes the _select_step path
             if step_size != self._h and not self._select_step(current_time, step_size):
                 return False
-            k = 1 - self._k
-            nxt, _, _, nxt_tail = self._views[k]
-            np.dot(self._M, self._views[self._k][1], out=nxt)
+            nxt, nxt_tail, z, k = self._plan[self._k]
+            np.dot(self._M, z, out=nxt)
             tail = nxt_tail.tolist()
             if not max(tail[self._q0 :]) <= 1.0 or self._open_bands:
                 why = self._check_failure(nxt)
@@ -386,6 +387,10 @@ class LinearModalSlave(TableSlave):
             return False
 
     def _select_step(self, t: float, h: float) -> bool:
+        if self._failure is not None:
+            self._h = math.nan
+            self.log(self._failure, Fmi2Status.error)
+            return False
         M = self._cache.get(h)
         if M is None:
             if not (math.isfinite(h) and h > 0.0):
@@ -563,6 +568,8 @@ class LinearModalSlave(TableSlave):
                     self._allocate(n=0, u=saved[n_saved : n_saved + m])
             self._initialised = bool(state["initialised"])
             self._failure = state["failure"]
+            if self._failure is not None:
+                self._h = math.nan
             if not live:
                 return
             if saved.shape != (self._i_flag + 1,):
