@@ -1,8 +1,9 @@
 """Per-step cost of pythonfmu FMUs under a hand-written fmpy master loop, against the empty-FMU floor.
 
 Each row runs ``setReal / doStep / getReal`` through fmpy's ``FMU2Slave`` for ``--steps`` steps of
-1 ms after a warm-up, ``--repeat`` times, and reports the fastest repeat in microseconds per step
-(the machine is shared, so the minimum is the honest estimate of the cost). Rows:
+1 ms after a warm-up, ``--repeat`` times (the repeats of all rows interleaved), and reports the
+fastest repeat in microseconds per step (the machine is shared, so the minimum is the honest
+estimate of the cost). Rows:
 
 * the empty FMU (``MEWEmpty``: one Real input, one Real output, ``do_step`` returns True): the fixed
   cost of fmpy + pythonfmu, once with 1 input / 1 output value per step and once with the wheel's
@@ -49,32 +50,37 @@ class Case:
     raw: bool = False
 
 
-def per_step_us(case: Case, steps: int, warmup: int, repeat: int) -> float:
-    """Fastest-repeat cost of one setReal/doStep/getReal step, microseconds."""
-    md = fmpy.read_model_description(str(case.fmu))
-    unzipdir = fmpy.extract(str(case.fmu))
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
-                    instanceName="bench")
-    fmu.instantiate()
-    fmu.setupExperiment(startTime=0.0)
-    fmu.enterInitializationMode()
-    for name, value in case.integers.items():
-        fmu.setInteger([vr[name]], [value])
-    fmu.exitInitializationMode()
-    in_vr = [vr[n] for n in case.inputs]
-    out_vr = [vr[n] for n in case.outputs]
-    values = [0.0] * len(in_vr)
-    n_in, n_out = len(in_vr), len(out_vr)
-    in_arr, in_val = (fmi2ValueReference * n_in)(*in_vr), (fmi2Real * n_in)()
-    out_arr, out_val = (fmi2ValueReference * n_out)(*out_vr), (fmi2Real * n_out)()
-    set_real, do_step, get_real, c = fmu.fmi2SetReal, fmu.fmi2DoStep, fmu.fmi2GetReal, fmu.component
-    h, t = 1e-3, 0.0
-    best = float("inf")
-    for r in range(repeat + 1):
-        n = warmup if r == 0 else steps
+class Runner:
+    """One instantiated FMU and its master loop for one :class:`Case`."""
+
+    def __init__(self, case: Case) -> None:
+        self.case = case
+        md = fmpy.read_model_description(str(case.fmu))
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        self.fmu = fmu = FMU2Slave(guid=md.guid, unzipDirectory=fmpy.extract(str(case.fmu)),
+                                   modelIdentifier=md.coSimulation.modelIdentifier, instanceName=case.label)
+        fmu.instantiate()
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        for name, value in case.integers.items():
+            fmu.setInteger([vr[name]], [value])
+        fmu.exitInitializationMode()
+        self.in_vr = [vr[n] for n in case.inputs]
+        self.out_vr = [vr[n] for n in case.outputs]
+        self.t = 0.0
+        self.best = float("inf")
+
+    def run(self, n: int) -> float:
+        """Run n steps of 1 ms; return microseconds per step."""
+        fmu, in_vr, out_vr = self.fmu, self.in_vr, self.out_vr
+        values = [0.0] * len(in_vr)
+        n_in, n_out = len(in_vr), len(out_vr)
+        in_arr, in_val = (fmi2ValueReference * n_in)(*in_vr), (fmi2Real * n_in)()
+        out_arr, out_val = (fmi2ValueReference * n_out)(*out_vr), (fmi2Real * n_out)()
+        set_real, do_step, get_real, c = fmu.fmi2SetReal, fmu.fmi2DoStep, fmu.fmi2GetReal, fmu.component
+        h, t = 1e-3, self.t
         start = time.perf_counter()
-        if case.raw:
+        if self.case.raw:
             for k in range(n):
                 in_val[0] = 1.0 if k & 1024 else -1.0
                 set_real(c, in_arr, n_in, in_val)
@@ -88,19 +94,33 @@ def per_step_us(case: Case, steps: int, warmup: int, repeat: int) -> float:
                 fmu.doStep(t, h)
                 fmu.getReal(out_vr)
                 t += h
-        elapsed = (time.perf_counter() - start) / n * 1e6
-        if r > 0:
-            best = min(best, elapsed)
-    fmu.terminate()
-    fmu.freeInstance()
-    return best
+        self.t = t
+        return (time.perf_counter() - start) / n * 1e6
+
+    def close(self) -> None:
+        self.fmu.terminate()
+        self.fmu.freeInstance()
+
+
+def measure(cases: list[Case], steps: int, warmup: int, repeat: int) -> list[float]:
+    """Fastest-repeat microseconds per step of every case; repeats interleave the cases so that
+    load from other processes hits them alike."""
+    runners = [Runner(c) for c in cases]
+    for r in runners:
+        r.run(warmup)
+    for _ in range(repeat):
+        for r in runners:
+            r.best = min(r.best, r.run(steps))
+    for r in runners:
+        r.close()
+    return [r.best for r in runners]
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=20_000)
     parser.add_argument("--warmup", type=int, default=2_000)
-    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--repeat", type=int, default=5)
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="mew_fmu_bench_") as tmp:
         empty = build_fmu(Path(tmp), EMPTY_SCRIPT)
@@ -114,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
             Case("wheel FMU, 40 states, ctypes arrays", wheel, WHEEL_INPUTS, WHEEL_OUTPUTS,
                  {"n_ring_modes": 18}, 40, raw=True),
         ]
-        results = [(c, per_step_us(c, args.steps, args.warmup, args.repeat)) for c in cases]
+        results = list(zip(cases, measure(cases, args.steps, args.warmup, args.repeat), strict=True))
     floor_1 = results[0][1]
     floor_io = results[1][1]
     print(f"fmpy FMU2Slave master loop, {args.steps} steps x {args.repeat} repeats (fastest), h = 1 ms")
