@@ -252,7 +252,10 @@ class FmuWheel:
         self.messages: list[str] = []
         self._fmu = None
         try:
-            md = read_model_description(str(path))
+            try:
+                md = read_model_description(str(path))
+            except Exception as exc:  # noqa: BLE001 - fmpy raises bare Exception/ValidationError/BadZipFile
+                raise MewInputError(f"not a readable FMU ({exc})", where=str(path)) from None
             vars_ = {v.name: v for v in md.modelVariables}
             missing = [n for n in (*self.PARAMETERS, *INPUTS, *OUTPUTS) if n not in vars_]
             if missing:
