@@ -58,8 +58,14 @@ def solve_static_contact(basis, K: np.ndarray, f0: np.ndarray, load: float, *, g
     KinvH = np.linalg.solve(K, Hg.T)
     Cg = Hg @ KinvH
     r0 = R * np.cos(tg) + Hg @ q0
+    # Primal active set for the convex QP min 1/2 F Cg F - r0 F, F >= 0, sum F = load (its KKT
+    # conditions are the contact conditions, the gap being the multiplier of F >= 0). F stays
+    # feasible throughout; a step toward an equality solution with negative forces stops at the first
+    # force that reaches zero (ratio test) -- jumping to it and dropping only the most negative point
+    # cycles for multi-point contact of soft rings.
     active = [int(np.argmax(r0))]
     F = np.zeros(tg.size)
+    F[active[0]] = load
     depth = 0.0
     for _ in range(4 * tg.size):
         A = np.array(sorted(active))
@@ -72,7 +78,14 @@ def solve_static_contact(basis, K: np.ndarray, f0: np.ndarray, load: float, *, g
         sol = np.linalg.lstsq(S, rhs, rcond=None)[0]
         FA, depth = sol[:na], sol[na]
         if FA.min() < -1e-12 * load and na > 1:
-            active.remove(int(A[np.argmin(FA)]))
+            cur = F[A]
+            neg = FA < 0
+            alpha = float(np.min(cur[neg] / (cur[neg] - FA[neg])))
+            F[A] = cur + alpha * (FA - cur)
+            drop = A[neg & (F[A] <= 1e-12 * load)]
+            for i in drop if drop.size else A[[np.argmin(F[A])]]:
+                active.remove(int(i))
+                F[i] = 0.0
             continue
         F[:] = 0.0
         F[A] = FA
