@@ -48,7 +48,7 @@ from mew.diagnose.fit import FitResult, fit, score
 from mew.diagnose.hypotheses import Hypothesis, baseline_free, combine, library
 from mew.diagnose.locate import locate
 from mew.diagnose.noise import ERROR_MEASURE, chi2_band
-from mew.errors import MewInputError, MewWarning
+from mew.errors import MewInputError, MewPhysicsError, MewWarning
 from mew.io import Recording
 from mew.model import ModelDescription, load_model, model_from_dict
 
@@ -89,6 +89,9 @@ class _Candidate:
 
 def _test(base_held: dict, base_fit: FitResult, cand: _Candidate, n_cands: int) -> dict:
     k = max(cand.hyp.k, 1)
+    if not math.isfinite(cand.held["chi2"]):
+        return {"heldout_chi2_drop": None, "F": None, "p_value": None, "bic_drop": None, "k": cand.hyp.k,
+                "accepted": False, "failed": cand.res.message}
     drop = base_held["chi2"] - cand.held["chi2"]
     nh = max(cand.held["n"], 1)
     F = (drop / k) / max(cand.held["chi2"] / nh, 1e-300)
@@ -99,14 +102,47 @@ def _test(base_held: dict, base_fit: FitResult, cand: _Candidate, n_cands: int) 
             "k": cand.hyp.k, "accepted": bool(accept)}
 
 
-def _fit_hyp(spec: ModelSpec, hyp: Hypothesis, obs: Observations, base_free_names, max_nfev: int) -> _Candidate:
-    s = hyp.apply(spec)
+def _fit_hyp(spec: ModelSpec, hyp: Hypothesis, obs: Observations, extra_free=(), max_nfev: int = 12,
+             start_from: ModelSpec | None = None, prefit: dict | None = None) -> _Candidate:
+    """Add ``hyp`` to ``spec`` and fit it with the baseline's parameters (and ``extra_free``), starting
+    from ``start_from``'s parameter values when given (a previous fit)."""
+    s = hyp.apply(start_from if start_from is not None else spec)
     if hyp.fixed:
         s = replace(s, params=replace(s.params, **{k: v for k, v in hyp.fixed.items()}))
-    free = [*baseline_free(s), *hyp.free]
-    res = fit(s, free, obs, part="fit", max_nfev=max_nfev, starts=list(hyp.starts) or None)
-    held = score(res.spec, obs, "heldout")
+    names = set()
+    free = []
+    for p in [*baseline_free(spec), *extra_free, *hyp.free]:
+        if p.name not in names:
+            names.add(p.name)
+            free.append(replace(p, x0=None) if start_from is not None and p.name in _fitted_names(start_from) else p)
+    starts = _grid_starts(s, list(hyp.starts))
+    try:
+        res = fit(s, free, obs, part="fit", max_nfev=max_nfev, starts=starts, prefit=prefit)
+        held = score(res.spec, obs, "heldout")
+    except (MewPhysicsError, MewInputError, np.linalg.LinAlgError) as exc:
+        # the physics refuses this model at these data (e.g. an unstable mode): a candidate that failed
+        res = FitResult(s, {}, {}, np.zeros((0, 0)), [], float("inf"), 1, 1, float("nan"), 0, False, str(exc))
+        held = {"chi2": float("inf"), "n": 1, "error": float("nan")}
     return _Candidate(hyp, res, held)
+
+
+def _grid_starts(spec: ModelSpec, starts: list[dict]) -> list[dict]:
+    """Starting points: the hypothesis's own (or none) times a 3 x 3 grid of k_r, EI (+-3 %): a term that
+    moves the peaks leaves local minima of the FRF misfit in the stiffnesses (seen with discrete hinges)."""
+    p = spec.params
+    base = starts or [{}]
+    grid = ((1.0, 1.0), (0.97, 1.0), (1.03, 1.0), (1.0, 0.97), (1.0, 1.03))
+    return [dict(st, k_r=p.k_r * a, EI=p.EI * b) for st in base for a, b in grid]
+
+
+def _fitted_names(spec: ModelSpec) -> set:
+    return {"k_r", "k_v", "EI", "c_r", "c_v", "eta", "sigma0", "hub_mass", "hinge_offset_deg", "hinge_width_deg",
+            "hinge_pretension", "sensor_mass"}
+
+
+def _Named(h: Hypothesis, combo: Hypothesis) -> Hypothesis:
+    """``h`` named as an addition to ``combo`` (its terms only: combo's are already in the start model)."""
+    return replace(h, name=f"{combo.name}+{h.name.split('+')[-1]}")
 
 
 def _blind_pairs(spec: ModelSpec, obs: Observations, f_hi: float) -> list[str]:
@@ -165,19 +201,22 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
         before_all = score(spec0, obs, "all")
         before_held = score(spec0, obs, "heldout")
         base_free = baseline_free(spec0)
-        base = fit(spec0, base_free, obs, part="fit", max_nfev=max_nfev * 2)
+        base = fit(spec0, base_free, obs, part="fit", max_nfev=max_nfev * 2, starts=_grid_starts(spec0, []))
         base_held = score(base.spec, obs, "heldout")
         base_all = score(base.spec, obs, "all")
         timings["recalibrate_s"] = time.perf_counter() - t0
 
         # 3. locate
-        mismatch, tables = locate(base.spec, obs, f_hi=band[1])
+        measured: dict = {}
+        mismatch, tables = locate(base.spec, obs, f_hi=band[1], measured_out=measured)
         timings["locate_s"] = time.perf_counter() - t0
 
         # 4. candidates, greedy forward selection
         hyps = library(spec0, obs)
         n_cands = max(len(hyps), 1)
-        cands = [_fit_hyp(spec0, h, obs, None, max_nfev) for h in hyps]
+        prefit = {k: [f for f in v if band[0] <= f <= band[1]] for k, v in measured.items()}
+        prefit = {k: v for k, v in prefit.items() if v} or None
+        cands = [_fit_hyp(spec0, h, obs, max_nfev=max_nfev, prefit=prefit) for h in hyps]
         timings["candidates_s"] = time.perf_counter() - t0
         tests = {c.hyp.name: _test(base_held, base, c, n_cands) for c in cands}
         accepted: list[_Candidate] = []
@@ -190,18 +229,24 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
             if not good:
                 break
             best = min(good, key=lambda c: c.held["chi2"])
+            # polish the accepted model before trying more terms on top of it
+            acc_free = [p for a in [*accepted, best] for p in a.hyp.free]
+            pol = fit(best.res.spec, [*baseline_free(spec0), *{p.name: replace(p, x0=None) for p in acc_free}.values()],
+                      obs, part="fit", max_nfev=max_nfev * 3)
+            if pol.chi2 < best.res.chi2:
+                best = _Candidate(best.hyp, pol, score(pol.spec, obs, "heldout"))
             accepted.append(best)
             rounds.append({"added": best.hyp.name, **trial[best.hyp.name]})
             current_fit, current_held = best.res, best.held
-            pool = [c for c in pool if c is not best]
+            pool = [c for c in pool if c is not best and c.hyp.name != best.hyp.name]
             if not pool or len(accepted) >= MAX_TERMS:
                 break
             combo = combine(*[a.hyp for a in accepted])
             # the remaining candidates on top of what is accepted
-            pool = [_fit_hyp(spec0, combine(combo, c.hyp), obs, None, max_nfev) for c in pool
+            acc_free = [p for a in accepted for p in a.hyp.free]
+            pool = [_fit_hyp(spec0, _Named(c.hyp, combo), obs, extra_free=acc_free, max_nfev=max_nfev,
+                             start_from=best.res.spec) for c in pool
                     if not (set(c.hyp.replaces) & set(combo.replaces))]
-            for c in pool:
-                c.hyp = replace(c.hyp, name=c.hyp.name)  # keep the combined name for the tests
         final = accepted[-1] if accepted else None
         final_spec = final.res.spec if final else base.spec
         final_fit = final.res if final else base
@@ -256,7 +301,8 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
     acc_names = [a.hyp.name for a in accepted]
     for f in findings:
         f["accepted"] = f["physics"] in acc_names
-    findings.sort(key=lambda f: (not f["accepted"], -(f["score"]["heldout_chi2_drop"] or -1e300)))
+    findings.sort(key=lambda f: (not f["accepted"], -(f["score"]["heldout_chi2_drop"]
+                                                      if f["score"]["heldout_chi2_drop"] is not None else -1e300)))
     for r in rounds[1:]:
         findings.insert(len(acc_names), {"physics": r["added"], "parameters": {}, "uncertainty": {},
                                           "score": r, "accepted": True, "evidence": "added on top of the terms above"})
@@ -325,6 +371,8 @@ def _evidence(c: _Candidate, t: dict, mismatch: list[dict], base_held: dict) -> 
         m = rel[0]
         parts.append(f"residual at {m['mode']} ({m['band_hz'][0]:g}-{m['band_hz'][1]:g} Hz, {m['signature']}, "
                      f"share {100 * m['share']:.0f} %)")
+    if t.get("failed"):
+        return f"could not be evaluated: {t['failed']}"
     parts.append(f"held-out chi2 {base_held['chi2']:.0f} -> {c.held['chi2']:.0f} (F = {t['F']:.3g}, p = {t['p_value']:.2g})")
     parts.append(f"BIC drop {t['bic_drop']:.1f}")
     parts.append("accepted" if t["accepted"] else "not significant")

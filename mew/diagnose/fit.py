@@ -110,7 +110,8 @@ def residuals(spec: ModelSpec, obs, part: str = "all", runs=None) -> tuple[np.nd
         for row, mm in zip(o.rows, paired):
             if part != "all" and row.heldout != (part == "heldout"):
                 continue
-            if mm is None:
+            if mm is None:  # nothing to pair with: a fixed large residual (keeps the vector length)
+                rr += [100.0] * ((row.f_hz is not None) + (row.zeta is not None and row.zeta > 0))
                 continue
             if row.f_hz is not None:
                 rr.append((row.f_hz - mm.f_hz) / (o.sigma_f_rel * row.f_hz))
@@ -125,6 +126,19 @@ def residuals(spec: ModelSpec, obs, part: str = "all", runs=None) -> tuple[np.nd
     if den == 0:
         num, den = num_m, den_m
     return v, num, den
+
+
+def count_residuals(obs, part: str = "all") -> int:
+    """Length of the residual vector of ``residuals`` on ``part`` (independent of the model)."""
+    n = 0
+    for o in obs.frf:
+        n += 2 * len(o.channels) * int(np.sum(_select(o, part)))
+    for o in obs.modal:
+        for row in o.rows:
+            if part != "all" and row.heldout != (part == "heldout"):
+                continue
+            n += (row.f_hz is not None) + (row.zeta is not None and row.zeta > 0)
+    return n
 
 
 def _to_x(p: FreeParam, v: float, v0: float) -> float:
@@ -143,12 +157,33 @@ def _scale(p: FreeParam, v0: float) -> float:
     return abs(v0) if v0 != 0 else max(abs(p.hi - p.lo) / 10, 1e-12)
 
 
+def modal_prefit_residuals(spec: ModelSpec, obs, measured: dict) -> np.ndarray:
+    """Relative distance (in 1 % units) of every measured mode frequency to the nearest model mode
+    of its run: a smooth, wide-basin objective that brings a model into the FRF fit's basin when a
+    term moves peaks by more than their bandwidth."""
+    from mew.diagnose.evaluate import model_modes
+
+    out = []
+    for o in obs.frf:
+        fs = measured.get(o.run_id) or []
+        if not fs:
+            continue
+        fm = np.array([m.f_hz for m in model_modes(spec, o.condition, f_max=max(fs) * 1.3) if m.kind != "hub"])
+        if fm.size == 0:
+            out.append(np.full(len(fs), 100.0))
+            continue
+        out.append(np.array([np.min(np.abs(fm - f)) / (0.01 * f) for f in fs]))
+    return np.concatenate(out) if out else np.zeros(0)
+
+
 def fit(spec: ModelSpec, free: list[FreeParam], obs, *, part: str = "all", sensor_angles=None,
-        max_nfev: int = 20, starts: list[dict[str, float]] | None = None) -> FitResult:
+        max_nfev: int = 20, starts: list[dict[str, float]] | None = None,
+        prefit: dict | None = None) -> FitResult:
     """Fit ``free`` parameters of ``spec`` to ``obs`` (Observations) on ``part`` of the data.
 
     ``starts``: optional list of alternative starting points (name -> value); the best by cost after
-    one evaluation each is used."""
+    one evaluation each is used. ``prefit``: {run id: measured mode frequencies}: first fit the
+    stiffness-like parameters to those (:func:`modal_prefit_residuals`), then the FRFs."""
     sensor_angles = sensor_angles if sensor_angles is not None else obs.sensor_angles
     names = [p.name for p in free]
     ref = {}
@@ -177,8 +212,7 @@ def fit(spec: ModelSpec, free: list[FreeParam], obs, *, part: str = "all", senso
         return r
 
     def _n_resid():
-        r, _, _ = residuals(spec, obs, part)
-        return len(r)
+        return count_residuals(obs, part)
 
     x0 = np.clip(np.zeros(len(free)), lo + 1e-9, hi - 1e-9) if free else np.zeros(0)
     with _one_blas_thread():
@@ -187,6 +221,19 @@ def fit(spec: ModelSpec, free: list[FreeParam], obs, *, part: str = "all", senso
                                     lo + 1e-9, hi - 1e-9) for s in starts]
             costs = [float(np.sum(fun(c) ** 2)) for c in cands]
             x0 = cands[int(np.argmin(costs))]
+        if free and prefit:
+            def fun_m(x):
+                try:
+                    return modal_prefit_residuals(model(x), obs, prefit)
+                except (MewInputError, MewPhysicsError, np.linalg.LinAlgError, ValueError):
+                    return np.full(sum(len(v) for v in prefit.values()), 100.0)
+            try:
+                c0 = float(np.sum(fun(x0) ** 2))
+                pre = least_squares(fun_m, x0, bounds=(lo, hi), method="trf", max_nfev=30, diff_step=1e-3)
+                if float(np.sum(fun(pre.x) ** 2)) < c0:
+                    x0 = np.clip(pre.x, lo + 1e-9, hi - 1e-9)
+            except ValueError:
+                pass
         if free:
             sol = least_squares(fun, x0, bounds=(lo, hi), method="trf", max_nfev=max_nfev, x_scale=1.0,
                                 diff_step=1e-3)

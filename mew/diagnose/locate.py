@@ -68,20 +68,37 @@ def mode_table(spec: ModelSpec, o, meas: list[dict], f_hi: float) -> list[dict]:
     for g in groups:
         f0 = float(np.mean([m.f_hz for m in g]))
         Psi = np.array([R @ m.shape[: R.shape[1]] for m in g]).T
+        pair = len(g) == 2
         cand = []
         for j, mm in enumerate(meas):
-            if j in used or abs(mm["f_hz"] - f0) > 0.12 * f0:
+            # a split may move the members far apart: a pair takes modes within 30 % whose shapes lie in
+            # its two-dimensional subspace (MAC >= 0.8); a single mode takes the best within 12 %
+            if j in used or abs(mm["f_hz"] - f0) > (0.3 if pair else 0.12) * f0:
                 continue
             mac = _mac_subspace(np.asarray(mm["shape"]), Psi)
+            if abs(mm["f_hz"] - f0) > 0.12 * f0 and not mac >= 0.8:
+                continue
             cand.append((j, mac))
-        want = 2 if len(g) == 2 else 1
+        want = 2 if pair else 1
         cand.sort(key=lambda t: -(np.nan_to_num(t[1]) - abs(meas[t[0]]["f_hz"] - f0) / f0))
         paired = [c for c in cand if not (c[1] < 0.5)][:want]
         if not paired and cand:
             paired = cand[:1]
         for j, _ in paired:
             used.add(j)
+        oriented = None
+        if pair and len(paired) == 1 and Psi.shape[1] == 2:
+            # a degenerate pair driven at one point responds in the shape oriented to the exciter;
+            # a measured shape in the pair's subspace but turned away from it has an orientation of
+            # its own: the pair is split (by hinges, masses, ...) even if one member is unseen
+            e = _rows(system, o.exc_angle_deg, o.exc_direction)
+            pe = np.array([e @ m.shape[: R.shape[1]] for m in g])
+            psi_e = Psi @ pe
+            phi = np.asarray(meas[paired[0][0]]["shape"])
+            mac_e = abs(np.vdot(psi_e, phi)) ** 2 / max(np.real(np.vdot(psi_e, psi_e) * np.vdot(phi, phi)), 1e-300)
+            oriented = float(mac_e)
         rows.append({"n": int(g[0].n), "kind": g[0].kind, "pair": len(g) == 2, "f_model": f0,
+                     "mac_to_exciter_orientation": oriented,
                      "zeta_model": float(np.mean([m.zeta for m in g])),
                      "measured": [{"f_hz": meas[j]["f_hz"], "zeta": meas[j]["zeta"], "mac": mac}
                                   for j, mac in sorted(paired, key=lambda t: meas[t[0]]["f_hz"])]})
@@ -101,7 +118,8 @@ def _corr(x, y) -> float:
     return float(np.corrcoef(x, y)[0, 1])
 
 
-def locate(spec: ModelSpec, obs, *, f_hi: float = 250.0, tables: dict | None = None) -> tuple[list[dict], dict]:
+def locate(spec: ModelSpec, obs, *, f_hi: float = 250.0, tables: dict | None = None,
+           measured_out: dict | None = None) -> tuple[list[dict], dict]:
     """Mismatch list (FORMATS.md ``mismatch`` entries, largest share first) and the mode tables
     {run id: mode_table rows} used for the signatures (measured modes extracted here unless given)."""
     groups: dict[str, dict] = {}
@@ -110,7 +128,10 @@ def locate(spec: ModelSpec, obs, *, f_hi: float = 250.0, tables: dict | None = N
         ex = _excess(spec, o)
         ms = [m for m in model_modes(spec, o.condition, f_max=f_hi * 1.2) if m.kind != "hub"]
         if o.run_id not in tables:
-            tables[o.run_id] = mode_table(spec, o, measured_modes(o, f_hi * 1.05), f_hi)
+            meas = measured_modes(o, f_hi * 1.05)
+            if measured_out is not None:
+                measured_out[o.run_id] = [m["f_hz"] for m in meas]
+            tables[o.run_id] = mode_table(spec, o, meas, f_hi)
         fm = np.array([m.f_hz for m in ms]) if ms else np.zeros(1)
         bw = np.array([max(m.zeta, 0.01) * m.f_hz for m in ms]) if ms else np.ones(1)
         for k, f in enumerate(o.freq):
@@ -188,6 +209,12 @@ def _signatures(obs, tables: dict, groups: dict) -> dict[str, str]:
             r = split[0]
             pct = 100 * (r["measured"][1]["f_hz"] - r["measured"][0]["f_hz"]) / r["f_model"]
             sig[key] = f"split peak ({pct:.1f} %)"
+            continue
+        turned = [r for _, r in lst if r["pair"] and len(r["measured"]) == 1 and r["measured"][0]["mac"] >= 0.9
+                  and r.get("mac_to_exciter_orientation") is not None and r["mac_to_exciter_orientation"] < 0.8]
+        if turned:
+            sig[key] = ("split peak (one member seen: its shape is turned away from the exciter, "
+                        f"MAC to the exciter-oriented shape {turned[0]['mac_to_exciter_orientation']:.2f})")
             continue
         xs, ys = {"speed_kmh": [], "load_n": [], "level": []}, []
         for rid, r in lst:
