@@ -97,10 +97,16 @@ def point_rows(system: System, angle_deg: float, direction: str, relative: bool 
 
 
 def road_mode(system: System) -> np.ndarray:
-    """Static constraint mode of the road: H^T q = -1 (every contact point up by 1 m), least energy."""
-    H = system.contact.H
+    """Static constraint mode of the road: H^T q = -1 (every contact point up by 1 m), least energy.
+
+    The hub coordinates are held (Craig-Bampton: the hub is the other boundary coordinate), so a road
+    height alone already deforms the ring and loads the hub; the road's velocity and acceleration add
+    the damping and inertia of that deformation.
+    """
+    nr = system.basis.n_ring
+    H = system.contact.H[:nr]
     n, m = H.shape
-    K = np.real(system.mats.K)
+    K = np.real(system.mats.K)[:nr, :nr]
     KKT = np.zeros((n + m, n + m))
     KKT[:n, :n] = K
     KKT[:n, n:] = H
@@ -109,8 +115,10 @@ def road_mode(system: System) -> np.ndarray:
     try:
         sol = np.linalg.solve(KKT, rhs)
     except np.linalg.LinAlgError as exc:
-        raise MewInputError("the road constraint mode is singular (a free hub in x or psi with contact?)") from exc
-    return sol[:n]
+        raise MewInputError("the road constraint mode is singular") from exc
+    q = np.zeros(system.size)
+    q[:nr] = sol[:n]
+    return q
 
 
 def build(system: System, inputs, outputs, T: np.ndarray | None = None) -> SecondOrderModel:
