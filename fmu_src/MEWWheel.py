@@ -1,41 +1,191 @@
 """pythonfmu slave script of the MEW wheel FMU (``MEWWheel.fmu``, model identifier ``MEWWheel``).
 
 The file name is the FMU's Python module name: it must stay unique among all FMUs loaded in one
-process (pythonfmu 0.7.0 imports it by name, and a second FMU with the same script name would get the
-first one's module). The physics comes from ``state_space_factory``; until ``mew`` provides the
-reduced ring model it is the toy quarter wheel of :mod:`fmu_src.quarter_wheel`.
+process (pythonfmu 0.7.0 imports it by name). Variables, signs and frame: :mod:`fmu_src.wheel_model`.
+
+In contact the wheel is the exact-ZOH linear model of :class:`fmu_src.linear_slave.LinearModalSlave`.
+With ``unilateral`` true (which needs a tread spring, ``tread_stiffness`` > 0), a step that ends with a
+negative contact force releases the tread: the wheel flies (:func:`mew.wheel.flight_wheel`, the same
+states with the tread spring off and the static load no longer carried) until the tread is compressed
+again. Both models share their states, so the switches are exact. With ``unilateral`` false that step
+returns fmi2Discard with a message.
 """
 
 from __future__ import annotations
 
-from typing import ClassVar
+import math
+from typing import Any, ClassVar
 
-from fmu_src.linear_slave import LinearModalSlave
+import numpy as np
+from pythonfmu.enums import Fmi2Status
+
+from fmu_src.linear_slave import DISCARD_OPTION, LinearModalSlave, LinearStateSpace, zoh_discretise
 from fmu_src.modeldescription import VarSpec
-from fmu_src.quarter_wheel import QUARTER_WHEEL_VARIABLES, quarter_wheel_state_space
+from fmu_src.wheel_model import (
+    DEFLECTIONS,
+    WHEEL_VARIABLES,
+    build_wheel,
+    static_suspension_force,
+    to_table_model,
+)
 
 
 class MEWWheel(LinearModalSlave):
-    """Mechanical elastic wheel, vertical in-plane dynamics, as an exact-ZOH linear state space."""
+    """Mechanical elastic wheel on the ground: the reduced REF ring model with the hub inside."""
 
     description = (
-        "Non-pneumatic mechanical elastic wheel (hub inside the FMU): vertical dynamics as a linear "
-        "state space advanced exactly (zero-order hold). Heights up positive from the static "
-        "equilibrium; F_contact positive in compression. Placeholder dynamics: toy quarter wheel."
+        "Non-pneumatic mechanical elastic wheel (ring on elastic foundation, Wang et al. 2016), loaded on "
+        "flat ground, hub inside: reduced modal state space (Eq. 60 Arnoldi modes, Craig-Bampton), "
+        "advanced exactly (zero-order hold). Ground-fixed frame; heights up positive from the static "
+        "equilibrium; F_susp is the suspension force on the hub, positive downward, total; contact_force "
+        "the road's upward force on the ring, total."
     )
     author = "mew project"
     version = "0.1.0"
     license = "MIT"
-    VARIABLES: ClassVar[tuple[VarSpec, ...]] = QUARTER_WHEEL_VARIABLES
-    state_space_factory = staticmethod(quarter_wheel_state_space)
-    contact_force_output = "F_contact"
+    VARIABLES: ClassVar[tuple[VarSpec, ...]] = WHEEL_VARIABLES
+    contact_force_output = "contact_force"
     contact_lost_output = "contact_lost"
     doc_validity = (
-        "Linear about the static equilibrium under F_static with the contact point pinned to the road. "
-        "Valid while F_contact stays positive (contact_lost = 0) and every output stays inside its "
-        "[min, max] band; outside it do_step returns fmi2Discard."
+        "Linear about the static equilibrium under load_n with a single pinned contact point (the static "
+        "contact of the published parameters is a single point at every load checked, 1-60 kN). Valid "
+        "while |hub_z| < 0.3 m and ring deflections stay within 30 mm (7 % of R); outside, do_step "
+        "returns fmi2Discard. The torsional n = 0 harmonic is excluded (k_v < 0 makes it unstable). "
+        "Rolling contact uses the axisymmetric (smeared) hinges only: discrete hinges would make the "
+        "system time-periodic and are refused while rolling. Off the ground (unilateral) the flying "
+        "wheel is linear too; touch-down is plastic."
     )
     doc_sources = (
-        "DESIGN.md section 6 (interface, reduction plan)",
-        "fmu_src/quarter_wheel.py (placeholder toy dynamics until mew's reduced model is plugged in)",
+        "Q. Wang, Y. Zhao, F. Lin, H. Fu, X. Du, Research on vibration characteristics and its key "
+        "influencing factors of new mechanical elastic wheel, J. Vibroengineering 18(8), 2016 (Eq. 7-64, "
+        "Tables 1, 3, 4)",
+        "mew: mew.wheel.loaded_wheel / flight_wheel (physics), fmu_src.wheel_model (interface)",
     )
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self._flight: np.ndarray | None = None  # flight state, None while in contact
+        self._fw = None
+        self._flight_cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+
+    # ------------------------------------------------------------------ model
+    def build_state_space(self, params) -> LinearStateSpace:
+        lw, fw, p = build_wheel(params)
+        f_static = static_suspension_force(params["load_n"], p)
+        model, x_c = to_table_model(lw.ss, float(params["load_n"]), f_static)
+        self._params[DISCARD_OPTION] = not bool(params["unilateral"])
+        self._fw, self._x_c, self._f_static, self._load = fw, x_c, f_static, float(params["load_n"])
+        self._flight = None
+        self._flight_cache = {}
+        if fw is not None:
+            names = list(fw.ss.output_labels)
+            self._f_out = [names.index(n) for n in ("hub_z", "hub_v", "hub_a")]
+            self._f_w = [names.index(n) for n in DEFLECTIONS]
+            self._f_pen = names.index("penetration")
+            table = [s.name for s in self._outputs]
+            self._slots_hub = [table.index(n) for n in ("hub_z", "hub_v", "hub_a")]
+            self._slot_contact = table.index("contact_force")
+            self._slots_w = [table.index(n) for n in DEFLECTIONS]
+        for note in lw.notes:
+            self.log(f"MEWWheel: {note}", Fmi2Status.ok)
+        self.log(f"MEWWheel: {model.n_states} states, {int(params['hinges'])} hinges, load {self._load:g} N, "
+                 f"speed {float(params['speed_kmh']):g} km/h, ring mass {p.ring_mass:.2f} kg", Fmi2Status.ok)
+        return model
+
+    # ------------------------------------------------------------------ stepping
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        if self._fw is None:
+            return super().do_step(current_time, step_size)
+        try:
+            if self._flight is None:
+                if not super().do_step(current_time, step_size):
+                    return False
+                if self._tail[self._p] >= 1.0:  # the contact force went negative: take off
+                    self._flight = self._buf[: self._n] + self._x_c  # same states, perturbation form
+                    self._flight_outputs(self._inputs_now())
+                return True
+            return self._flight_step(current_time, step_size)
+        except Exception as exc:  # never raise into pythonfmu
+            self.log(f"do_step at t={current_time:g} s: internal error {exc!r}", Fmi2Status.error)
+            return False
+
+    def _inputs_now(self) -> list[float]:
+        return self._buf[self._n : self._n + len(self._inputs)].tolist()
+
+    def _flight_matrices(self, h: float) -> tuple[np.ndarray, np.ndarray]:
+        key = float(f"{h:.12e}")
+        mats = self._flight_cache.get(key)
+        if mats is None:
+            ss = self._fw.ss
+            mats = zoh_discretise(np.asarray(ss.A), np.asarray(ss.B), key)
+            if len(self._flight_cache) > 64:
+                self._flight_cache.clear()
+            self._flight_cache[key] = mats
+        return mats
+
+    def _flight_u(self, u: list[float]) -> np.ndarray:
+        # flight inputs: F_hub (up, perturbation), the road, and F_lost (the static load no longer carried)
+        return np.array([self._f_static - u[0], u[1], u[2], u[3], self._load])
+
+    def _flight_step(self, t: float, h: float) -> bool:
+        u = self._inputs_now()
+        if not all(math.isfinite(v) for v in u):
+            bad = next(s.name for s, v in zip(self._inputs, u) if not math.isfinite(v))
+            return self._reject(t, f"input '{bad}' is not finite")
+        if not (math.isfinite(h) and h > 0):
+            return self._reject(t, f"communication step size {h!r} s is not positive and finite")
+        Ad, Bd = self._flight_matrices(h)
+        uf = self._flight_u(u)
+        xf = Ad @ self._flight + Bd @ uf
+        ss = self._fw.ss
+        y = np.asarray(ss.C) @ xf + np.asarray(ss.D) @ uf
+        if abs(y[self._f_out[0]]) > 0.3 or not np.all(np.isfinite(y)):
+            return self._reject(t, f"output 'hub_z' would reach {y[self._f_out[0]]:g} m in flight, outside its "
+                                "validity band [-0.3, 0.3] m")
+        self._flight = xf
+        if y[self._f_pen] + self._fw.static_compression >= 0.0:  # the tread touches the road again
+            self._buf[: self._n] = xf - self._x_c
+            self._flight = None
+            self._stale = True
+            self._refresh_outputs()
+            return True
+        self._flight_outputs(u, y)
+        return True
+
+    def _flight_outputs(self, u: list[float], y: np.ndarray | None = None) -> None:
+        if y is None:
+            ss = self._fw.ss
+            uf = self._flight_u(u)
+            y = np.asarray(ss.C) @ self._flight + np.asarray(ss.D) @ uf
+        tail = self._tail
+        for k, j in zip(self._slots_hub, self._f_out):
+            tail[k] = float(y[j])
+        tail[self._slot_contact] = 0.0
+        for k, j in zip(self._slots_w, self._f_w):
+            tail[k] = float(y[j])
+        tail[self._p] = 1.0
+        self._stale = False
+
+    def get_real(self, vrs: list[int]) -> list[float]:
+        if self._flight is not None:
+            tail, slot = self._tail, self._out_slot
+            try:
+                return [tail[slot[vr]] for vr in vrs]
+            except KeyError:
+                return [self._get_real_slow(vr) for vr in vrs]
+        return super().get_real(vrs)
+
+    # ------------------------------------------------------------------ FMU state
+    def _get_fmu_state(self) -> dict[str, Any]:
+        state = super()._get_fmu_state()
+        state["flight"] = None if self._flight is None else self._flight.tolist()
+        state["tail"] = list(self._tail)
+        return state
+
+    def _set_fmu_state(self, state: dict[str, Any]) -> None:
+        super()._set_fmu_state(state)
+        fl = state.get("flight")
+        self._flight = None if fl is None else np.asarray(fl, dtype=float)
+        if fl is not None:
+            self._tail = list(state["tail"])
+            self._stale = False

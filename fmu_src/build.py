@@ -211,6 +211,16 @@ def build_fmu(
     return built
 
 
+def build_wheel_fmu(out_path: str | Path = Path("dist/MEWWheel.fmu")) -> Path:
+    """Build the wheel FMU (``MEWWheel.fmu``) and return its path."""
+    return build_fmu(out_path, WHEEL_SCRIPT)
+
+
+def build_empty_fmu(out_path: str | Path = Path("dist/MEWEmpty.fmu")) -> Path:
+    """Build the empty FMU (the per-step cost floor of benchmarks) and return its path."""
+    return build_fmu(out_path, EMPTY_SCRIPT)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m fmu_src.build [OUT_DIR]``: build MEWWheel.fmu and MEWEmpty.fmu."""
     args = list(sys.argv[1:] if argv is None else argv)

@@ -115,7 +115,8 @@ class StateSpaceWheel:
     fixed-interface modes kept. The discrete matrices are cached per step size.
     """
 
-    def __init__(self, params: WheelParams, load_n: float, speed_kmh: float = 0.0, *, n_modes: int = 20) -> None:
+    def __init__(self, params: WheelParams, load_n: float, speed_kmh: float = 0.0, *, n_modes: int = 20,
+                 tread_stiffness: float = 0.0, tread_damping: float = 0.0) -> None:
         from mew.wheel import loaded_wheel
 
         self.params = params
@@ -123,7 +124,8 @@ class StateSpaceWheel:
         self.speed_kmh = _check("speed_kmh", speed_kmh, non_negative=True)
         self.hub_mass = float(params.hub_mass)
         self.ring_mass = float(params.ring_mass)
-        ss = loaded_wheel(params, self.load_n, self.speed_kmh, n_modes=n_modes).ss
+        ss = loaded_wheel(params, self.load_n, self.speed_kmh, n_modes=n_modes, tread_stiffness=tread_stiffness,
+                          tread_damping=tread_damping).ss
         names = list(ss.output_labels)
         order = [names.index(n) for n in ("hub_z", "hub_v", "hub_a", "contact_force")]
         order += [names.index(n) for n in OUTPUTS[5:]]
@@ -224,7 +226,8 @@ class FmuWheel:
 
     ``fmu_path`` the ``.fmu`` file; ``hinges`` hinge count; ``load_n`` [N] static contact load;
     ``speed_kmh`` [km/h]; ``hub_mass`` [kg]; ``n_modes`` modes kept; ``unilateral`` switch to flight
-    on contact loss instead of rejecting the step. The FMU is extracted once per process into a
+    on contact loss instead of rejecting the step; ``tread_stiffness`` [N/m], ``tread_damping``
+    [N s/m] the tread spring between ring and road (0 = ring pinned; unilateral needs > 0). The FMU is extracted once per process into a
     private temporary directory (:func:`extracted_fmu`, removed at process exit), so every worker
     process loads its own copy; pythonfmu keeps the slave module imported for the life of the
     process, so the copy must outlive each instance. The ring
@@ -238,6 +241,7 @@ class FmuWheel:
 
     def __init__(self, fmu_path: str | Path, hinges: int, load_n: float, speed_kmh: float = 0.0, *,
                  hub_mass: float = 20.0, n_modes: int = 20, unilateral: bool = False,
+                 tread_stiffness: float = 0.0, tread_damping: float = 0.0,
                  instance_name: str = "wheel") -> None:
         from fmpy import read_model_description
         from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
@@ -286,6 +290,9 @@ class FmuWheel:
                 fmu.setReal([vr["load_n"], vr["speed_kmh"], vr["hub_mass"]],
                             [self.load_n, self.speed_kmh, self.hub_mass])
                 fmu.setBoolean([vr["unilateral"]], [bool(unilateral)])
+                if "tread_stiffness" in vr:
+                    fmu.setReal([vr["tread_stiffness"], vr["tread_damping"]],
+                                [float(tread_stiffness), float(tread_damping)])
                 fmu.setReal([vr[n] for n in INPUTS], [f_static, 0.0, 0.0, 0.0])
                 fmu.exitInitializationMode()
             except Exception as exc:

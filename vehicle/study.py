@@ -58,6 +58,11 @@ COLUMNS: tuple[str, ...] = (
 #: The stand-in wheel (pure-Python state space) instead of an FMU, for tests without the FMU.
 STATESPACE = "statespace"
 DX_ROAD = 0.02
+#: Tread spring between ring and road for the ride study [N/m] and its dashpot [N s/m]: not in the
+#: paper (its ring is pinned to the road), assumed for a rubber tread about 20 mm thick over a
+#: 0.1 m x 0.317 m patch (E about 6 MPa); unilateral contact needs it (a pinned ring cannot land).
+TREAD_STIFFNESS = 1.0e7
+TREAD_DAMPING = 2.0e3
 
 
 @dataclass(frozen=True)
@@ -78,6 +83,8 @@ class RideCase:
     car: QuarterCar = field(default_factory=QuarterCar)
     n_modes: int = 20
     unilateral: bool = True
+    tread_stiffness: float = TREAD_STIFFNESS
+    tread_damping: float = TREAD_DAMPING
     keep_trace: bool = False
 
     def __post_init__(self) -> None:
@@ -208,10 +215,12 @@ def open_wheel(case: RideCase, wheel: str | Path | bytes | None):
     if wheel is None or wheel == STATESPACE:
         if case.unilateral:
             raise MewInputError("the state-space stand-in is bilateral: set unilateral=False", where="wheel")
-        return StateSpaceWheel(params, load, case.speed_kmh, n_modes=case.n_modes)
+        return StateSpaceWheel(params, load, case.speed_kmh, n_modes=case.n_modes,
+                               tread_stiffness=case.tread_stiffness, tread_damping=case.tread_damping)
     path = _fmu_file(wheel) if isinstance(wheel, bytes) else Path(wheel)
     return FmuWheel(path, case.hinges, load, case.speed_kmh, hub_mass=params.hub_mass, n_modes=case.n_modes,
-                    unilateral=case.unilateral, instance_name=case.label)
+                    unilateral=case.unilateral, tread_stiffness=case.tread_stiffness,
+                    tread_damping=case.tread_damping, instance_name=case.label)
 
 
 def run_case(case: RideCase, wheel: str | Path | bytes | None = STATESPACE) -> CaseResult:

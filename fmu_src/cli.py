@@ -1,0 +1,69 @@
+"""``mew fmu build`` and ``mew fmu env``.
+
+``env`` prints the environment a non-Python FMI host (OpenModelica, Dymola, Simulink, a C master) needs
+to load the wheel FMU: the FMU runs Python in-process, so the host must find libpython (preloaded,
+``LD_PRELOAD`` on Linux) and this environment's packages (``PYTHONPATH`` = its site-packages), plus
+the project itself when it is installed in editable mode.
+"""
+
+from __future__ import annotations
+
+import argparse
+import site
+import sys
+import sysconfig
+from pathlib import Path
+
+from mew.errors import MewInputError
+
+
+def libpython() -> Path | None:
+    """Path of the shared libpython of this interpreter, if there is one."""
+    libdir = sysconfig.get_config_var("LIBDIR") or ""
+    name = sysconfig.get_config_var("LDLIBRARY") or ""
+    candidates = [Path(libdir) / name] if libdir and name else []
+    version = f"{sys.version_info.major}.{sys.version_info.minor}"
+    candidates += [Path(libdir) / f"libpython{version}.so.1.0", Path(libdir) / f"libpython{version}.so"]
+    for c in candidates:
+        if c.suffix != ".a" and c.exists():
+            return c
+    return None
+
+
+def env_lines() -> list[str]:
+    """Shell lines (POSIX) that let a non-Python FMI host load the wheel FMU with this environment."""
+    paths = [p for p in site.getsitepackages() if Path(p).is_dir()]
+    project = Path(__file__).resolve().parent.parent
+    paths.append(str(project))  # the mew and fmu_src packages (also bundled in the FMU's resources)
+    lib = libpython()
+    lines = [f"# Python {sys.version.split()[0]} at {sys.executable}"]
+    if lib is not None:
+        lines.append(f"export LD_PRELOAD={lib}")
+    else:
+        lines.append("# no shared libpython found for this interpreter: the host must link one itself "
+                     "(a Python built with --enable-shared)")
+    lines.append("export PYTHONPATH=" + ":".join(paths))
+    lines.append(f"export PYTHONHOME={sys.base_prefix}")
+    return lines
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.fmu_command == "build":
+        from fmu_src.build import FmuBuildError, build_wheel_fmu
+
+        out = Path(args.output)
+        if out.exists() and out.is_dir():
+            raise MewInputError("is a directory; give the .fmu file to write", where=str(out))
+        if out.suffix != ".fmu":
+            raise MewInputError("the output must end in .fmu", where=str(out))
+        try:
+            path = build_wheel_fmu(out)
+        except FmuBuildError as exc:  # pragma: no cover - the build is tested to validate
+            print(f"mew: FMU build failed: {exc}", file=sys.stderr)
+            return 1
+        print(path)
+        return 0
+    if args.fmu_command == "env":
+        print("\n".join(env_lines()))
+        return 0
+    raise MewInputError(f"unknown fmu command {args.fmu_command!r}")  # pragma: no cover
