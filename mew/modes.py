@@ -156,6 +156,11 @@ def _complete_degenerate(system: System, s: np.ndarray, V: np.ndarray):
         j = i + 1
         while j < s.size and abs(s[j] - s[i]) <= tol * max(abs(s[i]), 1.0):
             j += 1
+        if j - i == 1:  # a simple eigenvalue: nothing to complete
+            out_s.append(s[i])
+            out_V.append(V[:, i])
+            i = j
+            continue
         block = V[:, i:j]
         span = np.hstack([block, P @ block])
         U, sv, _ = np.linalg.svd(span, full_matrices=False)
