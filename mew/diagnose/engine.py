@@ -43,7 +43,7 @@ from mew.diagnose.data import (
     load_observations,
     read_recording_tolerant,
 )
-from mew.diagnose.evaluate import ModelSpec, _rows, model_modes, run_system
+from mew.diagnose.evaluate import ModelSpec, _rows, model_modes, predict_modal, run_system
 from mew.diagnose.fit import FitResult, fit, score
 from mew.diagnose.hypotheses import Hypothesis, baseline_free, combine, library
 from mew.diagnose.locate import locate
@@ -209,6 +209,14 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
         # 3. locate
         measured: dict = {}
         mismatch, tables = locate(base.spec, obs, f_hi=band[1], measured_out=measured)
+        for o in obs.modal:  # tabulated modes beside the model's (given and recalibrated)
+            given = predict_modal(spec0, o)
+            recal = predict_modal(base.spec, o)
+            tables[o.run_id] = [
+                {"n": r.n, "f_model_given": None if g is None else g.f_hz, "f_model": None if m is None else m.f_hz,
+                 "zeta_model_given": None if g is None else g.zeta, "zeta_model": None if m is None else m.zeta,
+                 "pair": False, "measured": [{"f_hz": r.f_hz, "zeta": r.zeta, "mac": None}], "heldout": r.heldout}
+                for r, g, m in zip(o.rows, given, recal)]
         timings["locate_s"] = time.perf_counter() - t0
 
         # 4. candidates, greedy forward selection

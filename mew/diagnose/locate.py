@@ -197,6 +197,8 @@ def _signatures(obs, tables: dict, groups: dict) -> dict[str, str]:
     per_n: dict[int, list] = {}
     conds = {o.run_id: o for o in obs.frf}
     for rid, rows in tables.items():
+        if rid not in conds:  # modal-table rows are compared in the engine, not here
+            continue
         for r in rows:
             per_n.setdefault(r["n"], []).append((rid, r))
     shifts_by_n: dict[int, float] = {}

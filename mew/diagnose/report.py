@@ -56,7 +56,7 @@ def report_md(doc: dict, figs: list[str]) -> str:
         for r in rows:
             ms = r["measured"] or [{"f_hz": None, "zeta": None, "mac": None}]
             for m in ms:
-                L.append(f"| {r['n']} | {r['f_model']:.2f} | {100 * r['zeta_model']:.2f} | {_num(m['f_hz'], '.2f')} | "
+                L.append(f"| {r['n']} | {_num(r['f_model'], '.2f')} | {_num(None if r['zeta_model'] is None else 100 * r['zeta_model'], '.2f')} | {_num(m['f_hz'], '.2f')} | "
                          f"{_num(None if m['zeta'] is None else 100 * m['zeta'], '.2f')} | {_num(m['mac'], '.2f')} |")
         L.append("")
     L += ["## Noise model", ""] + [f"- {n['run']}: {n['source']}" for n in doc["noise"]]
