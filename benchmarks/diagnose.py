@@ -1,0 +1,370 @@
+"""Benchmark of the diagnosis: identification and false-alarm rates on synthetic recordings.
+
+For every effect of :data:`mew.diagnose.synth.EFFECTS` and both concealment levels (milder: 0.5
+half-power bandwidths or 20 % damping-pattern change at 1 % noise; concealed: 0.25 bandwidths or
+10 % at 3 % noise) and ``--seeds`` seeds, a recording is synthesised from a truth the diagnosis is
+not told about (:func:`mew.diagnose.synth.make_recording`) and diagnosed against the paper's REF
+model (``mew.diagnose.engine.diagnose``). Reported:
+
+* identification rate: ``verdict.physics`` names the truth effect (first or among those accepted:
+  both are counted, "first" is the headline);
+* detection rate: the verdict is not ``["none"]``;
+* false-alarm rate on recordings with nothing missing (parameter error only): verdict not
+  ``["none"]``;
+* the comparator, sparse regression (pysindy SINDy, STLSQ, PolynomialLibrary(degree=2), the force as
+  control input) of the recalibrated baseline's residual dynamics in its modal coordinates: the
+  baseline (ring + smeared foundation) is recalibrated on the measured H1 FRFs (k_r, k_v, EI, c_r,
+  c_v, least squares whitened by the FRF noise); measured accelerations, band-passed to
+  [5, 185] Hz, are projected on its lowest mass-normalised modes (pseudo-inverse of the mode shapes
+  at the sensors, as many modes as sensors, n = 1..5); eta and eta_dot follow by integration in
+  the frequency domain; the residual eta_ddot - (-Lambda eta - D eta_dot + Phi_f^T u) is fitted by
+  SINDy on x = [eta, eta_dot] (each column scaled to unit RMS) with u the force (unit RMS), the
+  residual scaled by the RMS of the measured eta_ddot. Statistic: the largest coefficient magnitude
+  (0 when STLSQ keeps none); threshold: the 95th percentile over the null recordings of the same
+  level (5 % false alarms in-sample); scored on detection (something is missing), not naming.
+
+Usage: ``python benchmarks/diagnose.py [--quick | --seeds N] [--workers 2] [--duration 1.5]``;
+``--selftest`` runs the harness with a trivial stand-in diagnosis (verdict from the comparator's
+own recalibrated residual, never the truth) to check the plumbing without the engine.
+Writes ``benchmarks/results/diagnose.json`` and prints a table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import shutil
+import sys
+import tempfile
+import time
+import traceback
+import warnings
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+from typing import Any
+
+# one BLAS thread per worker process: the pool supplies the parallelism
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from mew.diagnose import synth as S  # noqa: E402
+
+RESULTS = ROOT / "benchmarks" / "results" / "diagnose.json"
+SINDY_THRESHOLD = 0.02  # STLSQ threshold on normalised coefficients
+SINDY_BAND = (20.0, 230.0)  # Hz, band-pass before the modal projection
+FIT_BAND = (5.0, 230.0)  # Hz, recalibration lines
+HIT_WINDOW_S = 0.5  # s of each hit used by the comparator (the response has decayed to ~e^-5 by then)
+DECIMATE = 2  # keep every 2nd sample for the regression (the band ends far below fs / 4)
+
+
+# ------------------------------------------------------------------------------------------------
+# the comparator: recalibrated baseline + SINDy on its modal residual
+# ------------------------------------------------------------------------------------------------
+
+
+def _baseline_system(params, harmonics: int = 12):
+    return S.truth_system(params, None, harmonics=harmonics)
+
+
+def recalibrate(rec, runs_data, base_params, harmonics: int = 12):
+    """Least-squares fit of k_r, k_v, EI, c_r, c_v of the baseline to the runs' H1 FRFs.
+
+    Residual (H_model - H_meas) / sigma on every other line of FIT_BAND, sigma from the hit-to-hit
+    scatter (floored at 5 % of the row's median). Returns (params, normalised error before, after).
+    """
+    from dataclasses import replace
+
+    from scipy.optimize import least_squares
+
+    from mew.io import estimate_frf
+
+    angles = tuple(s.angle_deg for s in rec.sensors)
+    frfs = []
+    for td in runs_data.values():
+        fr = estimate_frf(td)
+        keep = (fr.freq >= FIT_BAND[0]) & (fr.freq <= FIT_BAND[1])
+        idx = np.flatnonzero(keep)[::2]
+        sig = np.sqrt(fr.noise_var[:, idx]) if fr.noise_var is not None else np.abs(fr.H[:, idx]) * 0.01
+        sig = np.maximum(sig, 0.05 * np.median(sig, axis=1, keepdims=True))
+        frfs.append((fr.freq[idx], fr.H[:, idx], sig))
+    names = ("k_r", "k_v", "EI", "c_r", "c_v")
+
+    def params_of(x):
+        return replace(base_params, **{k: getattr(base_params, k) * (1.0 + xi) for k, xi in zip(names, x)})
+
+    def resid(x):
+        sysm = _baseline_system(params_of(x), harmonics)
+        out = []
+        for f, H, sig in frfs:
+            Hm = S.grid_frf(sysm, angles, np.concatenate([[0.0], f]))[:, 1:]
+            d = (Hm - H) / sig
+            out.append(np.concatenate([d.real.ravel(), d.imag.ravel()]))
+        return np.concatenate(out)
+
+    r0 = resid(np.zeros(5))
+    sol = least_squares(resid, np.zeros(5), x_scale=0.03, diff_step=1e-4, max_nfev=40)
+    return params_of(sol.x), float(np.mean(r0**2)), float(np.mean(sol.fun**2))
+
+
+def _bandpass(x: np.ndarray, fs: float, band: tuple[float, float], integrate: int = 0) -> np.ndarray:
+    """Band-pass (FFT brick wall) along the last axis, optionally integrated ``integrate`` times."""
+    n = x.shape[-1]
+    X = np.fft.rfft(x, axis=-1)
+    f = np.fft.rfftfreq(n, 1.0 / fs)
+    m = (f >= band[0]) & (f <= band[1])
+    X[..., ~m] = 0.0
+    if integrate:
+        w = 2j * np.pi * np.where(m, f, 1.0)
+        X = X / w**integrate
+    return np.fft.irfft(X, n=n, axis=-1)
+
+
+def sindy_statistic(rec_dir: Path, harmonics: int = 12) -> dict[str, float]:
+    """The comparator's detection statistic for one recording (see module docstring)."""
+    import pysindy as ps
+
+    from mew.io import load_run, read_recording
+    from mew.linear import point_rows
+
+    rec = read_recording(rec_dir)
+    runs_data = {r.id: load_run(rec, r) for r in rec.runs if r.file and r.file.endswith(".uff")
+                 and not r.id.endswith("_frf")}
+    base = S.baseline_params(int(rec.runs[0].condition.get("hinges", 12)))
+    params, e0, e1 = recalibrate(rec, runs_data, base, harmonics)
+    sysm = _baseline_system(params, harmonics)
+    M, K, C = sysm.M, np.real(sysm.mats.K), sysm.C
+    import scipy.linalg as sla
+
+    lam, V = sla.eigh(K, M)
+    n_modes = min(len(rec.sensors), 10)
+    Phi = V[:, :n_modes]  # mass-normalised: Phi^T M Phi = I
+    Lam = lam[:n_modes]
+    D = Phi.T @ C @ Phi
+    rows = np.array([point_rows(sysm, s.angle_deg, "radial") for s in rec.sensors])
+    Ps = rows @ Phi
+    Pinv = np.linalg.pinv(Ps)
+    phif = Phi.T @ point_rows(sysm, 0.0, "radial")
+    angles = tuple(s.angle_deg for s in rec.sensors)
+    xs, xds, us, etadds = [], [], [], []
+    for td in runs_data.values():
+        fs, N = td.fs, td.n_samples
+        n_keep = int(HIT_WINDOW_S * fs)
+        f = np.fft.rfftfreq(N, 1.0 / fs)
+        w = 2 * np.pi * f
+        band = (f >= SINDY_BAND[0]) & (f <= SINDY_BAND[1])
+        # the baseline's response of the modes left out (residual modes): H_full - H_retained
+        H_full = S.grid_frf(sysm, angles, f)
+        Z = (Lam[None, :, None] * np.eye(n_modes)[None] - (w**2)[:, None, None] * np.eye(n_modes)[None]
+             + 1j * w[:, None, None] * D[None])
+        H_ret = (Ps @ np.linalg.solve(Z, np.broadcast_to(phif, (len(f), n_modes))[..., None])[..., 0].T
+                 * -(w**2)[None, :])
+        H_trunc = H_full - H_ret
+        iw = np.where(band, 1j * w, 1.0)
+        for k in range(td.n_hits):
+            A = np.fft.rfft(np.stack([td.responses[s.name][k] for s in rec.sensors]), axis=1)
+            U = np.fft.rfft(td.force[k])
+            A = (A - H_trunc * U[None, :]) * band[None, :]
+            U = U * band
+            p = int(np.argmax(np.abs(td.force[k])))
+            lo = max(p - int(0.02 * fs), 0)
+            seg = slice(lo, lo + n_keep, DECIMATE)
+            acc, vel, dis = (np.fft.irfft(A / iw[None, :] ** j, n=N, axis=1)[:, seg] for j in (0, 1, 2))
+            u = np.fft.irfft(U, n=N)[None, seg]
+            eta, etad, etadd = Pinv @ dis, Pinv @ vel, Pinv @ acc
+            resid = etadd - (-(Lam[:, None] * eta) - D @ etad + phif[:, None] * u)
+            xs.append(np.vstack([eta, etad]).T)
+            xds.append(np.vstack([np.zeros_like(eta), resid]).T)
+            us.append(u.T)
+            etadds.append(etadd)
+    X = np.vstack(xs)
+    sx = X.std(axis=0)
+    su = np.vstack(us).std()
+    # one scale for the residual: the RMS of the measured modal accelerations over all retained modes
+    # (per mode would blow up the modes the hammer does not excite)
+    acc_rms = float(np.sqrt(np.mean(np.hstack(etadds) ** 2)))
+    res_rms = float(np.sqrt(np.mean(np.vstack([xd[:, n_modes:] for xd in xds]) ** 2)))
+    xs_s = [x / sx for x in xs]
+    us_s = [u / su for u in us]
+    xds_s = [np.hstack([xd[:, :n_modes], xd[:, n_modes:] / acc_rms]) for xd in xds]
+    dt = DECIMATE / next(iter(runs_data.values())).fs
+    model = ps.SINDy(optimizer=ps.STLSQ(threshold=SINDY_THRESHOLD, alpha=1e-6),
+                     feature_library=ps.PolynomialLibrary(degree=2))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model.fit(xs_s, t=dt, x_dot=xds_s, u=us_s)
+    coef = np.asarray(model.coefficients())[n_modes:]
+    stat = float(np.max(np.abs(coef))) if coef.size else 0.0
+    return {"stat": stat, "active_terms": int(np.sum(np.abs(coef) > 0)), "recal_chi2_before": e0,
+            "recal_chi2_after": e1, "residual_rms": res_rms / acc_rms}
+
+
+# ------------------------------------------------------------------------------------------------
+# one task
+# ------------------------------------------------------------------------------------------------
+
+
+def _standin_diagnose(rec_dir: Path, sindy: dict[str, float]) -> dict[str, Any]:
+    """A trivial stand-in for the engine (--selftest only): 'none' unless the recalibrated
+    baseline's FRF misfit is well above the noise, then a fixed guess."""
+    verdict = ["none"] if sindy["recal_chi2_after"] < 3.0 else ["hysteretic_damping"]
+    return {"schema": "mew.diagnosis/1", "verdict": {"physics": verdict, "confidence": 0.0, "unexplained": False}}
+
+
+def run_task(task: dict[str, Any]) -> dict[str, Any]:
+    """Synthesise one recording, diagnose it, compute the comparator's statistic."""
+    warnings.simplefilter("ignore")
+    effect, level, seed = task["effect"], task["level"], task["seed"]
+    tmp = Path(tempfile.mkdtemp(prefix="mewbench_"))
+    out: dict[str, Any] = {"effect": effect, "level": level, "seed": seed}
+    try:
+        t0 = time.perf_counter()
+        path, truth = S.make_recording(tmp / "rec", effect, level, seed, duration=task["duration"],
+                                       hits=task["hits"])
+        out["synth_s"] = time.perf_counter() - t0
+        cal = truth["calibration"]
+        out["calibration"] = None if cal is None else {k: cal[k] for k in ("parameter", "value", "achieved",
+                                                                            "mode", "metric")}
+        t0 = time.perf_counter()
+        try:
+            out["sindy"] = sindy_statistic(path.parent)
+        except Exception as exc:  # noqa: BLE001 - a failed comparator run is recorded, not fatal
+            out["sindy"] = {"stat": float("nan"), "error": f"{type(exc).__name__}: {exc}"}
+        out["sindy_s"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        if task["selftest"]:
+            res = _standin_diagnose(path.parent, out["sindy"])
+        else:
+            from mew.diagnose.engine import diagnose
+
+            res = diagnose(path.parent, plots=False)
+        out["engine_s"] = time.perf_counter() - t0
+        v = res.get("verdict", {})
+        out["verdict"] = list(v.get("physics", ["none"]))
+        out["unexplained"] = bool(v.get("unexplained", False))
+        out["confidence"] = v.get("confidence")
+    except Exception as exc:  # noqa: BLE001 - recorded per task
+        out["verdict"] = ["error"]
+        out["error"] = f"{type(exc).__name__}: {exc}"
+        out["traceback"] = traceback.format_exc(limit=4)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return out
+
+
+# ------------------------------------------------------------------------------------------------
+# scoring
+# ------------------------------------------------------------------------------------------------
+
+
+def _rate(xs: list[bool]) -> float:
+    return float(np.mean(xs)) if xs else float("nan")
+
+
+def summarise(results: list[dict[str, Any]]) -> dict[str, Any]:
+    """Rates per effect and level; the comparator's thresholds from the null recordings."""
+    levels = sorted({r["level"] for r in results}, key=list(S.LEVELS).index)
+    thresholds: dict[str, float] = {}
+    for lv in levels:
+        null = [r["sindy"]["stat"] for r in results if r["effect"] is None and r["level"] == lv
+                and "sindy" in r and math.isfinite(r["sindy"]["stat"])]
+        thresholds[lv] = float(np.percentile(null, 95)) if null else float("nan")
+    rows = []
+    effects = [None] + [e for e in S.EFFECTS if any(r["effect"] == e for r in results)]
+    for eff in effects:
+        for lv in levels:
+            rs = [r for r in results if r["effect"] == eff and r["level"] == lv]
+            if not rs:
+                continue
+            ok = [r for r in rs if r["verdict"] != ["error"]]
+            detect = [r["verdict"] != ["none"] for r in ok]
+            st = [r["sindy"]["stat"] for r in rs if "sindy" in r and math.isfinite(r["sindy"]["stat"])]
+            sdet = [s > thresholds[lv] for s in st]
+            row: dict[str, Any] = {"effect": eff or "none", "level": lv, "n": len(rs), "errors": len(rs) - len(ok),
+                                   "engine_detect": _rate(detect), "sindy_detect": _rate(sdet),
+                                   "engine_s_mean": _rate([r.get("engine_s", float("nan")) for r in ok])}
+            if eff is None:
+                row["engine_false_alarm"] = row["engine_detect"]
+                row["sindy_false_alarm"] = row["sindy_detect"]
+            else:
+                row["identified_first"] = _rate([r["verdict"][:1] == [eff] for r in ok])
+                row["identified_any"] = _rate([eff in r["verdict"] for r in ok])
+            rows.append(row)
+    return {"sindy_thresholds": thresholds, "rows": rows}
+
+
+def _pct(x: float) -> str:
+    return "   -" if x is None or not math.isfinite(x) else f"{100 * x:4.0f}"
+
+
+def table(summary: dict[str, Any]) -> str:
+    """The printed table."""
+    lines = [f"{'effect':20s} {'level':10s} {'n':>3s} {'ident%':>7s} {'any%':>5s} {'detect%':>8s} "
+             f"{'sindy%':>7s} {'err':>4s} {'eng_s':>6s}"]
+    for r in summary["rows"]:
+        if r["effect"] == "none":
+            ident = anyp = "  (FA)"
+        else:
+            ident, anyp = _pct(r["identified_first"]), _pct(r["identified_any"])
+        lines.append(f"{r['effect']:20s} {r['level']:10s} {r['n']:3d} {ident:>7s} {anyp:>5s} "
+                     f"{_pct(r['engine_detect']):>8s} {_pct(r['sindy_detect']):>7s} {r['errors']:4d} "
+                     f"{r['engine_s_mean']:6.1f}")
+    lines.append("none rows: detect% is the engine's false-alarm rate, sindy% the comparator's (threshold "
+                 "= 95th percentile of its null statistic: " +
+                 ", ".join(f"{k} {v:.3g}" for k, v in summary["sindy_thresholds"].items()) + ")")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--seeds", type=int, default=20, help="seeds per effect and level (default 20)")
+    ap.add_argument("--quick", action="store_true", help="3 seeds per effect and level")
+    ap.add_argument("--selftest", action="store_true", help="harness check with a trivial stand-in diagnosis")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--duration", type=float, default=1.5, help="record length [s] (default 1.5)")
+    ap.add_argument("--hits", type=int, default=3)
+    ap.add_argument("--effects", nargs="*", default=None, help="subset of effects (default: all)")
+    ap.add_argument("--levels", nargs="*", default=list(S.LEVELS))
+    ap.add_argument("--out", type=Path, default=RESULTS)
+    args = ap.parse_args(argv)
+    seeds = 3 if args.quick else (2 if args.selftest and args.seeds == 20 else args.seeds)
+    effects = [None] + list(args.effects if args.effects else S.EFFECTS)
+    tasks = [{"effect": e, "level": lv, "seed": s, "duration": args.duration, "hits": args.hits,
+              "selftest": args.selftest} for lv in args.levels for e in effects for s in range(1000, 1000 + seeds)]
+    print(f"{len(tasks)} recordings ({seeds} seeds x {len(effects)} cases x {len(args.levels)} levels), "
+          f"{args.workers} workers", flush=True)
+    t0 = time.perf_counter()
+    results = []
+    with ProcessPoolExecutor(max_workers=args.workers) as pool:
+        futs = [pool.submit(run_task, t) for t in tasks]
+        for i, fu in enumerate(as_completed(futs), 1):
+            r = fu.result()
+            results.append(r)
+            print(f"[{i:3d}/{len(tasks)} {time.perf_counter() - t0:6.0f}s] {str(r['effect']):18s} {r['level']:9s} "
+                  f"seed {r['seed']}: {','.join(r['verdict'])}  sindy {r.get('sindy', {}).get('stat', float('nan')):.3g}"
+                  + (f"  ERROR {r['error']}" if "error" in r else ""), flush=True)
+    elapsed = time.perf_counter() - t0
+    results.sort(key=lambda r: (r["level"], str(r["effect"]), r["seed"]))
+    summary = summarise(results)
+    doc = {"schema": "mew.benchmark.diagnose/1", "selftest": args.selftest, "seeds": seeds,
+           "duration_s": args.duration, "hits": args.hits, "workers": args.workers, "elapsed_s": elapsed,
+           "cpu_count": os.cpu_count(), "levels": {k: dict(zip(("size_bw", "damping_rel", "noise"), v))
+                                                   for k, v in S.LEVELS.items()},
+           "summary": summary, "results": results}
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(doc, indent=1, default=float) + "\n", encoding="utf-8")
+    print()
+    print(table(summary))
+    print(f"\nelapsed {elapsed:.0f} s; results in {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
