@@ -4,6 +4,11 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# One BLAS thread per process: the test runner and the sweeps use one process per core already, and a
+# threaded BLAS on small dense matrices was 10-100x slower on the 2-core machines here.
+export OPENBLAS_NUM_THREADS := 1
+export OMP_NUM_THREADS := 1
+export MKL_NUM_THREADS := 1
 
 .PHONY: demo test lint install clean bench
 

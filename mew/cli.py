@@ -70,9 +70,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("ride", help="quarter-car ride study through the wheel FMU")
     r.add_argument("--hinges", type=_positive_int, nargs="+", default=[6, 9, 12, 18])
-    r.add_argument("--road-class", nargs="+", default=["C"])
-    r.add_argument("--speed-kmh", type=_float, nargs="+", default=[60.0])
-    r.add_argument("--seeds", type=_positive_int, nargs="+", default=[1, 2, 3])
+    r.add_argument("--road-class", nargs="+", default=["B", "C"], help="ISO 8608 classes A-H (default B C)")
+    r.add_argument("--speed-kmh", type=_float, nargs="+", default=[40.0], help="speeds [km/h] (default 40)")
+    r.add_argument("--seeds", type=_positive_int, nargs="+", default=[1, 2, 3, 4, 5], help="road seeds")
     r.add_argument("--duration", type=_float, default=10.0, help="simulated time per case [s]")
     r.add_argument("--step", type=_float, default=1e-3, help="communication step [s]")
     g = r.add_mutually_exclusive_group()

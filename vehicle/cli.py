@@ -6,8 +6,8 @@ ride.json, summary.txt, comfort_vs_hinges.png, psd.png, trace.png (atomically: a
 directory renamed at the end). The FMU is ``$MEW_WHEEL_FMU`` if set, else ``dist/MEWWheel.fmu``,
 built there first when missing. Bad input raises :class:`mew.errors.MewInputError` (exit 2).
 
-``demo(args)`` builds the FMU into ``OUT/MEWWheel.fmu`` and runs the default sweep (hinges 6 9 12
-18, class C, 60 km/h, 3 seeds, 10 s; ``--quick``: 2 seeds, 4 s) into ``OUT/ride``.
+``demo(args)`` builds the FMU into ``OUT/MEWWheel.fmu`` and runs the default sweep of ``mew ride``
+(hinges 6 9 12 18, classes B and C, 40 km/h, 5 seeds, 10 s; ``--quick``: 2 seeds, 4 s) into ``OUT/ride``.
 """
 
 from __future__ import annotations
@@ -83,6 +83,15 @@ def demo(args: argparse.Namespace) -> int:
     fmu = build_fmu(out / "MEWWheel.fmu")
     print(f"built {fmu}")
     quick = bool(getattr(args, "quick", False))
-    seeds = [1, 2] if quick else [1, 2, 3]
-    duration = 4.0 if quick else 10.0
-    return _sweep([6, 9, 12, 18], ["C"], [60.0], seeds, duration, 1e-3, None, None, out / "ride", fmu)
+    defaults = _ride_defaults()
+    seeds = [1, 2] if quick else defaults.seeds
+    duration = 4.0 if quick else defaults.duration
+    return _sweep(defaults.hinges, defaults.road_class, defaults.speed_kmh, seeds, duration, defaults.step, None,
+                  None, out / "ride", fmu)
+
+
+def _ride_defaults() -> argparse.Namespace:
+    """The defaults of ``mew ride`` (one source: the command-line parser)."""
+    from mew.cli import build_parser
+
+    return build_parser().parse_args(["ride"])
