@@ -38,6 +38,7 @@ HERE = Path(__file__).resolve().parent
 #: Slave scripts shipped in this package, by FMU name.
 WHEEL_SCRIPT = HERE / "MEWWheel.py"
 EMPTY_SCRIPT = HERE / "MEWEmpty.py"
+TOY_SCRIPT = HERE / "MEWToyWheel.py"  # toy quarter wheel: FMU-layer tests and benchmarks
 DEFAULT_PACKAGES: tuple[str, ...] = ("fmu_src", "mew")
 
 

@@ -1,8 +1,8 @@
 """FMI 2.0 packaging layer (fmu_src): model description, exact ZOH, state, errors, two masters.
 
-The FMUs are built once per test session (module fixture) from the shipped slave scripts: the wheel
-FMU with its present state-space factory (the toy quarter wheel until mew's reduced model is
-plugged in) and the empty FMU. References are independent of the FMU's code path: scipy's
+The FMUs are built once per test module (module fixture) from the shipped slave scripts: the toy
+quarter-wheel FMU (``MEWToyWheel``, the generic layer with a made-up state space; the real wheel
+FMU is tested in ``tests/test_fmu_wheel.py``) and the empty FMU. References are independent of the FMU's code path: scipy's
 ``cont2discrete`` / ``solve_ivp`` on the factory's continuous model.
 """
 
@@ -33,10 +33,10 @@ from fmpy.validation import validate_fmu
 from scipy.integrate import solve_ivp
 from scipy.signal import cont2discrete
 
-from fmu_src.build import EMPTY_SCRIPT, WHEEL_SCRIPT, build_fmu
+from fmu_src.build import EMPTY_SCRIPT, TOY_SCRIPT, build_fmu
 from fmu_src.linear_slave import LinearStateSpace, zoh_discretise
+from fmu_src.MEWToyWheel import INPUTS, OUTPUTS, QUARTER_WHEEL_VARIABLES, quarter_wheel_state_space
 from fmu_src.modeldescription import VarSpec
-from fmu_src.quarter_wheel import INPUTS, OUTPUTS, QUARTER_WHEEL_VARIABLES, quarter_wheel_state_space
 
 DEFAULTS = {s.name: s.start for s in QUARTER_WHEEL_VARIABLES if s.causality == "parameter"}
 OUT_NAMES = (*OUTPUTS, "contact_lost")
@@ -46,7 +46,7 @@ OUT_NAMES = (*OUTPUTS, "contact_lost")
 def fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     out = tmp_path_factory.mktemp("fmus")
     return {
-        "wheel": build_fmu(out, WHEEL_SCRIPT),
+        "wheel": build_fmu(out, TOY_SCRIPT),
         "empty": build_fmu(out, EMPTY_SCRIPT),
     }
 
@@ -140,7 +140,7 @@ def test_model_description_units_structure_and_documentation(fmus: dict[str, Pat
     assert units["m/s2"] == {"m": "1", "s": "-2"}
     cs = root.find("CoSimulation").attrib
     assert cs["canGetAndSetFMUstate"] == "true" and cs["canSerializeFMUstate"] == "true"
-    assert cs["modelIdentifier"] == "MEWWheel"
+    assert cs["modelIdentifier"] == "MEWToyWheel"
     variables = root.find("ModelVariables").findall("ScalarVariable")
     assert [v.get("name") for v in variables] == [s.name for s in QUARTER_WHEEL_VARIABLES]
     for v in variables:
@@ -158,7 +158,7 @@ def test_model_description_units_structure_and_documentation(fmus: dict[str, Pat
     for spec in QUARTER_WHEEL_VARIABLES:
         assert f"<td>{spec.name}</td>" in doc
     assert "Validity" in doc and "F_contact" in doc
-    assert "resources/fmu_src/linear_slave.py" in names and "resources/MEWWheel.py" in names
+    assert "resources/fmu_src/linear_slave.py" in names and "resources/MEWToyWheel.py" in names
 
 
 def test_varspec_rejects_inconsistent_rows() -> None:
@@ -435,7 +435,7 @@ def test_repeated_instantiation_in_one_process(fmus: dict[str, Path]) -> None:
         path = {str(fmus["wheel"])!r}
         md = fmpy.read_model_description(path)
         for k in range(25):
-            fmu = FMU2Slave(guid=md.guid, unzipDirectory=fmpy.extract(path), modelIdentifier="MEWWheel",
+            fmu = FMU2Slave(guid=md.guid, unzipDirectory=fmpy.extract(path), modelIdentifier="MEWToyWheel",
                             instanceName=f"i{{k}}")
             fmu.instantiate()
             fmu.setupExperiment(startTime=0.0)

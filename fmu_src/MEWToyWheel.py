@@ -1,8 +1,11 @@
-"""Placeholder wheel model for the FMU infrastructure: a toy quarter wheel, NOT the MEW ring model.
+"""pythonfmu slave script of the toy quarter-wheel FMU (``MEWToyWheel.fmu``): NOT the MEW ring model.
 
-It exists so that the packaging layer (``fmu_src.linear_slave``, ``fmu_src.build``) can be built,
-validated, tested and benchmarked before ``mew`` provides the reduced ring model. It has the wheel
-FMU's interface (DESIGN.md section 6) and a plausible but made-up dynamics:
+The FMI infrastructure (``fmu_src.linear_slave``, ``fmu_src.modeldescription``, ``fmu_src.build``) is
+tested and benchmarked through this FMU (``tests/test_fmu_infra.py``, ``benchmarks/fmu_floor.py``),
+independently of the physics of the real wheel FMU (``MEWWheel.py``). The file name is the FMU's
+Python module name and must stay unique among the FMUs loaded in one process.
+
+The toy has a wheel-like interface and a plausible but made-up dynamics:
 
 * the hub (mass ``m_hub``) hangs from a rigid ring (mass ``m_ring``) by the hinges, lumped into one
   spring ``k_hinge`` and damper ``c_hinge``;
@@ -14,28 +17,29 @@ FMU's interface (DESIGN.md section 6) and a plausible but made-up dynamics:
 
 Signs and reference: heights and velocities up positive, measured from the static equilibrium under
 the nominal wheel load ``F_static``; ``F_susp`` is the change of the suspension force acting on the
-hub, up positive; ``F_contact`` is the total force of the road on the wheel, positive in compression
-(``F_static`` plus the dynamic part), so a negative value means the wheel would pull on the road.
-``a_road`` is accepted and ignored by this toy (a Craig-Bampton model uses it for the inertial load
-of the road's motion on the ring).
+hub, up positive (unlike the real wheel's total, downward ``F_susp``); ``F_contact`` is the total
+force of the road on the wheel, positive in compression (``F_static`` plus the dynamic part), so a
+negative value means the wheel would pull on the road. ``a_road`` is accepted and ignored.
 
 State vector: ``[z_hub, z_ring, q_1..q_N, v_hub, v_ring, qdot_1..qdot_N]`` (m, m/s): 4 + 2N states.
 """
+
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from typing import ClassVar
 
 import numpy as np
 
-from fmu_src.linear_slave import DISCARD_OPTION, EQUILIBRIUM_OPTION, LinearStateSpace
+from fmu_src.linear_slave import DISCARD_OPTION, EQUILIBRIUM_OPTION, LinearModalSlave, LinearStateSpace
 from fmu_src.modeldescription import VarSpec
 
 INPUTS = ("F_susp", "z_road", "v_road", "a_road")
 OUTPUTS = ("z_hub", "v_hub", "a_hub", "F_contact")
 
-#: The wheel FMU's variable table (single source for registration, XML and documentation).
+#: The toy FMU's variable table (single source for registration, XML and documentation).
 QUARTER_WHEEL_VARIABLES: tuple[VarSpec, ...] = (
     # parameters
     VarSpec("m_hub", "parameter", "fixed", "kg", 20.0, 0.1, 1.0e3,
@@ -168,3 +172,27 @@ def quarter_wheel_state_space(params: Mapping[str, float | int | bool]) -> Linea
         A=A, B=B, C=C, D=D, input_names=INPUTS, output_names=OUTPUTS, y0=y0,
         state_names=tuple(names + [f"d({s})/dt" for s in names]),
     )
+
+
+class MEWToyWheel(LinearModalSlave):
+    """Toy quarter wheel (hub, rigid ring, lumped hinges, optional ring modes, linear contact spring)."""
+
+    description = (
+        "Toy quarter wheel for testing the FMU layer (NOT the MEW ring model): hub, rigid ring and "
+        "optional flexible ring modes on a linear contact spring, advanced exactly (zero-order hold). "
+        "Heights up positive from the static equilibrium; F_susp up positive, change from static; "
+        "F_contact positive in compression."
+    )
+    author = "mew project"
+    version = "0.1.0"
+    license = "MIT"
+    VARIABLES: ClassVar[tuple[VarSpec, ...]] = QUARTER_WHEEL_VARIABLES
+    state_space_factory = staticmethod(quarter_wheel_state_space)
+    contact_force_output = "F_contact"
+    contact_lost_output = "contact_lost"
+    doc_validity = (
+        "Made-up dynamics, linear about the static equilibrium under F_static with the contact point "
+        "pinned to the road. Valid while F_contact stays positive (contact_lost = 0) and every output "
+        "stays inside its [min, max] band; outside it do_step returns fmi2Discard."
+    )
+    doc_sources = ("fmu_src/MEWToyWheel.py (toy dynamics for the infrastructure tests and benchmarks)",)
