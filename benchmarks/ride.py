@@ -36,7 +36,15 @@ from vehicle.master import cosimulate  # noqa: E402
 from vehicle.monolithic import simulate_monolithic  # noqa: E402
 from vehicle.quarter_car import QuarterCar  # noqa: E402
 from vehicle.slaves import OUTPUTS, FmuWheel, StateSpaceWheel, extracted_fmu  # noqa: E402
-from vehicle.study import STATESPACE, RideCase, case_road, make_cases, run_sweep  # noqa: E402
+from vehicle.study import (  # noqa: E402
+    STATESPACE,
+    TREAD_DAMPING,
+    TREAD_STIFFNESS,
+    RideCase,
+    case_road,
+    make_cases,
+    run_sweep,
+)
 
 CAR = QuarterCar()
 
@@ -117,7 +125,8 @@ def main(argv: list[str] | None = None) -> int:
     # 1. accuracy vs step: class B at 30 km/h (the bilateral linear reference keeps contact there)
     print("1. co-simulation vs monolithic, RMS error of body acceleration (class B, 30 km/h, 12 hinges, "
           f"{duration:g} s, state-space wheel)")
-    case = RideCase(hinges=hinges, speed_kmh=30.0, road_class="B", seed=1, duration_s=duration, unilateral=False)
+    case = RideCase(hinges=hinges, speed_kmh=30.0, road_class="B", seed=1, duration_s=duration, unilateral=False,
+                    tread_stiffness=0.0)
     road = case_road(case)
     ss = loaded_wheel(p, load, 30.0).ss
     print(f"   {'step [ms]':>10} {'err body_a [%]':>15} {'err travel [%]':>15} {'order':>6}")
@@ -142,7 +151,8 @@ def main(argv: list[str] | None = None) -> int:
 
     def run_cosim() -> None:
         if fmu is not None:
-            w = FmuWheel(fmu, hinges, load, v, hub_mass=p.hub_mass, unilateral=True)
+            w = FmuWheel(fmu, hinges, load, v, hub_mass=p.hub_mass, unilateral=True,
+                         tread_stiffness=TREAD_STIFFNESS, tread_damping=TREAD_DAMPING)
         else:
             w = StateSpaceWheel(p, load, v)
         try:
@@ -184,7 +194,8 @@ def main(argv: list[str] | None = None) -> int:
     t_wheel = []
     for _ in range(a.repeat):
         if fmu is not None:
-            w = FmuWheel(fmu, hinges, load, v, hub_mass=p.hub_mass, unilateral=True)
+            w = FmuWheel(fmu, hinges, load, v, hub_mass=p.hub_mass, unilateral=True,
+                         tread_stiffness=TREAD_STIFFNESS, tread_damping=TREAD_DAMPING)
         else:
             w = StateSpaceWheel(p, load, v)
         t_wheel.append(run_loop_only(w))

@@ -67,8 +67,10 @@ def test_cosim_matches_monolithic_within_1pct_at_1ms() -> None:
 
 
 def test_cosim_error_falls_about_linearly_with_step() -> None:
-    # explicit first-order coupling: halving the step halves the error; accept slopes 0.8 .. 1.3
-    e = [_errors(dt) for dt in (4e-3, 2e-3, 1e-3)]
+    # explicit first-order coupling: halving the step halves the error once omega dt is small for the
+    # wheel-hop (~30 Hz: omega dt = 0.2 at 1 ms); measured slopes 1.10 (1 -> 0.5 ms) and 1.03
+    # (0.5 -> 0.25 ms); at 4 ms (omega dt ~ 0.75) the error is super-linear (slope 1.7), not asymptotic yet
+    e = [_errors(dt) for dt in (1e-3, 5e-4, 2.5e-4)]
     slopes = np.diff(np.log(e)) / np.log(0.5)
     assert np.all(slopes > 0.8) and np.all(slopes < 1.3), (e, slopes)
 

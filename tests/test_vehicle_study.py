@@ -30,7 +30,8 @@ HAS_FMU = hasattr(fmu_src.build, "build_wheel_fmu")
 
 
 def _cases(**kw) -> list[RideCase]:
-    base = {"duration_s": 2.0, "dt": 1e-3, "discard_s": 0.5, "unilateral": False}
+    # bilateral stand-in: the ring pinned to the road (no tread spring), as the state-space wheel is linear
+    base = {"duration_s": 2.0, "dt": 1e-3, "discard_s": 0.5, "unilateral": False, "tread_stiffness": 0.0}
     base.update(kw)
     return make_cases([6, 12], [30.0], ["B"], [1, 2], **base)
 
@@ -184,7 +185,8 @@ def test_fmu_dask_equals_serial(wheel_fmu: Path) -> None:
 def test_fmu_cli_ride(wheel_fmu: Path, tmp_path: Path, monkeypatch) -> None:
     monkeypatch.setenv("MEW_WHEEL_FMU", str(wheel_fmu))
     out = tmp_path / "ride"
-    argv = ["ride", "--hinges", "6", "12", "--seeds", "1", "2", "--duration", "2", "--workers", "2", "--out", str(out)]
+    argv = ["ride", "--hinges", "6", "12", "--road-class", "B", "--seeds", "1", "2", "--duration", "2", "--workers", "2",
+            "--out", str(out)]
     assert mew_main(argv) == 0
     assert (out / "summary.txt").read_text().startswith("Ride comfort by hinge count")
     assert len(json.loads((out / "ride.json").read_text())["cases"]) == 4

@@ -398,7 +398,7 @@ def summarize(rows: Sequence[dict[str, Any]], metric: str = "awk_rms") -> tuple[
         entry.update(runner_up=second, worst_hinges=worst, diff=diff, diff_pct=100 * diff / m2 if m2 else 0.0,
                      diff_to_worst_pct=100 * (table[worst][0] - mb) / table[worst][0] if table[worst][0] else 0.0,
                      pooled_std=pooled, exceeds_scatter=exceeds, paired_t_p=p_value, n_seeds=len(common),
-                     significant=significant)
+                     significant=significant, paired_significant=p_value is not None and p_value < 0.05)
         verdict = ("exceeds" if exceeds else "does not exceed") if exceeds is not None else "cannot be compared with"
         ptxt = f"paired t-test over {len(common)} seeds p = {p_value:.3g}" if p_value is not None else \
             "no paired t-test (fewer than 2 common seeds)"
@@ -406,7 +406,10 @@ def summarize(rows: Sequence[dict[str, Any]], metric: str = "awk_rms") -> tuple[
             f"  best: {best} hinges, {diff:.4f} m/s^2 ({entry['diff_pct']:.1f} %) below the runner-up ({second} "
             f"hinges) and {entry['diff_to_worst_pct']:.1f} % below the worst ({worst} hinges); the difference "
             f"{verdict} the seed-to-seed scatter (pooled std {pooled:.4f} m/s^2); {ptxt}: "
-            + ("a real difference." if significant else "not a demonstrated difference."))
+            + ("a real difference." if significant else
+               "consistent over the paired seeds (the same roads for every hinge count) but smaller than the "
+               "scatter between roads: a real but small difference." if (p_value is not None and p_value < 0.05)
+               else "not a demonstrated difference."))
         out.append(entry)
     return {"metric": metric, "groups": out}, "\n".join(lines)
 
