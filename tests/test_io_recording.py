@@ -16,7 +16,9 @@ from mew.io.recording import clipping, load_run, read_recording
 from mew.io.types import Excitation, FrfData, Mode, Run, Sensor, TimeData
 from mew.io.write import write_recording
 
-REAL_UFF = Path("/work/shared/data/uff")
+# shared/ lies beside the checkout (here and on CI); /work/shared is where the developers' machines have it
+REAL_UFF = next((p for p in (Path(__file__).resolve().parents[2] / "shared" / "data" / "uff",
+                             Path("/work/shared/data/uff")) if p.is_dir()), Path("/work/shared/data/uff"))
 needs_real = pytest.mark.skipif(not REAL_UFF.is_dir(), reason="real UFF files not available")
 
 SENSORS = [Sensor(f"a{i + 1:02d}", i + 1, 1, 45.0 * i, "radial", "acceleration", "m/s^2", "ring") for i in range(3)]
