@@ -156,17 +156,24 @@ def locate(spec: ModelSpec, obs, *, f_hi: float = 250.0, tables: dict | None = N
             e = 0.0
             dof = 0
             if row.f_hz is not None:
-                e += ((row.f_hz - mm.f_hz) / (o.sigma_f_rel * row.f_hz)) ** 2 - 1
+                ef = ((row.f_hz - mm.f_hz) / (o.sigma_f_rel * row.f_hz)) ** 2 - 1
+                e += ef
                 dof += 1
+                g.setdefault("table_f", []).append((ef, row.f_hz / mm.f_hz - 1, o.condition))
             if row.zeta is not None and row.zeta > 0:
-                e += ((row.zeta - mm.zeta) / (o.sigma_zeta_rel * row.zeta)) ** 2 - 1
+                ez = ((row.zeta - mm.zeta) / (o.sigma_zeta_rel * row.zeta)) ** 2 - 1
+                e += ez
                 dof += 1
+                g.setdefault("table_z", []).append((ez, row.zeta / max(mm.zeta, 1e-9) - 1, mm.f_hz, o.condition))
             g["excess"] += e
             g["dof"] += dof
             g["runs"][o.run_id] = g["runs"].get(o.run_id, 0.0) + e
             g["f"].append(float(row.f_hz if row.f_hz is not None else mm.f_hz))
     total = sum(max(g["excess"], 0.0) for g in groups.values())
     sig = _signatures(obs, tables, groups)
+    for key, g in groups.items():
+        if key not in sig and ("table_f" in g or "table_z" in g):
+            sig[key] = _table_signature(g)
     out = []
     for key, g in groups.items():
         if g["excess"] <= 4 * np.sqrt(2 * max(g["dof"], 1)) or total <= 0:
@@ -189,6 +196,24 @@ def locate(spec: ModelSpec, obs, *, f_hi: float = 250.0, tables: dict | None = N
                     "excess_chi2": round(g["excess"], 1), "dof": int(g["dof"])})
     out.sort(key=lambda m: -m["share"])
     return out, tables
+
+
+def _table_signature(g: dict) -> str:
+    """Signature of a mode (row n) from modal-table runs: frequency or damping, and its trend."""
+    ef = sum(max(x[0], 0.0) for x in g.get("table_f", []))
+    ez = sum(max(x[0], 0.0) for x in g.get("table_z", []))
+    if ez >= ef and g.get("table_z"):
+        rel = [x[1] for x in g["table_z"]]
+        hinges = [float(x[3].get("hinges", 0) or 0) for x in g["table_z"]]
+        side = "above" if np.median(rel) > 0 else "below"
+        if len(set(hinges)) > 2 and abs(_corr(hinges, rel)) > 0.8:
+            return f"damping trend against hinge count (measured {side} the model by {100 * np.median(np.abs(rel)):.0f} %)"
+        return f"damping mismatch (measured {side} the model by {100 * np.median(np.abs(rel)):.0f} %)"
+    rel = [x[1] for x in g.get("table_f", [])]
+    loads = [float(x[2].get("load_n", 0) or 0) for x in g.get("table_f", [])]
+    if len(set(loads)) > 2 and abs(_corr(loads, rel)) > 0.8:
+        return "shift growing with load"
+    return f"frequency shift (measured {100 * float(np.mean(rel)):+.1f} % from the model)"
 
 
 def _signatures(obs, tables: dict, groups: dict) -> dict[str, str]:
