@@ -97,6 +97,17 @@ class MEWWheel(LinearModalSlave):
         if self._fw is None:
             return super().do_step(current_time, step_size)
         try:
+            # switch first when the inputs just set already decide the mode (a road step): else the
+            # whole step would run with the tread pulling on the ring, or the road inside it
+            if self._flight is None:
+                if self._stale:
+                    self._refresh_outputs()
+                if self._tail[self._slot_contact] < 0.0:
+                    self._flight = self._buf[: self._n] + self._x_c
+                    self._flight_outputs(self._inputs_now())
+                    return self._flight_step(current_time, step_size)
+            elif self._touching(self._flight_u(self._inputs_now()), self._flight):
+                self._land(self._flight)
             if self._flight is None:
                 if not super().do_step(current_time, step_size):
                     return False
@@ -144,13 +155,22 @@ class MEWWheel(LinearModalSlave):
                                 "validity band [-0.3, 0.3] m")
         self._flight = xf
         if y[self._f_pen] + self._fw.static_compression >= 0.0:  # the tread touches the road again
-            self._buf[: self._n] = xf - self._x_c
-            self._flight = None
-            self._stale = True
-            self._refresh_outputs()
+            self._land(xf)
             return True
         self._flight_outputs(u, y)
         return True
+
+    def _touching(self, uf: np.ndarray, xf: np.ndarray) -> bool:
+        """Whether the flight state xf with flight inputs uf has the tread on the road."""
+        ss = self._fw.ss
+        pen = float(np.asarray(ss.C)[self._f_pen] @ xf + np.asarray(ss.D)[self._f_pen] @ uf)
+        return pen + self._fw.static_compression >= 0.0
+
+    def _land(self, xf: np.ndarray) -> None:
+        self._buf[: self._n] = xf - self._x_c
+        self._flight = None
+        self._stale = True
+        self._refresh_outputs()
 
     def _flight_outputs(self, u: list[float], y: np.ndarray | None = None) -> None:
         if y is None:
@@ -168,6 +188,10 @@ class MEWWheel(LinearModalSlave):
 
     def get_real(self, vrs: list[int]) -> list[float]:
         if self._flight is not None:
+            if self._stale:  # an input changed in flight: feedthrough (F_susp -> hub_a)
+                u = self._inputs_now()
+                if all(math.isfinite(v) for v in u):
+                    self._flight_outputs(u)
             tail, slot = self._tail, self._out_slot
             try:
                 return [tail[slot[vr]] for vr in vrs]
