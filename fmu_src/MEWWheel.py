@@ -50,10 +50,15 @@ class MEWWheel(LinearModalSlave):
         "Linear about the static equilibrium under load_n with a single pinned contact point (the static "
         "contact of the published parameters is a single point at every load checked, 1-60 kN). Valid "
         "while |hub_z| < 0.3 m and ring deflections stay within 30 mm (7 % of R); outside, do_step "
-        "returns fmi2Discard. The torsional n = 0 harmonic is excluded (k_v < 0 makes it unstable). "
+        "returns fmi2Discard. Reduction: with n_modes = 20 and harmonics = 40 (the defaults) the frequency "
+        "response from F_susp and the road (z_road, z_road_dot, z_road_ddot) to hub_z, hub_v, hub_a and "
+        "contact_force matches the unreduced model's within 1 % from 0 to 700 Hz (3 kN, 0 and 60 km/h; "
+        "tests/test_fmu_wheel.py); fewer modes narrow the band. The torsional n = 0 harmonic is "
+        "excluded (k_v < 0 makes it unstable). "
         "Rolling contact uses the axisymmetric (smeared) hinges only: discrete hinges would make the "
         "system time-periodic and are refused while rolling. Off the ground (unilateral) the flying "
-        "wheel is linear too; touch-down is plastic."
+        "wheel is linear too; touch-down engages the tread spring and dashpot again on the same state (no "
+        "velocity jump, so the wheel can bounce); take-off and touch-down are detected at communication points."
     )
     doc_sources = (
         "Q. Wang, Y. Zhao, F. Lin, H. Fu, X. Du, Research on vibration characteristics and its key "
