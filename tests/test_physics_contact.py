@@ -7,18 +7,16 @@ Eq. 60 solved literally (contact-angle perturbations kept as unknowns) and again
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 import pytest
 import scipy.linalg as sla
 
 from mew.basis import ring_field_uniform
 from mew.contact import MAX_DEFLECTION_FRACTION
-from mew.errors import MewWarning
 from mew.modes import modes
 from mew.params import paper_wheel
 from mew.system import assemble
+from tests.physics_helpers import eq10_hz
 
 PHYS = ["ring", "smeared_foundation", "ground_contact"]
 H = 60
@@ -26,23 +24,7 @@ H = 60
 PINNED_HZ = [48.3, 101.3, 122.2, 148.9, 187.7, 239.2]
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_blas_thread():
-    # small matrices: threaded BLAS only contends with other processes (see test_physics_free.py)
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover
-        yield
-        return
-    with threadpool_limits(1):
-        yield
-
-
-@pytest.fixture(autouse=True)
-def _quiet_n0():
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", MewWarning)
-        yield
+pytestmark = pytest.mark.usefixtures("quiet_mew_warnings")
 
 
 def loaded(p, load):
@@ -195,12 +177,6 @@ def test_loaded_modes_arnoldi_equals_dense():
     assert len(ma) == 12
     # ARPACK at tol 1e-13 vs LAPACK: measured 3e-9 relative; 1e-6 as asked
     np.testing.assert_allclose([m.s for m in ma], [m.s for m in md], rtol=1e-6)
-
-
-def eq10_hz(p, n):
-    n = np.asarray(n, dtype=float)
-    k = p.EI / p.R**4 * (n**6 - 2 * n**4 + n**2) + p.k_r * n**2 + p.k_v
-    return np.sqrt(k / (p.rhoA * (1 + n**2))) / (2 * np.pi)
 
 
 def test_loaded_spectrum_is_pinned_modes_plus_free_antisymmetric_members():

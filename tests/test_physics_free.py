@@ -7,7 +7,6 @@ tolerances say what each comparison can be expected to reach.
 from __future__ import annotations
 
 import math
-import warnings
 from dataclasses import replace
 
 import numpy as np
@@ -18,34 +17,11 @@ from mew.errors import MewPhysicsError, MewWarning
 from mew.modes import modes, unstable_n0_frequency
 from mew.params import SensorMass, paper_wheel
 from mew.system import assemble
+from tests.physics_helpers import eq10_omega
 
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_blas_thread():
-    # The matrices here are small (<= 500): threaded BLAS only fights the other processes on the
-    # machine (measured: 14 s -> 0.4 s for the same reduction on 2 busy cores).
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover
-        yield
-        return
-    with threadpool_limits(1):
-        yield
-
-
-@pytest.fixture(autouse=True)
-def _quiet_n0():
-    # the n = 0 exclusion warning is tested explicitly below; elsewhere it is expected noise
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", MewWarning)
-        yield
-
-
-def eq10_omega(p, n):
-    """Eq. 10 of the paper [rad/s]: uncoupled ring-on-foundation frequency of harmonic n (hub fixed)."""
-    n = np.asarray(n, dtype=float)
-    k = p.EI / p.R**4 * (n**6 - 2 * n**4 + n**2) + p.k_r * n**2 + p.k_v
-    return np.sqrt(k / (p.rhoA * (1 + n**2)))
+# MewWarning ignored (tests/conftest.py): the n = 0 exclusion warning is tested explicitly below;
+# elsewhere it is expected noise
+pytestmark = pytest.mark.usefixtures("quiet_mew_warnings")
 
 
 def test_free_frequencies_equal_eq10_for_n_1_to_20():

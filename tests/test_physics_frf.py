@@ -4,12 +4,9 @@ reduced state space against the full model, and the static limits of the loaded 
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 import pytest
 
-from mew.errors import MewWarning
 from mew.frf import frf
 from mew.linear import PointForce, PointResponse
 from mew.linear import frf as ss_frf
@@ -22,23 +19,7 @@ ANGLES12 = [float(a) for a in range(0, 360, 30)]
 RADIAL_ACC12 = [PointResponse(a, "radial", "acceleration") for a in ANGLES12]
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_blas_thread():
-    # small matrices: threaded BLAS only contends with other processes (see test_physics_free.py)
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover
-        yield
-        return
-    with threadpool_limits(1):
-        yield
-
-
-@pytest.fixture(autouse=True)
-def _quiet_n0():
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", MewWarning)
-        yield
+pytestmark = pytest.mark.usefixtures("quiet_mew_warnings")
 
 
 @pytest.mark.parametrize("direction", ["radial", "tangential"])

@@ -5,14 +5,13 @@ taut/slack state under load and the nonlinear force law.
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import replace
 
 import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from mew.errors import MewPhysicsError, MewWarning
+from mew.errors import MewPhysicsError
 from mew.linear import PointForce, PointResponse, point_rows
 from mew.modes import modes
 from mew.params import paper_wheel
@@ -20,24 +19,7 @@ from mew.simulate import hammer_hit, simulate, simulate_nonlinear
 from mew.system import assemble
 from mew.terms.hinges import hinge_constants, hinge_forces, hinge_tensions
 
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_blas_thread():
-    # small matrices: threaded BLAS only contends with other processes (see test_physics_free.py)
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover
-        yield
-        return
-    with threadpool_limits(1):
-        yield
-
-
-@pytest.fixture(autouse=True)
-def _quiet_n0():
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", MewWarning)
-        yield
+pytestmark = pytest.mark.usefixtures("quiet_mew_warnings")
 
 
 def bare_ring_hz(p, n):

@@ -2,22 +2,16 @@
 
 from __future__ import annotations
 
-import warnings
-
 import pytest
 
-from mew.errors import MewInputError, MewWarning
+from mew.errors import MewInputError
 from mew.params import WheelParams, paper_wheel
 from mew.system import assemble
 
 CONTACT = ["ring", "smeared_foundation", "ground_contact"]
 
 
-@pytest.fixture(autouse=True)
-def _quiet_n0():
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", MewWarning)
-        yield
+pytestmark = pytest.mark.usefixtures("quiet_mew_warnings")
 
 
 @pytest.mark.parametrize(

@@ -7,45 +7,22 @@ comments here); the smeared wheel is diagonal in n, so they are exact for the tr
 from __future__ import annotations
 
 import math
-import warnings
 
 import numpy as np
 import pytest
 from scipy.optimize import linear_sum_assignment
 
-from mew.errors import MewWarning
 from mew.modes import eigenvalues, modes
 from mew.params import paper_wheel
 from mew.system import assemble, kmh_to_omega
+from tests.physics_helpers import eq10_omega
 
 PHYS = ["ring", "smeared_foundation", "rotation"]
 SPEEDS = [30.0, 80.0, 150.0]
 NS = np.arange(1, 9)
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_blas_thread():
-    # small matrices: threaded BLAS only contends with other processes (see test_physics_free.py)
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover
-        yield
-        return
-    with threadpool_limits(1):
-        yield
-
-
-@pytest.fixture(autouse=True)
-def _quiet_n0():
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", MewWarning)
-        yield
-
-
-def omega_n(p, n):
-    """Eq. 10 [rad/s]."""
-    n = np.asarray(n, dtype=float)
-    return np.sqrt((p.EI / p.R**4 * (n**6 - 2 * n**4 + n**2) + p.k_r * n**2 + p.k_v) / (p.rhoA * (1 + n**2)))
+pytestmark = pytest.mark.usefixtures("quiet_mew_warnings")
 
 
 def ring_frame_closed_form(p, W, hoop):
@@ -57,7 +34,7 @@ def ring_frame_closed_form(p, W, hoop):
     w = sqrt(k/m + (g/2m)^2) + s g/(2m), g/(2m) = -2 n W/(n^2+1): the forward wave is the lower one.
     """
     n = NS.astype(float)
-    wn = omega_n(p, n)
+    wn = eq10_omega(p, n)
     if hoop:
         r = np.sqrt(wn**2 + W**2 * n**2 * (n**2 - 1) ** 2 / (n**2 + 1) ** 2)
     else:
@@ -147,7 +124,7 @@ def test_eq13_read_in_rad_per_s_is_the_hoop_tension_ring_frame_result():
         W = kmh_to_omega(speed, p.R)
         mr = modes(assemble(p, PHYS, harmonics=10, omega=W, hoop_tension=True), method="dense")
         for n in range(2, 9):  # Eq. 13 is stated for n > 1
-            wn = omega_n(p, n)
+            wn = eq10_omega(p, n)
             c = 2 * W * n / (n**2 + 1)
             S = math.sqrt(W**2 * n**2 * (n**2 - 1) ** 2 / (n**2 + 1) ** 2 + wn**2)
             eq13 = sorted(abs(x) for x in (c + S, c - S))  # the +- roots, as positive frequencies
