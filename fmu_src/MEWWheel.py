@@ -88,9 +88,15 @@ class MEWWheel(LinearModalSlave):
             self._f_w = [names.index(n) for n in DEFLECTIONS]
             self._f_pen = names.index("penetration")
             table = [s.name for s in self._outputs]
-            self._slots_hub = [table.index(n) for n in ("hub_z", "hub_v", "hub_a")]
             self._slot_contact = table.index("contact_force")
-            self._slots_w = [table.index(n) for n in DEFLECTIONS]
+            self._flight_slots = [(table.index(n), j) for n, j in
+                                  zip(("hub_z", "hub_v", "hub_a", *DEFLECTIONS), self._f_out + self._f_w)]
+            self._Cf = np.asarray(fw.ss.C, dtype=float)
+            self._Df = np.asarray(fw.ss.D, dtype=float)
+            self._CDf = np.ascontiguousarray(np.hstack([self._Cf, self._Df]))
+            self._pen_row = self._CDf[self._f_pen].copy()
+            self._nf = self._Cf.shape[1]
+            self._zf = np.zeros(self._nf + self._Df.shape[1])
         for note in lw.notes:
             self.log(f"MEWWheel: {note}", Fmi2Status.ok)
         self.log(f"MEWWheel: {model.n_states} states, {int(params['hinges'])} hinges, load {self._load:g} N, "
@@ -105,14 +111,15 @@ class MEWWheel(LinearModalSlave):
             # switch first when the inputs just set already decide the mode (a road step): else the
             # whole step would run with the tread pulling on the ring, or the road inside it
             if self._flight is None:
-                if self._stale:
-                    self._refresh_outputs()
-                if self._tail[self._slot_contact] < 0.0:
+                z = self._views[self._k][1]  # [x; u; 1] with the inputs just set
+                if float(self._CDy[self._jf] @ z) < 0.0:  # contact force with these inputs
                     self._flight = self._buf[: self._n] + self._x_c
-                    self._flight_outputs(self._inputs_now())
                     return self._flight_step(current_time, step_size)
-            elif self._touching(self._flight_u(self._inputs_now()), self._flight):
-                self._land(self._flight)
+            else:
+                self._zf[self._nf :] = self._flight_u(self._inputs_now())
+                self._zf[: self._nf] = self._flight
+                if float(self._pen_row @ self._zf) + self._fw.static_compression >= 0.0:
+                    self._land(self._flight)
             if self._flight is None:
                 if not super().do_step(current_time, step_size):
                     return False
@@ -128,20 +135,22 @@ class MEWWheel(LinearModalSlave):
     def _inputs_now(self) -> list[float]:
         return self._buf[self._n : self._n + len(self._inputs)].tolist()
 
-    def _flight_matrices(self, h: float) -> tuple[np.ndarray, np.ndarray]:
+    def _flight_matrix(self, h: float) -> np.ndarray:
+        """[Ad, Bd] of the flight model for step h: [x; u] -> x(t+h)."""
         key = float(f"{h:.12e}")
-        mats = self._flight_cache.get(key)
-        if mats is None:
+        Mf = self._flight_cache.get(key)
+        if Mf is None:
             ss = self._fw.ss
-            mats = zoh_discretise(np.asarray(ss.A), np.asarray(ss.B), key)
+            Ad, Bd = zoh_discretise(np.asarray(ss.A), np.asarray(ss.B), key)
+            Mf = np.ascontiguousarray(np.hstack([Ad, Bd]))
             if len(self._flight_cache) > 64:
                 self._flight_cache.clear()
-            self._flight_cache[key] = mats
-        return mats
+            self._flight_cache[key] = Mf
+        return Mf
 
-    def _flight_u(self, u: list[float]) -> np.ndarray:
+    def _flight_u(self, u: list[float]) -> list[float]:
         # flight inputs: F_hub (up, perturbation), the road, and F_lost (the static load no longer carried)
-        return np.array([self._f_static - u[0], u[1], u[2], u[3], self._load])
+        return [self._f_static - u[0], u[1], u[2], u[3], self._load]
 
     def _flight_step(self, t: float, h: float) -> bool:
         u = self._inputs_now()
@@ -150,26 +159,23 @@ class MEWWheel(LinearModalSlave):
             return self._reject(t, f"input '{bad}' is not finite")
         if not (math.isfinite(h) and h > 0):
             return self._reject(t, f"communication step size {h!r} s is not positive and finite")
-        Ad, Bd = self._flight_matrices(h)
-        uf = self._flight_u(u)
-        xf = Ad @ self._flight + Bd @ uf
-        ss = self._fw.ss
-        y = np.asarray(ss.C) @ xf + np.asarray(ss.D) @ uf
+        zf, nf = self._zf, self._nf
+        zf[:nf] = self._flight
+        zf[nf:] = self._flight_u(u)
+        x_next = self._flight_matrix(h) @ zf
+        x_prev = zf[:nf].copy()
+        zf[:nf] = x_next
+        y = self._CDf @ zf  # outputs of the new state with the inputs held (as getReal recomputes them)
         if abs(y[self._f_out[0]]) > 0.3 or not np.all(np.isfinite(y)):
+            zf[:nf] = x_prev
             return self._reject(t, f"output 'hub_z' would reach {y[self._f_out[0]]:g} m in flight, outside its "
                                 "validity band [-0.3, 0.3] m")
-        self._flight = xf
+        self._flight = x_next
         if y[self._f_pen] + self._fw.static_compression >= 0.0:  # the tread touches the road again
-            self._land(xf)
+            self._land(self._flight)
             return True
-        self._flight_outputs(u, y)
+        self._write_flight_outputs(y.tolist())
         return True
-
-    def _touching(self, uf: np.ndarray, xf: np.ndarray) -> bool:
-        """Whether the flight state xf with flight inputs uf has the tread on the road."""
-        ss = self._fw.ss
-        pen = float(np.asarray(ss.C)[self._f_pen] @ xf + np.asarray(ss.D)[self._f_pen] @ uf)
-        return pen + self._fw.static_compression >= 0.0
 
     def _land(self, xf: np.ndarray) -> None:
         self._buf[: self._n] = xf - self._x_c
@@ -177,17 +183,18 @@ class MEWWheel(LinearModalSlave):
         self._stale = True
         self._refresh_outputs()
 
-    def _flight_outputs(self, u: list[float], y: np.ndarray | None = None) -> None:
-        if y is None:
-            ss = self._fw.ss
-            uf = self._flight_u(u)
-            y = np.asarray(ss.C) @ self._flight + np.asarray(ss.D) @ uf
+    def _flight_outputs(self, u: list[float]) -> None:
+        """Outputs of the flight state with inputs u (no step)."""
+        zf, nf = self._zf, self._nf
+        zf[:nf] = self._flight
+        zf[nf:] = self._flight_u(u)
+        self._write_flight_outputs((self._CDf @ zf).tolist())
+
+    def _write_flight_outputs(self, y: list[float]) -> None:
         tail = self._tail
-        for k, j in zip(self._slots_hub, self._f_out):
-            tail[k] = float(y[j])
+        for k, j in self._flight_slots:
+            tail[k] = y[j]
         tail[self._slot_contact] = 0.0
-        for k, j in zip(self._slots_w, self._f_w):
-            tail[k] = float(y[j])
         tail[self._p] = 1.0
         self._stale = False
 
