@@ -70,7 +70,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("ride", help="quarter-car ride study through the wheel FMU")
     r.add_argument("--hinges", type=_positive_int, nargs="+", default=[6, 9, 12, 18])
-    r.add_argument("--road-class", nargs="+", default=["B", "C"], help="ISO 8608 classes A-H (default B C)")
+    r.add_argument("--road-class", nargs="+", default=None,
+                   help="ISO 8608 classes A-H (default B C, or none when --road-csv is given)")
+    r.add_argument("--road-csv", nargs="+", type=Path, default=[],
+                   help="measured road profiles (CSV: distance_m,height_m), one road each (seeds unused)")
     r.add_argument("--speed-kmh", type=_float, nargs="+", default=[40.0], help="speeds [km/h] (default 40)")
     r.add_argument("--seeds", type=_positive_int, nargs="+", default=[1, 2, 3, 4, 5], help="road seeds")
     r.add_argument("--duration", type=_float, default=10.0, help="simulated time per case [s]")

@@ -50,10 +50,16 @@ def find_fmu() -> Path:
     return build_fmu(DEFAULT_FMU)
 
 
+DEFAULT_CLASSES = ("B", "C")
+
+
 def _sweep(hinges, classes, speeds, seeds, duration: float, step: float, workers: int | None,
-           scheduler: str | None, out: Path, fmu: Path | Callable[[], Path]) -> int:
+           scheduler: str | None, out: Path, fmu: Path | Callable[[], Path], profiles=()) -> int:
+    if classes is None:
+        classes = [] if profiles else list(DEFAULT_CLASSES)
     classes = [str(c).upper() for c in classes]
-    cases = make_cases(hinges, speeds, classes, seeds, duration_s=duration, dt=step)  # validates first
+    cases = make_cases(hinges, speeds, classes, seeds, duration_s=duration, dt=step,
+                       profiles=[str(p) for p in profiles])  # validates first (bad CSV: exit 2, no files)
     if callable(fmu):
         fmu = fmu()
     if workers is None and scheduler is None:
@@ -61,7 +67,8 @@ def _sweep(hinges, classes, speeds, seeds, duration: float, step: float, workers
     t0 = time.perf_counter()
     results = run_sweep(cases, fmu, workers=workers, scheduler=scheduler)
     wall = time.perf_counter() - t0
-    config = {"hinges": list(hinges), "road_class": classes, "speed_kmh": list(speeds), "seeds": list(seeds),
+    config = {"hinges": list(hinges), "road_class": classes, "road_csv": [str(p) for p in profiles],
+              "speed_kmh": list(speeds), "seeds": list(seeds),
               "duration_s": duration, "step_s": step, "workers": workers, "scheduler": scheduler,
               "fmu": str(fmu), "wall_s": wall, "cases": len(cases), "wheel": "unilateral wheel FMU"}
     write_outputs(results, out, config)
@@ -74,7 +81,7 @@ def _sweep(hinges, classes, speeds, seeds, duration: float, step: float, workers
 def run(args: argparse.Namespace) -> int:
     """``mew ride`` (module docstring)."""
     return _sweep(args.hinges, args.road_class, args.speed_kmh, args.seeds, args.duration, args.step,
-                  args.workers, args.scheduler, Path(args.out), find_fmu)
+                  args.workers, args.scheduler, Path(args.out), find_fmu, getattr(args, "road_csv", ()))
 
 
 def demo(args: argparse.Namespace) -> int:

@@ -45,7 +45,7 @@ from mew.params import paper_wheel
 from vehicle import comfort
 from vehicle.master import RideResult, cosimulate, time_grid
 from vehicle.quarter_car import QuarterCar
-from vehicle.roads import ISO8608_GD_N0, RoadProfile, iso8608_road
+from vehicle.roads import ISO8608_GD_N0, RoadProfile, iso8608_road, read_road_csv
 from vehicle.slaves import FmuWheel, StateSpaceWheel
 
 SCHEMA = "mew.ride/1"
@@ -86,6 +86,7 @@ class RideCase:
     tread_stiffness: float = TREAD_STIFFNESS
     tread_damping: float = TREAD_DAMPING
     keep_trace: bool = False
+    profile: str | None = None  # a measured road profile (CSV distance_m,height_m) instead of ISO 8608
 
     def __post_init__(self) -> None:
         validate_case(self)
@@ -100,10 +101,19 @@ def validate_case(c: RideCase) -> None:
     """Raise :class:`MewInputError` naming the first bad field of ``c``."""
     if isinstance(c.hinges, bool) or not isinstance(c.hinges, int) or c.hinges < 3:
         raise MewInputError(f"must be a whole number >= 3, got {c.hinges!r}", where="hinges")
-    if not isinstance(c.road_class, str) or c.road_class.upper() not in ISO8608_GD_N0:
+    if c.profile is not None:
+        from pathlib import Path as _P
+
+        prof = read_road_csv(c.profile)  # bad file: MewInputError naming the file and line
+        need = c.speed_kmh / 3.6 * c.duration_s if isinstance(c.speed_kmh, int | float) else 0.0
+        if prof.length_m < need:
+            raise MewInputError(f"the profile is {prof.length_m:g} m long; {c.duration_s:g} s at {c.speed_kmh:g} "
+                                f"km/h need {need:g} m", where=str(c.profile))
+        object.__setattr__(c, "road_class", f"csv-{_P(c.profile).stem}")
+    elif not isinstance(c.road_class, str) or c.road_class.upper() not in ISO8608_GD_N0:
         raise MewInputError(f"unknown ISO 8608 road class {c.road_class!r}; valid: "
                             f"{', '.join(ISO8608_GD_N0)}", where="road_class")
-    if c.road_class != c.road_class.upper():
+    if c.profile is None and c.road_class != c.road_class.upper():
         object.__setattr__(c, "road_class", c.road_class.upper())
     v = c.speed_kmh
     if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
@@ -128,16 +138,22 @@ def validate_case(c: RideCase) -> None:
 def make_cases(hinges: Iterable[int], speeds_kmh: Iterable[float], road_classes: Iterable[str],
                seeds: Iterable[int], **common: Any) -> list[RideCase]:
     """Every combination (hinges outermost, then road class, speed, seed); ``common``: other
-    :class:`RideCase` fields. The first seed of every (hinges, class, speed) keeps its trace."""
+    :class:`RideCase` fields, and ``profiles`` (measured road CSV files, one case per hinge count and
+    speed each). The first seed of every (hinges, class, speed) keeps its trace."""
     out = []
     seeds = list(seeds)
     keep = common.pop("keep_trace", None)
+    profiles = list(common.pop("profiles", None) or [])
     for n in hinges:
         for rc in road_classes:
             for v in speeds_kmh:
                 for i, s in enumerate(seeds):
                     out.append(RideCase(hinges=n, speed_kmh=v, road_class=rc, seed=s,
                                         keep_trace=(i == 0) if keep is None else bool(keep), **common))
+        for prof in profiles:  # a measured profile is one road: no seeds
+            for v in speeds_kmh:
+                out.append(RideCase(hinges=n, speed_kmh=v, road_class="csv", seed=0, profile=str(prof),
+                                    keep_trace=True if keep is None else bool(keep), **common))
     if not out:
         raise MewInputError("no cases: give at least one hinge count, speed, road class and seed", where="sweep")
     return out
@@ -146,6 +162,13 @@ def make_cases(hinges: Iterable[int], speeds_kmh: Iterable[float], road_classes:
 def case_road(case: RideCase) -> RoadProfile:
     """The case's road: ISO 8608 class and seed, starting level at height 0, faded in over ``run_in_s``."""
     v = case.speed_kmh / 3.6
+    if case.profile is not None:
+        prof = read_road_csv(case.profile)
+        x, z = prof.x - prof.x[0], prof.z - prof.z[0]
+        ramp = v * case.run_in_s
+        if ramp > 0:
+            z = z * (0.5 - 0.5 * np.cos(np.pi * np.clip(x / ramp, 0.0, 1.0)))
+        return RoadProfile(x, z, label=f"measured profile {case.profile}")
     length = v * case.duration_s + 4 * DX_ROAD + 1.0
     road = iso8608_road(case.road_class, length_m=length, dx_m=DX_ROAD, seed=case.seed)
     x = road.x
