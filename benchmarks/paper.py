@@ -78,6 +78,19 @@ def load_sweep() -> None:
     print("  physics the model leaves out (a contact patch, slack hinges near the ground, large deflection).\n")
 
 
+def rolling() -> None:
+    p = paper_wheel(12)
+    print("Loaded (3000 N) and rolling, ground-fixed frame, damped (Fig. 9's setting): frequencies [Hz]")
+    for v in (0.0, 30.0, 60.0, 90.0, 120.0):
+        phys = ["ring", "smeared_foundation", "ground_contact"] + (["rotation"] if v else [])
+        s = assemble(p, phys, harmonics=40, frame="ground", speed_kmh=v, load_n=3000)
+        fs = [m.f_hz for m in modes(s, f_max=250)][:10]
+        print(f"  {v:>5.0f} km/h  contact at {np.degrees(s.contact.theta[0]):+.4f} deg  "
+              + " ".join(f"{f:6.1f}" for f in fs))
+    print("  n = 1 does not move with speed (as Fig. 9 says); the other pairs split by the gyroscopic term, the")
+    print("  lower members falling with speed; damping (circulatory in this frame) moves the contact point slightly\n")
+
+
 def slack_candidate() -> None:
     p = replace(paper_wheel(12).undamped(), hinge_offset_deg=15.0)
     print("Candidate physics: tension-only hinges (slack_hinges, offset 15 deg so two hinges straddle the contact)")
@@ -105,5 +118,6 @@ if __name__ == "__main__":
     free_table()
     loaded_table()
     load_sweep()
+    rolling()
     slack_candidate()
     table4()
