@@ -70,6 +70,8 @@ def load_sweep() -> None:
         ms = modes(s, f_max=250)
         rows.append((F, s.contact.count, [m.f_hz for m in ms][:10]))
     print("Loaded frequencies against load (Hz), 12 hinges")
+    free = [m.f_hz for m in modes(assemble(p, harmonics=60), f_max=250)][:10]
+    print(f"{0:>6} N  free (no contact)  " + " ".join(f"{f:7.2f}" for f in free))
     for F, cnt, fs in rows:
         print(f"{F:>6} N  contacts {cnt}  " + " ".join(f"{f:7.2f}" for f in fs))
     spread = np.ptp(np.array([r[2] for r in rows]), axis=0).max()
