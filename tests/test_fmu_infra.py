@@ -8,13 +8,11 @@ FMU is tested in ``tests/test_fmu_wheel.py``) and the empty FMU. References are 
 
 from __future__ import annotations
 
-import ctypes
 import math
 import subprocess
 import sys
 import textwrap
 import zipfile
-from collections.abc import Sequence
 from pathlib import Path
 from xml.etree import ElementTree
 
@@ -22,13 +20,6 @@ import fmpy
 import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (
-    FMU2Slave,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-)
 from fmpy.validation import validate_fmu
 from scipy.integrate import solve_ivp
 from scipy.signal import cont2discrete
@@ -37,6 +28,8 @@ from fmu_src.build import EMPTY_SCRIPT, TOY_SCRIPT, build_fmu
 from fmu_src.linear_slave import LinearStateSpace, zoh_discretise
 from fmu_src.MEWToyWheel import INPUTS, OUTPUTS, QUARTER_WHEEL_VARIABLES, quarter_wheel_state_space
 from fmu_src.modeldescription import VarSpec
+from tests.fmu_helpers import Instance as FmuInstance
+from tests.fmu_helpers import cosim_beside_fmpy, load_fmu
 
 DEFAULTS = {s.name: s.start for s in QUARTER_WHEEL_VARIABLES if s.causality == "parameter"}
 OUT_NAMES = (*OUTPUTS, "contact_lost")
@@ -53,63 +46,13 @@ def fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 
 @pytest.fixture(scope="module")
 def wheel(fmus: dict[str, Path]) -> tuple[fmpy.model_description.ModelDescription, str]:
-    return fmpy.read_model_description(str(fmus["wheel"])), fmpy.extract(str(fmus["wheel"]))
+    return load_fmu(fmus["wheel"])
 
 
-class Instance:
-    """A hand-driven FMU2Slave instance that records every log message."""
+class Instance(FmuInstance):
+    """The toy wheel FMU, driven by hand."""
 
-    def __init__(self, wheel: tuple, name: str, params: dict | None = None, inputs: dict | None = None,
-                 init: bool = True) -> None:
-        md, unzipdir = wheel
-        self.messages: list[tuple[int, str]] = []
-        self.vars = {v.name: v for v in md.modelVariables}
-        self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
-        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
-        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
-        from fmpy.logging import addLoggerProxy
-
-        addLoggerProxy(ctypes.byref(self._callbacks))
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
-                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
-        self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
-        self.fmu.setupExperiment(startTime=0.0)
-        self.fmu.enterInitializationMode()
-        self.set(params or {})
-        self.set(inputs or {})
-        self.t = 0.0
-        if init:
-            self.fmu.exitInitializationMode()
-
-    def _log(self, env, instance, status, category, message) -> None:  # noqa: ANN001
-        self.messages.append((status, message.decode()))
-
-    def vr(self, names: Sequence[str]) -> list[int]:
-        return [self.vars[n].valueReference for n in names]
-
-    def set(self, values: dict) -> None:
-        for name, value in values.items():
-            v = self.vars[name]
-            {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger, "Boolean": self.fmu.setBoolean}[
-                v.type]([v.valueReference], [value])
-
-    def outputs(self) -> np.ndarray:
-        return np.array(self.fmu.getReal(self.vr(OUT_NAMES)))
-
-    def step(self, h: float, inputs: dict | None = None) -> np.ndarray:
-        if inputs:
-            self.set(inputs)
-        self.fmu.doStep(self.t, h)
-        self.t += h
-        return self.outputs()
-
-    def log_text(self) -> str:
-        return "\n".join(m for _, m in self.messages)
-
-    def close(self) -> None:
-        self.fmu.terminate()
-        self.fmu.freeInstance()
+    output_names = OUT_NAMES
 
 
 def reference_model(params: dict | None = None) -> LinearStateSpace:
@@ -396,33 +339,9 @@ def test_two_instances_with_different_parameters_do_not_interfere(wheel: tuple) 
 
 
 def test_libcosimpy_gives_the_same_outputs_as_fmpy(fmus: dict[str, Path], wheel: tuple) -> None:
-    from libcosimpy.CosimExecution import CosimExecution
-    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-    from libcosimpy.CosimManipulator import CosimManipulator
-    from libcosimpy.CosimObserver import CosimObserver
-    from libcosimpy.CosimSlave import CosimLocalSlave
-
-    log_output_level(CosimLogLevel.ERROR)
+    initial = {"n_ring_modes": 2, "F_susp": 100.0}
     inst = Instance(wheel, "fmpy", params={"n_ring_modes": 2}, inputs={"F_susp": 100.0})
-    vr = {name: v.valueReference for name, v in inst.vars.items()}
-    execution = CosimExecution.from_step_size(step_size=1_000_000)  # ns
-    index = execution.add_local_slave(CosimLocalSlave(fmu_path=str(fmus["wheel"]), instance_name="cosim"))
-    observer = CosimObserver.create_last_value()
-    manipulator = CosimManipulator.create_override()
-    assert execution.add_observer(observer) and execution.add_manipulator(manipulator)
-    assert execution.integer_initial_value(index, vr["n_ring_modes"], 2)
-    assert execution.real_initial_value(index, vr["F_susp"], 100.0)
-    out_vr = [vr[n] for n in OUT_NAMES]
-    via_cosim, via_fmpy = [], []
-    for k in range(60):
-        if k == 30:
-            assert manipulator.slave_real_values(index, [vr["z_road"]], [0.002])
-            inst.set({"z_road": 0.002})
-        assert execution.step(1)
-        via_cosim.append(observer.last_real_values(index, out_vr))
-        via_fmpy.append(inst.step(1e-3))
-    inst.close()
-    cosim, ref = np.array(via_cosim), np.array(via_fmpy)
+    cosim, ref = cosim_beside_fmpy(fmus["wheel"], inst, initial, z_road_step=0.002)
     assert np.all(np.abs(cosim - ref) <= 1e-9 * (np.abs(ref).max(axis=0) + 1e-300))
     assert ref[30, 3] - ref[29, 3] > 300.0  # the 2 mm road step pushes the contact force up at once
 

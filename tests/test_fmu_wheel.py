@@ -14,24 +14,14 @@ upward force on the ring.
 
 from __future__ import annotations
 
-import ctypes
 import math
 import zipfile
-from collections.abc import Sequence
 from pathlib import Path
 from xml.etree import ElementTree
 
-import fmpy
 import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (
-    FMU2Slave,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-)
 from fmpy.validation import validate_fmu
 from scipy.integrate import solve_ivp
 from scipy.signal import cont2discrete
@@ -40,6 +30,8 @@ from fmu_src.build import build_wheel_fmu
 from fmu_src.linear_slave import LinearStateSpace
 from fmu_src.wheel_model import WHEEL_VARIABLES, G, default_parameters, wheel_state_space
 from mew.params import paper_wheel
+from tests.fmu_helpers import Instance as FmuInstance
+from tests.fmu_helpers import cosim_beside_fmpy, load_fmu
 
 OUT = ("hub_z", "hub_v", "hub_a", "contact_force", "w_0", "w_90", "w_180", "w_270")
 INPUTS = ("F_susp", "z_road", "z_road_dot", "z_road_ddot")
@@ -57,68 +49,17 @@ def wheel_fmu(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="module")
 def wheel(wheel_fmu: Path) -> tuple:
-    return fmpy.read_model_description(str(wheel_fmu)), fmpy.extract(str(wheel_fmu))
+    return load_fmu(wheel_fmu)
 
 
-class Instance:
-    """A hand-driven FMU2Slave instance of the wheel that records every log message."""
+class Instance(FmuInstance):
+    """The wheel FMU at the SMALL reduction, driven by hand; ``lost()`` reads contact_lost."""
 
-    def __init__(self, wheel: tuple, name: str, params: dict | None = None, inputs: dict | None = None,
-                 init: bool = True) -> None:
-        md, unzipdir = wheel
-        self.messages: list[tuple[int, str]] = []
-        self.vars = {v.name: v for v in md.modelVariables}
-        self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
-        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
-        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
-        from fmpy.logging import addLoggerProxy
-
-        addLoggerProxy(ctypes.byref(self._callbacks))
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
-                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
-        self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
-        self.fmu.setupExperiment(startTime=0.0)
-        self.fmu.enterInitializationMode()
-        self.set({**SMALL, **(params or {})})
-        self.set(inputs or {})
-        self.t = 0.0
-        self.out_vr = self.vr(OUT)
-        self.lost_vr = self.vr(["contact_lost"])
-        if init:
-            self.fmu.exitInitializationMode()
-
-    def _log(self, env, instance, status, category, message) -> None:  # noqa: ANN001
-        self.messages.append((status, message.decode()))
-
-    def vr(self, names: Sequence[str]) -> list[int]:
-        return [self.vars[n].valueReference for n in names]
-
-    def set(self, values: dict) -> None:
-        for name, value in values.items():
-            v = self.vars[name]
-            {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger, "Boolean": self.fmu.setBoolean}[
-                v.type]([v.valueReference], [value])
-
-    def outputs(self) -> np.ndarray:
-        return np.array(self.fmu.getReal(self.out_vr))
+    output_names = OUT
+    default_params = SMALL
 
     def lost(self) -> bool:
-        return bool(self.fmu.getBoolean(self.lost_vr)[0])
-
-    def step(self, h: float, inputs: dict | None = None) -> np.ndarray:
-        if inputs:
-            self.set(inputs)
-        self.fmu.doStep(self.t, h)
-        self.t += h
-        return self.outputs()
-
-    def log_text(self) -> str:
-        return "\n".join(m for _, m in self.messages)
-
-    def close(self) -> None:
-        self.fmu.terminate()
-        self.fmu.freeInstance()
+        return bool(self.fmu.getBoolean(self.vr(["contact_lost"]))[0])
 
 
 def table_model(params: dict | None = None) -> LinearStateSpace:
@@ -347,33 +288,8 @@ def test_two_instances_with_different_hinge_counts_do_not_interfere(wheel: tuple
 
 # --------------------------------------------------------------------------------- (h) libcosim
 def test_libcosimpy_gives_the_same_outputs_as_fmpy(wheel_fmu: Path, wheel: tuple) -> None:
-    from libcosimpy.CosimExecution import CosimExecution
-    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-    from libcosimpy.CosimManipulator import CosimManipulator
-    from libcosimpy.CosimObserver import CosimObserver
-    from libcosimpy.CosimSlave import CosimLocalSlave
-
-    log_output_level(CosimLogLevel.ERROR)
     inst = Instance(wheel, "fmpy")
-    vr = {name: v.valueReference for name, v in inst.vars.items()}
-    execution = CosimExecution.from_step_size(step_size=1_000_000)  # ns
-    index = execution.add_local_slave(CosimLocalSlave(fmu_path=str(wheel_fmu), instance_name="cosim"))
-    observer = CosimObserver.create_last_value()
-    manipulator = CosimManipulator.create_override()
-    assert execution.add_observer(observer) and execution.add_manipulator(manipulator)
-    for name, value in SMALL.items():
-        assert execution.integer_initial_value(index, vr[name], value)
-    out_vr = [vr[n] for n in OUT]
-    via_cosim, via_fmpy = [], []
-    for k in range(60):
-        if k == 30:
-            assert manipulator.slave_real_values(index, [vr["z_road"]], [0.0005])
-            inst.set({"z_road": 0.0005})
-        assert execution.step(1)
-        via_cosim.append(observer.last_real_values(index, out_vr))
-        via_fmpy.append(inst.step(1e-3))
-    inst.close()
-    cosim, ref = np.array(via_cosim), np.array(via_fmpy)
+    cosim, ref = cosim_beside_fmpy(wheel_fmu, inst, SMALL, z_road_step=0.0005)
     assert np.all(np.abs(cosim - ref) <= 1e-9 * (np.abs(ref).max(axis=0) + 1e-300))
     assert ref[30, 3] - ref[29, 3] > 1000.0  # the 0.5 mm road step loads the contact at once
 
