@@ -45,7 +45,11 @@ from mew.errors import MewInputError
 G = 9.81
 
 
-def _num(name: str, value: float, *, positive: bool = False, non_negative: bool = False) -> float:
+def check_number(name: str, value: float, *, positive: bool = False, non_negative: bool = False) -> float:
+    """``value`` as a finite float (a bool is refused), optionally > 0 or >= 0.
+
+    Anything else raises a MewInputError naming ``name``.
+    """
     if isinstance(value, bool):
         raise MewInputError(f"must be a number, got {value!r}", where=name)
     try:
@@ -76,8 +80,8 @@ class DamperCurve:
     _f: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        v = np.array([_num("damper_curve.velocity", x) for x in self.velocity])
-        f = np.array([_num("damper_curve.force", x) for x in self.force])
+        v = np.array([check_number("damper_curve.velocity", x) for x in self.velocity])
+        f = np.array([check_number("damper_curve.force", x) for x in self.force])
         if v.size != f.size or v.size < 2:
             raise MewInputError(f"needs >= 2 (velocity, force) pairs of equal length, got {v.size} and {f.size}",
                                 where="damper_curve")
@@ -98,10 +102,13 @@ class DamperCurve:
                    c_rebound_high: float | None = None, c_compression_high: float | None = None) -> DamperCurve:
         """Two-slope curve: low-speed rates c [N s/m] up to ``knee_mps`` [m/s], then the high-speed rates
         (default: half the low-speed ones, the usual blow-off digression)."""
-        cr, cc = _num("c_rebound", c_rebound, positive=True), _num("c_compression", c_compression, positive=True)
-        k = _num("knee_mps", knee_mps, positive=True)
-        crh = cr / 2 if c_rebound_high is None else _num("c_rebound_high", c_rebound_high, positive=True)
-        cch = cc / 2 if c_compression_high is None else _num("c_compression_high", c_compression_high, positive=True)
+        cr = check_number("c_rebound", c_rebound, positive=True)
+        cc = check_number("c_compression", c_compression, positive=True)
+        k = check_number("knee_mps", knee_mps, positive=True)
+        crh = cr / 2 if c_rebound_high is None else check_number("c_rebound_high", c_rebound_high,
+                                                                  positive=True)
+        cch = cc / 2 if c_compression_high is None else check_number("c_compression_high", c_compression_high,
+                                                                      positive=True)
         return cls((-2 * k, -k, 0.0, k, 2 * k), (-cc * k - cch * k, -cc * k, 0.0, cr * k, cr * k + crh * k))
 
     def __call__(self, v: float) -> float:
@@ -124,9 +131,9 @@ class BumpStops:
     stiffness: float = 5.0e5
 
     def __post_init__(self) -> None:
-        _num("bump_stops.compression_m", self.compression_m, positive=True)
-        _num("bump_stops.rebound_m", self.rebound_m, positive=True)
-        _num("bump_stops.stiffness", self.stiffness, positive=True)
+        check_number("bump_stops.compression_m", self.compression_m, positive=True)
+        check_number("bump_stops.rebound_m", self.rebound_m, positive=True)
+        check_number("bump_stops.stiffness", self.stiffness, positive=True)
 
     def __call__(self, s: float) -> float:
         """Extra strut force [N] at travel ``s`` [m] (negative when compressed onto the stop)."""
@@ -149,9 +156,9 @@ class QuarterCar:
     bump_stops: BumpStops | None = None
 
     def __post_init__(self) -> None:
-        _num("body_mass", self.body_mass, positive=True)
-        _num("spring_k", self.spring_k, positive=True)
-        _num("damper_c", self.damper_c, non_negative=True)
+        check_number("body_mass", self.body_mass, positive=True)
+        check_number("spring_k", self.spring_k, positive=True)
+        check_number("damper_c", self.damper_c, non_negative=True)
 
     @property
     def linear(self) -> bool:
@@ -169,8 +176,8 @@ class QuarterCar:
 
     def static_load(self, hub_mass: float, ring_mass: float) -> float:
         """Static wheel load [N]: ``(m_b + m_hub + m_ring) g``."""
-        return (self.body_mass + _num("hub_mass", hub_mass, positive=True)
-                + _num("ring_mass", ring_mass, non_negative=True)) * G
+        return (self.body_mass + check_number("hub_mass", hub_mass, positive=True)
+                + check_number("ring_mass", ring_mass, non_negative=True)) * G
 
     def static_suspension_force(self) -> float:
         """F_susp at static equilibrium [N]: the body's weight."""
@@ -193,7 +200,7 @@ class BodyStepper:
 
     def __init__(self, car: QuarterCar, dt: float, *, hold: str = "foh", substeps: int = 4) -> None:
         self.car = car
-        self.dt = _num("step", dt, positive=True)
+        self.dt = check_number("step", dt, positive=True)
         if hold not in ("foh", "zoh"):
             raise MewInputError(f"must be 'foh' or 'zoh', got {hold!r}", where="hold")
         if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:

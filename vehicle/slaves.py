@@ -45,6 +45,7 @@ from scipy.linalg import expm
 
 from mew.errors import MewInputError
 from mew.params import WheelParams, paper_wheel
+from vehicle.quarter_car import check_number
 
 G = 9.81
 #: Names of the wheel's outputs in the order :meth:`WheelSlave.outputs` returns them.
@@ -90,20 +91,6 @@ def static_suspension_force(load_n: float, hub_mass: float, ring_mass: float) ->
     return load_n - (hub_mass + ring_mass) * G
 
 
-def _check(name: str, value: float, *, positive: bool = False, non_negative: bool = False) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise MewInputError(f"must be a number, got {value!r}", where=name) from None
-    if not math.isfinite(v):
-        raise MewInputError(f"must be finite, got {v}", where=name)
-    if positive and v <= 0:
-        raise MewInputError(f"must be positive, got {v:g}", where=name)
-    if non_negative and v < 0:
-        raise MewInputError(f"must be >= 0, got {v:g}", where=name)
-    return v
-
-
 # --------------------------------------------------------------------------------------------------
 # pure-Python stand-in
 # --------------------------------------------------------------------------------------------------
@@ -120,8 +107,8 @@ class StateSpaceWheel:
         from mew.wheel import loaded_wheel
 
         self.params = params
-        self.load_n = _check("load_n", load_n, positive=True)
-        self.speed_kmh = _check("speed_kmh", speed_kmh, non_negative=True)
+        self.load_n = check_number("load_n", load_n, positive=True)
+        self.speed_kmh = check_number("speed_kmh", speed_kmh, non_negative=True)
         self.hub_mass = float(params.hub_mass)
         self.ring_mass = float(params.ring_mass)
         ss = loaded_wheel(params, self.load_n, self.speed_kmh, n_modes=n_modes, tread_stiffness=tread_stiffness,
@@ -249,9 +236,9 @@ class FmuWheel:
         path = Path(fmu_path)
         if not path.is_file():
             raise MewInputError("no such FMU file (build it with `mew fmu build`)", where=str(path))
-        self.load_n = _check("load_n", load_n, positive=True)
-        self.speed_kmh = _check("speed_kmh", speed_kmh, non_negative=True)
-        self.hub_mass = _check("hub_mass", hub_mass, positive=True)
+        self.load_n = check_number("load_n", load_n, positive=True)
+        self.speed_kmh = check_number("speed_kmh", speed_kmh, non_negative=True)
+        self.hub_mass = check_number("hub_mass", hub_mass, positive=True)
         self.ring_mass = float(paper_wheel(int(hinges)).ring_mass)
         self.messages: list[str] = []
         self._fmu = None
