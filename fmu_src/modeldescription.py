@@ -52,6 +52,9 @@ UNIT_DEFINITIONS: dict[str, dict[str, int]] = {
     "kg.m2": {"kg": 1, "m": 2},
     "rad": {"rad": 1},
     "rad/s": {"rad": 1, "s": -1},
+    # non-SI display units: value in SI = factor * value
+    "km/h": {"m": 1, "s": -1, "factor": 1 / 3.6},
+    "deg": {"rad": 1, "factor": 0.017453292519943295},
 }
 
 #: Optional ``TypeDefinitions``: declared type name -> (quantity, unit). A variable that names one

@@ -47,7 +47,7 @@ WHEEL_VARIABLES: tuple[VarSpec, ...] = (
             "Hinge count N; k_r, k_v (given for 12 hinges) scale with N, EI does not", type="Integer"),
     VarSpec("load_n", "parameter", "fixed", "N", 3000.0, 1.0, 6.0e4,
             "Static vertical load on the wheel (static contact force), N", declared_type="Force"),
-    VarSpec("speed_kmh", "parameter", "fixed", "1", 0.0, 0.0, 250.0,
+    VarSpec("speed_kmh", "parameter", "fixed", "km/h", 0.0, 0.0, 250.0,
             "Rolling speed, km/h (spin rate = speed / R)"),
     VarSpec("hub_mass", "parameter", "fixed", "kg", 20.0, 0.1, 1.0e3,
             "Hub mass (rigid, vertical); the ring's mass is added by the model, kg", declared_type="Mass"),
@@ -75,7 +75,7 @@ WHEEL_VARIABLES: tuple[VarSpec, ...] = (
     VarSpec("discrete_hinges", "parameter", "fixed", "1", False,
             description="Model the hinges at N discrete angles instead of smeared (not while rolling: "
             "the system would be time-periodic; refused)", type="Boolean"),
-    VarSpec("hinge_offset_deg", "parameter", "fixed", "1", 0.0, -360.0, 360.0,
+    VarSpec("hinge_offset_deg", "parameter", "fixed", "deg", 0.0, -360.0, 360.0,
             "Angle of the first hinge from the contact point (discrete hinges), deg"),
     VarSpec("hoop_tension", "parameter", "fixed", "1", True,
             description="Include the centrifugal hoop tension rho Omega^2 R^2 when rolling", type="Boolean"),
