@@ -76,6 +76,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="measured road profiles (CSV: distance_m,height_m), one road each (seeds unused)")
     r.add_argument("--speed-kmh", type=_float, nargs="+", default=[40.0], help="speeds [km/h] (default 40)")
     r.add_argument("--seeds", type=_positive_int, nargs="+", default=[1, 2, 3, 4, 5], help="road seeds")
+    r.add_argument("--body-mass", type=_float, default=350.0, help="sprung mass per corner [kg] (default 350)")
+    r.add_argument("--spring", type=_float, default=20e3, help="suspension spring [N/m] (default 20000)")
+    r.add_argument("--damper", type=_float, default=1.5e3, help="suspension damper [N s/m] (default 1500)")
+    r.add_argument("--tread-stiffness", type=_float, default=None,
+                   help="tread spring between ring and road [N/m] (default 1e7; the wheel may leave the road)")
     r.add_argument("--duration", type=_float, default=10.0, help="simulated time per case [s]")
     r.add_argument("--step", type=_float, default=1e-3, help="communication step [s]")
     g = r.add_mutually_exclusive_group()

@@ -63,3 +63,13 @@ def test_cli_profile_sweep_through_the_fmu(tmp_path: Path, monkeypatch) -> None:
     rows = json.loads((out / "ride.json").read_text())["cases"]
     assert [r["road_class"] for r in rows] == ["csv-lane", "csv-lane"]
     assert all(r["awk_rms"] > 0 for r in rows)
+
+
+@pytest.mark.parametrize("flag, value, needle", [("--body-mass", "-5", "body_mass"),
+                                                 ("--tread-stiffness", "0", "--tread-stiffness"),
+                                                 ("--spring", "nan", "spring")])
+def test_cli_bad_quarter_car_exit_2(tmp_path: Path, capsys, flag: str, value: str, needle: str) -> None:
+    out = tmp_path / "ride"
+    rc = mew_main(["ride", flag, value, "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2 and needle in err and "Traceback" not in err and not out.exists()

@@ -53,13 +53,30 @@ def find_fmu() -> Path:
 DEFAULT_CLASSES = ("B", "C")
 
 
+def _car(args: argparse.Namespace | None):
+    """The quarter car of the command line (body mass, spring, damper), validated."""
+    from vehicle.quarter_car import QuarterCar
+
+    if args is None:
+        return QuarterCar()
+    return QuarterCar(body_mass=getattr(args, "body_mass", 350.0), spring_k=getattr(args, "spring", 20e3),
+                      damper_c=getattr(args, "damper", 1.5e3))
+
+
 def _sweep(hinges, classes, speeds, seeds, duration: float, step: float, workers: int | None,
-           scheduler: str | None, out: Path, fmu: Path | Callable[[], Path], profiles=()) -> int:
+           scheduler: str | None, out: Path, fmu: Path | Callable[[], Path], profiles=(),
+           args: argparse.Namespace | None = None) -> int:
     if classes is None:
         classes = [] if profiles else list(DEFAULT_CLASSES)
     classes = [str(c).upper() for c in classes]
-    cases = make_cases(hinges, speeds, classes, seeds, duration_s=duration, dt=step,
-                       profiles=[str(p) for p in profiles])  # validates first (bad CSV: exit 2, no files)
+    extra = {}
+    tread = getattr(args, "tread_stiffness", None) if args is not None else None
+    if tread is not None:
+        if not (tread > 0 and tread < float("inf")):
+            raise MewInputError(f"must be a finite positive stiffness [N/m], got {tread}", where="--tread-stiffness")
+        extra["tread_stiffness"] = float(tread)
+    cases = make_cases(hinges, speeds, classes, seeds, duration_s=duration, dt=step, car=_car(args),
+                       profiles=[str(p) for p in profiles], **extra)  # validates first (bad CSV: exit 2, no files)
     if callable(fmu):
         fmu = fmu()
     if workers is None and scheduler is None:
@@ -81,7 +98,7 @@ def _sweep(hinges, classes, speeds, seeds, duration: float, step: float, workers
 def run(args: argparse.Namespace) -> int:
     """``mew ride`` (module docstring)."""
     return _sweep(args.hinges, args.road_class, args.speed_kmh, args.seeds, args.duration, args.step,
-                  args.workers, args.scheduler, Path(args.out), find_fmu, getattr(args, "road_csv", ()))
+                  args.workers, args.scheduler, Path(args.out), find_fmu, getattr(args, "road_csv", ()), args)
 
 
 def demo(args: argparse.Namespace) -> int:
