@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from mew.diagnose.noise import NoiseModel, noise_model
+from mew.diagnose.slack import HitForces
 from mew.errors import MewInputError
 from mew.io import FrfData, ImpactWindow, Recording, TimeData, estimate_frf, load_run
 from mew.io.recording import parse_recording
@@ -58,6 +59,7 @@ class FrfObs:
     level: float | None = None  # excitation level: peak hit force [N] or condition["level"]
     exp_tau_s: float | None = None
     kind: str = "frf"
+    hits: Any = None  # mew.diagnose.slack.HitForces: the recorded hits (time-history runs only)
 
 
 @dataclass
@@ -177,10 +179,38 @@ def frf_obs(run, data: FrfData, recording: Recording, band: tuple[float, float],
     exc = run.excitation
     if exc is None:
         raise MewInputError("an FRF run needs its excitation (angle and direction)", where=f"run {run.id!r}")
-    lvl = run.condition.get("level", run.condition.get("excitation_level", level))
+    lvl = excitation_level(run.condition, level)
     return FrfObs(run.id, dict(run.condition), exc.angle_deg, exc.direction, exc.frame, ch, f, H[:, keep],
-                  nm.sigma[:, keep], nm, heldout, sub, nm.sigma, None if lvl is None else float(lvl),
-                  data.exp_tau_s)
+                  nm.sigma[:, keep], nm, heldout, sub, nm.sigma, lvl, data.exp_tau_s)
+
+
+#: ordinal categories of a text excitation level (condition "excitation_level" / "level")
+LEVEL_WORDS = {"very soft": 0.5, "soft": 1.0, "low": 1.0, "light": 1.0, "gentle": 1.0, "weak": 1.0,
+               "medium": 2.0, "mid": 2.0, "moderate": 2.0, "normal": 2.0,
+               "hard": 3.0, "high": 3.0, "heavy": 3.0, "strong": 3.0, "very hard": 4.0}
+
+
+def excitation_level(condition: dict, measured: float | None = None) -> float | None:
+    """A run's excitation level for comparisons between runs: the measured peak hit force [N] when
+    the run has time histories, else ``condition["level"]`` or ``condition["excitation_level"]``: a
+    number as given, or a text category taken as ordinal (soft < medium < hard, ``LEVEL_WORDS``);
+    an unknown word (or no level at all) is ignored (None)."""
+    if measured is not None and np.isfinite(measured) and measured > 0:
+        return float(measured)
+    raw = condition.get("level", condition.get("excitation_level"))
+    if raw is None or isinstance(raw, bool):
+        return None
+    if isinstance(raw, (int, float)):
+        return float(raw) if np.isfinite(raw) else None
+    if isinstance(raw, str):
+        w = " ".join(raw.strip().lower().replace("_", " ").replace("-", " ").split())
+        if w in LEVEL_WORDS:
+            return LEVEL_WORDS[w]
+        try:
+            return float(w)
+        except ValueError:
+            return None
+    return None
 
 
 def modal_obs(run, modes) -> ModalObs:
@@ -213,6 +243,14 @@ def load_observations(recording: Recording, band: tuple[float, float],
             T = data.n_samples / data.fs
             w = window or ImpactWindow(exp_tau_s=T / 4)
             level = float(np.median(np.max(np.abs(data.force), axis=1)))
+            hits = HitForces(data.force, data.fs)
             data = estimate_frf(data, w, f_max=min(data.fs / 2, 2 * band[1]))
+        else:
+            hits = None
         obs.frf.append(frf_obs(run, data, recording, band, model_peaks_for(run), level=level))
+        obs.frf[-1].hits = hits
+        raw = run.condition.get("level", run.condition.get("excitation_level"))
+        if isinstance(raw, str) and obs.frf[-1].level is None:
+            obs.notes.append(f"run {run.id!r}: excitation level {raw!r} is not a number nor a known category "
+                             f"({', '.join(sorted(LEVEL_WORDS))}): ignored")
     return obs

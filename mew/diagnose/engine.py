@@ -94,12 +94,21 @@ def _test(base_held: dict, base_fit: FitResult, cand: _Candidate, n_cands: int) 
                 "accepted": False, "failed": cand.res.message}
     drop = base_held["chi2"] - cand.held["chi2"]
     nh = max(cand.held["n"], 1)
-    F = (drop / k) / max(cand.held["chi2"] / nh, 1e-300)
-    p = float(f_dist.sf(F, k, nh)) if drop > 0 else 1.0
-    bic_drop = base_fit.bic() - cand.res.bic()
+    # correlated lines (exponential window, pooled noise, smooth misfit): n / c independent points,
+    # c from the fuller model's own held-out residuals (fit.correlation_factor)
+    c = max(float(cand.held.get("c", 1.0)), 1.0)
+    nh_eff = max(nh / c, k + 1.0)
+    disp = max(cand.held["chi2"] / nh, 1e-300)  # the fuller model's held-out dispersion
+    F = (drop / k) / (c * disp)
+    p = float(f_dist.sf(F, k, nh_eff)) if drop > 0 else 1.0
+    # BIC on the fit data with the same effective count: n ln(chi2_b / chi2_c) / c - dk ln(n / c)
+    n_fit = max(cand.res.n, 1)
+    dk = cand.res.k - base_fit.k
+    ratio = max(base_fit.chi2, 1e-300) / max(cand.res.chi2, 1e-300)
+    bic_drop = n_fit * math.log(ratio) / c - dk * math.log(max(n_fit / c, 2.0))
     accept = p < ALPHA / max(n_cands, 1) and bic_drop > BIC_MIN
     return {"heldout_chi2_drop": _fmt(drop), "F": _fmt(F), "p_value": _fmt(p), "bic_drop": _fmt(bic_drop),
-            "k": cand.hyp.k, "accepted": bool(accept)}
+            "k": cand.hyp.k, "correlation_factor": _fmt(c), "accepted": bool(accept)}
 
 
 def _fit_hyp(spec: ModelSpec, hyp: Hypothesis, obs: Observations, extra_free=(), max_nfev: int = 12,
@@ -118,7 +127,7 @@ def _fit_hyp(spec: ModelSpec, hyp: Hypothesis, obs: Observations, extra_free=(),
     starts = _grid_starts(s, list(hyp.starts))
     try:
         res = fit(s, free, obs, part="fit", max_nfev=max_nfev, starts=starts, prefit=prefit)
-        held = score(res.spec, obs, "heldout")
+        held = score(res.spec, obs, "heldout", correlation=True)
     except (MewPhysicsError, MewInputError, np.linalg.LinAlgError) as exc:
         # the physics refuses this model at these data (e.g. an unstable mode): a candidate that failed
         res = FitResult(s, {}, {}, np.zeros((0, 0)), [], float("inf"), 1, 1, float("nan"), 0, False, str(exc))
@@ -202,7 +211,7 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
         before_held = score(spec0, obs, "heldout")
         base_free = baseline_free(spec0)
         base = fit(spec0, base_free, obs, part="fit", max_nfev=max_nfev * 2, starts=_grid_starts(spec0, []))
-        base_held = score(base.spec, obs, "heldout")
+        base_held = score(base.spec, obs, "heldout", correlation=True)
         base_all = score(base.spec, obs, "all")
         timings["recalibrate_s"] = time.perf_counter() - t0
 
@@ -242,7 +251,7 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
             pol = fit(best.res.spec, [*baseline_free(spec0), *{p.name: replace(p, x0=None) for p in acc_free}.values()],
                       obs, part="fit", max_nfev=max_nfev * 3)
             if pol.chi2 < best.res.chi2:
-                best = _Candidate(best.hyp, pol, score(pol.spec, obs, "heldout"))
+                best = _Candidate(best.hyp, pol, score(pol.spec, obs, "heldout", correlation=True))
             accepted.append(best)
             rounds.append({"added": best.hyp.name, **trial[best.hyp.name]})
             current_fit, current_held = best.res, best.held
@@ -263,7 +272,7 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
 
         # 5. adequacy of the best model
         n_h = max(final_held["n"], 1)
-        lo, hi = chi2_band(n_h)
+        lo, hi = chi2_band(max(int(n_h / max(final_held.get("c", 1.0), 1.0)), 1))  # n / c independent points
         red_h = final_held["chi2"] / n_h
         unexplained = not (red_h <= hi)
         residual_after = []

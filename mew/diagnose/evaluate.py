@@ -214,6 +214,12 @@ def predict_frf(spec: ModelSpec, obs, freq: np.ndarray | None = None) -> np.ndar
     """Model FRFs at an FrfObs's channels and lines (or ``freq``)."""
     frame = obs.channels[0].frame if obs.channels else "ring"
     system = run_system(spec, obs.condition, sensor_frame=frame)
+    if ("slack_hinges" in system.physics and system.contact is None and not system.basis.hub_dofs
+            and getattr(obs, "hits", None) is not None):
+        # free run of recorded hits: equivalent linearisation per hit (mew.diagnose.slack)
+        from mew.diagnose.slack import predict_slack_frf
+
+        return predict_slack_frf(system, obs, obs.freq if freq is None else np.asarray(freq, float), system_frf)
     return system_frf(system, obs.freq if freq is None else freq, obs.exc_angle_deg, obs.exc_direction,
                       obs.channels, obs.exp_tau_s)
 

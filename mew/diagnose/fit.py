@@ -260,8 +260,62 @@ def fit(spec: ModelSpec, free: list[FreeParam], obs, *, part: str = "all", senso
     return FitResult(final, vals, sig, cov_x, names, chi2, n, dof, err, int(nfev), bool(ok), str(msg))
 
 
-def score(spec: ModelSpec, obs, part: str) -> dict:
-    """chi2, n and normalised error of a fixed model on ``part`` of the data."""
+#: largest lag [lines] of the residual autocorrelation (correlation factor, :func:`correlation_factor`)
+MAX_LAG = 8
+
+
+def correlation_factor(spec: ModelSpec, obs, part: str, max_lag: int = MAX_LAG) -> float:
+    """Variance inflation c = 1 + 2 sum_k rho_k of a sum over FRF lines of the whitened residuals.
+
+    Neighbouring lines of an H1 FRF are not independent: the exponential window convolves the
+    spectrum (a Lorentzian of width 1 / (pi tau)) and the noise variance is pooled over lines, so even
+    a perfect model leaves residuals with rho_1 ~ 0.5; a systematic misfit (smooth in frequency) adds
+    more. rho_k is the mean of Re(r_i conj r_{i+k}) over pairs of lines exactly k lines apart (inside
+    the selected, contiguous lines of ``part``) over the mean |r|^2, summed while positive. The
+    chi^2 of n correlated residuals then has the spread of n / c independent ones: the acceptance
+    test counts n / c held-out points and divides the chi^2 drop by c. Modal-table rows count as
+    independent (c = 1 for tables alone); clipped to [1, 10]."""
+    num = np.zeros(max_lag + 1)
+    cnt = np.zeros(max_lag + 1)
+    with _one_blas_thread():
+        for o in obs.frf:
+            m = _select(o, part)
+            if np.sum(m) < 2:
+                continue
+            f = o.freq[m]
+            r = (o.H[:, m] - predict_frf(spec, o, f)) / o.sigma[:, m]
+            df = float(np.median(np.diff(o.freq))) if len(o.freq) > 1 else 1.0
+            num[0] += float(np.sum(np.abs(r) ** 2))
+            cnt[0] += r.size
+            for k in range(1, max_lag + 1):
+                if len(f) <= k:
+                    break
+                ok = np.abs(f[k:] - f[:-k] - k * df) < 0.1 * df
+                if not np.any(ok):
+                    continue
+                prod = (r[:, k:] * np.conj(r[:, :-k])).real[:, ok]
+                num[k] += float(np.sum(prod))
+                cnt[k] += prod.size
+    if cnt[0] == 0 or num[0] <= 0:
+        return 1.0
+    var = num[0] / cnt[0]
+    c = 1.0
+    for k in range(1, max_lag + 1):
+        if cnt[k] < 10:
+            break
+        rho = num[k] / cnt[k] / var
+        if rho <= 0:
+            break
+        c += 2.0 * rho
+    return float(min(max(c, 1.0), 10.0))
+
+
+def score(spec: ModelSpec, obs, part: str, *, correlation: bool = False) -> dict:
+    """chi2, n and normalised error of a fixed model on ``part`` of the data (with ``correlation``
+    also ``c``, the residuals' :func:`correlation_factor`)."""
     with _one_blas_thread():
         r, num, den = residuals(spec, obs, part)
-    return {"chi2": float(np.sum(r ** 2)), "n": int(len(r)), "error": num / den if den > 0 else float("nan")}
+    out = {"chi2": float(np.sum(r ** 2)), "n": int(len(r)), "error": num / den if den > 0 else float("nan")}
+    if correlation:
+        out["c"] = correlation_factor(spec, obs, part)
+    return out

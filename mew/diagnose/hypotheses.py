@@ -18,10 +18,16 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from mew.diagnose.evaluate import ModelSpec, get_value
 from mew.diagnose.fit import FreeParam
 
 FOUNDATION_REPLACING = ("discrete_hinges", "slack_hinges")
+#: hub_mass bounds [kg] (log-parametrised)
+HUB_MASS_BOUNDS = (0.5, 1e5)
+#: widest clasp tried by discrete_hinges, as a fraction of the hinge pitch
+HINGE_WIDTH_MAX = 0.99
 
 
 @dataclass(frozen=True)
@@ -92,12 +98,15 @@ def library(spec: ModelSpec, obs, *, per_sensor_masses: bool = False) -> list[Hy
                               relevant=tuple(r.run_id for r in runs),
                               why="hoop pre-stress sigma0: stiffens n >= 2 as (n^2 - 1)^2"))
     if "discrete_hinges" not in have and foundation_free:
-        starts = tuple({"hinge_offset_deg": pitch * f, "hinge_width_deg": w}
-                       for f in (0.125, 0.375, 0.625, 0.875) for w in (0.1 * pitch,))
+        # narrow clasps split n = N/2 strongly; wide ones (nearly the whole pitch, the only way a
+        # split can be as small as a fraction of a bandwidth) weakly: starts at both ends
+        starts = tuple({"hinge_offset_deg": pitch * f, "hinge_width_deg": w * pitch}
+                       for f in (0.125, 0.375, 0.625, 0.875) for w in (0.1, 0.93, 0.97))
         out.append(Hypothesis(
             "discrete_hinges", ("discrete_hinges",), replaces=("smeared_foundation",),
             free=(FreeParam("hinge_offset_deg", -0.01, pitch + 0.01, x0=0.25 * pitch, log=False, scale=2.0),
-                  FreeParam("hinge_width_deg", 0.0, 0.7 * pitch, x0=0.1 * pitch, log=False, scale=2.0)),
+                  FreeParam("hinge_width_deg", 0.0, HINGE_WIDTH_MAX * pitch, x0=0.1 * pitch, log=False,
+                            scale=2.0)),
             fixed={"hinges": N}, starts=starts, relevant=tuple(r.run_id for r in runs),
             why=f"{N} hinges at their own angles: couples n, p with n +- p a multiple of N, splits pairs with N | 2n"))
     rel = ids(lambda c: c.get("support") == "ground" and c.get("load_n", 0) > 0)
@@ -107,6 +116,10 @@ def library(spec: ModelSpec, obs, *, per_sensor_masses: bool = False) -> list[Hy
             free=(FreeParam("hinge_pretension", 10.0, 1e5, x0=max(get_value(spec, "hinge_pretension"), 10.0)),
                   FreeParam("hinge_offset_deg", -0.01, pitch + 0.01, x0=0.5 * pitch, log=False, scale=2.0)),
             relevant=rel, why="tension-only hinges: the lower ones go slack under load"))
+    elif "slack_hinges" not in have and foundation_free:
+        sl = _free_slack(spec, obs, pitch)
+        if sl is not None:
+            out.append(sl)
     if "hysteretic_damping" not in have:
         out.append(Hypothesis("hysteretic_damping", ("hysteretic_damping",),
                               free=(FreeParam("eta", 1e-4, 0.3, x0=0.01),),
@@ -114,8 +127,12 @@ def library(spec: ModelSpec, obs, *, per_sensor_masses: bool = False) -> list[Hy
                               why="structural damping, loss factor eta: a damping ratio nearly flat in frequency"))
     rel = ids(lambda c: c.get("support") == "free")
     if "hub_mass" not in have and rel:
+        # log-parametrised over five decades: a heavy hub (thousands of kg, nearly a fixed one) shifts
+        # n = 1 by a fraction of a bandwidth only; the starts are a grid over decades
         out.append(Hypothesis("hub_mass", ("hub_mass",),
-                              free=(FreeParam("hub_mass", 0.5, 500.0, x0=max(get_value(spec, "hub_mass"), 1.0)),),
+                              free=(FreeParam("hub_mass", HUB_MASS_BOUNDS[0], HUB_MASS_BOUNDS[1],
+                                              x0=max(get_value(spec, "hub_mass"), 1.0)),),
+                              starts=tuple({"hub_mass": float(m)} for m in np.geomspace(1.0, 6.4e4, 17)),
                               relevant=rel, hub_dofs=("x", "z"),
                               why="free-suspension test: the hub moves (n = 1 rises to the reduced-mass frequency)"))
     if "sensor_mass" not in have and frf_ids:
@@ -130,6 +147,52 @@ def library(spec: ModelSpec, obs, *, per_sensor_masses: bool = False) -> list[Hy
         out.append(Hypothesis("ground_contact", ("ground_contact",), relevant=rel,
                               why="static contact with the floor and its linearised constraints (pinned contact)"))
     return out
+
+
+#: free runs whose hardest hits differ by less than this factor are "the same level"
+LEVEL_RATIO_MIN = 1.5
+
+
+def _free_slack(spec: ModelSpec, obs, pitch: float) -> Hypothesis | None:
+    """``slack_hinges`` for free runs hit at different levels (recorded hits): tension-only hinges,
+    equivalently linearised per hit (:mod:`mew.diagnose.slack`); clasps of nearly the whole pitch (all
+    taut it is the smeared foundation). Free: the pre-tension T0 (log, up to 1.5 times the pull that
+    keeps every hinge taut in the hardest hit of the baseline) and the hinge offset."""
+    from dataclasses import replace as _replace
+
+    import numpy as np
+
+    from mew.diagnose.evaluate import run_system, system_frf
+    from mew.diagnose.slack import SLACK_WIDTH_SHARE, peak_deflections
+    from mew.terms.hinges import hinge_constants
+
+    free_runs = [o for o in obs.frf if o.condition.get("support", "free") == "free"
+                 and not (o.condition.get("speed_kmh", 0) or 0) > 0 and o.hits is not None]
+    levels = [float(np.max(o.hits.peak_n)) for o in free_runs]
+    if len(free_runs) < 2 or max(levels) < LEVEL_RATIO_MIN * min(levels):
+        return None
+    width = SLACK_WIDTH_SHARE * pitch
+    s = spec.with_physics(add=("slack_hinges",), remove=("smeared_foundation",))
+    s = _replace(s, params=_replace(s.params, hinge_width_deg=width, hinge_offset_deg=0.0))
+    hard = free_runs[int(np.argmax(levels))]
+    try:
+        system = run_system(s, hard.condition)
+        a_max = float(np.max(peak_deflections(system, hard.hits, hard.exc_angle_deg, hard.exc_direction,
+                                              system_frf)))
+        t_star = hinge_constants(system.context())[0] * a_max
+    except Exception:  # noqa: BLE001 - no usable deflection scale: no candidate
+        return None
+    if not t_star > 0:
+        return None
+    starts = tuple({"hinge_pretension": t_star * f, "hinge_offset_deg": o * pitch}
+                   for f in (0.15, 0.4, 0.7, 0.9) for o in (0.0, 0.25, 0.5, 0.75))
+    return Hypothesis(
+        "slack_hinges", ("slack_hinges",), replaces=("smeared_foundation",),
+        free=(FreeParam("hinge_pretension", 1e-3 * t_star, 1.5 * t_star, x0=0.7 * t_star),
+              FreeParam("hinge_offset_deg", -0.01, pitch + 0.01, x0=0.0, log=False, scale=2.0)),
+        fixed={"hinge_width_deg": width}, starts=starts, relevant=tuple(o.run_id for o in free_runs),
+        why="tension-only hinges that go slack in hard hits (equivalent linearisation per hit): modes shift "
+            "down with the excitation level")
 
 
 def combine(*hyps: Hypothesis) -> Hypothesis:

@@ -43,7 +43,8 @@ calibrated speed, sensors and hammer ring-fixed, ring-frame physics); slack hing
 hits (the soft hits are checked to leave every hinge taut); every other effect in all runs (two runs
 at rest, soft and hard hits: the same linear truth, different force levels).
 
-Slack hinges: EQUIVALENT LINEARISATION per hit. The truth is ``slack_hinges`` with clasps of 0.999
+Slack hinges: EQUIVALENT LINEARISATION per hit (:mod:`mew.diagnose.slack`, shared with the
+diagnosis). The truth is ``slack_hinges`` with clasps of 0.999
 times the hinge pitch (so that, all taut, it is the smeared foundation to within 0.01 bandwidths) and
 a hinge at the hammer (0 deg). For each hit the linear all-taut response gives every hinge's peak
 inward deflection a_j (relative radial displacement at the hinge); the hinge's spring and dashpot are
@@ -93,6 +94,14 @@ from mew.simulate import HalfSine
 from mew.system import System, assemble
 from mew.terms.hinges import hinge_constants
 
+# the slack-hinge physics shared with the diagnosis's slack_hinges hypothesis (re-exported here)
+from mew.diagnose.slack import (  # noqa: E402,F401
+    SLACK_WIDTH_SHARE,
+    describing_gain,
+    hinge_contributions,
+    hinge_gain_system,
+)
+
 #: effects the generator can switch on (names are the physics-term vocabulary)
 EFFECTS: tuple[str, ...] = ("hysteretic_damping", "discrete_hinges", "sensor_mass", "hub_mass", "rotation",
                             "pretension", "slack_hinges")
@@ -114,8 +123,6 @@ BASE_PHYSICS: tuple[str, ...] = ("ring", "smeared_foundation")
 ERROR_PARAMS: tuple[str, ...] = ("k_r", "k_v", "EI", "c_r", "c_v")
 #: the default sensor layout: 10 radial accelerometers at irregular ring angles [deg]
 DEFAULT_ANGLES_10: tuple[float, ...] = (3.0, 41.0, 77.0, 118.0, 152.0, 196.0, 231.0, 262.0, 301.0, 337.0)
-#: clasp width of the slack-hinge truth, as a fraction of the hinge pitch (nearly smeared when taut)
-SLACK_WIDTH_SHARE = 0.999
 HAMMER_DEG = 0.0
 EXC_NODE = 100
 
@@ -220,54 +227,6 @@ def truth_system(params: WheelParams, effect: str | None, *, harmonics: int = 16
         kw["speed_kmh"] = speed_kmh
         kw["frame"] = "ring"
     return _assemble(params, physics, harmonics, **kw)
-
-
-def describing_gain(a: np.ndarray, x0: float) -> np.ndarray:
-    """First-harmonic gain [-] of a tension-only spring with pre-deflection x0 [m] under amplitude a [m].
-
-    Force max(0, k (x0 + a sin phi)); gain 1 while a <= x0, else 1/2 + alpha/pi + r cos(alpha)/pi,
-    r = x0 / a, alpha = asin r.
-    """
-    a = np.asarray(a, dtype=float)
-    g = np.ones_like(a)
-    m = a > x0
-    r = np.clip(x0 / np.where(m, a, 1.0), 0.0, 1.0)
-    al = np.arcsin(r)
-    g[m] = (0.5 + al / np.pi + r * np.cos(al) / np.pi)[m]
-    return g
-
-
-def hinge_contributions(system: System) -> list[tuple[np.ndarray, np.ndarray]]:
-    """(K_j, C_j) that hinge j adds to a slack-hinge system: all taut minus all taut but j.
-
-    Taken as differences of assemblies (not rebuilt here), so they follow the term's own rules (e.g.
-    a negative k_v kept smeared).
-    """
-    if "slack_hinges" not in system.physics:
-        raise MewInputError("hinge contributions need the 'slack_hinges' term")
-    n = system.params.hinges
-    out = []
-    for j in range(n):
-        mask = np.ones(n, dtype=bool)
-        mask[j] = False
-        other = _assemble(system.params, system.physics, system.basis.n_max, taut=mask,
-                          hub_dofs=system.basis.hub_dofs or None)
-        out.append((system.mats.K - other.mats.K, system.mats.C - other.mats.C))
-    return out
-
-
-def hinge_gain_system(system: System, gains: np.ndarray,
-                      contributions: list[tuple[np.ndarray, np.ndarray]] | None = None) -> System:
-    """The all-taut slack-hinge ``system`` with hinge j's spring and dashpot scaled by gains[j]
-    (1 = taut, 0 = slack); ``contributions`` from :func:`hinge_contributions` (computed if None)."""
-    if contributions is None:
-        contributions = hinge_contributions(system)
-    mats = system.mats.copy()
-    for g, (Kj, Cj) in zip(np.asarray(gains, dtype=float), contributions):
-        if g != 1.0:
-            mats.K -= (1.0 - g) * Kj
-            mats.C -= (1.0 - g) * Cj
-    return replace(system, mats=mats)
 
 
 def hinge_peak_deflection(system: System, hit: HalfSine, fs: float, n_fft: int) -> np.ndarray:
