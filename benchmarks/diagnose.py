@@ -23,7 +23,8 @@ model (``mew.diagnose.engine.diagnose``). Reported:
   (0 when STLSQ keeps none); threshold: the 95th percentile over the null recordings of the same
   level (5 % false alarms in-sample); scored on detection (something is missing), not naming.
 
-Usage: ``python benchmarks/diagnose.py [--quick | --seeds N] [--workers 2] [--duration 1.5]``;
+Usage: ``python benchmarks/diagnose.py [--quick | --seeds N] [--workers 2] [--duration 1.5]
+[--effects E ...] [--levels L ...] [--first-seed S]`` (seeds S .. S + N - 1, default 1000);
 ``--selftest`` runs the harness with a trivial stand-in diagnosis (verdict from the comparator's
 own recalibrated residual, never the truth) to check the plumbing without the engine.
 Writes ``benchmarks/results/diagnose.json`` and prints a table.
@@ -332,12 +333,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--hits", type=int, default=3)
     ap.add_argument("--effects", nargs="*", default=None, help="subset of effects (default: all)")
     ap.add_argument("--levels", nargs="*", default=list(S.LEVELS))
+    ap.add_argument("--first-seed", type=int, default=1000,
+                    help="seeds are first-seed .. first-seed + N - 1 (default 1000; develop on others)")
     ap.add_argument("--out", type=Path, default=RESULTS)
     args = ap.parse_args(argv)
     seeds = 3 if args.quick else (2 if args.selftest and args.seeds == 20 else args.seeds)
     effects = [None] + list(args.effects if args.effects else S.EFFECTS)
     tasks = [{"effect": e, "level": lv, "seed": s, "duration": args.duration, "hits": args.hits,
-              "selftest": args.selftest} for lv in args.levels for e in effects for s in range(1000, 1000 + seeds)]
+              "selftest": args.selftest} for lv in args.levels for e in effects for s in range(args.first_seed, args.first_seed + seeds)]
     print(f"{len(tasks)} recordings ({seeds} seeds x {len(effects)} cases x {len(args.levels)} levels), "
           f"{args.workers} workers", flush=True)
     t0 = time.perf_counter()

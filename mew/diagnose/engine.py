@@ -11,9 +11,17 @@ Steps (DESIGN.md section 8):
 3. locate the remaining whitened residual (:mod:`mew.diagnose.locate`);
 4. every candidate of the library (:mod:`mew.diagnose.hypotheses`): add it, fit its parameters with
    the baseline's, score on the held-out blocks. A term is accepted when (a) the held-out chi^2 drop
-   passes an F-test, F = (drop / k) / (chi2_held / n_held) with k the extra parameter count (1 for a
-   term without parameters), at p < 1 % / (number of candidates) (Bonferroni), and (b) BIC on the
-   fit data (n ln(chi2/n) + k ln n) drops by more than 10. Greedy forward selection: the best accepted
+   passes an F-test, F = (drop / k) / (c chi2_held / n_held) with k the extra parameter count (1 for a
+   term without parameters), chi2_held / n_held the fuller model's own held-out dispersion and c its
+   residuals' correlation factor (:func:`mew.diagnose.fit.correlation_factor`: neighbouring FRF lines
+   are correlated, c ~ 3-5, so there are n_held / c independent points), at p < 1 % / (number of
+   candidates) (Bonferroni), (b) BIC on the fit data with the same effective count,
+   n ln(chi2_b / chi2_c) / c - k ln(n / c), drops by more than ``BIC_MIN`` = 40, and (c) the held-out
+   chi2 drops by more than ``MIN_REL_DROP`` = 5 %. (b) and (c) are the model-form floor: with nothing
+   missing the recalibrated baseline still leaves a structured misfit (truncation, noise-estimate
+   error) that a small extra parameter reduces by 1-2 % at BIC drops up to ~25; missing physics at the
+   benchmark's concealment levels brings 20 % and more at BIC drops in the hundreds. Greedy forward
+   selection: the best accepted
    term is added and the remaining candidates are tried again on top of it (pairs, triples);
 5. adequacy: chi2/dof of the best model on the held-out data against its 99 % sampling band;
    outside it, ``unexplained: true`` with the located residual of the final model;
@@ -54,7 +62,10 @@ from mew.model import ModelDescription, load_model, model_from_dict
 
 SCHEMA = "mew.diagnosis/1"
 ALPHA = 0.01
-BIC_MIN = 10.0
+#: BIC drop (on the correlation-corrected count, see _test) a term must exceed
+BIC_MIN = 40.0
+#: smallest held-out chi2 drop, as a share of the current model's held-out chi2, a term must bring
+MIN_REL_DROP = 0.05
 MAX_TERMS = 3
 
 
@@ -106,9 +117,10 @@ def _test(base_held: dict, base_fit: FitResult, cand: _Candidate, n_cands: int) 
     dk = cand.res.k - base_fit.k
     ratio = max(base_fit.chi2, 1e-300) / max(cand.res.chi2, 1e-300)
     bic_drop = n_fit * math.log(ratio) / c - dk * math.log(max(n_fit / c, 2.0))
-    accept = p < ALPHA / max(n_cands, 1) and bic_drop > BIC_MIN
+    rel = drop / max(base_held["chi2"], 1e-300)
+    accept = p < ALPHA / max(n_cands, 1) and bic_drop > BIC_MIN and rel > MIN_REL_DROP
     return {"heldout_chi2_drop": _fmt(drop), "F": _fmt(F), "p_value": _fmt(p), "bic_drop": _fmt(bic_drop),
-            "k": cand.hyp.k, "correlation_factor": _fmt(c), "accepted": bool(accept)}
+            "relative_drop": _fmt(rel), "k": cand.hyp.k, "correlation_factor": _fmt(c), "accepted": bool(accept)}
 
 
 def _fit_hyp(spec: ModelSpec, hyp: Hypothesis, obs: Observations, extra_free=(), max_nfev: int = 12,
@@ -361,7 +373,10 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
         + [{"run": o.run_id, "source": f"assumed table scatter: {100 * TABLE_SIGMA_F_REL:g} % on frequencies, "
             f"{100 * TABLE_SIGMA_ZETA_REL:g} % on damping ratios (tables carry no noise estimate)"} for o in obs.modal],
         "heldout": "alternating 3 Hz frequency blocks of every FRF run (odd blocks held out); every other row of modal tables",
-        "acceptance": f"held-out F-test p < {ALPHA:g}/{n_cands} (Bonferroni over the candidates) and BIC drop > {BIC_MIN:g}",
+        "acceptance": f"held-out F-test p < {ALPHA:g}/{n_cands} (Bonferroni over the candidates; denominator the "
+        "fuller model's held-out dispersion times the residuals' correlation factor c, n/c points), BIC drop "
+        f"> {BIC_MIN:g} (n ln(chi2 ratio)/c - k ln(n/c)) and a held-out chi2 drop > {100 * MIN_REL_DROP:g} % "
+        "(the model-form misfit floor: nothing missing, the recalibrated baseline still leaves ~1-2 %)",
         "mode_tables": {rid: [{k: v for k, v in r.items()} for r in rows] for rid, rows in tables.items()},
         "band_hz": list(band),
         "notes": notes + (["modal tables: significance judged against the assumed table scatter above"]

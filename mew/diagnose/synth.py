@@ -125,6 +125,11 @@ ERROR_PARAMS: tuple[str, ...] = ("k_r", "k_v", "EI", "c_r", "c_v")
 DEFAULT_ANGLES_10: tuple[float, ...] = (3.0, 41.0, 77.0, 118.0, 152.0, 196.0, 231.0, 262.0, 301.0, 337.0)
 HAMMER_DEG = 0.0
 EXC_NODE = 100
+#: harmonics of the truth: more than the diagnosis's models (20). A truth truncated below the model
+#: (16 was used at first) lacks the residual flexibility of n = 17..20 and leaves an off-resonance
+#: misfit no physics term explains (held-out chi2/dof of the exact truth parameters 1.5 instead of 1.1,
+#: and small loss factors 'explaining' it); the real wheel is the untruncated limit.
+TRUTH_HARMONICS = 24
 
 
 @dataclass(frozen=True)
@@ -434,7 +439,7 @@ def run_plans(effect: str | None, speed_kmh: float = 0.0, *, soft_n: float = 150
 def make_recording(out_dir: str | Path, effect: str | None, level: str = "milder", seed: int = 0, *,
                    n_sensors: int = 10, fs: float = 2048.0, duration: float = 4.0, hits: int = 3,
                    hinges: int = 12, noise: float | None = None, force_noise: float = 0.002,
-                   param_error: float = 0.03, harmonics: int = 16, f_band: float = 230.0,
+                   param_error: float = 0.03, harmonics: int = TRUTH_HARMONICS, f_band: float = 230.0,
                    pulse_s: float = 1.2e-3, soft_n: float = 150.0, hard_n: float = 1500.0,
                    frf_runs: bool = False, angles: tuple[float, ...] | None = None
                    ) -> tuple[Path, dict[str, Any]]:
@@ -446,7 +451,8 @@ def make_recording(out_dir: str | Path, effect: str | None, level: str = "milder
     accelerometers (``sensor_angles``; or ``angles`` [deg]); fs [Hz]; duration [s] per record; hits
     per run; noise: response noise as a fraction of each channel's RMS (None: the level's);
     force_noise: fraction of the peak force; param_error: relative error bound of k_r, k_v, EI, c_r,
-    c_v; harmonics of the truth; f_band [Hz]: modes considered by the calibration; pulse_s [s]:
+    c_v; harmonics of the truth (``TRUTH_HARMONICS``); f_band [Hz]: modes considered by the calibration;
+    pulse_s [s]:
     nominal hammer pulse; soft_n / hard_n [N]: nominal peak forces; frf_runs: also write, per run,
     an FRF run (UFF type 4, '<id>_frf') of the truth's exact FRF plus complex noise.
     """
