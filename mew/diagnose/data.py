@@ -3,7 +3,11 @@
 Each FRF run becomes an :class:`FrfObs` (lines in the band, complex H per sensor, the noise model,
 the selected line grid used by the fit and its split into fit / held-out blocks); each modal-table
 run a :class:`ModalObs` (frequencies and damping ratios with an *assumed* scatter, since tables carry
-no noise estimate). Time histories are turned into FRFs with :func:`mew.io.estimate_frf`.
+no noise estimate). Time histories are turned into FRFs with :func:`mew.io.estimate_frf`; their
+recorded hits are kept (:class:`mew.diagnose.slack.HitForces`, for models whose response depends on
+the hit: slack hinges). A run's excitation level (:func:`excitation_level`) is its measured median peak
+force, else the condition's ``level`` / ``excitation_level``: a number, or a text category taken as
+ordinal (soft < medium < hard); an unknown word is ignored with a note.
 """
 
 from __future__ import annotations
