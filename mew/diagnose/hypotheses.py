@@ -11,6 +11,14 @@ set of observations; :func:`combine` makes a pair (or more) when one term alone 
 
 Baseline recalibration parameters (a parameter error is not missing physics) are in
 :func:`baseline_free`: k_r, k_v, EI, c_r, c_v.
+
+Ranges that matter: ``hub_mass`` 0.5 .. 1e5 kg (log; starts a factor-2 grid over 1 .. 6.4e4 kg: a
+heavy hub, nearly a fixed one, moves n = 1 by a fraction of a bandwidth only); ``discrete_hinges``
+clasp widths up to 0.99 of the pitch (wide clasps split n = N/2 by a fraction of a bandwidth; starts
+at 0.1, 0.93 and 0.97 pitch); ``slack_hinges`` twice: on loaded ground runs (the static taut/slack
+state) and, for free runs hit at different levels (recorded hits, hardest >= 1.5 x softest), as the
+equivalent linearisation per hit of :mod:`mew.diagnose.slack` with the pre-tension and the hinge
+offset free (signature: a shift growing with excitation level).
 """
 
 from __future__ import annotations
