@@ -245,7 +245,8 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
         n_cands = max(len(hyps), 1)
         prefit = {k: [f for f in v if band[0] <= f <= band[1]] for k, v in measured.items()}
         prefit = {k: v for k, v in prefit.items() if v} or None
-        cands = [_fit_hyp(spec0, h, obs, max_nfev=max_nfev, prefit=prefit) for h in hyps]
+        cands = [_fit_hyp(spec0, h, obs, max_nfev=max_nfev, prefit=prefit,
+                          start_from=base.spec if h.from_recalibrated else None) for h in hyps]
         timings["candidates_s"] = time.perf_counter() - t0
         tests = {c.hyp.name: _test(base_held, base, c, n_cands) for c in cands}
         accepted: list[_Candidate] = []

@@ -54,6 +54,9 @@ class Hypothesis:
     relevant: tuple[str, ...] = ()
     hub_dofs: tuple[str, ...] | None = None
     why: str = ""
+    #: start from the recalibrated baseline (not the model as given): for terms whose starts are
+    #: ranked by one evaluation and whose landscape has several minima (the hinge offset)
+    from_recalibrated: bool = False
 
     def apply(self, spec: ModelSpec) -> ModelSpec:
         from dataclasses import replace
@@ -199,6 +202,7 @@ def _free_slack(spec: ModelSpec, obs, pitch: float) -> Hypothesis | None:
         free=(FreeParam("hinge_pretension", 1e-3 * t_star, 1.5 * t_star, x0=0.7 * t_star),
               FreeParam("hinge_offset_deg", -0.01, pitch + 0.01, x0=0.0, log=False, scale=2.0)),
         fixed={"hinge_width_deg": width}, starts=starts, relevant=tuple(o.run_id for o in free_runs),
+        from_recalibrated=True,
         why="tension-only hinges that go slack in hard hits (equivalent linearisation per hit): modes shift "
             "down with the excitation level")
 
