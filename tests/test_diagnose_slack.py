@@ -13,7 +13,6 @@ from mew.diagnose import synth as S
 from mew.diagnose.data import excitation_level
 from mew.diagnose.engine import diagnose
 from mew.diagnose.evaluate import ModelSpec, system_frf
-
 from tests.test_diagnose_engine import FREE, SMEARED, _run, truth_params
 
 

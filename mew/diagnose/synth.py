@@ -83,6 +83,13 @@ from typing import Any
 import numpy as np
 from scipy.optimize import brentq
 
+# the slack-hinge physics shared with the diagnosis's slack_hinges hypothesis (re-exported here)
+from mew.diagnose.slack import (  # noqa: E402,F401
+    SLACK_WIDTH_SHARE,
+    describing_gain,
+    hinge_contributions,
+    hinge_gain_system,
+)
 from mew.errors import MewInputError, MewPhysicsError
 from mew.frf import frf
 from mew.io.types import Excitation, FrfData, Run, Sensor, TimeData
@@ -93,14 +100,6 @@ from mew.params import SensorMass, WheelParams, paper_wheel
 from mew.simulate import HalfSine
 from mew.system import System, assemble
 from mew.terms.hinges import hinge_constants
-
-# the slack-hinge physics shared with the diagnosis's slack_hinges hypothesis (re-exported here)
-from mew.diagnose.slack import (  # noqa: E402,F401
-    SLACK_WIDTH_SHARE,
-    describing_gain,
-    hinge_contributions,
-    hinge_gain_system,
-)
 
 #: effects the generator can switch on (names are the physics-term vocabulary)
 EFFECTS: tuple[str, ...] = ("hysteretic_damping", "discrete_hinges", "sensor_mass", "hub_mass", "rotation",
