@@ -30,7 +30,7 @@ from mew.modes import modes
 from mew.system import System
 
 
-def _m_orthonormalise(V: np.ndarray, M: np.ndarray, tol: float = 1e-10) -> np.ndarray:
+def m_orthonormalise(V: np.ndarray, M: np.ndarray, tol: float = 1e-10) -> np.ndarray:
     """M-orthonormal basis of span(V), dropping (numerically) dependent vectors."""
     L = np.linalg.cholesky((M + M.T) / 2)
     W = L.T @ V
@@ -103,7 +103,7 @@ def ritz_basis(system: System, inputs, n_modes: int | None = None, f_max: float 
             cols.append(e[:, None])
     V = np.hstack(cols)
     V = N @ np.linalg.lstsq(N, V, rcond=None)[0]  # stay exactly in the constraint space
-    return _m_orthonormalise(V, M)
+    return m_orthonormalise(V, M)
 
 
 def reduce(system: System, inputs, outputs, *, n_modes: int | None = None, f_max: float | None = 400.0,

@@ -12,6 +12,10 @@ outputs  hub_z [m], hub_v [m/s], hub_a [m/s^2]   hub vertical motion about stati
                              the contact point, increasing toward the rear/up the back)
 
 Static equilibrium: the ground carries ``load_n``; total contact force = load_n + contact_force.
+
+With ``tread_stiffness > 0`` the ring is not pinned: a radial tread spring joins its contact point
+to the road, and :func:`flight_wheel` gives the same wheel with the tread released, on the same states
+(exact switching for unilateral contact in the FMU).
 """
 
 from __future__ import annotations
@@ -122,7 +126,7 @@ def _tread_models(pinned: System, k_t: float, c_t: float, n_modes: int, deflecti
     """
     from dataclasses import replace
 
-    from mew.reduce import _m_orthonormalise
+    from mew.reduce import m_orthonormalise
 
     b = pinned.basis
     th = float(pinned.contact.theta[0])
@@ -137,7 +141,7 @@ def _tread_models(pinned: System, k_t: float, c_t: float, n_modes: int, deflecti
     lost = PointForce(0.0, "radial", name="F_lost")
     flight = replace(base, mats=base.mats.copy())
     flight.mats.K = flight.mats.K - pinned.contact.Kgeo
-    T = _m_orthonormalise(np.hstack([ritz_basis(tread, [HUB_FORCE, lost], n_modes, None),
+    T = m_orthonormalise(np.hstack([ritz_basis(tread, [HUB_FORCE, lost], n_modes, None),
                                      ritz_basis(flight, [HUB_FORCE, lost], n_modes, None)]), pinned.M)
     nz = T.shape[1]
     iz = b.index("hub_z")
