@@ -123,3 +123,32 @@ def cosim_beside_fmpy(fmu_path: Path, inst: Instance, initial: dict, z_road_step
         via_fmpy.append(inst.step(1e-3))
     inst.close()
     return np.array(via_cosim), np.array(via_fmpy)
+
+
+def assert_state_round_trip(inst: Instance, run, make_other, check_other=None) -> None:
+    """getFMUstate / setFMUstate and serialise / deserialise reproduce later steps bit for bit.
+
+    ``run(instance) -> array`` continues a run; ``make_other()`` opens the instance the serialised state
+    is restored into (with other parameters: the state must bring its own); ``check_other(other)``
+    runs extra assertions right after the restore. ``inst`` is closed.
+    """
+    state, t_state = inst.fmu.getFMUstate(), inst.t
+    first = run(inst)
+    inst.fmu.setFMUstate(state)
+    inst.t = t_state
+    second = run(inst)
+    np.testing.assert_array_equal(first, second)
+    blob = inst.fmu.serializeFMUstate(state)
+    inst.fmu.freeFMUstate(state)
+    inst.close()
+    other = make_other()
+    restored = other.fmu.deSerializeFMUstate(blob)
+    other.fmu.setFMUstate(restored)
+    other.t = t_state
+    if check_other is not None:
+        check_other(other)
+    third = run(other)
+    other.fmu.freeFMUstate(restored)
+    assert "error" not in other.log_text().lower()
+    other.close()
+    np.testing.assert_array_equal(first, third)

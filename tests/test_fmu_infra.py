@@ -29,7 +29,7 @@ from fmu_src.linear_slave import LinearStateSpace, zoh_discretise
 from fmu_src.MEWToyWheel import INPUTS, OUTPUTS, QUARTER_WHEEL_VARIABLES, quarter_wheel_state_space
 from fmu_src.modeldescription import VarSpec
 from tests.fmu_helpers import Instance as FmuInstance
-from tests.fmu_helpers import cosim_beside_fmpy, load_fmu
+from tests.fmu_helpers import assert_state_round_trip, cosim_beside_fmpy, load_fmu
 
 DEFAULTS = {s.name: s.start for s in QUARTER_WHEEL_VARIABLES if s.causality == "parameter"}
 OUT_NAMES = (*OUTPUTS, "contact_lost")
@@ -225,30 +225,13 @@ def test_get_set_and_serialised_state_reproduce_bit_for_bit(wheel: tuple) -> Non
     inst = Instance(wheel, "state", params=params, inputs={"F_susp": 100.0})
     for _ in range(20):
         inst.step(1e-3)
-    state, t_state = inst.fmu.getFMUstate(), inst.t
 
     def continue_run(target: Instance) -> np.ndarray:
         return np.array([target.step(h, {"z_road": 0.001 * math.sin(50 * target.t)})
                          for h in (1e-3, 5e-4, 2e-3, 1e-3)])
 
-    first = continue_run(inst)
-    inst.fmu.setFMUstate(state)
-    inst.t = t_state
-    second = continue_run(inst)
-    np.testing.assert_array_equal(first, second)
-
-    blob = inst.fmu.serializeFMUstate(state)
-    inst.fmu.freeFMUstate(state)
-    inst.close()
-    other = Instance(wheel, "restored")  # default parameters: the state's parameters must come back
-    restored = other.fmu.deSerializeFMUstate(blob)
-    other.fmu.setFMUstate(restored)
-    other.t = t_state
-    third = continue_run(other)
-    assert "error" not in other.log_text().lower()
-    other.fmu.freeFMUstate(restored)
-    other.close()
-    np.testing.assert_array_equal(first, third)
+    # restored into an instance with default parameters: the state's parameters must come back
+    assert_state_round_trip(inst, continue_run, lambda: Instance(wheel, "restored"))
 
 
 # ------------------------------------------------------------------------------------ errors

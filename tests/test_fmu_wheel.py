@@ -31,7 +31,7 @@ from fmu_src.linear_slave import LinearStateSpace
 from fmu_src.wheel_model import WHEEL_VARIABLES, G, default_parameters, wheel_state_space
 from mew.params import paper_wheel
 from tests.fmu_helpers import Instance as FmuInstance
-from tests.fmu_helpers import cosim_beside_fmpy, load_fmu
+from tests.fmu_helpers import assert_state_round_trip, cosim_beside_fmpy, load_fmu
 
 OUT = ("hub_z", "hub_v", "hub_a", "contact_force", "w_0", "w_90", "w_180", "w_270")
 INPUTS = ("F_susp", "z_road", "z_road_dot", "z_road_ddot")
@@ -243,25 +243,14 @@ def test_get_set_and_serialised_state_reproduce_bit_for_bit(wheel: tuple, phase:
     for _ in range(10):  # flight: the road dropped 5 mm at t = 0; the wheel lands after ~19 ms
         inst.step(1e-3, drive)
     assert inst.lost() == (phase == "flight")
-    state, t_state = inst.fmu.getFMUstate(), inst.t
-    first = _road_wiggle(inst)
-    inst.fmu.setFMUstate(state)
-    inst.t = t_state
-    second = _road_wiggle(inst)
-    np.testing.assert_array_equal(first, second)
-    blob = inst.fmu.serializeFMUstate(state)
-    inst.fmu.freeFMUstate(state)
-    inst.close()
-    other = Instance(wheel, "restored", params={"n_modes": 12, "harmonics": 30})  # the state brings its own
-    restored = other.fmu.deSerializeFMUstate(blob)
-    other.fmu.setFMUstate(restored)
-    other.t = t_state
-    assert other.lost() == (phase == "flight")
-    third = _road_wiggle(other)
-    other.fmu.freeFMUstate(restored)
-    assert "error" not in other.log_text().lower()
-    other.close()
-    np.testing.assert_array_equal(first, third)
+
+    def still_in_phase(other: Instance) -> None:
+        assert other.lost() == (phase == "flight")
+
+    # restored into an instance with other parameters: the state brings its own
+    assert_state_round_trip(inst, _road_wiggle,
+                            lambda: Instance(wheel, "restored", params={"n_modes": 12, "harmonics": 30}),
+                            still_in_phase)
 
 
 # ------------------------------------------------------------------------- (g) two instances
