@@ -55,16 +55,19 @@ def halfsine_hit(t, s, A):
     return f, x
 
 
-def _hits(fs, n, amps, noise_rel=0.0, rng=None):
+def _hits(fs, n, amps, noise_rel=0.0, rng=None, noise_with_hit=False):
+    """Hits of amplitudes ``amps``; noise ``noise_rel`` of each channel's unit-hit RMS, or with
+    ``noise_with_hit`` of each hit's own RMS (a noise that grows with the hit)."""
     s, A = modal_poles_residues(F_HZ, ZETA, PHI, PHI[0])
     t = np.arange(n) / fs
     f, x = halfsine_hit(t, s, A)
     sig = noise_rel * np.sqrt(np.mean(x ** 2, axis=1))
+    scale = np.asarray(amps, float)[:, None] if noise_with_hit else 1.0
     resp = {}
     for i in range(3):
         r = np.asarray(amps)[:, None] * x[i][None, :]
         if noise_rel:
-            r = r + sig[i] * rng.normal(size=r.shape)
+            r = r + sig[i] * scale * rng.normal(size=r.shape)
         resp[f"s{i}"] = r
     td = TimeData(fs=fs, force=np.asarray(amps)[:, None] * f[None, :], responses=resp,
                   quantities={k: "displacement" for k in resp})
@@ -105,9 +108,13 @@ def test_window_damping_and_its_removal():
     np.testing.assert_allclose(z0, ZETA, rtol=1e-10)
 
 
-def test_noise_model_matches_actual_scatter():
+@pytest.mark.parametrize("noise_with_hit", [False, True])
+def test_noise_model_matches_actual_scatter(noise_with_hit):
     """40 repeats of a 6-hit test with 2 % response noise: the per-line variance the estimator
-    reports against the variance actually seen across the repeats, around the noise-free estimate."""
+    reports against the variance actually seen across the repeats, around the noise-free estimate.
+    Also with a noise that grows with the hit (pre-trigger noise scales, mew.io.frf.hit_noise_scales):
+    measured 1.011 and 0.997; assuming equal noise reports 0.797 in the second case (amplitudes
+    0.6-1.4), outside the +-15 % bound."""
     rng = np.random.default_rng(1)
     amps = rng.uniform(0.6, 1.4, 6)  # unequal hits: the weighted scatter formula is exercised
     tau = 0.25
@@ -115,7 +122,7 @@ def test_noise_model_matches_actual_scatter():
     H0 = estimate_frf(clean, ImpactWindow(exp_tau_s=tau)).H
     Hs, V, Vc, C = [], [], [], []
     for _ in range(40):
-        td, _, _ = _hits(1024.0, 1024, amps, noise_rel=0.02, rng=rng)
+        td, _, _ = _hits(1024.0, 1024, amps, noise_rel=0.02, rng=rng, noise_with_hit=noise_with_hit)
         est = estimate_frf(td, ImpactWindow(exp_tau_s=tau))
         Hs.append(est.H)
         V.append(est.noise_var)
@@ -129,10 +136,56 @@ def test_noise_model_matches_actual_scatter():
     # sensors are pooled (neighbouring lines correlated through the windows): the pooled ratio
     # scatters by a few %, so +-15 % is a safe bound that still catches a factor-2 error
     assert 0.85 < ratio < 1.15
-    # coherence form is tied exactly to the scatter form: (n - 1)/n of it for H1 with one input
-    np.testing.assert_allclose(Vc, V * 5 / 6, rtol=1e-6)
+    # the coherence form is tied to the equal-noise scatter form: (n - 1)/n of it for H1 with one
+    # input, exactly; the hit noise scales move the scatter form by their weighted spread only
+    # (equal hits: scales shrunk to exactly 1 in half the repeats, within 10 % in all)
+    tie = np.median(Vc / (V * 5 / 6), axis=(1, 2))
+    if noise_with_hit:
+        assert np.all(np.abs(tie - 1) < 0.3) and np.median(tie) < 0.95
+    else:
+        assert np.mean(np.abs(tie - 1) < 1e-6) >= 0.4 and np.all(np.abs(tie - 1) < 0.1)
     assert C[:, :, band].mean() < 0.99  # noise lowers the coherence ...
     assert C[:, :, band].mean() > 0.8   # ... but it stays high on average
+
+
+def test_channel_noise_excludes_what_all_channels_share():
+    """Force-channel noise (inside the pulse) scales every FRF of a hit alike: it is in the hit
+    scatter but not in ``noise_var_channel``; independent response noise is in both (to the
+    leverage-corrected sampling error)."""
+    rng = np.random.default_rng(3)
+    amps = np.array([1.0, 0.9, 1.1, 1.05])
+    td, _, _ = _hits(1024.0, 1024, amps)
+    t = np.arange(1024) / 1024.0
+    pulse = (t >= T_HIT) & (t <= T_HIT + T_PULSE)
+    forced = TimeData(fs=td.fs, force=td.force + 0.01 * F0 * rng.normal(size=td.force.shape) * pulse[None, :],
+                      responses=td.responses, quantities=td.quantities)
+    est = estimate_frf(forced, ImpactWindow(exp_tau_s=0.25))
+    band = (est.freq > 20) & (est.freq < 250)
+    # common part only: the channel share is the least-squares leftover, ~1e-28 of the scatter
+    assert np.max(est.noise_var_channel[:, band] / est.noise_var[:, band]) < 1e-12
+    noisy, _, _ = _hits(1024.0, 1024, amps, noise_rel=0.02, rng=rng)
+    est = estimate_frf(noisy, ImpactWindow(exp_tau_s=0.25))
+    ratio = np.mean(est.noise_var_channel[:, band]) / np.mean(est.noise_var[:, band])
+    # 3 channels: removing the common part takes one of 3 complex dof per line and hit; the
+    # leverage division restores it on average; measured 0.995 (0.89 with an unweighted common part)
+    assert 0.85 < ratio < 1.15
+
+
+def test_hit_noise_scales_from_the_pre_trigger():
+    """Noise growing with the hit is seen in the pre-trigger; equal noise stays near 1 (shrunk)."""
+    from mew.io.frf import hit_noise_scales
+
+    rng = np.random.default_rng(4)
+    amps = np.array([0.6, 1.0, 1.4])
+    td, _, _ = _hits(2048.0, 4096, amps, noise_rel=0.02, rng=rng, noise_with_hit=True)
+    X = np.stack([td.responses[k] for k in td.responses], axis=1)
+    lam = hit_noise_scales(td.force, X)
+    # ~90 pre-trigger samples x 3 channels per hit: variance ratios to ~10 %
+    np.testing.assert_allclose(lam, amps ** 2 / np.mean(amps ** 2), rtol=0.25)
+    td, _, _ = _hits(2048.0, 4096, np.ones(3), noise_rel=0.02, rng=rng)
+    X = np.stack([td.responses[k] for k in td.responses], axis=1)
+    assert np.all(np.abs(hit_noise_scales(td.force, X) - 1) < 0.1)
+    assert np.all(hit_noise_scales(td.force[:, 95:], X[:, :, 95:]) == 1.0)  # pre-trigger too short
 
 
 def test_single_hit_has_no_scatter_noise_estimate():

@@ -29,6 +29,24 @@ hits have the same force spectrum. ``noise_var_coherence`` = (1 - g^2) / (2 n g^
 Piersol). For H1 with one input the two are tied exactly: noise_var_coherence = (n - 1)/n *
 noise_var (because sum |X_k|^2 - |H|^2 sum |F_k|^2 is the same residual), i.e. the coherence form
 is biased low by (n - 1)/n; the scatter form is unbiased.
+
+Unequal hits: the scatter formula above assumes the same noise variance in every hit. With a
+variance lam_k sigma^2 in hit k (:func:`hit_noise_scales`, from the pre-trigger), E sum_k |X_k -
+H F_k|^2 = sigma^2 b and Var(H) = sigma^2 a, with S = sum_k |F_k|^2, a = sum_k lam_k |F_k|^2 / S^2 and
+b = sum_k lam_k (1 - |F_k|^2 / S); ``noise_var`` is the residual times a / (2 b) (equal to the formula
+above when every lam_k = 1).
+
+Channel noise and the common part. Noise on the FORCE channel (and anything else every response of a
+hit shares: hammer tip, force-window leakage) enters every FRF of hit k as the same relative error,
+X_k - H F_k ~ gamma_k H F_k, fully correlated across channels and smooth in frequency (the force
+window is a few samples long). ``noise_var`` contains it (in expectation), but with n hits it is a
+handful of random numbers, not independent line noise. ``noise_var_channel`` is the scatter left
+after removing, per hit and line, the weighted least-squares common part gamma_k = sum_s w_s
+conj(H_s) R_k,s / (F_k sum_s w_s |H_s|^2), w_s = 1 / the channel's noise level: the independent
+channel noise, each channel's share divided by 1 - h_s (h_s = w_s |H_s|^2 / sum w |H|^2, its leverage
+in the common part, clipped at 0.9) so that it stays unbiased.
+The diagnosis judges a model's adequacy on it, with the common part as a nuisance gain
+(:mod:`mew.diagnose.adequacy`).
 """
 
 from __future__ import annotations
@@ -140,6 +158,7 @@ def frf_as_quantity(frf: FrfData, quantity: str) -> FrfData:
     H = np.empty_like(frf.H)
     nv = None if frf.noise_var is None else np.empty_like(frf.noise_var)
     nvc = None if frf.noise_var_coherence is None else np.empty_like(frf.noise_var_coherence)
+    nvch = None if frf.noise_var_channel is None else np.empty_like(frf.noise_var_channel)
     for i, q in enumerate(frf.quantities):
         H[i] = convert_frf(frf.H[i], frf.freq, q, quantity)
         g = np.abs(convert_frf(np.ones(len(frf.freq)), frf.freq, q, quantity)) ** 2
@@ -147,10 +166,12 @@ def frf_as_quantity(frf: FrfData, quantity: str) -> FrfData:
             nv[i] = frf.noise_var[i] * g
         if nvc is not None:
             nvc[i] = frf.noise_var_coherence[i] * g
+        if nvch is not None:
+            nvch[i] = frf.noise_var_channel[i] * g
     return FrfData(freq=frf.freq.copy(), H=H, sensors=frf.sensors, quantities=(quantity,) * len(frf.sensors),
                    coherence=None if frf.coherence is None else frf.coherence.copy(), noise_var=nv,
                    noise_var_coherence=nvc, n_hits=frf.n_hits, exp_tau_s=frf.exp_tau_s,
-                   node_coords=frf.node_coords)
+                   node_coords=frf.node_coords, noise_var_channel=nvch)
 
 
 def _spectra(force: np.ndarray, resp: np.ndarray, fft_len: int):
@@ -160,6 +181,63 @@ def _spectra(force: np.ndarray, resp: np.ndarray, fft_len: int):
     # sampling_freq=1: pyFRF wants an int, and it cancels in H1 and coherence (see module doc)
     return pyFRF.FRF(sampling_freq=1, exc=force, resp=resp, exc_type="f", resp_type="d", window="none",
                      fft_len=fft_len, frf_estimator="H1")
+
+
+def _channel_noise(H: np.ndarray, U_k: list, sff_k: list, noise: np.ndarray) -> np.ndarray:
+    """Sum over hits of |R_k - gamma_k H F_k|^2 / (1 - h), the residual not common to the channels
+    (module doc, "Channel noise"). The common part gamma_k is fitted per hit and line by least squares
+    weighted by each channel's noise level (1 / the median over lines of its whole scatter, so a
+    noisy channel does not steer it); h_c = w_c |H_c|^2 / sum_j w_j |H_j|^2 is channel c's leverage,
+    and dividing by 1 - h_c (clipped at 0.9) keeps the sum unbiased for that channel's noise."""
+    med = np.median(noise, axis=1)
+    w = 1.0 / np.where(med > 0, med, np.max(med) if np.max(med) > 0 else 1.0)
+    wh2 = w[:, None] * np.abs(H) ** 2
+    tot = np.sum(wh2, axis=0)
+    lev = wh2 / np.where(tot > 0, tot, 1.0)
+    out = np.zeros(H.shape)
+    for U, s_ff in zip(U_k, sff_k):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            gam = np.sum(w[:, None] * np.conj(H) * U, axis=0) / (s_ff * tot)
+        gam = np.where(np.isfinite(gam), gam, 0.0)
+        out += np.abs(U - gam[None, :] * H * s_ff[None, :]) ** 2 / np.where(s_ff > 0, s_ff, 1.0)[None, :]
+    return out / np.clip(1.0 - lev, 0.1, 1.0)
+
+
+def hit_noise_scales(force: np.ndarray, resp: np.ndarray, min_samples: int = 16) -> np.ndarray:
+    """Relative noise variance lam_k of each hit (mean 1) from the responses' pre-trigger samples.
+
+    ``force`` (hits, N), ``resp`` (hits, channels, N), as recorded (before any window). The
+    pre-trigger of hit k is everything before its force pulse (force peak minus 3 pulse lengths and
+    8 samples); its variance summed over the channels measures the noise of that hit. Hits of
+    different strength often differ in noise too (an amplifier range, noise relative to the signal),
+    and the H1 average weights the hits by |F_k|^2, so equal noise cannot be assumed (with +-20 %
+    hit amplitudes and noise proportional to the response, assuming it under-estimates the noise of
+    the average by up to ~15 %). The scales are shrunk towards 1 by the share of their spread that
+    the pre-trigger's sampling error explains. All ones (equal noise) when a pre-trigger is shorter than
+    ``min_samples``, silent, or the scales spread by more than 100x (the pre-trigger holds signal)."""
+    n_hits = force.shape[0]
+    lam = np.ones(n_hits)
+    if n_hits < 2:
+        return lam
+    v = np.empty(n_hits)
+    n_pre = np.empty(n_hits)
+    for k in range(n_hits):
+        p = int(np.argmax(np.abs(force[k])))
+        pre = p - 3 * _pulse_duration(force[k], p) - 8
+        if pre < min_samples:
+            return lam
+        x = resp[k, :, :pre]
+        v[k] = float(np.sum(np.var(x, axis=1)))
+        n_pre[k] = pre * resp.shape[1]
+    if not np.all(np.isfinite(v)) or np.min(v) <= 0 or np.max(v) > 100 * np.min(v):
+        return lam
+    raw = v / np.mean(v)
+    # shrink towards equal noise by the share of the spread that sampling alone explains (a white
+    # noise variance from m samples scatters by 2 / m relative): equal hits stay at 1
+    spread = float(np.var(raw, ddof=1))
+    sampling = float(np.mean(2.0 / n_pre))
+    shrink = max(0.0, 1.0 - sampling / spread) if spread > 0 else 0.0
+    return 1.0 + shrink * (raw - 1.0)
 
 
 def estimate_frf(data: TimeData, window: ImpactWindow | None = ImpactWindow(), n_freq: int | None = None,
@@ -181,6 +259,7 @@ def estimate_frf(data: TimeData, window: ImpactWindow | None = ImpactWindow(), n
     n_hits, n_s, N = X.shape
     if F.shape != (n_hits, N):
         raise MewInputError(f"force has shape {F.shape}, responses ({n_hits}, {N})", where="time data")
+    lam = hit_noise_scales(F, X)
     tau = None
     if window is not None:
         tau = window.exp_tau_s
@@ -205,10 +284,12 @@ def estimate_frf(data: TimeData, window: ImpactWindow | None = ImpactWindow(), n
     freq = np.fft.rfftfreq(fft_len, 1.0 / data.fs)
     if np.any(frf.S_FF[0, 0, 1:].real <= 0):
         raise MewInputError("the force spectrum is zero on some lines (no hit in a record?)", where="force")
-    noise = None
+    noise = noise_ch = None
     if n_hits > 1:
         resid = np.zeros((n_s, len(freq)))
         sff = np.zeros(len(freq))
+        sff_k: list[np.ndarray] = []
+        U_k: list[np.ndarray] = []
         for k in range(n_hits):
             fk = _spectra(F[k:k + 1], X[k:k + 1], fft_len)
             s_ff = fk.S_FF[0, 0].real
@@ -216,7 +297,19 @@ def estimate_frf(data: TimeData, window: ImpactWindow | None = ImpactWindow(), n
             s_xx = np.real(np.einsum("iif->if", fk.S_XX))
             resid += s_xx - 2 * np.real(np.conj(H) * s_fx) + np.abs(H) ** 2 * s_ff
             sff += s_ff
-        noise = np.clip(resid, 0.0, None) / (2 * (n_hits - 1) * sff)
+            sff_k.append(s_ff)
+            U_k.append(s_fx - H * s_ff[None, :])  # R_k conj(F_k), R_k = X_k - H F_k
+        # unbiased for hit noise variances lam_k sigma^2 (module doc): E resid = sigma^2 b, Var H = sigma^2 a
+        a = np.zeros(len(freq))
+        b = np.zeros(len(freq))
+        for k in range(n_hits):
+            a += lam[k] * sff_k[k]
+            b += lam[k] * (1.0 - sff_k[k] / sff)
+        a /= sff ** 2
+        ratio = a / np.where(b > 0, b, np.inf)
+        noise = np.clip(resid, 0.0, None) * ratio / 2
+        if n_s > 1:
+            noise_ch = _channel_noise(H, U_k, sff_k, noise) * ratio / 2
     with np.errstate(divide="ignore", invalid="ignore"):
         g2 = np.clip(coh, 1e-300, 1.0)
         noise_coh = (1 - g2) / (2 * n_hits * g2) * np.abs(H) ** 2
@@ -227,4 +320,5 @@ def estimate_frf(data: TimeData, window: ImpactWindow | None = ImpactWindow(), n
                    quantities=tuple(data.quantities.get(n, "") for n in names) if data.quantities else (),
                    coherence=coh[:, keep], noise_var=None if noise is None else noise[:, keep],
                    noise_var_coherence=noise_coh[:, keep], n_hits=n_hits, exp_tau_s=tau,
-                   node_coords=data.node_coords)
+                   node_coords=data.node_coords,
+                   noise_var_channel=None if noise_ch is None else noise_ch[:, keep])

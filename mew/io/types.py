@@ -141,7 +141,9 @@ class FrfData:
     averaged estimate (so E|H_est - H|^2 = 2 noise_var), from the hit-to-hit scatter, or None when
     there was a single hit; ``noise_var_coherence`` the same from the coherence; ``n_hits``;
     ``exp_tau_s`` the time constant [s] of the exponential window applied before the FFT (None if
-    none): it adds 1/(tau omega_n) to every damping ratio (see ``mew.io.frf.remove_window_damping``).
+    none): it adds 1/(tau omega_n) to every damping ratio (see ``mew.io.frf.remove_window_damping``);
+    ``noise_var_channel``: the part of ``noise_var`` not common to all channels of a hit (independent
+    channel noise, see :mod:`mew.io.frf`), None for one hit or one channel.
     """
 
     freq: np.ndarray
@@ -154,6 +156,7 @@ class FrfData:
     n_hits: int = 1
     exp_tau_s: float | None = None
     node_coords: dict[int, tuple[float, float, float]] | None = None
+    noise_var_channel: np.ndarray | None = None
 
     def added_damping(self, f_hz: float | np.ndarray) -> float | np.ndarray:
         """Damping ratio [-] the exponential window added to a mode at ``f_hz`` [Hz]: 1/(tau omega)."""
