@@ -64,6 +64,7 @@ class FrfObs:
     exp_tau_s: float | None = None
     kind: str = "frf"
     hits: Any = None  # mew.diagnose.slack.HitForces: the recorded hits (time-history runs only)
+    sigma_channel: np.ndarray | None = None  # channel noise alone at the selected lines (noise.py), or None
 
 
 @dataclass
@@ -161,7 +162,8 @@ def frf_obs(run, data: FrfData, recording: Recording, band: tuple[float, float],
                   coherence=None if data.coherence is None else data.coherence[rows],
                   noise_var=None if data.noise_var is None else data.noise_var[rows],
                   noise_var_coherence=None if data.noise_var_coherence is None else data.noise_var_coherence[rows],
-                  n_hits=data.n_hits, exp_tau_s=data.exp_tau_s)
+                  n_hits=data.n_hits, exp_tau_s=data.exp_tau_s,
+                  noise_var_channel=None if data.noise_var_channel is None else data.noise_var_channel[rows])
     nm = noise_model(sub)
     if not np.all(np.isfinite(H)):
         raise MewInputError("FRF has NaN/inf values", where=f"run {run.id!r}")
@@ -185,7 +187,8 @@ def frf_obs(run, data: FrfData, recording: Recording, band: tuple[float, float],
         raise MewInputError("an FRF run needs its excitation (angle and direction)", where=f"run {run.id!r}")
     lvl = excitation_level(run.condition, level)
     return FrfObs(run.id, dict(run.condition), exc.angle_deg, exc.direction, exc.frame, ch, f, H[:, keep],
-                  nm.sigma[:, keep], nm, heldout, sub, nm.sigma, lvl, data.exp_tau_s)
+                  nm.sigma[:, keep], nm, heldout, sub, nm.sigma, lvl, data.exp_tau_s,
+                  sigma_channel=None if nm.sigma_channel is None else nm.sigma_channel[:, keep])
 
 
 #: ordinal categories of a text excitation level (condition "excitation_level" / "level")

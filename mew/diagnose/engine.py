@@ -23,8 +23,13 @@ Steps (DESIGN.md section 8):
    benchmark's concealment levels brings 20 % and more at BIC drops in the hundreds. Greedy forward
    selection: the best accepted
    term is added and the remaining candidates are tried again on top of it (pairs, triples);
-5. adequacy: chi2/dof of the best model on the held-out data against its 99 % sampling band;
-   outside it, ``unexplained: true`` with the located residual of the final model;
+5. adequacy (:mod:`mew.diagnose.adequacy`): chi2/dof of the best model on the held-out data,
+   whitened by the channel noise, against its 99 % sampling band; outside it, ``unexplained: true``
+   with the located residual of the final model;
+
+Every FRF residual (fits, scores, location, adequacy) has the run's nuisance terms profiled out
+(:mod:`mew.diagnose.nuisance`: the measurement chain's common gain error and per-channel upper
+residuals), which are not physics of the wheel.
 6. report effects the recording cannot tell apart (held-out scores statistically equal; members of a
    split pair the sensor layout cannot see) and write diagnosis.json, report.md and plots.
 """
@@ -44,6 +49,7 @@ from typing import Any
 import numpy as np
 from scipy.stats import f as f_dist
 
+from mew.diagnose.adequacy import adequacy
 from mew.diagnose.data import (
     TABLE_SIGMA_F_REL,
     TABLE_SIGMA_ZETA_REL,
@@ -55,7 +61,7 @@ from mew.diagnose.evaluate import ModelSpec, _rows, model_modes, predict_modal, 
 from mew.diagnose.fit import FitResult, fit, score
 from mew.diagnose.hypotheses import Hypothesis, baseline_free, combine, library
 from mew.diagnose.locate import locate
-from mew.diagnose.noise import ERROR_MEASURE, chi2_band
+from mew.diagnose.noise import ERROR_MEASURE
 from mew.errors import MewInputError, MewPhysicsError, MewWarning
 from mew.io import Recording
 from mew.model import ModelDescription, load_model, model_from_dict
@@ -285,9 +291,10 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
 
         # 5. adequacy of the best model
         n_h = max(final_held["n"], 1)
-        lo, hi = chi2_band(max(int(n_h / max(final_held.get("c", 1.0), 1.0)), 1))  # n / c independent points
-        red_h = final_held["chi2"] / n_h
-        unexplained = not (red_h <= hi)
+        adq = adequacy(final_spec, obs, "heldout")
+        lo, hi = adq["band"]
+        red_h = adq["chi2_per_dof"]
+        unexplained = adq["unexplained"]
         residual_after = []
         if unexplained:
             residual_after, _ = locate(final_spec, obs, f_hi=band[1], tables={} if accepted else tables)
@@ -365,10 +372,15 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
         "verdict": {"physics": verdict_physics, "confidence": round(float(min(max(conf, 0.0), 0.999)), 3),
                     "unexplained": bool(unexplained),
                     "heldout_chi2_per_dof": _fmt(red_h), "noise_band_99": [_fmt(lo), _fmt(hi)],
+                    "adequacy": {"nuisance_parameters": adq["p"], "correlation_factor": _fmt(adq["c"]),
+                                 "noise": adq["noise"], "chi2_per_dof_by_run": {k: _fmt(v) for k, v in adq["per_run"].items()},
+                                 "common_gain_error_rms": {k: _fmt(v) for k, v in adq["gain_error"].items()}},
                     "residual_after": residual_after,
                     "final_parameters": {k: _fmt(v) for k, v in final_fit.values.items()}},
         "cannot_tell_apart": cannot,
-        "noise": [{"run": o.run_id, "source": o.noise.source, "dof": _fmt(o.noise.nu),
+        "noise": [{"run": o.run_id, "source": o.noise.source + ("; residuals whitened by the channel noise (the part "
+                   "not common to all channels of a hit)" if o.sigma_channel is not None else ""),
+                   "dof": _fmt(o.noise.nu),
                    "chi2_inflation": _fmt(o.noise.inflation), "lines": int(len(o.freq)),
                    "heldout_lines": int(o.heldout.sum())} for o in obs.frf]
         + [{"run": o.run_id, "source": f"assumed table scatter: {100 * TABLE_SIGMA_F_REL:g} % on frequencies, "

@@ -21,6 +21,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from mew.diagnose.evaluate import ModelSpec, get_value, predict_frf, predict_modal, with_values
+from mew.diagnose.nuisance import n_prior_rows, whitened_residual
 from mew.errors import MewInputError, MewPhysicsError
 
 SIGNED = ("k_v", "c_v", "hinge_offset_deg")
@@ -98,8 +99,8 @@ def residuals(spec: ModelSpec, obs, part: str = "all", runs=None) -> tuple[np.nd
             continue
         Hm = predict_frf(spec, o, o.freq[m])
         d = o.H[:, m] - Hm
-        r = d / o.sigma[:, m] / np.sqrt(o.noise.inflation)
-        out += [r.real.ravel(), r.imag.ravel()]
+        r, _p, _g, prior = whitened_residual(o, Hm, m)  # nuisance terms profiled out (mew.diagnose.nuisance)
+        out += [r.real.ravel(), r.imag.ravel(), prior]
         num += float(np.sum(np.abs(d) ** 2))
         den += float(np.sum(np.abs(o.H[:, m]) ** 2))
     for o in obs.modal:
@@ -132,7 +133,9 @@ def count_residuals(obs, part: str = "all") -> int:
     """Length of the residual vector of ``residuals`` on ``part`` (independent of the model)."""
     n = 0
     for o in obs.frf:
-        n += 2 * len(o.channels) * int(np.sum(_select(o, part)))
+        lines = int(np.sum(_select(o, part)))
+        if lines:
+            n += 2 * len(o.channels) * lines + n_prior_rows(len(o.channels), lines)
     for o in obs.modal:
         for row in o.rows:
             if part != "all" and row.heldout != (part == "heldout"):
@@ -275,27 +278,37 @@ def correlation_factor(spec: ModelSpec, obs, part: str, max_lag: int = MAX_LAG) 
     chi^2 of n correlated residuals then has the spread of n / c independent ones: the acceptance
     test counts n / c held-out points and divides the chi^2 drop by c. Modal-table rows count as
     independent (c = 1 for tables alone); clipped to [1, 10]."""
-    num = np.zeros(max_lag + 1)
-    cnt = np.zeros(max_lag + 1)
+    blocks = []
     with _one_blas_thread():
         for o in obs.frf:
             m = _select(o, part)
             if np.sum(m) < 2:
                 continue
             f = o.freq[m]
-            r = (o.H[:, m] - predict_frf(spec, o, f)) / o.sigma[:, m]
+            r, _p, _g, _prior = whitened_residual(o, predict_frf(spec, o, f), m)
             df = float(np.median(np.diff(o.freq))) if len(o.freq) > 1 else 1.0
-            num[0] += float(np.sum(np.abs(r) ** 2))
-            cnt[0] += r.size
-            for k in range(1, max_lag + 1):
-                if len(f) <= k:
-                    break
-                ok = np.abs(f[k:] - f[:-k] - k * df) < 0.1 * df
-                if not np.any(ok):
-                    continue
-                prod = (r[:, k:] * np.conj(r[:, :-k])).real[:, ok]
-                num[k] += float(np.sum(prod))
-                cnt[k] += prod.size
+            blocks.append((r, f, df))
+    return lag_correlation_factor(blocks, max_lag)
+
+
+def lag_correlation_factor(blocks, max_lag: int = MAX_LAG) -> float:
+    """c = 1 + 2 sum_k rho_k (see :func:`correlation_factor`) of residual blocks ``(r, f, df)``: r
+    (channels, lines) complex on lines f [Hz] of spacing df; lags only between lines exactly k df
+    apart; the sum stops at the first rho_k <= 0 or a lag with fewer than 10 pairs; clipped to [1, 10]."""
+    num = np.zeros(max_lag + 1)
+    cnt = np.zeros(max_lag + 1)
+    for r, f, df in blocks:
+        num[0] += float(np.sum(np.abs(r) ** 2))
+        cnt[0] += r.size
+        for k in range(1, max_lag + 1):
+            if len(f) <= k:
+                break
+            ok = np.abs(f[k:] - f[:-k] - k * df) < 0.1 * df
+            if not np.any(ok):
+                continue
+            prod = (r[:, k:] * np.conj(r[:, :-k])).real[:, ok]
+            num[k] += float(np.sum(prod))
+            cnt[k] += prod.size
     if cnt[0] == 0 or num[0] <= 0:
         return 1.0
     var = num[0] / cnt[0]

@@ -21,6 +21,7 @@ import warnings
 import numpy as np
 
 from mew.diagnose.evaluate import ModelSpec, _rows, model_modes, predict_frf, predict_modal, run_system
+from mew.diagnose.nuisance import whitened_residual
 
 
 def measured_modes(o, f_hi: float):
@@ -106,8 +107,7 @@ def mode_table(spec: ModelSpec, o, meas: list[dict], f_hi: float) -> list[dict]:
 
 
 def _excess(spec: ModelSpec, o) -> np.ndarray:
-    Hm = predict_frf(spec, o)
-    r = (o.H - Hm) / o.sigma / np.sqrt(o.noise.inflation)
+    r, _p, _g, _prior = whitened_residual(o, predict_frf(spec, o))  # nuisance profiled (mew.diagnose.nuisance)
     return np.abs(r) ** 2 - 2.0
 
 
@@ -179,7 +179,8 @@ def locate(spec: ModelSpec, obs, *, f_hi: float = 250.0, tables: dict | None = N
         if g["excess"] <= 4 * np.sqrt(2 * max(g["dof"], 1)) or total <= 0:
             continue
         share = max(g["excess"], 0.0) / total
-        if share < 0.05:
+        specific = sig.get(key, "amplitude/shape mismatch") != "amplitude/shape mismatch"
+        if share < 0.05 and not (specific and share >= 0.01):  # a named signature is worth a small share
             continue
         rmax = max(g["runs"].values())
         runs = [r for r, v in sorted(g["runs"].items(), key=lambda t: -t[1]) if v >= 0.3 * rmax]

@@ -16,8 +16,19 @@ averaged estimate (so E|H_est - H|^2 = 2 sigma^2). Sources, best first:
 Few-hits inflation: a variance estimated with nu degrees of freedom makes the whitened chi^2 of a
 perfect model come out inflated by nu / (nu - 2) (the mean of 1/chi2_nu). With 3 hits nu = 4 per line,
 an inflation of 2. So the per-line variances are pooled over +-k neighbouring lines (a running mean
-of the variance): nu grows to about 2 (n - 1) (2 k + 1) and the inflation to a few percent;
-:func:`expected_chi2_per_component` returns the factor that remains and the diagnosis divides by it.
+of the variance): nu grows to 2 (n - 1) M_eff, with M_eff <= 2 k + 1 the number of INDEPENDENT lines
+in the pool; :func:`expected_chi2_per_component` returns the factor that remains and the diagnosis
+divides by it. Neighbouring lines are independent only for a rectangular window: the exponential
+window multiplies the noise by w(t) = exp(-t / tau), so the noise spectrum at lines j and l has the
+covariance W2(j - l), W2 the DFT of w^2, and |X_j|^2, |X_l|^2 the covariance |W2(j - l)|^2. The
+mean of M = 2 k + 1 lines then has the variance of M_eff = M^2 W2(0)^2 / sum_{j,l} |W2(j - l)|^2
+independent ones (:func:`independent_lines`). With tau = T / 4 and k = 4: M_eff = 3.0 of 9, nu = 12
+for 3 hits (not 36), an inflation of 1.20 (not 1.06), measured on synthetic records.
+
+Two variances per line: ``sigma`` from ``noise_var`` (all the hit-to-hit scatter: the weights of every
+fit) and ``sigma_channel`` from ``noise_var_channel`` (the scatter not common to the channels of a hit,
+:mod:`mew.io.frf`), on which the adequacy test judges what a model leaves
+(:mod:`mew.diagnose.adequacy`); None when the data do not give it.
 
 Error measure reported everywhere: the normalised squared error
 ``||H_meas - H_model||^2 / ||H_meas||^2`` over the lines used (0 = perfect, 1 = as bad as predicting
@@ -44,11 +55,13 @@ ERROR_MEASURE = "normalised squared error ||H_meas - H_model||^2 / ||H_meas||^2 
 @dataclass
 class NoiseModel:
     """sigma (n_sensors, n_freq): std of Re and of Im of each line; ``nu``: degrees of freedom of
-    the pooled variance estimate (inf when the noise is known); ``source``: where it came from."""
+    the pooled variance estimate (inf when the noise is known); ``source``: where it came from;
+    ``sigma_channel``: the same for the channel noise alone (module doc), or None."""
 
     sigma: np.ndarray
     nu: float
     source: str
+    sigma_channel: np.ndarray | None = None
 
     @property
     def inflation(self) -> float:
@@ -60,6 +73,21 @@ def expected_chi2_per_component(nu: float) -> float:
     if not np.isfinite(nu):
         return 1.0
     return float(nu / (nu - 2)) if nu > 2 else 10.0
+
+
+def independent_lines(k: int, tau_s: float | None, record_s: float | None) -> float:
+    """Number of independent lines in a pool of 2 k + 1 neighbouring FRF lines (module doc), for an
+    exponential window of time constant ``tau_s`` [s] on records of ``record_s`` [s] (the reciprocal
+    of the line spacing); 2 k + 1 without a window."""
+    m = 2 * int(k) + 1
+    if not tau_s or not record_s or m == 1:
+        return float(m)
+    n = 4096
+    t = np.arange(n) * (float(record_s) / n)
+    w2 = np.fft.fft(np.exp(-2.0 * t / float(tau_s)))
+    lags = np.arange(-(m - 1), m)
+    total = float(np.sum((m - np.abs(lags)) * np.abs(w2[lags % n]) ** 2))
+    return float(m * m * abs(w2[0]) ** 2 / total)
 
 
 def pool(var: np.ndarray, k: int = POOL_LINES) -> np.ndarray:
@@ -82,11 +110,16 @@ def roughness_variance(H: np.ndarray, window: int = 41) -> np.ndarray:
 def noise_model(frf: FrfData, k: int = POOL_LINES, *, window: int = 41) -> NoiseModel:
     """Noise model of an FRF set (module doc): pooled per-line sigma, its dof and its source."""
     n = max(int(frf.n_hits), 1)
+    df = float(np.median(np.diff(frf.freq))) if len(frf.freq) > 1 else 0.0
+    m_eff = independent_lines(k, frf.exp_tau_s, 1.0 / df if df > 0 else None)
+    var_ch = None
     if frf.noise_var is not None and n > 1:
-        var, nu, src = pool(frf.noise_var, k), 2.0 * (n - 1) * (2 * k + 1), f"hit-to-hit scatter ({n} hits)"
+        var, nu, src = pool(frf.noise_var, k), 2.0 * (n - 1) * m_eff, f"hit-to-hit scatter ({n} hits)"
+        if frf.noise_var_channel is not None:
+            var_ch = pool(frf.noise_var_channel, k)
     elif frf.noise_var_coherence is not None and n > 1:
         var = pool(frf.noise_var_coherence * n / (n - 1), k)
-        nu, src = 2.0 * (n - 1) * (2 * k + 1), f"coherence ({n} hits)"
+        nu, src = 2.0 * (n - 1) * m_eff, f"coherence ({n} hits)"
     else:
         var = roughness_variance(frf.H, window)
         # the median over `window` lines of |Delta2|^2 (2 dof each, neighbours correlated): ~window/3 independent
@@ -94,7 +127,12 @@ def noise_model(frf: FrfData, k: int = POOL_LINES, *, window: int = 41) -> Noise
     var = np.asarray(var, dtype=float)
     floor = FLOOR_REL * np.median(var, axis=1, keepdims=True)
     var = np.maximum(var, np.maximum(floor, 1e-300))
-    return NoiseModel(np.sqrt(var), float(nu), src)
+    sig_ch = None
+    if var_ch is not None:
+        var_ch = np.asarray(var_ch, dtype=float)
+        sig_ch = np.sqrt(np.maximum(var_ch, np.maximum(FLOOR_REL * np.median(var_ch, axis=1, keepdims=True),
+                                                       1e-300)))
+    return NoiseModel(np.sqrt(var), float(nu), src, sig_ch)
 
 
 def whitened(H_meas: np.ndarray, H_model: np.ndarray, sigma: np.ndarray) -> np.ndarray:

@@ -44,6 +44,12 @@ def report_md(doc: dict, figs: list[str]) -> str:
     L += ["", "## Adequacy", "",
           f"Held-out chi2/dof of the final model {_num(v['heldout_chi2_per_dof'])}; 99 % band for a model "
           f"consistent with the noise {_num(v['noise_band_99'][0])}..{_num(v['noise_band_99'][1])}."]
+    adq = v.get("adequacy") or {}
+    if adq:
+        gains = ", ".join(f"{k} {100 * g:.2g} %" for k, g in adq.get("common_gain_error_rms", {}).items())
+        L.append(f"Whitened by: {adq.get('noise', '-')}; {adq.get('nuisance_parameters', 0)} nuisance parameters "
+                 "profiled out (per run a common gain error of the measurement chain and per-channel upper "
+                 f"residuals){'; fitted common gain error (rms): ' + gains if gains else ''}.")
     if v["unexplained"] and v.get("residual_after"):
         L.append("Remaining residual: " + "; ".join(f"{m['mode']} {m['band_hz'][0]:g}-{m['band_hz'][1]:g} Hz "
                                                      f"({m['signature']}, {100 * m['share']:.0f} %)" for m in v["residual_after"]))
@@ -75,6 +81,7 @@ def make_plots(doc: dict, out: Path, obs, spec_before, spec_after) -> list[str]:
     import matplotlib.pyplot as plt
 
     from mew.diagnose.evaluate import predict_frf
+    from mew.diagnose.nuisance import whitened_residual
 
     figs = []
     for o in obs.frf[:3]:
@@ -102,8 +109,8 @@ def make_plots(doc: dict, out: Path, obs, spec_before, spec_after) -> list[str]:
         fig, ax = plt.subplots(figsize=(8, 3))
         for o in obs.frf:
             for spec, ls in ((spec_before, "--"), (spec_after, "-")):
-                H = predict_frf(spec, o)
-                r = np.sum(np.abs((o.H - H) / o.sigma) ** 2, axis=0) / (2 * len(o.channels) * o.noise.inflation)
+                rw, _p, _g, _prior = whitened_residual(o, predict_frf(spec, o))
+                r = np.sum(np.abs(rw) ** 2, axis=0) / (2 * len(o.channels))
                 ax.semilogy(o.freq, r, ls, lw=0.8, label=f"{o.run_id} {'baseline' if ls == '--' else 'final'}")
         ax.axhline(1.0, color="k", lw=0.5)
         ax.set_xlabel("frequency [Hz]")

@@ -1,0 +1,123 @@
+"""Nuisance terms of an FRF run (mew.diagnose.nuisance) and the pooled-dof count (mew.diagnose.noise):
+a common gain error and upper residuals are profiled out exactly, a shifted mode is not."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+
+from mew.diagnose.data import Channel
+from mew.diagnose.noise import NoiseModel, expected_chi2_per_component, independent_lines
+from mew.diagnose.nuisance import GAIN_DEGREE, whitened_residual
+
+F_HZ = np.array([40.0, 95.0, 160.0, 210.0])
+ZETA = 0.02
+
+
+def _modal(freq, f_modes, phi):
+    s = 2j * np.pi * freq
+    H = np.zeros((phi.shape[0], len(freq)), dtype=complex)
+    for k, fm in enumerate(f_modes):
+        w = 2 * np.pi * fm
+        H += phi[:, k:k + 1] * (s ** 2 / (w ** 2 + 2 * ZETA * w * s + s ** 2))[None, :]  # accelerance
+    return H
+
+
+def _obs(H, sigma):
+    freq = np.arange(5.0, 230.0, 0.5)
+    ch = [Channel(f"a{i}", 30.0 * i, "radial", "acceleration", "ring") for i in range(H.shape[0])]
+    return SimpleNamespace(freq=freq, H=H, sigma=sigma, sigma_channel=None, channels=ch, exp_tau_s=None,
+                           noise=NoiseModel(sigma, np.inf, "known"))
+
+
+def test_gain_error_and_upper_residual_are_profiled_out_a_shift_is_not():
+    rng = np.random.default_rng(0)
+    freq = np.arange(5.0, 230.0, 0.5)
+    phi = rng.normal(size=(8, len(F_HZ)))
+    Hm = _modal(freq, F_HZ, phi)
+    x = (freq - freq.mean()) / (np.ptp(freq) / 2)
+    gain = 0.004 + 0.003j - 0.002 * x + 0.001j * x ** 2  # 0.2-0.5 %: force-channel noise in a run
+    s = 2j * np.pi * freq
+    upper = rng.normal(size=(8, 1)) * 1e-6 * s[None, :] ** 2  # truncated harmonics' static response
+    sigma = 0.01 * np.sqrt(np.mean(np.abs(Hm) ** 2, axis=1, keepdims=True)) * np.ones_like(freq)[None, :]
+    noise = sigma * (rng.normal(size=Hm.shape) + 1j * rng.normal(size=Hm.shape))
+    o = _obs((1 + gain)[None, :] * Hm + upper + noise, sigma)
+    r_plain, p0, _, _ = whitened_residual(o, Hm, profile=False)
+    r, p, g, prior = whitened_residual(o, Hm)
+    n = 2 * r.size
+    assert p0 == 0 and p == 2 * (GAIN_DEGREE + 1) + 8
+    # without the nuisance: chi2/dof far above 1; with it: noise (chi2 of n - p dof: +-3 sigma is
+    # +-3 sqrt(2 / n) ~ 0.04)
+    assert np.sum(np.abs(r_plain) ** 2) / n > 3
+    assert abs(np.sum(np.abs(r) ** 2) / (n - p) - 1) < 0.05
+    # the gain error itself is recovered only roughly: below the first mode an accelerance is
+    # ~ s^2 / omega_n^2, collinear with the upper residuals (measured: mean error 0.08 of |gain|)
+    assert np.mean(np.abs(g - gain)) < 0.3 * np.mean(np.abs(gain))
+    # a mode 0.5 half-power bandwidths off (the benchmark's milder shift) stays visible
+    shifted = _modal(freq, F_HZ * np.array([1, 1 + ZETA, 1, 1]), phi)
+    o2 = _obs(shifted + noise, sigma)
+    r2, p2, _, _ = whitened_residual(o2, Hm)
+    assert np.sum(np.abs(r2) ** 2) / (n - p2) > 1.5
+
+
+def test_independent_lines_of_an_exponentially_windowed_pool():
+    # no window: the 2k+1 lines of the pool are independent
+    assert independent_lines(4, None, 1.5) == 9
+    # a window much longer than the record changes nothing
+    assert abs(independent_lines(4, 1e6, 1.5) - 9) < 1e-3
+    # tau = T / 4 (the diagnosis's window): 3.0 of 9, so 3 hits give nu = 12, an inflation of 1.2
+    m = independent_lines(4, 1.5 / 4, 1.5)
+    assert 2.9 < m < 3.2
+    assert abs(expected_chi2_per_component(2 * 2 * m) - 1.2) < 0.02
+    # monotone: a shorter window correlates more lines
+    assert independent_lines(4, 1.5 / 8, 1.5) < m < independent_lines(4, 1.5 / 2, 1.5)
+
+
+def _observations(effect, seed):
+    import tempfile
+    import warnings
+
+    from mew.diagnose import synth as S
+    from mew.diagnose.data import load_observations, read_recording_tolerant
+    from mew.diagnose.engine import _band, _spec_from
+    from mew.diagnose.evaluate import ModelSpec, model_modes
+    from mew.params import WheelParams
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        d = tempfile.mkdtemp()
+        path, truth = S.make_recording(d, effect, "milder", seed, duration=1.5, n_sensors=8)
+        rec = read_recording_tolerant(path)
+        spec0 = _spec_from(None)
+        band = _band(rec, spec0, None)
+
+        def peaks_for(run):
+            return [(m.f_hz, max(m.zeta, 0.01) * m.f_hz) for m in model_modes(spec0, run.condition, f_max=band[1] * 1.1)
+                    if m.kind != "hub"]
+
+        obs = load_observations(rec, band, peaks_for)
+    truth_spec = ModelSpec(WheelParams.from_dict(truth["params"]), tuple(truth["physics"]), spec0.options,
+                           spec0.hub_dofs)
+    return obs, spec0, truth_spec
+
+
+def test_adequacy_is_calibrated_on_the_truth_and_sees_what_is_missing():
+    """Time-history recordings from the benchmark's generator (3 hits, 1 % response noise, 0.2 %
+    force noise, a 24-harmonic truth against 20-harmonic models): the exact truth is adequate; the
+    REF baseline fitted to a recording with hysteretic damping (a 20 % damping-pattern change) is not.
+    Measured: truth chi2/dof 0.95-1.09 against an upper band edge of ~1.12; the recalibrated
+    baseline on the hysteretic recording ~2."""
+    from mew.diagnose.adequacy import adequacy
+    from mew.diagnose.engine import _grid_starts
+    from mew.diagnose.fit import fit
+    from mew.diagnose.hypotheses import baseline_free
+
+    obs, spec0, truth = _observations(None, 1001)
+    a = adequacy(truth, obs)
+    assert not a["unexplained"] and 0.85 < a["chi2_per_dof"] < a["band"][1]
+    assert a["noise"] == "channel noise" and max(a["gain_error"].values()) > 1e-3  # the force noise, profiled
+    obs, spec0, truth = _observations("hysteretic_damping", 1000)
+    assert not adequacy(truth, obs)["unexplained"]
+    base = fit(spec0, baseline_free(spec0), obs, part="fit", max_nfev=24, starts=_grid_starts(spec0, []))
+    assert adequacy(base.spec, obs)["unexplained"]
