@@ -290,7 +290,8 @@ def summarise(results: list[dict[str, Any]]) -> dict[str, Any]:
             sdet = [s > thresholds[lv] for s in st]
             row: dict[str, Any] = {"effect": eff or "none", "level": lv, "n": len(rs), "errors": len(rs) - len(ok),
                                    "engine_detect": _rate(detect), "sindy_detect": _rate(sdet),
-                                   "engine_s_mean": _rate([r.get("engine_s", float("nan")) for r in ok])}
+                                   "engine_s_mean": _rate([r.get("engine_s", float("nan")) for r in ok]),
+                                   "unexplained": _rate([bool(r.get("unexplained", False)) for r in ok])}
             if eff is None:
                 row["engine_false_alarm"] = row["engine_detect"]
                 row["sindy_false_alarm"] = row["sindy_detect"]
@@ -308,15 +309,17 @@ def _pct(x: float) -> str:
 def table(summary: dict[str, Any]) -> str:
     """The printed table."""
     lines = [f"{'effect':20s} {'level':10s} {'n':>3s} {'ident%':>7s} {'any%':>5s} {'detect%':>8s} "
-             f"{'sindy%':>7s} {'err':>4s} {'eng_s':>6s}"]
+             f"{'sindy%':>7s} {'unexpl%':>8s} {'err':>4s} {'eng_s':>6s}"]
     for r in summary["rows"]:
         if r["effect"] == "none":
             ident = anyp = "  (FA)"
         else:
             ident, anyp = _pct(r["identified_first"]), _pct(r["identified_any"])
         lines.append(f"{r['effect']:20s} {r['level']:10s} {r['n']:3d} {ident:>7s} {anyp:>5s} "
-                     f"{_pct(r['engine_detect']):>8s} {_pct(r['sindy_detect']):>7s} {r['errors']:4d} "
+                     f"{_pct(r['engine_detect']):>8s} {_pct(r['sindy_detect']):>7s} {_pct(r['unexplained']):>8s} "
+                     f"{r['errors']:4d} "
                      f"{r['engine_s_mean']:6.1f}")
+    lines.append("unexpl%: verdicts that call the remaining residual above the noise (adequacy test)")
     lines.append("none rows: detect% is the engine's false-alarm rate, sindy% the comparator's (threshold "
                  "= 95th percentile of its null statistic: " +
                  ", ".join(f"{k} {v:.3g}" for k, v in summary["sindy_thresholds"].items()) + ")")
