@@ -125,10 +125,21 @@ def make_plots(doc: dict, out: Path, obs, spec_before, spec_after) -> list[str]:
         fig, ax = plt.subplots(figsize=(6, 0.4 * len(pars) + 1))
         given = doc["baseline"]["given"]
         names = list(pars)
-        ratio = [pars[k] / given[k] if given.get(k) not in (None, 0) else 1.0 for k in names]
-        ax.barh(names, ratio)
+        # 1 sigma: the accepted terms' own fits, else the recalibrated baseline's
+        unc = dict(doc["baseline"].get("uncertainty", {}))
+        for f in doc["findings"]:
+            if f.get("accepted"):
+                unc.update({k: v for k, v in f.get("uncertainty", {}).items() if v is not None})
+        ratio, err = [], []
+        for k in names:
+            g = given.get(k)
+            ref = g if g not in (None, 0) else pars[k]
+            ratio.append(pars[k] / ref if ref not in (None, 0) else 1.0)
+            e = unc.get(k)
+            err.append(abs(e / ref) if e is not None and ref not in (None, 0) and np.isfinite(e) else 0.0)
+        ax.barh(names, ratio, xerr=err, capsize=3)
         ax.axvline(1.0, color="k", lw=0.5)
-        ax.set_xlabel("final / given")
+        ax.set_xlabel("final / given (new terms: 1), error bars 1 sigma")
         fig.tight_layout()
         fig.savefig(out / "parameters.png", dpi=90)
         plt.close(fig)
