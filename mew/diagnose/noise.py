@@ -25,10 +25,11 @@ mean of M = 2 k + 1 lines then has the variance of M_eff = M^2 W2(0)^2 / sum_{j,
 independent ones (:func:`independent_lines`). With tau = T / 4 and k = 4: M_eff = 3.0 of 9, nu = 12
 for 3 hits (not 36), an inflation of 1.20 (not 1.06), measured on synthetic records.
 
-Two variances per line: ``sigma`` from ``noise_var`` (all the hit-to-hit scatter: the weights of every
-fit) and ``sigma_channel`` from ``noise_var_channel`` (the scatter not common to the channels of a hit,
-:mod:`mew.io.frf`), on which the adequacy test judges what a model leaves
-(:mod:`mew.diagnose.adequacy`); None when the data do not give it.
+Two variances per line: ``sigma`` from ``noise_var`` (all the hit-to-hit scatter) and
+``sigma_channel`` from ``noise_var_channel`` (the scatter not common to the channels of a hit,
+:mod:`mew.io.frf`; None when the data do not give it). Every FRF residual of the diagnosis is
+whitened by ``sigma_channel`` when there is one, with the common part profiled out as a nuisance
+gain (:mod:`mew.diagnose.nuisance`), else by ``sigma``.
 
 Error measure reported everywhere: the normalised squared error
 ``||H_meas - H_model||^2 / ||H_meas||^2`` over the lines used (0 = perfect, 1 = as bad as predicting
