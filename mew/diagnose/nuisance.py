@@ -45,10 +45,15 @@ def noise_sigma(o) -> np.ndarray:
     return o.sigma_channel if getattr(o, "sigma_channel", None) is not None else o.sigma
 
 
+def _unit(f: np.ndarray) -> np.ndarray:
+    """The lines mapped onto [-1, 1]: the variable of the gain polynomial."""
+    return (f - 0.5 * (f.max() + f.min())) / max(0.5 * float(np.ptp(f)), 1e-12)
+
+
 def _columns(o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray) -> np.ndarray:
     """Real design matrix (2 channels lines, p) of the whitened nuisance terms (module doc)."""
     cols: list[np.ndarray] = []
-    x = (f - 0.5 * (f.max() + f.min())) / max(0.5 * float(np.ptp(f)), 1e-12)
+    x = _unit(f)
     for j in range(GAIN_DEGREE + 1):
         g = Hm * (x ** j)[None, :] / sig
         cols += [g, 1j * g]
@@ -94,7 +99,7 @@ def whitened_residual(o, Hm: np.ndarray, mask: np.ndarray | None = None, *, prof
     beta, _res, rank, _sv = np.linalg.lstsq(np.vstack([A, P]), np.concatenate([dr, np.zeros(ng)]), rcond=None)
     rr = dr - A @ beta
     r = (rr[: d.size] + 1j * rr[d.size:]).reshape(d.shape)
-    x = (f - 0.5 * (f.max() + f.min())) / max(0.5 * float(np.ptp(f)), 1e-12)
+    x = _unit(f)
     g = sum((beta[2 * j] + 1j * beta[2 * j + 1]) * x ** j for j in range(GAIN_DEGREE + 1))
     return r, int(rank), np.asarray(g, dtype=complex), beta[:ng] * prior
 

@@ -45,8 +45,8 @@ after removing, per hit and line, the weighted least-squares common part gamma_k
 conj(H_s) R_k,s / (F_k sum_s w_s |H_s|^2), w_s = 1 / the channel's noise level: the independent
 channel noise, each channel's share divided by 1 - h_s (h_s = w_s |H_s|^2 / sum w |H|^2, its leverage
 in the common part, clipped at 0.9) so that it stays unbiased.
-The diagnosis judges a model's adequacy on it, with the common part as a nuisance gain
-(:mod:`mew.diagnose.adequacy`).
+The diagnosis whitens its residuals by it and fits the common part as a nuisance gain
+(:mod:`mew.diagnose.nuisance`).
 """
 
 from __future__ import annotations
@@ -212,7 +212,7 @@ def hit_noise_scales(force: np.ndarray, resp: np.ndarray, min_samples: int = 16)
     different strength often differ in noise too (an amplifier range, noise relative to the signal),
     and the H1 average weights the hits by |F_k|^2, so equal noise cannot be assumed (with +-20 %
     hit amplitudes and noise proportional to the response, assuming it under-estimates the noise of
-    the average by up to ~15 %). The scales are shrunk towards 1 by the share of their spread that
+    the average by ~14 % for amplitudes 0.8, 1.0, 1.2; 20 % for 0.6-1.4, tests/test_io_frf.py). The scales are shrunk towards 1 by the share of their spread that
     the pre-trigger's sampling error explains. All ones (equal noise) when a pre-trigger is shorter than
     ``min_samples``, silent, or the scales spread by more than 100x (the pre-trigger holds signal)."""
     n_hits = force.shape[0]
