@@ -122,7 +122,7 @@ def fe_recording(out_dir: str | Path, kind: str | None, level: str = "strong", s
     path = write_recording(out_dir, "FE-truth recording (benchmarks/defects.py)", sensors, out)
     truth = {"kind": kind, "level": level, "seed": int(seed), "center_deg": center if kind else None,
              "defect": None if defect is None else defect.__dict__, "param_error": err, "noise": noise,
-             "sensor_angles_deg": list(angles)}
+             "sensor_angles_deg": list(angles), "truth_field": truth_field(defect)}
     return Path(path), truth
 
 
@@ -188,7 +188,24 @@ def _fe_synth_recording(out: Path, kind: str | None, level: str, seed: int, n_se
 
     path, truth = make_fe_recording(out, None if kind is None else FE_SYNTH_EFFECT[kind], FE_SYNTH_LEVEL[level],
                                     seed, n_sensors=n_sensors)
-    return Path(path), {**truth, "center_deg": truth.get("angle_deg") if kind else None}
+    out = {**truth, "center_deg": truth.get("angle_deg") if kind else None}
+    if kind == "mass":
+        out["truth_field"] = {"mass_kg": float(truth["value"]), "width_deg": 0.0}
+    elif kind is not None:
+        from mew.diagnose.fe_synth import CRACK_DEG, FOUNDATION_DEFECT_DEG
+
+        out["truth_field"] = {"depth": 1.0 - float(truth["value"]),
+                              "width_deg": CRACK_DEG if kind == "crack" else FOUNDATION_DEFECT_DEG}
+    return Path(path), out
+
+
+def truth_field(defect: Defect | None) -> dict[str, float] | None:
+    """The FE defect in the field's parameters: depth (share lost) and width [deg], or mass [kg]."""
+    if defect is None:
+        return None
+    if defect.kind == "mass":
+        return {"mass_kg": float(defect.mass), "width_deg": 0.0}
+    return {"depth": 1.0 - float(defect.factor), "width_deg": float(defect.width_deg)}
 
 
 def run_case(kind: str | None, level: str, seed: int, full: bool = False, force: bool = False,
@@ -213,12 +230,16 @@ def run_case(kind: str | None, level: str, seed: int, full: bool = False, force:
                            "verdict": doc["verdict"]["physics"], "unexplained": doc["verdict"]["unexplained"],
                            "truth_center_deg": truth["center_deg"], "named": None, "center_deg": None,
                            "center_sigma_deg": None, "angle_error_deg": None, "timings_s": doc.get("timings_s"),
-                           "unexplained_before": doc["verdict"].get("unexplained_before")}
+                           "unexplained_before": doc["verdict"].get("unexplained_before"),
+                           "truth_field": truth.get("truth_field"), "generator": generator,
+                           "library_terms": [p for p in doc["verdict"]["physics"]
+                                             if p != "none" and not str(p).startswith("field:")]}
     if ff is not None:
         row["named"] = ff["physics"]
         row["center_deg"] = ff["field"]["center_deg"]
         row["center_sigma_deg"] = ff["field"]["center_sigma_deg"]
         row["summary"] = ff["field"]["summary"]
+        row["field"] = ff["field"]
         if kind is not None:
             row["angle_error_deg"] = round(angle_error(ff["field"]["center_deg"], truth["center_deg"]), 1)
     return row
@@ -239,12 +260,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default="benchmarks/results/defects.json")
     a = ap.parse_args(argv)
     rows = []
-    cases = [(k, lv, s) for k in a.kinds for lv in a.levels for s in range(a.first_seed, a.first_seed + a.seeds)]
-    cases += [(None, "strong", s) for s in range(a.first_seed, a.first_seed + a.nulls)]
+    # seed-major (each seed's defects, then a null), so that a run cut short still covers every kind
+    cases = []
+    for s in range(a.first_seed, a.first_seed + max(a.seeds, a.nulls)):
+        if s < a.first_seed + a.seeds:
+            cases += [(k, lv, s) for k in a.kinds for lv in a.levels]
+        if s < a.first_seed + a.nulls:
+            cases.append((None, "strong", s))
     for kind, level, seed in cases:
         r = run_case(kind, level, seed, full=a.full, force=a.force, generator=a.generator, n_sensors=a.n_sensors)
         rows.append(r)
         print(json.dumps(r), flush=True)
+        Path(a.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(a.out).write_text(json.dumps(rows, indent=2) + "\n", encoding="utf-8")
     print()
     print("named: the accepted field is the truth's kind; angle<10: its centre within 10 deg of the truth's")
     print(f"{'kind':<11}{'level':<8}{'cases':>6}{'named':>7}{'angle<10':>9}{'median err':>11}{'time s':>8}")

@@ -363,7 +363,8 @@ def table(summary: dict[str, Any]) -> str:
                      f"{r['errors']:4d} "
                      f"{r['engine_s_mean']:6.1f} {r['generate_s_mean']:6.1f}")
     lines.append("unexpl%: verdicts that call the remaining residual above the noise (adequacy test); for the "
-                 "FE defects (no term names them) ident% counts 'none' and unexpl% is the adequacy rule's detection")
+                 "FE defects (no term names them) ident% counts the spatial field that names them (field:foundation, "
+                 "field:ring for a crack, field:mass) and unexpl% is the adequacy rule's detection")
     lines.append("none rows: detect% is the engine's false-alarm rate, sindy% the comparator's (threshold "
                  "= 95th percentile of its null statistic: " +
                  ", ".join(f"{k} {v:.3g}" for k, v in summary["sindy_thresholds"].items()) + ")")

@@ -65,7 +65,10 @@ def test_calibration_reaches_the_level_on_fe_modes(effect, metric_target):
 
 
 def test_expected_verdicts_and_bad_effect():
-    assert FS.expected_verdict("crack") == "none" and FS.expected_verdict("hinge_loss") == "hinge_loss"
+    # a defect no library term names is right only when the spatial field that locates it is named
+    assert FS.expected_verdict("crack") == "field:ring" and FS.expected_verdict("hinge_loss") == "hinge_loss"
+    assert FS.expected_verdict("foundation_defect") == "field:foundation"
+    assert FS.expected_verdict("lumped_mass") == "field:mass" and FS.expected_verdict(None) == "none"
     with pytest.raises(MewInputError, match="unknown effect"):
         FS.make_fe_recording("/nonexistent/x", "dent")
 

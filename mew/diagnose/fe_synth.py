@@ -72,9 +72,16 @@ CRACK_DEG = 10.0  # a 3 deg crack cannot shift a mode in band by 0.5 bandwidths 
 OVERSAMPLE = 16  # internal rate 16 fs: the sampled 0.7 ms pulse aliases 0.76 % of its spectrum back at 4 fs, 0.05 % at 16 fs
 
 
+#: the spatial-field finding (mew.diagnose.fields) that names each defect no library term describes
+DEFECT_FINDING = {"foundation_defect": "field:foundation", "crack": "field:ring", "lumped_mass": "field:mass"}
+
+
 def expected_verdict(effect: str | None) -> str:
-    """What a right diagnosis names: the term, or 'none' (+ unexplained) for a defect no term names."""
-    return "none" if effect is None or effect in DEFECTS else effect
+    """What a right diagnosis names: the term, 'none' for a null, and for a defect no term names the
+    spatial field that locates it (``field:foundation``, ``field:ring``, ``field:mass``)."""
+    if effect is None:
+        return "none"
+    return DEFECT_FINDING.get(effect, effect)
 
 
 def fe_model(params: WheelParams, effect: str | None, value: float, *, n_elements: int, angle: float,
@@ -285,5 +292,5 @@ def make_fe_recording(out_dir: str | Path, effect: str | None, level: str = "mil
     return path, truth
 
 
-__all__ = ["FE_EFFECTS", "DEFECTS", "make_fe_recording", "calibrate_fe", "fe_model", "expected_verdict",
+__all__ = ["FE_EFFECTS", "DEFECTS", "DEFECT_FINDING", "make_fe_recording", "calibrate_fe", "fe_model", "expected_verdict",
            "coloured_noise", "fe_effect_size"]

@@ -106,6 +106,22 @@ class FieldCandidate:
     aliases: list[float] = field(default_factory=list)
     timings_s: dict = field(default_factory=dict)
 
+    def covariance(self) -> tuple[list[str], np.ndarray]:
+        """(names, covariance) of the field's own parameters in their units ([-], [deg], [kg]): the fit's
+        Gauss-Newton covariance (in its log / scaled coordinates) mapped by the coordinates' derivative
+        (d p / d x = sigma_p / sigma_x, :mod:`mew.diagnose.fit`)."""
+        res = self.res
+        names = [p.name for p in self.hyp.free if p.name in res.names]
+        idx = [res.names.index(n) for n in names]
+        cx = np.asarray(res.covariance, dtype=float)
+        if cx.shape != (len(res.names), len(res.names)) or not names:
+            return names, np.full((len(names), len(names)), np.nan)
+        cx = cx[np.ix_(idx, idx)]
+        sx = np.sqrt(np.clip(np.diag(cx), 0.0, None))
+        sp = np.array([float(res.sigma.get(n, np.nan)) for n in names])
+        d = np.where(sx > 0, sp / np.where(sx > 0, sx, 1.0), 0.0)
+        return names, cx * np.outer(d, d)
+
     def describe(self) -> dict:
         """The field as data: kind, depth/mass, width, centre with 1-sigma, a one-line summary."""
         k, v, s = self.kind, self.res.values, self.res.sigma
@@ -126,6 +142,9 @@ class FieldCandidate:
             wtxt = f"{w:.0f} +- {_g(sw)} deg"
             out["summary"] = (f"{k.what} down {100 * d:.0f} +- {_g(100 * sd)} % over {wtxt} "
                               f"at {centre:.0f} +- {_g(sc)} deg")
+        names, cov = self.covariance()
+        out["values"] = {n: float(v[n]) for n in names}
+        out["gn_covariance"] = {"names": names, "matrix": cov.tolist()}
         at = [p.name for p in self.hyp.free if p.name in v and min(abs(v[p.name] - p.lo), abs(p.hi - v[p.name]))
               <= 1e-3 * (p.hi - p.lo)]
         out["at_bound"] = at
