@@ -303,7 +303,7 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
 
         # 3. locate
         measured: dict = {}
-        mismatch, tables = locate(base.spec, obs, f_hi=band[1], measured_out=measured)
+        mismatch, tables = _locate_or_note(base.spec, obs, band[1], {}, measured)
         for o in obs.modal:  # tabulated modes beside the model's (given and recalibrated)
             given = predict_modal(spec0, o)
             recal = predict_modal(base.spec, o)
@@ -393,7 +393,7 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
                 unexplained = adq["unexplained"]
         residual_after = []
         if unexplained:
-            residual_after, _ = locate(final_spec, obs, f_hi=band[1], tables={} if accepted else tables)
+            residual_after, _ = _locate_or_note(final_spec, obs, band[1], {} if accepted else tables)
 
         # 6. indistinguishable effects
         notes: list[str] = list(obs.notes)
@@ -571,6 +571,18 @@ def _check_stable_at_runs(rec: Recording, spec: ModelSpec, label: str) -> None:
             raise MewInputError(f"unstable at run {run.id!r} (hinges {cond.get('hinges')}, {cond.get('support')}, "
                                 f"load {cond.get('load_n'):g} N, {cond.get('speed_kmh'):g} km/h): {cause}; {exc}",
                                 where=label) from None
+
+
+def _locate_or_note(spec: ModelSpec, obs: Observations, f_hi: float, tables: dict, measured: dict | None = None
+                    ) -> tuple[list[dict], dict]:
+    """:func:`locate`, or no signature (and a note) when the model has an unstable mode: a baseline
+    recalibrated to a defect the library lacks (a soft stretch of foundation) can fit the FRFs while
+    statically unstable, and the FRF fit, the candidates and the field search still run."""
+    try:
+        return locate(spec, obs, f_hi=f_hi, tables=tables, measured_out=measured)
+    except MewPhysicsError as exc:
+        obs.notes.append(f"no located signature: the recalibrated model is unstable ({exc})")
+        return [], tables
 
 
 def _field_step(spec: ModelSpec, fit_res: FitResult, held: dict, obs: Observations, max_nfev: int,
