@@ -245,6 +245,142 @@ def run_case(kind: str | None, level: str, seed: int, full: bool = False, force:
     return row
 
 
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95 % Wilson score interval of a rate k / n (scipy's binomtest would do; this is its formula)."""
+    if n == 0:
+        return float("nan"), float("nan")
+    p = k / n
+    den = 1 + z * z / n
+    mid = (p + z * z / (2 * n)) / den
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return float(max(mid - half, 0.0)), float(min(mid + half, 1.0))
+
+
+def _rate(k: int, n: int) -> str:
+    lo, hi = wilson(k, n)
+    return f"{k}/{n} [{100 * lo:.0f}-{100 * hi:.0f} %]" if n else "-"
+
+
+def field_errors(row: dict[str, Any]) -> dict[str, tuple[float, float, float]] | None:
+    """Per quantity of a rightly named field: (estimate - truth, statistical 1-sigma, estimate), from the
+    row's stored values and Gauss-Newton covariance (so a stored run is re-scored with the current
+    :data:`mew.diagnose.fields.MODEL_FORM`). None when the field is not the truth's kind."""
+    from mew.diagnose.fields import KINDS as FKINDS
+    from mew.diagnose.fields import quantity_sigmas, quantity_values
+
+    f, tf = row.get("field"), row.get("truth_field")
+    if row.get("kind") is None or row.get("named") != FINDING[row["kind"]] or not f or not tf or "values" not in f:
+        return None
+    fk = next(k for k in FKINDS if k.name == row["named"])
+    cov = f["gn_covariance"]
+    q = quantity_values(fk, f["values"])
+    st = quantity_sigmas(fk, f["values"], cov["names"], np.asarray(cov["matrix"], dtype=float))
+    truth = {"center_deg": float(row["truth_center_deg"]), **{k: float(v) for k, v in tf.items()}}
+    if "depth" in truth:
+        truth["loss_deg"] = truth["depth"] * truth["width_deg"]
+    out = {}
+    for key, est in q.items():
+        if key not in truth:
+            continue
+        e = angle_error(est, truth[key]) if key == "center_deg" else est - truth[key]
+        out[key] = (float(e), float(st.get(key, 0.0)), float(est))
+    return out
+
+
+def _covered(errs: list[tuple[float, float, float]], key: str, sig_m: float) -> float:
+    rel = key.endswith("_rel")
+    return float(np.mean([abs(e) < np.hypot(s, sig_m * abs(v) if rel else sig_m) for e, s, v in errs]))
+
+
+def calibrate_model_form(rows: list[dict[str, Any]], level: float = 0.683) -> dict[str, dict[str, float]]:
+    """Per finding and quantity, the model-form 1-sigma that makes |estimate - truth| < sqrt(stat^2 +
+    model^2) in ``level`` of the rows (bisection; 0 when the statistical sigma alone covers that many).
+    Centre, depth, width absolute; the loss and the mass relative (``*_rel``)."""
+    out: dict[str, dict[str, float]] = {}
+    for kind, fname in FINDING.items():
+        per: dict[str, list] = {}
+        for r in rows:
+            fe_ = field_errors(r) if r.get("kind") == kind else None
+            for key, t in (fe_ or {}).items():
+                per.setdefault(key, []).append(t)
+        for key, errs in per.items():
+            k2 = f"{key}_rel" if key in ("loss_deg", "mass_kg") else key
+            if kind == "crack" and key in ("depth", "width_deg"):
+                continue  # not identifiable for a crack (only their product)
+            lo, hi = 0.0, 1e4
+            if _covered(errs, k2, 0.0) >= level:
+                out.setdefault(fname, {})[k2] = 0.0
+                continue
+            for _ in range(60):
+                mid = 0.5 * (lo + hi)
+                lo, hi = (lo, mid) if _covered(errs, k2, mid) >= level else (mid, hi)
+            out.setdefault(fname, {})[k2] = float(hi)
+    return out
+
+
+def coverage(rows: list[dict[str, Any]], model_form: dict | None = None) -> dict[str, dict[str, Any]]:
+    """Per finding and quantity: the share of rightly named fields with |estimate - truth| below the
+    statistical 1-sigma alone and below the total 1-sigma (with ``model_form``, default the library's)."""
+    from mew.diagnose.fields import MODEL_FORM
+
+    mf = MODEL_FORM if model_form is None else model_form
+    out: dict[str, dict[str, Any]] = {}
+    for kind, fname in FINDING.items():
+        per: dict[str, list] = {}
+        for r in rows:
+            fe_ = field_errors(r) if r.get("kind") == kind else None
+            for key, t in (fe_ or {}).items():
+                per.setdefault(key, []).append(t)
+        for key, errs in per.items():
+            k2 = f"{key}_rel" if key in ("loss_deg", "mass_kg") else key
+            if k2 not in mf.get(fname, {}):
+                continue
+            out.setdefault(fname, {})[key] = {"n": len(errs), "stat_only": _covered(errs, k2, 0.0),
+                                              "total": _covered(errs, k2, mf[fname][k2])}
+    return out
+
+
+def table(rows: list[dict[str, Any]], kinds=KINDS, levels=("strong", "mild")) -> str:
+    """The printed table: per kind and level the rates with 95 % Wilson intervals; nulls' false alarms;
+    the coverage of the stated 1-sigma."""
+    L = ["named: the accepted field is the truth's kind; angle<10: its centre within 10 deg of the truth's; "
+         "[95 % Wilson interval]; lib: a library term accepted too",
+         f"{'kind':<11}{'level':<8}{'named':>22}{'angle<10':>22}{'median err':>11}{'lib':>5}{'err':>5}{'time s':>8}"]
+    for kind in [*kinds, None]:
+        for level in (levels if kind else ["strong"]):
+            rs = [r for r in rows if r["kind"] == kind and r["level"] == level]
+            if not rs:
+                continue
+            nerr = sum("error" in r for r in rs)
+            nlib = sum(bool(r.get("library_terms")) for r in rs)
+            tm = np.mean([r["time_s"] for r in rs])
+            if kind is None:
+                fa = sum(r["named"] is not None for r in rs)
+                L.append(f"{'null':<11}{'-':<8}{'false alarms ' + _rate(fa, len(rs)):>44}{'':>11}{nlib:>5}{nerr:>5}"
+                         f"{tm:>8.1f}")
+                continue
+            named = sum(r["named"] == FINDING[kind] for r in rs)
+            ok = sum(r["angle_error_deg"] is not None and r["angle_error_deg"] <= 10 for r in rs)
+            errs = [r["angle_error_deg"] for r in rs if r["angle_error_deg"] is not None]
+            med = f"{np.median(errs):.1f}" if errs else "-"
+            L.append(f"{kind:<11}{level:<8}{_rate(named, len(rs)):>22}{_rate(ok, len(rs)):>22}{med:>11}{nlib:>5}"
+                     f"{nerr:>5}{tm:>8.1f}")
+    defect_rows = [r for r in rows if r["kind"] is not None]
+    if defect_rows:
+        hit = sum(r["angle_error_deg"] is not None and r["angle_error_deg"] <= 10 for r in defect_rows)
+        named = sum(r["named"] == FINDING[r["kind"]] for r in defect_rows)
+        L.append(f"all defects: named {_rate(named, len(defect_rows))}, angle within 10 deg "
+                 f"{_rate(hit, len(defect_rows))}")
+    cov = coverage(rows)
+    if cov:
+        L.append("coverage of the stated 1-sigma (|estimate - truth| < sigma; 68 % wanted): "
+                 "statistical only -> total (with the model-form error)")
+        for fname, per in cov.items():
+            L.append(f"  {fname:<17}" + "; ".join(f"{k} {100 * v['stat_only']:.0f} -> {100 * v['total']:.0f} % "
+                                                  f"(n {v['n']})" for k, v in per.items()))
+    return "\n".join(L)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seeds", type=int, default=2)
@@ -258,7 +394,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--generator", choices=("fe", "fe_synth"), default="fe",
                     help="fe: this file's FE FRF recordings; fe_synth: mew.diagnose.fe_synth hammer time histories")
     ap.add_argument("--out", default="benchmarks/results/defects.json")
+    ap.add_argument("--table", nargs="*", metavar="ROWS.json", help="print the table of stored rows (no run)")
+    ap.add_argument("--calibrate", nargs="*", metavar="ROWS.json",
+                    help="print the model-form sigma (mew.diagnose.fields.MODEL_FORM) calibrated on stored rows")
     a = ap.parse_args(argv)
+    if a.table or a.calibrate:
+        stored = [r for f in (a.table or a.calibrate) for r in json.loads(Path(f).read_text(encoding="utf-8"))]
+        if a.calibrate:
+            print(json.dumps(calibrate_model_form(stored), indent=1))
+        else:
+            print(table(stored, a.kinds, a.levels))
+        return 0
     rows = []
     # seed-major (each seed's defects, then a null), so that a run cut short still covers every kind
     cases = []
@@ -274,30 +420,7 @@ def main(argv: list[str] | None = None) -> int:
         Path(a.out).parent.mkdir(parents=True, exist_ok=True)
         Path(a.out).write_text(json.dumps(rows, indent=2) + "\n", encoding="utf-8")
     print()
-    print("named: the accepted field is the truth's kind; angle<10: its centre within 10 deg of the truth's")
-    print(f"{'kind':<11}{'level':<8}{'cases':>6}{'named':>7}{'angle<10':>9}{'median err':>11}{'time s':>8}")
-    for kind in [*a.kinds, None]:
-        for level in (a.levels if kind else ["strong"]):
-            rs = [r for r in rows if r["kind"] == kind and r["level"] == level]
-            if not rs:
-                continue
-            if kind is None:
-                fa = sum(r["named"] is not None for r in rs)
-                print(f"{'null':<11}{'-':<8}{len(rs):>6}{'false alarms ' + str(fa):>16}"
-                      f"{'':>11}{np.mean([r['time_s'] for r in rs]):>8.1f}")
-                continue
-            named = sum(r["named"] == FINDING[kind] for r in rs)
-            ok = sum(r["angle_error_deg"] is not None and r["angle_error_deg"] <= 10 for r in rs)
-            errs = [r["angle_error_deg"] for r in rs if r["angle_error_deg"] is not None]
-            med = f"{np.median(errs):.1f}" if errs else "-"
-            print(f"{kind:<11}{level:<8}{len(rs):>6}{named:>7}{ok:>9}{med:>11}"
-                  f"{np.mean([r['time_s'] for r in rs]):>8.1f}")
-    defect_rows = [r for r in rows if r["kind"] is not None]
-    if defect_rows:
-        hit = sum(r["angle_error_deg"] is not None and r["angle_error_deg"] <= 10 for r in defect_rows)
-        print(f"angle within 10 deg: {hit}/{len(defect_rows)} = {100 * hit / len(defect_rows):.0f} %")
-    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(a.out).write_text(json.dumps(rows, indent=2) + "\n", encoding="utf-8")
+    print(table(rows, a.kinds, a.levels))
     return 0
 
 

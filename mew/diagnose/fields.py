@@ -67,6 +67,21 @@ ALIAS_SHARE = 0.8
 WIDTHS = {"field:foundation": (30.0, 5.0, 120.0), "field:ring": (8.0, 2.0, 30.0)}
 #: the baseline's parameters refitted with a field (the stiffnesses it trades off against)
 REFIT = ("k_r", "k_v", "EI")
+#: sinc(x) = 0.9 at x = 0.786 (:func:`resolution_deg`)
+RESOLUTION_SINC_ARG = 0.786
+#: Model-form 1-sigma of the harmonic top-hat field against the FE truth, per finding and quantity
+#: (absolute; ``*_rel`` relative to the value), calibrated on FE-truth FRF recordings by
+#: ``benchmarks/defects.py --calibrate`` (the quantile that makes |estimate - truth| < total 1-sigma in
+#: 68.3 % of the calibration cases; seeds 10-17, direct route, 2 levels x 3 kinds): the statistical
+#: sigma alone covered far fewer (the residual is dominated by the model's form, not the noise).
+MODEL_FORM: dict[str, dict[str, float]] = {
+    "field:foundation": {"center_deg": 1.0, "depth": 0.05, "width_deg": 3.0, "loss_deg_rel": 0.1},
+    "field:ring": {"center_deg": 1.0, "loss_deg_rel": 0.3},
+    "field:mass": {"center_deg": 2.0, "mass_kg_rel": 0.2},
+}
+UNCERTAINTY_METHOD = ("1 sigma = sqrt(statistical^2 + model-form^2): statistical = Gauss-Newton covariance x "
+                      "chi2/dof x the residuals' correlation factor; model-form = the harmonic top-hat field's "
+                      "scatter against a finite-element truth (mew.diagnose.fields.MODEL_FORM)")
 
 
 @dataclass(frozen=True)
@@ -105,6 +120,10 @@ class FieldCandidate:
     profile: list[tuple[float, float]] = field(default_factory=list)
     aliases: list[float] = field(default_factory=list)
     timings_s: dict = field(default_factory=dict)
+    #: the statistical 1-sigma (Gauss-Newton x chi2/dof x correlation factor); ``res.sigma`` holds the total
+    stat_sigma: dict = field(default_factory=dict)
+    #: the model's spatial resolution [deg] (:func:`resolution_deg`)
+    resolution_deg: float = float("nan")
 
     def covariance(self) -> tuple[list[str], np.ndarray]:
         """(names, covariance) of the field's own parameters in their units ([-], [deg], [kg]): the fit's
@@ -118,41 +137,117 @@ class FieldCandidate:
             return names, np.full((len(names), len(names)), np.nan)
         cx = cx[np.ix_(idx, idx)]
         sx = np.sqrt(np.clip(np.diag(cx), 0.0, None))
-        sp = np.array([float(res.sigma.get(n, np.nan)) for n in names])
+        sp = np.array([float((self.stat_sigma or res.sigma).get(n, np.nan)) for n in names])
         d = np.where(sx > 0, sp / np.where(sx > 0, sx, 1.0), 0.0)
         return names, cx * np.outer(d, d)
 
     def describe(self) -> dict:
-        """The field as data: kind, depth/mass, width, centre with 1-sigma, a one-line summary."""
-        k, v, s = self.kind, self.res.values, self.res.sigma
+        """The field as data: kind, depth/mass, width, centre, the integrated loss, each with its total
+        1-sigma (statistical and model-form, :func:`total_sigma`) and both parts, a one-line summary."""
+        k, v = self.kind, self.res.values
+        names, cov = self.covariance()
+        stat = quantity_sigmas(k, v, names, cov)
+        tot = total_sigma(k.name, quantity_values(k, v), stat)
         centre = float(v[k.center]) % 360.0
-        sc = float(s.get(k.center, float("nan")))
+        sc = tot.get("center_deg", float("nan"))
         out: dict = {"kind": k.name.split(":", 1)[1], "term": k.term, "center_deg": centre, "center_sigma_deg": sc,
                      "aliases_deg": [float(a) % 360.0 for a in self.aliases],
                      "profile_deg_chi2": [[float(a), float(c)] for a, c in self.profile],
-                     "search_timings_s": {k: round(v, 2) for k, v in self.timings_s.items()}}
-        if k.name == "field:mass":
-            m, sm = float(v[k.depth]), float(s.get(k.depth, float("nan")))
-            out.update(mass_kg=m, mass_sigma_kg=sm, width_deg=0.0)
-            out["summary"] = f"mass {m:.2g} +- {_g(sm)} kg added at {centre:.0f} +- {_g(sc)} deg"
-        else:
-            d, sd = float(v[k.depth]), float(s.get(k.depth, float("nan")))
-            w, sw = float(v[k.width]), float(s.get(k.width, float("nan")))
-            out.update(depth=d, depth_sigma=sd, width_deg=w, width_sigma_deg=sw)
-            wtxt = f"{w:.0f} +- {_g(sw)} deg"
-            out["summary"] = (f"{k.what} down {100 * d:.0f} +- {_g(100 * sd)} % over {wtxt} "
-                              f"at {centre:.0f} +- {_g(sc)} deg")
-        names, cov = self.covariance()
-        out["values"] = {n: float(v[n]) for n in names}
-        out["gn_covariance"] = {"names": names, "matrix": cov.tolist()}
+                     "search_timings_s": {k: round(v, 2) for k, v in self.timings_s.items()},
+                     "sigma_statistical": stat, "sigma_model_form": model_form_sigma(k.name, quantity_values(k, v)),
+                     "uncertainty_method": UNCERTAINTY_METHOD, "resolution_deg": self.resolution_deg}
         at = [p.name for p in self.hyp.free if p.name in v and min(abs(v[p.name] - p.lo), abs(p.hi - v[p.name]))
               <= 1e-3 * (p.hi - p.lo)]
         out["at_bound"] = at
-        if at:  # a parameter on its bound: its Gauss-Newton sigma means nothing
-            out["summary"] += f" ({', '.join(at)} at its bound: uncertainty not defined)"
+        if k.name == "field:mass":
+            m, sm = float(v[k.depth]), tot.get("mass_kg", float("nan"))
+            out.update(mass_kg=m, mass_sigma_kg=sm, width_deg=0.0)
+            out["summary"] = f"mass {m:.2g} +- {_g(sm)} kg added at {centre:.0f} +- {_g(sc)} deg"
+        else:
+            d, sd = float(v[k.depth]), tot.get("depth", float("nan"))
+            w, sw = float(v[k.width]), tot.get("width_deg", float("nan"))
+            loss, sl = d * w, tot.get("loss_deg", float("nan"))
+            out.update(depth=d, depth_sigma=sd, width_deg=w, width_sigma_deg=sw, loss_deg=loss, loss_sigma_deg=sl)
+            crack = k.name == "field:ring" and (k.depth in at or w <= self.resolution_deg)
+            out["identifiable"] = ["loss_deg", "center_deg"] if crack else ["depth", "width_deg", "loss_deg",
+                                                                            "center_deg"]
+            if crack:  # depth and width trade off: only their product is determined (module docstring)
+                xr = self.resolution_deg
+                out["crack_like"] = True
+                out["bounds"] = {"width_deg": [loss, xr], "depth": [min(loss / xr, 1.0), 1.0]}
+                out["summary"] = (f"crack-like (local EI loss, width below the model's resolution ~{xr:.0f} deg): "
+                                  f"EI loss x width {loss:.2g} +- {_g(sl)} deg at {centre:.0f} +- {_g(sc)} deg")
+            else:
+                out["summary"] = (f"{k.what} down {100 * d:.0f} +- {_g(100 * sd)} % over {w:.0f} +- {_g(sw)} deg "
+                                  f"at {centre:.0f} +- {_g(sc)} deg")
+                if k.depth in at or k.width in at:  # a parameter on its bound: its sigma means nothing
+                    out["summary"] += f" ({', '.join(at)} at its bound: uncertainty not defined)"
+        out["values"] = {n: float(v[n]) for n in names}
+        out["gn_covariance"] = {"names": names, "matrix": cov.tolist()}
         if self.aliases:
             out["summary"] += " (also fits at " + ", ".join(f"{a % 360.0:.0f}" for a in self.aliases) + " deg)"
         return out
+
+
+def quantity_values(kind: FieldKind, values: dict) -> dict[str, float]:
+    """The reported quantities of a field's parameter values: centre [deg], depth [-], width [deg], the
+    integrated loss depth x width [deg] (foundation, ring), or the mass [kg]."""
+    out = {"center_deg": float(values[kind.center])}
+    if kind.width is None:
+        out["mass_kg"] = float(values[kind.depth])
+    else:
+        d, w = float(values[kind.depth]), float(values[kind.width])
+        out.update(depth=d, width_deg=w, loss_deg=d * w)
+    return out
+
+
+def quantity_sigmas(kind: FieldKind, values: dict, names: list[str], cov: np.ndarray) -> dict[str, float]:
+    """Statistical 1-sigma of :func:`quantity_values` from the parameters' covariance (linear
+    propagation: var(d w) = w^2 var d + d^2 var w + 2 d w cov(d, w))."""
+    def var(a: str, b: str) -> float:
+        if a not in names or b not in names:
+            return 0.0
+        x = float(cov[names.index(a), names.index(b)])
+        return x if math.isfinite(x) else float("nan")
+
+    out = {"center_deg": math.sqrt(max(var(kind.center, kind.center), 0.0))}
+    if kind.width is None:
+        out["mass_kg"] = math.sqrt(max(var(kind.depth, kind.depth), 0.0))
+        return out
+    d, w = float(values[kind.depth]), float(values[kind.width])
+    vd, vw, cdw = var(kind.depth, kind.depth), var(kind.width, kind.width), var(kind.depth, kind.width)
+    out.update(depth=math.sqrt(max(vd, 0.0)), width_deg=math.sqrt(max(vw, 0.0)),
+               loss_deg=math.sqrt(max(w * w * vd + d * d * vw + 2 * d * w * cdw, 0.0)))
+    return out
+
+
+def model_form_sigma(name: str, q: dict[str, float]) -> dict[str, float]:
+    """The model-form 1-sigma of each quantity (:data:`MODEL_FORM`: absolute, or relative to the value
+    for the entries ending in ``_rel``)."""
+    out = {}
+    for key, val in MODEL_FORM.get(name, {}).items():
+        if key.endswith("_rel"):
+            base = key[: -len("_rel")]
+            if base in q:
+                out[base] = abs(val * q[base])
+        elif key in q:
+            out[key] = float(val)
+    return out
+
+
+def total_sigma(name: str, q: dict[str, float], stat: dict[str, float]) -> dict[str, float]:
+    """sqrt(statistical^2 + model-form^2) per quantity (the two are independent: noise and the harmonic
+    top-hat model's systematic misfit of the FE truth)."""
+    mf = model_form_sigma(name, q)
+    return {k: math.hypot(stat.get(k, 0.0) if math.isfinite(stat.get(k, 0.0)) else 0.0, mf.get(k, 0.0))
+            for k in set(stat) | set(mf)}
+
+
+def resolution_deg(n_max: int) -> float:
+    """The narrowest stretch the data resolve [deg]: a top hat of width w couples harmonics n, p
+    through its Fourier coefficients at n +- p <= 2 n_max, sinc(m w / 2) of a point defect's; below
+    sinc(n_max w) = 0.9 (n_max w = 0.786 rad) every stretch of the same depth x width looks alike."""
+    return float(np.rad2deg(RESOLUTION_SINC_ARG / max(int(n_max), 1)))
 
 
 def _spec_with(spec: ModelSpec, kind: FieldKind, values: dict, angles: dict) -> ModelSpec:
@@ -270,13 +365,36 @@ def search_fields(spec: ModelSpec, obs, *, max_nfev: int = 8, kinds: tuple[Field
         if held["chi2"] <= c.held["chi2"]:
             c.res, c.held = res, held
     tm = {"grid": t_grid, "stage_a": t_a - t_grid, "stage_b": time.perf_counter() - t0 - t_a}
+    xr = resolution_deg(_n_max(spec, obs))
     for c in out:
         c.timings_s = tm
+        c.resolution_deg = xr
         if math.isfinite(c.held["chi2"]):
             infl = math.sqrt(max(float(c.held.get("c", 1.0)), 1.0))
             c.res.sigma = {k: v * infl for k, v in c.res.sigma.items()}
+        c.stat_sigma = dict(c.res.sigma)
+        if c.res.values:  # the findings' uncertainties are the totals (statistical and model-form)
+            q = quantity_values(c.kind, c.res.values)
+            names, cov = c.covariance()
+            tot = total_sigma(c.kind.name, q, quantity_sigmas(c.kind, c.res.values, names, cov))
+            for pname, qname in ((c.kind.center, "center_deg"), (c.kind.depth, "mass_kg" if c.kind.width is None
+                                                                   else "depth"), (c.kind.width, "width_deg")):
+                if pname is not None and qname in tot:
+                    c.res.sigma[pname] = tot[qname]
     out.sort(key=lambda c: c.held["chi2"])
     return out
+
+
+def _n_max(spec: ModelSpec, obs) -> int:
+    """The highest ring harmonic with a model mode in the FRF band (7 when the modes cannot be had)."""
+    from mew.diagnose.evaluate import model_modes
+
+    f_hi = max(float(np.max(o.freq)) for o in obs.frf)
+    try:
+        ns = [m.n for m in model_modes(spec, obs.frf[0].condition, f_max=f_hi) if m.kind != "hub"]
+    except (MewPhysicsError, MewInputError, np.linalg.LinAlgError, ValueError):
+        ns = []
+    return max(ns) if ns else 7
 
 
 def _g(x: float) -> str:
@@ -299,4 +417,5 @@ def _sep(a: float, b: float) -> float:
     return abs((a - b + 180.0) % 360.0 - 180.0)
 
 
-__all__ = ["KINDS", "FieldKind", "FieldCandidate", "search_fields"]
+__all__ = ["KINDS", "MODEL_FORM", "FieldKind", "FieldCandidate", "model_form_sigma", "quantity_sigmas",
+           "quantity_values", "resolution_deg", "search_fields", "total_sigma"]

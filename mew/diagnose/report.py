@@ -130,6 +130,10 @@ def _fields_section(doc: dict) -> list[str]:
                  f"{_num(s.get('p_value'), '.2g')} | {_num(s.get('bic_drop'))} |")
     if not any(f["accepted"] for f in fields):
         L += ["", "No field passes the acceptance test: the residual stays unexplained."]
+    method = next(((f.get("field") or {}).get("uncertainty_method") for f in fields
+                   if (f.get("field") or {}).get("uncertainty_method")), None)
+    if method:
+        L += ["", f"Uncertainties (+-): {method}."]
     return L
 
 
