@@ -91,3 +91,70 @@ def test_engine_names_the_field_end_to_end(tmp_path):
     f = next(f for f in doc["findings"] if f["physics"] == "field:foundation")
     assert f["accepted"] and angle_error(f["field"]["center_deg"], truth["center_deg"]) <= 10.0
     assert "field:foundation" in (tmp_path / "out" / "report.md").read_text()
+
+
+# --- uncertainty and identifiability (issue 11 point 4) ---
+
+def _ring_candidate(depth: float, width: float, centre: float, cov: np.ndarray, resolution: float):
+    """A refined ring field as search_fields returns it (no fit: the values and covariance given)."""
+    from mew.diagnose.fields import KINDS, FieldCandidate, _free_params
+    from mew.diagnose.fit import FitResult
+    from mew.diagnose.hypotheses import Hypothesis
+
+    kind = next(k for k in KINDS if k.name == "field:ring")
+    free = _free_params(kind, depth, centre)
+    names = [p.name for p in free]
+    vals = {kind.depth: depth, kind.center: centre, kind.width: width}
+    sig = {n: float(np.sqrt(cov[i, i])) for i, n in enumerate(names)}
+    res = FitResult(None, vals, dict(sig), cov, names, 1.0, 10, 7, float("nan"), 1, True)
+    c = FieldCandidate(kind, Hypothesis(kind.name, (kind.term,), free=free), res, {"chi2": 1.0})
+    c.stat_sigma, c.resolution_deg = dict(sig), resolution
+    return c
+
+
+def test_loss_sigma_is_the_linear_propagation_checked_by_monte_carlo():
+    """var(d w) = w^2 var d + d^2 var w + 2 d w cov: against 400k draws (MC error ~0.2 %; the neglected
+    second-order term var d var w is 0.1 % of it here): 1 % tolerance."""
+    from mew.diagnose.fields import KINDS, quantity_sigmas
+
+    kind = next(k for k in KINDS if k.name == "field:foundation")
+    names = [kind.depth, kind.center, kind.width]
+    mean = np.array([0.5, 200.0, 30.0])
+    A = np.array([[0.02, 0.0, 0.0], [0.1, 2.0, 0.0], [-0.5, 0.3, 1.5]])
+    cov = A @ A.T  # depth and width anti-correlated, as a narrow stretch trades them off
+    s = quantity_sigmas(kind, dict(zip(names, mean)), names, cov)
+    x = np.random.default_rng(1).multivariate_normal(mean, cov, size=400_000)
+    assert s["loss_deg"] == pytest.approx(np.std(x[:, 0] * x[:, 2]), rel=0.01)
+    assert s["center_deg"] == pytest.approx(np.sqrt(cov[1, 1]), rel=1e-12) and s["depth"] == pytest.approx(0.02)
+
+
+def test_total_sigma_adds_the_model_form_in_quadrature():
+    from mew.diagnose.fields import MODEL_FORM, total_sigma
+
+    mf = MODEL_FORM["field:mass"]
+    q = {"center_deg": 100.0, "mass_kg": 2.0}
+    tot = total_sigma("field:mass", q, {"center_deg": 0.3, "mass_kg": 0.01})
+    assert tot["center_deg"] == pytest.approx(np.hypot(0.3, mf["center_deg"]), rel=1e-12)
+    assert tot["mass_kg"] == pytest.approx(np.hypot(0.01, mf["mass_kg_rel"] * 2.0), rel=1e-12)
+    assert all(tot[k] >= s for k, s in {"center_deg": 0.3, "mass_kg": 0.01}.items())
+
+
+def test_resolution_is_where_the_top_hat_stops_looking_like_a_point():
+    from mew.diagnose.fields import resolution_deg
+
+    for n in (5, 7, 12):
+        w = np.deg2rad(resolution_deg(n))
+        assert np.sinc(n * w / np.pi) == pytest.approx(0.9, abs=2e-3)  # np.sinc(x) = sin(pi x) / (pi x)
+
+
+def test_a_crack_is_named_by_its_integrated_loss_and_bounded():
+    """Depth on its bound: only depth x width is determined; the summary says crack-like, the bounds
+    follow from depth <= 1 and width below the resolution."""
+    cov = np.diag([1e-6, 0.04, 0.25])
+    d = _ring_candidate(0.99, 5.0, 118.0, cov, resolution=6.4).describe()
+    assert d["summary"].startswith("crack-like (local EI loss, width below the model's resolution ~6 deg)")
+    assert d["loss_deg"] == pytest.approx(0.99 * 5.0) and d["identifiable"] == ["loss_deg", "center_deg"]
+    assert d["bounds"]["width_deg"] == pytest.approx([4.95, 6.4]) and d["bounds"]["depth"][1] == 1.0
+    assert d["loss_sigma_deg"] >= d["sigma_statistical"]["loss_deg"] > 0
+    wide = _ring_candidate(0.4, 20.0, 118.0, np.diag([1e-4, 0.04, 1.0]), resolution=6.4).describe()
+    assert wide["summary"].startswith("ring bending stiffness EI down 40") and "crack_like" not in wide
