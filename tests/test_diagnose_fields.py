@@ -158,3 +158,18 @@ def test_a_crack_is_named_by_its_integrated_loss_and_bounded():
     assert d["loss_sigma_deg"] >= d["sigma_statistical"]["loss_deg"] > 0
     wide = _ring_candidate(0.4, 20.0, 118.0, np.diag([1e-4, 0.04, 1.0]), resolution=6.4).describe()
     assert wide["summary"].startswith("ring bending stiffness EI down 40") and "crack_like" not in wide
+
+
+def test_confusable_kinds_are_those_within_the_engines_margin():
+    """n = 5000 held-out points at chi2/n = 2: the margin is 2 sqrt(2 n) 2 = 400 (a tenth of the drop
+    from 20000 is larger); a mass 300 behind is confusable, a crack 500 behind is not."""
+    from types import SimpleNamespace
+
+    from mew.diagnose.fields import KINDS, _confusable
+
+    def cand(name, chi2):
+        return SimpleNamespace(kind=next(k for k in KINDS if k.name == name), held={"chi2": chi2, "n": 5000})
+
+    cands = [cand("field:foundation", 10000.0), cand("field:mass", 10300.0), cand("field:ring", 10500.0)]
+    assert _confusable(cands, 20000.0) == [("field:mass", 10300.0)]
+    assert _confusable(cands, 11000.0) == []  # the margin capped at a tenth of the drop (100)

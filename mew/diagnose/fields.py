@@ -124,6 +124,9 @@ class FieldCandidate:
     stat_sigma: dict = field(default_factory=dict)
     #: the model's spatial resolution [deg] (:func:`resolution_deg`)
     resolution_deg: float = float("nan")
+    #: other kinds whose refined field holds out nearly as well ([(finding, held-out chi2)]:
+    #: :func:`_confusable`)
+    confusable: list = field(default_factory=list)
 
     def covariance(self) -> tuple[list[str], np.ndarray]:
         """(names, covariance) of the field's own parameters in their units ([-], [deg], [kg]): the fit's
@@ -182,6 +185,11 @@ class FieldCandidate:
                                   f"at {centre:.0f} +- {_g(sc)} deg")
                 if k.depth in at or k.width in at:  # a parameter on its bound: its sigma means nothing
                     out["summary"] += f" ({', '.join(at)} at its bound: uncertainty not defined)"
+        if self.confusable:
+            out["confusable_with"] = [{"kind": n.split(":", 1)[1], "heldout_chi2": float(x)}
+                                      for n, x in self.confusable]
+            out["summary"] += (" (" + ", ".join(n.split(":", 1)[1] for n, _ in self.confusable)
+                               + " fits nearly as well: kind not certain)")
         out["values"] = {n: float(v[n]) for n in names}
         out["gn_covariance"] = {"names": names, "matrix": cov.tolist()}
         if self.aliases:
@@ -382,6 +390,37 @@ def search_fields(spec: ModelSpec, obs, *, max_nfev: int = 8, kinds: tuple[Field
                 if pname is not None and qname in tot:
                     c.res.sigma[pname] = tot[qname]
     out.sort(key=lambda c: c.held["chi2"])
+    if out:
+        out[0].confusable = _confusable(out, _held_chi2(spec, obs))
+    return out
+
+
+def _held_chi2(spec: ModelSpec, obs) -> float:
+    try:
+        return float(score(spec, obs, "heldout", correlation=True)["chi2"])
+    except (MewPhysicsError, MewInputError, np.linalg.LinAlgError, ValueError):
+        return float("nan")
+
+
+def _confusable(cands: list[FieldCandidate], chi0_held: float) -> list[tuple[str, float]]:
+    """Kinds other than the best's whose held-out chi2 is within the engine's indistinguishability
+    margin of the best's (as in the engine's step 6: 2 sqrt(2 n) max(chi2 / n, 1), at most a tenth of
+    the best's drop from the current model). A point mass and a narrow EI loss shift the same member
+    of each pair and their shifts over n = 2..7 are ~0.9 collinear (only n = 1..3 tell them apart), so
+    the two are often within it."""
+    best = cands[0]
+    n = max(int(best.held.get("n", 1)), 1)
+    thr = 2.0 * math.sqrt(2.0 * n) * max(best.held["chi2"] / n, 1.0)
+    if math.isfinite(chi0_held):
+        thr = min(thr, 0.1 * max(chi0_held - best.held["chi2"], 0.0))
+    seen = {best.kind.name}
+    out = []
+    for c in cands[1:]:
+        if c.kind.name in seen or not math.isfinite(c.held["chi2"]):
+            continue
+        seen.add(c.kind.name)
+        if c.held["chi2"] - best.held["chi2"] < thr:
+            out.append((c.kind.name, float(c.held["chi2"])))
     return out
 
 
