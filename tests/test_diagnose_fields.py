@@ -173,3 +173,19 @@ def test_confusable_kinds_are_those_within_the_engines_margin():
     cands = [cand("field:foundation", 10000.0), cand("field:mass", 10300.0), cand("field:ring", 10500.0)]
     assert _confusable(cands, 20000.0) == [("field:mass", 10300.0)]
     assert _confusable(cands, 11000.0) == []  # the margin capped at a tenth of the drop (100)
+
+
+def test_fe_crack_is_named_crack_like_and_its_loss_covered(tmp_path):
+    """The FE truth's crack (EI x 0.1 over 6 deg: depth x width 5.4 deg) is accepted as a ring field,
+    named crack-like (its depth runs to the bound), located within 10 deg; its EI loss x width is
+    within 2 total sigma of the truth's, and outside 3 statistical sigma (the model-form part is what
+    makes the stated uncertainty honest: the FE's kink is not a 20-harmonic ring's)."""
+    path, truth = fe_recording(tmp_path / "rec", "crack", "strong", seed=3, n_sensors=8, f_max=F_MAX, runs=1)
+    obs, base, held = _recalibrated(path)
+    findings, best = _field_step(base.spec, base, held, obs, max_nfev=8)
+    assert best is not None and best.hyp.name == "field:ring"
+    fd = next(f for f in findings if f["accepted"])["field"]
+    assert fd["summary"].startswith("crack-like") and angle_error(fd["center_deg"], truth["center_deg"]) <= 10.0
+    err = abs(fd["loss_deg"] - 0.9 * 6.0)
+    assert err < 2.0 * fd["loss_sigma_deg"]
+    assert err > 3.0 * fd["sigma_statistical"]["loss_deg"]
