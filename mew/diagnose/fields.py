@@ -29,7 +29,7 @@ terms), on the FIT blocks only:
    of the best kind, are refined by the engine's least-squares fit over the field's parameters (the
    centre bounded to +- ``CENTRE_WINDOW_DEG`` around its grid start, so each start stays in its
    basin); the best of them on the held-out blocks is refined again with the baseline's k_r, k_v, EI
-   free too; the 1-sigma uncertainties are the fit's Gauss-Newton covariance;
+   free too; the 1-sigma uncertainties as below;
 3. the held-out score of each refined field is returned; the engine accepts the best only by its own
    acceptance test with the field's parameter count (F-test, BIC and relative-drop floors) and keeps
    ``unexplained`` when even that fails. Other grid minima whose misfit drop is at least
@@ -40,8 +40,26 @@ at most ``max_nfev`` iterations over 2-3 parameters and one over 5-6. (A crack's
 turns with the angle on the scale of the highest harmonic in band, 360 / 2n ~ 26 deg at n = 7: a
 15 deg grid missed their minima.)
 
-Uncertainty: the fit's Gauss-Newton covariance (scaled by chi2/dof) times the residuals' correlation
-factor c (neighbouring FRF lines are correlated: n / c independent points, as in the acceptance test).
+Uncertainty (1 sigma, every reported quantity): sqrt(statistical^2 + model-form^2).
+
+* statistical: the fit's Gauss-Newton covariance (scaled by chi2/dof) times the residuals' correlation
+  factor c (neighbouring FRF lines are correlated: n / c independent points, as in the acceptance
+  test), propagated linearly to the derived quantities (the integrated loss depth x width);
+* model-form: against a finite-element truth (another discretisation, a kink where the model has 20
+  harmonics) the statistical sigma covered the truth in 0-44 % of the cases for the centres and the
+  integrated losses (30 FE recordings), not 68 %: the misfit is
+  the model's form, not the noise, and it does not shrink with more data. :data:`MODEL_FORM` holds its
+  size per kind and quantity, calibrated on FE-truth recordings (``benchmarks/defects.py
+  --calibrate``) as the value that makes the total cover 68.3 % of them; the benchmark's other seeds
+  and the other generator check the coverage.
+
+Identifiability: the model resolves a stretch no narrower than :func:`resolution_deg` (~6 deg with
+modes to n = 7): below it, or with the depth on its bound (a crack: the FE's 6 deg kink is matched by
+a deeper or wider stretch), only depth x width is determined; the ring field is then named
+"crack-like (local EI loss, width below the model's resolution ~X deg)" with EI loss x width +- sigma
+and the bounds width in [loss, X], depth in [loss / X, 1]. Kinds that hold out nearly as well (a
+point mass and a narrow EI loss: both shift the member of a pair with its antinode at the defect,
+their shift patterns over n = 2..7 ~0.9 collinear) are listed as ``confusable_with``.
 """
 
 from __future__ import annotations
@@ -71,13 +89,15 @@ REFIT = ("k_r", "k_v", "EI")
 RESOLUTION_SINC_ARG = 0.786
 #: Model-form 1-sigma of the harmonic top-hat field against the FE truth, per finding and quantity
 #: (absolute; ``*_rel`` relative to the value), calibrated on FE-truth FRF recordings by
-#: ``benchmarks/defects.py --calibrate`` (the quantile that makes |estimate - truth| < total 1-sigma in
-#: 68.3 % of the calibration cases; seeds 10-17, direct route, 2 levels x 3 kinds): the statistical
-#: sigma alone covered far fewer (the residual is dominated by the model's form, not the noise).
+#: ``benchmarks/defects.py --calibrate`` (the value that makes |estimate - truth| < total 1-sigma in
+#: 68.3 % of the calibration cases, rounded up; seeds 10-14, direct route, 3 kinds x 2 levels: 30
+#: recordings, 12 sensors, 2 % noise): the statistical sigma alone covered 0-70 % of them (the centre
+#: of a foundation defect 10 %, its depth x width 20 %, a crack's centre 11 % and EI loss x width 0 %). A crack's depth and width are
+#: not identifiable (only their product, :meth:`FieldCandidate.describe`) and have no entry.
 MODEL_FORM: dict[str, dict[str, float]] = {
-    "field:foundation": {"center_deg": 1.0, "depth": 0.05, "width_deg": 3.0, "loss_deg_rel": 0.1},
-    "field:ring": {"center_deg": 1.0, "loss_deg_rel": 0.3},
-    "field:mass": {"center_deg": 2.0, "mass_kg_rel": 0.2},
+    "field:foundation": {"center_deg": 0.38, "depth": 0.0026, "width_deg": 0.0, "loss_deg_rel": 0.011},
+    "field:ring": {"center_deg": 0.78, "loss_deg_rel": 0.29},
+    "field:mass": {"center_deg": 0.025, "mass_kg_rel": 0.0033},
 }
 UNCERTAINTY_METHOD = ("1 sigma = sqrt(statistical^2 + model-form^2): statistical = Gauss-Newton covariance x "
                       "chi2/dof x the residuals' correlation factor; model-form = the harmonic top-hat field's "
