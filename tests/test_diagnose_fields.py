@@ -6,7 +6,12 @@ own acceptance test (engine._field_step). Asserted: a damaged stretch of foundat
 the FE's, not the harmonic model's) is accepted and located within 10 deg of the truth (the issue's
 criterion) with its depth within 0.15 and width within 10 deg (the FE-vs-harmonic model-form error
 is ~1e-3 in frequency, far below this); nothing is accepted on a null (no defect, parameter error
-only); the Gauss-Newton depth profile is exact for a residual linear in the depth.
+only); the Gauss-Newton depth profile is exact for a residual linear in the depth. Uncertainty and
+identifiability (issue 11 point 4): the integrated loss's sigma is the linear propagation (checked by
+Monte Carlo, 1 %), the model-form sigma adds in quadrature, the resolution is where a top hat's sinc
+drops to 0.9, a ring field on its depth bound is named crack-like by EI loss x width with bounds, an
+FE crack's EI loss x width is covered by 2 total sigma (and not by 3 statistical ones), and the kinds
+within the engine's indistinguishability margin are listed.
 """
 
 from __future__ import annotations
@@ -50,6 +55,10 @@ def test_foundation_defect_is_located(tmp_path):
     assert f["field"]["width_deg"] == pytest.approx(30.0, abs=10.0)
     assert f["field"]["center_sigma_deg"] > 0 and f["heldout_error_after"] < f["heldout_error_before"]
     assert "foundation stiffness down" in f["field"]["summary"]
+    # the stated (total) 1-sigma is honest here: each within 2 sigma of the FE truth (measured: 0.6-0.8)
+    fd = f["field"]
+    assert angle_error(fd["center_deg"], truth["center_deg"]) < 2 * fd["center_sigma_deg"]
+    assert abs(fd["depth"] - 0.5) < 2 * fd["depth_sigma"] and abs(fd["width_deg"] - 30.0) < 2 * fd["width_sigma_deg"]
 
 
 def test_nothing_accepted_on_a_null(tmp_path):
