@@ -28,15 +28,17 @@ terms), on the FIT blocks only:
 2. the best grid minimum of every kind, and the best other minimum (more than ``ALIAS_SEP_DEG`` away)
    of the best kind, are refined by the engine's least-squares fit over the field's parameters (the
    centre bounded to +- ``CENTRE_WINDOW_DEG`` around its grid start, so each start stays in its
-   basin); the best of them on the held-out blocks is refined again with the baseline's k_r, k_v, EI
-   free too; the 1-sigma uncertainties as below;
+   basin); the best field of each of the two best kinds on the held-out blocks is refined again with
+   the baseline's k_r, k_v, EI free too, and only then is the kind chosen (a 1 kg mass was named a
+   crack when only the first kind was refined: the two differ mainly at n = 1..3, where k_r and k_v
+   trade off with them); the 1-sigma uncertainties as below;
 3. the held-out score of each refined field is returned; the engine accepts the best only by its own
    acceptance test with the field's parameter count (F-test, BIC and relative-drop floors) and keeps
    ``unexplained`` when even that fails. Other grid minima whose misfit drop is at least
    ``ALIAS_SHARE`` of the best's are reported as aliases (angles the layout cannot tell apart).
 
 Budget: 3 kinds x 360 / GRID_STEP_DEG angles x 1 evaluation on the fit lines, plus four fits of
-at most ``max_nfev`` iterations over 2-3 parameters and one over 5-6. (A crack's or a mass's effect
+at most ``max_nfev`` iterations over 2-3 parameters and two over 5-6. (A crack's or a mass's effect
 turns with the angle on the scale of the highest harmonic in band, 360 / 2n ~ 26 deg at n = 7: a
 15 deg grid missed their minima.)
 
@@ -85,6 +87,9 @@ ALIAS_SHARE = 0.8
 WIDTHS = {"field:foundation": (30.0, 5.0, 120.0), "field:ring": (8.0, 2.0, 30.0)}
 #: the baseline's parameters refitted with a field (the stiffnesses it trades off against)
 REFIT = ("k_r", "k_v", "EI")
+#: how many kinds (their best stage-A fields) are refined with the baseline's stiffnesses before the
+#: kind is chosen
+STAGE_B_KINDS = 2
 #: sinc(x) = 0.9 at x = 0.786 (:func:`resolution_deg`)
 RESOLUTION_SINC_ARG = 0.786
 #: Model-form 1-sigma of the harmonic top-hat field against the FE truth, per finding and quantity
@@ -384,9 +389,14 @@ def search_fields(spec: ModelSpec, obs, *, max_nfev: int = 8, kinds: tuple[Field
         out.append(FieldCandidate(kind, hyp, res, held, prof, aliases))
     out.sort(key=lambda c: c.held["chi2"])
     t_a = time.perf_counter() - t0
-    # stage B: the best refined with the baseline's stiffnesses, from its stage-A values
-    if out and out[0].res.values:
-        c = out[0]
+    # stage B: the best of the STAGE_B_KINDS best kinds refined with the baseline's stiffnesses, from
+    # their stage-A values (the kind is chosen after it: a point mass and a narrow EI loss differ
+    # mainly at n = 1..3, where the baseline's k_r, k_v trade off with them)
+    kinds_b: list[FieldCandidate] = []
+    for c in out:
+        if c.res.values and all(c.kind.name != o.kind.name for o in kinds_b) and len(kinds_b) < STAGE_B_KINDS:
+            kinds_b.append(c)
+    for c in kinds_b:
         bfree = [replace(p, x0=None) for p in baseline_free(spec) if p.name in REFIT]
         ffree = [replace(p, x0=float(c.res.values[p.name])) for p in c.hyp.free]
         res, held = _fit_scored(c.res.spec, [*bfree, *ffree], obs, max_nfev)
