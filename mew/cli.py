@@ -139,6 +139,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--hinge-model", default="smeared", choices=("smeared", "discrete"),
                    help="smeared (default): axisymmetric hinges; discrete: the hinges pass the contact while "
                    "rolling (time-periodic wheel; --contact pinned or bilateral)")
+    r.add_argument("--wheel", default=None, choices=("native", "python"),
+                   help="wheel FMU: native (default when it can be built: the C FMU, one cached build per "
+                   "parameter set; falls back to python, stated in summary.txt, for --hinge-model discrete or "
+                   "without a C compiler) or python (the pythonfmu FMU, dist/MEWWheel.fmu)")
     r.add_argument("--duration", type=_float, default=10.0, help="simulated time per case [s]")
     r.add_argument("--step", type=_float, default=1e-3, help="communication step [s]")
     g = r.add_mutually_exclusive_group()

@@ -2,12 +2,14 @@
 
 ``run(args)`` takes the namespace parsed by ``mew.cli.build_parser`` (``ride``: hinges, road_class,
 speed_kmh, seeds, duration, step, contact (pinned | bilateral | unilateral), tread_stiffness,
-workers | scheduler, out) and writes into ``--out``: ride.csv,
+wheel (native | python, :func:`choose_wheel`), workers | scheduler, out) and writes into ``--out``: ride.csv,
 ride.json, summary.txt, comfort_vs_hinges.png, comfort_vs_speed.png (several speeds), psd.png, travel.png,
 trace.png (vehicle/plots.py) through :mod:`mew.io.safe` (a
 temporary directory moved into place at the end; a non-empty ``--out`` that is not a previous
 ``mew ride`` result refused before any computation unless ``--force``; the road files and the FMU
-never inside what is replaced). The FMU is ``$MEW_WHEEL_FMU`` if set, else ``dist/MEWWheel.fmu``,
+never inside what is replaced). The native wheel (default) builds one C FMU per parameter set into
+a cache (``vehicle.slaves.native_wheel_fmu``); the pythonfmu FMU (``--wheel python`` or the fallback)
+is ``$MEW_WHEEL_FMU`` if set, else ``dist/MEWWheel.fmu``,
 built there first when missing. Bad input raises :class:`mew.errors.MewInputError` (exit 2).
 
 ``demo(args, defaults)`` builds the FMU into ``OUT/MEWWheel.fmu`` and runs the default sweep of
@@ -28,7 +30,7 @@ from pathlib import Path
 from mew import budget
 from mew.errors import MewInputError
 from mew.io.safe import check_output_dir, output_dir
-from vehicle.study import STUDY_ROAD, make_cases, resolve_contact, run_sweep, summarize, write_outputs
+from vehicle.study import NATIVE, STUDY_ROAD, make_cases, resolve_contact, run_sweep, summarize, write_outputs
 
 DEFAULT_FMU = Path("dist/MEWWheel.fmu")
 
@@ -95,16 +97,57 @@ RIDE_RANGES = {"--speed-kmh": (0.0, 500.0, "km/h"), "--body-mass": (1.0, 1e4, "k
                "--damper": (0.0, 1e7, "N s/m"), "--tread-stiffness": (1.0, 1e10, "N/m")}
 
 
+#: the same on the native C FMU (benchmarks/ride.py --speed: about 2e-5 s per step of a whole case,
+#: master loop and metrics included; 5e-5 used), plus one build per parameter set (about 1.1 s: the
+#: reduced model, its modal form and the C compile; 3 s used)
+NATIVE_SECONDS_PER_STEP = 5e-5
+NATIVE_BUILD_S = 3.0
+
+
 def ride_estimate(n_cases: int, duration_s: float, step_s: float, max_speed_kmh: float, workers: int,
-                  n_traced: int | None = None) -> tuple[float, float]:
+                  n_traced: int | None = None, *, wheel: str = "python", n_builds: int = 0) -> tuple[float, float]:
     """Peak memory [bytes] and wall time [s] of a sweep (upper-bound model above; ``workers`` parallel,
-    ``n_traced`` cases keep their time histories: 5 arrays, 40 bytes per step, until the plots)."""
+    ``n_traced`` cases keep their time histories: 5 arrays, 40 bytes per step, until the plots;
+    ``wheel`` "native" or "python", ``n_builds`` native FMUs not yet in the cache)."""
     steps = duration_s / step_s
     road = max_speed_kmh / 3.6 * duration_s / 0.02
     par = max(1, min(workers, n_cases))
     per_case = BYTES_PER_STEP * steps + BYTES_PER_ROAD_SAMPLE * road
     kept = (n_cases if n_traced is None else n_traced) * 40.0 * steps  # traces the master keeps for the plots
-    return par * (per_case + WORKER_BYTES) + kept, n_cases * steps * SECONDS_PER_STEP / par
+    per_step = NATIVE_SECONDS_PER_STEP if wheel == "native" else SECONDS_PER_STEP
+    return (par * (per_case + WORKER_BYTES) + kept,
+            (n_cases * steps * per_step + n_builds * NATIVE_BUILD_S) / par)
+
+
+def choose_wheel(requested: str | None, hinge_model: str | None) -> tuple[str, str]:
+    """The wheel FMU of a sweep and the sentence summary.txt states about it.
+
+    ``requested``: ``--wheel`` (None = the default: native when it can be built). The native FMU has
+    smeared hinges only and needs a C compiler: asked for explicitly, either missing is a
+    MewInputError naming ``--wheel`` (exit 2, nothing written); by default the sweep falls back to the
+    pythonfmu FMU and says so (the result is the same model to 1e-6, only slower)."""
+    from vehicle.study import WHEELS
+
+    if requested is not None and requested not in WHEELS:
+        raise MewInputError(f"unknown wheel {requested!r}; valid: {', '.join(WHEELS)}", where="--wheel")
+    if requested == "python":
+        return "python", "wheel: the pythonfmu wheel FMU (--wheel python)"
+    why = None
+    if hinge_model not in (None, "smeared"):
+        why = "--hinge-model discrete: the native FMU has smeared hinges only"
+    else:
+        try:
+            from fmu_src.native.build import find_compiler
+
+            find_compiler()
+        except MewInputError as exc:
+            why = f"no C compiler for the native FMU ({str(exc).split(': ', 1)[-1][:80]})"
+    if why is None:
+        return "native", ("wheel: the native C wheel FMU (fmu_src/native), one cached build per parameter set"
+                          + (" (--wheel native)" if requested else " (default)"))
+    if requested == "native":
+        raise MewInputError(f"cannot run the native wheel FMU: {why}; use --wheel python", where="--wheel")
+    return "python", f"wheel: the pythonfmu wheel FMU, FALLBACK from the default native FMU ({why})"
 
 
 def _check_ride_options(hinges, speeds, args: argparse.Namespace | None, profiles) -> None:
@@ -189,15 +232,22 @@ def _sweep(hinges, classes, speeds, seeds, duration: float, step: float, workers
     hinge_model = getattr(args, "hinge_model", None) if args is not None else None
     if hinge_model not in (None, "smeared"):
         extra["hinge_model"] = hinge_model
+    wheel, wheel_note = choose_wheel(getattr(args, "wheel", None) if args is not None else None, hinge_model)
+    extra["wheel"] = wheel
     cases = make_cases(hinges, speeds, classes, seeds, duration_s=duration, dt=step, car=_car(args),
                        profiles=[str(p) for p in profiles], **STUDY_ROAD, **extra)  # validates first (bad CSV: exit 2, no files)
     par = workers or (1 if scheduler else max(1, min(os.cpu_count() or 1, len(cases))))
-    mem, secs = ride_estimate(len(cases), duration, step, max(speeds), par, sum(c.keep_trace for c in cases))
+    n_builds = len({(c.hinges, c.speed_kmh, c.contact, c.tread_stiffness, c.tread_damping, c.car.body_mass)
+                    for c in cases}) if wheel == "native" else 0
+    mem, secs = ride_estimate(len(cases), duration, step, max(speeds), par, sum(c.keep_trace for c in cases),
+                              wheel=wheel, n_builds=n_builds)
     budget.check(f"{len(cases)} cases of {duration / step:.3g} steps", mem, secs, where="mew ride",
                  hint="use fewer cases, a shorter --duration or a coarser --step (limits: mew ride --help)")
     inputs = [*profiles, os.environ.get("MEW_WHEEL_FMU") or DEFAULT_FMU, *([] if callable(fmu) else [fmu])]
     check_output_dir(out, "mew ride", force=force, inputs=inputs)  # before the FMU build and the sweep
-    if callable(fmu):
+    if wheel == "native":
+        fmu = NATIVE  # every case builds (or finds in the cache) its own native FMU
+    elif callable(fmu):
         fmu = fmu()
     if workers is None and scheduler is None:
         workers = max(1, min(os.cpu_count() or 1, len(cases)))
@@ -212,10 +262,11 @@ def _sweep(hinges, classes, speeds, seeds, duration: float, step: float, workers
               "tread_damping": cases[0].tread_damping, "preset": cases[0].preset,
               "body_mass": cases[0].car.body_mass, "spring_k": cases[0].car.spring_k, "damper_c": cases[0].car.damper_c,
               "road_band": cases[0].band, "patch_length_m": "wheel's static patch" if cases[0].patch_length_m is None
-              else cases[0].patch_length_m, "wheel": f"{cases[0].contact} wheel FMU",
+              else cases[0].patch_length_m, "wheel": wheel, "wheel_note": wheel_note,
               "hinge_model": cases[0].hinge_model}
     write_outputs(results, out, config, force=force, inputs=inputs)
     _, text = summarize([r.row for r in results])
+    print(wheel_note)
     print(text)
     print(f"{len(cases)} cases in {wall:.1f} s; results in {shown or out}/ (ride.csv, ride.json, summary.txt, plots)")
     return 0

@@ -432,8 +432,10 @@ def native_wheel_fmu(hinges: int, load_n: float, speed_kmh: float = 0.0, *, hub_
     parameter table (the FMU's parameter names; ``speed_kmh`` [km/h] here is converted to the table's
     m/s) and of the native generator's sources (``fmu_src/native``: a changed code generator or C core
     rebuilds); the FMU is ``<build_dir>/<key[:16]>/MEWWheelNative2.fmu``, written through
-    :func:`fmu_src.native.build.build_native_fmus` (all or nothing, ``mew/io/safe.py``), so concurrent
-    processes at worst build the same file twice. ``build_dir`` defaults to ``$MEW_NATIVE_BUILD_DIR`` or
+    :func:`fmu_src.native.build.build_native_fmus` (all or nothing, ``mew/io/safe.py``: the finished zip is
+    moved in by an atomic rename, so no other process ever sees a half-built FMU); concurrent processes
+    serialise on an ``fcntl`` lock per key (``<key[:16]>.lock`` beside the folder), so each parameter
+    set is compiled once. ``build_dir`` defaults to ``$MEW_NATIVE_BUILD_DIR`` or
     ``<tmp>/mew-native-fmus-<uid>``. Units as :class:`FmuWheel`: ``load_n`` [N], ``speed_kmh`` [km/h],
     ``hub_mass`` [kg], ``tread_stiffness`` [N/m], ``tread_damping`` [N s/m]. Bad parameters raise
     :class:`MewInputError` (the build's range check); a missing C compiler too.
@@ -457,8 +459,20 @@ def native_wheel_fmu(hinges: int, load_n: float, speed_kmh: float = 0.0, *, hub_
     folder = Path(build_dir) if build_dir is not None else _native_build_dir()
     folder = folder / h.hexdigest()[:16]
     fmu = folder / "MEWWheelNative2.fmu"
-    if not fmu.is_file():
-        nbuild.build_native_fmus(folder, params, versions=(2,))
+    if fmu.is_file():  # appears only complete (atomic rename of the finished zip)
+        return fmu
+    # one builder per parameter set across processes (pool workers, Dask workers on this machine): an
+    # exclusive lock on a file beside the folder; who gets it second finds the FMU built and returns it
+    import fcntl
+
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    with open(folder.parent / f"{folder.name}.lock", "a+b") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            if not fmu.is_file():
+                nbuild.build_native_fmus(folder, params, versions=(2,))
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
     return fmu
 
 

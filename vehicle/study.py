@@ -63,7 +63,7 @@ COLUMNS: tuple[str, ...] = (
     "hinges", "speed_kmh", "road_class", "seed", "awk_rms", "rms", "vdv", "crest_factor", "dlc",
     "contact_loss_s", "contact_loss_events", "working_space_pp", "travel_rms", "load_n",
     "duration_s", "step_s", "wall_s", "contact", "tread_stiffness", "hinge_model",
-    "tread_damping", "body_mass", "preset", "travel_max", "rattle_used", "contact_loss_share",
+    "tread_damping", "body_mass", "preset", "travel_max", "rattle_used", "contact_loss_share", "wheel",
 )
 #: Contact modes of the wheel (``--contact``): the paper's ring pinned to the road (no tread), a
 #: bilateral tread spring, a unilateral tread (the wheel flies, exact events). Pinned and bilateral
@@ -72,6 +72,12 @@ COLUMNS: tuple[str, ...] = (
 CONTACT_MODES: tuple[str, ...] = ("pinned", "bilateral", "unilateral")
 #: The stand-in wheel (pure-Python state space) instead of an FMU, for tests without the FMU.
 STATESPACE = "statespace"
+#: Wheel FMUs a case can run on (``RideCase.wheel``, ``mew ride --wheel``): the native C FMU
+#: (fmu_src/native, one cached build per parameter set, :func:`vehicle.slaves.native_wheel_fmu`) or the
+#: pythonfmu FMU (the file given to :func:`run_sweep`). Both step the same exact switched pair.
+WHEELS: tuple[str, ...] = ("native", "python")
+#: the payload of :func:`run_sweep` when every case runs on the native FMU (no FMU file is shipped)
+NATIVE = "native"
 DX_ROAD = 0.02
 #: Tread spring between ring and road for the ride study [N/m] and its dashpot [N s/m]: not in the
 #: paper (its ring is pinned to the road), assumed for a rubber tread about 20 mm thick over a
@@ -118,6 +124,9 @@ class RideCase:
     contact: str | None = None
     hinge_model: str = "smeared"  # or "discrete": the hinges pass the contact (pinned or bilateral only)
     preset: str | None = None  # the vehicle preset the car and tread came from (recorded only)
+    # the wheel FMU (WHEELS): "python" = the pythonfmu FMU given to run_sweep (the library default, so a
+    # bare case runs as before); "native" = the C FMU built for the case's parameters (mew ride's default)
+    wheel: str = "python"
 
     def __post_init__(self) -> None:
         validate_case(self)
@@ -174,6 +183,11 @@ def validate_case(c: RideCase) -> None:
     if c.hinge_model not in ("smeared", "discrete") or (c.hinge_model == "discrete" and uni):
         raise MewInputError(f"must be smeared or discrete (discrete with pinned or bilateral contact only), got "
                             f"{c.hinge_model!r} with {contact} contact", where="hinge_model")
+    if c.wheel not in WHEELS:
+        raise MewInputError(f"unknown wheel {c.wheel!r}; valid: {', '.join(WHEELS)}", where="wheel")
+    if c.wheel == "native" and c.hinge_model != "smeared":
+        raise MewInputError("the native wheel FMU has smeared hinges only (the discrete-hinge rolling wheel is in "
+                            "the pythonfmu FMU): use the python wheel", where="wheel")
     if c.profile is not None:
         from pathlib import Path as _P
 
@@ -274,7 +288,7 @@ def case_metrics(case: RideCase, r: RideResult) -> dict[str, Any]:
         "road_band": case.band, "patch_length_m": case.patch_length_m,
         "tread_damping": float(case.tread_damping), "body_mass": float(case.car.body_mass),
         "preset": case.preset or "", "travel_max": max(-ws.minimum, ws.maximum), "rattle_used": rattle,
-        "contact_loss_share": loss.seconds / span if span > 0 else 0.0,
+        "contact_loss_share": loss.seconds / span if span > 0 else 0.0, "wheel": case.wheel,
     }
 
 
@@ -309,9 +323,18 @@ def _fmu_file(data: bytes) -> str:
 
 
 def open_wheel(case: RideCase, wheel: str | Path | bytes | None):
-    """The case's wheel: the FMU (path or bytes) or, for :data:`STATESPACE`, the stand-in."""
+    """The case's wheel: for ``case.wheel == "native"`` the native C FMU of its parameters (built once
+    and cached, :meth:`vehicle.slaves.NativeWheel.for_parameters`; ``wheel`` is then unused), else the
+    pythonfmu FMU ``wheel`` (path or bytes) or, for :data:`STATESPACE`, the stand-in."""
     params = paper_wheel(case.hinges)
     load = case.car.static_load(params.hub_mass, params.ring_mass)
+    if case.wheel == "native":
+        from vehicle.slaves import NativeWheel
+
+        return NativeWheel.for_parameters(case.hinges, load, case.speed_kmh, hub_mass=params.hub_mass,
+                                          n_modes=case.n_modes, unilateral=case.unilateral,
+                                          tread_stiffness=case.tread_stiffness, tread_damping=case.tread_damping,
+                                          discard_on_contact_loss=False, instance_name=case.label)
     if wheel is None or wheel == STATESPACE:
         if case.hinge_model != "smeared":
             raise MewInputError("the state-space stand-in has smeared hinges only", where="hinge_model")
@@ -368,7 +391,8 @@ def run_sweep(cases: Sequence[RideCase], wheel: str | Path | None = STATESPACE, 
               scheduler: str | None = None, cluster: Any = None, progress: bool = True) -> list[CaseResult]:
     """Run ``cases`` and return their results in the order given.
 
-    ``wheel``: an FMU path, or :data:`STATESPACE`. Parallelism: ``scheduler`` (a Dask scheduler
+    ``wheel``: an FMU path, or :data:`STATESPACE` (cases with ``wheel="native"`` run on their native
+    FMU whatever is given; when all are native ``wheel`` may be None or :data:`NATIVE`). Parallelism: ``scheduler`` (a Dask scheduler
     address) or ``cluster`` (a ``distributed`` cluster object, e.g. ``LocalCluster``) run the cases on
     Dask; otherwise ``workers`` > 1 uses that many local processes, ``workers`` 1 or None runs here.
     ``progress`` shows a tqdm bar. The first failing case aborts the sweep with its message.
@@ -379,7 +403,9 @@ def run_sweep(cases: Sequence[RideCase], wheel: str | Path | None = STATESPACE, 
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise MewInputError(f"must be a whole number >= 1, got {workers!r}", where="workers")
     payload: str | bytes | None
-    if wheel is None or wheel == STATESPACE:
+    if all(c.wheel == "native" for c in cases) and (wheel is None or wheel in (NATIVE, STATESPACE)):
+        payload = NATIVE
+    elif wheel is None or wheel == STATESPACE:
         payload = STATESPACE
     else:
         path = Path(wheel)
@@ -433,7 +459,7 @@ def _run_dask(cases: list[RideCase], payload: str | bytes | None, results: list,
         client = Client(cluster)
     try:
         data: Any = payload
-        if isinstance(payload, str) and payload != STATESPACE:
+        if isinstance(payload, str) and payload not in (STATESPACE, NATIVE):
             # ship the FMU itself: the workers need no shared file system
             data = client.scatter(Path(payload).read_bytes(), broadcast=True)
         futs = [client.submit(run_case, c, data, pure=False) for c in cases]
@@ -677,7 +703,9 @@ def write_outputs(results: Sequence[CaseResult], out_dir: str | Path, config: di
                          "duration_s": "s", "step_s": "s", "wall_s": "s"},
                "cases": _jsonable(rows), "summary": _jsonable(summary)}
         (tmp / "ride.json").write_text(json.dumps(doc, indent=2), encoding="utf-8")
-        (tmp / "summary.txt").write_text(text + "\n", encoding="utf-8")
+        note = (config or {}).get("wheel_note")  # which wheel FMU ran, and any fallback (vehicle/cli.py)
+        head, _, rest = text.partition("\n")  # the note goes right under the title line
+        (tmp / "summary.txt").write_text(head + "\n" + (f"{note}\n" if note else "") + rest + "\n", encoding="utf-8")
         if plots:
             from vehicle import plots as ride_plots
 

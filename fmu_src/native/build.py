@@ -89,6 +89,9 @@ def check_parameters(params: Mapping[str, float | int | bool]) -> None:
             unit = f" {spec.unit}" if spec.type == "Real" else ""
             raise MewInputError(f"{params[name]!r}{unit} is outside its valid range [{spec.min:g}, {spec.max:g}]{unit}",
                                 where=f"parameter '{name}'")
+    if int(params.get("hinge_model", 0)) != 0:
+        raise MewInputError("the native FMU has smeared hinges only (hinge_model = 0); the discrete-hinge rolling "
+                            "wheel is in the pythonfmu FMU (mew fmu build)", where="parameter 'hinge_model'")
     if params.get("unilateral") and not float(params.get("tread_stiffness", 0.0)) > 0.0:
         raise MewInputError("unilateral contact needs tread_stiffness > 0 (a pinned ring cannot take off)",
                             where="parameter 'unilateral'")
