@@ -258,7 +258,7 @@ OPTIONS = {
     "modes": ["--hinges", "--load-n", "--speed-kmh", "--frame", "--harmonics", "--f-max", "--model"],
     "campbell": ["--hinges", "--frame", "--max-speed-kmh", "--out"],
     "ride": ["--hinges", "--road-class", "--road-csv", "--speed-kmh", "--seeds", "--body-mass", "--spring", "--damper",
-             "--tread-stiffness", "--duration", "--step", "--workers", "--scheduler", "--out"],
+             "--tread-stiffness", "--duration", "--step", "--workers", "--scheduler", "--out", "--wheel"],
     "diagnose": ["--model", "--out"],
     "fmu": ["build -o", "env"],
 }
