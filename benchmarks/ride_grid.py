@@ -38,13 +38,20 @@ FULL = {"speeds": [20.0, 40.0, 60.0, 80.0], "classes": ["A", "B", "C", "D"],
 REDUCED = {"speeds": [20.0, 60.0], "classes": ["B", "C"], "presets": ["passenger_car", "special_vehicle"],
            "treads": [1e7], "contacts": ["bilateral", "unilateral"], "hinges": [6, 12, 18], "seeds": [1, 2, 3, 4],
            "duration": 6.0}
-#: CPU seconds per simulated second of one case at 1 ms (measured here, loaded machine, 12 hinges,
-#: class C 60 km/h, 10 s: unilateral 1.7 s, bilateral 1.2 s, pinned 4.7 s of CPU)
+#: CPU seconds per simulated second of one case at 1 ms, pythonfmu wheel (measured here, loaded machine,
+#: 12 hinges, class C 60 km/h, 10 s: unilateral 1.7 s, bilateral 1.2 s, pinned 4.7 s of CPU)
 CPU_PER_SIM_S = {"pinned": 0.47, "bilateral": 0.12, "unilateral": 0.17}
+#: the same on the native C wheel (benchmarks/ride.py --speed, whole case: road, master loop, metrics;
+#: 6 and 18 hinges, class C 60 km/h, 10 s: pinned 0.5-0.8 s, bilateral and unilateral 0.3 s of CPU),
+#: plus one build per parameter set (about 1.1 s CPU)
+NATIVE_CPU_PER_SIM_S = {"pinned": 0.07, "bilateral": 0.03, "unilateral": 0.03}
+NATIVE_BUILD_CPU_S = 1.2
 
 
-def grid_cases(g: dict) -> list[RideCase]:
-    """The cases of grid ``g`` (pinned has no tread: one tread value for it)."""
+def grid_cases(g: dict, wheel: str = "python", keep_trace: bool = True) -> list[RideCase]:
+    """The cases of grid ``g`` (pinned has no tread: one tread value for it), cell after cell: the first
+    tread value (with pinned) for every preset, then the next, and within that preset, contact, class,
+    speed (so a partial run has whole cells of both cars); ``wheel`` of every case."""
     out = []
     for pname in g["presets"]:
         pr = load_preset(pname)  # unknown preset: MewInputError naming it
@@ -59,13 +66,138 @@ def grid_cases(g: dict) -> list[RideCase]:
                                                     duration_s=g["duration"], contact=contact,
                                                     tread_stiffness=None if contact == "pinned" else k,
                                                     tread_damping=pr.tread_damping, car=pr.car, preset=pr.name,
-                                                    keep_trace=i == 0, **STUDY_ROAD))
-    return out
+                                                    keep_trace=keep_trace and i == 0, wheel=wheel,
+                                                    **STUDY_ROAD))
+    # the first tread value (and pinned) of every preset before the second: a partial run covers both cars
+    rank = {float(k): i for i, k in enumerate(g["treads"])}
+    return sorted(out, key=lambda c: 0 if c.contact == "pinned" else rank[float(c.tread_stiffness)])
 
 
 def estimate_cpu_s(cases: list[RideCase]) -> float:
-    """CPU seconds of the cases (:data:`CPU_PER_SIM_S`, at their step relative to 1 ms)."""
-    return sum(CPU_PER_SIM_S[c.contact] * c.duration_s * (1e-3 / c.dt) for c in cases)
+    """CPU seconds of the cases (:data:`CPU_PER_SIM_S` or :data:`NATIVE_CPU_PER_SIM_S` by the cases' wheel,
+    at their step relative to 1 ms; native: plus one build per parameter set)."""
+    cpu = sum((NATIVE_CPU_PER_SIM_S if c.wheel == "native" else CPU_PER_SIM_S)[c.contact] * c.duration_s
+              * (1e-3 / c.dt) for c in cases)
+    builds = {(c.hinges, c.speed_kmh, c.contact, c.tread_stiffness, c.tread_damping, c.car.body_mass)
+              for c in cases if c.wheel == "native"}
+    return cpu + NATIVE_BUILD_CPU_S * len(builds)
+
+
+def case_key(c: RideCase) -> str:
+    """The identity of a grid case in a rows file (cell, hinge count, seed, duration, step)."""
+    return (f"{c.preset}|{c.contact}|{c.tread_stiffness:g}|{c.road_class}|{c.speed_kmh:g}|{c.hinges}|{c.seed}|"
+            f"{c.duration_s:g}|{c.dt:g}")
+
+
+def row_key(r: dict) -> str:
+    """:func:`case_key` of a metric row."""
+    return (f"{r['preset']}|{r['contact']}|{float(r['tread_stiffness']):g}|{r['road_class']}|{float(r['speed_kmh']):g}|"
+            f"{int(r['hinges'])}|{int(r['seed'])}|{float(r['duration_s']):g}|{float(r['step_s']):g}")
+
+
+def read_rows(path: Path) -> list[dict]:
+    """The metric rows of a rows file (JSON lines; a torn last line from a killed run is skipped)."""
+    import json
+
+    rows = []
+    if path.is_file():
+        for line in path.read_text(encoding="utf-8").splitlines():
+            try:
+                rows.append(json.loads(line))
+            except ValueError:
+                continue
+    return rows
+
+
+def _row_only(case: RideCase) -> dict:
+    """Worker: run one case, return its metric row only (no traces, no PSD shipped back)."""
+    from vehicle.study import run_case
+
+    return run_case(case, None).row
+
+
+def run_streaming(cases: list[RideCase], rows_path: Path, workers: int) -> list[dict]:
+    """Run the cases not yet in ``rows_path`` on ``workers`` processes, appending each metric row to it (one
+    JSON line, flushed) as it completes, so a killed or timed-out run keeps every finished case and a
+    rerun resumes; returns all rows of the grid's cases in the file."""
+    import json
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    done = {row_key(r) for r in read_rows(rows_path)}
+    todo = [c for c in cases if case_key(c) not in done]
+    print(f"{len(cases) - len(todo)} cases already in {rows_path}; running {len(todo)}", flush=True)
+    rows_path.parent.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    with open(rows_path, "a", encoding="utf-8") as fh, ProcessPoolExecutor(max_workers=max(1, workers)) as ex:
+        it = iter(todo)
+        pending = set()
+        for c in it:  # keep the queue short: cases start in grid order, so whole cells finish first
+            pending.add(ex.submit(_row_only, c))
+            if len(pending) >= 4 * workers:
+                break
+        n = 0
+        while pending:
+            fin, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for fu in fin:
+                row = fu.result()
+                fh.write(json.dumps({k: v for k, v in row.items() if v is None or isinstance(v, str | int | float)})
+                         + "\n")
+                fh.flush()
+                n += 1
+                if n % 50 == 0:
+                    el = time.perf_counter() - t0
+                    print(f"  {n}/{len(todo)} cases, {el / 60:.1f} min, {el / n:.2f} s per case", flush=True)
+                nxt = next(it, None)
+                if nxt is not None:
+                    pending.add(ex.submit(_row_only, nxt))
+    keys = {case_key(c) for c in cases}
+    return [r for r in read_rows(rows_path) if row_key(r) in keys]
+
+
+def complete_cells(rows: list[dict], g: dict) -> list[dict]:
+    """The rows of the cells that have every hinge count on every seed (a partial run's whole cells)."""
+    from vehicle.study import cell_of
+
+    need = len(g["hinges"]) * len(g["seeds"])
+    by: dict[tuple, list[dict]] = {}
+    for r in rows:
+        by.setdefault(cell_of(r), []).append(r)
+    return [r for rs in by.values() if len({(x["hinges"], x["seed"]) for x in rs}) == need for r in rs]
+
+
+def write_cell_results(doc: dict, g: dict, path: Path, meta: dict) -> None:
+    """The per-cell summary (small: no per-case rows) as JSON ``path`` and a CSV beside it (same stem):
+    one CSV row per cell and hinge count, with the fewest-vs-most-hinges paired interval."""
+    import csv
+    import json
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cells = []
+    for grp in doc["groups"]:
+        cells.append({k: grp[k] for k in ("preset", "body_mass", "contact", "tread_stiffness", "road_class",
+                                          "speed_kmh", "label", "ranking", "per_hinges", "pairwise")})
+    path.write_text(json.dumps({"schema": "mew.ride_grid/1", "grid": g, **meta, "cells": cells,
+                                "conclusion": {k: doc["conclusion"][k] for k in ("holds", "flips", "unresolved")}},
+                               indent=1), encoding="utf-8")
+    cols = ["preset", "body_mass", "contact", "tread_stiffness", "road_class", "speed_kmh", "hinges", "n_seeds",
+            "awk_rms_mean", "awk_rms_std", "scatter_of_mean", "dlc", "contact_loss_share", "travel_rms",
+            "travel_max_max", "rattle_used_max", "vs_most_diff_pct", "vs_most_ci_lo", "vs_most_ci_hi", "vs_most_verdict",
+            "ranking"]
+    with open(path.with_suffix(".csv"), "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(cols)
+        for c in cells:
+            hs = sorted(int(h) for h in c["per_hinges"])
+            for h in hs:
+                ph = c["per_hinges"][str(h)]
+                e = next((x for x in c["pairwise"] if x["fewer"] == h and x["more"] == hs[-1]), None)
+                w.writerow([c["preset"], c["body_mass"], c["contact"], c["tread_stiffness"], c["road_class"],
+                            c["speed_kmh"], h, ph["n"], f"{ph['mean']:.6g}", f"{ph['std']:.6g}",
+                            f"{ph['scatter_of_mean']:.4g}" if ph["scatter_of_mean"] is not None else "",
+                            f"{ph['dlc']:.5g}", f"{ph['contact_loss_share']:.5g}", f"{ph['travel_rms']:.5g}",
+                            f"{ph['travel_max_max']:.5g}", f"{ph['rattle_used_max']:.4g}",
+                            *((f"{e['diff_pct']:.3f}", f"{e['ci_pct'][0]:.3f}", f"{e['ci_pct'][1]:.3f}", e["verdict"])
+                              if e and e["ci_pct"] else ("", "", "", "")), c["ranking"]])
 
 
 def table(doc: dict) -> str:
@@ -111,13 +243,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--max-minutes", type=float, default=None, help="refuse a grid estimated to take longer")
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--wheel", choices=("native", "python"), default="native",
+                    help="wheel FMU (default native: one cached C build per parameter set, no FMU file needed)")
+    ap.add_argument("--rows", type=Path, default=None,
+                    help="stream every case's metric row to this JSON-lines file as it completes (a rerun resumes "
+                         "from it; a timed-out run keeps its finished cases)")
+    ap.add_argument("--results", type=Path, default=None,
+                    help="write the per-cell summary of the complete cells (JSON, and CSV beside it), e.g. "
+                         "benchmarks/results/ride_grid.json")
+    ap.add_argument("--summarize-only", action="store_true", help="with --rows: summarise the file, run nothing")
     a = ap.parse_args(argv)
     g = dict(REDUCED if a.reduced else FULL)
     for k in ("speeds", "treads", "classes", "presets", "contacts", "hinges", "seeds", "duration"):
         if getattr(a, k) is not None:
             g[k] = getattr(a, k)
     try:
-        cases = grid_cases(g)
+        cases = grid_cases(g, a.wheel, keep_trace=a.rows is None)
         cpu = estimate_cpu_s(cases)
         wall_min = cpu / max(1, min(a.workers, os.cpu_count() or 1)) / 60
         print(f"grid: {len(cases)} cases of {g['duration']:g} s ({len(cases) // len(g['hinges']) // len(g['seeds'])} "
@@ -128,13 +269,17 @@ def main(argv: list[str] | None = None) -> int:
         if a.max_minutes is not None and wall_min > a.max_minutes:
             raise MewInputError(f"the grid needs about {wall_min:.1f} min, more than the {a.max_minutes:g} min asked: "
                                 "narrow an axis or shorten --duration", where="--max-minutes")
+        if a.rows is not None:
+            return _streamed(a, g, cases)
         fmu = Path(os.environ.get("MEW_WHEEL_FMU") or "dist/MEWWheel.fmu")
-        if not fmu.is_file():
+        if a.wheel == "native":
+            fmu = None
+        elif not fmu.is_file():
             raise MewInputError("no wheel FMU (build it with `mew fmu build`)", where=str(fmu))
         if a.out is not None:
             from mew.io.safe import check_output_dir
 
-            check_output_dir(a.out, "mew ride", inputs=[fmu])
+            check_output_dir(a.out, "mew ride", inputs=[fmu] if fmu else [])
         t0, c0 = time.perf_counter(), time.process_time()
         results = run_sweep(cases, fmu, workers=a.workers, progress=False)
         wall = time.perf_counter() - t0
@@ -147,11 +292,42 @@ def main(argv: list[str] | None = None) -> int:
               f"wall times {cpu_cases:.0f} s; master CPU {time.process_time() - c0:.0f} s")
         print(f"largest seed scatter of a mean Wk RMS: {100 * max_scatter(doc):.2f} % (target < 2 %)")
         if a.out is not None:
-            write_outputs(results, a.out, {"grid": g, "wall_s": wall, **STUDY_ROAD}, inputs=[fmu])
+            write_outputs(results, a.out, {"grid": g, "wall_s": wall, **STUDY_ROAD}, inputs=[fmu] if fmu else [])
             print(f"results in {a.out}/")
     except MewInputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    return 0
+
+
+def _streamed(a: argparse.Namespace, g: dict, cases: list[RideCase]) -> int:
+    """``--rows``: run (or with ``--summarize-only`` just read) the grid through the rows file, then print
+    and write the summary of its complete cells."""
+    t0 = time.perf_counter()
+    if a.summarize_only:
+        keys = {case_key(c) for c in cases}
+        rows = [r for r in read_rows(a.rows) if row_key(r) in keys]
+    else:
+        rows = run_streaming(cases, a.rows, a.workers)
+    wall = time.perf_counter() - t0
+    full = complete_cells(rows, g)
+    if not full:
+        raise MewInputError("no complete cell (every hinge count on every seed) in the rows file", where=str(a.rows))
+    doc, _ = summarize(full)
+    print(table(doc))
+    print()
+    print("\n".join(doc["conclusion"]["text"]))
+    n_cells = len(doc["groups"])
+    all_cells = len(cases) // (len(g["hinges"]) * len(g["seeds"]))
+    cpu_cases = sum(float(r["wall_s"]) for r in full)
+    print(f"\n{len(full)} cases in {n_cells} complete cells of {all_cells} in the grid; sum of case wall times "
+          f"{cpu_cases:.0f} s ({cpu_cases / max(1, len(full)):.2f} s per {g['duration']:g} s case)"
+          + ("" if a.summarize_only else f"; this run {wall / 60:.1f} min wall on {a.workers} workers"))
+    print(f"largest seed scatter of a mean Wk RMS: {100 * max_scatter(doc):.2f} % (target < 2 %)")
+    if a.results is not None:
+        write_cell_results(doc, g, a.results, {"wheel": a.wheel, "n_cases": len(full), "n_cells": n_cells,
+                                               "grid_cells": all_cells, "sum_case_wall_s": cpu_cases, **STUDY_ROAD})
+        print(f"per-cell results in {a.results} and {a.results.with_suffix('.csv')}")
     return 0
 
 

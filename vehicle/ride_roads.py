@@ -13,6 +13,7 @@ before it is levelled and faded in). A measured CSV profile goes through the sam
 
 from __future__ import annotations
 
+import functools
 import math
 from pathlib import Path
 
@@ -117,7 +118,16 @@ def case_patch_length(hinges: int, car, tread_stiffness: float) -> float:
         return 0.0
 
     p = paper_wheel(hinges)
-    patch = contact_patch(p, car.static_load(p.hub_mass, p.ring_mass), tread_stiffness)
+    return _patch_length(int(hinges), float(car.static_load(p.hub_mass, p.ring_mass)), float(tread_stiffness))
+
+
+@functools.lru_cache(maxsize=256)
+def _patch_length(hinges: int, load_n: float, tread_stiffness: float) -> float:
+    """:func:`case_patch_length` by value, cached: a sweep asks for the same patch for every seed (the static
+    contact solve is about a third of a native ride case's CPU time otherwise)."""
+    from mew.params import paper_wheel
+
+    patch = contact_patch(paper_wheel(hinges), load_n, tread_stiffness)
     if not math.isfinite(patch.length_m):  # pragma: no cover - surface_patch raises before
         raise MewInputError("no finite contact patch", where="tread_stiffness")
     return patch.length_m

@@ -86,6 +86,8 @@ typedef struct {
     void *host;            /* FMI-version wrapper data (callbacks, environment) */
     mew_factors_t cache[2];
     int cache_valid[2];
+    mew_factors_t sub[2];  /* factors over one sub-sample of the event search, per model (cached like cache[]) */
+    int sub_valid[2];
     double weq[MEW_N], fc[MEW_KMAX];
 } mew_inst_t;
 
@@ -319,7 +321,8 @@ static int mew_contact_lost(mew_inst_t *c) {
  * is updated either way.  check_start: test e at t = 0 with the inputs just set (start of a step):
  * an event there if e <= 0 and (armed or e < -MEW_GUARD_TOL). */
 static int mew_find_event(const mew_model_t *M, const double *w0, const double *u, const double *weq,
-                          const double *fc, double T, int check_start, int *armed, double *tau) {
+                          const double *fc, double T, int check_start, int *armed, double *tau,
+                          mew_factors_t *sub, int *sub_valid) {
     if (check_start) {
         double e0 = mew_event(M, w0, u);
         if (e0 <= 0.0 && (*armed || e0 < -MEW_GUARD_TOL)) { *tau = 0.0; return 1; }
@@ -362,13 +365,18 @@ static int mew_find_event(const mew_model_t *M, const double *w0, const double *
     int K = (int)ceil(T * M->omega_max * 4.0 / 3.141592653589793);
     if (K < 4) K = 4;
     if (K > MEW_MAX_SAMPLES) K = MEW_MAX_SAMPLES;
-    mew_factors_t F;
     double dt = T / K, wa[MEW_N], wb[MEW_N], ta = 0.0, ea = mew_event(M, w0, u);
-    mew_factors(M, dt, &F);
+    /* the sub-sample factors depend on the model and dt only: computed once per step size (every step of
+     * a run has the same dt) instead of every step -- the same numbers, so the same result to the bit */
+    if (!*sub_valid || sub->t != dt) {
+        mew_factors(M, dt, sub);
+        *sub_valid = 1;
+    }
+    const mew_factors_t *F = sub;
     memcpy(wa, w0, sizeof wa);
     for (int s = 1; s <= K; ++s) {
         double tb = (s == K) ? T : s * dt, eb;
-        mew_apply(M, &F, weq, fc, wa, wb);
+        mew_apply(M, F, weq, fc, wa, wb);
         eb = mew_event(M, wb, u);
         if (*armed && eb <= 0.0 && ea > 0.0) {
             /* bracket [ta, tb]: Illinois false position on the exact solution from w0 */
@@ -448,6 +456,7 @@ static void mew_reset_dyn(mew_inst_t *c) {
     c->d.state = ST_INSTANTIATED;
     c->y_stale = 1;
     c->cache_valid[0] = c->cache_valid[1] = 0;
+    c->sub_valid[0] = c->sub_valid[1] = 0;
 }
 
 static mew_inst_t *mew_new(const char *name, int logging_on, mew_log_fn log, void *host) {
@@ -513,7 +522,8 @@ static int mew_do_step(mew_inst_t *c, double t, double h) {
         const mew_model_t *M = &MEW_MODELS[mode];
         double rest = h - done, tau = 0.0;
         mew_forcing(M, c->d.u, c->weq, c->fc);
-        int hit = mew_find_event(M, w, c->d.u, c->weq, c->fc, rest, check_start, &armed, &tau);
+        int hit = mew_find_event(M, w, c->d.u, c->weq, c->fc, rest, check_start, &armed, &tau, &c->sub[mode],
+                                 &c->sub_valid[mode]);
         if (!hit) {
             const mew_factors_t *F;
             mew_factors_t G;
