@@ -20,10 +20,11 @@ Prints
    steps <= 0.05 ms and take-off/touch-down events): a bilateral run where the wheel hop is excited
    and unilateral runs, co-simulation at 1 and 0.25 ms.
 
-9. speed (issue 10, point 9): wall and CPU time and the real-time factor of one case at 1 ms with the
-   event handling, per contact mode and hinge count (class C, 60 km/h, the study's road), and the
+9. speed (issue 10, point 9): CPU time and the real-time factor of one case at 1 ms with the event
+   handling, native C wheel vs pythonfmu wheel, per contact mode and hinge count (class C, 60 km/h,
+   the study's road), split into road, master loop and the wheel's doStep (the profile), and the
    wall and CPU time (this process and its workers) of the default study (``mew ride`` defaults:
-   hinges 6 9 12 18, classes B C, 40 km/h, 5 seeds, 10 s, on 2 workers).
+   hinges 6 9 12 18, classes B C, 40 km/h, 5 seeds, 10 s, on 2 workers) on each wheel.
 
 ``--events`` runs sections 5-8 only; ``--speed`` section 9 only; ``--quick`` shortens every run (the numbers printed say how long).
 
@@ -58,7 +59,6 @@ from vehicle.study import (  # noqa: E402
     RideCase,
     case_road,
     make_cases,
-    run_case,
     run_sweep,
 )
 
@@ -250,32 +250,67 @@ def _cpu() -> float:
     return me.ru_utime + me.ru_stime + ch.ru_utime + ch.ru_stime
 
 
+def _split_case(case: RideCase, fmu: Path | None) -> tuple[float, float, float, float, dict]:
+    """One case (:func:`vehicle.study.run_case` pieces, the native build taken from the cache first):
+    CPU seconds of the whole case, of the road, of the master loop, of the wheel's doStep calls inside it,
+    and the metric row."""
+    from vehicle.study import case_metrics, open_wheel
+
+    cpu = time.process_time
+    open_wheel(case, fmu).close()  # the native FMU built (cached) before timing: a sweep builds once per set
+    c0 = cpu()
+    road = case_road(case)
+    c1 = cpu()
+    w = open_wheel(case, fmu)
+    acc = [0.0]
+    inner = w.do_step
+
+    def timed(t: float, dt: float) -> None:
+        t0 = cpu()
+        inner(t, dt)
+        acc[0] += cpu() - t0
+
+    w.do_step = timed
+    c2 = cpu()
+    r = cosimulate(case.car, w, road, case.speed_kmh, case.duration_s, case.dt)
+    c3 = cpu()
+    w.close()
+    row = case_metrics(case, r)
+    c4 = cpu()
+    return c4 - c0, c1 - c0, c3 - c2, acc[0], row
+
+
 def speed_section(fmu: Path, quick: bool) -> int:
-    """Section 9 (module docstring)."""
+    """Section 9 (module docstring): per case native vs python wheel, per contact mode, and the default study."""
     from vehicle.study import STUDY_ROAD
 
     dur = 2.0 if quick else 10.0
     print(f"\n9. speed at 1 ms with the event handling ({dur:g} s per case, class C, 60 km/h, the study's road; "
-          "the machine is shared: CPU time is the load-independent figure)")
-    print(f"   {'contact':<11} {'hinges':>6} {'wall [s]':>9} {'CPU [s]':>8} {'RTF wall':>9} {'RTF CPU':>8} {'lost %':>7}")
+          "CPU time of this process: the machine is shared, CPU is the load-independent figure; the native "
+          "FMU's one-off build per parameter set (about 1 s) is left out: a sweep reuses it for every seed)")
+    print(f"   {'wheel':<7}{'contact':<11}{'hinges':>6} {'CPU [s]':>8} {'RTF CPU':>8}  {'road':>6} {'master':>7} "
+          f"{'of it doStep':>12} {'us/step':>8} {'lost %':>7}")
     for contact in ("pinned", "bilateral", "unilateral"):
         for n in (6, 18):
-            case = RideCase(hinges=n, speed_kmh=60.0, road_class="C", seed=1, duration_s=dur, contact=contact,
-                            **STUDY_ROAD)
-            t0, c0 = time.perf_counter(), time.process_time()
-            r = run_case(case, fmu)
-            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-            print(f"   {contact:<11} {n:>6} {wall:>9.2f} {cpu:>8.2f} {dur / wall:>9.1f} {dur / cpu:>8.1f} "
-                  f"{100 * r.row['contact_loss_share']:>7.1f}")
+            for wheel in ("native", "python"):
+                case = RideCase(hinges=n, speed_kmh=60.0, road_class="C", seed=1, duration_s=dur, contact=contact,
+                                wheel=wheel, **STUDY_ROAD)
+                tot, road, loop, step, row = _split_case(case, fmu)
+                print(f"   {wheel:<7}{contact:<11}{n:>6} {tot:>8.2f} {dur / tot:>8.1f}  {road:>6.2f} {loop:>7.2f} "
+                      f"{step:>12.2f} {1e6 * loop / (dur / case.dt):>8.1f} {100 * row['contact_loss_share']:>7.1f}")
+    print("   (road: synthesis, patch, envelope; master: vehicle.master.cosimulate; doStep: the wheel's own step "
+          "inside it, the rest is the Python master: strut, body step, inputs/outputs through ctypes)")
     seeds, sdur = ([1, 2], 2.0) if quick else ([1, 2, 3, 4, 5], 10.0)
-    cases = make_cases([6, 9, 12, 18], [40.0], ["B", "C"], seeds, duration_s=sdur, **STUDY_ROAD)
-    t0, c0 = time.perf_counter(), _cpu()
-    run_sweep(cases, fmu, workers=2, progress=False)
-    wall, cpu = time.perf_counter() - t0, _cpu() - c0
-    scale = (5 * 10.0) / (len(seeds) * sdur)
-    print(f"   default study ({len(cases)} cases of {sdur:g} s, 2 workers): wall {wall:.0f} s, CPU {cpu:.0f} s"
-          + (f"; the full one (x{scale:g} simulated time) about {scale * wall:.0f} s wall, {scale * cpu:.0f} s CPU"
-             if scale != 1 else "") + " (target: 600 s wall)")
+    for wheel in ("native",) if quick else ("native", "python"):
+        cases = make_cases([6, 9, 12, 18], [40.0], ["B", "C"], seeds, duration_s=sdur, wheel=wheel, **STUDY_ROAD)
+        t0, c0 = time.perf_counter(), _cpu()
+        run_sweep(cases, fmu, workers=2, progress=False)
+        wall, cpu = time.perf_counter() - t0, _cpu() - c0
+        scale = (5 * 10.0) / (len(seeds) * sdur)
+        print(f"   default study, {wheel} wheel ({len(cases)} cases of {sdur:g} s, 2 workers, native builds "
+              f"included): wall {wall:.0f} s, CPU {cpu:.0f} s"
+              + (f"; the full one (x{scale:g} simulated time) about {scale * wall:.0f} s wall, {scale * cpu:.0f} s CPU"
+                 if scale != 1 else "") + " (target: 600 s wall)")
     return 0
 
 

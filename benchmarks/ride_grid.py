@@ -38,6 +38,8 @@ FULL = {"speeds": [20.0, 40.0, 60.0, 80.0], "classes": ["A", "B", "C", "D"],
 REDUCED = {"speeds": [20.0, 60.0], "classes": ["B", "C"], "presets": ["passenger_car", "special_vehicle"],
            "treads": [1e7], "contacts": ["bilateral", "unilateral"], "hinges": [6, 12, 18], "seeds": [1, 2, 3, 4],
            "duration": 6.0}
+#: road classes run first (those of ``mew ride``'s default study): a run cut short has them complete
+FIRST_CLASSES = ("B", "C")
 #: CPU seconds per simulated second of one case at 1 ms, pythonfmu wheel (measured here, loaded machine,
 #: 12 hinges, class C 60 km/h, 10 s: unilateral 1.7 s, bilateral 1.2 s, pinned 4.7 s of CPU)
 CPU_PER_SIM_S = {"pinned": 0.47, "bilateral": 0.12, "unilateral": 0.17}
@@ -49,9 +51,10 @@ NATIVE_BUILD_CPU_S = 1.2
 
 
 def grid_cases(g: dict, wheel: str = "python", keep_trace: bool = True) -> list[RideCase]:
-    """The cases of grid ``g`` (pinned has no tread: one tread value for it), cell after cell: the first
-    tread value (with pinned) for every preset, then the next, and within that preset, contact, class,
-    speed (so a partial run has whole cells of both cars); ``wheel`` of every case."""
+    """The cases of grid ``g`` (pinned has no tread: one tread value for it), cell after cell: classes
+    :data:`FIRST_CLASSES` first, in them the first tread value (with pinned) for every preset, then the
+    next, then the other classes likewise; within a block preset, contact, class, speed (so a partial run
+    has whole cells of both cars and every contact mode); ``wheel`` of every case."""
     out = []
     for pname in g["presets"]:
         pr = load_preset(pname)  # unknown preset: MewInputError naming it
@@ -68,9 +71,11 @@ def grid_cases(g: dict, wheel: str = "python", keep_trace: bool = True) -> list[
                                                     tread_damping=pr.tread_damping, car=pr.car, preset=pr.name,
                                                     keep_trace=keep_trace and i == 0, wheel=wheel,
                                                     **STUDY_ROAD))
-    # the first tread value (and pinned) of every preset before the second: a partial run covers both cars
+    # priority for a partial run: the default study's classes (B, C) before the others, and within them the
+    # first tread value (and pinned) of every preset before the second, so it covers both cars and all modes
     rank = {float(k): i for i, k in enumerate(g["treads"])}
-    return sorted(out, key=lambda c: 0 if c.contact == "pinned" else rank[float(c.tread_stiffness)])
+    return sorted(out, key=lambda c: (c.road_class not in FIRST_CLASSES,
+                                      0 if c.contact == "pinned" else rank[float(c.tread_stiffness)]))
 
 
 def estimate_cpu_s(cases: list[RideCase]) -> float:
