@@ -40,6 +40,8 @@ REDUCED = {"speeds": [20.0, 60.0], "classes": ["B", "C"], "presets": ["passenger
            "duration": 6.0}
 #: road classes run first (those of ``mew ride``'s default study): a run cut short has them complete
 FIRST_CLASSES = ("B", "C")
+#: and in them these speeds [km/h] first (the low end, where the issue saw the ranking reverse, and 60)
+FIRST_SPEEDS = (20.0, 60.0)
 #: CPU seconds per simulated second of one case at 1 ms, pythonfmu wheel (measured here, loaded machine,
 #: 12 hinges, class C 60 km/h, 10 s: unilateral 1.7 s, bilateral 1.2 s, pinned 4.7 s of CPU)
 CPU_PER_SIM_S = {"pinned": 0.47, "bilateral": 0.12, "unilateral": 0.17}
@@ -52,7 +54,7 @@ NATIVE_BUILD_CPU_S = 1.2
 
 def grid_cases(g: dict, wheel: str = "python", keep_trace: bool = True) -> list[RideCase]:
     """The cases of grid ``g`` (pinned has no tread: one tread value for it), cell after cell: classes
-    :data:`FIRST_CLASSES` first, in them the first tread value (with pinned) for every preset, then the
+    :data:`FIRST_CLASSES` at :data:`FIRST_SPEEDS` first, in them the first tread value (with pinned) for every preset, then the
     next, then the other classes likewise; within a block preset, contact, class, speed (so a partial run
     has whole cells of both cars and every contact mode); ``wheel`` of every case."""
     out = []
@@ -74,7 +76,7 @@ def grid_cases(g: dict, wheel: str = "python", keep_trace: bool = True) -> list[
     # priority for a partial run: the default study's classes (B, C) before the others, and within them the
     # first tread value (and pinned) of every preset before the second, so it covers both cars and all modes
     rank = {float(k): i for i, k in enumerate(g["treads"])}
-    return sorted(out, key=lambda c: (c.road_class not in FIRST_CLASSES,
+    return sorted(out, key=lambda c: (c.road_class not in FIRST_CLASSES, float(c.speed_kmh) not in FIRST_SPEEDS,
                                       0 if c.contact == "pinned" else rank[float(c.tread_stiffness)]))
 
 
