@@ -29,7 +29,7 @@ from pathlib import Path
 
 from mew.errors import MewInputError
 from vehicle.presets import load_preset
-from vehicle.study import STUDY_ROAD, RideCase, run_sweep, summarize, write_outputs
+from vehicle.study import STUDY_ROAD, RideCase, run_case_row, run_sweep, summarize, write_outputs
 
 FULL = {"speeds": [20.0, 40.0, 60.0, 80.0], "classes": ["A", "B", "C", "D"],
         "presets": ["passenger_car", "special_vehicle"], "treads": [1e7, 5e6],
@@ -116,13 +116,6 @@ def read_rows(path: Path) -> list[dict]:
     return rows
 
 
-def _row_only(case: RideCase) -> dict:
-    """Worker: run one case, return its metric row only (no traces, no PSD shipped back)."""
-    from vehicle.study import run_case
-
-    return run_case(case, None).row
-
-
 def run_streaming(cases: list[RideCase], rows_path: Path, workers: int) -> list[dict]:
     """Run the cases not yet in ``rows_path`` on ``workers`` processes, appending each metric row to it (one
     JSON line, flushed) as it completes, so a killed or timed-out run keeps every finished case and a
@@ -134,12 +127,19 @@ def run_streaming(cases: list[RideCase], rows_path: Path, workers: int) -> list[
     todo = [c for c in cases if case_key(c) not in done]
     print(f"{len(cases) - len(todo)} cases already in {rows_path}; running {len(todo)}", flush=True)
     rows_path.parent.mkdir(parents=True, exist_ok=True)
+    if rows_path.is_file() and rows_path.stat().st_size:
+        with open(rows_path, "rb") as fh:
+            fh.seek(-1, os.SEEK_END)
+            torn = fh.read(1) != b"\n"
+        if torn:  # a killed run's torn last line: end it, so the next row starts a line of its own
+            with open(rows_path, "a", encoding="utf-8") as fh:
+                fh.write("\n")
     t0 = time.perf_counter()
     with open(rows_path, "a", encoding="utf-8") as fh, ProcessPoolExecutor(max_workers=max(1, workers)) as ex:
         it = iter(todo)
         pending = set()
         for c in it:  # keep the queue short: cases start in grid order, so whole cells finish first
-            pending.add(ex.submit(_row_only, c))
+            pending.add(ex.submit(run_case_row, c))
             if len(pending) >= 4 * workers:
                 break
         n = 0
@@ -156,7 +156,7 @@ def run_streaming(cases: list[RideCase], rows_path: Path, workers: int) -> list[
                     print(f"  {n}/{len(todo)} cases, {el / 60:.1f} min, {el / n:.2f} s per case", flush=True)
                 nxt = next(it, None)
                 if nxt is not None:
-                    pending.add(ex.submit(_row_only, nxt))
+                    pending.add(ex.submit(run_case_row, nxt))
     keys = {case_key(c) for c in cases}
     return [r for r in read_rows(rows_path) if row_key(r) in keys]
 

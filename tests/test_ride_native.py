@@ -160,3 +160,38 @@ def test_parallel_native_builds_of_one_parameter_set_build_once(tmp_path):
     folder = fmu.parent
     assert sorted(p.name for p in folder.iterdir()) == ["MEWWheelNative2.fmu"]
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([folder.name, f"{folder.name}.lock"])
+
+
+def test_grid_rows_stream_resume_and_whole_cells(tmp_path, native_cache, capsys):
+    """benchmarks/ride_grid.py --rows: every finished case is a JSON line; a rerun after a cut (two rows
+    kept and a torn third line) runs only the missing cases and gives the same rows as the first run;
+    the summary takes complete cells only (a cell missing one case is left out)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("ride_grid", Path(__file__).parents[1] / "benchmarks" / "ride_grid.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    g = {"speeds": [40.0], "classes": ["B"], "presets": ["passenger_car"], "treads": [1e7], "contacts": ["unilateral"],
+         "hinges": [6, 18], "seeds": [1, 2], "duration": 2.0}
+    cases = mod.grid_cases(g, "native", keep_trace=False)
+    rows_file = tmp_path / "rows.jsonl"
+    first = mod.run_streaming(cases, rows_file, 1)
+    assert len(first) == 4 and len(mod.complete_cells(first, g)) == 4
+    lines = rows_file.read_text().splitlines()
+    rows_file.write_text("\n".join(lines[:2]) + "\n" + lines[2][:40])  # cut: two rows and a torn line
+    assert len(mod.complete_cells(mod.read_rows(rows_file), g)) == 0  # the cell is incomplete: left out
+    again = mod.run_streaming(cases, rows_file, 1)
+    assert "2 cases already" in capsys.readouterr().out
+    key = lambda r: mod.row_key(r)  # noqa: E731
+    a = {key(r): r["awk_rms"] for r in first}
+    b = {key(r): r["awk_rms"] for r in again}
+    assert a == b  # the same cases, the same numbers (deterministic roads and wheel)
+    res = tmp_path / "res" / "ride_grid.json"
+    assert mod.main(["--speeds", "40", "--classes", "B", "--presets", "passenger_car", "--treads", "1e7",
+                     "--contacts", "unilateral", "--hinges", "6", "18", "--seeds", "1", "2", "--duration", "2",
+                     "--rows", str(rows_file), "--summarize-only", "--results", str(res)]) == 0
+    import json
+
+    doc = json.loads(res.read_text())
+    assert doc["n_cells"] == 1 and doc["cells"][0]["per_hinges"]["6"]["n"] == 2
+    assert len(res.with_suffix(".csv").read_text().splitlines()) == 3  # header + one line per hinge count

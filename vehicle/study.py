@@ -376,6 +376,12 @@ def run_case(case: RideCase, wheel: str | Path | bytes | None = STATESPACE) -> C
     return CaseResult(case, row, f, p, trace, pw)
 
 
+def run_case_row(case: RideCase, wheel: str | Path | bytes | None = None) -> dict[str, Any]:
+    """:func:`run_case`'s metric row only (a worker's small return: no PSD, no traces shipped back);
+    ``wheel`` as there (unused by a native case)."""
+    return run_case(case, STATESPACE if wheel is None else wheel).row
+
+
 # --------------------------------------------------------------------------------------------------
 # sweeps
 # --------------------------------------------------------------------------------------------------
