@@ -259,7 +259,14 @@ def main(argv: list[str] | None = None) -> int:
                     help="write the per-cell summary of the complete cells (JSON, and CSV beside it), e.g. "
                          "benchmarks/results/ride_grid.json")
     ap.add_argument("--summarize-only", action="store_true", help="with --rows: summarise the file, run nothing")
+    ap.add_argument("--markdown", type=Path, default=None,
+                    help="print the README tables of a per-cell results JSON (e.g. benchmarks/results/ride_grid.json)")
     a = ap.parse_args(argv)
+    if a.markdown is not None:
+        import json
+
+        print(markdown(json.loads(a.markdown.read_text(encoding="utf-8"))))
+        return 0
     g = dict(REDUCED if a.reduced else FULL)
     for k in ("speeds", "treads", "classes", "presets", "contacts", "hinges", "seeds", "duration"):
         if getattr(a, k) is not None:
@@ -305,6 +312,57 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     return 0
+
+
+def markdown(results: dict) -> str:
+    """README tables from a per-cell results JSON (:func:`write_cell_results`): per (preset, contact, tread)
+    row and (class, speed) column, fewest vs most hinges Wk RMS difference in % of the most-hinges mean
+    with its 95 % paired interval (bold: clear of 0) and the ranking; then per row the pairwise verdicts
+    over all pairs and cells, contact-loss share, DLC, travel and rattle space (ranges over the cells)."""
+    cells = results["cells"]
+    cols = sorted({(c["road_class"], float(c["speed_kmh"])) for c in cells})
+    rows = sorted({(c["preset"], c["contact"], float(c["tread_stiffness"])) for c in cells},
+                  key=lambda r: (r[0], ("pinned", "bilateral", "unilateral").index(r[1]), -r[2]))
+    at = {(c["preset"], c["contact"], float(c["tread_stiffness"]), c["road_class"], float(c["speed_kmh"])): c for c in cells}
+
+    def name(r):
+        return f"{r[0].replace('_', ' ')}, {r[1]}" + (f" {r[2]:.0e}" if r[2] else "")
+
+    out = ["| preset, contact, tread N/m | " + " | ".join(f"{k} {v:g} km/h" for k, v in cols) + " |",
+           "|---|" + "---|" * len(cols)]
+    for r in rows:
+        line = []
+        for k, v in cols:
+            c = at.get((*r, k, v))
+            if c is None:
+                line.append("-")
+                continue
+            hs = sorted(int(h) for h in c["per_hinges"])
+            e = next(x for x in c["pairwise"] if x["fewer"] == hs[0] and x["more"] == hs[-1])
+            txt = f"{e['diff_pct']:+.1f} [{e['ci_pct'][0]:+.1f}, {e['ci_pct'][1]:+.1f}]"
+            line.append((f"**{txt}**" if e["verdict"] != "not distinguished" else txt) + f"<br>{c['ranking']}")
+        out.append(f"| {name(r)} | " + " | ".join(line) + " |")
+    out += ["", "| preset, contact, tread N/m | pairs: fewer better / more better / n.d. | off the ground, fewest / most "
+            "hinges | DLC fewest / most | travel RMS mm | travel max mm | rattle space used | largest seed scatter |",
+            "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        cs = [c for (p_, ct, t, _, _), c in at.items() if (p_, ct, t) == r]
+        pw = [e for c in cs for e in c["pairwise"]]
+        n = {v: sum(e["verdict"] == v for e in pw) for v in ("lower", "higher", "not distinguished")}
+
+        def rng(key, h=None, scale=1.0, fmt=".2f", cs=cs):
+            vals = [scale * c["per_hinges"][str(h if h is not None else hh)][key] for c in cs
+                    for hh in ([h] if h is not None else [int(x) for x in c["per_hinges"]])]
+            return f"{min(vals):{fmt}}-{max(vals):{fmt}}"
+
+        hs = sorted(int(h) for h in cs[0]["per_hinges"])
+        scat = max(ph["scatter_of_mean"] or 0.0 for c in cs for ph in c["per_hinges"].values())
+        out.append(f"| {name(r)} | {n['lower']} / {n['higher']} / {n['not distinguished']} | "
+                   f"{rng('contact_loss_share', hs[0], 100, '.0f')} / {rng('contact_loss_share', hs[-1], 100, '.0f')} % | "
+                   f"{rng('dlc', hs[0])} / {rng('dlc', hs[-1])} | {rng('travel_rms', None, 1e3, '.1f')} | "
+                   f"{rng('travel_max_max', None, 1e3, '.1f')} | {rng('rattle_used_max', None, 100, '.0f')} % | "
+                   f"{100 * scat:.2f} % |")
+    return "\n".join(out)
 
 
 def _streamed(a: argparse.Namespace, g: dict, cases: list[RideCase]) -> int:
