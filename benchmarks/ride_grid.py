@@ -162,14 +162,43 @@ def run_streaming(cases: list[RideCase], rows_path: Path, workers: int) -> list[
 
 
 def complete_cells(rows: list[dict], g: dict) -> list[dict]:
-    """The rows of the cells that have every hinge count on every seed (a partial run's whole cells)."""
+    """The rows of the cells that have every hinge count on every seed of the grid (a partial run's whole
+    cells); a cell topped up with more seeds (:func:`top_up_cases`) keeps the extra seeds that every
+    hinge count has."""
     from vehicle.study import cell_of
 
-    need = len(g["hinges"]) * len(g["seeds"])
     by: dict[tuple, list[dict]] = {}
     for r in rows:
         by.setdefault(cell_of(r), []).append(r)
-    return [r for rs in by.values() if len({(x["hinges"], x["seed"]) for x in rs}) == need for r in rs]
+    out = []
+    for rs in by.values():
+        seeds = [{int(x["seed"]) for x in rs if int(x["hinges"]) == h} for h in g["hinges"]]
+        common = set.intersection(*seeds)
+        if set(g["seeds"]) <= common:
+            out.extend(x for x in rs if int(x["seed"]) in common)
+    return out
+
+
+def top_up_cases(cases: list[RideCase], doc: dict, limit: float, extra_seeds: list[int]) -> list[RideCase]:
+    """Cases with ``extra_seeds`` for the cells of ``doc`` (a summary) whose largest seed scatter of a mean
+    Wk RMS exceeds ``limit`` [-]: the same cell, every hinge count, the new seeds (record length kept)."""
+    import dataclasses
+
+    from vehicle.study import cell_of
+
+    over = set()
+    for grp in doc["groups"]:
+        if max((p["scatter_of_mean"] or 0.0) for p in grp["per_hinges"].values()) > limit:
+            over.add(tuple(grp[k] for k in ("preset", "body_mass", "contact", "tread_stiffness", "road_class",
+                                            "speed_kmh")))
+    seen, out = set(), []
+    for c in cases:
+        cell = cell_of({"preset": c.preset, "body_mass": c.car.body_mass, "contact": c.contact,
+                        "tread_stiffness": c.tread_stiffness, "road_class": c.road_class, "speed_kmh": c.speed_kmh})
+        if cell in over and (cell, c.hinges) not in seen:
+            seen.add((cell, c.hinges))
+            out.extend(dataclasses.replace(c, seed=s, keep_trace=False) for s in extra_seeds)
+    return out
 
 
 def write_cell_results(doc: dict, g: dict, path: Path, meta: dict) -> None:
@@ -259,6 +288,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="write the per-cell summary of the complete cells (JSON, and CSV beside it), e.g. "
                          "benchmarks/results/ride_grid.json")
     ap.add_argument("--summarize-only", action="store_true", help="with --rows: summarise the file, run nothing")
+    ap.add_argument("--top-up", type=float, default=None, metavar="PCT",
+                    help="with --rows: first run --extra-seeds for the complete cells whose seed scatter of a mean "
+                         "Wk RMS exceeds PCT %%")
+    ap.add_argument("--extra-seeds", type=int, nargs="+", default=[9, 10, 11, 12])
     ap.add_argument("--markdown", type=Path, default=None,
                     help="print the README tables of a per-cell results JSON (e.g. benchmarks/results/ride_grid.json)")
     a = ap.parse_args(argv)
@@ -369,7 +402,14 @@ def _streamed(a: argparse.Namespace, g: dict, cases: list[RideCase]) -> int:
     """``--rows``: run (or with ``--summarize-only`` just read) the grid through the rows file, then print
     and write the summary of its complete cells."""
     t0 = time.perf_counter()
-    if a.summarize_only:
+    if a.top_up is not None:
+        first, _ = summarize(complete_cells(read_rows(a.rows), g))
+        extra = top_up_cases(cases, first, a.top_up / 100, a.extra_seeds)
+        print(f"top-up: {len(extra) // (len(g['hinges']) * len(a.extra_seeds))} cells above {a.top_up:g} % get seeds "
+              f"{' '.join(map(str, a.extra_seeds))}")
+        run_streaming(extra, a.rows, a.workers)
+        cases = cases + extra
+    if a.summarize_only or a.top_up is not None:
         keys = {case_key(c) for c in cases}
         rows = [r for r in read_rows(a.rows) if row_key(r) in keys]
     else:

@@ -186,6 +186,13 @@ def test_grid_rows_stream_resume_and_whole_cells(tmp_path, native_cache, capsys)
     a = {key(r): r["awk_rms"] for r in first}
     b = {key(r): r["awk_rms"] for r in again}
     assert a == b  # the same cases, the same numbers (deterministic roads and wheel)
+    from vehicle.study import summarize
+
+    doc, _ = summarize(mod.complete_cells(again, g))
+    scat = max(p["scatter_of_mean"] for p in doc["groups"][0]["per_hinges"].values())
+    extra = mod.top_up_cases(cases, doc, 0.5 * scat, [3])  # the cell is above half its own scatter: topped up
+    assert sorted((c.hinges, c.seed) for c in extra) == [(6, 3), (18, 3)]
+    assert mod.top_up_cases(cases, doc, 2 * scat, [3]) == []
     res = tmp_path / "res" / "ride_grid.json"
     assert mod.main(["--speeds", "40", "--classes", "B", "--presets", "passenger_car", "--treads", "1e7",
                      "--contacts", "unilateral", "--hinges", "6", "18", "--seeds", "1", "2", "--duration", "2",
