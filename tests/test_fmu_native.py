@@ -835,7 +835,8 @@ def test_ride_study_case_through_the_native_fmu_equals_the_pythonfmu_fmu(pythonf
     fmu = native_wheel_fmu(case.hinges, load, case.speed_kmh, build_dir=tmp_path, **kw)
     mtime = fmu.stat().st_mtime_ns
     NativeWheel.for_parameters(case.hinges, load, case.speed_kmh, build_dir=tmp_path, **kw).close()
-    assert fmu.stat().st_mtime_ns == mtime and len(list(tmp_path.iterdir())) == 1  # cached, one build
+    # cached, one build (one build folder; its lock file beside it, vehicle.slaves.native_wheel_fmu)
+    assert fmu.stat().st_mtime_ns == mtime and len([p for p in tmp_path.iterdir() if p.is_dir()]) == 1
     assert want["awk_rms"] > 0.1 and want["dlc"] > 0.05  # the road shakes the car and loads the wheel
     assert set(want) - set(got) == {"wall_s"}
     for key, a in got.items():
