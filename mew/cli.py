@@ -66,8 +66,8 @@ FORCE_HELP = ("replace an existing non-empty --out that is not a previous result
 
 RIDE_LIMITS = ("limits: hinges 3..1000, --speed-kmh 0 < v <= 500, --body-mass 1..1e4 kg, --spring 1..1e8 N/m, "
                "--damper 0..1e7 N s/m, --tread-stiffness 1..1e10 N/m, road CSV <= 50 MB; the sweep is refused "
-               "(exit 2) before it starts when its estimate (400 B and 2e-4 s per step and case, 200 B per 2 cm of "
-               "road) exceeds 4 GB of memory (or half of the memory available) or 8 hours. A non-empty --out "
+               "(exit 2) before it starts when its estimate (400 B and 2e-4 s per step and case on the pythonfmu "
+               "wheel, 5e-5 s on the native one plus 3 s per native build, 200 B per 2 cm of road) exceeds 4 GB of memory (or half of the memory available) or 8 hours. A non-empty --out "
                "that is not a previous mew ride result is refused unless --force; inputs are never replaced.")
 DIAGNOSE_LIMITS = ("limits: at most 200 runs, 256 sensors, 2000 mode rows per run and 5000 in all, 200 MB per data "
                    "file; refused (exit 2) before loading when the estimate (10x the data size in memory, 15 s per "
