@@ -402,6 +402,7 @@ def _streamed(a: argparse.Namespace, g: dict, cases: list[RideCase]) -> int:
     """``--rows``: run (or with ``--summarize-only`` just read) the grid through the rows file, then print
     and write the summary of its complete cells."""
     t0 = time.perf_counter()
+    all_cells = len(cases) // (len(g["hinges"]) * len(g["seeds"]))
     if a.top_up is not None:
         first, _ = summarize(complete_cells(read_rows(a.rows), g))
         extra = top_up_cases(cases, first, a.top_up / 100, a.extra_seeds)
@@ -410,7 +411,11 @@ def _streamed(a: argparse.Namespace, g: dict, cases: list[RideCase]) -> int:
         run_streaming(extra, a.rows, a.workers)
         cases = cases + extra
     if a.summarize_only or a.top_up is not None:
-        keys = {case_key(c) for c in cases}
+        import dataclasses
+
+        # the grid's cases and, for any cell, the extra seeds a top-up may have run
+        keys = {case_key(c) for c in cases} | {case_key(dataclasses.replace(c, seed=s)) for c in cases
+                                                if c.seed == g["seeds"][0] for s in a.extra_seeds}
         rows = [r for r in read_rows(a.rows) if row_key(r) in keys]
     else:
         rows = run_streaming(cases, a.rows, a.workers)
@@ -423,7 +428,6 @@ def _streamed(a: argparse.Namespace, g: dict, cases: list[RideCase]) -> int:
     print()
     print("\n".join(doc["conclusion"]["text"]))
     n_cells = len(doc["groups"])
-    all_cells = len(cases) // (len(g["hinges"]) * len(g["seeds"]))
     cpu_cases = sum(float(r["wall_s"]) for r in full)
     print(f"\n{len(full)} cases in {n_cells} complete cells of {all_cells} in the grid; sum of case wall times "
           f"{cpu_cases:.0f} s ({cpu_cases / max(1, len(full)):.2f} s per {g['duration']:g} s case)"
