@@ -60,6 +60,18 @@ typedef struct {           /* closed-form factors of one model over one time spa
     double E[MEW_KMAX * MEW_KMAX], P[MEW_KMAX * MEW_KMAX]; /* cluster expm(S t) and int_0^t expm(S s) ds */
 } mew_factors_t;
 
+/* The event function over one whole communication step at its K sample instants, per model, as a table
+ * (built once per step size): e(t_s) = E0 + row_s[0..N) . v + row_s[N..N+k) . fc with v = (w0 of the
+ * cluster, w0 - weq of the other modes) and E0 the event function at the equilibrium, so a sample costs one
+ * dot product of N + k instead of advancing all N states and evaluating e (the same numbers up to rounding) */
+#define MEW_ETAB_MAX 512
+#define MEW_ETAB_W (MEW_N + (MEW_KMAX > 0 ? MEW_KMAX : 1))
+typedef struct {
+    double T;
+    int K, valid;
+    double row[MEW_ETAB_MAX * MEW_ETAB_W];
+} mew_etab_t;
+
 typedef void (*mew_log_fn)(void *inst, int status, const char *category, const char *message);
 
 typedef struct {
@@ -88,6 +100,7 @@ typedef struct {
     int cache_valid[2];
     mew_factors_t sub[2];  /* factors over one sub-sample of the event search, per model (cached like cache[]) */
     int sub_valid[2];
+    mew_etab_t etab[2];    /* the event function at the samples of a whole step, per model */
     double weq[MEW_N], fc[MEW_KMAX];
 } mew_inst_t;
 
@@ -320,9 +333,60 @@ static int mew_contact_lost(mew_inst_t *c) {
  * been > MEW_GUARD_TOL since it was entered (so an event at a switch instant cannot chatter); *armed
  * is updated either way.  check_start: test e at t = 0 with the inputs just set (start of a step):
  * an event there if e <= 0 and (armed or e < -MEW_GUARD_TOL). */
+/* the event inside [ta, tb] (e(ta) = ea > 0 >= e(tb) = eb): Illinois false position on the exact solution from w0 */
+static int mew_bracket(const mew_model_t *M, const double *w0, const double *u, const double *weq, const double *fc,
+                       double ta, double tb, double ea, double eb, double *tau) {
+    double lo = ta, hi = tb, flo = ea, fhi = eb, w[MEW_N];
+    int side = 0;
+    mew_factors_t G;
+    for (int it = 0; it < 200 && hi - lo > 1e-15 * (hi > 1e-300 ? hi : 1e-300); ++it) {
+        double tm = (flo * hi - fhi * lo) / (flo - fhi);
+        if (!(tm > lo && tm < hi) || it % 8 == 7) tm = 0.5 * (lo + hi);
+        mew_factors(M, tm, &G);
+        mew_apply(M, &G, weq, fc, w0, w);
+        double fm = mew_event(M, w, u);
+        if (fm <= 0.0) {
+            hi = tm; fhi = fm;
+            if (side == -1) flo *= 0.5;
+            side = -1;
+        } else {
+            lo = tm; flo = fm;
+            if (side == 1) fhi *= 0.5;
+            side = 1;
+        }
+    }
+    *tau = hi;
+    return 1;
+}
+
+static void mew_etab_build(const mew_model_t *M, double T, int K, mew_etab_t *tb) {
+    const int k = M->k, r = M->r, q = M->q;
+    const double dt = T / K;
+    for (int s = 1; s <= K; ++s) {
+        mew_factors_t F;
+        double *row = tb->row + (size_t)(s - 1) * MEW_ETAB_W;
+        mew_factors(M, (s == K) ? T : s * dt, &F);
+        for (int j = 0; j < k; ++j) { /* cluster: g_c . (E w0_c + P fc) */
+            double a = 0.0, b = 0.0;
+            for (int i = 0; i < k; ++i) { a += M->g[i] * F.E[i * k + j]; b += M->g[i] * F.P[i * k + j]; }
+            row[j] = a;
+            row[MEW_N + j] = b;
+        }
+        for (int j = k; j < k + r; ++j) row[j] = M->g[j] * F.f[j];
+        for (int j = k + r; j < k + r + 2 * q; j += 2) {
+            double cs = F.f[j], sn = F.f[j + 1], ga = M->g[j], gb = M->g[j + 1];
+            row[j] = ga * cs + gb * sn;
+            row[j + 1] = -ga * sn + gb * cs;
+        }
+    }
+    tb->T = T;
+    tb->K = K;
+    tb->valid = 1;
+}
+
 static int mew_find_event(const mew_model_t *M, const double *w0, const double *u, const double *weq,
                           const double *fc, double T, int check_start, int *armed, double *tau,
-                          mew_factors_t *sub, int *sub_valid) {
+                          mew_factors_t *sub, int *sub_valid, mew_etab_t *tab) {
     if (check_start) {
         double e0 = mew_event(M, w0, u);
         if (e0 <= 0.0 && (*armed || e0 < -MEW_GUARD_TOL)) { *tau = 0.0; return 1; }
@@ -366,6 +430,25 @@ static int mew_find_event(const mew_model_t *M, const double *w0, const double *
     if (K < 4) K = 4;
     if (K > MEW_MAX_SAMPLES) K = MEW_MAX_SAMPLES;
     double dt = T / K, wa[MEW_N], wb[MEW_N], ta = 0.0, ea = mew_event(M, w0, u);
+    if (tab && K <= MEW_ETAB_MAX) { /* a whole step: the tabulated event function (mew_etab_t) */
+        const int k = M->k;
+        double v[MEW_N], e0 = M->g0;
+        if (!tab->valid || tab->T != T || tab->K != K) mew_etab_build(M, T, K, tab);
+        for (int j = 0; j < MEW_NU; ++j) e0 += M->gd[j] * u[j];
+        for (int j = 0; j < k; ++j) v[j] = w0[j];
+        for (int j = k; j < MEW_N; ++j) { v[j] = w0[j] - weq[j]; e0 += M->g[j] * weq[j]; }
+        for (int s = 1; s <= K; ++s) {
+            const double *row = tab->row + (size_t)(s - 1) * MEW_ETAB_W;
+            double tb = (s == K) ? T : s * dt, eb = e0;
+            for (int j = 0; j < MEW_N; ++j) eb += row[j] * v[j];
+            for (int j = 0; j < k; ++j) eb += row[MEW_N + j] * fc[j];
+            if (*armed && eb <= 0.0 && ea > 0.0) return mew_bracket(M, w0, u, weq, fc, ta, tb, ea, eb, tau);
+            if (eb > MEW_GUARD_TOL) *armed = 1;
+            ta = tb;
+            ea = eb;
+        }
+        return 0;
+    }
     /* the sub-sample factors depend on the model and dt only: computed once per step size (every step of
      * a run has the same dt) instead of every step -- the same numbers, so the same result to the bit */
     if (!*sub_valid || sub->t != dt) {
@@ -378,30 +461,7 @@ static int mew_find_event(const mew_model_t *M, const double *w0, const double *
         double tb = (s == K) ? T : s * dt, eb;
         mew_apply(M, F, weq, fc, wa, wb);
         eb = mew_event(M, wb, u);
-        if (*armed && eb <= 0.0 && ea > 0.0) {
-            /* bracket [ta, tb]: Illinois false position on the exact solution from w0 */
-            double lo = ta, hi = tb, flo = ea, fhi = eb, w[MEW_N];
-            int side = 0;
-            mew_factors_t G;
-            for (int it = 0; it < 200 && hi - lo > 1e-15 * (hi > 1e-300 ? hi : 1e-300); ++it) {
-                double tm = (flo * hi - fhi * lo) / (flo - fhi);
-                if (!(tm > lo && tm < hi) || it % 8 == 7) tm = 0.5 * (lo + hi);
-                mew_factors(M, tm, &G);
-                mew_apply(M, &G, weq, fc, w0, w);
-                double fm = mew_event(M, w, u);
-                if (fm <= 0.0) {
-                    hi = tm; fhi = fm;
-                    if (side == -1) flo *= 0.5;
-                    side = -1;
-                } else {
-                    lo = tm; flo = fm;
-                    if (side == 1) fhi *= 0.5;
-                    side = 1;
-                }
-            }
-            *tau = hi;
-            return 1;
-        }
+        if (*armed && eb <= 0.0 && ea > 0.0) return mew_bracket(M, w0, u, weq, fc, ta, tb, ea, eb, tau);
         if (eb > MEW_GUARD_TOL) *armed = 1;
         memcpy(wa, wb, sizeof wa);
         ta = tb;
@@ -457,6 +517,7 @@ static void mew_reset_dyn(mew_inst_t *c) {
     c->y_stale = 1;
     c->cache_valid[0] = c->cache_valid[1] = 0;
     c->sub_valid[0] = c->sub_valid[1] = 0;
+    c->etab[0].valid = c->etab[1].valid = 0;
 }
 
 static mew_inst_t *mew_new(const char *name, int logging_on, mew_log_fn log, void *host) {
@@ -523,7 +584,7 @@ static int mew_do_step(mew_inst_t *c, double t, double h) {
         double rest = h - done, tau = 0.0;
         mew_forcing(M, c->d.u, c->weq, c->fc);
         int hit = mew_find_event(M, w, c->d.u, c->weq, c->fc, rest, check_start, &armed, &tau, &c->sub[mode],
-                                 &c->sub_valid[mode]);
+                                 &c->sub_valid[mode], done == 0.0 ? &c->etab[mode] : NULL);
         if (!hit) {
             const mew_factors_t *F;
             mew_factors_t G;
