@@ -4,8 +4,8 @@ same cases on every run, about 15 s in all on the 2-core machine).
 
 Every case must end in exit 0 or a clean exit 2 (exactly one line ``mew: error: ...``, no
 traceback), and a failed case must leave every file of its sandbox as it was (nothing written,
-nothing deleted). ``mew ride`` never simulates here: ``MEW_WHEEL_FMU`` names a missing file, so a
-valid sweep stops with a clean exit 2 after all its checks. The data content of UFF and CSV files is
+nothing deleted). ``mew ride`` never simulates here: it runs with ``--wheel python`` and
+``MEW_WHEEL_FMU`` names a missing file, so a valid sweep stops with a clean exit 2 after all its checks. The data content of UFF and CSV files is
 fuzzed by the data-quality tests (another file); here the CSV time column and file structure only.
 """
 
@@ -244,8 +244,10 @@ def test_fuzz_road_profiles(sandbox: Path, capsys) -> None:
         p.write_bytes(_road(rng))
         out = rng.choice([sandbox / "ride_out", roads, sandbox / "user"])
         before = tree(sandbox)
+        # --wheel python: the pythonfmu FMU, which is missing here (the native default needs no file and
+        # would simulate a valid road)
         rc, err = run_cli(capsys, ["ride", "--road-csv", str(p), "--hinges", "12", "--speed-kmh", "40",
-                                   "--duration", "2", "--out", str(out)])
+                                   "--duration", "2", "--wheel", "python", "--out", str(out)])
         assert_clean(rc, err, (p.name, p.read_bytes()[:200], out))
         assert rc == 2  # never simulates: no FMU here
         assert tree(sandbox) == before
@@ -283,6 +285,9 @@ def _argv(rng: random.Random, sandbox: Path) -> list[str]:
         argv += ["--out", rng.choice(paths)]
     if cmd == "modes" and rng.random() < 0.5:
         argv += ["--harmonics", rng.choice(["0", "1", "201", "x", "20"])]
+    if cmd == "ride":
+        argv += ["--wheel", "python"]  # the missing pythonfmu FMU: a valid sweep stops with exit 2 (the native
+        # default needs no file and would simulate)
     return argv
 
 
