@@ -172,7 +172,7 @@ def test_grid_rows_stream_resume_and_whole_cells(tmp_path, native_cache, capsys)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     g = {"speeds": [40.0], "classes": ["B"], "presets": ["passenger_car"], "treads": [1e7], "contacts": ["unilateral"],
-         "hinges": [6, 18], "seeds": [1, 2], "duration": 2.0}
+         "hinges": [6, 18], "seeds": [1, 2], "duration": 1.6}
     cases = mod.grid_cases(g, "native", keep_trace=False)
     rows_file = tmp_path / "rows.jsonl"
     first = mod.run_streaming(cases, rows_file, 1)
@@ -195,7 +195,7 @@ def test_grid_rows_stream_resume_and_whole_cells(tmp_path, native_cache, capsys)
     assert mod.top_up_cases(cases, doc, 2 * scat, [3]) == []
     res = tmp_path / "res" / "ride_grid.json"
     assert mod.main(["--speeds", "40", "--classes", "B", "--presets", "passenger_car", "--treads", "1e7",
-                     "--contacts", "unilateral", "--hinges", "6", "18", "--seeds", "1", "2", "--duration", "2",
+                     "--contacts", "unilateral", "--hinges", "6", "18", "--seeds", "1", "2", "--duration", "1.6",
                      "--rows", str(rows_file), "--summarize-only", "--results", str(res)]) == 0
     import json
 
