@@ -38,6 +38,7 @@ import ctypes
 import sys
 import tempfile
 import time
+from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -127,8 +128,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="shorter runs (2 s) for a smoke test")
     ap.add_argument("--events", action="store_true", help="only the exact-event sections 5-8")
     ap.add_argument("--speed", action="store_true", help="only section 9 (real-time factor, default study time)")
-    ap.add_argument("--ref-duration", type=float, default=None,
-                    help="simulated seconds per event-reference run (default 3, quick 1.5; ~20 s wall per s)")
+    ap.add_argument("--only", default="5,6,7,8", help="with --events: the event sections to run, e.g. 7,8")
+    ap.add_argument("--full", action="store_true",
+                    help="sections 5-8 at full size (every cell and hinge count, records to 160 s, 10 reference runs)")
     a = ap.parse_args(argv)
     duration = 2.0 if a.quick else 10.0
     tmp = Path(tempfile.mkdtemp(prefix="mew_bench_ride_"))
@@ -150,7 +152,7 @@ def main(argv: list[str] | None = None) -> int:
         if fmu is None:
             print("no wheel FMU: the event sections need it")
             return 1
-        return events_sections(fmu, a.quick, a.ref_duration)
+        return events_sections(fmu, a.quick, a.full, a.only)
 
     # 1. accuracy vs step: class B at 30 km/h (the bilateral linear reference keeps contact there)
     print("1. co-simulation vs monolithic, RMS error of body acceleration (class B, 30 km/h, 12 hinges, "
@@ -237,7 +239,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"   {wheel_kind:<38} {us_wheel:8.1f} us/step")
     print(f"   ratio wheel / floor                    {us_wheel / us_empty:8.2f}")
     if fmu is not None:
-        rc_ev = events_sections(fmu, a.quick, a.ref_duration)
+        rc_ev = events_sections(fmu, a.quick, a.full)
         return rc_ev or speed_section(fmu, a.quick)
     return 0
 
@@ -321,71 +323,361 @@ def _pct(a: float, b: float) -> float:
     return 100.0 * (a - b) / b
 
 
-def events_sections(fmu: Path, quick: bool, ref_duration: float | None) -> int:
-    duration = 3.0 if quick else 10.0
-    discard = 0.5 if quick else 1.0
-    # 5. step-size convergence of the unilateral metrics
-    print(f"\n5. unilateral wheel FMU, exact events: 1 ms against 0.25 ms ({duration:g} s per run, "
-          f"{discard:g} s left out)")
-    print(f"   {'case':<22}{'Wk 1ms':>9}{'Wk .25ms':>10}{'chg %':>8}{'DLC 1ms':>9}{'DLC .25':>9}{'chg %':>8}"
-          f"{'loss %':>8}{'RTF 1ms':>9}")
-    worst = 0.0
-    for hinges, rc, v in ((6, "B", 40.0), (18, "B", 40.0), (6, "C", 40.0), (18, "C", 40.0), (12, "B", 60.0)):
-        case = RideCase(hinges=hinges, speed_kmh=v, road_class=rc, seed=1, duration_s=duration, discard_s=discard)
-        _, r1, wall = fmu_run(fmu, case, 1e-3)
-        _, r4, _ = fmu_run(fmu, case, 2.5e-4)
-        cw, cd = _pct(r1["awk_rms"], r4["awk_rms"]), _pct(r1["dlc"], r4["dlc"])
-        worst = max(worst, abs(cw), abs(cd))
-        loss = 100.0 * r4["contact_loss_s"] / (duration - discard)
-        print(f"   {case.label:<22}{r1['awk_rms']:>9.4f}{r4['awk_rms']:>10.4f}{cw:>8.2f}{r1['dlc']:>9.4f}"
-              f"{r4['dlc']:>9.4f}{cd:>8.2f}{loss:>8.1f}{duration / wall:>9.1f}")
-    print(f"   largest change {worst:.2f} % (target < 1 %); RTF = simulated / wall time of the master loop at 1 ms "
-          "(FMU load and initialisation excluded; target >= 50)")
-    # a wheel that flies half the time is sensitive to any perturbation (section 6: the event reference
-    # drifts apart as fast), so one long run's metric moves with the step like with a new road seed;
-    # over seeds the step's own effect is the mean paired difference
-    seeds = (1, 2, 3) if quick else (1, 2, 3, 4, 5)
-    dw, dd = [], []
-    for seed in seeds:
-        case = RideCase(hinges=18, speed_kmh=40.0, road_class="C", seed=seed, duration_s=duration, discard_s=discard)
-        r1, r4 = fmu_run(fmu, case, 1e-3)[1], fmu_run(fmu, case, 2.5e-4)[1]
-        dw.append(_pct(r1["awk_rms"], r4["awk_rms"]))
-        dd.append(_pct(r1["dlc"], r4["dlc"]))
-    for name, d in (("Wk RMS", np.array(dw)), ("DLC", np.array(dd))):
-        print(f"   N18_C_40kmh over seeds {seeds}: {name} 1 ms vs 0.25 ms paired change {d.mean():+.2f} % "
-              f"+- {d.std(ddof=1) / np.sqrt(d.size):.2f} % (SE); per seed {np.array2string(d, precision=2)}")
+# --------------------------------------------------------------------------------------------------
+# sections 5-8: exact contact events, chaos and converged statistics (issue 10, points 1 and 7)
+# --------------------------------------------------------------------------------------------------
+PRESETS = ("passenger_car", "special_vehicle")
+METRICS = (("awk_rms", "Wk RMS"), ("dlc", "DLC"), ("contact_loss_share", "loss share"))
 
-    # 6. 1e-9 relative road perturbations
+
+@cache
+def _preset(name: str):
+    from vehicle.presets import load_preset
+
+    return load_preset(name)
+
+
+def study_case(preset: str, road_class: str, speed_kmh: float, hinges: int, duration_s: float, *,
+               seed: int = 1, contact: str = "unilateral", **tread: float) -> RideCase:
+    """A unilateral cell of the study: the preset's corner and tread (``tread``: ``tread_stiffness`` /
+    ``tread_damping`` overrides), the study's road (wheel band, enveloped), 1 s left out."""
+    from vehicle.study import STUDY_ROAD
+
+    pr = _preset(preset)
+    return RideCase(hinges=hinges, speed_kmh=speed_kmh, road_class=road_class, seed=seed, duration_s=duration_s,
+                    discard_s=1.0, car=pr.car, contact=contact,
+                    tread_stiffness=tread.get("tread_stiffness", pr.tread_stiffness),
+                    tread_damping=tread.get("tread_damping", pr.tread_damping), preset=pr.name, **STUDY_ROAD)
+
+
+def native_run(case: RideCase, dt: float, road=None):
+    """``case`` through the native wheel FMU (:class:`vehicle.slaves.NativeWheel`, built once per parameter
+    set) at step ``dt`` [s] on ``road`` (default the case's): (RideResult, metric row, wall s of the loop)."""
+    from dataclasses import replace
+
+    from vehicle.slaves import NativeWheel
+    from vehicle.study import case_metrics
+
+    p = paper_wheel(case.hinges)
+    load = case.car.static_load(p.hub_mass, p.ring_mass)
+    road = case_road(case) if road is None else road
+    w = NativeWheel.for_parameters(case.hinges, load, case.speed_kmh, hub_mass=p.hub_mass, n_modes=case.n_modes,
+                                   unilateral=case.unilateral, tread_stiffness=case.tread_stiffness,
+                                   tread_damping=case.tread_damping, discard_on_contact_loss=False)
+    try:
+        t0 = time.perf_counter()
+        r = cosimulate(case.car, w, road, case.speed_kmh, case.duration_s, dt)
+        wall = time.perf_counter() - t0
+    finally:
+        w.close()
+    return r, case_metrics(replace(case, dt=dt), r), wall
+
+
+def ref_run(case: RideCase, road, duration_s: float, dt: float = 1e-3):
+    """The monolithic event reference (solve_ivp DOP853, steps <= 0.05 ms, exact events, continuous road)
+    of ``case`` on ``road`` for ``duration_s`` [s], sampled every ``dt``: (RideResult, metric row)."""
+    from dataclasses import replace
+
+    from mew.wheel import loaded_wheel
+    from vehicle.monolithic import simulate_events_reference
+    from vehicle.study import case_metrics
+
+    p = paper_wheel(case.hinges)
+    load = case.car.static_load(p.hub_mass, p.ring_mass)
+    lw = loaded_wheel(p, load, case.speed_kmh, n_modes=case.n_modes, tread_stiffness=case.tread_stiffness,
+                      tread_damping=case.tread_damping)
+    r = simulate_events_reference(case.car, p, road, case.speed_kmh, duration_s, dt, contact=case.contact,
+                                  tread_stiffness=case.tread_stiffness, tread_damping=case.tread_damping, built=lw)
+    return r, case_metrics(replace(case, dt=dt, duration_s=duration_s), r)
+
+
+def _rate(a, b) -> float:
+    from vehicle.chaos import divergence_rate, separation
+
+    return divergence_rate(a.t, separation(a, b, discard_s=1.0), t_start=1.0).rate
+
+
+def cell_rates(case: RideCase, dt: float, seeds) -> tuple[list[float], dict]:
+    """Divergence rates [1/s] of ``case`` co-simulated at ``dt``, one pair (road, road x (1 + 1e-9 N(0,1)))
+    per road seed; and the metric row of the first seed's unperturbed run."""
+    from dataclasses import replace
+
+    from vehicle.chaos import perturbed_road
+
+    rates, row0 = [], None
+    for seed in seeds:
+        c = replace(case, seed=seed)
+        road = case_road(c)
+        base, row, _ = native_run(c, dt, road)
+        row0 = row0 or row
+        rates.append(_rate(base, native_run(c, dt, perturbed_road(road, 1e-9, 100 + seed))[0]))
+    return rates, row0
+
+
+def _mean_ci(x: np.ndarray, conf: float = 0.95) -> tuple[float, float]:
+    """Mean and the half width of its ``conf`` Student-t interval."""
+    from scipy import stats
+
+    x = np.asarray(x, dtype=float)
+    return float(x.mean()), float(stats.t.ppf(0.5 + conf / 2, x.size - 1) * x.std(ddof=1) / np.sqrt(x.size))
+
+
+def _diff_ci(a: np.ndarray, b: np.ndarray, conf: float = 0.95) -> tuple[float, float]:
+    """Relative difference of the means, 100 (mean a - mean b) / mean b [%], and the half width of its
+    Welch interval [%] (the two ensembles are independent: chaos decorrelates them within seconds)."""
+    from scipy import stats
+
+    ma, mb = a.mean(), b.mean()
+    va, vb = a.var(ddof=1) / a.size, b.var(ddof=1) / b.size
+    nu = (va + vb) ** 2 / (va**2 / (a.size - 1) + vb**2 / (b.size - 1)) if va + vb > 0 else 1e9
+    return 100.0 * (ma - mb) / mb, 100.0 * float(stats.t.ppf(0.5 + conf / 2, nu) * np.sqrt(va + vb)) / mb
+
+
+def chaos_section(full: bool) -> dict:
+    """Section 5: divergence rates per unilateral cell, co-simulation and event reference; artefact checks."""
+    from dataclasses import replace
+
+    from vehicle.chaos import perturbed_road
+
+    dur = 10.0
+    hinge_list = (6, 18) if full else (18,)
+    seeds = (1, 2, 3) if full else (1, 2)
+    speeds = (20.0, 40.0, 60.0, 80.0)
+    cells = [(pr, rc, v) for pr in PRESETS for rc in ("B", "C") for v in speeds]
+    ref_cells = [("passenger_car", "C", 40.0), ("special_vehicle", "C", 40.0), ("passenger_car", "B", 60.0)]
+    if full:
+        ref_cells += [("special_vehicle", "B", 60.0), ("passenger_car", "C", 80.0), ("special_vehicle", "B", 20.0)]
+    dref = 6.0
+    print(f"\n5. divergence of nearby trajectories (road heights x (1 + 1e-9 N(0,1))): finite-time largest "
+          f"Lyapunov exponent lambda [1/s], fitted on the separation envelope from 1 s until it reaches 1e-2 of "
+          f"the motion; co-simulation: native wheel FMU, {dur:g} s, mean +- SD over road seeds {seeds}; "
+          f"reference: the monolithic event reference (solve_ivp, <= 0.05 ms), {dref:g} s, seed 1"
+          + ("" if full else "; reduced: N18 only, 2 seeds, reference on 3 cells (--full: N6 too, 3 seeds, 6 cells)"))
+    print(f"   {'cell':<32}{'loss %':>7}{'flights/s':>10}{'lambda 1ms':>11}{'+-':>6}{'lambda .25ms':>13}{'+-':>6}"
+          f"{'lambda ref':>11}")
+    found = {"chaotic": [], "calm": []}
+    for preset, rc, v in cells:
+        for n in hinge_list:
+            case = study_case(preset, rc, v, n, dur)
+            r1, row = cell_rates(case, 1e-3, seeds)
+            r4, _ = cell_rates(case, 2.5e-4, seeds)
+            ref_txt = ""
+            if (preset, rc, v) in ref_cells and n == 18:
+                c = replace(case, duration_s=dref)
+                road = case_road(c)
+                ra, _ = ref_run(c, road, dref)
+                rb, _ = ref_run(c, perturbed_road(road, 1e-9, 101), dref)
+                ref_txt = f"{_rate(ra, rb):>11.2f}"
+                if (preset, rc, v) == ("passenger_car", "C", 40.0):
+                    found["ref_run"] = ra
+            span = case.duration_s - case.discard_s
+            label = f"{preset} {rc} {v:g} km/h N{n}"
+            fl = row["contact_loss_events"] / span
+            lam = float(np.mean(r4))
+            print(f"   {label:<32}{100 * row['contact_loss_share']:>7.1f}{fl:>10.1f}{np.mean(r1):>11.2f}"
+                  f"{np.std(r1, ddof=1):>6.2f}{lam:>13.2f}{np.std(r4, ddof=1):>6.2f}{ref_txt:>11}", flush=True)
+            (found["chaotic"] if lam > 0.5 else found["calm"]).append((preset, rc, v, n, lam, row["contact_loss_share"]))
+    print(f"   chaotic (lambda at 0.25 ms > 0.5 /s): {len(found['chaotic'])} of "
+          f"{len(found['chaotic']) + len(found['calm'])} runs; the rest keep their perturbation's size")
+    artefact_checks(found.get("ref_run"))
+    return found
+
+
+def artefact_checks(ref=None) -> None:
+    """Section 5b: is the chaos the tread model's? Tread damping and stiffness varied; contact restitution;
+    event statistics of the reference (chattering, grazing)."""
+    preset, rc, v, n = "passenger_car", "C", 40.0, 18
+    dur = 10.0
+    pr = _preset(preset)
+    p = paper_wheel(n)
+    m_u = p.hub_mass + p.ring_mass
+    print(f"\n5b. artefact checks on {preset} {rc} {v:g} km/h N{n} (co-simulation, native FMU, 0.25 ms, {dur:g} s, "
+          "road seeds 1, 2)")
+    print(f"   {'tread k [N/m]':>14}{'c [N s/m]':>10}{'zeta':>7}{'e':>6}{'loss %':>8}{'lambda':>8}{'+-':>6}")
+    for k_t, c_t in ((pr.tread_stiffness, pr.tread_damping), (pr.tread_stiffness, 1.2e4),
+                     (pr.tread_stiffness, 3.0e4), (5.0e6, pr.tread_damping), (2.0e7, pr.tread_damping)):
+        case = study_case(preset, rc, v, n, dur, tread_stiffness=k_t, tread_damping=c_t)
+        rates, row = cell_rates(case, 2.5e-4, (1, 2))
+        zeta = c_t / (2.0 * np.sqrt(k_t * m_u))
+        e = np.exp(-np.pi * zeta / np.sqrt(1.0 - zeta**2)) if zeta < 1 else 0.0
+        print(f"   {k_t:>14.3g}{c_t:>10.3g}{zeta:>7.3f}{e:>6.2f}{100 * row['contact_loss_share']:>8.1f}"
+              f"{np.mean(rates):>8.2f}{np.std(rates, ddof=1):>6.2f}", flush=True)
+    print(f"   zeta = c / (2 sqrt(k m_u)) of the whole unsprung mass m_u = {m_u:.0f} kg on the tread, e = exp(-pi zeta / "
+          "sqrt(1 - zeta^2)) the restitution of one bounce on it (the ring's own modes add their loss)")
+    # chattering / grazing: the reference's phases
+    if ref is None:
+        case = study_case(preset, rc, v, n, 4.0)
+        ref, _ = ref_run(case, case_road(case), 4.0)
+    ev = [t for t, _ in ref.info["events"] if t >= 1.0]
+    ph = np.diff(ev)
+    kinds = [m for t, m in ref.info["events"] if t >= 1.0][:-1]  # mode entered at the start of each phase
+    fl = ph[np.array(kinds) == 1] if ph.size else ph
+    co = ph[np.array(kinds) == 0] if ph.size else ph
+    print(f"   reference (seed 1) 1-{ref.t[-1]:g} s: {len(ev)} events, flights: {fl.size}, shortest {1e3 * fl.min():.2f} ms, median "
+          f"{1e3 * np.median(fl):.1f} ms; contacts: shortest {1e3 * co.min():.2f} ms, median {1e3 * np.median(co):.1f} ms; "
+          f"phases < 1 ms: {int(np.sum(ph < 1e-3))} of {ph.size}")
+
+
+def calm_section(found: dict, quick: bool) -> None:
+    """Section 6: a non-chaotic unilateral cell at trajectory level (1e-9 perturbation, step size)."""
+    from vehicle.chaos import divergence_rate, perturbed_road, separation
+
+    calm = sorted(found["calm"], key=lambda c: -c[5])  # the calm run with the most flight
+    if not calm:
+        print("\n6. no non-chaotic cell found in section 5")
+        return
+    preset, rc, v, n, _, _ = calm[0]
+    dur = 4.0 if quick else 8.0
+    case = study_case(preset, rc, v, n, dur)
+    road = case_road(case)
+    base, r1, _ = native_run(case, 1e-3, road)
+    print(f"\n6. non-chaotic cell {preset} {rc} {v:g} km/h N{n} ({dur:g} s, native FMU): trajectory level")
+    worst = 0.0
+    for j in range(3):
+        pert = native_run(case, 1e-3, perturbed_road(road, 1e-9, 100 + j))[0]
+        d = separation(base, pert, discard_s=1.0)
+        worst = max(worst, float(d.max()))
+    print(f"   3 runs with 1e-9 perturbations: largest separation {worst:.1e} of the motion; divergence rate "
+          f"{divergence_rate(base.t, d).rate:.2f} /s")
+    r2 = native_run(case, 5e-4, road)[1]
+    r4 = native_run(case, 2.5e-4, road)[1]
+    for key, name in METRICS:
+        a, b, c = r1[key], r2[key], r4[key]
+        order = np.log(abs(a - b) / abs(b - c)) / np.log(2) if abs(b - c) > 0 else float("nan")
+        print(f"   {name:<11} 1 ms {a:.6g}, 0.5 ms {b:.6g}, 0.25 ms {c:.6g}: change 1 -> 0.25 ms {_pct(a, c):+.3f} %, "
+              f"observed order {order:.2f}")
+
+
+def ensemble(case: RideCase, dt: float, n_runs: int, road=None, seed0: int = 1000) -> dict[str, np.ndarray]:
+    """Metrics of ``n_runs`` native co-simulations of ``case`` at ``dt`` on 1e-9-perturbed roads."""
+    from vehicle.chaos import perturbed_road
+
+    road = case_road(case) if road is None else road
+    rows = [native_run(case, dt, perturbed_road(road, 1e-9, seed0 + j))[1] for j in range(n_runs)]
+    return {k: np.array([r[k] for r in rows]) for k, _ in METRICS}
+
+
+def statistics_section(full: bool) -> tuple[RideCase, float]:
+    """Section 7: the spread over 20 perturbed runs against the record length, and the step change at the
+    length where the spread is < 0.5 %."""
+    preset, rc, v, n = "passenger_car", "C", 40.0, 18
     n_runs = 20
-    case = RideCase(hinges=18, speed_kmh=40.0, road_class="C", seed=1, duration_s=duration, discard_s=discard)
-    base = case_road(case)
+    lengths = (5.0, 10.0, 20.0, 40.0, 80.0, 160.0) if full else (5.0, 10.0, 20.0, 40.0)
+    print(f"\n7. chaotic cell {preset} {rc} {v:g} km/h N{n}: {n_runs} runs on 1e-9-perturbed roads, native FMU at 1 ms; "
+          "spread (SD / mean, %) against the record length T (1 s left out)" + ("" if full else
+                                                                            "; reduced lengths (--full: to 160 s)"))
+    print(f"   {'T [s]':>7}" + "".join(f"{name + ' SD %':>15}" for _, name in METRICS) + f"{'wall s':>8}")
+    sds = {k: [] for k, _ in METRICS}
+    for T in lengths:
+        t0 = time.perf_counter()
+        e = ensemble(study_case(preset, rc, v, n, T), 1e-3, n_runs)
+        for k, _ in METRICS:
+            sds[k].append(100 * e[k].std(ddof=1) / e[k].mean())
+        print(f"   {T:>7g}" + "".join(f"{sds[k][-1]:>15.3f}" for k, _ in METRICS) + f"{time.perf_counter() - t0:>8.1f}")
+    span = np.array(lengths) - 1.0
+    need = 0.0
+    for k, name in METRICS:
+        slope, icpt = np.polyfit(np.log(span), np.log(sds[k]), 1)
+        # the length where the 1/sqrt(T) law through the longest record gives 0.5 %
+        t_half = span[-1] * (sds[k][-1] / 0.5) ** 2 + 1.0
+        need = max(need, t_half)
+        print(f"   {name:<11} SD ~ T^{slope:.2f} (1/sqrt(T): -0.5); < 0.5 % from T = {t_half:.0f} s")
+    T_star = float(np.ceil(need / 10.0) * 10.0)
+    print(f"   record length for < 0.5 %: {T_star:g} s")
+    # step change at T*
+    case = study_case(preset, rc, v, n, T_star)
+    e1 = ensemble(case, 1e-3, n_runs)
+    e4 = ensemble(case, 2.5e-4, n_runs, seed0=5000)
+    print(f"\n7b. at T = {T_star:g} s: ensemble means ({n_runs} runs each, 95 % CI), 1 ms against 0.25 ms")
+    print(f"   {'metric':<11}{'1 ms':>18}{'0.25 ms':>18}{'SD % 1ms':>10}{'change %':>10}{'95 % CI':>9}")
+    for k, name in METRICS:
+        m1, h1 = _mean_ci(e1[k])
+        m4, h4 = _mean_ci(e4[k])
+        d, hd = _diff_ci(e1[k], e4[k])
+        print(f"   {name:<11}{m1:>11.5f} +-{h1:<5.4f}{m4:>11.5f} +-{h4:<5.4f}{100 * e1[k].std(ddof=1) / m1:>10.3f}"
+              f"{d:>+10.3f}{hd:>9.3f}")
+    print("   target: |change| < 1 % with a CI narrower than 1 % (the step's effect told apart from the scatter)")
+    return case, T_star
+
+
+def reference_section(full: bool) -> None:
+    """Section 8: the co-simulation against the event reference: a bilateral run with the hop excited
+    (trajectories) and the chaotic unilateral cell (ensemble statistics)."""
+    from mew.wheel import loaded_wheel
+    from vehicle.chaos import perturbed_road
+    from vehicle.monolithic import modes_hz
     from vehicle.roads import RoadProfile
 
-    rows, traces = [], []
-    for j in range(n_runs):
-        rng = np.random.default_rng(1000 + j)
-        road = RoadProfile(base.x, base.z * (1.0 + 1e-9 * rng.standard_normal(base.z.size)), label="perturbed")
-        r, row, _ = fmu_run(fmu, case, 1e-3, road)
-        rows.append(row)
-        if j < 2:
-            traces.append(r)
-    wk = np.array([r["awk_rms"] for r in rows])
-    dl = np.array([r["dlc"] for r in rows])
-    print(f"\n6. {n_runs} runs of {case.label} ({duration:g} s, 1 ms), road heights x (1 + 1e-9 N(0,1)) per sample")
-    print(f"   Wk RMS mean {wk.mean():.6f} m/s2, SD {100 * wk.std(ddof=1) / wk.mean():.2e} %, range "
-          f"{100 * np.ptp(wk) / wk.mean():.2e} %")
-    print(f"   DLC    mean {dl.mean():.6f},      SD {100 * dl.std(ddof=1) / dl.mean():.2e} %, range "
-          f"{100 * np.ptp(dl) / dl.mean():.2e} %   (target SD < 0.5 %)")
-    dz = np.abs(traces[0].hub_z - traces[1].hub_z) / np.ptp(traces[0].hub_z)
-    when = ", ".join(f"{thr:.0e} at {traces[0].t[np.argmax(dz > thr)]:.2f} s" if dz.max() > thr else f"{thr:.0e} never"
-                     for thr in (1e-10, 1e-8, 1e-6, 1e-4, 1e-2))
-    print(f"   two of the runs: hub_z apart by (fraction of its range) {when}")
+    dref = 2.0
+    print("\n8. co-simulation (native FMU) against the event reference (continuous road, solve_ivp DOP853, steps "
+          "<= 0.05 ms, exact events)")
+    p12 = paper_wheel(12)
+    pr = _preset("passenger_car")
+    lw12 = loaded_wheel(p12, pr.car.static_load(p12.hub_mass, p12.ring_mass), 60.0,
+                        tread_stiffness=pr.tread_stiffness, tread_damping=pr.tread_damping)
+    f_hop = float(modes_hz(pr.car, lw12.ss)[0][1])  # the body mode first, then the wheel hop
+    x = np.arange(0.0, 60.0 / 3.6 * dref + 2.0, 0.01)
+    hop_road = RoadProfile(x, 5e-5 * np.clip(x / 3.0, 0.0, 1.0) * np.sin(2 * np.pi * f_hop * x / (60.0 / 3.6)),
+                           label=f"0.05 mm sine at the {f_hop:.1f} Hz hop")
+    hop = study_case("passenger_car", "A", 60.0, 12, dref, contact="bilateral")
+    ref, _ = ref_run(hop, hop_road, dref, dt=2.5e-4)
+    print(f"   bilateral, 0.05 mm sine at the {f_hop:.1f} Hz hop, 60 km/h, N12, {dref:g} s (0.5 s left out):")
+    for dt in (1e-3, 2.5e-4):
+        r = native_run(hop, dt, hop_road)[0]
+        k, j0 = round(dt / 2.5e-4), round(0.5 / dt)
+        ra, rf = ref.body_a[::k][j0:], ref.contact_force[::k][j0:]
+        ea = 100 * np.sqrt(np.mean((r.body_a[j0:] - ra) ** 2) / np.mean(ra**2))
+        ef = 100 * np.sqrt(np.mean((r.contact_force[j0:] - rf) ** 2) / np.mean((rf - ref.load_n) ** 2))
+        print(f"     step {dt * 1e3:.2f} ms: RMS error body_a {ea:.3f} %, contact force {ef:.3f} % (of its RMS swing)")
+    # the chaotic cell: statistics over perturbation ensembles of the reference and the co-simulation
+    n_ref, T = (10, 6.0) if full else (4, 4.0)
+    case = study_case("passenger_car", "C", 40.0, 18, T)
+    road = case_road(case)
+    t0 = time.perf_counter()
+    rows = [ref_run(case, perturbed_road(road, 1e-9, 7000 + j), T)[1] for j in range(n_ref)]
+    t_ref = time.perf_counter() - t0
+    er = {k: np.array([r[k] for r in rows]) for k, _ in METRICS}
+    print(f"   unilateral passenger_car C 40 km/h N18, {T:g} s records (1 s left out): {n_ref} reference runs "
+          f"({t_ref:.0f} s wall) against 20 co-simulations, each on its own 1e-9-perturbed road"
+          + ("" if full else "; reduced (--full: 10 runs of 6 s)"))
+    print(f"   {'metric':<11}{'reference':>20}{'co-sim 1 ms':>20}{'diff %':>9}{'95 % CI':>9}"
+          f"{'co-sim .25 ms':>20}{'diff %':>9}{'95 % CI':>9}")
+    e1 = ensemble(case, 1e-3, 20, seed0=8000)
+    e4 = ensemble(case, 2.5e-4, 20, seed0=9000)
+    for k, name in METRICS:
+        mr, hr = _mean_ci(er[k])
+        cells = []
+        for e in (e1, e4):
+            m, h = _mean_ci(e[k])
+            d, hd = _diff_ci(e[k], er[k])
+            cells.append(f"{m:>12.4f} +-{h:<6.4f}{d:>+9.2f}{hd:>9.2f}")
+        print(f"   {name:<11}{mr:>12.4f} +-{hr:<6.4f}" + "".join(cells))
+    print("   agreement: |diff| within its 95 % CI (the reference ensemble is small: its runs are slow)")
 
-    # 7. BLAS thread count
+
+def events_sections(fmu: Path, quick: bool, full: bool = False, only: str = "5,6,7,8") -> int:
+    """Sections 5-8 (module docstring); ``full``: every cell and hinge count, longer records; ``only``:
+    the sections to run (comma separated; 6 needs 5's calm cells)."""
+    todo = {s.strip() for s in only.split(",")}
+    found = chaos_section(full) if todo & {"5", "6"} else {}
+    if "6" in todo:
+        calm_section(found, quick)
+        if blas_section(fmu, quick):
+            return 1
+    if "7" in todo and not quick:
+        statistics_section(full)
+    if "8" in todo and not quick:
+        reference_section(full)
+    return 0
+
+
+def blas_section(fmu: Path, quick: bool) -> int:
+    """Section 6b: one unilateral run (pythonfmu FMU) in subprocesses with 1 and 2 BLAS threads."""
     import json
     import os
     import subprocess
 
+    duration, discard = (3.0, 0.5) if quick else (10.0, 1.0)
     root = str(Path(__file__).resolve().parents[1])
     code = f"import sys; sys.path.insert(0, {root!r}); import benchmarks.ride as b; b.blas_child()"
     got = {}
@@ -397,71 +689,11 @@ def events_sections(fmu: Path, quick: bool, ref_duration: float | None) -> int:
             print(f"   BLAS run with {threads} thread(s) failed: {out.stderr.strip().splitlines()[-1:]}")
             return 1
         got[threads] = json.loads(out.stdout.strip().splitlines()[-1])
-    print(f"\n7. {case.label} in subprocesses with OPENBLAS_NUM_THREADS = 1 and 2")
+    print(f"\n6b. N18_C_40kmh_s1 ({duration:g} s, pythonfmu wheel FMU) in subprocesses with OPENBLAS_NUM_THREADS = 1 and 2")
     for k in ("awk_rms", "dlc", "contact_loss_s", "contact_loss_events"):
         a1, a2 = got["1"][k], got["2"][k]
         rel = abs(a1 - a2) / abs(a1) if a1 else abs(a2)
         print(f"   {k:<20} {a1:>14.9g} {a2:>14.9g}   relative difference {rel:.1e}")
-
-    # 8. accuracy against the event reference
-    from mew.wheel import loaded_wheel
-    from vehicle import comfort
-    from vehicle.monolithic import simulate_events_reference
-
-    dref = max(1.5, ref_duration if ref_duration is not None else (1.5 if quick else 3.0))
-    print(f"\n8. co-simulation against the event reference (continuous road, solve_ivp DOP853, steps <= 0.05 ms, "
-          f"exact events; {dref:g} s per run, first 0.5 s left out)")
-    print(f"   {'case':<34}{'step':>6}{'err a_b %':>10}{'err F %':>9}{'Wk err %':>9}{'DLC err %':>10}"
-          f"{'loss ref %':>11}{'loss err':>9}")
-    from vehicle.monolithic import modes_hz
-    from vehicle.roads import RoadProfile
-
-    hop_case = RideCase(hinges=12, speed_kmh=60.0, road_class="A", seed=1, duration_s=dref, discard_s=0.5,
-                        contact="bilateral")
-    p12 = paper_wheel(12)
-    lw12 = loaded_wheel(p12, CAR.static_load(p12.hub_mass, p12.ring_mass), 60.0, tread_stiffness=TREAD_STIFFNESS,
-                        tread_damping=TREAD_DAMPING)
-    f_modes, _ = modes_hz(CAR, lw12.ss)
-    f_hop = float(f_modes[1])  # the body mode first, then the wheel hop
-    x = np.arange(0.0, 60.0 / 3.6 * dref + 2.0, 0.01)
-    fade = np.clip(x / 3.0, 0.0, 1.0)
-    hop_road = RoadProfile(x, 5e-5 * fade * np.sin(2 * np.pi * f_hop * x / (60.0 / 3.6)),
-                           label=f"0.05 mm sine at the {f_hop:.1f} Hz hop")
-    cases = [
-        (f"bilateral, sine at hop {f_hop:.1f} Hz", hop_case, hop_road),
-        ("unilateral, class B 60 km/h", RideCase(hinges=12, speed_kmh=60.0, road_class="B", seed=1, duration_s=dref,
-                                                 discard_s=0.5), None),
-        ("unilateral, class C 40 km/h, N18", RideCase(hinges=18, speed_kmh=40.0, road_class="C", seed=1,
-                                                      duration_s=dref, discard_s=0.5), None),
-    ]
-    for name, case, road in cases:
-        road = case_road(case) if road is None else road
-        p = paper_wheel(case.hinges)
-        load = case.car.static_load(p.hub_mass, p.ring_mass)
-        lw = loaded_wheel(p, load, case.speed_kmh, tread_stiffness=case.tread_stiffness,
-                          tread_damping=case.tread_damping)
-        t0 = time.perf_counter()
-        ref = simulate_events_reference(case.car, p, road, case.speed_kmh, dref, 2.5e-4,
-                                        contact=case.contact, tread_stiffness=case.tread_stiffness,
-                                        tread_damping=case.tread_damping, built=lw)
-        t_ref = time.perf_counter() - t0
-        i0 = round(0.5 / 2.5e-4)
-        fs = 4000.0
-        wk_ref = comfort.weighted_rms(ref.body_a, fs, "Wk", discard_s=0.5)
-        dlc_ref = comfort.dynamic_load_coefficient(ref.contact_force[i0:], load)
-        loss_ref = float(np.mean(ref.contact_lost[i0:]))
-        for dt in (1e-3, 2.5e-4):
-            r, row, _ = fmu_run(fmu, case, dt, road)
-            k = round(dt / 2.5e-4)
-            j0 = round(0.5 / dt)
-            ra, rf = ref.body_a[::k][j0:], ref.contact_force[::k][j0:]
-            ea = 100 * np.sqrt(np.mean((r.body_a[j0:] - ra) ** 2) / np.mean(ra**2))
-            ef = 100 * np.sqrt(np.mean((r.contact_force[j0:] - rf) ** 2) / np.mean((rf - load) ** 2))
-            loss = float(np.mean(r.contact_lost[j0:]))
-            print(f"   {name:<34}{dt * 1e3:>6.2f}{ea:>10.2f}{ef:>9.2f}{_pct(row['awk_rms'], wk_ref):>9.2f}"
-                  f"{_pct(row['dlc'], dlc_ref):>10.2f}{100 * loss_ref:>11.1f}{100 * (loss - loss_ref):>9.2f}")
-        print(f"   {'':<34}reference: Wk {wk_ref:.4f} m/s2, DLC {dlc_ref:.4f}, {len(ref.info['events'])} events, "
-              f"{t_ref:.0f} s wall")
     return 0
 
 
