@@ -11,21 +11,30 @@ Prints
 4. the per-step cost of the empty pythonfmu FMU (``fmu_src/MEWEmpty.py``) driven by the same master
    loop (the same number of values per call), and the ratio of the wheel co-simulation's per-step
    cost to that floor;
-5. exact contact events (issue 10, point 1), unilateral wheel FMU: Wk RMS and dynamic load
-   coefficient at 1 ms against 0.25 ms (change, %), per case;
-6. 20 runs with 1e-9 relative road perturbations (18 hinges, class C): spread (SD) of Wk RMS and DLC;
-7. the same case in subprocesses with OPENBLAS_NUM_THREADS=1 and 2: relative differences;
-8. accuracy against the event reference that shares nothing with the co-simulation
-   (:func:`vehicle.monolithic.simulate_events_reference`: continuous road, solve_ivp DOP853 with
-   steps <= 0.05 ms and take-off/touch-down events): a bilateral run where the wheel hop is excited
-   and unilateral runs, co-simulation at 1 and 0.25 ms.
+5. exact contact events and chaos (issue 10, points 1 and 7; :mod:`vehicle.chaos`): per unilateral cell of
+   the study (passenger car and special vehicle, classes B and C, 20-80 km/h, the study's road), the
+   divergence rate of two runs whose roads differ by 1e-9 relative (finite-time largest Lyapunov
+   exponent) in the co-simulation (native wheel FMU at 1 and 0.25 ms) and in the independent event
+   reference; 5b: artefact checks (tread damping and stiffness, restitution, chattering);
+6. a calm (non-chaotic) unilateral cell at trajectory level: 1e-9 perturbations, 1 / 0.5 / 0.25 ms and
+   the observed order; 6b: results against the BLAS thread count (subprocesses, 1 and 2 threads);
+7. a chaotic cell: spread (SD) of Wk RMS, DLC and contact-loss share over 20 perturbed runs against
+   the record length (1/sqrt(T)), the length T* where it is < 0.5 %, and 1 ms against 0.25 ms on
+   ensemble means with 95 % CIs;
+8. against the event reference (:func:`vehicle.monolithic.simulate_events_reference`: continuous road,
+   solve_ivp DOP853 with steps <= 0.05 ms and take-off/touch-down events): a bilateral run with the
+   wheel hop excited (trajectory error at 1 and 0.25 ms) and the chaotic cell's statistics (reference
+   ensemble against co-simulation ensembles).
 
 9. speed (issue 10, point 9): wall and CPU time and the real-time factor of one case at 1 ms with the
    event handling, per contact mode and hinge count (class C, 60 km/h, the study's road), and the
    wall and CPU time (this process and its workers) of the default study (``mew ride`` defaults:
    hinges 6 9 12 18, classes B C, 40 km/h, 5 seeds, 10 s, on 2 workers).
 
-``--events`` runs sections 5-8 only; ``--speed`` section 9 only; ``--quick`` shortens every run (the numbers printed say how long).
+``--events`` runs sections 5-8 only (``--only 7,8`` a subset; ``--full`` at full size: N6 too, 3 seeds,
+6 reference cells, records to 80 s and step ensembles of 20 x T*; reduced sizes by default, each table
+says so); ``--speed`` section 9 only; ``--quick`` shortens every run (the numbers printed say how long)
+and skips sections 7-8.
 
 Timings are the fastest of ``--repeat`` runs (the machine is shared). Run:
 ``.venv/bin/python benchmarks/ride.py [--fmu PATH] [--repeat R] [--quick]``.
@@ -557,15 +566,20 @@ def ensemble(case: RideCase, dt: float, n_runs: int, road=None, seed0: int = 100
     return {k: np.array([r[k] for r in rows]) for k, _ in METRICS}
 
 
-def statistics_section(full: bool) -> tuple[RideCase, float]:
-    """Section 7: the spread over 20 perturbed runs against the record length, and the step change at the
-    length where the spread is < 0.5 %."""
+def statistics_section(full: bool) -> float:
+    """Section 7: the spread over 20 perturbed runs against the record length T, the length T* where it is
+    < 0.5 %, and the 1 ms against 0.25 ms change of the ensemble means. Returns T* [s].
+
+    Once the runs have decorrelated (section 5: within ~2-5 s) a statistic over a span S is a mean of
+    ~S / tau independent pieces, so its SD falls as 1/sqrt(S) and the ensemble mean's standard error
+    depends only on the total simulated span n S: the step comparison is made on ensembles of records
+    as long as the budget allows (default 20 x 60 s per step, about 2 T*; full: 20 records of T*)."""
     preset, rc, v, n = "passenger_car", "C", 40.0, 18
     n_runs = 20
-    lengths = (5.0, 10.0, 20.0, 40.0, 80.0, 160.0) if full else (5.0, 10.0, 20.0, 40.0)
+    lengths = (5.0, 10.0, 20.0, 40.0, 80.0) if full else (5.0, 10.0, 20.0, 40.0)
     print(f"\n7. chaotic cell {preset} {rc} {v:g} km/h N{n}: {n_runs} runs on 1e-9-perturbed roads, native FMU at 1 ms; "
           "spread (SD / mean, %) against the record length T (1 s left out)" + ("" if full else
-                                                                            "; reduced lengths (--full: to 160 s)"))
+                                                                            "; reduced lengths (--full: to 80 s)"))
     print(f"   {'T [s]':>7}" + "".join(f"{name + ' SD %':>15}" for _, name in METRICS) + f"{'wall s':>8}")
     sds = {k: [] for k, _ in METRICS}
     for T in lengths:
@@ -573,31 +587,38 @@ def statistics_section(full: bool) -> tuple[RideCase, float]:
         e = ensemble(study_case(preset, rc, v, n, T), 1e-3, n_runs)
         for k, _ in METRICS:
             sds[k].append(100 * e[k].std(ddof=1) / e[k].mean())
-        print(f"   {T:>7g}" + "".join(f"{sds[k][-1]:>15.3f}" for k, _ in METRICS) + f"{time.perf_counter() - t0:>8.1f}")
+        print(f"   {T:>7g}" + "".join(f"{sds[k][-1]:>15.3f}" for k, _ in METRICS) + f"{time.perf_counter() - t0:>8.1f}",
+              flush=True)
     span = np.array(lengths) - 1.0
     need = 0.0
     for k, name in METRICS:
-        slope, icpt = np.polyfit(np.log(span), np.log(sds[k]), 1)
-        # the length where the 1/sqrt(T) law through the longest record gives 0.5 %
-        t_half = span[-1] * (sds[k][-1] / 0.5) ** 2 + 1.0
+        slope = np.polyfit(np.log(span), np.log(sds[k]), 1)[0]
+        # the 1/sqrt(S) law fitted through all lengths: SD = c / sqrt(S), c = mean of SD sqrt(S)
+        c = float(np.mean(np.array(sds[k]) * np.sqrt(span)))
+        t_half = (c / 0.5) ** 2 + 1.0
         need = max(need, t_half)
-        print(f"   {name:<11} SD ~ T^{slope:.2f} (1/sqrt(T): -0.5); < 0.5 % from T = {t_half:.0f} s")
+        print(f"   {name:<11} SD ~ T^{slope:.2f} (1/sqrt(T): -0.5); SD = {c:.1f} % / sqrt(T - 1 s) is < 0.5 % "
+              f"from T = {t_half:.0f} s")
     T_star = float(np.ceil(need / 10.0) * 10.0)
-    print(f"   record length for < 0.5 %: {T_star:g} s")
-    # step change at T*
-    case = study_case(preset, rc, v, n, T_star)
+    print(f"   record length for an SD < 0.5 % of all three: T* = {T_star:g} s")
+    T = T_star if full else 60.0
+    case = study_case(preset, rc, v, n, T)
+    t0 = time.perf_counter()
     e1 = ensemble(case, 1e-3, n_runs)
     e4 = ensemble(case, 2.5e-4, n_runs, seed0=5000)
-    print(f"\n7b. at T = {T_star:g} s: ensemble means ({n_runs} runs each, 95 % CI), 1 ms against 0.25 ms")
-    print(f"   {'metric':<11}{'1 ms':>18}{'0.25 ms':>18}{'SD % 1ms':>10}{'change %':>10}{'95 % CI':>9}")
+    print(f"\n7b. 1 ms against 0.25 ms: {n_runs} records of {T:g} s per step ({n_runs * (T - 1):g} s analysed, "
+          f"{(n_runs * (T - 1)) / (T_star - 1):.1f} T*; {time.perf_counter() - t0:.0f} s wall), ensemble means with "
+          f"95 % CI" + ("" if full else " (reduced; --full: 20 records of T*)"))
+    print(f"   {'metric':<11}{'1 ms':>18}{'0.25 ms':>18}{'change %':>10}{'95 % CI':>9}{'SD % at T*':>11}")
     for k, name in METRICS:
         m1, h1 = _mean_ci(e1[k])
         m4, h4 = _mean_ci(e4[k])
         d, hd = _diff_ci(e1[k], e4[k])
-        print(f"   {name:<11}{m1:>11.5f} +-{h1:<5.4f}{m4:>11.5f} +-{h4:<5.4f}{100 * e1[k].std(ddof=1) / m1:>10.3f}"
-              f"{d:>+10.3f}{hd:>9.3f}")
-    print("   target: |change| < 1 % with a CI narrower than 1 % (the step's effect told apart from the scatter)")
-    return case, T_star
+        sd_star = 100 * e1[k].std(ddof=1) / m1 * np.sqrt((T - 1.0) / (T_star - 1.0))
+        print(f"   {name:<11}{m1:>11.5f} +-{h1:<5.4f}{m4:>11.5f} +-{h4:<5.4f}{d:>+10.3f}{hd:>9.3f}{sd_star:>11.3f}")
+    print("   target: |change| < 1 %, its CI narrower than 1 % (the step told apart from the scatter); the last "
+          "column is this ensemble's SD scaled to T* by 1/sqrt(T)")
+    return T_star
 
 
 def reference_section(full: bool) -> None:

@@ -73,3 +73,21 @@ def test_unilateral_fmu_events_at_the_reference_instants(wheel, tmp_path) -> Non
     assert len(sw_cs) == len(sw_ref) >= 2
     assert np.all(np.abs(sw_cs - sw_ref) <= 1), (sw_cs, sw_ref)
     assert _rel(cs.contact_force, ref.contact_force) < 0.03
+
+
+def test_events_between_output_samples(wheel) -> None:
+    """Output samples 25 ms apart, coarser than the flight after a 4 mm drop: take-off and touch-down
+    fall between two samples (solve_ivp then reaches no output time before the event; that crashed
+    the reference). The samples equal those of the 0.25 ms run at the same instants to 1e-6 of the
+    contact force's swing (same solver steps and events, only the dense-output evaluation differs)."""
+    x = np.arange(0.0, 5.0, 0.005)
+    s = np.clip((x - 0.3) / 0.05, 0.0, 1.0)
+    road = RoadProfile(x, -0.004 * (3 * s**2 - 2 * s**3))
+    kw = {"contact": "unilateral", "tread_stiffness": K_T, "tread_damping": C_T, "built": wheel}
+    coarse = simulate_events_reference(CAR, P, road, V, 0.1, 0.025, **kw)
+    fine = simulate_events_reference(CAR, P, road, V, 0.1, 2.5e-4, **kw)
+    ev = [t for t, _ in coarse.info["events"]]
+    assert any(np.floor(a / 0.025) == np.floor(b / 0.025) for a, b in zip(ev, ev[1:]))  # two in one interval
+    swing = np.ptp(fine.contact_force)
+    assert np.max(np.abs(coarse.contact_force - fine.contact_force[::100])) < 1e-6 * swing
+    assert np.max(np.abs(coarse.hub_z - fine.hub_z[::100])) < 1e-6 * np.ptp(fine.hub_z)

@@ -362,11 +362,15 @@ def simulate_events_reference(car: QuarterCar, params: WheelParams, road: RoadPr
             sol = solve_ivp(make_fun(mode), (t0, t_out[-1]), y, method="DOP853", t_eval=te, rtol=rtol, atol=atol,
                             max_step=max_step,
                             events=(ev_takeoff if mode == 0 else ev_touchdown) if unilateral else None)
+        # solve_ivp returns plain empty lists when no t_eval point was reached before the event (two
+        # events between output samples)
+        t_got = np.asarray(sol.t, dtype=float)
         if not sol.success:
-            raise MewInputError(f"the event reference failed at t = {sol.t[-1] if sol.t.size else t0:g} s: "
+            raise MewInputError(f"the event reference failed at t = {t_got[-1] if t_got.size else t0:g} s: "
                                 f"{sol.message}", where="reference")
-        k = sol.t.size
-        Y[i_next:i_next + k] = sol.y.T
+        k = t_got.size
+        if k:
+            Y[i_next:i_next + k] = np.asarray(sol.y).T
         modes[i_next:i_next + k] = mode
         i_next += k
         if sol.status != 1:
