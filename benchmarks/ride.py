@@ -527,6 +527,28 @@ def artefact_checks(ref=None) -> None:
           f"phases < 1 ms: {int(np.sum(ph < 1e-3))} of {ph.size}")
 
 
+def perturbation_shape() -> None:
+    """Section 5c: the separation of the first 2 s under a white (per-sample) and a uniform 1e-9 perturbation
+    at 1 and 0.25 ms: the held road chain is exact for a quadratic in time, so it passes the white
+    perturbation's sub-sample roughness (the spline's cubic term, ~h^3) far more strongly at 1 ms."""
+    from vehicle.chaos import perturbed_road, separation
+    from vehicle.roads import RoadProfile
+
+    case = study_case("passenger_car", "C", 40.0, 18, 2.0)
+    road = case_road(case)
+    times = (0.2, 0.6, 1.0, 1.5, 2.0)
+    print("\n5c. passenger_car C 40 km/h N18: largest separation up to t [s] (native FMU), white per-sample "
+          "against uniform x (1 + 1e-9) perturbation")
+    print(f"   {'step':>8}{'perturbation':>14}" + "".join(f"{t:>9g}" for t in times))
+    for dt in (1e-3, 2.5e-4):
+        a = native_run(case, dt, road)[0]
+        for name, rd in (("white", perturbed_road(road, 1e-9, 100)),
+                         ("uniform", RoadProfile(road.x, road.z * (1 + 1e-9), interpolation=road.interpolation))):
+            d = separation(a, native_run(case, dt, rd)[0], discard_s=1.0)
+            print(f"   {dt * 1e3:>6.2f}ms{name:>14}" + "".join(f"{d[:int(round(t / dt))].max():>9.1e}" for t in times),
+                  flush=True)
+
+
 def calm_section(found: dict, quick: bool) -> None:
     """Section 6: a non-chaotic unilateral cell at trajectory level (1e-9 perturbation, step size)."""
     from vehicle.chaos import divergence_rate, perturbed_road, separation
@@ -678,9 +700,11 @@ def reference_section(full: bool) -> None:
 
 def events_sections(fmu: Path, quick: bool, full: bool = False, only: str = "5,6,7,8") -> int:
     """Sections 5-8 (module docstring); ``full``: every cell and hinge count, longer records; ``only``:
-    the sections to run (comma separated; 6 needs 5's calm cells)."""
+    the sections to run (comma separated: 5, 5c, 6, 7, 8; 6 needs 5's calm cells)."""
     todo = {s.strip() for s in only.split(",")}
     found = chaos_section(full) if todo & {"5", "6"} else {}
+    if todo & {"5", "5c"}:
+        perturbation_shape()
     if "6" in todo:
         calm_section(found, quick)
         if blas_section(fmu, quick):
