@@ -137,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="shorter runs (2 s) for a smoke test")
     ap.add_argument("--events", action="store_true", help="only the exact-event sections 5-8")
     ap.add_argument("--speed", action="store_true", help="only section 9 (real-time factor, default study time)")
-    ap.add_argument("--only", default="5,6,7,8", help="with --events: the event sections to run, e.g. 7,8")
+    ap.add_argument("--only", default="5,5r,5c,6,7,7b,8", help="with --events: the event sections to run, e.g. 7,8")
     ap.add_argument("--full", action="store_true",
                     help="sections 5-8 at full size (every cell and hinge count, records to 160 s, 10 reference runs)")
     a = ap.parse_args(argv)
@@ -442,81 +442,97 @@ def _diff_ci(a: np.ndarray, b: np.ndarray, conf: float = 0.95) -> tuple[float, f
     return 100.0 * (ma - mb) / mb, 100.0 * float(stats.t.ppf(0.5 + conf / 2, nu) * np.sqrt(va + vb)) / mb
 
 
+REF_CELLS = (("passenger_car", "C", 40.0), ("passenger_car", "B", 20.0))
+REF_CELLS_FULL = REF_CELLS + (("special_vehicle", "C", 40.0), ("passenger_car", "B", 60.0),
+                              ("special_vehicle", "B", 60.0), ("passenger_car", "C", 80.0))
+
+
+def _sd(x) -> float:
+    return float(np.std(x, ddof=1)) if len(x) > 1 else float("nan")
+
+
 def chaos_section(full: bool) -> dict:
-    """Section 5: divergence rates per unilateral cell, co-simulation and event reference; artefact checks."""
-    from dataclasses import replace
-
-    from vehicle.chaos import perturbed_road
-
-    dur = 10.0
+    """Section 5: divergence rates per unilateral cell of the co-simulation at 1 and 0.25 ms; artefact checks."""
+    dur = 10.0 if full else 8.0
     hinge_list = (6, 18) if full else (18,)
-    seeds = (1, 2, 3) if full else (1, 2)
-    speeds = (20.0, 40.0, 60.0, 80.0)
+    seeds = (1, 2, 3) if full else (1,)
+    speeds = (20.0, 40.0, 60.0, 80.0) if full else (20.0, 40.0, 80.0)
     cells = [(pr, rc, v) for pr in PRESETS for rc in ("B", "C") for v in speeds]
-    ref_cells = [("passenger_car", "C", 40.0), ("special_vehicle", "C", 40.0), ("passenger_car", "B", 60.0)]
-    if full:
-        ref_cells += [("special_vehicle", "B", 60.0), ("passenger_car", "C", 80.0), ("special_vehicle", "B", 20.0)]
-    dref = 6.0
     print(f"\n5. divergence of nearby trajectories (road heights x (1 + 1e-9 N(0,1))): finite-time largest "
           f"Lyapunov exponent lambda [1/s], fitted on the separation envelope from 1 s until it reaches 1e-2 of "
-          f"the motion; co-simulation: native wheel FMU, {dur:g} s, mean +- SD over road seeds {seeds}; "
-          f"reference: the monolithic event reference (solve_ivp, <= 0.05 ms), {dref:g} s, seed 1"
-          + ("" if full else "; reduced: N18 only, 2 seeds, reference on 3 cells (--full: N6 too, 3 seeds, 6 cells)"))
-    print(f"   {'cell':<32}{'loss %':>7}{'flights/s':>10}{'lambda 1ms':>11}{'+-':>6}{'lambda .25ms':>13}{'+-':>6}"
-          f"{'lambda ref':>11}")
+          f"the motion; co-simulation: native wheel FMU, {dur:g} s, road seeds {seeds} (mean +- SD)"
+          + ("" if full else "; reduced: N18, 20/40/80 km/h, 1 seed, 8 s (--full: N6 too, 20-80 km/h, 3 seeds, 10 s)"))
+    print(f"   {'cell':<32}{'loss %':>7}{'flights/s':>10}{'lambda 1ms':>11}{'+-':>6}{'lambda .25ms':>13}{'+-':>6}")
     found = {"chaotic": [], "calm": []}
     for preset, rc, v in cells:
         for n in hinge_list:
             case = study_case(preset, rc, v, n, dur)
             r1, row = cell_rates(case, 1e-3, seeds)
             r4, _ = cell_rates(case, 2.5e-4, seeds)
-            ref_txt = ""
-            if (preset, rc, v) in ref_cells and n == 18:
-                c = replace(case, duration_s=dref)
-                road = case_road(c)
-                ra, _ = ref_run(c, road, dref)
-                rb, _ = ref_run(c, perturbed_road(road, 1e-9, 101), dref)
-                ref_txt = f"{_rate(ra, rb):>11.2f}"
-                if (preset, rc, v) == ("passenger_car", "C", 40.0):
-                    found["ref_run"] = ra
             span = case.duration_s - case.discard_s
             label = f"{preset} {rc} {v:g} km/h N{n}"
             fl = row["contact_loss_events"] / span
             lam = float(np.mean(r4))
             print(f"   {label:<32}{100 * row['contact_loss_share']:>7.1f}{fl:>10.1f}{np.mean(r1):>11.2f}"
-                  f"{np.std(r1, ddof=1):>6.2f}{lam:>13.2f}{np.std(r4, ddof=1):>6.2f}{ref_txt:>11}", flush=True)
+                  f"{_sd(r1):>6.2f}{lam:>13.2f}{_sd(r4):>6.2f}", flush=True)
             (found["chaotic"] if lam > 0.5 else found["calm"]).append((preset, rc, v, n, lam, row["contact_loss_share"]))
     print(f"   chaotic (lambda at 0.25 ms > 0.5 /s): {len(found['chaotic'])} of "
           f"{len(found['chaotic']) + len(found['calm'])} runs; the rest keep their perturbation's size")
-    artefact_checks(found.get("ref_run"))
     return found
 
 
-def artefact_checks(ref=None) -> None:
+def reference_rates(full: bool) -> object:
+    """Section 5r: the divergence rate in the monolithic event reference (shares no code with the
+    co-simulation) on the same cells and roads; returns the chaotic cell's reference run (for 5b)."""
+    from vehicle.chaos import perturbed_road
+
+    dref = 5.0
+    cells = REF_CELLS_FULL if full else REF_CELLS
+    print(f"\n5r. divergence rate in the event reference (solve_ivp DOP853, steps <= 0.05 ms, exact events), "
+          f"{dref:g} s, road seed 1, N18, the same fit" + ("" if full else " (reduced: 2 cells; --full: 6)"))
+    print(f"   {'cell':<32}{'lambda ref':>11}{'d(1 s)':>9}{'d(end of fit)':>14}{'events':>8}{'wall s':>8}")
+    keep = None
+    from vehicle.chaos import divergence_rate, separation
+
+    for preset, rc, v in cells:
+        case = study_case(preset, rc, v, 18, dref)
+        road = case_road(case)
+        t0 = time.perf_counter()
+        ra, _ = ref_run(case, road, dref)
+        rb, _ = ref_run(case, perturbed_road(road, 1e-9, 101), dref)
+        dv = divergence_rate(ra.t, separation(ra, rb, discard_s=1.0), t_start=1.0)
+        print(f"   {preset + ' ' + rc + f' {v:g} km/h N18':<32}{dv.rate:>11.2f}{dv.d0:>9.1e}{dv.d1:>14.1e}"
+              f"{len(ra.info['events']):>8}{time.perf_counter() - t0:>8.0f}", flush=True)
+        if (preset, rc, v) == ("passenger_car", "C", 40.0):
+            keep = ra
+    return keep
+
+
+def artefact_checks() -> None:
     """Section 5b: is the chaos the tread model's? Tread damping and stiffness varied; contact restitution;
     event statistics of the reference (chattering, grazing)."""
     preset, rc, v, n = "passenger_car", "C", 40.0, 18
-    dur = 10.0
+    dur = 8.0
     pr = _preset(preset)
     p = paper_wheel(n)
     m_u = p.hub_mass + p.ring_mass
     print(f"\n5b. artefact checks on {preset} {rc} {v:g} km/h N{n} (co-simulation, native FMU, 0.25 ms, {dur:g} s, "
-          "road seeds 1, 2)")
+          "road seed 1)")
     print(f"   {'tread k [N/m]':>14}{'c [N s/m]':>10}{'zeta':>7}{'e':>6}{'loss %':>8}{'lambda':>8}{'+-':>6}")
     for k_t, c_t in ((pr.tread_stiffness, pr.tread_damping), (pr.tread_stiffness, 1.2e4),
                      (pr.tread_stiffness, 3.0e4), (5.0e6, pr.tread_damping), (2.0e7, pr.tread_damping)):
         case = study_case(preset, rc, v, n, dur, tread_stiffness=k_t, tread_damping=c_t)
-        rates, row = cell_rates(case, 2.5e-4, (1, 2))
+        rates, row = cell_rates(case, 2.5e-4, (1,))
         zeta = c_t / (2.0 * np.sqrt(k_t * m_u))
         e = np.exp(-np.pi * zeta / np.sqrt(1.0 - zeta**2)) if zeta < 1 else 0.0
         print(f"   {k_t:>14.3g}{c_t:>10.3g}{zeta:>7.3f}{e:>6.2f}{100 * row['contact_loss_share']:>8.1f}"
-              f"{np.mean(rates):>8.2f}{np.std(rates, ddof=1):>6.2f}", flush=True)
+              f"{np.mean(rates):>8.2f}{_sd(rates):>6.2f}", flush=True)
     print(f"   zeta = c / (2 sqrt(k m_u)) of the whole unsprung mass m_u = {m_u:.0f} kg on the tread, e = exp(-pi zeta / "
           "sqrt(1 - zeta^2)) the restitution of one bounce on it (the ring's own modes add their loss)")
-    # chattering / grazing: the reference's phases
-    if ref is None:
-        case = study_case(preset, rc, v, n, 4.0)
-        ref, _ = ref_run(case, case_road(case), 4.0)
+
+
+def chatter_stats(ref) -> None:
+    """Section 5r (end): chattering / grazing, from the phases between the reference's events."""
     ev = [t for t, _ in ref.info["events"] if t >= 1.0]
     ph = np.diff(ev)
     kinds = [m for t, m in ref.info["events"] if t >= 1.0][:-1]  # mode entered at the start of each phase
@@ -588,7 +604,7 @@ def ensemble(case: RideCase, dt: float, n_runs: int, road=None, seed0: int = 100
     return {k: np.array([r[k] for r in rows]) for k, _ in METRICS}
 
 
-def statistics_section(full: bool) -> float:
+def statistics_section(full: bool, series: bool = True, step: bool = True) -> float:
     """Section 7: the spread over 20 perturbed runs against the record length T, the length T* where it is
     < 0.5 %, and the 1 ms against 0.25 ms change of the ensemble means. Returns T* [s].
 
@@ -599,6 +615,8 @@ def statistics_section(full: bool) -> float:
     preset, rc, v, n = "passenger_car", "C", 40.0, 18
     n_runs = 20
     lengths = (5.0, 10.0, 20.0, 40.0, 80.0) if full else (5.0, 10.0, 20.0, 40.0)
+    if not series:  # the step comparison alone: T* as measured by the series (reduced run, 20 x 5-40 s)
+        return _step_comparison(preset, rc, v, n, full, T_STAR_MEASURED)
     print(f"\n7. chaotic cell {preset} {rc} {v:g} km/h N{n}: {n_runs} runs on 1e-9-perturbed roads, native FMU at 1 ms; "
           "spread (SD / mean, %) against the record length T (1 s left out)" + ("" if full else
                                                                             "; reduced lengths (--full: to 80 s)"))
@@ -623,14 +641,23 @@ def statistics_section(full: bool) -> float:
               f"from T = {t_half:.0f} s")
     T_star = float(np.ceil(need / 10.0) * 10.0)
     print(f"   record length for an SD < 0.5 % of all three: T* = {T_star:g} s")
-    T = T_star if full else 60.0
+    return _step_comparison(preset, rc, v, n, full, T_star) if step else T_star
+
+
+#: T* printed by section 7's reduced series (20 runs of 5, 10, 20, 40 s; shared machine, 14 Dec 2026)
+T_STAR_MEASURED = 550.0
+
+
+def _step_comparison(preset: str, rc: str, v: float, n: int, full: bool, T_star: float) -> float:
+    """Section 7b: ensemble means at 1 ms against 0.25 ms (see :func:`statistics_section`)."""
+    n_runs, T = (20, T_star) if full else (10, 40.0)
     case = study_case(preset, rc, v, n, T)
     t0 = time.perf_counter()
     e1 = ensemble(case, 1e-3, n_runs)
     e4 = ensemble(case, 2.5e-4, n_runs, seed0=5000)
     print(f"\n7b. 1 ms against 0.25 ms: {n_runs} records of {T:g} s per step ({n_runs * (T - 1):g} s analysed, "
           f"{(n_runs * (T - 1)) / (T_star - 1):.1f} T*; {time.perf_counter() - t0:.0f} s wall), ensemble means with "
-          f"95 % CI" + ("" if full else " (reduced; --full: 20 records of T*)"))
+          f"95 % CI" + ("" if full else " (reduced; --full: 20 records of T*)"), flush=True)
     print(f"   {'metric':<11}{'1 ms':>18}{'0.25 ms':>18}{'change %':>10}{'95 % CI':>9}{'SD % at T*':>11}")
     for k, name in METRICS:
         m1, h1 = _mean_ci(e1[k])
@@ -698,19 +725,24 @@ def reference_section(full: bool) -> None:
     print("   agreement: |diff| within its 95 % CI (the reference ensemble is small: its runs are slow)")
 
 
-def events_sections(fmu: Path, quick: bool, full: bool = False, only: str = "5,6,7,8") -> int:
+def events_sections(fmu: Path, quick: bool, full: bool = False, only: str = "5,5r,5c,6,7,7b,8") -> int:
     """Sections 5-8 (module docstring); ``full``: every cell and hinge count, longer records; ``only``:
-    the sections to run (comma separated: 5, 5c, 6, 7, 8; 6 needs 5's calm cells)."""
+    the sections to run (comma separated: 5, 5r, 5c, 6, 7, 7b, 8; 6 needs 5's calm cells; 5b runs with 5)."""
     todo = {s.strip() for s in only.split(",")}
     found = chaos_section(full) if todo & {"5", "6"} else {}
-    if todo & {"5", "5c"}:
+    ref = reference_rates(full) if "5r" in todo and not quick else None
+    if ref is not None:
+        chatter_stats(ref)
+    if "5" in todo:
+        artefact_checks()
+    if "5c" in todo:
         perturbation_shape()
     if "6" in todo:
         calm_section(found, quick)
         if blas_section(fmu, quick):
             return 1
-    if "7" in todo and not quick:
-        statistics_section(full)
+    if todo & {"7", "7b"} and not quick:
+        statistics_section(full, series="7" in todo, step="7b" in todo)
     if "8" in todo and not quick:
         reference_section(full)
     return 0
