@@ -565,34 +565,38 @@ def perturbation_shape() -> None:
                   flush=True)
 
 
+#: the calm cell of tests/test_chaos.py
+CALM_CELL = ("passenger_car", "B", 20.0, 6)
+
+
 def calm_section(found: dict, quick: bool) -> None:
-    """Section 6: a non-chaotic unilateral cell at trajectory level (1e-9 perturbation, step size)."""
+    """Section 6: non-chaotic unilateral cells at trajectory level (1e-9 perturbation, step size): the
+    test's calm cell and, from section 5, the calm cell that flies the most."""
     from vehicle.chaos import divergence_rate, perturbed_road, separation
 
-    calm = sorted(found["calm"], key=lambda c: -c[5])  # the calm run with the most flight
-    if not calm:
-        print("\n6. no non-chaotic cell found in section 5")
-        return
-    preset, rc, v, n, _, _ = calm[0]
+    cells = [CALM_CELL] + [c[:4] for c in sorted(found.get("calm", []), key=lambda c: -c[5])[:1]]
     dur = 4.0 if quick else 8.0
-    case = study_case(preset, rc, v, n, dur)
-    road = case_road(case)
-    base, r1, _ = native_run(case, 1e-3, road)
-    print(f"\n6. non-chaotic cell {preset} {rc} {v:g} km/h N{n} ({dur:g} s, native FMU): trajectory level")
-    worst = 0.0
-    for j in range(3):
-        pert = native_run(case, 1e-3, perturbed_road(road, 1e-9, 100 + j))[0]
-        d = separation(base, pert, discard_s=1.0)
-        worst = max(worst, float(d.max()))
-    print(f"   3 runs with 1e-9 perturbations: largest separation {worst:.1e} of the motion; divergence rate "
-          f"{divergence_rate(base.t, d).rate:.2f} /s")
-    r2 = native_run(case, 5e-4, road)[1]
-    r4 = native_run(case, 2.5e-4, road)[1]
-    for key, name in METRICS:
-        a, b, c = r1[key], r2[key], r4[key]
-        order = np.log(abs(a - b) / abs(b - c)) / np.log(2) if abs(b - c) > 0 else float("nan")
-        print(f"   {name:<11} 1 ms {a:.6g}, 0.5 ms {b:.6g}, 0.25 ms {c:.6g}: change 1 -> 0.25 ms {_pct(a, c):+.3f} %, "
-              f"observed order {order:.2f}")
+    for preset, rc, v, n in cells:
+        case = study_case(preset, rc, v, n, dur)
+        road = case_road(case)
+        base, r1, _ = native_run(case, 1e-3, road)
+        print(f"\n6. non-chaotic cell {preset} {rc} {v:g} km/h N{n} ({dur:g} s, native FMU, off the ground "
+              f"{100 * r1['contact_loss_share']:.0f} %): trajectory level")
+        worst, rel = 0.0, 0.0
+        for j in range(3):
+            pert, rp, _ = native_run(case, 1e-3, perturbed_road(road, 1e-9, 100 + j))
+            d = separation(base, pert, discard_s=1.0)
+            worst = max(worst, float(d.max()))
+            rel = max(rel, *(abs(rp[k] / r1[k] - 1.0) for k, _ in METRICS))
+        print(f"   3 runs with 1e-9 perturbations: largest separation {worst:.1e} of the motion, metrics within "
+              f"{rel:.1e} relative; divergence rate {divergence_rate(base.t, d, t_start=1.0).rate:.2f} /s")
+        r2 = native_run(case, 5e-4, road)[1]
+        r4 = native_run(case, 2.5e-4, road)[1]
+        for key, name in METRICS:
+            a, b, c = r1[key], r2[key], r4[key]
+            ratio = abs(a - c) / abs(a - b) if a != b else float("nan")
+            print(f"   {name:<11} 1 ms {a:.6g}, 0.5 ms {b:.6g}, 0.25 ms {c:.6g}: change 1 -> 0.25 ms {_pct(a, c):+.3f} %, "
+                  f"(1 - 0.25) / (1 - 0.5 ms) = {ratio:.2f} (first order: 1.5)")
 
 
 def ensemble(case: RideCase, dt: float, n_runs: int, road=None, seed0: int = 1000) -> dict[str, np.ndarray]:
@@ -727,9 +731,9 @@ def reference_section(full: bool) -> None:
 
 def events_sections(fmu: Path, quick: bool, full: bool = False, only: str = "5,5r,5c,6,7,7b,8") -> int:
     """Sections 5-8 (module docstring); ``full``: every cell and hinge count, longer records; ``only``:
-    the sections to run (comma separated: 5, 5r, 5c, 6, 7, 7b, 8; 6 needs 5's calm cells; 5b runs with 5)."""
+    the sections to run (comma separated: 5, 5r, 5c, 6, 7, 7b, 8; 6 adds 5's most-flying calm cell when run with it; 5b runs with 5)."""
     todo = {s.strip() for s in only.split(",")}
-    found = chaos_section(full) if todo & {"5", "6"} else {}
+    found = chaos_section(full) if "5" in todo else {}
     ref = reference_rates(full) if "5r" in todo and not quick else None
     if ref is not None:
         chatter_stats(ref)

@@ -91,14 +91,15 @@ CHAOTIC = ("passenger_car", "C", 40.0, 18)
 def test_calm_unilateral_cell_is_reproduced_under_1e9_perturbation_and_converges_with_the_step(native_run) -> None:
     """Calm cell, 4 s with flights: three runs on roads perturbed by 1e-9 relative stay within 1e-7 of
     the motion (the perturbation's own size times the little growth a calm cell allows: e^(0.3 x 4)
-    ~ 3, with 30x room for the response's gain to a white perturbation) and their Wk RMS and DLC within
-    1e-7 relative.
+    ~ 3, with 30x room for the response's gain to a white perturbation; measured 1e-7 over 8 s) and
+    their Wk RMS and DLC within 1e-7 relative (measured 8e-9).
 
-    Step: the explicit coupling (strut force held over a step) is first order, e(h) = C h, so
-    m(1 ms) - m(0.25 ms) = 1.5 (m(1 ms) - m(0.5 ms)) to leading order: the observed difference must
-    be that within a factor 1.6 either way (observed order 0.3-1.7; a coupling error that did not
-    shrink with the step, e.g. an event tied to the communication points, gives order ~0 and a
-    ratio ~1), and the Wk RMS and DLC change from 1 ms to 0.25 ms is below 1 % (issue 10)."""
+    Step: the explicit coupling (strut force held over a step) is first order, y(h) = y + C h + O(h^2),
+    so ||y(1 ms) - y(0.25 ms)|| = 1.5 ||y(1 ms) - y(0.5 ms)|| to leading order; body acceleration, hub
+    height and contact force traces must show it within 10 % (a second-order remainder D h^2 with
+    D h / C up to ~0.4; measured 1.52-1.53; an error that did not shrink with the step, e.g. an event
+    tied to the communication points, gives ~1). The Wk RMS and DLC change from 1 ms to 0.25 ms is
+    below 1 % (issue 10; measured 0.12 and 0.30 %)."""
     case = _case(*CALM, 4.0)
     road = case_road(case)
     base, m1 = native_run(case, 1e-3, road)
@@ -108,12 +109,15 @@ def test_calm_unilateral_cell_is_reproduced_under_1e9_perturbation_and_converges
         assert separation(base, r, discard_s=1.0).max() < 1e-7
         for key in ("awk_rms", "dlc"):
             assert abs(m[key] - m1[key]) < 1e-7 * m1[key]
-    _, m2 = native_run(case, 5e-4, road)
-    _, m4 = native_run(case, 2.5e-4, road)
+    r2, _ = native_run(case, 5e-4, road)
+    r4, m4 = native_run(case, 2.5e-4, road)
+    i0 = 1000  # after the 1 s left out
+    for name in ("body_a", "hub_z", "contact_force"):
+        y1, y2, y4 = getattr(base, name)[i0:], getattr(r2, name)[::2][i0:], getattr(r4, name)[::4][i0:]
+        ratio = np.linalg.norm(y1 - y4) / np.linalg.norm(y1 - y2)
+        assert 1.35 < ratio < 1.65, (name, ratio)
     for key in ("awk_rms", "dlc"):
         assert abs(m1[key] - m4[key]) < 0.01 * m4[key], key
-        ratio = abs(m1[key] - m4[key]) / abs(m1[key] - m2[key])
-        assert 1.5 / 1.6 < ratio < 1.5 * 1.6, (key, ratio)
 
 
 def test_chaotic_cell_diverges_exponentially_at_any_step(native_run) -> None:
