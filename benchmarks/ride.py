@@ -138,6 +138,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--events", action="store_true", help="only the exact-event sections 5-8")
     ap.add_argument("--speed", action="store_true", help="only section 9 (real-time factor, default study time)")
     ap.add_argument("--only", default="5,5r,5c,6,7,7b,8", help="with --events: the event sections to run, e.g. 7,8")
+    ap.add_argument("--workers", type=int, default=2, help="processes for section 8's reference runs")
     ap.add_argument("--full", action="store_true",
                     help="sections 5-8 at full size (every cell and hinge count, records to 160 s, 10 reference runs)")
     a = ap.parse_args(argv)
@@ -161,7 +162,7 @@ def main(argv: list[str] | None = None) -> int:
         if fmu is None:
             print("no wheel FMU: the event sections need it")
             return 1
-        return events_sections(fmu, a.quick, a.full, a.only)
+        return events_sections(fmu, a.quick, a.full, a.only, a.workers)
 
     # 1. accuracy vs step: class B at 30 km/h (the bilateral linear reference keeps contact there)
     print("1. co-simulation vs monolithic, RMS error of body acceleration (class B, 30 km/h, 12 hinges, "
@@ -590,8 +591,16 @@ def calm_section(found: dict, quick: bool) -> None:
             rel = max(rel, *(abs(rp[k] / r1[k] - 1.0) for k, _ in METRICS))
         print(f"   3 runs with 1e-9 perturbations: largest separation {worst:.1e} of the motion, metrics within "
               f"{rel:.1e} relative; divergence rate {divergence_rate(base.t, d, t_start=1.0).rate:.2f} /s")
-        r2 = native_run(case, 5e-4, road)[1]
-        r4 = native_run(case, 2.5e-4, road)[1]
+        t2, r2, _ = native_run(case, 5e-4, road)
+        t4, r4, _ = native_run(case, 2.5e-4, road)
+        i0 = round(case.discard_s / 1e-3)
+        txt = []
+        for ch in ("body_a", "hub_z", "contact_force"):
+            y1, y2, y4 = getattr(base, ch)[i0:], getattr(t2, ch)[::2][i0:], getattr(t4, ch)[::4][i0:]
+            txt.append(f"{ch} {100 * np.std(y1 - y4) / np.std(y4):.2f} % "
+                       f"(ratio {np.linalg.norm(y1 - y4) / np.linalg.norm(y1 - y2):.2f})")
+        print("   traces 1 ms against 0.25 ms, RMS difference / RMS swing: " + ", ".join(txt)
+              + "; ratio ||1 - 0.25 ms|| / ||1 - 0.5 ms|| (first order: 1.5)")
         for key, name in METRICS:
             a, b, c = r1[key], r2[key], r4[key]
             ratio = abs(a - c) / abs(a - b) if a != b else float("nan")
@@ -674,17 +683,25 @@ def _step_comparison(preset: str, rc: str, v: float, n: int, full: bool, T_star:
     return T_star
 
 
-def reference_section(full: bool) -> None:
+def reference_section(full: bool, workers: int = 2, hop_case: bool = True, stats: bool = True) -> None:
     """Section 8: the co-simulation against the event reference: a bilateral run with the hop excited
     (trajectories) and the chaotic unilateral cell (ensemble statistics)."""
+
+    print("\n8. co-simulation (native FMU) against the event reference (continuous road, solve_ivp DOP853, steps "
+          "<= 0.05 ms, exact events)")
+    dref = 2.0
+    if hop_case:
+        hop_section(dref)
+    if stats:
+        seed_statistics(full, workers)
+
+
+def hop_section(dref: float) -> None:
+    """Section 8, first part: the bilateral wheel with its hop excited, trajectories against the reference."""
     from mew.wheel import loaded_wheel
-    from vehicle.chaos import perturbed_road
     from vehicle.monolithic import modes_hz
     from vehicle.roads import RoadProfile
 
-    dref = 2.0
-    print("\n8. co-simulation (native FMU) against the event reference (continuous road, solve_ivp DOP853, steps "
-          "<= 0.05 ms, exact events)")
     p12 = paper_wheel(12)
     pr = _preset("passenger_car")
     lw12 = loaded_wheel(p12, pr.car.static_load(p12.hub_mass, p12.ring_mass), 60.0,
@@ -703,35 +720,52 @@ def reference_section(full: bool) -> None:
         ea = 100 * np.sqrt(np.mean((r.body_a[j0:] - ra) ** 2) / np.mean(ra**2))
         ef = 100 * np.sqrt(np.mean((r.contact_force[j0:] - rf) ** 2) / np.mean((rf - ref.load_n) ** 2))
         print(f"     step {dt * 1e3:.2f} ms: RMS error body_a {ea:.3f} %, contact force {ef:.3f} % (of its RMS swing)")
-    # the chaotic cell: statistics over perturbation ensembles of the reference and the co-simulation
-    n_ref, T = (10, 6.0) if full else (4, 4.0)
-    case = study_case("passenger_car", "C", 40.0, 18, T)
-    road = case_road(case)
+
+
+def seed_statistics(full: bool, workers: int) -> None:
+    """Section 8, second part: the chaotic cell's statistics, reference against co-simulation per road seed."""
+    # the chaotic cell: statistics per road seed, reference and co-simulation on the same road (paired);
+    # not a 1e-9 perturbation ensemble: at 0.25 ms and in the reference such runs stay together ~5 s
+    # (lambda ~3 /s from 1e-10), so short perturbed records are one trajectory, not an ensemble
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    seeds, T = (tuple(range(1, 11)), 6.0) if full else ((1, 2, 3, 4), 4.0)
     t0 = time.perf_counter()
-    rows = [ref_run(case, perturbed_road(road, 1e-9, 7000 + j), T)[1] for j in range(n_ref)]
-    t_ref = time.perf_counter() - t0
-    er = {k: np.array([r[k] for r in rows]) for k, _ in METRICS}
-    print(f"   unilateral passenger_car C 40 km/h N18, {T:g} s records (1 s left out): {n_ref} reference runs "
-          f"({t_ref:.0f} s wall) against 20 co-simulations, each on its own 1e-9-perturbed road"
-          + ("" if full else "; reduced (--full: 10 runs of 6 s)"))
-    print(f"   {'metric':<11}{'reference':>20}{'co-sim 1 ms':>20}{'diff %':>9}{'95 % CI':>9}"
-          f"{'co-sim .25 ms':>20}{'diff %':>9}{'95 % CI':>9}")
-    e1 = ensemble(case, 1e-3, 20, seed0=8000)
-    e4 = ensemble(case, 2.5e-4, 20, seed0=9000)
+    with ProcessPoolExecutor(max_workers=min(workers, len(seeds)), mp_context=get_context("spawn")) as ex:
+        got = list(ex.map(seed_triplet, seeds, [T] * len(seeds)))
+    print(f"   unilateral passenger_car C 40 km/h N18, {T:g} s records (1 s left out), road seeds {seeds}: the "
+          f"reference and the co-simulation at 1 and 0.25 ms on each seed's road ({time.perf_counter() - t0:.0f} s wall "
+          f"on {min(workers, len(seeds))} processes)" + ("" if full else "; reduced (--full: 10 seeds of 6 s)"))
+    print(f"   {'metric':<11}{'reference':>16}{'1 ms - ref %':>14}{'95 % CI':>9}{'0.25 ms - ref %':>17}{'95 % CI':>9}")
     for k, name in METRICS:
-        mr, hr = _mean_ci(er[k])
+        ref = np.array([g["ref"][k] for g in got])
         cells = []
-        for e in (e1, e4):
-            m, h = _mean_ci(e[k])
-            d, hd = _diff_ci(e[k], er[k])
-            cells.append(f"{m:>12.4f} +-{h:<6.4f}{d:>+9.2f}{hd:>9.2f}")
-        print(f"   {name:<11}{mr:>12.4f} +-{hr:<6.4f}" + "".join(cells))
-    print("   agreement: |diff| within its 95 % CI (the reference ensemble is small: its runs are slow)")
+        for step in ("1ms", "0.25ms"):
+            d = 100 * (np.array([g[step][k] for g in got]) / ref - 1.0)
+            m, h = _mean_ci(d)
+            cells.append(f"{m:>+{14 if step == '1ms' else 17}.2f}{h:>9.2f}")
+        mr, hr = _mean_ci(ref)
+        print(f"   {name:<11}{mr:>9.4f} +-{hr:<5.3f}" + "".join(cells))
+    print("   paired over road seeds (mean of per-seed differences, Student-t 95 % CI; seed-to-seed scatter of the "
+          "metric itself: the reference column's interval)")
 
 
-def events_sections(fmu: Path, quick: bool, full: bool = False, only: str = "5,5r,5c,6,7,7b,8") -> int:
+def seed_triplet(seed: int, T: float) -> dict:
+    """Section 8's worker: metrics of the chaotic cell's road ``seed`` over ``T`` [s] from the event
+    reference and from the co-simulation at 1 and 0.25 ms."""
+    case = study_case("passenger_car", "C", 40.0, 18, T, seed=seed)
+    road = case_road(case)
+    out = {"ref": ref_run(case, road, T)[1]}
+    for name, dt in (("1ms", 1e-3), ("0.25ms", 2.5e-4)):
+        out[name] = native_run(case, dt, road)[1]
+    return {key: {k: float(v[k]) for k, _ in METRICS} for key, v in out.items()}
+
+
+def events_sections(fmu: Path, quick: bool, full: bool = False, only: str = "5,5r,5c,6,7,7b,8",
+                    workers: int = 2) -> int:
     """Sections 5-8 (module docstring); ``full``: every cell and hinge count, longer records; ``only``:
-    the sections to run (comma separated: 5, 5r, 5c, 6, 7, 7b, 8; 6 adds 5's most-flying calm cell when run with it; 5b runs with 5)."""
+    the sections to run (comma separated: 5, 5r, 5c, 6, 7, 7b, 8 (= 8h hop case + 8s statistics); 6 adds 5's most-flying calm cell when run with it; 5b runs with 5)."""
     todo = {s.strip() for s in only.split(",")}
     found = chaos_section(full) if "5" in todo else {}
     ref = reference_rates(full) if "5r" in todo and not quick else None
@@ -747,8 +781,8 @@ def events_sections(fmu: Path, quick: bool, full: bool = False, only: str = "5,5
             return 1
     if todo & {"7", "7b"} and not quick:
         statistics_section(full, series="7" in todo, step="7b" in todo)
-    if "8" in todo and not quick:
-        reference_section(full)
+    if todo & {"8", "8h", "8s"} and not quick:
+        reference_section(full, workers, hop_case=bool(todo & {"8", "8h"}), stats=bool(todo & {"8", "8s"}))
     return 0
 
 
