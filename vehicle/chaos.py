@@ -5,8 +5,8 @@ the whole flight before it, so two runs on roads that differ by 1e-9 relative ca
 exponentially, ``d(t) ~ d0 exp(lambda t)``, until the difference is as large as the motion itself.
 ``lambda`` [1/s] estimated from such a pair is a finite-time estimate of the largest Lyapunov
 exponent of the driven system (the two-trajectory method; no renormalisation: it is fitted while the
-separation grows from ~1e-9 to ``hi`` of the motion's size, about 14 e-foldings, well before it
-saturates). ``lambda > 0`` means chaos: trajectory-level reproducibility is lost after
+separation grows towards ``hi`` = 1e-2 of the motion's size, up to 16 e-foldings from 1e-9, before it
+saturates; it scatters between roads and windows, so report it over several road seeds). ``lambda > 0`` means chaos: trajectory-level reproducibility is lost after
 ``ln(1/d0) / lambda`` seconds whatever the numerics, and only statistics (Wk RMS, DLC, contact-loss
 share over a long record) can converge. ``lambda <= 0`` (contact kept, or a few flights that are
 forgotten) means the run is reproduced to the perturbation's size.
