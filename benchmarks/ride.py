@@ -138,6 +138,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--events", action="store_true", help="only the exact-event sections 5-8")
     ap.add_argument("--speed", action="store_true", help="only section 9 (real-time factor, default study time)")
     ap.add_argument("--only", default="5,5r,5c,6,7,7b,8", help="with --events: the event sections to run, e.g. 7,8")
+    ap.add_argument("--lengths", type=float, nargs="+", default=None,
+                    help="section 7's record lengths [s] (default 5 10 20 40; --full adds 80)")
     ap.add_argument("--workers", type=int, default=2, help="processes for section 8's reference runs")
     ap.add_argument("--full", action="store_true",
                     help="sections 5-8 at full size (every cell and hinge count, records to 160 s, 10 reference runs)")
@@ -162,7 +164,7 @@ def main(argv: list[str] | None = None) -> int:
         if fmu is None:
             print("no wheel FMU: the event sections need it")
             return 1
-        return events_sections(fmu, a.quick, a.full, a.only, a.workers)
+        return events_sections(fmu, a.quick, a.full, a.only, a.workers, tuple(a.lengths) if a.lengths else None)
 
     # 1. accuracy vs step: class B at 30 km/h (the bilateral linear reference keeps contact there)
     print("1. co-simulation vs monolithic, RMS error of body acceleration (class B, 30 km/h, 12 hinges, "
@@ -617,7 +619,8 @@ def ensemble(case: RideCase, dt: float, n_runs: int, road=None, seed0: int = 100
     return {k: np.array([r[k] for r in rows]) for k, _ in METRICS}
 
 
-def statistics_section(full: bool, series: bool = True, step: bool = True) -> float:
+def statistics_section(full: bool, series: bool = True, step: bool = True,
+                       lengths: tuple[float, ...] | None = None) -> float:
     """Section 7: the spread over 20 perturbed runs against the record length T, the length T* where it is
     < 0.5 %, and the 1 ms against 0.25 ms change of the ensemble means. Returns T* [s].
 
@@ -627,7 +630,7 @@ def statistics_section(full: bool, series: bool = True, step: bool = True) -> fl
     as long as the budget allows (default 20 x 60 s per step, about 2 T*; full: 20 records of T*)."""
     preset, rc, v, n = "passenger_car", "C", 40.0, 18
     n_runs = 20
-    lengths = (5.0, 10.0, 20.0, 40.0, 80.0) if full else (5.0, 10.0, 20.0, 40.0)
+    lengths = lengths or ((5.0, 10.0, 20.0, 40.0, 80.0) if full else (5.0, 10.0, 20.0, 40.0))
     if not series:  # the step comparison alone: T* as measured by the series (reduced run, 20 x 5-40 s)
         return _step_comparison(preset, rc, v, n, full, T_STAR_MEASURED)
     print(f"\n7. chaotic cell {preset} {rc} {v:g} km/h N{n}: {n_runs} runs on 1e-9-perturbed roads, native FMU at 1 ms; "
@@ -763,7 +766,7 @@ def seed_triplet(seed: int, T: float) -> dict:
 
 
 def events_sections(fmu: Path, quick: bool, full: bool = False, only: str = "5,5r,5c,6,7,7b,8",
-                    workers: int = 2) -> int:
+                    workers: int = 2, lengths: tuple[float, ...] | None = None) -> int:
     """Sections 5-8 (module docstring); ``full``: every cell and hinge count, longer records; ``only``:
     the sections to run (comma separated: 5, 5r, 5c, 6, 7, 7b, 8 (= 8h hop case + 8s statistics); 6 adds 5's most-flying calm cell when run with it; 5b runs with 5)."""
     todo = {s.strip() for s in only.split(",")}
@@ -780,7 +783,7 @@ def events_sections(fmu: Path, quick: bool, full: bool = False, only: str = "5,5
         if blas_section(fmu, quick):
             return 1
     if todo & {"7", "7b"} and not quick:
-        statistics_section(full, series="7" in todo, step="7b" in todo)
+        statistics_section(full, series="7" in todo, step="7b" in todo, lengths=lengths)
     if todo & {"8", "8h", "8s"} and not quick:
         reference_section(full, workers, hop_case=bool(todo & {"8", "8h"}), stats=bool(todo & {"8", "8s"}))
     return 0
