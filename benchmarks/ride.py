@@ -648,7 +648,7 @@ def statistics_section(full: bool, series: bool = True, step: bool = True,
     span = np.array(lengths) - 1.0
     need = 0.0
     for k, name in METRICS:
-        slope = np.polyfit(np.log(span), np.log(sds[k]), 1)[0]
+        slope = np.polyfit(np.log(span), np.log(sds[k]), 1)[0] if span.size > 1 else float("nan")
         # the 1/sqrt(S) law fitted through all lengths: SD = c / sqrt(S), c = mean of SD sqrt(S)
         c = float(np.mean(np.array(sds[k]) * np.sqrt(span)))
         t_half = (c / 0.5) ** 2 + 1.0
