@@ -142,7 +142,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="section 7's record lengths [s] (default 5 10 20 40; --full adds 80)")
     ap.add_argument("--workers", type=int, default=2, help="processes for section 8's reference runs")
     ap.add_argument("--full", action="store_true",
-                    help="sections 5-8 at full size (every cell and hinge count, records to 160 s, 10 reference runs)")
+                    help="sections 5-8 at full size (N6 too, 3 seeds, 6 reference cells, records to 80 s, "
+                         "step ensembles of 20 x T*, 10 reference seeds of 6 s)")
     a = ap.parse_args(argv)
     duration = 2.0 if a.quick else 10.0
     tmp = Path(tempfile.mkdtemp(prefix="mew_bench_ride_"))
