@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.linalg import expm
@@ -285,69 +285,50 @@ SMEARED, DISCRETE = 0, 1
 HINGE_MODELS = {SMEARED: "smeared", DISCRETE: "discrete"}
 
 
-class _Step(NamedTuple):
-    x: np.ndarray
-    mode: int
-    armed: bool
-    events: list
-    y: np.ndarray
+class _FrozenSwitch:
+    """At rest (speed 0) the discrete-hinge wheel is time-invariant: the frozen modes at the start angle
+    as a :class:`fmu_src.switched.SwitchedPair` on X, with the (constant) phase appended to the state."""
 
+    def __init__(self, modes, psi0: float, psi_nodes: np.ndarray, pitch: float, nx: int, tol: float) -> None:
+        from fmu_src.switched import Mode, SwitchedPair
+        from mew.rolling import trig_weights
 
-@dataclass(frozen=True)
-class SignEvent:
-    """The contact force's sign change seen at a communication point (``time`` [s] from the step start:
-    the step's end; not located inside the step for the discrete-hinge wheel)."""
-
-    time: float
-    left: int
-    entered: int
-    kind: str = "end of step"
-
-
-class _RollingSwitch:
-    """The :class:`fmu_src.switched.SwitchedPair` interface MEWWheel steps with, for the rolling stepper:
-    state ``[x; phase]`` (phase [s] of the hinge pattern, psi = omega phase + the cell grid's origin),
-    mode 1 while the (bilateral) contact force is negative, judged at the communication points."""
-
-    def __init__(self, st: RollingStepper, jf: int) -> None:
-        self.st, self.jf, self.n = st, jf, st.n + 1
+        w = trig_weights(psi_nodes.size, (psi0 % pitch) / pitch)
+        frozen = []
+        for md in modes:
+            Z = np.tensordot(w, md.Z, axes=1)
+            frozen.append((Mode(md.name, Z[:nx, :nx], Z[:nx, nx:], w @ md.guard, md.reset),
+                           np.tensordot(w, md.Y, axes=1)))
+        self.sp = SwitchedPair(tuple(f[0] for f in frozen), guard_tol=tol, outputs=tuple(f[1] for f in frozen))
+        self.nx, self.n = nx, nx + 1
+        self.Z0 = np.tensordot(w, modes[0].Z, axes=1)
 
     def plan(self, h: float) -> None:
-        """Warm the whole-cell pieces a step of h [s] uses (the first steps then cost no more)."""
-        st = self.st
-        if st.omega == 0 or not st.G:
-            return
-        c = int(math.floor(h / st.tau)) + 1
-        for j in range(st.G):
-            k = 0
-            while 2 ** k <= c:
-                st._piece(j, k)
-                k += 1
+        self.sp.plan(h)
 
-    def outputs(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        return self.st.outputs(x[:-1], float(x[-1]), u)
+    def outputs(self, mode: int, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        return self.sp.outputs[mode] @ np.concatenate([x[:-1], u])
 
-    def instant(self, x: np.ndarray, u: np.ndarray, mode: int, armed: bool) -> tuple[np.ndarray, int, bool]:
-        y = self.outputs(x, u)
-        return x, (1 if y[self.jf] < 0 else 0), armed
+    def instant(self, x, u, mode, armed):
+        xx, mode, armed = self.sp.instant(x[:-1], u, mode, armed)
+        return np.append(xx, x[-1]), mode, armed
 
-    def advance(self, x: np.ndarray, u: np.ndarray, mode: int, armed: bool, h: float) -> _Step:
-        xw, ph = self.st.advance(x[:-1], float(x[-1]), u, h)
-        xn = np.append(xw, ph)
-        y = self.st.outputs(xw, ph, u)
-        new = 1 if y[self.jf] < 0 else 0
-        events = [SignEvent(h, mode, new)] if new != mode else []
-        return _Step(xn, new, armed, events, y)
+    def advance(self, x, u, mode, armed, h):
+        from fmu_src.rolling_pair import RollStep
+
+        r = self.sp.advance(x[:-1], u, mode, armed, h)
+        return RollStep(np.append(r.x, x[-1]), r.mode, r.armed, r.events, r.y)
 
 
 @dataclass
 class RollingPair:
-    """What :class:`fmu_src.MEWWheel.MEWWheel` steps when ``hinge_model`` is discrete (bilateral or
-    pinned contact): ``pair`` (plan / instant / advance), ``x0`` = [periodic state; phase], ``table``
+    """What :class:`fmu_src.MEWWheel.MEWWheel` steps when ``hinge_model`` is discrete: ``pair``
+    (plan / instant / advance / outputs: :class:`fmu_src.rolling_pair.RollingSwitchedPair` rolling, a
+    frozen :class:`fmu_src.switched.SwitchedPair` at rest), ``x0`` = [periodic state; phase], ``table``
     the frozen model at the start angle as the table's LinearStateSpace (for the slave's bookkeeping),
-    ``notes``."""
+    ``notes``, ``road_states`` (the road chain's state indices), ``bilateral``."""
 
-    pair: _RollingSwitch
+    pair: object
     x0: np.ndarray
     table: object
     notes: list[str]
@@ -359,57 +340,63 @@ class RollingPair:
         return self.pair.n
 
     def outputs(self, mode: int, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        return self.pair.outputs(x, u)
+        return self.pair.outputs(mode, x, u)
 
 
 def rolling_pair(params, output_names: tuple[str, ...]) -> RollingPair:
-    """The discrete-hinge rolling wheel for the FMU parameters (``hinge_model`` = 1).
+    """The discrete-hinge rolling wheel for the FMU parameters (``hinge_model`` = 1): pinned, bilateral or
+    unilateral contact, road chain, contact events (:mod:`fmu_src.rolling_pair`).
 
-    Raises ValueError naming the parameter for what it cannot run (unilateral contact) and passes on
-    mew's refusals (6 and 9 published hinges: MewPhysicsError / MewInputError with the reason)."""
+    Passes on mew's refusals (6 and 9 published hinges: MewPhysicsError / MewInputError with the reason)."""
     import warnings
 
     from fmu_src.linear_slave import LinearStateSpace
+    from fmu_src.rolling_pair import RollingSwitchedPair, lpv_modes
     from fmu_src.wheel_model import speed_kmh, static_suspension_force, wheel_params
+    from fmu_src.wheel_pair import GUARD_TOL_REL
     from mew.errors import MewWarning
-    from mew.rolling import rolling_wheel
+    from mew.rolling import rolling_wheel, trig_weights
 
-    if params["unilateral"]:
-        raise ValueError("hinge_model = 1 (discrete) with unilateral = true is not available: the switched "
-                         "contact/flight stepping of the discrete-hinge wheel is not done; use unilateral = "
-                         "false or hinge_model = 0 (smeared)")
     p = wheel_params(params)
     load = float(params["load_n"])
+    c_t = float(params["tread_damping"])
     with warnings.catch_warnings(), threadpool_limits(1):
         warnings.simplefilter("ignore", MewWarning)
         w = rolling_wheel(p, load, speed_kmh(params), harmonics=int(params["harmonics"]),
                           hoop_tension=bool(params["hoop_tension"]),
-                          tread_stiffness=float(params["tread_stiffness"]),
-                          tread_damping=float(params["tread_damping"]))
+                          tread_stiffness=float(params["tread_stiffness"]), tread_damping=c_t)
         f_static = static_suspension_force(load, p)
-        st = RollingStepper(w, f_static)
+        modes, nx, bilateral = lpv_modes(w, f_static, tuple(output_names), c_t,
+                                         unilateral=bool(params["unilateral"]))
+        tol = GUARD_TOL_REL * load
         psi0 = float(params["hinge_phase_deg"])  # rad (display deg)
-        ph0 = st.phase_of(psi0)
         u0 = np.array([f_static, 0.0, 0.0, 0.0, 1.0])
-        x0 = st.periodic_state(ph0, u0)
-    names = list(w.output_names)
-    idx = [names.index(nm) for nm in output_names]
-    st._Y = np.ascontiguousarray(st._Y[:, idx])  # outputs in the table's order
-    jf = list(output_names).index("contact_force")
-    n = st.n
-    psi_start = psi0 if st.omega == 0 else st.omega * ph0
-    wts = st._weights(psi_start)
-    A = np.zeros((n + 1, n + 1))
-    A[:n, :n] = np.tensordot(wts, w.A, axes=1)
-    Bq = np.tensordot(wts, st._Baug, axes=1)
-    B = np.zeros((n + 1, 4))
-    B[:n] = Bq[:, :4]
-    A[:n, n] = 0.0
-    Y = st.output_rows(psi_start)
-    C = np.zeros((len(idx), n + 1))
-    C[:, :n] = Y[:, :n]
-    table = LinearStateSpace(A=A, B=B, C=C, D=Y[:, n : n + 4], input_names=("F_susp", "z_road", "z_road_dot",
-                             "z_road_ddot"), output_names=tuple(output_names), y0=Y[:, n + 4],
-                             x0=np.append(x0, ph0))
-    notes = list(w.notes) + [f"discrete hinges: {w.interpolation}; {st.G or 1} cells per pitch, {n} states"]
-    return RollingPair(_RollingSwitch(st, jf), np.append(x0, ph0), table, notes)
+        n = w.n_states
+        if w.omega > 0:
+            G = math.ceil(1.0 / w.default_pitch_fraction - 1e-9)
+            pair = RollingSwitchedPair(modes, w.psi_nodes, w.pitch, w.omega, nx, tol, G)
+            ph0 = (psi0 % w.pitch) / w.omega
+            X0 = pair.periodic_state(ph0, u0)
+            Z = pair.Z_at(0, ph0)
+            cells = f"{G} Magnus cells per pitch, phase-grid step maps"
+        else:
+            pair = _FrozenSwitch(modes, psi0, w.psi_nodes, w.pitch, nx, tol)
+            ph0 = 0.0
+            Z = pair.Z0
+            X0 = np.zeros(nx)
+            X0[:n] = -np.linalg.solve(Z[:n, :n], Z[:n, nx:] @ u0)
+            cells = "at rest: the frozen model at the start angle, exact steps"
+    x0 = np.append(X0, ph0)
+    A = np.zeros((nx + 1, nx + 1))
+    A[:nx, :nx] = Z[:nx, :nx]
+    B = np.zeros((nx + 1, 4))
+    B[:nx] = Z[:nx, nx : nx + 4]
+    wts = trig_weights(w.psi_nodes.size, ((psi0 if w.omega == 0 else w.omega * ph0) % w.pitch) / w.pitch)
+    Yr = np.tensordot(wts, modes[0].Y, axes=1)
+    C = np.zeros((len(output_names), nx + 1))
+    C[:, :nx] = Yr[:, :nx]
+    table = LinearStateSpace(A=A, B=B, C=C, D=Yr[:, nx : nx + 4], input_names=("F_susp", "z_road", "z_road_dot",
+                             "z_road_ddot"), output_names=tuple(output_names), y0=Yr[:, nx + 4], x0=x0)
+    kind = "bilateral" if bilateral else "unilateral (contact events inside the step)"
+    notes = list(w.notes) + [f"discrete hinges: {w.interpolation}; {cells}; {nx} states, {kind}, road chain"]
+    return RollingPair(pair, x0, table, notes, (nx - 2, nx - 1), bilateral)

@@ -138,7 +138,7 @@ WHEEL_VARIABLES: tuple[VarSpec, ...] = (
     VarSpec("hinge_model", "parameter", "fixed", "1", 0, 0, 1,
             "0 = smeared hinges (axisymmetric foundation, the default); 1 = discrete hinges passing the "
             "contact while rolling (time-periodic LPV model of mew.rolling, hinge angle kept as a state; "
-            "pinned or bilateral contact only; 6 and 9 published hinges are refused)", type="Integer"),
+            "any contact mode; 6 and 9 published hinges are refused)", type="Integer"),
     VarSpec("hinge_phase_deg", "parameter", "fixed", "rad", 0.0, -2.0 * math.pi, 2.0 * math.pi,
             "hinge_model = 1: angle of a hinge from the contact point at the start, in rad, shown in deg "
             "(at rest the frozen model at this angle)", display_unit="deg"),

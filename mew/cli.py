@@ -138,7 +138,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "the road; unilateral (default): tread spring, the wheel may fly (exact contact events)")
     r.add_argument("--hinge-model", default="smeared", choices=("smeared", "discrete"),
                    help="smeared (default): axisymmetric hinges; discrete: the hinges pass the contact while "
-                   "rolling (time-periodic wheel; --contact pinned or bilateral)")
+                   "rolling (time-periodic wheel, any --contact)")
     r.add_argument("--duration", type=_float, default=10.0, help="simulated time per case [s]")
     r.add_argument("--step", type=_float, default=1e-3, help="communication step [s]")
     g = r.add_mutually_exclusive_group()

@@ -216,13 +216,12 @@ def trig_weights(m: int, s: float) -> np.ndarray:
     """
     x = s - np.arange(m) / m
     den = m * np.sin(np.pi * x)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        w = np.sin(m * np.pi * x) / den
     hit = np.abs(den) < 1e-12
     if hit.any():
         w = np.zeros(m)
         w[int(np.argmax(hit))] = 1.0
-    return w
+        return w
+    return np.sin(m * np.pi * x) / den
 
 
 def material_rate_operator(basis) -> np.ndarray:

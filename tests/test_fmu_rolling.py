@@ -174,11 +174,11 @@ def test_fmu_discrete_rolling_carries_the_load_with_hinge_passing(wheel: tuple) 
 
 
 @pytest.mark.parametrize("prm, word", [({"hinges": 6}, "not positive definite"),
-                                       ({"hinges": 9}, "beyond what the linear ring model can hold"),
-                                       ({"unilateral": True, "tread_stiffness": 1e7}, "unilateral")])
+                                       ({"hinges": 9}, "beyond what the linear ring model can hold")])
 def test_fmu_discrete_refusals_name_the_reason(wheel: tuple, prm: dict, word: str) -> None:
-    """6 published hinges (the ring's static stiffness indefinite), 9 (over 5 % of R deflection) and
-    unilateral contact are refused at initialisation with the reason in the log."""
+    """6 published hinges (the ring's static stiffness indefinite) and 9 (over 5 % of R deflection) are
+    refused at initialisation with the reason in the log (unilateral contact no longer is:
+    tests/test_rolling_pair.py)."""
     from fmpy.fmi1 import FMICallException
 
     inst = Instance(wheel, "bad", params={"hinge_model": 1, "speed_kmh": 10.0} | prm, init=False)
@@ -186,19 +186,6 @@ def test_fmu_discrete_refusals_name_the_reason(wheel: tuple, prm: dict, word: st
         inst.fmu.exitInitializationMode()
     assert word in inst.log_text()
     inst.fmu.freeInstance()
-
-
-def test_ride_refuses_discrete_hinges_with_unilateral_contact(tmp_path, capsys) -> None:
-    """`mew ride --hinge-model discrete` with the default unilateral contact: exit 2, one line naming
-    hinge_model, nothing written (the discrete-hinge FMU has no flight model yet)."""
-    from mew.cli import main
-
-    out = tmp_path / "ride"
-    rc = main(["ride", "--hinges", "12", "--speed-kmh", "40", "--road-class", "B", "--seeds", "1",
-               "--duration", "1", "--hinge-model", "discrete", "--out", str(out)])
-    err = capsys.readouterr().err.strip().splitlines()
-    assert rc == 2 and len(err) == 1 and "hinge_model" in err[0] and "unilateral" in err[0]
-    assert not out.exists()
 
 
 def test_fmu_discrete_state_round_trip_keeps_the_hinge_phase(wheel: tuple) -> None:

@@ -266,7 +266,7 @@ class FmuWheel(_FmuInstance):
     ``speed_kmh`` [km/h]; ``hub_mass`` [kg]; ``n_modes`` modes kept; ``unilateral`` switch to flight
     on contact loss instead of rejecting the step; ``tread_stiffness`` [N/m], ``tread_damping``
     [N s/m] the tread spring between ring and road (0 = ring pinned; unilateral needs > 0);
-    ``hinge_model`` 1: discrete hinges passing the contact (pinned or bilateral); ``extra_params``
+    ``hinge_model`` 1: discrete hinges passing the contact; ``extra_params``
     further FMU parameters by name (e.g. ``k_r``, ``table4_damping``);
     ``discard_on_contact_loss`` false lets a bilateral wheel hold in tension (the paper's linear
     model; contact_lost then flags a negative contact force). The FMU is extracted once per process into a

@@ -116,7 +116,7 @@ class RideCase:
     band: str = "iso"
     patch_length_m: float | None = 0.0
     contact: str | None = None
-    hinge_model: str = "smeared"  # or "discrete": the hinges pass the contact (pinned or bilateral only)
+    hinge_model: str = "smeared"  # or "discrete": the hinges pass the contact
     preset: str | None = None  # the vehicle preset the car and tread came from (recorded only)
 
     def __post_init__(self) -> None:
@@ -171,9 +171,8 @@ def validate_case(c: RideCase) -> None:
         object.__setattr__(c, "tread_damping", 0.0)
     if isinstance(c.hinges, bool) or not isinstance(c.hinges, int) or c.hinges < 3:
         raise MewInputError(f"must be a whole number >= 3, got {c.hinges!r}", where="hinges")
-    if c.hinge_model not in ("smeared", "discrete") or (c.hinge_model == "discrete" and uni):
-        raise MewInputError(f"must be smeared or discrete (discrete with pinned or bilateral contact only), got "
-                            f"{c.hinge_model!r} with {contact} contact", where="hinge_model")
+    if c.hinge_model not in ("smeared", "discrete"):
+        raise MewInputError(f"must be smeared or discrete, got {c.hinge_model!r}", where="hinge_model")
     if c.profile is not None:
         from pathlib import Path as _P
 
