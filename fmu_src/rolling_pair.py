@@ -29,8 +29,9 @@ general, which is why the maps are interpolated (no rounding of the phase to the
 
 Events. If the mode is not armed or any screening value is <= 0, the step is redone sub-interval by
 sub-interval (interpolated sub-interval maps); a flagged sub-interval is examined on the
-frozen-coefficient model (Z_k frozen at the sub-interval's mid angle: a second-order approximation of
-the cell model, whose difference from it over one sub-interval is O(tau^3 |dZ/dt|)) with the guard's
+frozen-coefficient model whose matrix is the sub-interval's Magnus exponent Omega_4 / L (so that, event
+or not, it ends where a Magnus cell would; inside, it is the exact solution of that constant matrix:
+its difference from the LPV solution is of the Magnus method's order over one cell) with the guard's
 Taylor polynomial and :func:`fmu_src.switched.first_event` (the smeared pair's locator), in pieces of
 at most ``1 / rho`` (rho the largest eigenvalue modulus); the mode is switched at the event, the
 exit reset applied, and the sub-interval finished on the other mode (several events per step, the
@@ -96,6 +97,35 @@ class _Plan:
     remmaps: tuple  # per mode: (G + 3, n + m, n + m) padded remainder maps
 
 
+def _windows(E: np.ndarray, c: int) -> np.ndarray:
+    """W[j] = E[j + c - 1] ... E[j + 1] E[j] (indices mod G) for every j: products of c consecutive maps
+    of a cyclic sequence, by the block (prefix/suffix) method: about 3 products per window instead of c."""
+    G, nz = E.shape[0], E.shape[1]
+    if c == 0:
+        return np.broadcast_to(np.eye(nz), E.shape).copy()
+    Ex = E[np.arange(G + 2 * c) % G]  # the sequence extended
+    nb = (G + c - 1) // c + 1  # blocks covering 0 .. G + c - 1
+    suf = np.empty_like(Ex)  # suf[i] = E[block end - 1] ... E[i]
+    pre = np.empty_like(Ex)  # pre[i] = E[i] ... E[block start]
+    for blk in range(nb):
+        b0, b1 = blk * c, min((blk + 1) * c, Ex.shape[0])
+        if b0 >= b1:
+            break
+        suf[b1 - 1] = Ex[b1 - 1]
+        for i in range(b1 - 2, b0 - 1, -1):
+            suf[i] = suf[i + 1] @ Ex[i]
+        pre[b0] = Ex[b0]
+        for i in range(b0 + 1, b1):
+            pre[i] = Ex[i] @ pre[i - 1]
+    W = np.empty((G, nz, nz))
+    for j in range(G):
+        if j % c == 0:
+            W[j] = suf[j]
+        else:
+            W[j] = pre[j + c - 1] @ suf[j]
+    return W
+
+
 class RollingSwitchedPair:
     """Two LPV modes on one state, stepped on phase-grid maps with events (module docstring).
 
@@ -141,11 +171,17 @@ class RollingSwitchedPair:
     def guard_at(self, k: int, t: float) -> np.ndarray:
         return self._w(t) @ self.modes[k].guard
 
-    def magnus(self, k: int, t0: float, L: float) -> np.ndarray:
-        """Fourth-order Magnus map of mode k over [t0, t0 + L] (phases in s), on [X; u]."""
+    def magnus_matrix(self, k: int, t0: float, L: float) -> np.ndarray:
+        """The constant matrix Omega_4 / L of mode k's fourth-order Magnus expansion over [t0, t0 + L]
+        (phases in s): its exponential over L is the Magnus map; the frozen-coefficient model of an
+        examined sub-interval (so that without an event it ends where the cell maps do)."""
         a = 0.5 - SQ3 / 6
         Z1, Z2 = self.Z_at(k, t0 + a * L), self.Z_at(k, t0 + (1 - a) * L)
-        return expm(0.5 * L * (Z1 + Z2) + (SQ3 / 12) * L * L * (Z2 @ Z1 - Z1 @ Z2))
+        return 0.5 * (Z1 + Z2) + (SQ3 / 12) * L * (Z2 @ Z1 - Z1 @ Z2)
+
+    def magnus(self, k: int, t0: float, L: float) -> np.ndarray:
+        """Fourth-order Magnus map of mode k over [t0, t0 + L] (phases in s), on [X; u]."""
+        return expm(L * self.magnus_matrix(k, t0, L))
 
     def direct_map(self, k: int, t0: float, h: float) -> np.ndarray:
         """Mode k's map over h [s] from phase t0 [s] by Magnus cells of tau starting at t0 (and one
@@ -204,32 +240,34 @@ class RollingSwitchedPair:
             g = np.array([self.guard_at(k, t) for t in grid])  # (G, nz) guard at the grid phases
             gd = np.array([g[j] @ self.Z_at(k, grid[j]) for j in range(G)])  # its rate (frozen rows)
             p = self.modes[k].Y.shape[1]
+            idx = np.arange(G)
+            W = _windows(E, c)  # W[j]: the c whole cells from grid j
+            Rj = R[(idx + c) % G]
+            Pend = np.matmul(Rj, W)
+            # guard value and rate at the sub-points i = 1..c and the end, as rows on z at the step start:
+            # rows seeded at the sub-point and carried back through the cells (cheap: row-vector products)
+            te = grid + h
+            ge = np.array([self.guard_at(k, t) for t in te])
+            gde = np.array([ge[j] @ self.Z_at(k, te[j]) for j in range(G)])
+            seed_v = [g[(idx + i) % G] for i in range(1, c + 1)] + [np.einsum("ja,jab->jb", ge, Rj)]
+            seed_d = [gd[(idx + i) % G] for i in range(1, c + 1)] + [np.einsum("ja,jab->jb", gde, Rj)]
+            V = np.stack(seed_v + seed_d, axis=1)  # (G, 2K, nz): rows i = 1..K (values), then rates
+            sub = np.r_[np.arange(1, K + 1), np.arange(1, K + 1)]  # sub-point of each row (K = end)
+            for q in range(c, 0, -1):  # cell j + q - 1 carries the rows of sub-points >= q (end included)
+                sel = sub >= q
+                V[:, sel] = np.matmul(V[:, sel], E[(idx + q - 1) % G])
+            vals = np.concatenate([g[:, None], V[:, :K]], axis=1)  # sub-points 0..K
+            dots = np.concatenate([gd[:, None], V[:, K:]], axis=1)
             rows = np.zeros((G, nx + p + 3 * K, nx + self.m))
-            P = np.broadcast_to(np.eye(E.shape[1]), E.shape).copy()  # maps from grid j to sub-point i
-            val_prev = g.copy()  # guard at sub-point 0 on [z at the start]
-            dot_prev = gd.copy()
             for i in range(K):
-                if i < c:
-                    P = E[(np.arange(G) + i) % G] @ P
-                    jj = (np.arange(G) + i + 1) % G
-                    gi, gdi = g[jj], gd[jj]
-                    ti = grid + (i + 1) * tau
-                else:
-                    P = np.einsum("jab,jbc->jac", R[(np.arange(G) + c) % G], P)
-                    ti = grid + h
-                    gi = np.array([self.guard_at(k, t) for t in ti])
-                    gdi = np.array([gi[j] @ self.Z_at(k, ti[j]) for j in range(G)])
-                val = np.einsum("ja,jab->jb", gi, P)
-                dot = np.einsum("ja,jab->jb", gdi, P)
                 L = lengths[i]
                 o = nx + p + 3 * i
-                rows[:, o] = val
-                rows[:, o + 1] = val_prev + 0.5 * L * dot_prev
-                rows[:, o + 2] = val - 0.5 * L * dot
-                val_prev, dot_prev = val, dot
-            rows[:, :nx] = P[:, :nx]
-            Ye = np.array([np.tensordot(self._w(t), self.modes[k].Y, axes=1) for t in grid + h])
-            rows[:, nx : nx + p] = np.einsum("jpa,jab->jpb", Ye, P)
+                rows[:, o] = vals[:, i + 1]
+                rows[:, o + 1] = vals[:, i] + 0.5 * L * dots[:, i]
+                rows[:, o + 2] = vals[:, i + 1] - 0.5 * L * dots[:, i + 1]
+            rows[:, :nx] = Pend[:, :nx]
+            Ye = np.array([np.tensordot(self._w(t), self.modes[k].Y, axes=1) for t in te])
+            rows[:, nx : nx + p] = np.matmul(Ye, Pend)
             full.append(np.ascontiguousarray(rows[pad]))
             cells.append(np.ascontiguousarray(E[pad]))
             rems.append(np.ascontiguousarray(R[pad]))
@@ -331,7 +369,7 @@ class RollingSwitchedPair:
         nx = self.nx
         n_piece = max(1, math.ceil(L * self.rho * (1 - 1e-12)))
         dl = L / n_piece
-        Zf = [self.Z_at(k, ts + 0.5 * L) for k in (0, 1)]
+        Zf = [self.magnus_matrix(k, ts, L) for k in (0, 1)]
         gf = [self.guard_at(k, ts + 0.5 * L) for k in (0, 1)]
         for p in range(n_piece):
             s0 = 0.0
