@@ -202,3 +202,38 @@ def test_fmu_discrete_state_round_trip_keeps_the_hinge_phase(wheel: tuple) -> No
         return np.array([i.step(1e-3) for _ in range(10)])
 
     assert_state_round_trip(inst, run, lambda: Instance(wheel, "state2", params=prm))
+
+
+class LostInstance(FmuInstance):
+    output_names = OUT + ("contact_lost",)
+    default_params = SMALL
+
+
+def test_fmu_discrete_unilateral_flies_and_lands(wheel: tuple) -> None:
+    """hinge_model = 1 with unilateral contact (tread 1e7 N/m, 2 kN s/m) at 40 km/h: the hub pulled up by
+    6 kN for 8 ms leaves the ground (contact_lost 1, contact force exactly 0 in flight, no fmi2Discard)
+    and lands again (contact_lost 0, force > 0; the bare wheel, no body on it, bounces on); the same run as a bilateral wheel never flies and its
+    force goes negative instead (what unilateral contact must change)."""
+    from fmu_src.wheel_model import default_parameters, f_susp_static
+
+    res = {}
+    for uni in (True, False):
+        prm = {"hinge_model": 1, "speed_kmh": 40.0 / 3.6, "unilateral": uni, "tread_stiffness": 1e7,
+               "tread_damping": 2e3, "discard_on_contact_loss": False}
+        fs = f_susp_static(default_parameters() | SMALL | prm)
+        inst = LostInstance(wheel, f"uni{uni}", params=prm)
+        ys = np.array([inst.step(1e-3, {"F_susp": fs - (6000.0 if 2 <= k < 10 else 0.0)}) for k in range(70)])
+        inst.close()
+        res[uni] = ys
+    f, lost = res[True][:, 3], res[True][:, -1]
+    assert lost[0] == 0.0 and np.any(np.diff(lost) == 1.0) and np.any(np.diff(lost) == -1.0)  # off, then on
+    assert np.all(f[lost == 1.0] == 0.0) and np.all(f[lost == 0.0] > 0.0)
+    assert res[False][:, 3].min() < -100.0 and np.all(res[False][:, -1] == (res[False][:, 3] < 0))
+
+
+def test_ride_case_accepts_discrete_hinges_with_unilateral_contact() -> None:
+    """RideCase no longer refuses hinge_model discrete with (the default) unilateral contact."""
+    from vehicle.study import RideCase
+
+    c = RideCase(hinges=12, speed_kmh=40.0, road_class="B", seed=1, duration_s=3.0, hinge_model="discrete")
+    assert c.unilateral and c.hinge_model == "discrete"
