@@ -95,6 +95,7 @@ class _Plan:
     p: int  # outputs
     cellmaps: tuple  # per mode: (G + 3, n + m, n + m) padded one-cell maps
     remmaps: tuple  # per mode: (G + 3, n + m, n + m) padded remainder maps
+    guards: tuple  # per mode: ((G + 3, n + m) guard rows, (G + 3, n + m) their rates) at the grid, padded
 
 
 def _windows(E: np.ndarray, c: int) -> np.ndarray:
@@ -232,7 +233,7 @@ class RollingSwitchedPair:
         lengths = np.array([tau] * c + [r])
         K = c + 1
         grid = tau * np.arange(G)
-        full, cells, rems = [], [], []
+        full, cells, rems, guards = [], [], [], []
         pad = np.r_[G - 1, np.arange(G), 0, 1]  # padded index k -> grid (k - 1) mod G
         for k in range(2):
             E = np.array([self.magnus(k, t, tau) for t in grid])  # (G, nz, nz)
@@ -271,7 +272,8 @@ class RollingSwitchedPair:
             full.append(np.ascontiguousarray(rows[pad]))
             cells.append(np.ascontiguousarray(E[pad]))
             rems.append(np.ascontiguousarray(R[pad]))
-        return _Plan(h, c, r, lengths, tuple(full), p, tuple(cells), tuple(rems))
+            guards.append((np.ascontiguousarray(g[pad]), np.ascontiguousarray(gd[pad])))
+        return _Plan(h, c, r, lengths, tuple(full), p, tuple(cells), tuple(rems), tuple(guards))
 
     # ------------------------------------------------------------------ stepping
     def _split(self, t: float) -> tuple[int, list[float]]:
@@ -351,12 +353,13 @@ class RollingSwitchedPair:
         for i, L in enumerate(pl.lengths):
             ts = t0 + s
             maps = pl.cellmaps if i < pl.c else pl.remmaps
-            zn = self._interp(maps[mode], *self._split(ts), z)
-            g_end = float(self.guard_at(mode, ts + L) @ zn)
-            g_start = float(self.guard_at(mode, ts) @ z)
-            gdz = self.guard_at(mode, ts) @ (self.Z_at(mode, ts) @ z)
-            if armed and g_end > 0 and g_start + 0.5 * L * gdz > 0 and g_end > 0 and (
-                    g_end - 0.5 * L * float(self.guard_at(mode, ts + L) @ (self.Z_at(mode, ts + L) @ zn))) > 0:
+            j0, w0 = self._split(ts)
+            j1, w1 = self._split(ts + L)
+            zn = self._interp(maps[mode], j0, w0, z)
+            gv, gr = pl.guards[mode]
+            g0, d0 = float(w0 @ (gv[j0 : j0 + 4] @ z)), float(w0 @ (gr[j0 : j0 + 4] @ z))
+            g1, d1 = float(w1 @ (gv[j1 : j1 + 4] @ zn)), float(w1 @ (gr[j1 : j1 + 4] @ zn))
+            if armed and min(g0, g1, g0 + 0.5 * L * d0, g1 - 0.5 * L * d1) > 0:
                 z = zn
             else:
                 z, mode, armed = self._examine(z, u, mode, armed, ts, L, events, s)
@@ -369,11 +372,13 @@ class RollingSwitchedPair:
         nx = self.nx
         n_piece = max(1, math.ceil(L * self.rho * (1 - 1e-12)))
         dl = L / n_piece
-        Zf = [self.magnus_matrix(k, ts, L) for k in (0, 1)]
+        Zf: dict[int, np.ndarray] = {}  # the modes' Magnus matrices over the sub-interval, when needed
         gf = [self.guard_at(k, ts + 0.5 * L) for k in (0, 1)]
         for p in range(n_piece):
             s0 = 0.0
             while True:
+                if mode not in Zf:
+                    Zf[mode] = self.magnus_matrix(mode, ts, L)
                 vs = self._taylor_vectors(Zf[mode], z)
                 c = [float(gf[mode] @ v) for v in vs]
                 sev, armed = first_event(c, dl - s0, armed, self.guard_tol)
