@@ -17,9 +17,11 @@ scaling effect of N = smeared(N) - smeared(N_ref), N_ref the largest N of the fa
 body acceleration [m/s^2], dynamic load coefficient, contact-loss share (time the bilateral contact
 force is negative / time), mean over the paired seeds, differences taken per seed.
 
-Contact: bilateral only. The discrete-hinge FMU has no unilateral mode yet (refused at
-initialisation), so the unilateral column of the brief is not run. 6 and 9 published hinges are
-refused by mew.rolling (not positive definite / > 5 % R deflection) and are listed as refused.
+Contact: ``--contacts bilateral unilateral`` (tread 1e7 N/m, 2 kN s/m; the discrete wheel's unilateral
+contact is the switched LPV pair of fmu_src/rolling_pair.py, events inside the step). 6 and 9
+published hinges are refused by mew.rolling (not positive definite / > 5 % R deflection) and are
+listed as refused. Seed scatter: per wheel, the standard error of the seed mean of Wk RMS in % of the
+mean (``se``); the paired differences have their own standard error (``+-``).
 
 Full size: ``--speeds 20 40 80 --seeds 1 2 3 4 --duration 10`` (hours on 2 shared cores); the default
 is reduced (printed in the header).
@@ -84,9 +86,9 @@ def matched_kr_factor(p, load: float, both: bool = False) -> tuple[float, float,
 
 
 def run(fmu: Path, n: int, kv0: bool, wheel: str, kr_factor: float, speed: float, seed: int,
-        duration: float, both: bool = False) -> dict:
+        duration: float, both: bool = False, contact: str = "bilateral") -> dict:
     case = RideCase(hinges=n, speed_kmh=speed, road_class="B", seed=seed, duration_s=duration,
-                    contact="bilateral", hinge_model="discrete" if wheel == "discrete" else "smeared")
+                    contact=contact, hinge_model="discrete" if wheel == "discrete" else "smeared")
     p = variant_params(n, kv0)
     extra: dict[str, float | bool] = {}
     if kv0:
@@ -96,7 +98,7 @@ def run(fmu: Path, n: int, kv0: bool, wheel: str, kr_factor: float, speed: float
         if both:
             extra["k_v"] = float(p.k_v * kr_factor * 12 / n)
     load = case.car.static_load(p.hub_mass, p.ring_mass)
-    w = FmuWheel(fmu, n, load, speed, hub_mass=p.hub_mass, n_modes=case.n_modes, unilateral=False,
+    w = FmuWheel(fmu, n, load, speed, hub_mass=p.hub_mass, n_modes=case.n_modes, unilateral=case.unilateral,
                  tread_stiffness=case.tread_stiffness, tread_damping=case.tread_damping,
                  discard_on_contact_loss=False, instance_name=f"{wheel}{n}", hinge_model=int(wheel == "discrete"),
                  extra_params=extra)
@@ -105,7 +107,30 @@ def run(fmu: Path, n: int, kv0: bool, wheel: str, kr_factor: float, speed: float
     finally:
         w.close()
     row = case_metrics(case, r)
-    return {"awk": row["awk_rms"], "dlc": row["dlc"], "loss": row["contact_loss_s"] / duration}
+    return {"awk": row["awk_rms"], "dlc": row["dlc"], "loss": row["contact_loss_share"]}
+
+
+def _rel(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    """Mean and standard error [%] of the paired relative differences (a - b) / b over the seeds."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = (a - b) / b * 100
+    se = float(np.std(d, ddof=1) / np.sqrt(d.size)) if d.size > 1 else float("nan")
+    return float(np.mean(d)), se
+
+
+def _cells(per: dict) -> list[str]:
+    cells = []
+    for m in ("awk", "dlc", "loss"):
+        sm, ma, di = (np.array([r[m] for r in per[wn]]) for wn in WHEELS)
+        pas, pse = _rel(di, ma)
+        stf, sse = _rel(ma, sm)
+        txt = (f"{m} {sm.mean():.4g} | {ma.mean():.4g} | {di.mean():.4g} | {pas:+.1f}+-{pse:.1f}% | "
+               f"{stf:+.1f}+-{sse:.1f}%")
+        if m == "awk" and sm.size > 1:
+            scat = [np.std(x, ddof=1) / np.sqrt(x.size) / x.mean() * 100 for x in (sm, ma, di)]
+            txt += " (se " + "/".join(f"{c:.1f}" for c in scat) + "%)"
+        cells.append(txt)
+    return cells
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -114,16 +139,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, nargs="+", default=[1])
     ap.add_argument("--duration", type=float, default=2.0)
     ap.add_argument("--published", type=int, nargs="*", default=[12, 18])
-    ap.add_argument("--kv0", type=int, nargs="*", default=[6, 12, 18])
+    ap.add_argument("--kv0", type=int, nargs="*", default=[6, 9, 12, 18])
+    ap.add_argument("--contacts", nargs="+", default=["bilateral", "unilateral"],
+                    choices=("bilateral", "unilateral"))
     a = ap.parse_args(argv)
     from vehicle.cli import find_fmu
 
     fmu = find_fmu()
     warnings.simplefilter("ignore", MewWarning)
-    print(f"# hinge effect, class B, bilateral tread 1e7 N/m, 1 ms, {a.duration:g} s per run, seeds {a.seeds} "
-          f"(reduced unless --speeds 20 40 80 --seeds 1 2 3 4 --duration 10)")
-    print("# columns per metric: smeared | matched | discrete | passing = (discrete - matched) / matched | "
-          "stiffness = (matched - smeared) / smeared")
+    print(f"# hinge effect, class B, {'/'.join(a.contacts)} tread 1e7 N/m 2 kN s/m, 1 ms, {a.duration:g} s per run, "
+          f"seeds {a.seeds} (reduced unless --speeds 20 40 80 --seeds 1 2 3 4 --duration 10)")
+    print("# columns per metric: smeared | matched | discrete | passing = (discrete - matched) / matched +- its "
+          "standard error | stiffness = (matched - smeared) / smeared +- se; awk also: se of the seed mean of each "
+          "wheel in % (scatter)")
     t0 = time.perf_counter()
     results: dict[tuple, dict] = {}
     for kv0, ns in ((False, a.published), (True, a.kv0)):
@@ -151,30 +179,24 @@ def main(argv: list[str] | None = None) -> int:
                 except (MewInputError, MewPhysicsError) as exc2:
                     fac = None
                     print(f"{fam:10s} N={n:2d}: no stiffness-matched smeared wheel ({str(exc2)[:90]})")
-            for v in a.speeds:
-                per = {wname: [] for wname in WHEELS}
-                try:
-                    for s in a.seeds:
-                        for wname in WHEELS:
-                            if wname == "matched" and fac is None:
-                                per[wname].append({"awk": np.nan, "dlc": np.nan, "loss": np.nan})
-                                continue
-                            per[wname].append(run(fmu, n, kv0, wname, fac, v, s, a.duration, both))
-                except (MewInputError, MewPhysicsError) as exc:
-                    print(f"  {v:4g} km/h: failed ({str(exc)[:140]})")
-                    continue
-                results[(fam, n, v)] = per
-                cells = []
-                for m in ("awk", "dlc", "loss"):
-                    sm, ma, di = (np.array([r[m] for r in per[wn]]) for wn in WHEELS)
-                    with np.errstate(divide="ignore", invalid="ignore"):
-                        pas = np.mean((di - ma) / ma) * 100
-                        stf = np.mean((ma - sm) / sm) * 100
-                    cells.append(f"{m} {sm.mean():.4g} | {ma.mean():.4g} | {di.mean():.4g} | {pas:+.1f}% | {stf:+.1f}%")
-                print(f"  {v:4g} km/h  " + "   ".join(cells))
+            for contact in a.contacts:
+                for v in a.speeds:
+                    per = {wname: [] for wname in WHEELS}
+                    try:
+                        for s in a.seeds:
+                            for wname in WHEELS:
+                                if wname == "matched" and fac is None:
+                                    per[wname].append({"awk": np.nan, "dlc": np.nan, "loss": np.nan})
+                                    continue
+                                per[wname].append(run(fmu, n, kv0, wname, fac, v, s, a.duration, both, contact))
+                    except (MewInputError, MewPhysicsError) as exc:
+                        print(f"  {contact:10s} {v:4g} km/h: failed ({str(exc)[:140]})")
+                        continue
+                    results[(fam, n, v, contact)] = per
+                    print(f"  {contact:10s} {v:4g} km/h  " + "   ".join(_cells(per)), flush=True)
     print("# the hinge-count effect within a family, against its largest N (paired, Wk RMS):")
-    for fam in ("published", "k_v=c_v=0"):
-        keys = [k for k in results if k[0] == fam]
+    for fam, contact in ((f, c) for f in ("published", "k_v=c_v=0") for c in a.contacts):
+        keys = [k for k in results if k[0] == fam and k[3] == contact]
         for v in a.speeds:
             ks = sorted(k for k in keys if k[2] == v)
             if len(ks) < 2:
@@ -186,7 +208,7 @@ def main(argv: list[str] | None = None) -> int:
                 pa_c = np.mean([(c["awk"] - m["awk"]) for c, m in zip(cur["discrete"], cur["matched"])])
                 pa_r = np.mean([(c["awk"] - m["awk"]) for c, m in zip(ref["discrete"], ref["matched"])])
                 dd = np.mean([(c["awk"] - r["awk"]) / r["awk"] for c, r in zip(cur["discrete"], ref["discrete"])]) * 100
-                print(f"{fam:10s} {v:4g} km/h N={k[1]} vs N={ks[-1][1]}: smeared (scaling) {sc:+.1f}%, discrete "
+                print(f"{fam:10s} {contact:10s} {v:4g} km/h N={k[1]} vs N={ks[-1][1]}: smeared (scaling) {sc:+.1f}%, discrete "
                       f"{dd:+.1f}%, hinge-passing part of Wk RMS {pa_c:+.4f} vs {pa_r:+.4f} m/s^2")
     print(f"# wall {time.perf_counter() - t0:.0f} s")
     return 0
