@@ -1,4 +1,9 @@
-"""FMU-side stepping of the rolling wheel with discrete hinges (:mod:`mew.rolling`, the LPV model), fast.
+"""FMU-side stepping of the rolling wheel with discrete hinges (:mod:`mew.rolling`, the LPV model).
+
+The FMU (``hinge_model`` = 1, :func:`rolling_pair`) steps :class:`fmu_src.rolling_pair.RollingSwitchedPair`
+(road chain, unilateral contact events, phase-grid step maps); :class:`RollingStepper` below is the
+earlier cell stepper (contact model only, inputs held), kept as a second, independent stepping of the
+same LPV model for the tests.
 
 The physics model is :func:`mew.rolling.rolling_wheel`; this module only makes its stepping cheap
 enough for a co-simulation (pure math, no FMI). SI units, time in seconds, angles in rad.

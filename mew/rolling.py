@@ -50,16 +50,15 @@ modes follow the equilibrium instead of lagging it by half a sub-step (a plain f
 order for them). Checked against ``solve_ivp`` of the continuous periodic system. ``max_degree``
 truncates the psi-dependence (fewer nodes) at a stated cost in accuracy.
 
-Speed (for the FMU, not done here): at a fixed spin rate the sub-step maps x -> Phi x + Gamma u +
-gamma depend only on the start angle, so with sub-steps of exactly 1/K of the pitch period the K maps
-can be computed once and a communication step becomes K-periodic table look-ups and mat-vec products
-(plus one partial sub-step when the step is not a whole number of them).
+Speed (for the FMU: fmu_src/rolling_pair.py): at a fixed spin rate and step the whole-step map depends
+only on the start phase; it is computed once on a grid of phases over one pitch (fourth-order Magnus
+cells) and interpolated, with the road chain and the contact events of the switched pair.
 
 Tread spring (``tread_stiffness > 0``, the FMU's ride mode): contact and flight LPV models on one basis,
 as :func:`mew.wheel.loaded_wheel` builds them for the smeared wheel, so a unilateral contact can switch
 between them exactly; locating the switch inside a step is the caller's (the events routine's) job.
 
-Not here: slack hinges, the switching itself. With the
+Not here: slack hinges, the switching itself (fmu_src/rolling_pair.py). With the
 published k_v < 0 the tangential part stays smeared (docs/DECISIONS.md 4) and the wheels with 6 and 9
 hinges cannot carry the load even so: 6 hinges make the ring's static stiffness indefinite (the n = 1
 harmonic softens below zero through its coupling to N -+ 1), 9 leave it so soft that 3000 N deflects
