@@ -154,17 +154,23 @@ def hill_reduced(w, P):
     return f
 
 
-def hop_mode(A: np.ndarray) -> tuple[float, float]:
-    """(f [Hz], damping ratio) of the least damped mode between 15 and 45 Hz of a first-order matrix."""
-    lam = np.linalg.eigvals(A)
+def hop_mode(A: np.ndarray, hub: np.ndarray) -> tuple[float, float]:
+    """(f [Hz], damping ratio) of the wheel-hop mode of a first-order matrix A: of the modes between
+    15 and 45 Hz the one whose hub displacement (row ``hub`` on the state) is largest per unit
+    state-norm."""
+    lam, V = np.linalg.eig(A)
     f = np.abs(lam) / (2 * np.pi)
-    sel = (f > 15) & (f < 45) & (lam.imag > 0)
-    if not sel.any():
+    sel = np.flatnonzero((f > 15) & (f < 45) & (lam.imag > 0))
+    if not sel.size:
         return float("nan"), float("nan")
-    lam = lam[sel]
-    z = -lam.real / np.abs(lam)
-    k = int(np.argmin(z))
-    return float(np.abs(lam[k]) / (2 * np.pi)), float(z[k])
+    part = np.abs(hub @ V[:, sel]) / np.linalg.norm(V[:, sel], axis=0)
+    k = sel[int(np.argmax(part))]
+    return float(f[k]), float(-lam[k].real / np.abs(lam[k]))
+
+
+def _hub_index(p, H: int) -> int:
+    """Index of the hub's vertical coordinate in the full model (the assembler's basis)."""
+    return _Assembler(p, 0.0, H, True).basis.index("hub_z")
 
 
 def first_order(M, D, K):
@@ -178,6 +184,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--hinges", type=int, default=12)
     ap.add_argument("--speeds", type=float, nargs="+", default=[16.0, 18.0, 20.0, 22.0, 24.0, 28.0])
     ap.add_argument("--harmonics", type=int, default=40)
+    ap.add_argument("--hop-only", action="store_true", help="only the frozen hop mode per speed (fast)")
     a = ap.parse_args(argv)
     warnings.simplefilter("ignore", MewWarning)
     car = QuarterCar()
@@ -191,14 +198,25 @@ def main(argv: list[str] | None = None) -> int:
     for v in a.speeds:
         w = rolling_wheel(p, load, v, harmonics=a.harmonics, tread_stiffness=K_T, tread_damping=C_T)
         wq = with_quarter_car(w, car.body_mass, car.spring_k, car.damper_c)
+        if a.hop_only:
+            psi, Ms, Ds, Ks, gs, hq, h1q, om = full_model(p, load, v, a.harmonics, car)
+            fr, zr = hop_mode(np.mean(wq.A, axis=0), np.mean(wq.C, axis=0)[wq.output_names.index("hub_z")])
+            hub = np.zeros(2 * Ms.shape[1])
+            hub[_hub_index(p, a.harmonics)] = 1.0
+            ff, zf = hop_mode(first_order(Ms.mean(0), Ds.mean(0), Ks.mean(0)), hub)
+            print(f"{v:6g} {wq.passing_hz:8.2f}   | {fr:6.2f} {zr:6.3f}  {ff:6.2f} {zf:6.3f}", flush=True)
+            continue
         P = 3 * w.degree
         f_red = hill_reduced(wq, P)
         _, ys = periodic_response(wq, 64)
         f_step = ys[:, wq.output_names.index("contact_force")]
         psi, Ms, Ds, Ks, gs, hq, h1q, om = full_model(p, load, v, a.harmonics, car)
         f_full = hill_full(psi, Ms, Ds, Ks, gs, hq, h1q, om, a.hinges, P)
-        fr, zr = hop_mode(np.mean(wq.A, axis=0))
-        ff, zf = hop_mode(first_order(Ms.mean(0), Ds.mean(0), Ks.mean(0)))
+        fr, zr = hop_mode(np.mean(wq.A, axis=0), np.mean(wq.C, axis=0)[wq.output_names.index("hub_z")])
+        nf = Ms.shape[1]
+        hub = np.zeros(2 * nf)
+        hub[_hub_index(p, a.harmonics)] = 1.0
+        ff, zf = hop_mode(first_order(Ms.mean(0), Ds.mean(0), Ks.mean(0)), hub)
         fe = floquet_exponents(wq)
         frozen = max(float(np.linalg.eigvals(A).real.max()) for A in wq.A)
         print(f"{v:6g} {wq.passing_hz:8.2f}   | {fr:6.2f} {zr:6.3f}  {ff:6.2f} {zf:6.3f} | {np.ptp(f_red):9.1f} "
