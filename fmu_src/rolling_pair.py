@@ -159,6 +159,7 @@ class RollingSwitchedPair:
                 rho = max(rho, float(np.abs(np.linalg.eigvals(md.Z[k][: self.nx, : self.nx])).max()))
         self.rho = rho
         self._plans: dict[float, _Plan] = {}
+        self._last: _Plan | None = None
 
     # ------------------------------------------------------------------ matrices at an angle
     def _w(self, t: float) -> np.ndarray:
@@ -212,6 +213,10 @@ class RollingSwitchedPair:
 
     # ------------------------------------------------------------------ precomputation
     def plan(self, h: float) -> _Plan:
+        """The phase-grid maps for step h [s] (cached per step size to 12 digits)."""
+        last = self._last
+        if last is not None and last.h == h:
+            return last
         key = float(f"{h:.12e}")
         pl = self._plans.get(key)
         if pl is None:
@@ -222,6 +227,8 @@ class RollingSwitchedPair:
             if len(self._plans) >= 4:
                 self._plans.clear()
             self._plans[key] = pl
+        if pl.h == h:
+            self._last = pl
         return pl
 
     def _plan(self, h: float) -> _Plan:
