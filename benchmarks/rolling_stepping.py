@@ -15,6 +15,14 @@ tread 1e7 N/m and 2 kN s/m, 1 ms steps):
 4. with ``--case``: the co-simulation real-time factor of a whole case (quarter car + the FMU through
    fmpy, class B, 12 hinges, 40 km/h, unilateral), discrete against smeared hinges.
 
+Measured (2026-12-14, load average ~20 on the 2 shared cores; CPU times): 131-147 states, 128-192
+cells; plan 16-63 s; 107-146 us per step without an event, 2.8-4.4 ms per step with one; against
+solve_ivp over 1 s (12 hinges, 40 km/h): one-step state error 1.2e-2 and 5.4e-3 after 1 s (relative
+state norm, carried by the kHz ring modes of the Ritz basis: 4.8e-4 at 80 km/h, where the cells are
+shorter in time), contact force within 8.8e-5 of its swing; the whole case through fmpy reached
+0.2x real time (smeared 0.9x on the same loaded machine): far from the 50x target, which needs the
+native FMU (fewer Python calls) and fewer states.
+
 The reference run is ``--run 0.2`` s by default (reduced; ``--run 1`` for the 1 s of the brief: about
 a minute per row on this machine). The machine is shared: the times are what they were when run.
 """
