@@ -36,7 +36,10 @@ class WheelParams:
     for ``hinges`` hinges; ``c_r``/``c_v`` None means "calibrated on Table 4 for this hinge count".
     hub_mass [kg], hub_inertia [kg m^2] (used by the ``hub_mass`` term); sigma0 [Pa] hoop pre-stress
     (``pretension``); eta [-] structural loss factor (``hysteretic_damping``); eta_ring, eta_hinge [-]
-    loss factors of the ring's bending (``ring_loss``) and of the hinges (``hinge_loss``); hinge_width_deg [deg]
+    loss factors of the ring's bending (``ring_loss``) and of the hinges (``hinge_loss``); c_tread_r, c_tread_v
+    [N s/m^2] viscous damping per length that does NOT scale with the hinge count (``tread_damping``: the
+    ring's coating, not the hinges) and alpha_m [1/s] mass-proportional damping (``mass_damping``:
+    :mod:`mew.terms.viscous`); hinge_width_deg [deg]
     angular width of each clasp, hinge_offset_deg [deg] angle of the first hinge (``discrete_hinges``);
     hinge_pretension [N] tension of each hinge at rest (``slack_hinges``); sensor_masses (``sensor_mass``).
     Local defects (:mod:`mew.terms.fields`), each a uniform stretch ``*_width_deg`` [deg] wide centred at
@@ -61,6 +64,9 @@ class WheelParams:
     eta: float = 0.0
     eta_ring: float = 0.0
     eta_hinge: float = 0.0
+    c_tread_r: float = 0.0
+    c_tread_v: float = 0.0
+    alpha_m: float = 0.0
     hinge_width_deg: float = 0.0
     hinge_offset_deg: float = 0.0
     hinge_pretension: float = 2000.0
@@ -111,6 +117,7 @@ class WheelParams:
         """The same wheel with another hinge count: k_r, k_v scale with N, EI does not.
 
         Damping given explicitly is kept per hinge too (scaled with N); None stays None (Table 4 law).
+        c_tread_r, c_tread_v and alpha_m are not the hinges' and stay as they are.
         """
         _check_hinges(hinges)
         s = hinges / self.hinges
@@ -125,7 +132,8 @@ class WheelParams:
 
     def undamped(self) -> WheelParams:
         """The same wheel without viscous or structural damping."""
-        return replace(self, c_r=0.0, c_v=0.0, eta=0.0, eta_ring=0.0, eta_hinge=0.0)
+        return replace(self, c_r=0.0, c_v=0.0, eta=0.0, eta_ring=0.0, eta_hinge=0.0, c_tread_r=0.0,
+                       c_tread_v=0.0, alpha_m=0.0)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary (``mew.model/1`` params)."""
@@ -193,7 +201,8 @@ MAX_HINGES = 1000
 RANGES: dict[str, tuple[float, float, str]] = {
     "rho": (10.0, 3e4, "kg/m^3"), "h": (1e-4, 1.0, "m"), "b": (1e-3, 5.0, "m"), "R": (0.01, 10.0, "m"),
     "EI": (1e-3, 1e10, "N m^2"), "k_r": (1.0, 1e13, "N/m^2"), "k_v": (-1e13, 1e13, "N/m^2"),
-    "c_r": (-1e9, 1e9, "N s/m^2"), "c_v": (-1e9, 1e9, "N s/m^2"), "hub_mass": (0.0, 1e9, "kg"),
+    "c_r": (-1e9, 1e9, "N s/m^2"), "c_v": (-1e9, 1e9, "N s/m^2"), "c_tread_r": (-1e9, 1e9, "N s/m^2"),
+    "c_tread_v": (-1e9, 1e9, "N s/m^2"), "alpha_m": (0.0, 1e5, "1/s"), "hub_mass": (0.0, 1e9, "kg"),
     "hub_inertia": (0.0, 1e9, "kg m^2"), "sigma0": (-1e10, 1e10, "Pa"), "eta": (0.0, 1.0, "-"),
     "hinge_width_deg": (0.0, 360.0, "deg"), "hinge_offset_deg": (-3600.0, 3600.0, "deg"),
     "hinge_pretension": (0.0, 1e8, "N"),
@@ -227,7 +236,7 @@ def validate(p: WheelParams) -> None:
         v = getattr(p, name)
         if not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
             raise MewInputError(f"{name} must be a finite positive number, got {v!r}")
-    for name in ("k_r", "k_v", "sigma0", "hinge_offset_deg"):
+    for name in ("k_r", "k_v", "sigma0", "hinge_offset_deg", "c_tread_r", "c_tread_v"):
         v = getattr(p, name)
         if not isinstance(v, int | float) or not math.isfinite(v):
             raise MewInputError(f"{name} must be a finite number, got {v!r}")
@@ -237,7 +246,8 @@ def validate(p: WheelParams) -> None:
         v = getattr(p, name)
         if v is not None and (not isinstance(v, int | float) or not math.isfinite(v)):
             raise MewInputError(f"{name} must be a finite number or null, got {v!r}")
-    for name in ("hub_mass", "hub_inertia", "eta", "eta_ring", "eta_hinge", "hinge_width_deg", "hinge_pretension"):
+    for name in ("hub_mass", "hub_inertia", "eta", "eta_ring", "eta_hinge", "hinge_width_deg", "hinge_pretension",
+                 "alpha_m"):
         v = getattr(p, name)
         if not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
             raise MewInputError(f"{name} must be a finite number >= 0, got {v!r}")

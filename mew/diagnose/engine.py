@@ -191,7 +191,7 @@ def _grid_starts(spec: ModelSpec, starts: list[dict]) -> list[dict]:
 
 def _fitted_names(spec: ModelSpec) -> set:
     return {"k_r", "k_v", "EI", "c_r", "c_v", "eta", "eta_ring", "eta_hinge", "sigma0", "hub_mass", "hinge_offset_deg", "hinge_width_deg",
-            "hinge_pretension", "sensor_mass"}
+            "hinge_pretension", "sensor_mass", "c_tread_r", "c_tread_v", "alpha_m"}
 
 
 def _Named(h: Hypothesis, combo: Hypothesis) -> Hypothesis:

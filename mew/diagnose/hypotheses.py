@@ -15,6 +15,9 @@ Baseline recalibration parameters (a parameter error is not missing physics) are
 Structural damping comes three ways (:data:`STRUCTURAL`): ``hysteretic_damping`` (one loss factor eta
 for ring and hinges: zeta = eta / 2 for every n), ``ring_loss`` (eta_ring), ``hinge_loss`` (eta_hinge)
 both together by the engine's greedy second round; offered when the baseline has none of them.
+Viscous damping that does not scale with the hinge count (:mod:`mew.terms.viscous`, the Table 4
+trend): ``tread_damping`` (c_tread_r, c_tread_v) and ``mass_damping`` (alpha_m), offered when damping
+is observed at two or more hinge counts.
 
 Ranges that matter: ``hub_mass`` 0.5 .. 1e5 kg (log; starts a factor-2 grid over 1 .. 6.4e4 kg: a
 heavy hub, nearly a fixed one, moves n = 1 by a fraction of a bandwidth only); ``discrete_hinges``
@@ -142,6 +145,7 @@ def library(spec: ModelSpec, obs, *, per_sensor_masses: bool = False) -> list[Hy
                               why="structural damping, loss factor eta: a damping ratio nearly flat in frequency"))
     if not have & set(STRUCTURAL):
         out += _loss_hypotheses(tuple(r.run_id for r in runs))
+    out += _viscous_hypotheses(spec, obs, have)
     rel = ids(lambda c: c.get("support") == "free")
     if "hub_mass" not in have and rel:
         # log-parametrised over five decades: a heavy hub (thousands of kg, nearly a fixed one) shifts
@@ -185,6 +189,52 @@ def _loss_hypotheses(relevant: tuple[str, ...]) -> list[Hypothesis]:
     # "both together" is the greedy forward selection's second round (the engine fits the other on top
     # of the one accepted): an explicit pair here would be reported by its last name only
     return [ring, hinge]
+
+
+#: bounds of tread_damping's c_tread_r (log) [N s/m^2] and |c_tread_v| [N s/m^2]; mass_damping's alpha_m [1/s]
+TREAD_R_BOUNDS = (1.0, 1e5)
+TREAD_V_MAX = 1e5
+ALPHA_M_BOUNDS = (1e-2, 1e3)
+
+
+def damped_hinge_counts(obs) -> dict[int, tuple[str, ...]]:
+    """Hinge count -> ids of the runs that carry damping there: FRF runs, and modal tables with at
+    least one damping ratio."""
+    out: dict[int, list[str]] = {}
+    for o in obs.frf:
+        out.setdefault(int(o.condition.get("hinges", 0) or 0), []).append(o.run_id)
+    for o in obs.modal:
+        if any(r.zeta is not None and r.zeta > 0 for r in o.rows):
+            out.setdefault(int(o.condition.get("hinges", 0) or 0), []).append(o.run_id)
+    return {k: tuple(v) for k, v in out.items()}
+
+
+def _viscous_hypotheses(spec: ModelSpec, obs, have: set) -> list[Hypothesis]:
+    """``tread_damping`` and ``mass_damping`` (:mod:`mew.terms.viscous`): viscous damping whose
+    coefficient does not scale with the hinge count. Offered only when damping is observed at two or
+    more hinge counts: at one count they are the baseline's own c_r, c_v again (tread_damping exactly,
+    mass_damping up to the hub's share), which the recalibration already fits."""
+    counts = damped_hinge_counts(obs)
+    if len(counts) < 2:
+        return []
+    rel = tuple(r for ids in counts.values() for r in ids)
+    cr, _ = spec.params.damping()
+    cr = cr if cr > 0 else 1000.0
+    out = []
+    if "tread_damping" not in have:
+        out.append(Hypothesis(
+            "tread_damping", ("tread_damping",),
+            free=(FreeParam("c_tread_r", *TREAD_R_BOUNDS, x0=min(max(cr, 10.0), 1e4)),
+                  FreeParam("c_tread_v", -TREAD_V_MAX, TREAD_V_MAX, x0=0.0, log=False, scale=max(0.3 * cr, 100.0))),
+            relevant=rel,
+            why="viscous damping that does not scale with the hinge count (the ring's coating, not the hinges): "
+                "zeta ~ 1 / sqrt(k_n) falls with the hinge count"))
+    if "mass_damping" not in have:
+        out.append(Hypothesis(
+            "mass_damping", ("mass_damping",),
+            free=(FreeParam("alpha_m", *ALPHA_M_BOUNDS, x0=10.0),), relevant=rel,
+            why="mass-proportional (air) damping alpha_m M: zeta = alpha_m / (2 w_n), the same for every hinge count"))
+    return out
 
 
 #: free runs whose hardest hits differ by less than this factor are "the same level"

@@ -1,7 +1,7 @@
 """Physics terms: each adds to the system matrices; names are the vocabulary used everywhere.
 
 The registry maps a term name to its function and fixes the order of assembly (rotation last: it
-transforms what the others built; hysteretic damping after the elastic terms it scales).
+transforms what the others built; hysteretic damping after the elastic terms it scales, mass damping after every mass).
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ from mew.terms.masses import add_hub_mass, add_sensor_mass
 from mew.terms.ring import add_pretension, add_ring
 from mew.terms.rotation import add_rotation_ring_frame
 from mew.terms.structural import add_hinge_loss, add_ring_loss
+from mew.terms.viscous import add_mass_damping, add_tread_damping
 
 TermFn = Callable[[Context, Matrices], None]
 
@@ -30,10 +31,12 @@ TERMS: dict[str, tuple[TermFn | None, str]] = {
     "hysteretic_damping": (add_hysteretic, "structural damping: complex stiffness, loss factor eta"),
     "ring_loss": (add_ring_loss, "structural damping of the ring's bending only, loss factor eta_ring"),
     "hinge_loss": (add_hinge_loss, "structural damping of the hinges (foundation) only, loss factor eta_hinge"),
+    "tread_damping": (add_tread_damping, "viscous damping c_tread_r n^2 + c_tread_v not scaled with the hinge count (coating)"),
     "pretension": (add_pretension, "hoop pre-stress sigma0 A (n^2-1)^2 / R^2 (Eq. 7)"),
     "hub_mass": (add_hub_mass, "hub as a free rigid body (not in paper)"),
     "sensor_mass": (add_sensor_mass, "point masses of accelerometers (not in paper)"),
     "mass_defect": (add_mass_defect, "mass mdef_mass spread over a stretch of ring, or a point mass (local field)"),
+    "mass_damping": (add_mass_damping, "mass-proportional viscous damping alpha_m M (air): after every mass term"),
     "rotation": (add_rotation_ring_frame, "Coriolis, centrifugal, hoop tension; ring or ground frame (Eq. 20-25)"),
     "ground_contact": (None, "static multi-point contact and linearised constraints (Eq. 26-60)"),
 }
