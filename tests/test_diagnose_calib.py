@@ -100,22 +100,68 @@ def paper_doc(tmp_path_factory):
 
 
 def test_paper_accepted_terms(paper_doc):
-    """The paper's tables: hysteretic damping (held-out error 0.172 -> 0.077) is accepted by the
-    bootstrap rule (p below 0.01 / candidates; the fixed BIC floor of FRF data refused it), the
-    model stays unexplained (the damping trend against hinge count is left: see the report)."""
+    """The paper's tables: viscous damping that does not scale with the hinge count (``tread_damping``)
+    is accepted by the bootstrap rule (p below 0.01 / candidates), held-out error 0.172 -> 0.028, ahead
+    of hysteretic damping (0.077) and mass-proportional damping (0.069), which were accepted before it
+    existed (this test asserted ``hysteretic_damping`` until then: changed deliberately). The model stays
+    unexplained: Table 4 falls faster with the hinge count at n >= 4 than any damping whose coefficient
+    does not fall with it can (test_table4_falls_faster_than_any_hinge_independent_damping), and the
+    hinges' own radial damping goes to its lower bound."""
     d = paper_doc
-    assert d["verdict"]["physics"] == ["hysteretic_damping"]
-    hd = next(f for f in d["findings"] if f["physics"] == "hysteretic_damping")
+    assert d["verdict"]["physics"] == ["tread_damping"]
+    by = {f["physics"]: f for f in d["findings"]}
+    td = by["tread_damping"]
     n = len([f for f in d["findings"] if "+" not in f["physics"] and f["score"].get("k") is not None])
-    assert hd["score"]["rule"] == "bootstrap" and hd["score"]["p_value"] < 0.01 / n
-    assert hd["heldout_error_after"] < 0.6 * hd["heldout_error_before"]
-    assert hd["score"]["heldout_chi2_drop"] > 10 * hd["score"]["null_drop_q99"]
+    assert td["score"]["rule"] == "bootstrap" and td["score"]["p_value"] < 0.01 / n
+    assert td["heldout_error_after"] < 0.3 * td["heldout_error_before"]
+    assert td["score"]["heldout_chi2_drop"] > 10 * td["score"]["null_drop_q99"]
+    for other in ("hysteretic_damping", "mass_damping", "hinge_loss", "ring_loss"):
+        assert not by[other]["accepted"]
+        assert by[other]["score"]["heldout_chi2_drop"] < 0.8 * td["score"]["heldout_chi2_drop"], other
     # the terms that do not change a free or loaded table stay out
     for f in d["findings"]:
         if f["physics"] in ("hub_mass", "ground_contact", "pretension"):
             assert not f["accepted"]
+    fp = d["verdict"]["final_parameters"]
+    assert fp["c_tread_r"] > 10 * fp["c_r"] > 0  # the radial damping is not the hinges'
     assert d["verdict"]["unexplained"] is True
     assert "bootstrap" in d["verdict"]["adequacy"]["rule"]
+
+
+def test_viscous_hypotheses_need_two_hinge_counts(tmp_path):
+    """tread_damping / mass_damping are offered only when damping is observed at two or more hinge
+    counts (at one they are the baseline's own c_r, c_v again)."""
+    import json
+
+    from mew.diagnose.data import read_recording_tolerant
+    from mew.diagnose.hypotheses import library
+
+    s0 = _spec_from(None)
+    names = {h.name for h in library(s0, load_observations(read_recording_tolerant(PAPER), (5.0, 250.0)))}
+    assert {"tread_damping", "mass_damping"} <= names
+    doc = json.loads((PAPER / "recording.json").read_text())
+    doc["runs"] = [r for r in doc["runs"] if r["condition"]["hinges"] == 12]
+    (tmp_path / "one").mkdir()
+    (tmp_path / "one" / "recording.json").write_text(json.dumps(doc))
+    names = {h.name for h in library(s0, load_observations(read_recording_tolerant(tmp_path / "one"), (5.0, 250.0)))}
+    assert not {"tread_damping", "mass_damping"} & names and "hysteretic_damping" in names
+
+
+def test_table4_falls_faster_than_any_hinge_independent_damping():
+    """Why no term explains all of Table 4: a viscous damping whose coefficient does not fall with the
+    hinge count gives zeta_n(6) / zeta_n(18) <= sqrt(k_n(18) / k_n(6)), a loss factor independent of
+    the count <= k_n(18) / k_n(6) (Eq. 10 stiffness, mew/terms/viscous.py). At n = 1, 2 Table 4 sits at
+    the viscous bound within 1 % (1.747 vs 1.732, 1.732 vs 1.711: damping independent of the hinges);
+    at n = 5, 6 it is above both bounds by more than the table's 10 % scatter can make a ratio move
+    (2.00 and 2.07 against 1.67 and 1.38: sqrt(2) x 10 % = 14 %)."""
+    from mew.damping import TABLE4_ZETA_PCT
+    from mew.params import paper_free_k_m
+
+    n = np.arange(1, 7, dtype=float)
+    ratio = np.array(TABLE4_ZETA_PCT[6]) / np.array(TABLE4_ZETA_PCT[18])
+    kr = paper_free_k_m(18, n)[0] / paper_free_k_m(6, n)[0]
+    assert np.allclose(ratio[:2], np.sqrt(kr[:2]), rtol=0.015)
+    assert np.all(ratio[4:] > 1.14 * np.maximum(kr[4:], np.sqrt(kr[4:])))
 
 
 def _table4_fit(per_hinge: bool, physics: tuple[str, ...] = (), loss: str | None = None) -> float:
