@@ -31,8 +31,10 @@ sensor gain errors) that also has effects the library lacks (``foundation_defect
 ``hinge_loss`` / ``ring_loss``. Rows are per generator; for the defects "ident%" is the share named
 ``none`` and "unexpl%" the share flagged unexplained (the adequacy rule's detection rate).
 
-``--test-kind`` (impact, burst_random, random, sine_sweep, roving_hammer) measures every recording
-that way (mew.diagnose.synth.make_recording's ``test_kind``; results in diagnose_<kind>.json).
+``--test-kind`` (impact, burst_random, random, sine_sweep, roving_hammer, multi_point) measures every
+recording that way (mew.diagnose.synth.make_recording's ``test_kind``; results in
+diagnose_<kind>.json); the fe generator writes impact, roving_hammer (``--positions`` hammer positions,
+default 6, one fixed sensor at 0 deg) and multi_point (10 sensors, the hammer at 0, 137 and 251 deg).
 
 Usage: ``python benchmarks/diagnose.py [--quick | --seeds N] [--workers 2] [--duration 1.5]
 [--effects E ...] [--levels L ...] [--first-seed S] [--generator synth fe] [--no-sindy]`` (seeds
@@ -242,15 +244,17 @@ def run_task(task: dict[str, Any]) -> dict[str, Any]:
     try:
         t0 = time.perf_counter()
         kind = task.get("test_kind", "impact")
+        # roving hammer: the layout's angles (``--positions`` of them) are the hammer positions
+        layout = {"n_sensors": task["positions"]} if kind == "roving_hammer" and task.get("positions") else {}
         if gen == "fe":
-            if kind != "impact":
-                raise ValueError(f"the fe generator writes impact tests only, not {kind}")
+            if kind not in FS.FE_TEST_KINDS:
+                raise ValueError(f"the fe generator writes {', '.join(FS.FE_TEST_KINDS)} tests only, not {kind}")
             path, truth = FS.make_fe_recording(tmp / "rec", effect, level, seed, duration=task["duration"],
-                                               hits=task["hits"])
+                                               hits=task["hits"], test_kind=kind, **layout)
             out["calibration"] = {"value": truth["value"], "angle_deg": truth["angle_deg"]}
         else:
             path, truth = S.make_recording(tmp / "rec", effect, level, seed, duration=task["duration"],
-                                           hits=task["hits"], test_kind=kind)
+                                           hits=task["hits"], test_kind=kind, **layout)
             cal = truth["calibration"]
             out["calibration"] = None if cal is None else {k: cal[k] for k in ("parameter", "value", "achieved",
                                                                                 "mode", "metric")}
@@ -382,6 +386,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="how the recordings are measured (mew.diagnose.synth.TEST_KINDS; default impact; "
                          "slack_hinges is generated for impact only)")
     ap.add_argument("--hits", type=int, default=3)
+    ap.add_argument("--positions", type=int, default=6,
+                    help="roving_hammer: hammer positions (the one sensor at 0 deg; default 6)")
     ap.add_argument("--effects", nargs="*", default=None, help="subset of effects (default: all)")
     ap.add_argument("--levels", nargs="*", default=list(S.LEVELS))
     ap.add_argument("--first-seed", type=int, default=1000,
@@ -405,7 +411,7 @@ def main(argv: list[str] | None = None) -> int:
         effects = [None] + chosen
         tasks += [{"generator": gen, "effect": e, "level": lv, "seed": s, "duration": args.duration,
                    "hits": args.hits, "selftest": args.selftest, "sindy": not args.no_sindy,
-                   "test_kind": args.test_kind}
+                   "test_kind": args.test_kind, "positions": args.positions}
                   for lv in args.levels for e in effects for s in range(args.first_seed, args.first_seed + seeds)]
     print(f"{len(tasks)} recordings ({seeds} seeds, generators {', '.join(args.generator)}, test kind "
           f"{args.test_kind}, {len(args.levels)} levels), {args.workers} workers", flush=True)

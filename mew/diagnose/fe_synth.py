@@ -49,7 +49,9 @@ from mew.diagnose.synth import (
     LEVELS,
     METRIC,
     baseline_params,
+    excitation_layout,
     perturbed_params,
+    position_run_id,
     sensor_angles,
 )
 from mew.errors import MewInputError, MewPhysicsError
@@ -60,6 +62,8 @@ from mew.io.write import write_recording
 from mew.params import SensorMass, WheelParams
 
 DEFECTS = ("foundation_defect", "crack", "lumped_mass")
+#: how the FE recordings can be measured (see make_fe_recording): hammer tests only, no shaker
+FE_TEST_KINDS: tuple[str, ...] = ("impact", "roving_hammer", "multi_point")
 FE_EFFECTS: tuple[str, ...] = ("hysteretic_damping", "hinge_loss", "ring_loss", "discrete_hinges", "sensor_mass",
                                "hub_mass", "rotation", "pretension", "slack_hinges", *DEFECTS)
 FE_METRIC: dict[str, str] = {**METRIC, "hinge_loss": "damping", "ring_loss": "damping",
@@ -184,7 +188,8 @@ def make_fe_recording(out_dir: str | Path, effect: str | None, level: str = "mil
                       hinges: int = 12, noise: float | None = None, force_noise: float = 0.002,
                       gain_error: float = 0.01, param_error: float = 0.03, n_elements: int = 36,
                       f_modes: float = 2000.0, pulse_s: float = 0.7e-3, soft_n: float = 150.0,
-                      hard_n: float = 1500.0, f_band: float = 230.0, angles: tuple[float, ...] | None = None
+                      hard_n: float = 1500.0, f_band: float = 230.0, angles: tuple[float, ...] | None = None,
+                      test_kind: str = "impact", positions: tuple[float, ...] | None = None
                       ) -> tuple[Path, dict[str, Any]]:
     """Write a ``mew.recording/1`` directory from the FE truth; return (path of recording.json, truth).
 
@@ -192,16 +197,27 @@ def make_fe_recording(out_dir: str | Path, effect: str | None, level: str = "mil
     plus gain_error (relative RMS of the sensors' calibration errors), n_elements and f_modes [Hz]
     (modes kept in the superposition). Runs: 'soft' and 'hard' at rest (rotation: 'rest', 'speed_half',
     'speed_full'), ``hits`` hits each (+-20 % amplitude, +-15 % pulse width).
+
+    test_kind (:data:`FE_TEST_KINDS`): ``impact`` (the hammer at 0 deg), ``roving_hammer`` (one fixed
+    sensor at 0 deg, the hammer at the layout's angles or ``positions``, one run per position:
+    ``<plan>_pNN``) or ``multi_point`` (every sensor, the hammer at ``positions``, default
+    :data:`mew.diagnose.synth.MULTI_POINT_DEG`), as :func:`mew.diagnose.synth.excitation_layout`.
+    ``slack_hinges`` is generated for ``impact`` only (its pre-tension is set from the hit at 0 deg).
     """
     if level not in LEVELS:
         raise MewInputError(f"level must be one of {tuple(LEVELS)}, got {level!r}")
     if effect is not None and effect not in FE_EFFECTS:
         raise MewInputError(f"unknown effect {effect!r} (known: {', '.join(FE_EFFECTS)}, or None)")
+    if test_kind not in FE_TEST_KINDS:
+        raise MewInputError(f"test_kind must be one of {', '.join(FE_TEST_KINDS)}, got {test_kind!r}")
+    if effect == "slack_hinges" and test_kind != "impact":
+        raise MewInputError(f"slack_hinges recordings are generated for test_kind 'impact' only, not {test_kind!r}")
     size_bw, size_damp, level_noise = LEVELS[level]
     noise = level_noise if noise is None else float(noise)
     rng = np.random.default_rng([int(seed), 7919, FE_EFFECTS.index(effect) + 1 if effect else 0,
                                  list(LEVELS).index(level)])
     angles = tuple(float(a) for a in (angles if angles is not None else sensor_angles(n_sensors)))
+    angles, positions = excitation_layout(test_kind, angles, positions)
     base = baseline_params(hinges)
     params, err = perturbed_params(base, rng, param_error)
     offset = float(rng.uniform(0.0, 360.0 / hinges))
@@ -236,44 +252,52 @@ def make_fe_recording(out_dir: str | Path, effect: str | None, level: str = "mil
     else:
         plans = [("soft", 0.0, soft_n, effect is not None), ("hard", 0.0, hard_n, effect is not None)]
     sensors = [Sensor(name=f"a{k + 1:02d}", node=k + 1, dir=1, angle_deg=a) for k, a in enumerate(angles)]
-    exc = Excitation(name="force", node=EXC_NODE, dir=1, angle_deg=HAMMER_DEG)
     runs, run_truth = [], []
-    for rid, v_kmh, amp0, on in plans:
+    for plan_id, v_kmh, amp0, on in plans:
         model = fe_model(params, effect if on else None, value, speed_kmh=v_kmh, **mk)
         fe = assemble_fe(model)
         mm = modal_model(fe, f_modes)
-        frow = fe.rows(HAMMER_DEG, "radial")
         orow = np.array([fe.rows(a, "radial") for a in angles])
-        force = np.empty((hits, n_samples))
-        resp = np.empty((len(angles), hits, n_samples))
-        info = []
-        for k in range(hits):
-            amp = -amp0 * (1.0 + rng.uniform(-0.2, 0.2))
-            tau = pulse_s * (1.0 + rng.uniform(-0.15, 0.15))
-            t0 = pretrig + rng.uniform(0.0, 1.0 / fs)
-            if effect == "slack_hinges":
-                kr = model.params.k_r * 2 * np.pi * model.params.R / hinges
-                y, tmin = tension_only_response(mm, t_i, amp, tau, t0, frow, orow,
-                                                pretension=model.params.hinge_pretension, kappa_r=kr)
-                if rid == "soft" and tmin.min() < 0:
-                    raise MewInputError("a soft hit slackened a hinge: lower soft_n")
-                info.append({"peak_n": -amp, "pulse_s": tau, "t0_s": t0, "min_hinge_tension_n": float(tmin.min())})
-            else:
-                y = half_sine_response(mm, t_i, amp, tau, t0, frow, orow)
-                info.append({"peak_n": -amp, "pulse_s": tau, "t0_s": t0})
-            fr = np.where((t_i >= t0) & (t_i <= t0 + tau), amp * np.sin(np.pi * np.clip(t_i - t0, 0, tau) / tau), 0.0)
-            fr = sosfilt(sos, fr)[::OVERSAMPLE]
-            y = sosfilt(sos, y, axis=1)[:, ::OVERSAMPLE]
-            rms = np.sqrt(np.mean(y**2, axis=1))
-            resp[:, k] = gains[:, None] * (y + noise * rms[:, None] * coloured_noise(rng, y.shape))
-            force[k] = force_gain * (fr + force_noise * abs(amp) * coloured_noise(rng, fr.shape))
-        td = TimeData(fs=fs, force=force, responses={s.name: resp[i] for i, s in enumerate(sensors)},
-                      quantities={s.name: "acceleration" for s in sensors})
         cond = {"hinges": hinges, "support": "free", "load_n": 0.0, "speed_kmh": round(v_kmh, 6),
                 "excitation_level": float(amp0)}
-        runs.append((Run(id=rid, condition=cond, excitation=exc, file=f"{rid}.uff"), td))
-        run_truth.append({"id": rid, "effect_on": bool(on), "hits": info, "speed_kmh": v_kmh})
-    desc = f"FE-truth free-suspension hammer test, {hinges} hinges, {len(angles)} radial accelerometers"
+        for j, pos in enumerate(positions):
+            rid = position_run_id(plan_id, j, len(positions))
+            exc = Excitation(name="force", node=EXC_NODE + (j if len(positions) > 1 else 0), dir=1,
+                             angle_deg=float(pos))
+            frow = fe.rows(pos, "radial")
+            force = np.empty((hits, n_samples))
+            resp = np.empty((len(angles), hits, n_samples))
+            info = []
+            for k in range(hits):
+                amp = -amp0 * (1.0 + rng.uniform(-0.2, 0.2))
+                tau = pulse_s * (1.0 + rng.uniform(-0.15, 0.15))
+                t0 = pretrig + rng.uniform(0.0, 1.0 / fs)
+                if effect == "slack_hinges":
+                    kr = model.params.k_r * 2 * np.pi * model.params.R / hinges
+                    y, tmin = tension_only_response(mm, t_i, amp, tau, t0, frow, orow,
+                                                    pretension=model.params.hinge_pretension, kappa_r=kr)
+                    if plan_id == "soft" and tmin.min() < 0:
+                        raise MewInputError("a soft hit slackened a hinge: lower soft_n")
+                    info.append({"peak_n": -amp, "pulse_s": tau, "t0_s": t0,
+                                 "min_hinge_tension_n": float(tmin.min())})
+                else:
+                    y = half_sine_response(mm, t_i, amp, tau, t0, frow, orow)
+                    info.append({"peak_n": -amp, "pulse_s": tau, "t0_s": t0})
+                fr = np.where((t_i >= t0) & (t_i <= t0 + tau),
+                              amp * np.sin(np.pi * np.clip(t_i - t0, 0, tau) / tau), 0.0)
+                fr = sosfilt(sos, fr)[::OVERSAMPLE]
+                y = sosfilt(sos, y, axis=1)[:, ::OVERSAMPLE]
+                rms = np.sqrt(np.mean(y**2, axis=1))
+                resp[:, k] = gains[:, None] * (y + noise * rms[:, None] * coloured_noise(rng, y.shape))
+                force[k] = force_gain * (fr + force_noise * abs(amp) * coloured_noise(rng, fr.shape))
+            td = TimeData(fs=fs, force=force, responses={s.name: resp[i] for i, s in enumerate(sensors)},
+                          quantities={s.name: "acceleration" for s in sensors})
+            runs.append((Run(id=rid, condition=cond, excitation=exc, file=f"{rid}.uff"), td))
+            run_truth.append({"id": rid, "effect_on": bool(on), "hits": info, "speed_kmh": v_kmh,
+                              "excitation_deg": float(pos)})
+    what = {"impact": "hammer test", "roving_hammer": f"roving-hammer test ({len(positions)} positions)",
+            "multi_point": f"hammer test at {len(positions)} excitation points"}[test_kind]
+    desc = f"FE-truth free-suspension {what}, {hinges} hinges, {len(angles)} radial accelerometers"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         path = write_recording(out_dir, desc, sensors, runs)
@@ -281,9 +305,10 @@ def make_fe_recording(out_dir: str | Path, effect: str | None, level: str = "mil
              "expected": expected_verdict(effect), "value": value, "angle_deg": angle, "hinge_offset_deg": offset,
              "param_error": err, "params": params.to_dict(), "noise": noise, "gain_error": gain_error,
              "sensor_gains": gains.tolist(), "force_gain": force_gain, "n_elements": n_elements,
-             "f_modes": f_modes, "fs": fs, "duration": duration, "runs": run_truth}
+             "f_modes": f_modes, "fs": fs, "duration": duration, "test_kind": test_kind,
+             "sensor_angles_deg": list(angles), "excitation_deg": [float(x) for x in positions], "runs": run_truth}
     return path, truth
 
 
-__all__ = ["FE_EFFECTS", "DEFECTS", "make_fe_recording", "calibrate_fe", "fe_model", "expected_verdict",
+__all__ = ["FE_EFFECTS", "FE_TEST_KINDS", "DEFECTS", "make_fe_recording", "calibrate_fe", "fe_model", "expected_verdict",
            "coloured_noise", "fe_effect_size"]

@@ -125,9 +125,13 @@ DEFAULT_ANGLES_10: tuple[float, ...] = (3.0, 41.0, 77.0, 118.0, 152.0, 196.0, 23
 HAMMER_DEG = 0.0
 EXC_NODE = 100
 #: how a recording is measured (``make_recording(test_kind=...)``): hammer hits at 0 deg (``impact``),
-#: a shaker at 0 deg (one long record per run), or a roving hammer (one fixed sensor at 0 deg, the
-#: hammer at the layout's angles, one run per position)
-TEST_KINDS: tuple[str, ...] = ("impact", "burst_random", "random", "sine_sweep", "roving_hammer")
+#: a shaker at 0 deg (one long record per run), a roving hammer (one fixed sensor at 0 deg, the
+#: hammer at the layout's angles, one run per position) or hammer hits at several excitation points
+#: (``multi_point``: every sensor of the layout, the hammer at ``MULTI_POINT_DEG``, one run per point)
+TEST_KINDS: tuple[str, ...] = ("impact", "burst_random", "random", "sine_sweep", "roving_hammer", "multi_point")
+#: the excitation points [deg] of a ``multi_point`` test (irregular: no pair 180 deg apart, none on
+#: a 30 deg hinge pitch multiple of another)
+MULTI_POINT_DEG: tuple[float, ...] = (0.0, 137.0, 251.0)
 SHAKER_KINDS: tuple[str, ...] = ("burst_random", "random", "sine_sweep")
 #: default record length of a shaker run [s] (random: 15 Hann segments of 4 s at 50 % overlap)
 SHAKER_RECORD_S = 32.0
@@ -159,6 +163,30 @@ class RunPlan:
 # ------------------------------------------------------------------------------------------------
 # layout, parameters
 # ------------------------------------------------------------------------------------------------
+
+
+def excitation_layout(test_kind: str, angles: tuple[float, ...], positions: tuple[float, ...] | None = None
+                      ) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """(sensor angles, hammer positions) [deg] of a test kind (``TEST_KINDS``) for the layout ``angles``:
+    ``roving_hammer``: one sensor at ``HAMMER_DEG``, the hammer at ``positions`` (default the layout's
+    angles); ``multi_point``: the layout's sensors, the hammer at ``positions`` (default
+    ``MULTI_POINT_DEG``); otherwise the layout and one excitation at ``HAMMER_DEG``."""
+    if positions is not None:
+        positions = tuple(float(a) for a in positions)
+        if not positions or not all(math.isfinite(a) for a in positions):
+            raise MewInputError(f"positions must be finite angles in deg, got {positions!r}")
+    if test_kind == "roving_hammer":
+        return (HAMMER_DEG,), positions or tuple(angles)
+    if test_kind == "multi_point":
+        return tuple(angles), positions or MULTI_POINT_DEG
+    if positions is not None and positions != (HAMMER_DEG,):
+        raise MewInputError(f"positions are for roving_hammer and multi_point tests, not {test_kind!r}")
+    return tuple(angles), (HAMMER_DEG,)
+
+
+def position_run_id(plan_id: str, j: int, n_positions: int) -> str:
+    """Run id of hammer position ``j`` (0-based) of a plan: the plan's id, with ``_pNN`` when several."""
+    return plan_id if n_positions == 1 else f"{plan_id}_p{j + 1:02d}"
 
 
 def sensor_angles(n_sensors: int = 10) -> tuple[float, ...]:
@@ -502,7 +530,8 @@ def make_recording(out_dir: str | Path, effect: str | None, level: str = "milder
                    param_error: float = 0.03, harmonics: int = TRUTH_HARMONICS, f_band: float = 230.0,
                    pulse_s: float = 1.2e-3, soft_n: float = 150.0, hard_n: float = 1500.0,
                    frf_runs: bool = False, angles: tuple[float, ...] | None = None,
-                   test_kind: str = "impact") -> tuple[Path, dict[str, Any]]:
+                   test_kind: str = "impact", positions: tuple[float, ...] | None = None
+                   ) -> tuple[Path, dict[str, Any]]:
     """Write a synthetic ``mew.recording/1`` directory; return (path of recording.json, truth).
 
     effect: one of ``EFFECTS`` or None (parameter error only); level: 'milder' or 'concealed'
@@ -521,8 +550,9 @@ def make_recording(out_dir: str | Path, effect: str | None, level: str = "milder
     ``SHAKER_RECORD_S``; :func:`shaker_force`, RMS force ``SHAKER_RMS_SHARE`` of the nominal peak),
     responses by exact linear convolution (:func:`synth_long`), noise of ``noise`` times each
     channel's RMS and ``force_noise`` times the RMS force; ``roving_hammer``: one fixed accelerometer
-    at 0 deg and the hammer at each angle of the layout, one run per position and level
-    (``<level>_pNN``), ``hits`` hits each. Slack hinges (their per-hit linearisation assumes the
+    at 0 deg and the hammer at each angle of the layout (or ``positions`` [deg]), one run per position
+    and level (``<level>_pNN``), ``hits`` hits each; ``multi_point``: every sensor of the layout and the
+    hammer at ``positions`` (default ``MULTI_POINT_DEG``), one run per point and level. Slack hinges (their per-hit linearisation assumes the
     hammer at 0 deg) are generated for ``impact`` only. ``duration`` default: 4 s per hit record.
     """
     if level not in LEVELS:
@@ -544,9 +574,7 @@ def make_recording(out_dir: str | Path, effect: str | None, level: str = "milder
                                  list(LEVELS).index(level)])
     angles = tuple(float(a) for a in (angles if angles is not None else sensor_angles(n_sensors)))
     # roving hammer: the layout's angles are the hammer positions, the one sensor sits at 0 deg
-    positions = angles if test_kind == "roving_hammer" else (HAMMER_DEG,)
-    if test_kind == "roving_hammer":
-        angles = (HAMMER_DEG,)
+    angles, positions = excitation_layout(test_kind, angles, positions)
     base = baseline_params(hinges)
     params, err = perturbed_params(base, rng, param_error)
     offset = float(rng.uniform(0.0, 360.0 / hinges))
@@ -584,7 +612,7 @@ def make_recording(out_dir: str | Path, effect: str | None, level: str = "milder
         cond = {"hinges": hinges, "support": "free", "load_n": 0.0, "speed_kmh": round(plan.speed_kmh, 6),
                 "excitation_level": float(plan.amplitude_n)}  # nominal peak force [N]
         for j, pos in enumerate(positions):
-            rid = plan.id if len(positions) == 1 else f"{plan.id}_p{j + 1:02d}"
+            rid = position_run_id(plan.id, j, len(positions))
             exc = Excitation(name="force", node=EXC_NODE + (j if len(positions) > 1 else 0), dir=1,
                              angle_deg=float(pos), signal=signal)
             H_run = None if effect == "slack_hinges" else grid_frf(system, angles, f, exc_deg=pos)
@@ -631,8 +659,8 @@ def make_recording(out_dir: str | Path, effect: str | None, level: str = "milder
                              quantities=("acceleration",) * len(sensors), n_hits=hits)
                 runs.append((Run(id=f"{rid}_frf", condition=cond, excitation=exc, file=f"{rid}_frf.uff"), fd))
 
-    what = {"impact": "hammer test", "roving_hammer": f"roving-hammer test ({len(positions)} positions)"
-            }.get(test_kind, f"{test_kind.replace('_', ' ')} shaker test")
+    what = {"impact": "hammer test", "roving_hammer": f"roving-hammer test ({len(positions)} positions)",
+            "multi_point": f"hammer test at {len(positions)} excitation points"}.get(test_kind, f"{test_kind.replace('_', ' ')} shaker test")
     desc = f"synthetic free-suspension {what}, {hinges} hinges, {len(angles)} radial accelerometers"
     path = write_recording(out_dir, desc, sensors, runs)
     truth: dict[str, Any] = {
@@ -670,6 +698,7 @@ def write_truth(path: str | Path, truth: dict[str, Any]) -> Path:
     return p
 
 
-__all__ = ["EFFECTS", "LEVELS", "METRIC", "TEST_KINDS", "SHAKER_KINDS", "shaker_force", "synth_long", "make_recording", "calibrate", "effect_size", "synth_hit",
+__all__ = ["EFFECTS", "LEVELS", "METRIC", "TEST_KINDS", "SHAKER_KINDS", "MULTI_POINT_DEG", "excitation_layout",
+           "position_run_id", "shaker_force", "synth_long", "make_recording", "calibrate", "effect_size", "synth_hit",
            "grid_frf", "sensor_angles", "baseline_params", "perturbed_params", "truth_system",
            "slack_system", "describing_gain", "hinge_gain_system", "hinge_contributions", "antialias", "run_plans", "write_truth"]
