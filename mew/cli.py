@@ -138,7 +138,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "the road; unilateral (default): tread spring, the wheel may fly (exact contact events)")
     r.add_argument("--hinge-model", default="smeared", choices=("smeared", "discrete"),
                    help="smeared (default): axisymmetric hinges; discrete: the hinges pass the contact while "
-                   "rolling (time-periodic wheel; --contact pinned or bilateral)")
+                   "rolling (time-periodic wheel, any --contact)")
     r.add_argument("--wheel", default=None, choices=("native", "python"),
                    help="wheel FMU: native (default when it can be built: the C FMU, one cached build per "
                    "parameter set; falls back to python, stated in summary.txt, for --hinge-model discrete or "
