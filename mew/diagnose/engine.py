@@ -367,6 +367,7 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
         # 5. adequacy of the best model
         n_h = max(final_held["n"], 1)
         adq = adequacy(final_spec, obs, "heldout", scale=rule["frf"].adequacy_scale)
+        timings["adequacy_s"] = time.perf_counter() - t0
         if dtype == "modal_table":
             # the held-out chi2 against the bootstrap quantile of the final model's own null
             null_f = TableNull(final_spec, final.free if final else base_free, obs)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections import OrderedDict
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -101,8 +102,45 @@ def run_params(spec: ModelSpec, condition: dict) -> WheelParams:
     return p
 
 
+#: assembled systems and their modal solutions, most recent last (:func:`run_system`, :func:`_modal`)
+_SYSTEMS: OrderedDict = OrderedDict()
+_MODAL: OrderedDict = OrderedDict()
+CACHE_SIZE = 24
+#: False: every call assembles and solves afresh (the reference route of tests/test_diagnose_speed.py)
+CACHE = True
+
+
+def _spec_key(spec: ModelSpec, condition: dict, sensor_frame: str) -> tuple:
+    """Everything :func:`run_system` reads, exactly (float reprs round-trip): the spec and the
+    condition's hinges, speed, load and support (not e.g. its excitation level)."""
+    cond = (repr(condition.get("hinges", spec.params.hinges)), repr(condition.get("speed_kmh", 0.0)),
+            repr(condition.get("load_n", 0.0)), repr(condition.get("support", "free")))
+    return (repr(spec.params), spec.physics, repr(sorted(spec.options.items())), spec.hub_dofs, cond, sensor_frame)
+
+
+def _remember(cache: OrderedDict, key, value):
+    cache[key] = value
+    if len(cache) > CACHE_SIZE:
+        cache.popitem(last=False)
+    return value
+
+
 def run_system(spec: ModelSpec, condition: dict, *, sensor_frame: str = "ring") -> System:
-    """Assemble ``spec`` at a run's condition (module doc)."""
+    """Assemble ``spec`` at a run's condition (module doc). The system is cached by the exact spec,
+    condition and frame: runs that share a condition (the soft and hard runs of a hammer test, every
+    position of a roving hammer) and the scores of a fitted model reuse one assembly and one modal
+    solution (:func:`_modal`). Callers must not modify the returned system in place."""
+    if not CACHE:
+        return _run_system(spec, condition, sensor_frame)
+    key = _spec_key(spec, condition, sensor_frame)
+    hit = _SYSTEMS.get(key)
+    if hit is not None:
+        _SYSTEMS.move_to_end(key)
+        return hit
+    return _remember(_SYSTEMS, key, _run_system(spec, condition, sensor_frame))
+
+
+def _run_system(spec: ModelSpec, condition: dict, sensor_frame: str) -> System:
     p = run_params(spec, condition)
     physics = list(spec.physics)
     speed = float(condition.get("speed_kmh", 0.0) or 0.0)
@@ -147,10 +185,106 @@ def _rows(system: System, angle: float, direction: str) -> np.ndarray:
     return r
 
 
-def system_frf(system: System, freq: np.ndarray, exc_angle: float, exc_dir: str, channels,
-               tau_s: float | None = None) -> np.ndarray:
-    """H (channels, freq) of ``system``: response quantity per N at the channels' angles."""
-    n = system.size
+@dataclass
+class _Modal:
+    """The first-order modal solution of a system for :func:`system_frf`: the (constrained, suspended)
+    M, C, K, the eigenvalues ``lam`` and eigenvectors ``V`` of A = [[0, I], [-M^-1 K, -M^-1 C]], the
+    LU factors of V, M^-1 and the null-space basis T of the contact constraints (or None)."""
+
+    M: np.ndarray
+    C: np.ndarray
+    K: np.ndarray
+    Minv: np.ndarray
+    T: np.ndarray | None
+    lam: np.ndarray
+    V: np.ndarray
+    lu: Any  # scipy.linalg.lu_factor of V, or None when V is singular
+
+    @property
+    def n(self) -> int:
+        return self.M.shape[0]
+
+
+def per_system(system: System, tag: str, compute):
+    """``compute(system)``, cached per system object (and ``tag``) while the system is in the cache
+    (the cache holds the system, so its id cannot be reused meanwhile); with CACHE off, computed."""
+    if not CACHE:
+        return compute(system)
+    key = (id(system), tag)
+    hit = _MODAL.get(key)
+    if hit is not None and hit[0] is system:
+        _MODAL.move_to_end(key)
+        return hit[1]
+    return _remember(_MODAL, key, (system, compute(system)))[1]
+
+
+#: an off-diagonal entry below this share of sqrt(|X_ii X_jj|) does not couple two coordinates
+#: (roundoff of the quadratures: a discrete-hinge model's exact zeros come out at ~1e-17)
+COUPLING_TOL = 1e-13
+
+
+def _coupled(X: np.ndarray) -> np.ndarray:
+    d = np.sqrt(np.abs(np.outer(np.diag(X), np.diag(X))))
+    return np.abs(X) > COUPLING_TOL * d
+
+
+def block_eig(M: np.ndarray, C: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues lam (2n,) [rad/s] and eigenvectors V (2n, 2n) of the first-order matrix
+    A = [[0, I], [-M^-1 K, -M^-1 C]], solved block by block: the coordinates split into the
+    connected components of the coupling graph of M, C and K (each harmonic alone for a smeared,
+    axisymmetric model at rest; the n = p mod N groups of discrete hinges) and the blocks of equal
+    size are solved as one stacked ``numpy.linalg.eig``. The same eigen-solution as one dense eig of A
+    (the blocks are exactly decoupled up to ``COUPLING_TOL``), for a fraction of the cost: the dense
+    2n x 2n eig was half of a diagnosis (profiled). Written here because LAPACK has no block-diagonal
+    driver and scipy's sparse eigensolvers want a few modes, not all."""
+    n = M.shape[0]
+    lam = np.empty(2 * n, dtype=complex)
+    V = np.zeros((2 * n, 2 * n), dtype=complex)
+    col = 0
+    for idx in _components(_coupled(M) | _coupled(C) | _coupled(K)):  # (k, m): k blocks of m coordinates
+        k, m = idx.shape
+        Mb, Cb, Kb = (X[idx[:, :, None], idx[:, None, :]] for X in (M, C, K))
+        Minv = np.linalg.inv(Mb)
+        A = np.zeros((k, 2 * m, 2 * m), dtype=complex if np.iscomplexobj(Kb) or np.iscomplexobj(Cb) else float)
+        A[:, :m, m:] = np.eye(m)
+        A[:, m:, :m] = -Minv @ Kb
+        A[:, m:, m:] = -Minv @ Cb
+        lb, Vb = np.linalg.eig(A)
+        rows = np.concatenate([idx, n + idx], axis=1)  # (k, 2m) state rows of each block
+        cols = col + np.arange(2 * m * k).reshape(k, 2 * m)
+        V[rows[:, :, None], cols[:, None, :]] = Vb
+        lam[cols] = lb
+        col += 2 * m * k
+    return lam, V
+
+
+def _components(B: np.ndarray) -> list[np.ndarray]:
+    """Connected components of the symmetric boolean coupling matrix ``B``, grouped by size: a list of
+    (k, m) index arrays (k components of m coordinates each, every row sorted). Reachability by
+    repeated squaring (log2 n boolean products of an n x n matrix; n <= ~200 here)."""
+    n = B.shape[0]
+    Rc = (B | B.T | np.eye(n, dtype=bool)).astype(np.int64)
+    for _ in range(max(int(np.ceil(np.log2(max(n, 2)))) + 1, 1)):
+        R2 = ((Rc @ Rc) > 0).astype(np.int64)
+        if np.array_equal(R2, Rc):
+            break
+        Rc = R2
+    label = np.argmax(Rc > 0, axis=1)  # the smallest coordinate of each one's component
+    groups: dict[int, list[np.ndarray]] = {}
+    for lab in np.unique(label):
+        members = np.flatnonzero(label == lab)
+        groups.setdefault(len(members), []).append(members)
+    return [np.array(groups[m]) for m in sorted(groups)]
+
+
+def _modal(system: System) -> _Modal:
+    """The modal solution of ``system`` (:func:`per_system`)."""
+    return per_system(system, "frf", _modal_solution)
+
+
+def _modal_solution(system: System) -> _Modal:
+    import scipy.linalg as sla
+
     M, C, K = system.M, system.C, system.K
     K = np.array(K, copy=True)
     if system.basis.hub_dofs:
@@ -159,54 +293,64 @@ def system_frf(system: System, freq: np.ndarray, exc_angle: float, exc_dir: str,
         for d in system.basis.hub_dofs:
             k = system.basis.index(f"hub_{d}")
             K[k, k] += ks if d != "psi" else system.params.hub_inertia * (2 * math.pi * SUSPENSION_HZ) ** 2
-    if system.contact is not None:
-        import scipy.linalg as sla
+    T = sla.null_space(system.contact.H.T) if system.contact is not None else None
+    if T is not None:
+        M, C, K = T.T @ M @ T, T.T @ C @ T, T.T @ K @ T
+    Minv = np.linalg.inv(M)
+    lam, V = block_eig(M, C, K)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # a singular V is handled (lu None: the direct solve)
+        try:
+            lu = sla.lu_factor(V, check_finite=False)
+            lu = lu if np.all(np.abs(np.diag(lu[0])) > 0) else None
+        except (ValueError, np.linalg.LinAlgError):
+            lu = None
+    return _Modal(M, C, K, Minv, T, lam, V, lu)
 
-        T = sla.null_space(system.contact.H.T)
-    else:
-        T = None
+
+def system_frf(system: System, freq: np.ndarray, exc_angle: float, exc_dir: str, channels,
+               tau_s: float | None = None) -> np.ndarray:
+    """H (channels, freq) of ``system``: response quantity per N at the channels' angles.
+
+    Modal superposition on the first-order eigen-solution (:func:`_modal`, one per system, shared by
+    every excitation point and channel set): H = sum_m (R V_m) (V^-1 B)_m / (s - lam_m), evaluated as
+    (channels x 2n) @ (2n x lines); a direct solve per line when V is ill-conditioned."""
+    import scipy.linalg as sla
+
+    md = _modal(system)
+    n, M, C, K = md.n, md.M, md.C, md.K
     f = _rows(system, exc_angle, exc_dir)
     R = np.array([_rows(system, c.angle_deg, c.direction) for c in channels])
     order = np.array([{"displacement": 0, "velocity": 1, "acceleration": 2}[c.quantity] for c in channels])
-    if T is not None:
-        M, C, K = T.T @ M @ T, T.T @ C @ T, T.T @ K @ T
-        f = T.T @ f
-        R = R @ T
-        n = T.shape[1]
-    Minv = np.linalg.inv(M)
-    A = np.zeros((2 * n, 2 * n), dtype=complex if np.iscomplexobj(K) else float)
-    A[:n, n:] = np.eye(n)
-    A[n:, :n] = -Minv @ K
-    A[n:, n:] = -Minv @ C
-    B = np.zeros(2 * n, dtype=A.dtype)
-    B[n:] = Minv @ f
+    if md.T is not None:
+        f = md.T.T @ f
+        R = R @ md.T
+    B = np.zeros(2 * n, dtype=complex if np.iscomplexobj(K) else float)
+    B[n:] = md.Minv @ f
     s = 2j * np.pi * np.asarray(freq, dtype=float)
     if tau_s:
         s = s + 1.0 / tau_s
-    lam, V = np.linalg.eig(A)
-    try:
-        VB = np.linalg.solve(V, B)
-        ok = np.all(np.isfinite(VB)) and np.max(np.abs(VB)) * np.max(np.abs(V)) < 1e8 * (np.max(np.abs(B)) + 1e-300)
-    except np.linalg.LinAlgError:
-        ok = False
+    ok = md.lu is not None
     if ok:
-        X = (V * VB[None, :]) @ (1.0 / (s[None, :] - lam[:, None]))  # state response (2n, f)
-        q, qd = X[:n], X[n:]
-    else:
-        Z = K[None] + s[:, None, None] * C[None] + (s ** 2)[:, None, None] * M[None]
-        qq = np.linalg.solve(Z, np.broadcast_to(f.astype(complex)[None, :, None], (len(s), n, 1)))[..., 0].T
-        q, qd = qq, qq * s[None, :]
+        VB = sla.lu_solve(md.lu, B, check_finite=False)
+        ok = bool(np.all(np.isfinite(VB)) and np.max(np.abs(VB)) * np.max(np.abs(md.V))
+                  < 1e8 * (np.max(np.abs(B)) + 1e-300))
     H = np.empty((len(channels), len(s)), dtype=complex)
+    if ok:
+        P = 1.0 / (s[None, :] - md.lam[:, None])  # (2n, lines)
+        for k in (0, 1, 2):
+            m = order == k
+            if not np.any(m):
+                continue
+            W = (R[m] @ md.V[:n] if k == 0 else R[m] @ md.V[n:]) * VB[None, :]
+            H[m] = W @ P if k < 2 else (W @ P) * s[None, :]
+        return H
+    Z = K[None] + s[:, None, None] * C[None] + (s ** 2)[:, None, None] * M[None]
+    q = np.linalg.solve(Z, np.broadcast_to(f.astype(complex)[None, :, None], (len(s), n, 1)))[..., 0].T
     for k in (0, 1, 2):
         m = order == k
-        if not np.any(m):
-            continue
-        if k == 0:
-            H[m] = R[m] @ q
-        elif k == 1:
-            H[m] = R[m] @ qd
-        else:
-            H[m] = (R[m] @ qd) * s[None, :] if ok else R[m] @ q * (s ** 2)[None, :]
+        if np.any(m):
+            H[m] = R[m] @ q * (s ** k)[None, :]
     return H
 
 

@@ -146,11 +146,11 @@ def fast_modes(spec: ModelSpec, condition: dict, f_max: float = 300.0) -> list[_
     n and the hub/ring split are classified for all modes at once (the energy argument of
     ``mew.modes._label``, vectorised) instead of per mode, the shapes are not normalised. Written
     here because the per-mode labelling was ~25 % of a modal-table diagnosis (profiled)."""
-    from mew.diagnose.evaluate import run_system
-    from mew.modes import RIGID_HZ, eigenvalues
+    from mew.diagnose.evaluate import per_system, run_system
+    from mew.modes import RIGID_HZ
 
     system = run_system(spec, condition)
-    s, V = eigenvalues(system, "dense")
+    s, V = per_system(system, "modes", _dense_eigen)
     scale = max(1.0, float(np.max(np.abs(s))) if s.size else 1.0)
     rigid = np.abs(s) < 2 * np.pi * RIGID_HZ
     hysteretic = np.iscomplexobj(system.K)
@@ -176,6 +176,18 @@ def fast_modes(spec: ModelSpec, condition: dict, f_max: float = 300.0) -> list[_
            for sj, nj, h in zip(s, n, hub)]
     out.sort(key=lambda m: (m.f_hz, m.n))
     return out
+
+
+def _dense_eigen(system) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`mew.modes.eigenvalues` (``dense``: the constraints eliminated, q = N z) with the
+    eigen-solution block by block (:func:`mew.diagnose.evaluate.block_eig`)."""
+    from mew.diagnose.evaluate import block_eig
+    from mew.modes import null_basis
+
+    N = null_basis(system)
+    M, C, K = (N.T @ X @ N for X in (system.M, system.C, system.K))
+    s, V = block_eig(M, C, K)
+    return s, N @ V[: N.shape[1]]
 
 
 def _predict_modal(spec: ModelSpec, o) -> list:

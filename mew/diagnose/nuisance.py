@@ -66,6 +66,21 @@ def _columns(o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray) -> np.ndarray:
     return np.vstack([A.real, A.imag])
 
 
+def _lstsq(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, int]:
+    """min ||A x - b|| and the numerical rank of A, as ``numpy.linalg.lstsq(A, b, rcond=None)`` (the
+    minimum-norm solution on the singular values above eps max(m, n) s_max) but through the
+    triangular factor of the QR factorisation of [A b] (R and Q^T b at once; then the SVD of the
+    small R, whose singular values are A's): ~2x faster for these tall matrices (2 ch lines x ~20),
+    and whitened_residual is called at every residual evaluation of every fit (profiled)."""
+    m, n = A.shape
+    Rb = np.linalg.qr(np.column_stack([A, b]), mode="r")
+    R, c = Rb[:n, :n], Rb[:n, n]
+    U, sv, Vt = np.linalg.svd(R)
+    rank = int(np.sum(sv > np.finfo(float).eps * max(m, n) * (sv[0] if sv.size else 0.0)))
+    x = Vt[:rank].T @ ((U[:, :rank].T @ c) / sv[:rank])
+    return x, rank
+
+
 def profiles(n_channels: int, n_lines: int) -> bool:
     """Whether a run of that size gets its nuisance terms (at least 4 residuals per parameter)."""
     return 2 * n_channels * n_lines >= 8 * (2 * (GAIN_DEGREE + 1) + n_channels)
@@ -96,7 +111,7 @@ def whitened_residual(o, Hm: np.ndarray, mask: np.ndarray | None = None, *, prof
     P = np.zeros((ng, A.shape[1]))
     P[np.arange(ng), np.arange(ng)] = prior
     dr = np.concatenate([d.real.ravel(), d.imag.ravel()])
-    beta, _res, rank, _sv = np.linalg.lstsq(np.vstack([A, P]), np.concatenate([dr, np.zeros(ng)]), rcond=None)
+    beta, rank = _lstsq(np.vstack([A, P]), np.concatenate([dr, np.zeros(ng)]))
     rr = dr - A @ beta
     r = (rr[: d.size] + 1j * rr[d.size:]).reshape(d.shape)
     x = _unit(f)

@@ -72,7 +72,12 @@ class Context:
 def harmonic_diag(basis: Basis, per_n) -> np.ndarray:
     """Diagonal over the ring coordinates of per_n(n) (n = 0 entries halved, as v = a0/2)."""
     n = basis.harmonics
-    vals = np.array([per_n(int(k)) for k in n], dtype=float)
+    try:  # one call on all harmonics (the same IEEE operations as per int: exact); per n when the
+        # function cannot take an array (a branch on n, math functions): per n it was 5 % of a diagnosis
+        with np.errstate(all="raise"):
+            vals = np.array(np.broadcast_to(np.asarray(per_n(np.asarray(n, dtype=np.int64)), dtype=float), n.shape))
+    except (TypeError, ValueError, ArithmeticError):
+        vals = np.array([per_n(int(k)) for k in n], dtype=float)
     if basis.include_n0:
         vals[0] *= 0.5
     d = np.zeros(basis.size)

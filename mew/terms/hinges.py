@@ -54,14 +54,20 @@ def _add(ctx: Context, m: Matrices, mask: np.ndarray | None) -> None:
         kv = cv = 0.0
         if KV_NOTE not in ctx.notes:
             ctx.notes.append(KV_NOTE)
-    for j in range(ctx.params.hinges):
-        if mask is not None and not mask[j]:
-            continue
-        pv, pw, wts = hinge_rows(ctx, j)
-        Sw = (pw * wts[:, None]).T @ pw
-        Sv = (pv * wts[:, None]).T @ pv
-        m.K += kr * Sw + kv * Sv
-        m.C += cr * Sw + cv * Sv
+    # every taut hinge's quadrature points at once: one shape evaluation and one product (the sum over
+    # hinges of their outer products; per hinge it was ~10 % of a diagnosis, profiled)
+    js = [j for j in range(ctx.params.hinges) if mask is None or mask[j]]
+    if not js:
+        return
+    th = ctx.hinge_angles()
+    pts_w = [gauss_points(th[j], np.deg2rad(ctx.params.hinge_width_deg)) for j in js]
+    pts = np.concatenate([p for p, _ in pts_w])
+    wts = np.concatenate([w for _, w in pts_w])
+    pv, pw = ctx.basis.shapes(pts, absolute=False)
+    Sw = (pw * wts[:, None]).T @ pw
+    Sv = (pv * wts[:, None]).T @ pv
+    m.K += kr * Sw + kv * Sv
+    m.C += cr * Sw + cv * Sv
 
 
 def add_discrete_hinges(ctx: Context, m: Matrices) -> None:

@@ -1,0 +1,232 @@
+"""Speed of the diagnosis on representative recordings: CPU and wall seconds, per stage.
+
+Cases (all 10-12 radial accelerometers unless said, 1.5 s records, 3 hits per run, seed 1000):
+
+* ``effect``: :func:`mew.diagnose.synth.make_recording`, discrete hinges, milder level, 12 sensors,
+  2 runs (soft, hard);
+* ``null``: the same generator with nothing missing (parameter error only);
+* ``loaded``: 12 sensors, 2 runs: the free soft run of the generator and one run on the ground at
+  3000 N (support ``ground``, 40 harmonics with the pinned contact: the costliest model the engine
+  assembles), both from a truth with ``ground_contact`` (:func:`loaded_recording`);
+* ``fe``: :func:`mew.diagnose.fe_synth.make_fe_recording`, discrete hinges, 12 sensors, 2 runs;
+* ``shaker``: random shaker, 10 sensors, 2 runs of 32 s (``--shaker-s`` shortens them);
+* ``roving``: roving hammer, 6 positions x 2 levels = 12 one-sensor runs.
+
+Stages (from the ``timings_s`` of ``mew.diagnosis/1``, differences of its cumulative clocks): load
+(read, units, data-quality screen, FRF estimation), recalibrate, locate, candidates, calibration,
+select (greedy pairs and polishing), adequacy, fields (only when the final model is unexplained),
+the rest (indistinguishable effects, the document).
+
+``--check REF.json`` compares verdicts and final parameters with a previous run's ``--out`` (the
+speed work must not change results: parameters to 1e-6 relative). Usage:
+``python benchmarks/diagnose_speed.py [--cases effect null ...] [--out results/diagnose_speed.json]``.
+Prints a table; the machine's load (``os.getloadavg``) is printed with it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import shutil
+import sys
+import tempfile
+import time
+import warnings
+from pathlib import Path
+from typing import Any
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from mew.diagnose import fe_synth as FS  # noqa: E402
+from mew.diagnose import synth as S  # noqa: E402
+
+CASES = ("effect", "null", "loaded", "fe", "shaker", "roving")
+STAGES = ("load_s", "recalibrate_s", "locate_s", "candidates_s", "calibration_s", "select_s", "adequacy_s",
+          "fields_s")
+RESULTS = ROOT / "benchmarks" / "results" / "diagnose_speed.json"
+LOAD_N = 3000.0
+
+
+def loaded_recording(out: Path, seed: int = 1000, n_sensors: int = 12, duration: float = 1.5, hits: int = 3,
+                     noise: float = 0.01) -> Path:
+    """A 2-run hammer recording (free soft run, ground run at LOAD_N) from a truth with ground
+    contact (the synth generator's parameter error, 24 harmonics free, 40 on the ground)."""
+    from mew.diagnose.synth import (
+        BASE_PHYSICS,
+        HAMMER_DEG,
+        _assemble,
+        _n_fft,
+        baseline_params,
+        grid_frf,
+        perturbed_params,
+        sensor_angles,
+        synth_hit,
+    )
+    from mew.io import Excitation, Run, Sensor, TimeData
+    from mew.io.write import write_recording
+    from mew.simulate import HalfSine
+
+    rng = np.random.default_rng([seed, 77])
+    params, _ = perturbed_params(baseline_params(12), rng, 0.03)
+    angles = sensor_angles(n_sensors)
+    fs = 2048.0
+    n_samples, n_fft = int(round(fs * duration)), _n_fft(fs, duration)
+    f = np.fft.rfftfreq(n_fft, 1.0 / fs)
+    sensors = [Sensor(name=f"a{k + 1:02d}", node=k + 1, dir=1, angle_deg=a) for k, a in enumerate(angles)]
+    runs = []
+    for rid, support, load, amp0 in (("free", "free", 0.0, 150.0), ("loaded", "ground", LOAD_N, 1500.0)):
+        if load > 0:
+            system = _assemble(params, (*BASE_PHYSICS, "ground_contact"), 40, frame="ground", load_n=load)
+        else:
+            system = _assemble(params, BASE_PHYSICS, S.TRUTH_HARMONICS)
+        H = grid_frf(system, angles, f, exc_deg=HAMMER_DEG)
+        force = np.empty((hits, n_samples))
+        resp = np.empty((len(angles), hits, n_samples))
+        for k in range(hits):
+            amp = amp0 * (1.0 + rng.uniform(-0.2, 0.2))
+            fk, yk = synth_hit(system, HalfSine(-amp, 1.2e-3 * (1 + rng.uniform(-0.1, 0.1)), 0.05), angles, fs,
+                               n_samples, n_fft, H=H)
+            rms = np.sqrt(np.mean(yk ** 2, axis=1))
+            force[k] = fk + rng.normal(0.0, 0.002 * amp, n_samples)
+            resp[:, k] = yk + rng.normal(0.0, 1.0, yk.shape) * (noise * rms)[:, None]
+        td = TimeData(fs=fs, force=force, responses={s.name: resp[i] for i, s in enumerate(sensors)},
+                      quantities={s.name: "acceleration" for s in sensors})
+        cond = {"hinges": 12, "support": support, "load_n": load, "speed_kmh": 0.0, "excitation_level": amp0}
+        runs.append((Run(id=rid, condition=cond, excitation=Excitation(name="force", node=100, dir=1,
+                                                                       angle_deg=HAMMER_DEG), file=f"{rid}.uff"), td))
+    return write_recording(out, "synthetic hammer test, one free and one loaded run", sensors, runs)
+
+
+#: the fixed set of the equality check (``--equality``): effects and nulls of both generators, 6 sensors
+EQUALITY = (("synth", None), ("synth", "discrete_hinges"), ("synth", "hysteretic_damping"), ("synth", "hub_mass"),
+            ("synth", "sensor_mass"), ("synth", "slack_hinges"), ("synth", "rotation"), ("fe", None),
+            ("fe", "discrete_hinges"), ("fe", "hinge_loss"))
+
+
+def make_case(case: str, out: Path, seed: int, shaker_s: float | None) -> Path:
+    """Write the recording of ``case`` into ``out``; return its recording.json (``eq:GEN:EFFECT``: a
+    recording of the equality set, 6 sensors, milder level)."""
+    if case.startswith("eq:"):
+        _, gen, eff = case.split(":")
+        effect = None if eff == "none" else eff
+        if gen == "fe":
+            return FS.make_fe_recording(out, effect, "milder", seed, n_sensors=6, duration=1.5)[0]
+        return S.make_recording(out, effect, "milder", seed, n_sensors=6, duration=1.5)[0]
+    if case == "effect":
+        return S.make_recording(out, "discrete_hinges", "milder", seed, n_sensors=12, duration=1.5)[0]
+    if case == "null":
+        return S.make_recording(out, None, "milder", seed, n_sensors=12, duration=1.5)[0]
+    if case == "loaded":
+        return loaded_recording(out, seed)
+    if case == "fe":
+        return FS.make_fe_recording(out, "discrete_hinges", "milder", seed, n_sensors=12, duration=1.5)[0]
+    if case == "shaker":
+        return S.make_recording(out, "discrete_hinges", "concealed", seed, test_kind="random", duration=shaker_s)[0]
+    if case == "roving":
+        return S.make_recording(out, None, "milder", seed, test_kind="roving_hammer", duration=1.5,
+                                angles=(0.0, 47.0, 101.0, 166.0, 222.0, 291.0))[0]
+    raise ValueError(case)
+
+
+def stages(timings: dict[str, float]) -> dict[str, float]:
+    """Per-stage seconds from the engine's cumulative clocks (a stage not run: 0)."""
+    out, last = {}, 0.0
+    for k in STAGES:
+        if k in timings:
+            out[k] = timings[k] - last
+            last = timings[k]
+        else:
+            out[k] = 0.0
+    out["rest_s"] = timings.get("total_s", last) - last
+    return out
+
+
+def run_case(case: str, seed: int, shaker_s: float | None) -> dict[str, Any]:
+    from mew.diagnose.engine import diagnose
+
+    tmp = Path(tempfile.mkdtemp(prefix="mewspeed_"))
+    try:
+        path = make_case(case, tmp / "rec", seed, shaker_s)
+        n_runs = len(json.loads(path.read_text())["runs"])
+        c0, w0 = time.process_time(), time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            doc = diagnose(path.parent, plots=False)
+        cpu, wall = time.process_time() - c0, time.perf_counter() - w0
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    v = doc["verdict"]
+    return {"case": case, "seed": seed, "runs": n_runs, "cpu_s": cpu, "wall_s": wall,
+            "stages": stages(doc["timings_s"]), "verdict": v["physics"], "unexplained": v["unexplained"],
+            "final_parameters": v["final_parameters"], "load_avg": os.getloadavg()[0]}
+
+
+def compare(rows: list[dict], ref: list[dict], rtol: float = 1e-6) -> list[str]:
+    """Differences of verdicts and final parameters against a reference run (empty: identical)."""
+    bad = []
+    refs = {(r["case"], r["seed"]): r for r in ref}
+    for r in rows:
+        q = refs.get((r["case"], r["seed"]))
+        if q is None:
+            continue
+        if r["verdict"] != q["verdict"] or r["unexplained"] != q["unexplained"]:
+            bad.append(f"{r['case']}: verdict {r['verdict']} {r['unexplained']} vs {q['verdict']} {q['unexplained']}")
+        for k, v in q["final_parameters"].items():
+            w = r["final_parameters"].get(k)
+            if w is None or not math.isclose(w, v, rel_tol=rtol, abs_tol=1e-12):
+                bad.append(f"{r['case']}: {k} = {w} vs {v}")
+    return bad
+
+
+def table(rows: list[dict]) -> str:
+    head = ["case", "runs", "CPU s", "wall s", *[k[:-2] for k in STAGES], "rest", "verdict", "load"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        st = r["stages"]
+        lines.append("| " + " | ".join([r["case"], str(r["runs"]), f"{r['cpu_s']:.1f}", f"{r['wall_s']:.1f}",
+                                        *[f"{st[k]:.1f}" for k in STAGES], f"{st['rest_s']:.1f}",
+                                        ",".join(r["verdict"]) + (" (unexpl.)" if r["unexplained"] else ""),
+                                        f"{r['load_avg']:.1f}"]) + " |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--cases", nargs="*", default=list(CASES), choices=CASES)
+    ap.add_argument("--equality", action="store_true",
+                    help="instead of --cases: the fixed set EQUALITY (10 recordings) for --check")
+    ap.add_argument("--seed", type=int, default=1000)
+    ap.add_argument("--shaker-s", type=float, default=None, help="shaker record length [s] (default the generator's 32 s)")
+    ap.add_argument("--out", type=Path, default=RESULTS)
+    ap.add_argument("--check", type=Path, default=None, help="a previous --out to compare results with")
+    args = ap.parse_args(argv)
+    rows = []
+    cases = [f"eq:{g}:{e or 'none'}" for g, e in EQUALITY] if args.equality else args.cases
+    for case in cases:
+        r = run_case(case, args.seed, args.shaker_s)
+        rows.append(r)
+        print(f"{case}: {r['cpu_s']:.1f} s CPU, {r['wall_s']:.1f} s wall, {r['verdict']}", flush=True)
+    print()
+    print(table(rows))
+    print(f"\nload average (1 min) at the end: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps({"schema": "mew.benchmark.diagnose_speed/1", "rows": rows}, indent=1) + "\n",
+                        encoding="utf-8")
+    if args.check is not None:
+        bad = compare(rows, json.loads(args.check.read_text())["rows"])
+        print("results identical to the reference (parameters to 1e-6)" if not bad else "DIFFERENT:\n" + "\n".join(bad))
+        return 1 if bad else 0
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
