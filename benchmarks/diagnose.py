@@ -35,7 +35,7 @@ sensor gain errors) that also has effects the library lacks (``foundation_defect
 that way (mew.diagnose.synth.make_recording's ``test_kind``; results in diagnose_<kind>.json).
 
 Usage: ``python benchmarks/diagnose.py [--quick | --seeds N] [--workers 2] [--duration 1.5]
-[--effects E ...] [--levels L ...] [--first-seed S] [--generator synth fe] [--no-sindy]`` (seeds
+[--effects E ...] [--levels L ...] [--first-seed S] [--generator synth fe] [--no-sindy] [--estimate]`` (seeds
 S .. S + N - 1, default 1000);
 ``--selftest`` runs the harness with a trivial stand-in diagnosis (verdict from the comparator's
 own recalibrated residual, never the truth) to check the plumbing without the engine.
@@ -370,6 +370,34 @@ def table(summary: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def estimate(tasks: list[dict[str, Any]], workers: int) -> int:
+    """Time one task per (generator, effect) (the first level and seed asked for) in this process and
+    print the estimated wall time of ``tasks`` on ``workers`` processes: per (generator, effect) its
+    measured seconds (synthesis + comparator + engine) times its number of tasks, summed, divided by
+    the workers (the pool keeps them busy). Printed from CPU seconds (the time on an otherwise idle
+    machine) and from wall seconds (this machine as loaded now)."""
+    groups: dict[tuple, list[dict[str, Any]]] = {}
+    for t in tasks:
+        groups.setdefault((t["generator"], t["effect"]), []).append(t)
+    total, total_cpu, lines = 0.0, 0.0, []
+    for (gen, eff), ts in groups.items():
+        t0, c0 = time.perf_counter(), time.process_time()
+        r = run_task(ts[0])
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        total += wall * len(ts)
+        total_cpu += cpu * len(ts)
+        lines.append(f"| {gen} | {eff} | {ts[0]['level']} | {cpu:.1f} | {wall:.1f} | {r.get('engine_s', float('nan')):.1f} "
+                     f"| {len(ts)} | {','.join(r['verdict'])} |")
+        print(lines[-1], flush=True)
+    print("\n| generator | effect | level | CPU s | wall s | engine s | tasks | verdict |\n|---|---|---|---|---|---|---|---|")
+    print("\n".join(lines))
+    w = max(workers, 1)
+    print(f"\nestimated: {len(tasks)} recordings on {w} workers: {total_cpu / 60 / w:.1f} min from CPU seconds "
+          f"(an idle machine), {total / 60 / w:.1f} min from wall seconds (load average now "
+          f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seeds", type=int, default=20, help="seeds per effect and level (default 20)")
@@ -390,6 +418,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--generator", nargs="+", choices=("synth", "fe"), default=["synth"],
                     help="truth generator(s): synth (harmonic model) and/or fe (finite elements)")
     ap.add_argument("--no-sindy", action="store_true", help="skip the SINDy comparator (faster)")
+    ap.add_argument("--estimate", action="store_true",
+                    help="time one recording per generator and effect (first level and seed, one process) and "
+                         "print the estimated time of the run asked for, without running it")
     args = ap.parse_args(argv)
     seeds = 3 if args.quick else (2 if args.selftest and args.seeds == 20 else args.seeds)
     if args.test_kind != "impact" and args.out == RESULTS:
@@ -407,6 +438,8 @@ def main(argv: list[str] | None = None) -> int:
                    "hits": args.hits, "selftest": args.selftest, "sindy": not args.no_sindy,
                    "test_kind": args.test_kind}
                   for lv in args.levels for e in effects for s in range(args.first_seed, args.first_seed + seeds)]
+    if args.estimate:
+        return estimate(tasks, args.workers)
     print(f"{len(tasks)} recordings ({seeds} seeds, generators {', '.join(args.generator)}, test kind "
           f"{args.test_kind}, {len(args.levels)} levels), {args.workers} workers", flush=True)
     t0 = time.perf_counter()
