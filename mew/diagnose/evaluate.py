@@ -263,9 +263,13 @@ def _components(B: np.ndarray) -> list[np.ndarray]:
     (k, m) index arrays (k components of m coordinates each, every row sorted). Reachability by
     repeated squaring (log2 n boolean products of an n x n matrix; n <= ~200 here)."""
     n = B.shape[0]
-    Rc = (B | B.T | np.eye(n, dtype=bool)).astype(np.int64)
-    for _ in range(max(int(np.ceil(np.log2(max(n, 2)))) + 1, 1)):
-        R2 = ((Rc @ Rc) > 0).astype(np.int64)
+    Bs = B | B.T
+    np.fill_diagonal(Bs, False)
+    if not Bs.any():  # diagonal (a smeared model at rest): every coordinate alone
+        return [np.arange(n)[:, None]]
+    Rc = (Bs | np.eye(n, dtype=bool)).astype(float)
+    for _ in range(int(np.ceil(np.log2(max(n, 2)))) + 1):
+        R2 = ((Rc @ Rc) > 0).astype(float)  # float: BLAS (an integer product is not)
         if np.array_equal(R2, Rc):
             break
         Rc = R2
