@@ -195,8 +195,32 @@ class Contact:
         return int(self.theta.size)
 
 
+#: recent static contact states by their exact inputs (:func:`contact_for_system`)
+_CONTACTS: dict = {}
+_CONTACTS_SIZE = 16
+
+
 def contact_for_system(system, load: float):
-    """Static contact of an assembled system (without contact) and its linearisation."""
+    """Static contact of an assembled system (without contact) and its linearisation.
+
+    Cached by its exact inputs (the basis, the stiffness and static force bytes, the load): a fit's
+    steps in damping, loss factors or masses leave the static state as it was, and its active-set
+    solve on the 0.25 deg grid was about half of a loaded run's evaluation (profiled). A fresh Contact
+    (sharing the read-only arrays) is returned each time."""
+    b = system.basis
+    key = (b.n_max, b.include_n0, tuple(b.hub_dofs), b.R, float(load), system.mats.K.shape, system.mats.K.dtype.str,
+           system.mats.K.tobytes(),
+           system.mats.f0.tobytes())
+    hit = _CONTACTS.get(key)
+    if hit is None:
+        hit = _contact_for_system(system, load)
+        if len(_CONTACTS) >= _CONTACTS_SIZE:
+            _CONTACTS.pop(next(iter(_CONTACTS)))
+        _CONTACTS[key] = hit
+    return replace(hit)
+
+
+def _contact_for_system(system, load: float):
     b = system.basis
     nr = b.n_ring
     th, F, depth, q_ring, it = solve_static_contact(b, system.mats.K, system.mats.f0, load)

@@ -8,6 +8,7 @@
   own eigen-solution) to 1e-8 of the FRF's peak, for every excitation point of a roving hammer
   served from one cached solution (1e-8: both routes are at ~1e-12; a wrong cached solution, e.g. a
   stale one of another excitation point or condition, is wrong at order 1);
+* a loaded run's static contact is reused across steps that leave the stiffness as it was;
 * the cache keys hold everything a system depends on: a changed parameter, hinge count, speed,
   load or sensor frame gives a new system; an unrelated condition field (the excitation level) does not;
 * the nuisance least squares (:func:`mew.diagnose.nuisance._lstsq`) equals numpy's lstsq: residual
@@ -45,7 +46,9 @@ def _specs():
                      params=replace(s0.params, hinge_width_deg=4.0, hinge_offset_deg=7.0))
     hyst = replace(s0.with_physics(add=("hysteretic_damping",)), params=replace(s0.params, eta=0.03))
     spin = s0.with_physics(add=("rotation",))
-    return [(s0, FREE), (hinges, FREE), (hyst, dict(FREE, hinges=9)), (spin, dict(FREE, speed_kmh=40.0))]
+    loaded = s0.with_physics(add=("ground_contact",))
+    return [(s0, FREE), (hinges, FREE), (hyst, dict(FREE, hinges=9)), (spin, dict(FREE, speed_kmh=40.0)),
+            (loaded, dict(FREE, support="ground", load_n=3000.0))]
 
 
 def _dense_eigenvalues(M, C, K):
@@ -80,7 +83,7 @@ def test_block_eig_equals_dense_eig(case):
     assert np.max(res) < 1e-9
 
 
-@pytest.mark.parametrize("case", range(4))
+@pytest.mark.parametrize("case", range(5))
 def test_cached_frf_equals_state_space_route_at_every_roving_point(case):
     spec, cond = _specs()[case]
     f = np.linspace(5.0, 240.0, 400)
@@ -92,7 +95,20 @@ def test_cached_frf_equals_state_space_route_at_every_roving_point(case):
         assert E.run_system(spec, cond) is sy
         H = E.system_frf(sy, f, exc, "radial", ch)
         ref = reference_frf(sy, f, [PointForce(exc, "radial")], outs)[:, 0, :]
-        assert np.max(np.abs(H - ref)) < 1e-8 * np.max(np.abs(ref)), exc
+        # loaded: the reference keeps the contact constraints in its state space (~3e-9 apart)
+        tol = 1e-7 if sy.contact is not None else 1e-8
+        assert np.max(np.abs(H - ref)) < tol * np.max(np.abs(ref)), exc
+
+
+def test_static_contact_reused_only_for_the_same_stiffness():
+    """A damping step leaves the static contact as it was (reused); a stiffness step solves anew."""
+    s0 = _spec_from(None).with_physics(add=("ground_contact",))
+    cond = dict(FREE, support="ground", load_n=3000.0)
+    a = E.run_system(s0, cond).contact
+    b = E.run_system(replace(s0, params=replace(s0.params, c_r=s0.params.c_r * 1.01)), cond).contact
+    c = E.run_system(replace(s0, params=replace(s0.params, k_r=s0.params.k_r * 1.01)), cond).contact
+    assert a is not b and a.force is b.force  # a fresh Contact sharing the solved arrays
+    assert c.force is not a.force and abs(c.depth - a.depth) > 1e-9 * abs(a.depth)
 
 
 def test_cache_keys_hold_everything_a_system_depends_on():
