@@ -151,7 +151,10 @@ def stages(timings: dict[str, float]) -> dict[str, float]:
 
 
 def run_case(case: str, seed: int, shaker_s: float | None) -> dict[str, Any]:
+    """Synthesise and diagnose one case; a refused recording (MewInputError, e.g. the data-quality
+    screen) is a row with verdict ``["error: ..."]`` (compared like any verdict)."""
     from mew.diagnose.engine import diagnose
+    from mew.errors import MewInputError
 
     tmp = Path(tempfile.mkdtemp(prefix="mewspeed_"))
     try:
@@ -160,7 +163,13 @@ def run_case(case: str, seed: int, shaker_s: float | None) -> dict[str, Any]:
         c0, w0 = time.process_time(), time.perf_counter()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            doc = diagnose(path.parent, plots=False)
+            try:
+                doc = diagnose(path.parent, plots=False)
+            except MewInputError as exc:
+                return {"case": case, "seed": seed, "runs": n_runs, "cpu_s": time.process_time() - c0,
+                        "wall_s": time.perf_counter() - w0, "stages": stages({}),
+                        "verdict": [f"error: {str(exc).split(': ', 1)[-1][:80]}"], "unexplained": False,
+                        "final_parameters": {}, "load_avg": os.getloadavg()[0]}
         cpu, wall = time.process_time() - c0, time.perf_counter() - w0
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -201,20 +210,32 @@ def table(rows: list[dict]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--cases", nargs="*", default=list(CASES), choices=CASES)
+    ap.add_argument("--cases", nargs="*", default=list(CASES),
+                    help=f"of {', '.join(CASES)} or eq:GENERATOR:EFFECT (default all of the former)")
     ap.add_argument("--equality", action="store_true",
                     help="instead of --cases: the fixed set EQUALITY (10 recordings) for --check")
     ap.add_argument("--seed", type=int, default=1000)
     ap.add_argument("--shaker-s", type=float, default=None, help="shaker record length [s] (default the generator's 32 s)")
     ap.add_argument("--out", type=Path, default=RESULTS)
-    ap.add_argument("--check", type=Path, default=None, help="a previous --out to compare results with")
+    ap.add_argument("--check", type=Path, nargs="+", default=None,
+                    help="previous --out file(s) to compare results with (their rows pooled)")
+    ap.add_argument("--rows", type=Path, nargs="+", default=None,
+                    help="with --check: compare these --out files' rows instead of running anything")
     args = ap.parse_args(argv)
+    if args.rows and args.check:
+        bad = compare([r for f in args.rows for r in json.loads(f.read_text())["rows"]],
+                      [r for f in args.check for r in json.loads(f.read_text())["rows"]])
+        print("results identical to the reference (parameters to 1e-6)" if not bad else "DIFFERENT:\n" + "\n".join(bad))
+        return 1 if bad else 0
     rows = []
     cases = [f"eq:{g}:{e or 'none'}" for g, e in EQUALITY] if args.equality else args.cases
     for case in cases:
         r = run_case(case, args.seed, args.shaker_s)
         rows.append(r)
         print(f"{case}: {r['cpu_s']:.1f} s CPU, {r['wall_s']:.1f} s wall, {r['verdict']}", flush=True)
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps({"schema": "mew.benchmark.diagnose_speed/1", "rows": rows}, indent=1) + "\n",
+                            encoding="utf-8")
     print()
     print(table(rows))
     print(f"\nload average (1 min) at the end: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
@@ -222,7 +243,7 @@ def main(argv: list[str] | None = None) -> int:
     args.out.write_text(json.dumps({"schema": "mew.benchmark.diagnose_speed/1", "rows": rows}, indent=1) + "\n",
                         encoding="utf-8")
     if args.check is not None:
-        bad = compare(rows, json.loads(args.check.read_text())["rows"])
+        bad = compare(rows, [r for f in args.check for r in json.loads(f.read_text())["rows"]])
         print("results identical to the reference (parameters to 1e-6)" if not bad else "DIFFERENT:\n" + "\n".join(bad))
         return 1 if bad else 0
     return 0
