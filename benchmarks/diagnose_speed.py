@@ -18,7 +18,8 @@ select (greedy pairs and polishing), adequacy, fields (only when the final model
 the rest (indistinguishable effects, the document).
 
 ``--check REF.json`` compares verdicts and final parameters with a previous run's ``--out`` (the
-speed work must not change results: parameters to 1e-6 relative). Usage:
+speed work must not change results: parameters to ``--rtol``, 1e-6 relative);
+``benchmarks/diagnose_speed_reference.json`` holds the ``--equality`` set from the code before it. Usage:
 ``python benchmarks/diagnose_speed.py [--cases effect null ...] [--out results/diagnose_speed.json]``.
 Prints a table; the machine's load (``os.getloadavg``) is printed with it.
 """
@@ -219,13 +220,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=RESULTS)
     ap.add_argument("--check", type=Path, nargs="+", default=None,
                     help="previous --out file(s) to compare results with (their rows pooled)")
+    ap.add_argument("--rtol", type=float, default=1e-6, help="relative tolerance of --check on parameters")
     ap.add_argument("--rows", type=Path, nargs="+", default=None,
                     help="with --check: compare these --out files' rows instead of running anything")
     args = ap.parse_args(argv)
     if args.rows and args.check:
         bad = compare([r for f in args.rows for r in json.loads(f.read_text())["rows"]],
-                      [r for f in args.check for r in json.loads(f.read_text())["rows"]])
-        print("results identical to the reference (parameters to 1e-6)" if not bad else "DIFFERENT:\n" + "\n".join(bad))
+                      [r for f in args.check for r in json.loads(f.read_text())["rows"]], args.rtol)
+        print(f"results identical to the reference (parameters to {args.rtol:g})" if not bad else "DIFFERENT:\n" + "\n".join(bad))
         return 1 if bad else 0
     rows = []
     cases = [f"eq:{g}:{e or 'none'}" for g, e in EQUALITY] if args.equality else args.cases
@@ -243,8 +245,8 @@ def main(argv: list[str] | None = None) -> int:
     args.out.write_text(json.dumps({"schema": "mew.benchmark.diagnose_speed/1", "rows": rows}, indent=1) + "\n",
                         encoding="utf-8")
     if args.check is not None:
-        bad = compare(rows, [r for f in args.check for r in json.loads(f.read_text())["rows"]])
-        print("results identical to the reference (parameters to 1e-6)" if not bad else "DIFFERENT:\n" + "\n".join(bad))
+        bad = compare(rows, [r for f in args.check for r in json.loads(f.read_text())["rows"]], args.rtol)
+        print(f"results identical to the reference (parameters to {args.rtol:g})" if not bad else "DIFFERENT:\n" + "\n".join(bad))
         return 1 if bad else 0
     return 0
 
