@@ -9,7 +9,7 @@ import numpy as np
 
 from mew.diagnose.data import Channel
 from mew.diagnose.noise import NoiseModel, expected_chi2_per_component, independent_lines
-from mew.diagnose.nuisance import GAIN_DEGREE, whitened_residual
+from mew.diagnose.nuisance import CHANNEL_GAIN_PRIOR, GAIN_DEGREE, channel_gains, whitened_residual
 
 F_HZ = np.array([40.0, 95.0, 160.0, 210.0])
 ZETA = 0.02
@@ -42,11 +42,19 @@ def test_gain_error_and_upper_residual_are_profiled_out_a_shift_is_not():
     upper = rng.normal(size=(8, 1)) * 1e-6 * s[None, :] ** 2  # truncated harmonics' static response
     sigma = 0.01 * np.sqrt(np.mean(np.abs(Hm) ** 2, axis=1, keepdims=True)) * np.ones_like(freq)[None, :]
     noise = sigma * (rng.normal(size=Hm.shape) + 1j * rng.normal(size=Hm.shape))
-    o = _obs((1 + gain)[None, :] * Hm + upper + noise, sigma)
+    a_true = 0.01 * rng.normal(size=8)  # sensor calibration errors: real, flat, 1 % (the FE generator's)
+    o = _obs((1 + gain)[None, :] * (1 + a_true)[:, None] * Hm + upper + noise, sigma)
     r_plain, p0, _, _ = whitened_residual(o, Hm, profile=False)
     r, p, g, prior = whitened_residual(o, Hm)
     n = 2 * r.size
-    assert p0 == 0 and p == 2 * (GAIN_DEGREE + 1) + 8
+    # common gain (Re, Im per degree) + one real gain and one upper residual per channel (changed
+    # deliberately with the channel gains: was 2 (deg + 1) + 8)
+    assert p0 == 0 and p == 2 * (GAIN_DEGREE + 1) + 2 * 8
+    # the channel gains are recovered to ~0.1 %: what the common gain's real part leaves, the
+    # (1 + g)(1 + a) cross term and the noise (|H| / sigma ~ 100 over 450 lines: std ~ 3e-4)
+    a_fit = channel_gains(o, Hm)
+    a_rel = a_true - a_true.mean()
+    assert np.max(np.abs((a_fit - a_fit.mean()) - a_rel)) < 1.5e-3
     # without the nuisance: chi2/dof far above 1; with it: noise (chi2 of n - p dof: +-3 sigma is
     # +-3 sqrt(2 / n) ~ 0.04)
     assert np.sum(np.abs(r_plain) ** 2) / n > 3
@@ -59,6 +67,33 @@ def test_gain_error_and_upper_residual_are_profiled_out_a_shift_is_not():
     o2 = _obs(shifted + noise, sigma)
     r2, p2, _, _ = whitened_residual(o2, Hm)
     assert np.sum(np.abs(r2) ** 2) / (n - p2) > 1.5
+
+
+def test_a_channel_gain_cannot_take_up_one_mode_changed_at_one_sensor():
+    """A mode-shape change (one mode's share at one sensor up 10 %: what a local defect or a mass
+    does) is not flat across the modes, so the channel's real gain leaves it: its chi2 stays far
+    above the noise. A flat 3 % scale of that channel (a gain error beyond the prior) is taken up."""
+    rng = np.random.default_rng(3)
+    freq = np.arange(5.0, 230.0, 0.5)
+    phi = rng.normal(size=(8, len(F_HZ)))
+    Hm = _modal(freq, F_HZ, phi)
+    sigma = 0.01 * np.sqrt(np.mean(np.abs(Hm) ** 2, axis=1, keepdims=True)) * np.ones_like(freq)[None, :]
+    noise = sigma * (rng.normal(size=Hm.shape) + 1j * rng.normal(size=Hm.shape))
+    phi2 = phi.copy()
+    phi2[3, 1] *= 1.10
+    o = _obs(_modal(freq, F_HZ, phi2) + noise, sigma)
+    r, p, _, _ = whitened_residual(o, Hm)
+    chi2_ch3 = np.sum(np.abs(r[3]) ** 2) / (2 * r.shape[1])
+    assert chi2_ch3 > 3.0  # a white-noise channel: 1 +- 0.15 (3 sigma over 900 components)
+    scaled = Hm.copy()
+    scaled[3] *= 1.0 + 1.5 * CHANNEL_GAIN_PRIOR
+    o2 = _obs(scaled + noise, sigma)
+    r2, p2, _, _ = whitened_residual(o2, Hm)
+    assert abs(np.sum(np.abs(r2) ** 2) / (2 * r2.size - p2) - 1) < 0.06
+    # the scale is shared between the common gain's real part and the channel's own gain (their
+    # priors split it ~1:7 here); the channel's gain relative to the others recovers it
+    a = channel_gains(o2, Hm)
+    assert abs(a[3] - np.mean(np.delete(a, 3)) - 1.5 * CHANNEL_GAIN_PRIOR) < 1.5e-3
 
 
 def test_independent_lines_of_an_exponentially_windowed_pool():

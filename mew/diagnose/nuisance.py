@@ -18,10 +18,33 @@ Per run, fitted by linear least squares to the whitened residual (H_meas - H_mod
   harmonics above the model's truncation (the modal-analysis "upper residual"; 20 harmonics leave
   one worth a chi^2/dof of about 0.1 against a 24-harmonic truth at 1 % noise).
 
-Both are smooth across the band (a cubic g(f) over 5-230 Hz; one s^k curve per channel), so they
-cannot take up what missing physics leaves: narrow features at the modes, a few Hz wide (shifts,
-splits, the peak heights set by damping: a gain moves the whole FRF, off resonance too). The
-parameter count ``p`` of a run is 2 (GAIN_DEGREE + 1) + channels.
+* a gain error per channel (sensor): (1 + a_c) H_model,c with a_c REAL and flat in frequency, under a
+  Gaussian prior of std ``CHANNEL_GAIN_PRIOR`` (2 %). Derivation: a sensor's calibration error
+  multiplies its signal by a constant (the FE generator's ``gain_error``: 1 + N(0, 1 %), fixed for
+  the recording); H1 = S_fx / S_ff takes it unchanged, so it is a real scale of that channel's FRF.
+  A phase would need a filter that differs between channels; the acquisition's anti-alias filter is
+  the same on every channel (force too), so its phase cancels in H or, if the force path differs,
+  is common to all channels of the run and belongs to g(f). A flat real scale of one channel cannot
+  follow physics: a stiffness, mass or damping change moves the FRF near some modes and not at
+  others, a mode-shape change moves each mode's share differently; only a change that scales all
+  modes of one channel alike (it does not exist on a ring: every mode's shape at one angle differs)
+  looks like a gain. Unprofiled on the FE truth, a 1 % gain error is worth ~(0.01 / noise)^2 x the
+  lines of that channel: at 1 % noise, about one chi^2 per component (the FE nulls sat at 4.5-5
+  times the band edge, worst on the channels with the largest gain errors).
+
+All are smooth across the band (a cubic g(f) over 5-230 Hz; one s^k curve and one constant per
+channel), so they cannot take up what missing physics leaves: narrow features at the modes, a few
+Hz wide (shifts, splits, the peak heights set by damping: a gain moves the whole FRF, off resonance
+too). The parameter count ``p`` of a run is 2 (GAIN_DEGREE + 1) + 2 channels.
+
+Degrees of freedom: a parameter under a Gaussian prior is fitted on its prior row too (a residual
+coefficient / prior std appended to the objective), so it adds one residual and one parameter and
+costs no degree of freedom when the prior is the true spread; when the true spread t is below the
+prior's s, a well-determined coefficient leaves t^2 / s^2 in the chi2 in place of 1, so it costs up
+to 1 - t^2 / s^2 (0.75 at t = 1 %, s = 2 %). The adequacy test counts n = residuals + prior rows and
+p = all parameters (n - p = residuals - free parameters): the expected chi2 is overestimated by at
+most 0.75 per channel, under 1e-3 of n - p for a run of 8 channels x 400 lines, against a 99 % band
+half-width of ~2.6 sqrt(2 / (n - p)) ~ 0.05. The upper residuals are free: one dof each.
 
 Whitening: by the CHANNEL noise (``FrfObs.sigma_channel``, the hit-to-hit scatter not common to the
 channels of a hit; the common part is the gain error profiled here), else by the whole scatter or
@@ -37,6 +60,9 @@ GAIN_DEGREE = 3
 #: prior std of the gain coefficients (each of Re, Im), by degree: a calibration error of the
 #: measurement chain of up to ~5 %, a frequency dependence of ~1 % (force noise: 0.2-0.6 %)
 GAIN_PRIOR = (0.05, 0.01, 0.01, 0.01)
+#: prior std of each channel's (sensor's) real gain error: twice the 1 % calibration spread of the
+#: FE generator (sensors are calibrated to ~1 %; a looser prior lets a gain take up more physics)
+CHANNEL_GAIN_PRIOR = 0.02
 _ORDER = {"displacement": 0, "velocity": 1, "acceleration": 2}
 
 
@@ -57,6 +83,10 @@ def _columns(o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray) -> np.ndarray:
     for j in range(GAIN_DEGREE + 1):
         g = Hm * (x ** j)[None, :] / sig
         cols += [g, 1j * g]
+    for i in range(Hm.shape[0]):  # per-channel real gains: placed right after the common gain (priors)
+        e = np.zeros(Hm.shape, dtype=complex)
+        e[i] = Hm[i] / sig[i]
+        cols.append(e)
     s = 2j * np.pi * f + (1.0 / o.exp_tau_s if o.exp_tau_s else 0.0)
     for i, c in enumerate(o.channels):
         e = np.zeros(Hm.shape, dtype=complex)
@@ -68,12 +98,37 @@ def _columns(o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray) -> np.ndarray:
 
 def profiles(n_channels: int, n_lines: int) -> bool:
     """Whether a run of that size gets its nuisance terms (at least 4 residuals per parameter)."""
-    return 2 * n_channels * n_lines >= 8 * (2 * (GAIN_DEGREE + 1) + n_channels)
+    return 2 * n_channels * n_lines >= 8 * (2 * (GAIN_DEGREE + 1) + 2 * n_channels)
 
 
 def n_prior_rows(n_channels: int, n_lines: int) -> int:
-    """Prior residuals :func:`whitened_residual` appends for a run of that size (0 or 2 (deg + 1))."""
-    return 2 * (GAIN_DEGREE + 1) if profiles(n_channels, n_lines) else 0
+    """Prior residuals :func:`whitened_residual` appends for a run of that size (0, or 2 (deg + 1)
+    for the common gain + one per channel gain)."""
+    return 2 * (GAIN_DEGREE + 1) + n_channels if profiles(n_channels, n_lines) else 0
+
+
+def _prior_weights(n_channels: int) -> np.ndarray:
+    """1 / prior std of the prior'd coefficients, in column order: common gain (Re, Im by degree),
+    then the channel gains."""
+    common = np.repeat(1.0 / np.asarray(GAIN_PRIOR[: GAIN_DEGREE + 1], dtype=float), 2)
+    return np.concatenate([common, np.full(n_channels, 1.0 / CHANNEL_GAIN_PRIOR)])
+
+
+def _solve(o, Hm: np.ndarray, m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int] | None:
+    """MAP fit of the nuisance terms at the lines ``m``: (d whitened raw residual, A design, beta,
+    prior weights, rank), or None when the run is too small to profile."""
+    sig = noise_sigma(o)[:, m] * np.sqrt(o.noise.inflation)
+    d = (o.H[:, m] - Hm) / sig
+    if not profiles(d.shape[0], d.shape[1]):
+        return None
+    A = _columns(o, o.freq[m], Hm, sig)
+    prior = _prior_weights(d.shape[0])
+    P = np.zeros((prior.size, A.shape[1]))
+    P[np.arange(prior.size), np.arange(prior.size)] = prior
+    dr = np.concatenate([d.real.ravel(), d.imag.ravel()])
+    beta, _res, rank, _sv = np.linalg.lstsq(np.vstack([A, P]), np.concatenate([dr, np.zeros(prior.size)]),
+                                            rcond=None)
+    return d, A, beta, prior, int(rank)
 
 
 def whitened_residual(o, Hm: np.ndarray, mask: np.ndarray | None = None, *, profile: bool = True
@@ -81,27 +136,35 @@ def whitened_residual(o, Hm: np.ndarray, mask: np.ndarray | None = None, *, prof
     """Whitened residual of FrfObs ``o`` against model FRFs ``Hm`` at the lines ``mask`` (all when
     None), with the nuisance terms profiled out (``profile``): a MAP estimate, the gain coefficients
     under the Gaussian prior ``GAIN_PRIOR`` (so that a gain cannot grow to take up a misfit of the
-    physics), the upper residuals free. Returns (r complex (channels, lines), p = nuisance
-    parameters, g = the fitted common gain error at the lines, prior = the prior's residuals
-    coefficient / prior std: part of the objective, ``n_prior_rows`` of them)."""
+    physics), the channel gains under ``CHANNEL_GAIN_PRIOR``, the upper residuals free. Returns
+    (r complex (channels, lines), p = nuisance parameters, g = the fitted common gain error at the
+    lines, prior = the prior's residuals coefficient / prior std: part of the objective,
+    ``n_prior_rows`` of them)."""
     m = np.ones(len(o.freq), dtype=bool) if mask is None else mask
     f = o.freq[m]
-    sig = noise_sigma(o)[:, m] * np.sqrt(o.noise.inflation)
-    d = (o.H[:, m] - Hm) / sig
-    if not profile or not profiles(d.shape[0], d.shape[1]):
-        return d, 0, np.zeros(len(f), dtype=complex), np.zeros(0)
-    A = _columns(o, f, Hm, sig)
-    ng = 2 * (GAIN_DEGREE + 1)
-    prior = np.repeat(1.0 / np.asarray(GAIN_PRIOR[: GAIN_DEGREE + 1], dtype=float), 2)
-    P = np.zeros((ng, A.shape[1]))
-    P[np.arange(ng), np.arange(ng)] = prior
+    sol = _solve(o, Hm, m) if profile else None
+    if sol is None:
+        sig = noise_sigma(o)[:, m] * np.sqrt(o.noise.inflation)
+        return (o.H[:, m] - Hm) / sig, 0, np.zeros(len(f), dtype=complex), np.zeros(0)
+    d, A, beta, prior, rank = sol
     dr = np.concatenate([d.real.ravel(), d.imag.ravel()])
-    beta, _res, rank, _sv = np.linalg.lstsq(np.vstack([A, P]), np.concatenate([dr, np.zeros(ng)]), rcond=None)
     rr = dr - A @ beta
     r = (rr[: d.size] + 1j * rr[d.size:]).reshape(d.shape)
     x = _unit(f)
     g = sum((beta[2 * j] + 1j * beta[2 * j + 1]) * x ** j for j in range(GAIN_DEGREE + 1))
-    return r, int(rank), np.asarray(g, dtype=complex), beta[:ng] * prior
+    return r, rank, np.asarray(g, dtype=complex), beta[: prior.size] * prior
 
 
-__all__ = ["GAIN_DEGREE", "GAIN_PRIOR", "noise_sigma", "n_prior_rows", "profiles", "whitened_residual"]
+def channel_gains(o, Hm: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
+    """The fitted real gain error a_c [-] of every channel of FrfObs ``o`` (H_meas ~ (1 + g(f) + a_c)
+    H_model + upper residual), zeros when the run is too small to profile."""
+    m = np.ones(len(o.freq), dtype=bool) if mask is None else mask
+    sol = _solve(o, Hm, m)
+    if sol is None:
+        return np.zeros(len(o.channels))
+    k = 2 * (GAIN_DEGREE + 1)
+    return np.asarray(sol[2][k: k + len(o.channels)], dtype=float)
+
+
+__all__ = ["CHANNEL_GAIN_PRIOR", "GAIN_DEGREE", "GAIN_PRIOR", "channel_gains", "noise_sigma", "n_prior_rows",
+           "profiles", "whitened_residual"]
