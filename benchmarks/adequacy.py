@@ -171,6 +171,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="engine: the full diagnosis; fast: the recalibrated baseline's adequacy only (nulls)")
     ap.add_argument("--cases", default="all", help="comma list of generator/effect (e.g. fe/None,synth/None)")
     ap.add_argument("--out", type=Path, default=RESULTS)
+    ap.add_argument("--summarise", type=Path, nargs="*", default=None,
+                    help="only tabulate the results of earlier runs (their .json or .partial.json files)")
     args = ap.parse_args(argv)
     n_null = args.seeds or (60 if args.full else 20)
     n_miss = args.missing_seeds or (20 if args.full else 10)
@@ -178,21 +180,32 @@ def main(argv: list[str] | None = None) -> int:
     if args.cases != "all":
         keep = set(args.cases.split(","))
         cases = [c for c in cases if f"{c[0]}/{c[1]}" in keep]
-    tasks = []
+    per_case = []
     for g, e, removed, n in cases:
         base = {"generator": g, "effect": e, "removed": list(removed), "channel_gain_prior": args.channel_gain_prior,
                 "mode": args.mode}
-        tasks += [{**base, "seed": args.first_seed + i, "sensors": args.sensors, "duration": args.duration,
-                   "hits": args.hits, "size": "small"} for i in range(n)]
-        tasks += [{**base, "seed": args.first_seed + 900 + i, "sensors": 10, "duration": 1.5, "hits": 3,
-                   "size": "large"} for i in range(args.large)]
+        per_case.append([{**base, "seed": args.first_seed + i, "sensors": args.sensors, "duration": args.duration,
+                          "hits": args.hits, "size": "small"} for i in range(n)]
+                        + [{**base, "seed": args.first_seed + 900 + i, "sensors": 10, "duration": 1.5, "hits": 3,
+                            "size": "large"} for i in range(args.large)])
+    # round robin over the cases: a run stopped early still has every case
+    tasks = [c[i] for i in range(max(map(len, per_case), default=0)) for c in per_case if i < len(c)]
     t0 = time.perf_counter()
     results = []
+    if args.summarise:
+        for f in args.summarise:
+            d = json.loads(f.read_text())
+            results += d["results"] if isinstance(d, dict) else d
+        tasks = []
+        keys = {(r["generator"], r["effect"]) for r in results}
+        cases = [c for c in [(*c, 0) for c in NULLS + MISSING] if (c[0], c[1]) in keys]
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         futs = [pool.submit(_task, t) for t in tasks]
         for i, fu in enumerate(as_completed(futs), 1):
             r = fu.result()
             results.append(r)
+            args.out.parent.mkdir(parents=True, exist_ok=True)  # partial results survive a stop
+            args.out.with_suffix(".partial.json").write_text(json.dumps(results, default=float) + "\n", encoding="utf-8")
             print(f"[{i}/{len(tasks)} {time.perf_counter() - t0:5.0f}s] {r['generator']} {r['effect']} {r['size']} "
                   f"seed {r['seed']}: {','.join(r['verdict'])} ratio {r.get('ratio', float('nan')):.3g} "
                   f"bic {r.get('best_bic_drop', float('nan')):.3g} {r.get('engine_s', 0):.0f}s {r.get('error', '')}",
@@ -202,16 +215,17 @@ def main(argv: list[str] | None = None) -> int:
     nulls = {g: [r for r in small if r["generator"] == g and r["effect"] is None] for g in ("fe", "synth", "synth-frf")}
     s_from = {g: allowance([r["ratio"] for r in v]) for g, v in nulls.items()}
     rows = []
-    for size in ("small", "large"):
+    for size, mode in (("small", "engine"), ("small", "fast"), ("large", "engine"), ("large", "fast")):
         for g, e, _rm, _n in cases:
-            sel = [r for r in ok if r["size"] == size and r["generator"] == g and r["effect"] == e]
+            sel = [r for r in ok if r["size"] == size and r.get("mode", "engine") == mode and r["generator"] == g
+                   and r["effect"] == e]
             if not sel:
                 continue
             other = "synth" if g == "fe" else "fe"  # the generator the allowance was NOT measured on
             ratios = np.array([r["ratio"] for r in sel])
             named = sum(r["verdict"] != ["none"] for r in sel)
             rows.append({
-                "case": f"{g}/{e}" + (f" (without {'+'.join(_rm)})" if _rm else ""), "size": size, "n": len(sel),
+                "case": f"{g}/{e}" + (f" (without {'+'.join(_rm)})" if _rm else ""), "size": size, "mode": mode, "n": len(sel),
                 "flag_plain_band": rate_row(sel, 1.0)[2],
                 f"flag_at_s_from_{other}": rate_row(sel, s_from[other])[2],
                 "named_a_term": f"{named}/{len(sel)}",

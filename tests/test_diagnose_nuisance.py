@@ -156,3 +156,45 @@ def test_adequacy_is_calibrated_on_the_truth_and_sees_what_is_missing():
     assert not adequacy(truth, obs)["unexplained"]
     base = fit(spec0, baseline_free(spec0), obs, part="fit", max_nfev=24, starts=_grid_starts(spec0, []))
     assert adequacy(base.spec, obs)["unexplained"]
+
+
+def test_fe_null_sits_in_the_noise_band_once_sensor_gains_are_profiled(monkeypatch):
+    """A null recording of the independent FE generator (8 sensors, 1 s, 3 hits, 1 % coloured noise,
+    1 % sensor gain errors): the recalibrated baseline's held-out chi2/dof is inside the plain 99 %
+    band with the channel gains profiled, and 2.7 times its edge without them (measured; the FE
+    nulls of benchmarks/adequacy.py: see the README). The fitted gains follow the generator's own
+    (relative to their mean, the common part being the run's gain) to 0.2 %: a fraction of their 1 %
+    spread, above the noise limit (1 % noise over ~400 lines: ~0.05 %) by what the recalibrated
+    harmonic model leaves of the FE truth's mode shapes."""
+    import tempfile
+    import warnings
+
+    from mew.diagnose import fe_synth as FS
+    from mew.diagnose import nuisance
+    from mew.diagnose.adequacy import adequacy
+    from mew.diagnose.data import load_observations, read_recording_tolerant
+    from mew.diagnose.engine import _band, _grid_starts, _spec_from, baseline_frf
+    from mew.diagnose.evaluate import model_modes, predict_frf
+    from mew.diagnose.fit import fit
+    from mew.diagnose.hypotheses import baseline_free
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        path, truth = FS.make_fe_recording(tempfile.mkdtemp(), None, "milder", 5000, duration=1.0, n_sensors=8)
+        rec = read_recording_tolerant(path)
+        spec0 = _spec_from(None)
+        band = _band(rec, spec0, None)
+        peaks = lambda run: [(m.f_hz, max(m.zeta, 0.01) * m.f_hz)  # noqa: E731
+                             for m in model_modes(spec0, run.condition, f_max=band[1] * 1.1) if m.kind != "hub"]
+        obs = load_observations(rec, band, peaks, model_frf_for=baseline_frf(rec, spec0))
+        base = fit(spec0, baseline_free(spec0), obs, part="fit", max_nfev=24, starts=_grid_starts(spec0, []))
+    a = adequacy(base.spec, obs)
+    assert not a["unexplained"] and a["chi2_per_dof"] < a["band"][1]
+    true = np.asarray(truth["sensor_gains"]) - 1.0
+    for o in obs.frf:  # the channels the data-quality screen kept (sensor a01 is truth index 0)
+        g = channel_gains(o, predict_frf(base.spec, o))
+        t = true[[int(c.name[1:]) - 1 for c in o.channels]]
+        assert np.max(np.abs((g - g.mean()) - (t - t.mean()))) < 2e-3
+    monkeypatch.setattr(nuisance, "CHANNEL_GAIN_PRIOR", 1e-9)
+    a0 = adequacy(base.spec, obs)
+    assert a0["unexplained"] and a0["chi2_per_dof"] > 2 * a0["band"][1]
