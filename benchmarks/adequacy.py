@@ -174,8 +174,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--summarise", type=Path, nargs="*", default=None,
                     help="only tabulate the results of earlier runs (their .json or .partial.json files)")
     args = ap.parse_args(argv)
-    n_null = args.seeds or (60 if args.full else 20)
-    n_miss = args.missing_seeds or (20 if args.full else 10)
+    n_null = args.seeds if args.seeds is not None else (60 if args.full else 20)
+    n_miss = args.missing_seeds if args.missing_seeds is not None else (20 if args.full else 10)
     cases = [(*c, n_null) for c in NULLS] + [(*c, n_miss) for c in MISSING]
     if args.cases != "all":
         keep = set(args.cases.split(","))

@@ -1,21 +1,18 @@
 """Adequacy of the final model: is what it leaves on the held-out data noise?
 
 The held-out residual of the best model, whitened and with the nuisance terms profiled out
-(:mod:`mew.diagnose.nuisance`: a run's common gain error and per-channel upper residuals; their
-parameter count is taken off the degrees of freedom), is compared with the noise: chi^2 / (n - p)
-against the two-sided 99 % sampling band of chi^2 with (n - p) / c degrees of freedom, c the
-residuals' correlation factor across neighbouring lines (:func:`mew.diagnose.fit.lag_correlation_factor`).
-Modal-table runs enter with their assumed scatter. Above the band: ``unexplained``.
+(:mod:`mew.diagnose.nuisance`: a run's common gain error, per-channel real gain errors and
+per-channel upper residuals; the free parameters' count is taken off the degrees of freedom, the
+prior'd ones cost none), is compared with the noise: chi^2 / (n - p) against the two-sided 99 %
+sampling band of chi^2 with (n - p) / c degrees of freedom, c the residuals' correlation factor
+across neighbouring lines (:func:`mew.diagnose.fit.lag_correlation_factor`). Modal-table runs enter
+with their assumed scatter. Above the band: ``unexplained``.
 
-The engine passes the data type's calibrated allowance ``scale``
-(:data:`mew.diagnose.calibration.FRF_RULES`: the band edge times 6 for time histories, measured on
-null recordings of the independent FE generator, whose complete models sit at 4.5-5 times the edge:
-model form, not noise); modal tables are judged against a bootstrap quantile instead
-(:class:`mew.diagnose.calibration.TableNull`).
-
-Calibration (synthetic null recordings: the exact truth, 3 hits, 1 % noise, 0.2 % force noise): the
-truth's chi^2/dof comes out 0.95-1.09 against an upper band edge of 1.12, where whitening by the
-whole scatter without the nuisance terms and with the equal-line pooling dof gave 1.3-2.6.
+The engine passes the data type's allowance ``scale`` (:data:`mew.diagnose.calibration.FRF_RULES`):
+1 (the plain band) for time histories and FRF files since the sensor gains are profiled, measured
+across both generators by ``benchmarks/adequacy.py`` (the FE generator's nulls, which sat at 2.7-8
+times the band edge with a per-run gain only, now sit inside it); modal tables are judged against a
+bootstrap quantile instead (:class:`mew.diagnose.calibration.TableNull`).
 """
 
 from __future__ import annotations
