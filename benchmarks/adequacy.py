@@ -229,6 +229,9 @@ def main(argv: list[str] | None = None) -> int:
                 "flag_plain_band": rate_row(sel, 1.0)[2],
                 f"flag_at_s_from_{other}": rate_row(sel, s_from[other])[2],
                 "named_a_term": f"{named}/{len(sel)}",
+                "refused_by_screen": sum("data-quality screen" in r.get("error", "") for r in results
+                                         if r["size"] == size and r.get("mode", "engine") == mode
+                                         and r["generator"] == g and r["effect"] == e),
                 "ratio_median": float(np.median(ratios)), "ratio_min": float(ratios.min()), "ratio_max": float(ratios.max()),
                 "best_bic_drop_max": float(max(r["best_bic_drop"] for r in sel)),
                 "best_rel_drop_max": float(max(r["best_rel_drop"] for r in sel)),

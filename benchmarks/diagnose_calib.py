@@ -13,7 +13,10 @@ mew.diagnose.synth) and N per defect the library lacks (fe: ``foundation_defect`
 Per recording: the adequacy statistic ratio = held-out chi2/dof / upper edge of its 99 % band, the
 verdict, and the best candidate's BIC drop and relative held-out drop. The adequacy scale of
 :data:`mew.diagnose.calibration.FRF_RULES` is the smallest s >= 1 that leaves <= 5 % of the fe
-nulls flagged; the table shows the rate it gives on synth nulls and on defects.
+nulls flagged; the table shows the rate it gives on synth nulls and on defects. The rates behind
+the FRF rules in use are measured by ``benchmarks/adequacy.py`` (more seeds, both generators each
+calibrating the other, leave-one-term-out cases, the field search off); this FRF part is kept for
+the larger 10-sensor recordings.
 
 Usage: ``python benchmarks/diagnose_calib.py [--tables 40] [--layout free] [--frf 3] [--workers 1]``.
 Writes benchmarks/results/diagnose_calib.json and prints a table.
