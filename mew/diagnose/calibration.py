@@ -79,24 +79,18 @@ class FrfRule:
     source: str
 
 
-#: per data type; measured by benchmarks/diagnose_calib.py (see its table and the report)
-#: time_history, measured (benchmarks/diagnose_calib.py --frf 2, milder level = 1 % noise, the
-#: highest ratios): fe nulls held-out chi2/dof at 5.03 and 4.46 times the 99 % band edge (the model
-#: form of the harmonic ring against an independent FE truth, coloured noise and gain errors: not
-#: noise, and not missing physics either: both verdicts ``none``); synth nulls 0.84, 0.88; fe
-#: defects the library lacks: foundation_defect 96.7, 24.2, crack 2580, 401 (all 4 flagged at 6,
-#: 0 of 4 nulls of either generator). Scale 6 = the largest fe null x 1.2 (2 nulls only: a thin
-#: estimate of the 95 % point; refine with more seeds). Cost: a missing library effect as small
-#: as the synth benchmark's milder hysteretic damping (baseline ratio ~2, tests/test_diagnose_nuisance)
-#: is no longer flagged: below the FE's model-form floor a chi2 level test cannot tell it from model
-#: form. Acceptance floors unchanged: best candidate BIC drop on the fe nulls -4.1 and 6.3 on synth
-#: nulls against the floor 40 (no false alarm); on the defects 124 and 369 (1 of 2 of each named a
-#: library term: slack_hinges on a foundation defect).
+#: per data type. Adequacy allowance 1 (the plain 99 % band) since the sensor gains are profiled
+#: (mew.diagnose.nuisance), measured by benchmarks/adequacy.py across the two generators (each
+#: generator's nulls set the allowance applied to the other: both give 1; numbers in the README,
+#: "The adequacy flag across generators"). Before, the FE nulls sat at 2.7-8 times the band edge and
+#: an allowance of 6 (from 2 seeds) hid missing effects below that. Acceptance floors unchanged
+#: (BIC drop 40, held-out drop 5 %): the best candidate's BIC drop on the nulls of either generator
+#: stayed below 0 (engine runs of benchmarks/adequacy.py), far from the floor.
 FRF_RULES: dict[str, FrfRule] = {
-    "time_history": FrfRule(40.0, 0.05, 6.0, "floors set on synth nulls, no false alarm on fe nulls; adequacy "
-                            "allowance 6 x the 99 % band from fe nulls (benchmarks/diagnose_calib.py)"),
-    "frf": FrfRule(40.0, 0.05, 6.0, "as time_history (not measured separately: FRF files carry the same "
-                   "H1 estimates)"),
+    "time_history": FrfRule(40.0, 0.05, 1.0, "floors: no null of either generator near them; adequacy: the plain "
+                            "99 % band, <= 5 % of the nulls of each generator above it (benchmarks/adequacy.py)"),
+    "frf": FrfRule(40.0, 0.05, 1.0, "as time_history; adequacy measured on synth nulls written as FRF files "
+                   "(benchmarks/adequacy.py, synth-frf)"),
 }
 
 
