@@ -83,7 +83,7 @@ def _task(task: dict[str, Any]) -> dict[str, Any]:
         t0 = time.perf_counter()
         mk = FS.make_fe_recording if task["generator"] == "fe" else S.make_recording
         kw = {"frf_runs": True} if task["generator"] == "synth-frf" else {}  # UFF FRF files (data type "frf")
-        path, truth = mk(tmp / "rec", task["effect"], "milder", task["seed"], duration=task["duration"],
+        path, truth = mk(tmp / "rec", task["effect"], task.get("level", "milder"), task["seed"], duration=task["duration"],
                          hits=task["hits"], n_sensors=task["sensors"], **kw)
         out["synth_s"] = time.perf_counter() - t0
         t0 = time.perf_counter()
@@ -164,6 +164,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sensors", type=int, default=8)
     ap.add_argument("--duration", type=float, default=1.0)
     ap.add_argument("--hits", type=int, default=3)
+    ap.add_argument("--level", choices=("milder", "concealed"), default="milder",
+                    help="effect size and noise (mew.diagnose.synth.LEVELS): milder 0.5 bandwidths at 1 %%, "
+                         "concealed 0.25 at 3 %%")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--first-seed", type=int, default=5000)
     ap.add_argument("--channel-gain-prior", type=float, default=None)
@@ -183,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
     per_case = []
     for g, e, removed, n in cases:
         base = {"generator": g, "effect": e, "removed": list(removed), "channel_gain_prior": args.channel_gain_prior,
-                "mode": args.mode}
+                "mode": args.mode, "level": args.level}
         per_case.append([{**base, "seed": args.first_seed + i, "sensors": args.sensors, "duration": args.duration,
                           "hits": args.hits, "size": "small"} for i in range(n)]
                         + [{**base, "seed": args.first_seed + 900 + i, "sensors": 10, "duration": 1.5, "hits": 3,
@@ -211,31 +214,46 @@ def main(argv: list[str] | None = None) -> int:
                   f"bic {r.get('best_bic_drop', float('nan')):.3g} {r.get('engine_s', 0):.0f}s {r.get('error', '')}",
                   flush=True)
     ok = [r for r in results if "error" not in r]
-    small = [r for r in ok if r["size"] == "small"]
+    small = [r for r in ok if r["size"] == "small" and r.get("level", "milder") == "milder"]
     nulls = {g: [r for r in small if r["generator"] == g and r["effect"] is None] for g in ("fe", "synth", "synth-frf")}
     s_from = {g: allowance([r["ratio"] for r in v]) for g, v in nulls.items()}
     rows = []
-    for size, mode in (("small", "engine"), ("small", "fast"), ("large", "engine"), ("large", "fast")):
+    levels = sorted({r.get("level", "milder") for r in ok}, reverse=True)
+    for size, mode, level in [(a, b, c) for a in ("small", "large") for b in ("engine", "fast") for c in levels]:
         for g, e, _rm, _n in cases:
             sel = [r for r in ok if r["size"] == size and r.get("mode", "engine") == mode and r["generator"] == g
-                   and r["effect"] == e]
+                   and r["effect"] == e and r.get("level", "milder") == level]
             if not sel:
                 continue
             other = "synth" if g == "fe" else "fe"  # the generator the allowance was NOT measured on
             ratios = np.array([r["ratio"] for r in sel])
             named = sum(r["verdict"] != ["none"] for r in sel)
             rows.append({
-                "case": f"{g}/{e}" + (f" (without {'+'.join(_rm)})" if _rm else ""), "size": size, "mode": mode, "n": len(sel),
+                "case": f"{g}/{e}" + (f" (without {'+'.join(_rm)})" if _rm else ""), "size": size, "mode": mode, "level": level, "n": len(sel),
                 "flag_plain_band": rate_row(sel, 1.0)[2],
                 f"flag_at_s_from_{other}": rate_row(sel, s_from[other])[2],
                 "named_a_term": f"{named}/{len(sel)}",
                 "refused_by_screen": sum("data-quality screen" in r.get("error", "") for r in results
                                          if r["size"] == size and r.get("mode", "engine") == mode
-                                         and r["generator"] == g and r["effect"] == e),
+                                         and r["generator"] == g and r["effect"] == e
+                                         and r.get("level", "milder") == level),
                 "ratio_median": float(np.median(ratios)), "ratio_min": float(ratios.min()), "ratio_max": float(ratios.max()),
                 "best_bic_drop_max": float(max(r["best_bic_drop"] for r in sel)),
                 "best_rel_drop_max": float(max(r["best_rel_drop"] for r in sel)),
                 "engine_s_mean": float(np.mean([r["engine_s"] for r in sel]))})
+    # pooled: every small null of a generator (engine and fast: the same statistic), every missing case
+    pooled = {f"{g} nulls, all modes": v for g, v in nulls.items() if v}
+    miss = [r for r in small if r["effect"] is not None and r.get("mode", "engine") == "engine"]
+    if miss:
+        pooled["every effect the library lacks"] = miss
+    for name, sel in pooled.items():
+        g = sel[0]["generator"] if name.endswith("modes") else "fe"
+        s_other = s_from["synth" if g == "fe" else "fe"]
+        rows.append({"case": name, "size": "small", "mode": "pooled", "n": len(sel),
+                     "flag_plain_band": rate_row(sel, 1.0)[2], "flag_at_s_from_other": rate_row(sel, s_other)[2],
+                     "named_a_term": f"{sum(r['verdict'] != ['none'] for r in sel)}/{len(sel)}",
+                     "ratio_median": float(np.median([r["ratio"] for r in sel])),
+                     "ratio_min": float(min(r["ratio"] for r in sel)), "ratio_max": float(max(r["ratio"] for r in sel))})
     elapsed = time.perf_counter() - t0
     doc = {"schema": "mew.benchmark.adequacy/1", "args": {k: str(v) for k, v in vars(args).items()},
            "allowance_from_nulls": s_from, "rows": rows, "results": results, "elapsed_s": elapsed}
