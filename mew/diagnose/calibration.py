@@ -80,12 +80,15 @@ class FrfRule:
 
 
 #: per data type. Adequacy allowance 1 (the plain 99 % band) since the sensor gains are profiled
-#: (mew.diagnose.nuisance), measured by benchmarks/adequacy.py across the two generators (each
-#: generator's nulls set the allowance applied to the other: both give 1; numbers in the README,
-#: "The adequacy flag across generators"). Before, the FE nulls sat at 2.7-8 times the band edge and
-#: an allowance of 6 (from 2 seeds) hid missing effects below that. Acceptance floors unchanged
-#: (BIC drop 40, held-out drop 5 %): the best candidate's BIC drop on the nulls of either generator
-#: stayed below 0 (engine runs of benchmarks/adequacy.py), far from the floor.
+#: (mew.diagnose.nuisance), measured by benchmarks/adequacy.py (reduced: 8 sensors, 1 s, 3 hits,
+#: milder level) across the two generators, each generator's nulls setting the allowance applied to
+#: the other (both give 1): nulls flagged 1/39 fe (95 % interval 0-13 %; seeds 5000-5007 engine,
+#: 6000-6039 fast), 0/48 synth (0-7 %), 0/40 synth FRF files (0-9 %, the "frf" type); effects the
+#: library lacks (fe defects with the field search off, synth leave-one-term-out; seeds 5000-5005)
+#: 26/26 (87-100 %). Before, the fe nulls sat at a median 4.3 times the band edge and an allowance
+#: of 6 (from 2 seeds) hid missing effects below that. Acceptance floors unchanged (BIC drop 40,
+#: held-out drop 5 %): the best candidate's BIC drop on 16 engine nulls at most 9.4 (fe), -2.6
+#: (synth), no false alarm (0/16, 95 % interval 0-21 %).
 FRF_RULES: dict[str, FrfRule] = {
     "time_history": FrfRule(40.0, 0.05, 1.0, "floors: no null of either generator near them; adequacy: the plain "
                             "99 % band, <= 5 % of the nulls of each generator above it (benchmarks/adequacy.py)"),
