@@ -35,8 +35,10 @@ drop 149 against a null 99 % point of 4.4).
 
 FRF recordings (time histories -> H1, FRF files): too expensive to bootstrap per diagnosis (one
 candidate fit is seconds); their thresholds are a table per data type (:data:`FRF_RULES`) measured
-once by ``benchmarks/diagnose_calib.py`` on null recordings of the generator the rule was not built
-from (:mod:`mew.diagnose.fe_synth`) and checked on the other (:mod:`mew.diagnose.synth`).
+by ``benchmarks/adequacy.py`` on null recordings of both generators (:mod:`mew.diagnose.fe_synth`,
+:mod:`mew.diagnose.synth`), each setting the allowance checked on the other. The adequacy part needs
+no table entry beyond 1: the chi2 band is itself derived from the data (its dof, the lines'
+correlation factor), and with the sensor gains profiled both generators' nulls sit inside it.
 """
 
 from __future__ import annotations
