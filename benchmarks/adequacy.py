@@ -24,8 +24,15 @@ nulls flagged, applied to synth nulls and the missing cases; s_synth the same fr
 applied to fe. Rates with two-sided 95 % Clopper-Pearson intervals.
 
 Usage: ``python benchmarks/adequacy.py [--full] [--seeds N] [--workers 2] [--channel-gain-prior X]``.
-Default (reduced): 20 seeds per null case and 10 per missing case, 8 sensors, 1 s records, 3 hits;
-``--full``: 60 / 20. ``--large K`` adds K recordings per case at 10 sensors, 1.5 s.
+Default (reduced): 6 seeds per null case and 3 per missing case, 8 sensors, 1 s records, 3 hits
+(~30-60 min on this shared machine); ``--full``: 60 / 20. ``--large K`` adds K recordings per case
+at 10 sensors, 1.5 s. The README's table came from (workers 1-2, the machine shared):
+``--mode engine --seeds 8 --missing-seeds 6 --cases fe/None,synth/None,fe/foundation_defect,fe/crack,
+fe/lumped_mass,synth/hysteretic_damping,synth/discrete_hinges``; ``--mode fast --seeds 40
+--first-seed 6000 --cases fe/None,synth/None,synth-frf/None``; ``--mode fast --seeds 0 --large 3
+--first-seed 7000 --cases fe/None,synth/None``; ``--mode fast --seeds 0 --missing-seeds 5 --level
+concealed --first-seed 8000``; ``--mode fast --seeds 16 --first-seed 6000 --channel-gain-prior 1e-9
+--cases fe/None`` (before); then ``--summarise`` of the five result files.
 ``--channel-gain-prior 1e-9`` switches the per-channel gain nuisance off (the state before it).
 Writes benchmarks/results/adequacy.json and prints the table.
 """
@@ -158,8 +165,8 @@ def rate_row(sel: list[dict], s: float) -> tuple[int, int, str]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--full", action="store_true", help="60 seeds per null case, 20 per missing case")
-    ap.add_argument("--seeds", type=int, default=None, help="seeds per null case (default 20; --full 60)")
-    ap.add_argument("--missing-seeds", type=int, default=None, help="seeds per missing case (default 10; --full 20)")
+    ap.add_argument("--seeds", type=int, default=None, help="seeds per null case (default 6; --full 60)")
+    ap.add_argument("--missing-seeds", type=int, default=None, help="seeds per missing case (default 3; --full 20)")
     ap.add_argument("--large", type=int, default=0, help="extra recordings per case at 10 sensors, 1.5 s")
     ap.add_argument("--sensors", type=int, default=8)
     ap.add_argument("--duration", type=float, default=1.0)
@@ -177,8 +184,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--summarise", type=Path, nargs="*", default=None,
                     help="only tabulate the results of earlier runs (their .json or .partial.json files)")
     args = ap.parse_args(argv)
-    n_null = args.seeds if args.seeds is not None else (60 if args.full else 20)
-    n_miss = args.missing_seeds if args.missing_seeds is not None else (20 if args.full else 10)
+    n_null = args.seeds if args.seeds is not None else (60 if args.full else 6)
+    n_miss = args.missing_seeds if args.missing_seeds is not None else (20 if args.full else 3)
     cases = [(*c, n_null) for c in NULLS] + [(*c, n_miss) for c in MISSING]
     if args.cases != "all":
         keep = set(args.cases.split(","))
