@@ -27,7 +27,7 @@ def _modal(freq, f_modes, phi):
 def _obs(H, sigma):
     freq = np.arange(5.0, 230.0, 0.5)
     ch = [Channel(f"a{i}", 30.0 * i, "radial", "acceleration", "ring") for i in range(H.shape[0])]
-    return SimpleNamespace(freq=freq, H=H, sigma=sigma, sigma_channel=None, channels=ch, exp_tau_s=None,
+    return SimpleNamespace(freq=freq, H=H, sigma=sigma, sigma_channel=None, channels=ch, exp_tau_s=None, hits=3,
                            noise=NoiseModel(sigma, np.inf, "known"))
 
 

@@ -107,11 +107,21 @@ def n_prior_rows(n_channels: int, n_lines: int) -> int:
     return 2 * (GAIN_DEGREE + 1) + n_channels if profiles(n_channels, n_lines) else 0
 
 
-def _prior_weights(n_channels: int) -> np.ndarray:
+def channel_gain_prior(o) -> float:
+    """Prior std of the channel gains of FrfObs ``o``: ``CHANNEL_GAIN_PRIOR`` for runs estimated from
+    recorded time histories (``o.hits``), ~0 (the gains held at zero, the residual count unchanged)
+    for FRF files and tables. Why not FRF files yet: on the engine test's FRF-file free test with a
+    15 kg hub mass (tests/test_diagnose_engine.py) the gains moved the hub-mass estimate from 15 to
+    2.3 kg, even at a 1 % prior; not understood yet (the rigid-body mass line of a free test is flat
+    per channel, a suspect), so they stay off there."""
+    return CHANNEL_GAIN_PRIOR if getattr(o, "hits", None) is not None else 1e-9
+
+
+def _prior_weights(n_channels: int, channel_prior: float = CHANNEL_GAIN_PRIOR) -> np.ndarray:
     """1 / prior std of the prior'd coefficients, in column order: common gain (Re, Im by degree),
     then the channel gains."""
     common = np.repeat(1.0 / np.asarray(GAIN_PRIOR[: GAIN_DEGREE + 1], dtype=float), 2)
-    return np.concatenate([common, np.full(n_channels, 1.0 / CHANNEL_GAIN_PRIOR)])
+    return np.concatenate([common, np.full(n_channels, 1.0 / channel_prior)])
 
 
 def _solve(o, Hm: np.ndarray, m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int] | None:
@@ -122,7 +132,7 @@ def _solve(o, Hm: np.ndarray, m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np
     if not profiles(d.shape[0], d.shape[1]):
         return None
     A = _columns(o, o.freq[m], Hm, sig)
-    prior = _prior_weights(d.shape[0])
+    prior = _prior_weights(d.shape[0], channel_gain_prior(o))
     P = np.zeros((prior.size, A.shape[1]))
     P[np.arange(prior.size), np.arange(prior.size)] = prior
     dr = np.concatenate([d.real.ravel(), d.imag.ravel()])
