@@ -95,7 +95,8 @@ FRF_RULES: dict[str, FrfRule] = {
     "time_history": FrfRule(40.0, 0.05, 1.0, "floors: no null of either generator near them; adequacy: the plain "
                             "99 % band, <= 5 % of the nulls of each generator above it (benchmarks/adequacy.py)"),
     "frf": FrfRule(40.0, 0.05, 1.0, "as time_history; adequacy measured on synth nulls written as FRF files "
-                   "(benchmarks/adequacy.py, synth-frf)"),
+                   "(benchmarks/adequacy.py, synth-frf, with the channel gains then on; FRF files no longer "
+                   "get them: mew.diagnose.nuisance.channel_gain_prior)"),
 }
 
 
