@@ -29,8 +29,9 @@ Per run, fitted by linear least squares to the whitened residual (H_meas - H_mod
   others, a mode-shape change moves each mode's share differently; only a change that scales all
   modes of one channel alike (it does not exist on a ring: every mode's shape at one angle differs)
   looks like a gain. Unprofiled on the FE truth, a 1 % gain error is worth ~(0.01 / noise)^2 x the
-  lines of that channel: at 1 % noise, about one chi^2 per component (the FE nulls sat at 4.5-5
-  times the band edge, worst on the channels with the largest gain errors).
+  lines of that channel: at 1 % noise, about one chi^2 per component (the FE nulls sat at a median
+  4.3 times the band edge, worst on the channels with the largest gain errors). Profiled on runs
+  estimated from recorded hits only (:func:`channel_gain_prior`).
 
 All are smooth across the band (a cubic g(f) over 5-230 Hz; one s^k curve and one constant per
 channel), so they cannot take up what missing physics leaves: narrow features at the modes, a few
