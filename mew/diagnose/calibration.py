@@ -30,8 +30,9 @@ and 0 adequacy flags in 42 (seeds 3000-3041; Clopper-Pearson 95 % upper bound 6.
 candidate refitted nonlinearly on 28 null tables of 2 runs (f and zeta, n = 1..6): 6 below 0.25,
 3 below 0.05, the rest clustered at 0.27-0.32 where the bounded loss factor sits at its lower
 bound (drop 0: the linearised null lets it go negative); the adequacy p below 0.01 in 0 of 28,
-below 0.05 in 2. The paper's tables: hysteretic damping accepted at p_boot < 5e-5 (held-out
-drop 149 against a null 99 % point of 4.4).
+below 0.05 in 2. The paper's tables: ``tread_damping`` (viscous damping that does not scale
+with the hinge count) accepted at p_boot < 5e-5 (held-out chi2 drop 219 against a null 99 % point
+of 3.6), nothing on top; hysteretic damping was accepted before that term existed.
 
 FRF recordings (time histories -> H1, FRF files): too expensive to bootstrap per diagnosis (one
 candidate fit is seconds); their thresholds are a table per data type (:data:`FRF_RULES`) measured
