@@ -30,8 +30,11 @@ Time-history checks (:func:`screen_time`), per channel (the force included):
   (z = the two-sided normal quantile of ``P_FALSE``); corrected (that mean subtracted from the hit);
 * ``step`` (acceleration and force only: a free wheel ends at rest in acceleration, not in velocity
   or displacement): the mean of the record's last quarter differs from the pre-trigger mean by more
-  than z times the standard error of the difference (each side's std / sqrt(m_eff)): a level that
-  does not come back (cable glitch); fail;
+  than z times the standard error of the difference: a level that does not come back (cable glitch);
+  fail. The standard error is that of white + flicker (1/f) noise fitted on those two segments
+  (:mod:`mew.diagnose.flicker`): flicker noise wanders between the start and the end of a record by
+  several AR(1) standard errors (each side's std / sqrt(m_eff), used before: it refused clean FE
+  recordings, whose noise is half pink);
 * ``identical_hits``: two hits whose pre-trigger noise is not independent: var(x_k - x_j) over the
   pre-trigger is below the ``P_FALSE`` quantile of its F distribution under independence (a copied
   or scaled hit), or the records are equal; the later hit is dropped from the run (all channels): the
@@ -87,6 +90,7 @@ import numpy as np
 from scipy.stats import binom, norm
 from scipy.stats import f as f_dist
 
+from mew.diagnose.flicker import step_se
 from mew.io.types import FrfData, TimeData
 
 #: false-alarm probability of each single test of the screen
@@ -412,7 +416,7 @@ def screen_time(run_id: str, data: TimeData, quantities: dict[str, str], force_n
                 steps = []
                 for k in range(n_hits):
                     a, b = X[k, : pre[k]], X[k, n - n // 4:]
-                    se = math.sqrt(a.var() / m_eff(a) + b.var() / m_eff(b))
+                    se = step_se(X[k], int(pre[k]), n // 4)  # white + flicker noise (mew.diagnose.flicker)
                     d = float(b.mean() - a.mean())
                     if se > 0 and abs(d) > Z * se:
                         steps.append((k, d, abs(d) / se))
