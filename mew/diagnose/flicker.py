@@ -16,10 +16,14 @@ variance of a weighted sum d = sum_i w_i x_i with sum_i w_i = 0 is, through the 
 V(h) = E (x_{t+h} - x_t)^2 = 2 A + 4 B Cin(pi h) (h >= 1; Cin(x) = gamma + ln x - Ci(x)), which is
 finite for flicker noise although its variance is not:
 ``var d = -1/2 sum_{i,j} w_i w_j V(|i - j|)``. White noise (B = 0) gives A sum w_i^2, the textbook
-standard error of a difference of means.
+standard error of a difference of means. The flicker term is kept only when it improves the
+likelihood significantly (``FLICKER_LR``): a B that the data do not resolve would otherwise lower the
+check's power on white noise. The trade: flicker too weak to be resolved at 5 % is taken as white.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from scipy.optimize import minimize
@@ -28,6 +32,11 @@ from scipy.special import sici
 
 #: highest normalised frequency used in the fit (fs/4: below a 0.4 fs anti-alias filter's roll-off)
 NU_MAX = 0.25
+#: likelihood-ratio statistic 2 (L_white - L_flicker) above which the flicker term is kept: the 5 % point of
+#: its null distribution (B = 0 on the boundary: half chi2(0), half chi2(1)), so white noise keeps the
+#: white standard error in 95 % of hits (an insignificant B ~ 5e-4 A, extrapolated over the record,
+#: inflated it by 35 %)
+FLICKER_LR = 2.71
 
 
 def _lines(segments: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
@@ -58,12 +67,16 @@ def fit_flicker(segments: list[np.ndarray]) -> tuple[float, float]:
         s = np.exp(p[0]) + np.exp(p[1]) / nu
         return float(np.sum(np.log(s) + pw / s))
 
+    a_white = float(np.mean(pw))  # the white-only fit's closed form
     best = None
     for b_share in (1e-6, 1e-2, 0.3):  # from near-white to flicker-dominated starts (the likelihood is not convex)
         r = minimize(nll, np.log([a0 * (1 - b_share), a0 * b_share * 0.1]), method="Nelder-Mead",
                      options={"xatol": 1e-6, "fatol": 1e-9, "maxiter": 2000})
         if best is None or r.fun < best.fun:
             best = r
+    # the flicker term only when the data ask for it (likelihood ratio, module doc)
+    if 2 * (nll(np.array([math.log(a_white), -745.0])) - best.fun) <= FLICKER_LR:
+        return a_white, 0.0
     return float(np.exp(best.x[0])), float(np.exp(best.x[1]))
 
 
@@ -98,4 +111,4 @@ def step_se(x: np.ndarray, pre: int, tail: int) -> float:
     return float(np.sqrt(diff_var(w, a, b)))
 
 
-__all__ = ["fit_flicker", "variogram", "diff_var", "step_se", "NU_MAX"]
+__all__ = ["fit_flicker", "variogram", "diff_var", "step_se", "NU_MAX", "FLICKER_LR"]
