@@ -75,7 +75,10 @@ a file, against the baseline model AS GIVEN (no fit):
 Measured (benchmarks/quality.py): no finding on 156 clean synthetic recordings (every effect and
 none, both levels, noise 0.3-9 %, half with FRF runs) nor on the paper's example; each mutation of
 tests/data_mutators.py named in 5 of 5 recordings, except a short clip at 0.8 of the peak (4 of 5: when
-it cuts a single sample on one side only, nothing in the record shows it).
+it cuts a single sample on one side only, nothing in the record shows it). On clean recordings of the
+FE generator (mew.diagnose.fe_synth: noise half pink, causal anti-alias filter; 8 recordings, 500 per-hit
+step tests) no ``step`` beyond z (largest 2.2; 94 of 500 with the AR(1) standard error used before);
+``dc_offset`` warnings remain there (flicker noise's pre-trigger mean is off zero; corrected).
 
 Truncation: a run with fewer hits than the other runs of the recording (a UFF cut at a dataset
 boundary after a whole hit; a cut inside one is refused by the reader) is a warning.
