@@ -662,6 +662,53 @@ def test_bilateral_contact_loss_is_a_discard_when_built_so(tmp_path):
     f.free()
 
 
+def _logged_run(path: Path, tab: np.ndarray, logging_from: int | None) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """Outputs and contact_lost after every step of ``tab`` through fmi2 (ctypes), with fmi2SetDebugLogging
+    on from step ``logging_from`` (None: never), and the messages logged."""
+    f = Fmi2(path)
+    f.init()
+    names = [n for n in OUTPUTS if n != "contact_lost"]
+    lost_vr, lost = f.vr("contact_lost"), (ctypes.c_int * 1)()
+    ys, ls = [], []
+    for k in range(len(tab) - 1):
+        if k == logging_from:
+            assert f.call("fmi2SetDebugLogging", 1, ctypes.c_size_t(0), None) == 0
+        assert f.set(**dict(zip(INPUTS, tab[k, 1:]))) == 0
+        assert f.step(tab[k, 0], tab[k + 1, 0] - tab[k, 0]) == 0
+        ys.append(f.get(*names))
+        assert f.call("fmi2GetBoolean", lost_vr, ctypes.c_size_t(1), lost) == 0
+        ls.append(lost[0])
+    f.free()
+    return np.array(ys), np.array(ls, dtype=bool), f.messages
+
+
+def test_pinned_and_bilateral_steps_without_logging_skip_the_search_and_change_nothing(native, tmp_path):
+    """Pinned (default build) and bilateral (tread 5e5 N/m) wheels without discard_on_contact_loss: with
+    logging off a step skips the contact-event search (the model is the same on both sides of the sign
+    change) and takes contact_lost from the end-of-step contact force. On the launch scenario (the contact
+    force turns negative and back many times, inside steps too) the outputs equal those of the searched
+    steps (logging on from the start, or switched on mid-run at the drop) within 1e-12 of each output's
+    largest magnitude (measured 1e-13..2e-13: a step split at the located instant only rounds differently),
+    contact_lost is the same at every step and is exactly the sign of the end-of-step contact force."""
+    from fmu_src.native.build import build_native_fmus
+
+    builds = {"pinned": native["contact2"],
+              "bilateral": build_native_fmus(tmp_path, _params(tread_stiffness=5e5, tread_damping=200.0),
+                                             versions=(2,))[0]}
+    jf = [n for n in OUTPUTS if n != "contact_lost"].index("contact_force")
+    for key, path in builds.items():
+        tab = table(launch, f_static_of(path))
+        y_off, lost_off, msg_off = _logged_run(path, tab, None)
+        y_on, lost_on, msg_on = _logged_run(path, tab, 0)
+        y_mid, lost_mid, _ = _logged_run(path, tab, 500)
+        assert 50 < lost_off.sum() < len(lost_off) - 50, key  # the scenario does lose and regain contact
+        assert any("contact force negative at t=" in m for m in msg_on) and not msg_off, key  # the search ran
+        for y, lost in ((y_on, lost_on), (y_mid, lost_mid)):
+            assert rel_err(y_off, y).max() < 1e-12, (key, rel_err(y_off, y))
+            np.testing.assert_array_equal(lost_off, lost, err_msg=key)
+        np.testing.assert_array_equal(lost_off, y_off[:, jf] < 0.0, err_msg=key)
+
+
 def test_fmi2_state_get_set_serialise_and_reset(native):
     f, g = Fmi2(native["uni2"]), Fmi2(native["uni2"])
     f.init()

@@ -579,6 +579,27 @@ static int mew_do_step(mew_inst_t *c, double t, double h) {
     double w[MEW_N], w1[MEW_N], done = 0.0;
     int mode = c->d.mode, armed = c->d.armed, events = 0, check_start = 1;
     memcpy(w, c->d.w, sizeof w);
+#if MEW_BILATERAL && !MEW_DISCARD_ON_LOSS
+    /* pinned or bilateral without Discard: the model is the same on both sides of the "event" (mode 1 only
+     * tracks a negative contact force), so the located instant changes no state; it serves only the logEvents
+     * messages.  Without logging, step the whole interval on the present model and take the mode from the
+     * end-of-step sign of the contact force (what contact_lost reports), skipping the event search (its
+     * samples cost 5-50x the step itself).  With logging on, the search below keeps the located messages. */
+    if (!c->logging_on) {
+        const mew_model_t *M = &MEW_MODELS[mode];
+        mew_forcing(M, c->d.u, c->weq, c->fc);
+        if (!c->cache_valid[mode] || c->cache[mode].t != h) {
+            mew_factors(M, h, &c->cache[mode]);
+            c->cache_valid[mode] = 1;
+        }
+        mew_apply(M, &c->cache[mode], c->weq, c->fc, w, w1);
+        memcpy(w, w1, sizeof w);
+        double e = mew_event(M, w, c->d.u);
+        if (e <= 0.0) mew_switch(&mode, &armed, c->d.u, w); /* the contact force changed sign over the step */
+        else armed = e > MEW_GUARD_TOL;
+        goto commit;
+    }
+#endif
     for (;;) {
         const mew_model_t *M = &MEW_MODELS[mode];
         double rest = h - done, tau = 0.0;
@@ -633,6 +654,9 @@ static int mew_do_step(mew_inst_t *c, double t, double h) {
         if (done >= h) break;
     }
     /* outputs at the end of the step, checked before anything is committed */
+#if MEW_BILATERAL && !MEW_DISCARD_ON_LOSS
+commit:
+#endif
     {
         double y[MEW_NY];
         int y_mode = mew_outputs_of(mode, armed, w, c->d.u, y);
