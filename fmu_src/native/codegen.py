@@ -125,6 +125,11 @@ def native_model(params: Mapping[str, float | int | bool]) -> NativeModel:
         R = np.hstack([np.eye(n_states), np.zeros((n_states, nu + 1))]) if mode.exit_reset is None else \
             np.asarray(mode.exit_reset, dtype=float)
         Wi, W = mods[1 - k].form.Winv, mods[k].form.W
+        if mode.exit_reset is None and np.array_equal(Wi, mods[k].form.Winv) and np.array_equal(W, mods[1 - k].form.W):
+            # pinned/bilateral: one model twice in the same modal coordinates, so the reset IS the identity;
+            # stored exactly (Wi @ W would be I up to 1e-16 and cost an N x N product per sign change)
+            resets.append((np.eye(len(Wi)), np.zeros((len(Wi), nu)), np.zeros(len(Wi))))
+            continue
         resets.append((Wi @ R[:, :n_states] @ W, Wi @ R[:, n_states:n_states + nu], Wi @ R[:, n_states + nu]))
     # road chain restart when a road input is set: x[rs] := 0, i.e. w <- w - Winv[:, rs] (W[rs, :] w) per mode
     rs = list(wp.road_states)
@@ -139,6 +144,11 @@ def native_model(params: Mapping[str, float | int | bool]) -> NativeModel:
     nm.variables = native_variables(params, f_static)
     nm.token = "{" + _token(nm) + "}"
     return nm
+
+
+def _is_identity(T: np.ndarray, TU: np.ndarray, t0: np.ndarray) -> bool:
+    """Whether the reset w <- T w + TU u + t0 is exactly w <- w."""
+    return bool(np.array_equal(T, np.eye(len(T))) and not TU.any() and not t0.any())
 
 
 def _token(nm: NativeModel) -> str:
@@ -285,6 +295,7 @@ def model_header(nm: NativeModel, *, empty: bool = False) -> str:
         f"#define MEW_DISCARD_ON_LOSS {int(nm.discard_on_loss)}\n#define MEW_NRS {len(nm.road_reset[0][0])}\n",
         f"#define MEW_RS_INPUT_MASK {sum(1 << INPUTS.index(nme) for nme in ('z_road', 'z_road_dot', 'z_road_ddot'))}\n",
         f"#define MEW_GUARD_TOL {nm.guard_tol!r}\n",
+        f"#define MEW_RESET_IDENTITY {int(all(_is_identity(*r) for r in nm.resets))}\n",
         f"#define MEW_Y_CONTACT_FORCE {OUTPUTS.index('contact_force')}\n#define MEW_NVR {nvr}\n",
         f"#define MEW_K_CONST_REAL {K_CONST_REAL}\n#define MEW_K_CONST_INT {K_CONST_INT}\n",
         f"#define MEW_K_CONST_BOOL {K_CONST_BOOL}\n#define MEW_K_INPUT {K_INPUT}\n#define MEW_K_OUT_REAL {K_OUT_REAL}\n",

@@ -248,6 +248,7 @@ static double mew_event(const mew_model_t *M, const double *w, const double *u) 
 /* exit reset of model `mode` into the other model: w <- T w + TU u + t0 (modal coordinates of each) */
 static void mew_reset(int mode, const double *u, double *w) {
     double w1[MEW_N];
+    if (MEW_RESET_IDENTITY) return; /* pinned/bilateral: one model twice in the same coordinates */
     const double *T = MEW_T[mode], *TU = MEW_TU[mode], *t0 = MEW_TT0[mode];
     for (int i = 0; i < MEW_N; ++i) {
         double acc = t0[i];
