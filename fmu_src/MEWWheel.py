@@ -112,6 +112,7 @@ class MEWWheel(LinearModalSlave):
         self._mode = 0
         self._armed = True
         self._discard = True
+        self._sign_only = False
         names = [s.name for s in self._outputs]
         self._y_bands = [(float(s.min), float(s.max), s.name, s.unit) for s in self._outputs]
         self._u_bands = [(float(s.min), float(s.max), s.name, s.unit) for s in self._inputs]
@@ -143,6 +144,9 @@ class MEWWheel(LinearModalSlave):
         self._sx = pair.x0.copy()
         self._jf_out = list(OUTPUTS).index("contact_force")
         self._mode, self._armed = 0, True
+        # pinned/bilateral: one model twice (mode 1 only tracks a negative contact force), so without a
+        # Discard on contact loss a step needs no event search, only the end-of-step sign (advance_sign)
+        self._sign_only = bool(getattr(pair, "bilateral", False)) and pair.pair.one_model
         self._u5 = np.zeros(5)
         self._u5[4] = 1.0  # the constant input that carries the static load
         for note in notes:
@@ -202,7 +206,11 @@ class MEWWheel(LinearModalSlave):
                                         f"range [{lo:g}, {hi:g}] {unit}" if math.isfinite(v) else
                                         f"input '{name}' is {v!r} (not finite)")
             try:
-                r = self._wp.pair.advance(self._sx, u, self._mode, self._armed, step_size)
+                if self._wp.bilateral and not self._discard and self._sign_only:
+                    # the same model on both sides of the sign change: no event search (as the native FMU)
+                    r = self._wp.pair.advance_sign(self._sx, u, self._mode, step_size)
+                else:
+                    r = self._wp.pair.advance(self._sx, u, self._mode, self._armed, step_size)
             except SwitchError as exc:
                 return self._reject(current_time, str(exc))
             if r.events and self._wp.bilateral and self._discard:

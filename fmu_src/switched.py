@@ -479,6 +479,32 @@ class SwitchedPair:
             return StepResult(x_end, mode, True, [], mp.y @ z)
         return self._advance_events(z, mode, armed, pl, h)
 
+    @property
+    def one_model(self) -> bool:
+        """Whether both modes are the same model (A, B, outputs, no resets) with opposite guards: then an
+        event changes no state, only the mode (the pinned/bilateral wheel's ``contact_lost`` tracking)."""
+        m0, m1 = self.modes
+        return (m0.exit_reset is None and m1.exit_reset is None and np.array_equal(m0.A, m1.A)
+                and np.array_equal(m0.B, m1.B) and np.array_equal(m0.guard, -m1.guard)
+                and np.array_equal(self.outputs[0], self.outputs[1]))
+
+    def advance_sign(self, x: np.ndarray, u: np.ndarray, mode: int, h: float) -> StepResult:
+        """Advance as :meth:`advance` without locating events, for a :attr:`one_model` pair only: the state
+        over ``h`` [s] on the one model, the mode from the sign of the guard at the end of the step (the
+        located instants would change no state; ``events`` is empty). Raises ValueError otherwise."""
+        if not self.one_model:
+            raise ValueError("advance_sign needs a pair of one model with opposite guards (one_model)")
+        pl = self.plan(h)
+        n = self.n
+        z = np.concatenate([x, u])
+        mp = pl.modes[mode]
+        x_end = mp.phi[pl.K] @ z
+        z[:n] = x_end
+        g = self.guard_value(mode, x_end, u)
+        if g <= 0.0:  # the guard changed sign over the step: the other mode, on the same state
+            mode, g = 1 - mode, -g
+        return StepResult(x_end, mode, g > self.guard_tol, [], pl.modes[mode].y @ z)
+
     def _advance_events(self, z: np.ndarray, mode: int, armed: bool, pl: _Plan, h: float) -> StepResult:
         n, K, delta = self.n, pl.K, pl.delta
         u = z[n:].copy()

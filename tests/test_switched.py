@@ -134,3 +134,35 @@ def test_definition_rebuilds_the_same_stepping():
     b = twin.advance(np.array([H, 0.0, 0.0]), np.array([1.0]), 1, True, 0.2)
     assert a.events == b.events and len(a.events) >= 3
     np.testing.assert_array_equal(a.x, b.x)
+
+
+def test_one_model_pair_advance_sign_equals_the_searched_step():
+    """A pair of ONE model (a damped oscillator, 10 Hz, driven at 13 Hz, guard: its position) with opposite
+    guards, as the pinned/bilateral wheel: advance_sign (no event search, the mode from the end-of-step sign
+    of the guard) gives the searched advance's state to 1e-12 relative (a step split at a located instant
+    only rounds differently) and the same mode after every step, at 2.3 ms steps (single sign changes inside
+    steps) and 50 ms steps (longer than half a period: the sign changes and changes back inside one step);
+    a pair with resets or different models is refused."""
+    wn, zeta = 2 * math.pi * 10.0, 0.02
+    A = np.array([[0.0, 1.0], [-wn ** 2, -2 * zeta * wn]])
+    B = np.array([[0.0], [1.0]])
+    g = np.array([1.0, 0.0, 0.0])
+    pair = SwitchedPair((Mode("up", A, B, g), Mode("down", A, B, -g)), guard_tol=1e-12,
+                        outputs=(np.array([[1.0, 0.0, 0.0]]), np.array([[1.0, 0.0, 0.0]])))
+    assert pair.one_model and not bouncer().one_model
+    x, mode, armed, t = np.array([1e-3, 0.0]), 0, True, 0.0
+    changes = twice = 0
+    for h, n in ((2.3e-3, 400), (0.05, 40)):
+        for _ in range(n):
+            u = np.array([50.0 * math.sin(2 * math.pi * 13.0 * t)])
+            r = pair.advance(x, u, mode, armed, h)
+            q = pair.advance_sign(x, u, mode, h)
+            assert np.abs(q.x - r.x).max() <= 1e-12 * np.abs(r.x).max(), (h, t)
+            assert q.mode == r.mode and q.y[0] == q.x[0] and not q.events, (h, t)
+            assert (q.mode == 1) == (q.x[0] < 0.0), (h, t)  # the end-of-step sign of the guard
+            changes += r.mode != mode
+            twice += len(r.events) >= 2 and r.mode == mode
+            x, mode, armed, t = r.x, r.mode, r.armed, t + h
+    assert changes >= 20 and twice >= 1, (changes, twice)  # measured 50 and 2: sign changes, also twice in a step
+    with pytest.raises(ValueError, match="one_model"):
+        bouncer().advance_sign(np.array([H, 0.0, 0.0]), np.array([1.0]), 1, 1e-3)
