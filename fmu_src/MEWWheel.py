@@ -146,7 +146,7 @@ class MEWWheel(LinearModalSlave):
         self._mode, self._armed = 0, True
         # pinned/bilateral: one model twice (mode 1 only tracks a negative contact force), so without a
         # Discard on contact loss a step needs no event search, only the end-of-step sign (advance_sign)
-        self._sign_only = bool(getattr(pair, "bilateral", False)) and pair.pair.one_model
+        self._sign_only = bool(getattr(pair, "bilateral", False)) and bool(getattr(pair.pair, "one_model", False))
         self._u5 = np.zeros(5)
         self._u5[4] = 1.0  # the constant input that carries the static load
         for note in notes:
