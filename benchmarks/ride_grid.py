@@ -116,6 +116,11 @@ def read_rows(path: Path) -> list[dict]:
     return rows
 
 
+def failures_path(rows_path: Path) -> Path:
+    """The JSON-lines file beside ``rows_path`` listing the cases the model refused (case key, message)."""
+    return rows_path.with_name(rows_path.stem + ".refused.jsonl")
+
+
 def run_streaming(cases: list[RideCase], rows_path: Path, workers: int) -> list[dict]:
     """Run the cases not yet in ``rows_path`` on ``workers`` processes, appending each metric row to it (one
     JSON line, flushed) as it completes, so a killed or timed-out run keeps every finished case and a
@@ -123,7 +128,8 @@ def run_streaming(cases: list[RideCase], rows_path: Path, workers: int) -> list[
     import json
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
-    done = {row_key(r) for r in read_rows(rows_path)}
+    failed_path = failures_path(rows_path)
+    done = {row_key(r) for r in read_rows(rows_path)} | {r["key"] for r in read_rows(failed_path)}
     todo = [c for c in cases if case_key(c) not in done]
     print(f"{len(cases) - len(todo)} cases already in {rows_path}; running {len(todo)}", flush=True)
     rows_path.parent.mkdir(parents=True, exist_ok=True)
@@ -138,15 +144,27 @@ def run_streaming(cases: list[RideCase], rows_path: Path, workers: int) -> list[
     with open(rows_path, "a", encoding="utf-8") as fh, ProcessPoolExecutor(max_workers=max(1, workers)) as ex:
         it = iter(todo)
         pending = set()
+        pending: dict = {}
         for c in it:  # keep the queue short: cases start in grid order, so whole cells finish first
-            pending.add(ex.submit(run_case_row, c))
+            pending[ex.submit(run_case_row, c)] = c
             if len(pending) >= 4 * workers:
                 break
         n = 0
         while pending:
-            fin, pending = wait(pending, return_when=FIRST_COMPLETED)
+            fin, _ = wait(set(pending), return_when=FIRST_COMPLETED)
             for fu in fin:
-                row = fu.result()
+                c = pending.pop(fu)
+                nxt = next(it, None)
+                if nxt is not None:
+                    pending[ex.submit(run_case_row, nxt)] = nxt
+                try:
+                    row = fu.result()
+                except MewInputError as exc:  # the model refuses the case (e.g. the ring leaves its validity
+                    # band on a class-D road): recorded, its cell reported as outside the model, the grid goes on
+                    with open(failed_path, "a", encoding="utf-8") as ff:
+                        ff.write(json.dumps({"key": case_key(c), "error": str(exc)}) + "\n")
+                    print(f"  case {case_key(c)} refused: {exc}", flush=True)
+                    continue
                 fh.write(json.dumps({k: v for k, v in row.items() if v is None or isinstance(v, str | int | float)})
                          + "\n")
                 fh.flush()
@@ -154,9 +172,6 @@ def run_streaming(cases: list[RideCase], rows_path: Path, workers: int) -> list[
                 if n % 50 == 0:
                     el = time.perf_counter() - t0
                     print(f"  {n}/{len(todo)} cases, {el / 60:.1f} min, {el / n:.2f} s per case", flush=True)
-                nxt = next(it, None)
-                if nxt is not None:
-                    pending.add(ex.submit(run_case_row, nxt))
     keys = {case_key(c) for c in cases}
     return [r for r in read_rows(rows_path) if row_key(r) in keys]
 
@@ -413,10 +428,12 @@ def _streamed(a: argparse.Namespace, g: dict, cases: list[RideCase]) -> int:
     if a.summarize_only or a.top_up is not None:
         import dataclasses
 
-        # the grid's cases and, for any cell, the extra seeds a top-up may have run
+        # the grid's cases and, for any cell, the extra seeds any top-up has run (every seed in the file)
+        have = read_rows(a.rows)
+        seeds = {int(r["seed"]) for r in have} | set(a.extra_seeds)
         keys = {case_key(c) for c in cases} | {case_key(dataclasses.replace(c, seed=s)) for c in cases
-                                                if c.seed == g["seeds"][0] for s in a.extra_seeds}
-        rows = [r for r in read_rows(a.rows) if row_key(r) in keys]
+                                                if c.seed == g["seeds"][0] for s in seeds}
+        rows = [r for r in have if row_key(r) in keys]
     else:
         rows = run_streaming(cases, a.rows, a.workers)
     wall = time.perf_counter() - t0
