@@ -292,17 +292,23 @@ def _covered(errs: list[tuple[float, float, float]], key: str, sig_m: float) -> 
     return float(np.mean([abs(e) < np.hypot(s, sig_m * abs(v) if rel else sig_m) for e, s, v in errs]))
 
 
+def _errors_by_quantity(rows: list[dict[str, Any]], kind: str) -> dict[str, list]:
+    """The :func:`field_errors` of the rows of defect ``kind``, gathered per quantity."""
+    per: dict[str, list] = {}
+    for r in rows:
+        fe_ = field_errors(r) if r.get("kind") == kind else None
+        for key, t in (fe_ or {}).items():
+            per.setdefault(key, []).append(t)
+    return per
+
+
 def calibrate_model_form(rows: list[dict[str, Any]], level: float = 0.683) -> dict[str, dict[str, float]]:
     """Per finding and quantity, the model-form 1-sigma that makes |estimate - truth| < sqrt(stat^2 +
     model^2) in ``level`` of the rows (bisection; 0 when the statistical sigma alone covers that many).
     Centre, depth, width absolute; the loss and the mass relative (``*_rel``)."""
     out: dict[str, dict[str, float]] = {}
     for kind, fname in FINDING.items():
-        per: dict[str, list] = {}
-        for r in rows:
-            fe_ = field_errors(r) if r.get("kind") == kind else None
-            for key, t in (fe_ or {}).items():
-                per.setdefault(key, []).append(t)
+        per = _errors_by_quantity(rows, kind)
         for key, errs in per.items():
             k2 = f"{key}_rel" if key in ("loss_deg", "mass_kg") else key
             if kind == "crack" and key in ("depth", "width_deg"):
@@ -326,11 +332,7 @@ def coverage(rows: list[dict[str, Any]], model_form: dict | None = None) -> dict
     mf = MODEL_FORM if model_form is None else model_form
     out: dict[str, dict[str, Any]] = {}
     for kind, fname in FINDING.items():
-        per: dict[str, list] = {}
-        for r in rows:
-            fe_ = field_errors(r) if r.get("kind") == kind else None
-            for key, t in (fe_ or {}).items():
-                per.setdefault(key, []).append(t)
+        per = _errors_by_quantity(rows, kind)
         for key, errs in per.items():
             k2 = f"{key}_rel" if key in ("loss_deg", "mass_kg") else key
             if k2 not in mf.get(fname, {}):

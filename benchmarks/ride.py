@@ -339,6 +339,16 @@ def speed_section(fmu: Path, quick: bool) -> int:
 UNI = {"unilateral": True, "tread_stiffness": TREAD_STIFFNESS, "tread_damping": TREAD_DAMPING}
 
 
+def _timed_cosim(case: RideCase, w, road, dt: float):
+    """Co-simulate ``case`` on the wheel slave ``w`` (closed afterwards); (result, wall seconds)."""
+    try:
+        t0 = time.perf_counter()
+        r = cosimulate(case.car, w, road, case.speed_kmh, case.duration_s, dt)
+        return r, time.perf_counter() - t0
+    finally:
+        w.close()
+
+
 def fmu_run(fmu: Path, case: RideCase, dt: float, road=None):
     """One co-simulation of ``case`` through the FMU at step ``dt`` on ``road`` (default: the case's);
     returns (RideResult, metric row, wall seconds of the master loop, FMU load and init excluded)."""
@@ -349,12 +359,7 @@ def fmu_run(fmu: Path, case: RideCase, dt: float, road=None):
     road = case_road(case) if road is None else road
     w = FmuWheel(fmu, case.hinges, load, case.speed_kmh, hub_mass=p.hub_mass, unilateral=case.unilateral,
                  tread_stiffness=case.tread_stiffness, tread_damping=case.tread_damping)
-    try:
-        t0 = time.perf_counter()
-        r = cosimulate(case.car, w, road, case.speed_kmh, case.duration_s, dt)
-        wall = time.perf_counter() - t0
-    finally:
-        w.close()
+    r, wall = _timed_cosim(case, w, road, dt)
     from dataclasses import replace
 
     row = case_metrics(replace(case, dt=dt, contact=None, unilateral=None, tread_stiffness=None), r)
@@ -416,12 +421,7 @@ def native_run(case: RideCase, dt: float, road=None):
     w = NativeWheel.for_parameters(case.hinges, load, case.speed_kmh, hub_mass=p.hub_mass, n_modes=case.n_modes,
                                    unilateral=case.unilateral, tread_stiffness=case.tread_stiffness,
                                    tread_damping=case.tread_damping, discard_on_contact_loss=False)
-    try:
-        t0 = time.perf_counter()
-        r = cosimulate(case.car, w, road, case.speed_kmh, case.duration_s, dt)
-        wall = time.perf_counter() - t0
-    finally:
-        w.close()
+    r, wall = _timed_cosim(case, w, road, dt)
     return r, case_metrics(replace(case, dt=dt), r), wall
 
 

@@ -298,7 +298,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="wheel FMU (default native: one cached C build per parameter set, no FMU file needed)")
     ap.add_argument("--rows", type=Path, default=None,
                     help="stream every case's metric row to this JSON-lines file as it completes (a rerun resumes "
-                         "from it; a timed-out run keeps its finished cases)")
+                         "from it; a timed-out run keeps its finished cases); cases the model refuses go to "
+                         "ROWS_STEM.refused.jsonl beside it")
     ap.add_argument("--results", type=Path, default=None,
                     help="write the per-cell summary of the complete cells (JSON, and CSV beside it), e.g. "
                          "benchmarks/results/ride_grid.json")
