@@ -25,10 +25,15 @@ from __future__ import annotations
 import numpy as np
 
 from mew.terms.base import Context, Matrices, harmonic_diag
+from mew.terms.fields import add_foundation_defect as _add_foundation_defect
 from mew.terms.fields import add_ring_defect as _add_ring_defect
+from mew.terms.foundation import add_smeared_foundation
+from mew.terms.hinges import add_discrete_hinges, add_slack_hinges
 
-#: the terms that make up the foundation's stiffness (one of them is active)
-_FOUNDATION_TERMS = ("smeared_foundation", "discrete_hinges", "slack_hinges")
+#: the terms that make up the foundation's stiffness (one of them is active), imported directly (not
+#: through the mew.terms registry, which imports this module)
+_FOUNDATION_TERMS = (("smeared_foundation", add_smeared_foundation), ("discrete_hinges", add_discrete_hinges),
+                     ("slack_hinges", add_slack_hinges))
 
 
 def bending_stiffness(ctx: Context) -> np.ndarray:
@@ -44,15 +49,13 @@ def bending_stiffness(ctx: Context) -> np.ndarray:
 
 def foundation_stiffness(ctx: Context) -> np.ndarray:
     """The active foundation's stiffness matrix [N/m], assembled on its own (smeared or hinges)."""
-    from mew.terms import TERMS
-
     part = Matrices.zeros(ctx.basis.size)
     notes = list(ctx.notes)
-    for name in _FOUNDATION_TERMS:
+    for name, add in _FOUNDATION_TERMS:
         if name in ctx.physics:
-            TERMS[name][0](ctx, part)
+            add(ctx, part)
     if "foundation_defect" in ctx.physics:  # the damaged stretch's share (mew.terms.fields)
-        TERMS["foundation_defect"][0](ctx, part)
+        _add_foundation_defect(ctx, part)
     ctx.notes[:] = notes  # assembling again must not repeat a term's notes
     return part.K
 
