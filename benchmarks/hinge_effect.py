@@ -23,13 +23,18 @@ published hinges are refused by mew.rolling (not positive definite / > 5 % R def
 listed as refused. Seed scatter: per wheel, the standard error of the seed mean of Wk RMS in % of the
 mean (``se``); the paired differences have their own standard error (``+-``).
 
-Full size: ``--speeds 20 40 80 --seeds 1 2 3 4 --duration 10`` (hours on 2 shared cores); the default
+Load: the stiffness is matched at the corner load of the vehicle preset the runs use (``--preset``,
+``passenger_car`` or ``special_vehicle``: ``(m_body + m_hub + m_ring) g`` of that preset, as ``mew ride``),
+not at a fixed 3000 N. ``--json PATH`` writes every run and every cell (benchmarks/results/hinge_effect.json).
+
+Full size: ``--speeds 20 40 60 80 --seeds 1 2 3 4 --duration 10`` (hours on 2 shared cores); the default
 is reduced (printed in the header).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 import warnings
@@ -45,6 +50,7 @@ from mew.params import paper_wheel  # noqa: E402
 from mew.rolling import rolling_wheel, static_stiffness  # noqa: E402
 from mew.wheel import loaded_wheel  # noqa: E402
 from vehicle.master import cosimulate  # noqa: E402
+from vehicle.presets import load_preset  # noqa: E402
 from vehicle.slaves import FmuWheel  # noqa: E402
 from vehicle.study import RideCase, case_metrics, case_road  # noqa: E402
 
@@ -85,10 +91,18 @@ def matched_kr_factor(p, load: float, both: bool = False) -> tuple[float, float,
     return f1, k_disc, k_sm
 
 
+def corner_load(preset, n: int) -> float:
+    """Static wheel load [N] of the preset's corner on the wheel with n hinges (as ``mew ride``)."""
+    p = paper_wheel(n)
+    return float(preset.car.static_load(p.hub_mass, p.ring_mass))
+
+
 def run(fmu: Path, n: int, kv0: bool, wheel: str, kr_factor: float, speed: float, seed: int,
-        duration: float, both: bool = False, contact: str = "bilateral") -> dict:
+        duration: float, both: bool = False, contact: str = "bilateral", preset=None) -> dict:
+    kw = {} if preset is None else {"car": preset.car, "tread_stiffness": preset.tread_stiffness,
+                                   "tread_damping": preset.tread_damping, "preset": preset.name}
     case = RideCase(hinges=n, speed_kmh=speed, road_class="B", seed=seed, duration_s=duration,
-                    contact=contact, hinge_model="discrete" if wheel == "discrete" else "smeared")
+                    contact=contact, hinge_model="discrete" if wheel == "discrete" else "smeared", **kw)
     p = variant_params(n, kv0)
     extra: dict[str, float | bool] = {}
     if kv0:
@@ -142,38 +156,44 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--kv0", type=int, nargs="*", default=[6, 9, 12, 18])
     ap.add_argument("--contacts", nargs="+", default=["bilateral", "unilateral"],
                     choices=("bilateral", "unilateral"))
+    ap.add_argument("--preset", default="special_vehicle", help="vehicle preset (car, tread, corner load)")
+    ap.add_argument("--json", type=Path, default=None, help="write runs and cells to this JSON file")
     a = ap.parse_args(argv)
+    preset = load_preset(a.preset)
     from vehicle.cli import find_fmu
 
     fmu = find_fmu()
     warnings.simplefilter("ignore", MewWarning)
-    print(f"# hinge effect, class B, {'/'.join(a.contacts)} tread 1e7 N/m 2 kN s/m, 1 ms, {a.duration:g} s per run, "
-          f"seeds {a.seeds} (reduced unless --speeds 20 40 80 --seeds 1 2 3 4 --duration 10)")
+    print(f"# hinge effect, preset {preset.name}, class B, {'/'.join(a.contacts)} tread {preset.tread_stiffness:g} N/m "
+          f"{preset.tread_damping:g} N s/m, 1 ms, {a.duration:g} s per run, seeds {a.seeds} (reduced unless "
+          "--speeds 20 40 60 80 --seeds 1 2 3 4 --duration 10)")
     print("# columns per metric: smeared | matched | discrete | passing = (discrete - matched) / matched +- its "
           "standard error | stiffness = (matched - smeared) / smeared +- se; awk also: se of the seed mean of each "
           "wheel in % (scatter)")
     t0 = time.perf_counter()
     results: dict[tuple, dict] = {}
+    meta: dict[tuple, dict] = {}
     for kv0, ns in ((False, a.published), (True, a.kv0)):
         fam = "k_v=c_v=0" if kv0 else "published"
         for n in ns:
             p = variant_params(n, kv0)
+            load = corner_load(preset, n)
             try:
-                rolling_wheel(p, 3000.0, 0.0, n_modes=4, harmonics=20, basis_tol=1e-2)
+                rolling_wheel(p, load, 0.0, n_modes=4, harmonics=20, basis_tol=1e-2)
             except (MewInputError, MewPhysicsError) as exc:
                 print(f"{fam:10s} N={n:2d}: discrete refused ({str(exc)[:110]})")
                 continue
             try:
-                fac, k_d, k_s = matched_kr_factor(p, 3000.0)
-                print(f"{fam:10s} N={n:2d}: discrete pitch-mean stiffness {k_d:.4g} N/m, smeared {k_s:.4g} N/m, "
-                      f"k_r factor of the matched wheel {fac:.4f}")
+                fac, k_d, k_s = matched_kr_factor(p, load)
+                print(f"{fam:10s} N={n:2d}: at {load:.0f} N discrete pitch-mean stiffness {k_d:.4g} N/m, smeared "
+                      f"{k_s:.4g} N/m, k_r factor of the matched wheel {fac:.4f}")
                 both = False
             except (MewInputError, MewPhysicsError) as exc:  # lowering k_r alone can destabilise (k_v < 0)
                 both = True
                 print(f"{fam:10s} N={n:2d}: no stiffness-matched smeared wheel by k_r alone ({str(exc)[:70]}); "
                       "scaling k_r and k_v together")
                 try:
-                    fac, k_d, k_s = matched_kr_factor(p, 3000.0, both=True)
+                    fac, k_d, k_s = matched_kr_factor(p, load, both=True)
                     print(f"{fam:10s} N={n:2d}: discrete pitch-mean stiffness {k_d:.4g} N/m, smeared {k_s:.4g} "
                           f"N/m, k_r and k_v factor of the matched wheel {fac:.4f}")
                 except (MewInputError, MewPhysicsError) as exc2:
@@ -188,12 +208,16 @@ def main(argv: list[str] | None = None) -> int:
                                 if wname == "matched" and fac is None:
                                     per[wname].append({"awk": np.nan, "dlc": np.nan, "loss": np.nan})
                                     continue
-                                per[wname].append(run(fmu, n, kv0, wname, fac, v, s, a.duration, both, contact))
+                                per[wname].append(run(fmu, n, kv0, wname, fac, v, s, a.duration, both, contact, preset))
                     except (MewInputError, MewPhysicsError) as exc:
                         print(f"  {contact:10s} {v:4g} km/h: failed ({str(exc)[:140]})")
                         continue
                     results[(fam, n, v, contact)] = per
+                    meta[(fam, n)] = {"load_n": load, "k_discrete": k_d if fac is not None else None,
+                                      "k_smeared": k_s if fac is not None else None, "factor": fac, "both": both}
                     print(f"  {contact:10s} {v:4g} km/h  " + "   ".join(_cells(per)), flush=True)
+                    if a.json is not None:  # after every cell: a run cut short keeps what it has
+                        write_json(a, preset, results, meta, time.perf_counter() - t0)
     print("# the hinge-count effect within a family, against its largest N (paired, Wk RMS):")
     for fam, contact in ((f, c) for f in ("published", "k_v=c_v=0") for c in a.contacts):
         keys = [k for k in results if k[0] == fam and k[3] == contact]
@@ -210,8 +234,42 @@ def main(argv: list[str] | None = None) -> int:
                 dd = np.mean([(c["awk"] - r["awk"]) / r["awk"] for c, r in zip(cur["discrete"], ref["discrete"])]) * 100
                 print(f"{fam:10s} {contact:10s} {v:4g} km/h N={k[1]} vs N={ks[-1][1]}: smeared (scaling) {sc:+.1f}%, discrete "
                       f"{dd:+.1f}%, hinge-passing part of Wk RMS {pa_c:+.4f} vs {pa_r:+.4f} m/s^2")
-    print(f"# wall {time.perf_counter() - t0:.0f} s")
+    wall = time.perf_counter() - t0
+    print(f"# wall {wall:.0f} s")
+    if a.json is not None:
+        write_json(a, preset, results, meta, wall)
     return 0
+
+
+def _cell_summary(per: dict) -> dict:
+    out = {}
+    for m in ("awk", "dlc", "loss"):
+        sm, ma, di = (np.array([r[m] for r in per[wn]], dtype=float) for wn in WHEELS)
+        pas, pse = _rel(di, ma)
+        stf, sse = _rel(ma, sm)
+        tot, tse = _rel(di, sm)
+        out[m] = {"mean": {wn: float(x.mean()) for wn, x in zip(WHEELS, (sm, ma, di))},
+                  "passing_pct": pas, "passing_se_pct": pse, "stiffness_pct": stf, "stiffness_se_pct": sse,
+                  "discrete_vs_smeared_pct": tot, "discrete_vs_smeared_se_pct": tse,
+                  "seed_se_pct": {wn: (float(np.std(x, ddof=1) / np.sqrt(x.size) / x.mean() * 100) if x.size > 1
+                                       else None) for wn, x in zip(WHEELS, (sm, ma, di))}}
+    return out
+
+
+def write_json(a, preset, results: dict, meta: dict, wall: float) -> None:
+    """Every run and the per-cell summary (paired over seeds) to ``a.json``."""
+    cells = []
+    for (fam, n, v, contact), per in results.items():
+        cells.append({"family": fam, "hinges": n, "speed_kmh": v, "contact": contact, **meta[(fam, n)],
+                      "runs": per, "summary": _cell_summary(per)})
+    doc = {"what": "benchmarks/hinge_effect.py: smeared vs stiffness-matched smeared vs discrete hinges, class B",
+           "preset": preset.name, "tread_stiffness": preset.tread_stiffness, "tread_damping": preset.tread_damping,
+           "seeds": a.seeds, "duration_s": a.duration, "dt_s": 1e-3, "speeds_kmh": a.speeds,
+           "reduced": not (a.duration >= 10 and len(a.seeds) >= 4), "wall_s": wall, "cells": cells}
+    a.json.parent.mkdir(parents=True, exist_ok=True)
+    tmp = a.json.with_suffix(".tmp")
+    tmp.write_text(json.dumps(doc, indent=1, default=float), encoding="utf-8")
+    tmp.replace(a.json)
 
 
 if __name__ == "__main__":

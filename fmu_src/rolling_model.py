@@ -367,7 +367,10 @@ def rolling_pair(params, output_names: tuple[str, ...]) -> RollingPair:
     c_t = float(params["tread_damping"])
     with warnings.catch_warnings(), threadpool_limits(1):
         warnings.simplefilter("ignore", MewWarning)
-        w = rolling_wheel(p, load, speed_kmh(params), harmonics=int(params["harmonics"]),
+        # n_modes: fixed-interface modes per node of the LPV Ritz basis (before this, mew.rolling's default 12
+        # was used whatever the parameter said)
+        w = rolling_wheel(p, load, speed_kmh(params), n_modes=int(params["n_modes"]),
+                          harmonics=int(params["harmonics"]),
                           hoop_tension=bool(params["hoop_tension"]),
                           tread_stiffness=float(params["tread_stiffness"]), tread_damping=c_t)
         f_static = static_suspension_force(load, p)

@@ -237,3 +237,28 @@ def test_ride_case_accepts_discrete_hinges_with_unilateral_contact() -> None:
 
     c = RideCase(hinges=12, speed_kmh=40.0, road_class="B", seed=1, duration_s=3.0, hinge_model="discrete")
     assert c.unilateral and c.hinge_model == "discrete"
+
+
+def test_discrete_hinges_honour_n_modes_and_keep_their_statics() -> None:
+    """n_modes reaches mew.rolling for hinge_model = 1 (it was ignored: always 12): it sets the modes per node
+    of the Ritz basis, so the state count; the node statics are in the basis whatever n_modes, so the static
+    hub deflection and contact force at rest must not move (1e-8: the basis is orthonormalised to 1e-10)."""
+    from fmu_src.rolling_model import rolling_pair
+    from fmu_src.wheel_model import OUTPUTS, default_parameters, static_suspension_force, wheel_params
+
+    base = default_parameters()
+    base.update(hinges=12, load_n=LOAD, speed_kmh=0.0, hinge_model=1, harmonics=20, tread_stiffness=1e7,
+                tread_damping=2e3, unilateral=True)
+    got = {}
+    for nm in (2, 12):
+        prm = {**base, "n_modes": nm}
+        rp = rolling_pair(prm, tuple(OUTPUTS))
+        w = rolling_wheel(wheel_params(prm), LOAD, 0.0, n_modes=nm, harmonics=20, tread_stiffness=1e7,
+                          tread_damping=2e3)
+        assert rp.n_states == w.n_states + 4  # + released tread, road chain (2), hinge phase
+        u = np.array([static_suspension_force(LOAD, wheel_params(prm)), 0.0, 0.0, 0.0, 1.0])
+        y = rp.outputs(0, rp.x0, u)
+        got[nm] = (rp.n_states, y[OUTPUTS.index("hub_z")], y[OUTPUTS.index("contact_force")])
+    assert got[2][0] < got[12][0]
+    assert got[2][1] == pytest.approx(got[12][1], rel=1e-8)
+    assert got[12][2] == pytest.approx(LOAD, rel=1e-9)
