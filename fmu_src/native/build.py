@@ -27,6 +27,7 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 from fmu_src.native.codegen import NativeModel, model_header, native_model
+from fmu_src.native.codegen_rolling import rolling_blob, rolling_header, rolling_tables
 from fmu_src.native.description import build_description, documentation_html, model_description
 from fmu_src.native.modal import ModalFormError
 from fmu_src.wheel_model import WHEEL_VARIABLES, default_parameters
@@ -89,12 +90,28 @@ def check_parameters(params: Mapping[str, float | int | bool]) -> None:
             unit = f" {spec.unit}" if spec.type == "Real" else ""
             raise MewInputError(f"{params[name]!r}{unit} is outside its valid range [{spec.min:g}, {spec.max:g}]{unit}",
                                 where=f"parameter '{name}'")
-    if int(params.get("hinge_model", 0)) != 0:
-        raise MewInputError("the native FMU has smeared hinges only (hinge_model = 0); the discrete-hinge rolling "
-                            "wheel is in the pythonfmu FMU (mew fmu build)", where="parameter 'hinge_model'")
     if params.get("unilateral") and not float(params.get("tread_stiffness", 0.0)) > 0.0:
         raise MewInputError("unilateral contact needs tread_stiffness > 0 (a pinned ring cannot take off)",
                             where="parameter 'unilateral'")
+
+
+def rolling_native_model(params: dict, step_size: float) -> NativeModel:
+    """The native model with discrete hinges: the smeared model of the same parameters for the core's
+    bookkeeping (compiled, unused) and the discrete-hinge tables (``nm.rolling``, codegen_rolling)."""
+    from fmu_src.native.codegen import K_OUT_REAL, _token, native_variables
+    from fmu_src.wheel_model import OUTPUTS
+
+    rt = rolling_tables(params, step_size, tuple(OUTPUTS))
+    nm = native_model({**params, "hinge_model": 0})
+    nm.params = dict(params)
+    nm.variables = native_variables(params, nm.f_static)
+    if [v.name for v in nm.variables if v.kind == K_OUT_REAL] != list(OUTPUTS):  # the C output order
+        raise RuntimeError("native output order differs from the rolling pair's")
+    nm.token = "{" + _token(nm) + "}"
+    nm.notes = nm.notes + [f"discrete hinges: step maps for h = {rt.h:g} s, {rt.nx} states, {rt.megabytes:.0f} MB "
+                           "of tables in resources/mew_rolling.bin"]
+    nm.rolling = rt
+    return nm
 
 
 def is_native_fmu(path: Path) -> bool:
@@ -132,12 +149,23 @@ def _write_fmu(nm: NativeModel, target: Path, model_identifier: str, version: in
         root = Path(tmp) / "fmu"
         src = root / "sources"
         src.mkdir(parents=True)
-        (src / "model.h").write_text(model_header(nm, empty=empty), encoding="utf-8")
+        header = model_header(nm, empty=empty)
+        rt = getattr(nm, "rolling", None)
+        if rt is not None:  # discrete hinges: sizes and types in model.h, the numbers in resources/ (codegen_rolling)
+            cut = header.rindex("#endif")
+            header = header[:cut] + rolling_header(rt, nm.discard_on_loss) + header[cut:]
+            shutil.copy(CORE / "mew_rolling.h", src / "mew_rolling.h")
+            (root / "resources").mkdir()
+            (root / "resources" / "mew_rolling.bin").write_bytes(rolling_blob(rt))
+        (src / "model.h").write_text(header, encoding="utf-8")
         shutil.copy(CORE / "mew_core.h", src / "mew_core.h")
         shutil.copy(CORE / f"fmi{version}.c", src / f"fmi{version}.c")
         for h in HEADERS[version]:
             shutil.copy(fmi_headers_dir() / h, src / h)
-        (root / "modelDescription.xml").write_text(model_description(nm, model_identifier, version), encoding="utf-8")
+        md = model_description(nm, model_identifier, version)
+        if rt is not None:  # the step the maps are for
+            md = md.replace('stepSize="0.001"', f'stepSize="{rt.h!r}"')
+        (root / "modelDescription.xml").write_text(md, encoding="utf-8")
         if version == 3:
             (src / "buildDescription.xml").write_text(build_description(model_identifier), encoding="utf-8")
         doc = root / "documentation"
@@ -154,14 +182,15 @@ def _write_fmu(nm: NativeModel, target: Path, model_identifier: str, version: in
         part = work / target.name
         with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:
             for f in sorted(root.rglob("*")):
-                if f.is_file():
-                    z.write(f, f.relative_to(root).as_posix())
+                if f.is_file():  # the step maps are float64 (deflate gains little and costs seconds): stored
+                    z.write(f, f.relative_to(root).as_posix(),
+                            compress_type=zipfile.ZIP_STORED if f.suffix == ".bin" else None)
     return part
 
 
 def build_native_fmus(out_dir: str | Path = Path("dist"), params: Mapping[str, float | int | bool] | None = None, *,
                       versions: Iterable[int] = (2, 3), empty: bool = False, name: str | None = None,
-                      force: bool = False) -> list[Path]:
+                      force: bool = False, step_size: float = 1e-3) -> list[Path]:
     """Build the native wheel FMUs and return their paths.
 
     Args:
@@ -172,6 +201,8 @@ def build_native_fmus(out_dir: str | Path = Path("dist"), params: Mapping[str, f
         empty: write the empty FMU (same interface, do-nothing step) instead, for benchmarks.
         name: model identifier stem (default ``MEWWheelNative`` or ``MEWEmptyNative``).
         force: replace existing files that are not native FMUs of this project (mew/io/safe.py).
+        step_size: communication step [s] the discrete-hinge step maps are made for (``hinge_model`` = 1; steps
+            that are whole multiples of it run as several; others are a Discard). Unused for smeared hinges.
     """
     full = default_parameters()
     full.update(dict(params or {}))
@@ -181,7 +212,10 @@ def build_native_fmus(out_dir: str | Path = Path("dist"), params: Mapping[str, f
         raise MewInputError("--native writes two FMUs: give a folder", where=str(out))
     compiler = find_compiler()
     try:
-        nm = native_model(full)
+        if int(full.get("hinge_model", 0)) == 1 and not empty:
+            nm = rolling_native_model(full, float(step_size))
+        else:
+            nm = native_model(full)
     except ModalFormError as exc:  # the physics of these parameters has no reliable closed-form stepping
         raise MewPhysicsError(f"no native FMU for these parameters: {exc}") from None
     stem = name or ("MEWEmptyNative" if empty else "MEWWheelNative")

@@ -58,11 +58,22 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         free(c); free(h);
         return NULL;
     }
+#ifdef MEW_ROLLING
+    char msg[600];
+    if (mew_roll_open(fmuResourceLocation, msg, sizeof msg)) {
+        mew_logf(c, MEW_ERROR, "logStatusError", "fmi2Instantiate: %s", msg);
+        free(c); free(h);
+        return NULL;
+    }
+#endif
     return c;
 }
 
 void fmi2FreeInstance(fmi2Component c) {
     if (!c) return;
+#ifdef MEW_ROLLING
+    mew_roll_close();
+#endif
     free(INST->host);
     free(c);
 }

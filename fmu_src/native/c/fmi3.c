@@ -56,7 +56,7 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
                                          fmi3InstanceEnvironment instanceEnvironment,
                                          fmi3LogMessageCallback logMessage,
                                          fmi3IntermediateUpdateCallback intermediateUpdate) {
-    (void)resourcePath; (void)visible; (void)earlyReturnAllowed; (void)requiredIntermediateVariables;
+    (void)visible; (void)earlyReturnAllowed; (void)requiredIntermediateVariables;
     (void)nRequiredIntermediateVariables; (void)intermediateUpdate;
     fmi3_host_t *h = (fmi3_host_t *)calloc(1, sizeof(fmi3_host_t));
     if (!h) return NULL;
@@ -76,6 +76,14 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
         free(c); free(h);
         return NULL;
     }
+#ifdef MEW_ROLLING
+    char msg[600];
+    if (mew_roll_open(resourcePath, msg, sizeof msg)) {
+        mew_logf(c, MEW_ERROR, "logStatusError", "fmi3InstantiateCoSimulation: %s", msg);
+        free(c); free(h);
+        return NULL;
+    }
+#endif
     return c;
 }
 
@@ -94,6 +102,9 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3Stri
 
 void fmi3FreeInstance(fmi3Instance instance) {
     if (!instance) return;
+#ifdef MEW_ROLLING
+    mew_roll_close();
+#endif
     free(INST->host);
     free(instance);
 }

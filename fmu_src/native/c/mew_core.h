@@ -80,6 +80,9 @@ typedef struct {
     double w[MEW_N];
     int mode, armed;
     int state;
+#ifdef MEW_ROLLING
+    mew_roll_t roll;       /* discrete hinges (mew_rolling.h): [X; phase], mode, armed */
+#endif
 } mew_dyn_t;              /* everything that evolves: the FMU state */
 
 typedef struct {
@@ -102,6 +105,9 @@ typedef struct {
     int sub_valid[2];
     mew_etab_t etab[2];    /* the event function at the samples of a whole step, per model */
     double weq[MEW_N], fc[MEW_KMAX];
+#ifdef MEW_ROLLING
+    mew_rwork_t rw;
+#endif
 } mew_inst_t;
 
 /* ------------------------------------------------------------------ logging */
@@ -140,6 +146,9 @@ static int mew_fail(mew_inst_t *c, const char *what) {
     c->d.state = ST_ERROR;
     return MEW_ERROR;
 }
+#ifdef MEW_ROLLING
+#include "mew_rolling.h" /* the discrete-hinge rolling wheel: its own stepping, hooked in below */
+#endif
 
 /* ------------------------------------------------------------------ small dense matrix exponential */
 /* expm of an m x m matrix (m <= 2 MEW_KMAX) by scaling and squaring of a degree-18 Taylor series: a
@@ -319,6 +328,9 @@ static int mew_outputs_of(int mode, int armed, const double *w, const double *u,
 static void mew_outputs(mew_inst_t *c) {
     for (int j = 0; j < MEW_NU; ++j)
         if (!isfinite(c->d.u[j])) { c->y_stale = 0; return; }
+#ifdef MEW_ROLLING
+    c->y_mode = mew_roll_outputs(&c->d.roll, c->d.u, c->y); c->y_stale = 0; return;
+#endif
     c->y_mode = mew_outputs_of(c->d.mode, c->d.armed, c->d.w, c->d.u, c->y);
     c->y_stale = 0;
 }
@@ -519,6 +531,9 @@ static void mew_reset_dyn(mew_inst_t *c) {
     c->cache_valid[0] = c->cache_valid[1] = 0;
     c->sub_valid[0] = c->sub_valid[1] = 0;
     c->etab[0].valid = c->etab[1].valid = 0;
+#ifdef MEW_ROLLING
+    mew_roll_init(&c->d.roll);
+#endif
 }
 
 static mew_inst_t *mew_new(const char *name, int logging_on, mew_log_fn log, void *host) {
@@ -577,6 +592,9 @@ static int mew_do_step(mew_inst_t *c, double t, double h) {
         mew_logf(c, MEW_DISCARD, "logStatusDiscard", "doStep at t=%g s discarded: %s", t, msg);
         return MEW_DISCARD;
     }
+#ifdef MEW_ROLLING
+    return mew_roll_do_step(c, t, h);
+#endif
     double w[MEW_N], w1[MEW_N], done = 0.0;
     int mode = c->d.mode, armed = c->d.armed, events = 0, check_start = 1;
     memcpy(w, c->d.w, sizeof w);
@@ -742,6 +760,9 @@ static int mew_set_real(mew_inst_t *c, const unsigned int *vr, size_t n, const d
     }
 #ifndef MEW_EMPTY
     if (road) mew_road_restart(c->d.mode, c->d.w); /* new road data: the road chain restarts from it */
+#ifdef MEW_ROLLING
+    if (road) mew_roll_road_restart(&c->d.roll);
+#endif
     c->y_stale = 1; /* outputs with feedthrough are recomputed on the next get */
 #endif
     return MEW_OK;
