@@ -58,35 +58,36 @@ def test_native_and_python_wheels_give_the_same_ride_metrics(contact, pythonfmu,
     assert nat["contact_loss_events"] == py["contact_loss_events"]
 
 
-def test_native_case_refuses_discrete_hinges():
-    """The native FMU has smeared hinges only: a native case with discrete hinges is refused by name,
-    and so is a native build asked for hinge_model = 1 (it would silently be smeared)."""
-    from fmu_src.native.build import check_parameters
+def test_native_case_takes_discrete_hinges_and_refuses_what_it_cannot_run(tmp_path):
+    """The native FMU steps discrete hinges while rolling (tests/test_fmu_native_discrete.py): a native case
+    with discrete hinges is accepted (this refused it before the native discrete wheel); an unknown wheel is
+    still refused by name, and so is a discrete native build at rest (time-invariant: nothing to tabulate),
+    with nothing written."""
+    from fmu_src.native.build import build_native_fmus
     from fmu_src.wheel_model import default_parameters
     from vehicle.study import RideCase
 
-    with pytest.raises(MewInputError, match="wheel"):
-        RideCase(hinges=12, speed_kmh=40.0, road_class="B", seed=1, contact="bilateral", hinge_model="discrete",
+    c = RideCase(hinges=12, speed_kmh=40.0, road_class="B", seed=1, contact="bilateral", hinge_model="discrete",
                  wheel="native")
+    assert c.hinge_model == "discrete" and c.wheel == "native"
     with pytest.raises(MewInputError, match="unknown wheel"):
         RideCase(hinges=12, speed_kmh=40.0, road_class="B", seed=1, wheel="fortran")
     p = default_parameters()
-    p["hinge_model"] = 1
-    with pytest.raises(MewInputError, match="hinge_model"):
-        check_parameters(p)
+    p.update(hinge_model=1, speed_kmh=0.0, harmonics=12)
+    with pytest.raises(MewInputError, match="speed_kmh"):
+        build_native_fmus(tmp_path / "out", p, versions=(2,))
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
 
 
 def test_choose_wheel_falls_back_or_refuses(monkeypatch):
-    """Default: native; discrete hinges or no C compiler fall back to python with the reason in the note;
-    the same asked for with --wheel native is a MewInputError naming --wheel."""
+    """Default: native (smeared or discrete hinges); no C compiler falls back to python with the reason in
+    the note; the same asked for with --wheel native is a MewInputError naming --wheel."""
     from vehicle.cli import choose_wheel
 
     assert choose_wheel(None, "smeared")[0] == "native"
     assert choose_wheel("python", "smeared")[0] == "python"
-    w, note = choose_wheel(None, "discrete")
-    assert w == "python" and "FALLBACK" in note and "discrete" in note
-    with pytest.raises(MewInputError, match="--wheel"):
-        choose_wheel("native", "discrete")
+    assert choose_wheel(None, "discrete")[0] == "native"
+    assert choose_wheel("native", "discrete")[0] == "native"
     monkeypatch.setenv("CC", "no-such-compiler-mew")
     w, note = choose_wheel(None, "smeared")
     assert w == "python" and "no C compiler" in note
@@ -95,8 +96,8 @@ def test_choose_wheel_falls_back_or_refuses(monkeypatch):
 
 
 def test_mew_ride_bad_wheel_exits_2_and_writes_nothing(tmp_path):
-    """``--wheel foo`` and ``--wheel native --hinge-model discrete``: exit 2, one line naming --wheel, no --out."""
-    for extra in (["--wheel", "foo"], ["--wheel", "native", "--hinge-model", "discrete", "--contact", "bilateral"]):
+    """``--wheel foo``: exit 2, one line naming --wheel, no --out."""
+    for extra in (["--wheel", "foo"],):
         out = tmp_path / "r"
         res = subprocess.run([PY, "-m", "mew.cli", "ride", "--hinges", "12", "--seeds", "1", "--duration", "2",
                               "--out", str(out), *extra], capture_output=True, text=True, timeout=120)

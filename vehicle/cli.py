@@ -122,8 +122,8 @@ def ride_estimate(n_cases: int, duration_s: float, step_s: float, max_speed_kmh:
 def choose_wheel(requested: str | None, hinge_model: str | None) -> tuple[str, str]:
     """The wheel FMU of a sweep and the sentence summary.txt states about it.
 
-    ``requested``: ``--wheel`` (None = the default: native when it can be built). The native FMU has
-    smeared hinges only and needs a C compiler: asked for explicitly, either missing is a
+    ``requested``: ``--wheel`` (None = the default: native when it can be built). The native FMU (smeared
+    or discrete hinges) needs a C compiler: asked for explicitly, a missing one is a
     MewInputError naming ``--wheel`` (exit 2, nothing written); by default the sweep falls back to the
     pythonfmu FMU and says so (the result is the same model to 1e-6, only slower)."""
     from vehicle.study import WHEELS
@@ -133,15 +133,12 @@ def choose_wheel(requested: str | None, hinge_model: str | None) -> tuple[str, s
     if requested == "python":
         return "python", "wheel: the pythonfmu wheel FMU (--wheel python)"
     why = None
-    if hinge_model not in (None, "smeared"):
-        why = "--hinge-model discrete: the native FMU has smeared hinges only"
-    else:
-        try:
-            from fmu_src.native.build import find_compiler
+    try:
+        from fmu_src.native.build import find_compiler
 
-            find_compiler()
-        except MewInputError as exc:
-            why = f"no C compiler for the native FMU ({str(exc).split(': ', 1)[-1][:80]})"
+        find_compiler()
+    except MewInputError as exc:
+        why = f"no C compiler for the native FMU ({str(exc).split(': ', 1)[-1][:80]})"
     if why is None:
         return "native", ("wheel: the native C wheel FMU (fmu_src/native), one cached build per parameter set"
                           + (" (--wheel native)" if requested else " (default)"))

@@ -424,7 +424,7 @@ def _native_build_dir() -> Path:
 def native_wheel_fmu(hinges: int, load_n: float, speed_kmh: float = 0.0, *, hub_mass: float = 20.0,
                      n_modes: int = 20, unilateral: bool = False, tread_stiffness: float = 0.0,
                      tread_damping: float = 0.0, discard_on_contact_loss: bool = False,
-                     build_dir: str | Path | None = None) -> Path:
+                     build_dir: str | Path | None = None, hinge_model: int = 0, step_size: float = 1e-3) -> Path:
     """The native FMI 2.0 wheel FMU for these parameters, built once and cached (a path to the ``.fmu``).
 
     The native FMU has its parameters as build-time constants, so every parameter set (hinge count,
@@ -437,7 +437,8 @@ def native_wheel_fmu(hinges: int, load_n: float, speed_kmh: float = 0.0, *, hub_
     serialise on an ``fcntl`` lock per key (``<key[:16]>.lock`` beside the folder), so each parameter
     set is compiled once. ``build_dir`` defaults to ``$MEW_NATIVE_BUILD_DIR`` or
     ``<tmp>/mew-native-fmus-<uid>``. Units as :class:`FmuWheel`: ``load_n`` [N], ``speed_kmh`` [km/h],
-    ``hub_mass`` [kg], ``tread_stiffness`` [N/m], ``tread_damping`` [N s/m]. Bad parameters raise
+    ``hub_mass`` [kg], ``tread_stiffness`` [N/m], ``tread_damping`` [N s/m]; ``hinge_model`` 1: discrete hinges,
+    their step maps made for ``step_size`` [s] (the case's step; part of the key). Bad parameters raise
     :class:`MewInputError` (the build's range check); a missing C compiler too.
     """
     import hashlib
@@ -451,8 +452,11 @@ def native_wheel_fmu(hinges: int, load_n: float, speed_kmh: float = 0.0, *, hub_
                   speed_kmh=check_number("speed_kmh", speed_kmh, non_negative=True) / 3.6,  # table: m/s
                   hub_mass=check_number("hub_mass", hub_mass, positive=True), n_modes=int(n_modes),
                   unilateral=bool(unilateral), tread_stiffness=float(tread_stiffness),
-                  tread_damping=float(tread_damping), discard_on_contact_loss=bool(discard_on_contact_loss))
+                  tread_damping=float(tread_damping), discard_on_contact_loss=bool(discard_on_contact_loss),
+                  hinge_model=int(hinge_model))
     h = hashlib.sha256(json.dumps(sorted((k, repr(v)) for k, v in params.items())).encode())
+    if int(hinge_model):
+        h.update(f"step_size={float(step_size)!r}".encode())
     src = Path(nbuild.__file__).resolve().parent
     for f in sorted([*src.glob("*.py"), *(src / "c").glob("*")]):
         h.update(f.name.encode() + f.read_bytes())
@@ -470,7 +474,7 @@ def native_wheel_fmu(hinges: int, load_n: float, speed_kmh: float = 0.0, *, hub_
         fcntl.flock(lock, fcntl.LOCK_EX)
         try:
             if not fmu.is_file():
-                nbuild.build_native_fmus(folder, params, versions=(2,))
+                nbuild.build_native_fmus(folder, params, versions=(2,), step_size=float(step_size))
         finally:
             fcntl.flock(lock, fcntl.LOCK_UN)
     return fmu

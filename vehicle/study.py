@@ -184,9 +184,6 @@ def validate_case(c: RideCase) -> None:
         raise MewInputError(f"must be smeared or discrete, got {c.hinge_model!r}", where="hinge_model")
     if c.wheel not in WHEELS:
         raise MewInputError(f"unknown wheel {c.wheel!r}; valid: {', '.join(WHEELS)}", where="wheel")
-    if c.wheel == "native" and c.hinge_model != "smeared":
-        raise MewInputError("the native wheel FMU has smeared hinges only (the discrete-hinge rolling wheel is in "
-                            "the pythonfmu FMU): use the python wheel", where="wheel")
     if c.profile is not None:
         from pathlib import Path as _P
 
@@ -333,7 +330,8 @@ def open_wheel(case: RideCase, wheel: str | Path | bytes | None):
         return NativeWheel.for_parameters(case.hinges, load, case.speed_kmh, hub_mass=params.hub_mass,
                                           n_modes=case.n_modes, unilateral=case.unilateral,
                                           tread_stiffness=case.tread_stiffness, tread_damping=case.tread_damping,
-                                          discard_on_contact_loss=False, instance_name=case.label)
+                                          discard_on_contact_loss=False, instance_name=case.label,
+                                          hinge_model=int(case.hinge_model == "discrete"), step_size=case.dt)
     if wheel is None or wheel == STATESPACE:
         if case.hinge_model != "smeared":
             raise MewInputError("the state-space stand-in has smeared hinges only", where="hinge_model")
