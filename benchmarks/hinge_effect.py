@@ -156,7 +156,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--kv0", type=int, nargs="*", default=[6, 9, 12, 18])
     ap.add_argument("--contacts", nargs="+", default=["bilateral", "unilateral"],
                     choices=("bilateral", "unilateral"))
-    ap.add_argument("--preset", default="special_vehicle", help="vehicle preset (car, tread, corner load)")
+    ap.add_argument("--preset", default="passenger_car",
+                    help="vehicle preset: car, tread, corner load (default the study's car, 4693 N)")
     ap.add_argument("--json", type=Path, default=None, help="write runs and cells to this JSON file")
     a = ap.parse_args(argv)
     preset = load_preset(a.preset)
