@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 import warnings
@@ -159,7 +160,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--preset", default="passenger_car",
                     help="vehicle preset: car, tread, corner load (default the study's car, 4693 N)")
     ap.add_argument("--json", type=Path, default=None, help="write runs and cells to this JSON file")
+    ap.add_argument("--summarize", type=Path, nargs="+", default=None,
+                    help="print the README tables from these result files (no runs)")
     a = ap.parse_args(argv)
+    if a.summarize:
+        for path in a.summarize:
+            print(summary_tables(json.loads(path.read_text(encoding="utf-8"))))
+        return 0
     preset = load_preset(a.preset)
     from vehicle.cli import find_fmu
 
@@ -255,6 +262,56 @@ def _cell_summary(per: dict) -> dict:
                   "seed_se_pct": {wn: (float(np.std(x, ddof=1) / np.sqrt(x.size) / x.mean() * 100) if x.size > 1
                                        else None) for wn, x in zip(WHEELS, (sm, ma, di))}}
     return out
+
+
+def summary_tables(doc: dict) -> str:
+    """Markdown: per wheel and contact, at each speed, Wk RMS change stiffness (matched vs smeared) / passing
+    (discrete vs matched) +- se [%], off-ground share smeared / discrete, seed scatter (largest se of a mean);
+    then the hinge-count effect within each family (fewest vs most hinges), smeared against discrete."""
+    cells = {(c["family"], c["hinges"], c["contact"], c["speed_kmh"]): c for c in doc["cells"]}
+    speeds = sorted({k[3] for k in cells})
+    lines = [f"preset {doc['preset']}, {len(doc['seeds'])} seeds x {doc['duration_s']:g} s"
+             + (" (reduced)" if doc.get("reduced") else ""),
+             "| wheel | contact | " + " | ".join(f"{v:g} km/h: stiffness / passing % (off ground)" for v in speeds)
+             + " | seed se % |", "|---|---|" + "---|" * len(speeds) + "---|"]
+    for fam, n, contact in sorted({k[:3] for k in cells}, key=lambda k: (k[0] != "published", k[1], k[2])):
+        row, se = [], 0.0
+        for v in speeds:
+            c = cells.get((fam, n, contact, v))
+            if c is None:
+                row.append("-")
+                continue
+            a, loss = c["summary"]["awk"], c["summary"]["loss"]["mean"]
+            row.append(f"{a['stiffness_pct']:+.1f} ± {a['stiffness_se_pct']:.1f} / {a['passing_pct']:+.1f} ± "
+                       f"{a['passing_se_pct']:.1f} ({100 * loss['smeared']:.0f} / {100 * loss['discrete']:.0f} %)")
+            se = max([se] + [x for x in a["seed_se_pct"].values() if x is not None and math.isfinite(x)])
+        name = f"{n} {'published' if fam == 'published' else 'k_v = c_v = 0'}"
+        lines.append(f"| {name} | {contact} | " + " | ".join(row) + f" | {se:.1f} |")
+    lines += ["", "hinge-count effect (Wk RMS, fewest vs most hinges of a family, paired over seeds): smeared "
+              "(scaling only) / discrete (scaling + passing)"]
+    for fam in ("published", "k_v=c_v=0"):
+        for contact in ("bilateral", "unilateral"):
+            ns = sorted({k[1] for k in cells if k[0] == fam and k[2] == contact})
+            if len(ns) < 2:
+                continue
+            for v in speeds:
+                ref = cells.get((fam, ns[-1], contact, v))
+                if ref is None:
+                    continue
+                parts = []
+                for n in ns[:-1]:
+                    cur = cells.get((fam, n, contact, v))
+                    if cur is None:
+                        continue
+                    rel = {}
+                    for wn in ("smeared", "discrete"):
+                        d = [(c["awk"] - r["awk"]) / r["awk"] * 100 for c, r in zip(cur["runs"][wn], ref["runs"][wn])]
+                        rel[wn] = (float(np.mean(d)), float(np.std(d, ddof=1) / np.sqrt(len(d))) if len(d) > 1
+                                   else float("nan"))
+                    parts.append(f"{n} vs {ns[-1]}: {rel['smeared'][0]:+.1f} ± {rel['smeared'][1]:.1f} / "
+                                 f"{rel['discrete'][0]:+.1f} ± {rel['discrete'][1]:.1f} %")
+                lines.append(f"  {fam} {contact} {v:g} km/h: " + "; ".join(parts))
+    return "\n".join(lines)
 
 
 def write_json(a, preset, results: dict, meta: dict, wall: float) -> None:
