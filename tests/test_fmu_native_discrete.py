@@ -28,19 +28,20 @@ N_STEPS = 400
 LOAD = 4693.0
 
 
-def params(unilateral: bool) -> dict:
+def params(unilateral: bool, pinned: bool = False) -> dict:
     p = default_parameters()
     p.update(hinges=12, load_n=LOAD, speed_kmh=40 / 3.6, hinge_model=1, unilateral=unilateral,
-             tread_stiffness=1e7, tread_damping=2e3, harmonics=12, n_modes=6)
+             tread_stiffness=0.0 if pinned else 1e7, tread_damping=0.0 if pinned else 2e3, harmonics=12, n_modes=6)
     return p
 
 
 @pytest.fixture(scope="module")
 def builds(tmp_path_factory) -> dict:
     out = {}
-    for key, uni in (("uni", True), ("bil", False)):
+    for key, uni, pin in (("uni", True, False), ("bil", False, False), ("pin", False, True)):
         folder = tmp_path_factory.mktemp(f"discrete_{key}")
-        out[key] = build_native_fmus(folder, params(uni), versions=(2, 3), step_size=H)
+        out[key] = build_native_fmus(folder, params(uni, pin), versions=(2, 3) if key == "uni" else (2,),
+                                     step_size=H)
     return out
 
 
@@ -109,12 +110,14 @@ def test_native_discrete_unilateral_matches_the_pythonfmu_stepping_with_events(b
         assert np.all(err < 1e-5), (path.name, dict(zip(OUTPUTS, err)))
 
 
-def test_native_discrete_without_events_is_the_same_table_step(builds):
-    prm = params(False)
+@pytest.mark.parametrize("key", ["bil", "pin"])
+def test_native_discrete_without_events_is_the_same_table_step(builds, key):
+    """Bilateral tread and the paper's pinned ring (its own feedthrough: the road reaches every output)."""
+    prm = params(False, key == "pin")
     U = inputs(prm, 2e-4)
     want, events = python_run(prm, U)
     assert events == 0
-    got = native_run(builds["bil"][0], U)
+    got = native_run(builds[key][0], U)
     scale = np.abs(want).max(axis=0) + 1e-300
     err = np.abs(got - want).max(axis=0) / scale
     assert np.all(err < 1e-9), dict(zip(OUTPUTS, err))

@@ -26,6 +26,8 @@ import zipfile
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 
+import numpy as np
+
 from fmu_src.native.codegen import NativeModel, model_header, native_model
 from fmu_src.native.codegen_rolling import rolling_blob, rolling_header, rolling_tables
 from fmu_src.native.description import build_description, documentation_html, model_description
@@ -108,6 +110,9 @@ def rolling_native_model(params: dict, step_size: float) -> NativeModel:
     if [v.name for v in nm.variables if v.kind == K_OUT_REAL] != list(OUTPUTS):  # the C output order
         raise RuntimeError("native output order differs from the rolling pair's")
     nm.token = "{" + _token(nm) + "}"
+    # ModelStructure (description.dependencies) from the discrete wheel's own feedthrough: per mode the largest
+    # |D| over the node angles of the output rows' input columns (pinned: it differs from the smeared wheel's)
+    nm.feedthrough = tuple(np.abs(rt.arrays[8 + k][:, :, rt.nx : rt.nx + 4]).max(axis=0) for k in (0, 1))
     nm.notes = nm.notes + [f"discrete hinges: step maps for h = {rt.h:g} s, {rt.nx} states, {rt.megabytes:.0f} MB "
                            "of tables in resources/mew_rolling.bin"]
     nm.rolling = rt

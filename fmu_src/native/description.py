@@ -41,6 +41,8 @@ def dependencies(nm: NativeModel) -> dict[str, tuple[list[int], list[str]]]:
     out = {}
     Dc = nm.contact.D
     Df = nm.flight.D if nm.flight is not None else None
+    if getattr(nm, "feedthrough", None) is not None:  # discrete hinges: their own (build.rolling_native_model)
+        Dc, Df = nm.feedthrough
     scale = np.maximum(np.abs(Dc).max(axis=0), 1e-300)
     for i, name in enumerate(OUTPUTS):
         deps, kinds = [], []
