@@ -71,7 +71,10 @@ def run(args: argparse.Namespace) -> int:
 
         params = parse_parameters(args.param)
         out_dir = Path(args.output) if args.output is not None else Path("dist")
-        for path in build_native_fmus(out_dir, params, force=bool(getattr(args, "force", False))):
+        step = float(getattr(args, "step_size", 1e-3))
+        if not (step > 0 and step < 1.0):  # also NaN
+            raise MewInputError(f"{step!r} s is not a step size in (0, 1) s", where="--step-size")
+        for path in build_native_fmus(out_dir, params, force=bool(getattr(args, "force", False)), step_size=step):
             print(path)
         return 0
     if args.fmu_command == "build":

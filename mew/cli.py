@@ -112,6 +112,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="write C FMUs (FMI 2.0 and 3.0, no Python in the host) MEWWheelNative2/3.fmu instead")
     fb.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                     help="a wheel parameter baked into the native FMU (repeatable; table names and units)")
+    fb.add_argument("--step-size", type=float, default=1e-3, metavar="S",
+                    help="with --native and hinge_model=1: the communication step [s] the discrete-hinge step maps "
+                         "are made for (default 0.001; whole multiples run as several steps)")
     fb.add_argument("--force", action="store_true", help="replace an existing file that is not a wheel FMU")
     fsub.add_parser("env", help="print the environment lines a non-Python FMI host needs")
 

@@ -187,3 +187,17 @@ def test_native_discrete_runs_in_fmusim(builds, tmp_path):
         assert done.returncode == 0, (done.stdout[-500:], done.stderr[-500:])
         got = np.array([[r[n] for n in OUTPUTS] for r in rows[1 : N_STEPS + 1]])
         assert np.all(np.abs(got - want).max(axis=0) <= 1e-9 * scale)
+
+
+def test_cli_step_size_refused_by_name(tmp_path):
+    """``mew fmu build --native --step-size nan``: exit 2, one line naming --step-size, nothing written."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "o"
+    res = subprocess.run([sys.executable, "-m", "mew.cli", "fmu", "build", "--native", "-o", str(out), "--param",
+                          "hinge_model=1", "--param", "speed_kmh=11.11", "--step-size", "nan"],
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2
+    assert "--step-size" in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    assert "Traceback" not in res.stderr and not out.exists()
