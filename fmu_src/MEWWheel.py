@@ -117,7 +117,8 @@ class MEWWheel(LinearModalSlave):
         self._y_bands = [(float(s.min), float(s.max), s.name, s.unit) for s in self._outputs]
         self._u_bands = [(float(s.min), float(s.max), s.name, s.unit) for s in self._inputs]
         self._jy = {nm: j for j, nm in enumerate(names)}
-        self._road_vrs = frozenset(self._vr[nm] for nm in ("z_road", "z_road_dot", "z_road_ddot"))
+        self._road_vrs = frozenset(self._vr[nm] for nm in ("z_road", "z_road_dot", "z_road_ddot", "z_road_dddot"))
+        self._force_vrs = frozenset((self._vr["F_susp"],))
 
     # ------------------------------------------------------------------ model
     def build_state_space(self, params) -> LinearStateSpace:
@@ -147,7 +148,8 @@ class MEWWheel(LinearModalSlave):
         # pinned/bilateral: one model twice (mode 1 only tracks a negative contact force), so without a
         # Discard on contact loss a step needs no event search, only the end-of-step sign (advance_sign)
         self._sign_only = bool(getattr(pair, "bilateral", False)) and bool(getattr(pair.pair, "one_model", False))
-        self._u5 = np.zeros(5)
+        # u = [F_susp, z, zd, zdd, 1, zddd, F_susp_dot] (wheel_pair; a pair of 5 inputs takes the first 5)
+        self._u5 = np.zeros(pair.pair.m)
         self._u5[4] = 1.0  # the constant input that carries the static load
         for note in notes:
             self.log(f"MEWWheel: {note}", Fmi2Status.ok)
@@ -176,6 +178,8 @@ class MEWWheel(LinearModalSlave):
         u = self._u5
         n = self._n
         u[:4] = self._buf[n : n + 4]
+        if u.size > 5:  # the input derivatives (table inputs 4, 5)
+            u[5:7] = self._buf[n + 4 : n + 6]
         return u
 
     def _switched_outputs(self) -> None:
@@ -200,7 +204,8 @@ class MEWWheel(LinearModalSlave):
                 return self._reject(current_time, f"communication step size {step_size!r} s is not positive "
                                     "and finite")
             u = self._inputs5()
-            for v, (lo, hi, name, unit) in zip(u.tolist(), self._u_bands):
+            for v, (lo, hi, name, unit) in zip(self._buf[self._n : self._n + len(self._u_bands)].tolist(),
+                                               self._u_bands):
                 if not lo <= v <= hi:  # also catches NaN
                     return self._reject(current_time, f"input '{name}' = {v!r} {unit} is outside its valid "
                                         f"range [{lo:g}, {hi:g}] {unit}" if math.isfinite(v) else
@@ -253,9 +258,14 @@ class MEWWheel(LinearModalSlave):
         if self._wp is not None:
             self._stale = True
             rs = self._wp.road_states
-            if rs and not self._road_vrs.isdisjoint(vrs):  # new road data: the road chain restarts from it
+            fs = getattr(self._wp, "force_states", ())
+            road, force = rs and not self._road_vrs.isdisjoint(vrs), fs and not self._force_vrs.isdisjoint(vrs)
+            if road or force:  # new road data / a new F_susp: its chain restarts from it
                 x = self._sx.copy()
-                x[list(rs)] = 0.0
+                if road:
+                    x[list(rs)] = 0.0
+                if force:
+                    x[list(fs)] = 0.0
                 self._sx = x
 
     # ------------------------------------------------------------------ FMU state

@@ -394,14 +394,15 @@ def rolling_pair(params, output_names: tuple[str, ...]) -> RollingPair:
     x0 = np.append(X0, ph0)
     A = np.zeros((nx + 1, nx + 1))
     A[:nx, :nx] = Z[:nx, :nx]
-    B = np.zeros((nx + 1, 4))
+    B = np.zeros((nx + 1, 6))  # the input derivatives (z_road_dddot, F_susp_dot): zero columns here
     B[:nx] = Z[:nx, nx : nx + 4]
     wts = trig_weights(w.psi_nodes.size, ((psi0 if w.omega == 0 else w.omega * ph0) % w.pitch) / w.pitch)
     Yr = np.tensordot(wts, modes[0].Y, axes=1)
     C = np.zeros((len(output_names), nx + 1))
     C[:, :nx] = Yr[:, :nx]
-    table = LinearStateSpace(A=A, B=B, C=C, D=Yr[:, nx : nx + 4], input_names=("F_susp", "z_road", "z_road_dot",
-                             "z_road_ddot"), output_names=tuple(output_names), y0=Yr[:, nx + 4], x0=x0)
+    table = LinearStateSpace(A=A, B=B, C=C, D=np.hstack([Yr[:, nx : nx + 4], np.zeros((len(output_names), 2))]),
+                             input_names=("F_susp", "z_road", "z_road_dot", "z_road_ddot", "z_road_dddot",
+                                          "F_susp_dot"), output_names=tuple(output_names), y0=Yr[:, nx + 4], x0=x0)
     kind = "bilateral" if bilateral else "unilateral (contact events inside the step)"
     notes = list(w.notes) + [f"discrete hinges: {w.interpolation}; {cells}; {nx} states, {kind}, road chain"]
     return RollingPair(pair, x0, table, notes, (nx - 2, nx - 1), bilateral)

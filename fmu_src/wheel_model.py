@@ -35,6 +35,10 @@ from fmu_src.modeldescription import VarSpec
 
 G = 9.81  # m/s2
 INPUTS = ("F_susp", "z_road", "z_road_dot", "z_road_ddot")
+#: Input derivatives (appended inputs, start 0): the road's third derivative and the rate of F_susp, which
+#: extend the held inputs over a step to a cubic road and a linear suspension force (fmu_src.wheel_pair).
+#: No output depends on them at the instant they are set (they act through the chain states only).
+INPUT_DERIVATIVES = ("z_road_dddot", "F_susp_dot")
 DEFLECTIONS = ("w_0", "w_90", "w_180", "w_270")
 OUTPUTS = ("hub_z", "hub_v", "hub_a", "contact_force") + DEFLECTIONS
 
@@ -142,6 +146,13 @@ WHEEL_VARIABLES: tuple[VarSpec, ...] = (
     VarSpec("hinge_phase_deg", "parameter", "fixed", "rad", 0.0, -2.0 * math.pi, 2.0 * math.pi,
             "hinge_model = 1: angle of a hinge from the contact point at the start, in rad, shown in deg "
             "(at rest the frozen model at this angle)", display_unit="deg"),
+    VarSpec("z_road_dddot", "input", "continuous", "m/s3", 0.0, -1.0e8, 1.0e8,
+            "Third time derivative of the road height under the contact point when it is set, up positive, "
+            "m/s3: inside a step the wheel feels the cubic z + z' s + z'' s^2/2 + z''' s^3/6 of the road "
+            "inputs (default 0: the quadratic)"),
+    VarSpec("F_susp_dot", "input", "continuous", "N/s", 0.0, -1.0e9, 1.0e9,
+            "Rate of F_susp when it is set, N/s: inside a step the wheel feels F_susp + F_susp_dot s (default "
+            "0: F_susp held); it acts through a state, so no output depends on it directly"),
 )
 
 #: Direct feedthrough of every output (``ModelStructure/Outputs`` dependencies): the non-zero pattern
@@ -226,6 +237,11 @@ def to_table_model(ss, load_n: float, f_static: float) -> tuple[LinearStateSpace
     y0 = C @ x_c + D[:, jf] * f_static
     y0[outs.index("contact_force")] += load_n
     names = ["F_susp" if n == "F_hub" else n for n in ins]
+    # the input derivatives act only through the switched pair's chain states (fmu_src.wheel_pair): the
+    # table model has them as inputs with zero columns (no feedthrough)
+    names += list(INPUT_DERIVATIVES)
+    Bt = np.hstack([Bt, np.zeros((Bt.shape[0], len(INPUT_DERIVATIVES)))])
+    Dt = np.hstack([Dt, np.zeros((Dt.shape[0], len(INPUT_DERIVATIVES)))])
     model = LinearStateSpace(A=A, B=Bt, C=C, D=Dt, input_names=tuple(names), output_names=tuple(outs), y0=y0,
                              x0=-x_c)
     return model, x_c

@@ -1,21 +1,30 @@
 """The wheel FMU's model as a switched pair (:mod:`fmu_src.switched`): contact and flight on one state.
 
 Built from the FMU parameters (:func:`fmu_src.wheel_model.build_wheel`). State
-``x = [xw; d; zeta; zeta_v]``: ``xw`` the reduced wheel's states about the loaded static equilibrium
-(:func:`mew.wheel.loaded_wheel`; the contact and flight models share them), ``d`` [m] the compression
-of the released tread (flight only), ``zeta`` [m], ``zeta_v`` [m/s] the road chain. Input
-``u = [F_susp, z_road, z_road_dot, z_road_ddot, 1]`` (table units; the constant 1 carries the static
-load and the static F_susp).
+``x = [xw; d; zeta; zeta_v; zeta_a; phi_F]``: ``xw`` the reduced wheel's states about the loaded static
+equilibrium (:func:`mew.wheel.loaded_wheel`; the contact and flight models share them), ``d`` [m] the
+compression of the released tread (flight only), ``zeta`` [m], ``zeta_v`` [m/s], ``zeta_a`` [m/s^2] the
+road chain, ``phi_F`` [N] the force chain. Input ``u = [F_susp, z_road, z_road_dot, z_road_ddot, 1,
+z_road_dddot, F_susp_dot]`` (table units; the constant 1 carries the static load and the static F_susp;
+it stays at index 4 so that the input derivatives are appended after it).
 
-Road chain. The inputs are held constant over a step (zero-order hold), and the road the wheel feels
-inside the step is the one those held values describe: height ``z_road + zeta``, velocity
-``z_road_dot + zeta_v``, acceleration ``z_road_ddot``, with ``zeta' = z_road_dot + zeta_v``,
-``zeta_v' = z_road_ddot`` and both zeroed whenever a road input is set (the inputs are the road at
-that instant). So the road advances as ``z + z' s + z'' s^2 / 2`` inside a step instead of as a
-staircase, the tread spring no longer feels a road jump every step, and the contact force at the end
-of a step refers to the road at the end of the step. (Without it, class B at 60 km/h and 1 ms, the
-contact force was 0.98 kN RMS off the continuous-road reference and the dynamic load coefficient
-changed 3.2 % from 1 to 0.25 ms; with it 0.25 %.) ``road_chain=False`` gives the plain staircase.
+Road and force chains. Over a step the inputs are held as set (their values at the instant they were set,
+``s`` = time since then), and the road and the force the wheel feels inside the step are the
+polynomials those values describe:
+
+    road   z(s) = z + z' s + z'' s^2/2 + z''' s^3/6      (inputs z_road .. z_road_dddot)
+    force  F(s) = F_susp + F_susp_dot s                 (inputs F_susp, F_susp_dot)
+
+realised exactly by the linear chain states ``zeta' = z' + zeta_v``, ``zeta_v' = z'' + zeta_a``, ``zeta_a' = z'''`` and ``phi_F' = F_susp_dot``,
+so the wheel sees ``z + zeta``, ``z' + zeta_v``, ``z'' + zeta_a`` and ``F_susp + phi_F``; the road
+states are zeroed whenever a road input is set, ``phi_F`` whenever F_susp is set (the inputs are the
+values at that instant). With ``z''' = F_susp_dot = 0`` this is the former quadratic road and held
+force. The road chain is the exact solution for a cubic road (tests/test_wheel_events.py: 1e-12); the
+master (:mod:`vehicle.master`) passes per step the cubic Hermite piece of the road between the two
+communication points (z, z' at both ends) and the suspension force extrapolated linearly from its last
+two values, which makes the coupling second order. (Without a chain, class B at 60 km/h and 1 ms, the
+contact force was 0.98 kN RMS off the continuous-road reference; ``road_chain=False`` gives the plain
+staircase.)
 
 mode 0, contact: ``xw' = A_c xw + B_c u_c``, ``d' = 0``; guard = total contact force ``F`` [N]
     (``load_n`` at rest; take-off when it reaches 0). Exit reset: ``d := c`` (the tread is released
@@ -70,6 +79,7 @@ class WheelPair:
     notes: list[str]
     road_states: tuple[int, ...] = ()
     bilateral: bool = False
+    force_states: tuple[int, ...] = ()
 
     @property
     def n_states(self) -> int:
@@ -95,16 +105,18 @@ def wheel_pair(params: Mapping[str, float | int | bool], built=None, road_chain:
     Ac, Bc = np.asarray(lw.ss.A, dtype=float), np.asarray(lw.ss.B, dtype=float)
     nw = Ac.shape[0]
     i_d = nw  # released tread compression d
-    iz, izv = nw + 1, nw + 2  # road offset and road velocity offset since the inputs were set
-    n, m = (nw + 3, 5) if road_chain else (nw + 1, 5)
-    # inputs of the physics models from u = [F_susp, z, zd, zdd, 1] and the road chain's states
+    # road chain (offsets of height, velocity, acceleration since the road was set) and force chain
+    iz, izv, iza, iph = nw + 1, nw + 2, nw + 3, nw + 4
+    n, m = (nw + 5, 7) if road_chain else (nw + 1, 5)
+    # inputs of the physics models from u = [F_susp, z, zd, zdd, 1, zddd, Fd] and the chain states
     Tc = np.zeros((4, m))
     Tc[0, 0], Tc[0, 4] = -1.0, f_static  # F_hub = f_static - F_susp (up, perturbation)
     Tc[1, 1] = Tc[2, 2] = Tc[3, 3] = 1.0
     Tf = np.vstack([Tc, np.eye(m)[4] * load])  # F_lost = load_n in flight
     Sc = np.zeros((4, n))
     if road_chain:
-        Sc[1, iz] = Sc[2, izv] = 1.0  # the road seen: z_road + zeta, z_road_dot + zeta_v
+        Sc[1, iz] = Sc[2, izv] = Sc[3, iza] = 1.0  # the road seen: z + zeta, z' + zeta_v, z'' + zeta_a
+        Sc[0, iph] = -1.0  # the force seen: F_susp + phi_F
     Sf = np.vstack([Sc, np.zeros((1, n))])
     y_names = [nm for nm in OUTPUTS]
     jf = y_names.index("contact_force")
@@ -116,10 +128,9 @@ def wheel_pair(params: Mapping[str, float | int | bool], built=None, road_chain:
         A2[i_d, i_d] = relax
         B2 = np.zeros((n, m))
         B2[:nw] = B @ T
-        if road_chain:  # zeta' = z_road_dot + zeta_v, zeta_v' = z_road_ddot
-            A2[iz, izv] = 1.0
-            B2[iz, 2] = 1.0
-            B2[izv, 3] = 1.0
+        if road_chain:  # zeta' = zd + zeta_v, zeta_v' = zdd + zeta_a, zeta_a' = zddd, phi_F' = Fd
+            A2[iz, izv] = A2[izv, iza] = 1.0
+            B2[iz, 2] = B2[izv, 3] = B2[iza, 5] = B2[iph, 6] = 1.0
         return A2, B2
 
     def outputs(ss, names: list[str], T: np.ndarray, S: np.ndarray) -> np.ndarray:
@@ -139,8 +150,8 @@ def wheel_pair(params: Mapping[str, float | int | bool], built=None, road_chain:
         pair = SwitchedPair((Mode("contact", A_c, B_c, guard_c), Mode("contact (force < 0)", A_c, B_c, -guard_c)),
                             guard_tol=tol, outputs=(Yc, Yc))
         return WheelPair(pair, np.array([Yc, Yc]), np.zeros(n), load, f_static, k_t, c_t,
-                         load / k_t if k_t > 0 else 0.0, list(lw.notes), (iz, izv) if road_chain else (),
-                         bilateral=True)
+                         load / k_t if k_t > 0 else 0.0, list(lw.notes), (iz, izv, iza) if road_chain else (),
+                         bilateral=True, force_states=(iph,) if road_chain else ())
     Af, Bf = np.asarray(fw.ss.A, dtype=float), np.asarray(fw.ss.B, dtype=float)
     # flight outputs: contact force 0
     Yf = outputs(fw.ss, [nm if nm != "contact_force" else "penetration" for nm in y_names], Tf, Sf)
@@ -156,7 +167,7 @@ def wheel_pair(params: Mapping[str, float | int | bool], built=None, road_chain:
         # touch-down F = c_t (c' - d') >= 0
         rate = np.r_[comp[:n] @ A_c, comp[:n] @ B_c]
         if not road_chain:
-            rate[n + 1 :] = 0.0  # the held road does not move
+            rate[n + 1 : n + 4] = 0.0  # the held road does not move
         e = rate - (guard_c - k_t * comp) / c_t
         A_f[i_d, :] += e[:n]
         B_f[i_d, :] += e[n:]
@@ -169,4 +180,4 @@ def wheel_pair(params: Mapping[str, float | int | bool], built=None, road_chain:
     pair = SwitchedPair((Mode("contact", A_c, B_c, guard_c, R_c), Mode("flight", A_f, B_f, guard_f, R_f)),
                         guard_tol=tol, outputs=(Yc, Yf))
     return WheelPair(pair, np.array([Yc, Yf]), np.zeros(n), load, f_static, k_t, c_t, load / k_t, list(lw.notes),
-                     (iz, izv) if road_chain else ())
+                     (iz, izv, iza) if road_chain else (), force_states=(iph,) if road_chain else ())

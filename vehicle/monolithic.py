@@ -10,9 +10,10 @@ hub_z, hub_v, hub_a, contact_force, w_*: module docstring there), the body and t
 
 ``hub_z`` and ``hub_v`` are outputs of the wheel; any feedthrough of F into them is solved exactly
 (the scalar loop ``F = a - b F``), so no iteration is needed. The closed system (state
-``(x_w, z_b, v_b)``, input ``r``) is integrated exactly under a zero-order hold of the road at the
-sampling ``dt`` with the wheel FMU's road chain inside the step (one ``expm``), the same road the
-co-simulated wheel feels, so the two differ only by the co-simulation's coupling error.
+``(x_w, z_b, v_b)``, input ``r``) is integrated exactly over each step ``dt`` on the road the co-simulated
+wheel feels inside the step (the cubic piece of :func:`vehicle.road_profile.step_cubics`, or the former
+quadratic with ``road_hold="quadratic"``; one ``expm``), so the two differ only by the co-simulation's
+coupling error.
 :func:`simulate_events_reference` is the reference that shares nothing: the continuous road and
 exact contact events by an ODE solver.
 """
@@ -28,7 +29,7 @@ from mew.errors import MewInputError
 from mew.params import WheelParams
 from vehicle.master import KMH, RideResult, time_grid
 from vehicle.quarter_car import QuarterCar
-from vehicle.roads import RoadProfile, road_inputs
+from vehicle.roads import RoadProfile, road_inputs, step_cubics
 
 #: Outputs of :func:`quarter_car_state_space`, in order.
 MONO_OUTPUTS: tuple[str, ...] = (
@@ -99,11 +100,12 @@ def quarter_car_state_space(car: QuarterCar, wheel_ss) -> tuple[np.ndarray, np.n
 
 def simulate_monolithic(car: QuarterCar, params: WheelParams, road: RoadProfile, speed_kmh: float,
                         duration_s: float, dt: float = 1e-3, *, n_modes: int = 20, x0_m: float = 0.0,
-                        wheel_ss=None) -> RideResult:
+                        wheel_ss=None, road_hold: str = "cubic") -> RideResult:
     """The quarter car over ``road`` at ``speed_kmh`` [km/h] for ``duration_s`` [s], sampled every ``dt``
     [s], as one linear system (module docstring). ``params``: the wheel; the static load is
     ``car.static_load(params.hub_mass, params.ring_mass)``. ``wheel_ss`` reuses a ``loaded_wheel(...).ss``
-    built for that load and speed. Returns the same :class:`RideResult` as the co-simulation."""
+    built for that load and speed. ``road_hold``: the road inside a step, as in
+    :func:`vehicle.master.cosimulate`. Returns the same :class:`RideResult` as the co-simulation."""
     from mew.wheel import loaded_wheel
 
     n, dt = time_grid(duration_s, dt)
@@ -114,24 +116,30 @@ def simulate_monolithic(car: QuarterCar, params: WheelParams, road: RoadProfile,
     A, B, C, D = quarter_car_state_space(car, ss)
     t = np.arange(n + 1) * dt
     r = road_inputs(road, speed_kmh * KMH, t, x0_m=x0_m)
-    R = np.column_stack([r.z, r.z_dot, r.z_ddot])
+    if road_hold == "cubic":
+        acc, jerk = step_cubics(r.z, r.z_dot, dt)
+    elif road_hold == "quadratic":
+        acc, jerk = r.z_ddot, np.zeros(n + 1)
+    else:
+        raise MewInputError(f"unknown road hold {road_hold!r}; valid: cubic, quadratic", where="road_hold")
+    R = np.column_stack([r.z, r.z_dot, acc])
     N = A.shape[0]
     # the road inside a step as the wheel FMU feels it (fmu_src.wheel_pair, road chain): z + zeta,
-    # z' + zeta_v with zeta' = z' + zeta_v, zeta_v' = z'', restarted at 0 every step
-    M = np.zeros((N + 5, N + 5))
-    M[:N, :N] = A * dt
-    M[:N, N] = B[:, 0] * dt
-    M[:N, N + 1] = B[:, 1] * dt
-    M[N, N + 1] = dt
-    M[:N, N + 2:] = B * dt
-    M[N, N + 3] = dt
-    M[N + 1, N + 4] = dt
-    E = expm(M)
-    Ad, Bd = E[:N, :N], E[:N, N + 2:]
+    # z' + zeta_v, z'' + zeta_a with zeta' = z' + zeta_v, zeta_v' = z'' + zeta_a, zeta_a' = z_dddot,
+    # restarted at 0 every step; augmented state [x; zeta; zeta_v; zeta_a; z; z'; z''; z_dddot]
+    M = np.zeros((N + 7, N + 7))
+    M[:N, :N] = A
+    M[:N, N:N + 3] = B  # the chain's part of the road seen
+    M[:N, N + 3:N + 6] = B  # the held inputs' part
+    M[N, N + 1] = M[N, N + 4] = 1.0
+    M[N + 1, N + 2] = M[N + 1, N + 5] = 1.0
+    M[N + 2, N + 6] = 1.0
+    E = expm(M * dt)
+    Ad, Bd = E[:N, :N], E[:N, N + 3:]
     X = np.empty((n + 1, N))
     x = np.zeros(N)
     X[0] = x
-    BdR = R[:-1] @ Bd.T
+    BdR = np.column_stack([R, jerk])[:-1] @ Bd.T
     for k in range(n):
         x = Ad @ x + BdR[k]
         X[k + 1] = x
@@ -144,7 +152,7 @@ def simulate_monolithic(car: QuarterCar, params: WheelParams, road: RoadProfile,
         hub_v=out["hub_v"], hub_a=out["hub_a"], contact_force=cf, contact_lost=cf < 0, travel=out["travel"],
         f_susp=car.static_suspension_force() - out["strut_force"], road_z=r.z,
         w=np.column_stack([out[f"w_{a}"] for a in (0, 90, 180, 270)]), load_n=load, dt=dt,
-        info={"method": "monolithic", "speed_kmh": float(speed_kmh), "n_states": N},
+        info={"method": "monolithic", "speed_kmh": float(speed_kmh), "n_states": N, "road_hold": road_hold},
     )
 
 

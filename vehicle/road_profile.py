@@ -22,7 +22,7 @@ from scipy.interpolate import Akima1DInterpolator, CubicSpline
 
 from mew.errors import MewInputError
 
-__all__ = ["RoadInputs", "RoadProfile", "road_inputs"]
+__all__ = ["RoadInputs", "RoadProfile", "road_inputs", "step_cubics"]
 
 _INTERPOLATIONS = ("cubic", "makima")
 
@@ -220,3 +220,35 @@ def road_inputs(profile: RoadProfile, speed_mps: float, t: np.ndarray, x0_m: flo
     z_ddot = v * v * profile._interp(xq, 2)
     return RoadInputs(x=x, z=z, z_dot=z_dot, z_ddot=z_ddot)
 
+
+
+def step_cubics(z: np.ndarray, z_dot: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """The road the wheel feels inside each communication step: the cubic Hermite piece through the road's
+    height and velocity at both ends of the step, as its second and third derivative at the step start.
+
+    ``z`` [m], ``z_dot`` [m/s]: the road at the ``n + 1`` communication points ``t_k = k dt`` (``dt`` [s]).
+    Over step k the wheel feels ``p(s) = z_k + z'_k s + a_k s^2/2 + j_k s^3/6`` (the FMU's road chain,
+    ``fmu_src.wheel_pair``) with ``p(dt) = z_{k+1}`` and ``p'(dt) = z'_{k+1}``: with
+    ``D0 = z_{k+1} - z_k - z'_k dt`` and ``D1 = z'_{k+1} - z'_k``,
+
+        j_k = (6 D1 dt - 12 D0) / dt^3,     a_k = D1 / dt - j_k dt / 2.
+
+    So the felt road is continuous in height and velocity from step to step (no jump for the tread spring
+    at a restart), exact at every communication point, and equal to the road wherever it is one cubic over
+    the step (error O(dt^4) on a smooth road). Returns ``(a, j)`` [m/s^2, m/s^3], each of ``n + 1``
+    values; the last pair is the end of the last piece (``a_n = a_{n-1} + j_{n-1} dt``, ``j_n = j_{n-1}``),
+    for outputs read at the final instant.
+    """
+    z = np.asarray(z, dtype=float)
+    zd = np.asarray(z_dot, dtype=float)
+    if z.shape != zd.shape or z.ndim != 1 or z.size < 2:
+        raise MewInputError(f"z {z.shape} and z_dot {zd.shape} must be equal 1-D arrays of >= 2 samples",
+                            where="step_cubics")
+    h = _non_negative("dt", dt)
+    if h <= 0:
+        raise MewInputError("must be > 0", where="dt")
+    d0 = z[1:] - z[:-1] - zd[:-1] * h
+    d1 = zd[1:] - zd[:-1]
+    j = (6.0 * d1 * h - 12.0 * d0) / h**3
+    a = d1 / h - 0.5 * j * h
+    return np.append(a, a[-1] + j[-1] * h), np.append(j, j[-1])

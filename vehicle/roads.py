@@ -30,7 +30,7 @@ from vehicle.iso8608 import (
     road_psd,
 )
 from vehicle.road_events import bump, cleat, pothole, read_road_csv
-from vehicle.road_profile import RoadInputs, RoadProfile, road_inputs
+from vehicle.road_profile import RoadInputs, RoadProfile, road_inputs, step_cubics
 
 __all__ = [
     "ISO8608_BAND",
@@ -51,5 +51,6 @@ __all__ = [
     "pothole",
     "read_road_csv",
     "road_inputs",
+    "step_cubics",
     "road_psd",
 ]

@@ -2,8 +2,9 @@
 
 The master (:mod:`vehicle.master`) talks to the wheel only through :class:`WheelSlave`:
 
-* ``set_inputs(f_susp, z_road, z_road_dot, z_road_ddot)``: the inputs of the next step, held
-  constant over it (zero-order hold);
+* ``set_inputs(f_susp, z_road, z_road_dot, z_road_ddot, z_road_dddot=0, f_susp_dot=0)``: the inputs of
+  the next step at its start; over the step the wheel feels the cubic road
+  ``z + z' s + z'' s^2/2 + z_dddot s^3/6`` and the force ``F_susp + F_susp_dot s`` they describe;
 * ``do_step(t, dt)``: advance from ``t`` to ``t + dt`` [s]; a rejected step raises :class:`StepRejected`;
 * ``outputs()``: the outputs at the current time as a float array in the order of :data:`OUTPUTS`.
 
@@ -55,6 +56,10 @@ OUTPUTS: tuple[str, ...] = (
 )
 #: Names of the wheel's inputs in the order :meth:`WheelSlave.set_inputs` takes them.
 INPUTS: tuple[str, ...] = ("F_susp", "z_road", "z_road_dot", "z_road_ddot")
+#: The optional input derivatives, after :data:`INPUTS` (:meth:`WheelSlave.set_inputs` keywords): the road's
+#: third derivative [m/s^3] and the rate of F_susp [N/s] (inside a step the wheel feels the cubic road and
+#: the linear force they describe; ``fmu_src.wheel_pair``). An FMU without them ignores them.
+INPUT_DERIVATIVES: tuple[str, ...] = ("z_road_dddot", "F_susp_dot")
 I_HUB_Z, I_HUB_V, I_HUB_A, I_CONTACT, I_LOST = 0, 1, 2, 3, 4
 
 
@@ -74,8 +79,9 @@ class WheelSlave(Protocol):
     hub_mass: float
     ring_mass: float
 
-    def set_inputs(self, f_susp: float, z_road: float, z_road_dot: float, z_road_ddot: float) -> None:
-        """Inputs for the next step [N, m, m/s, m/s^2], held constant over it."""
+    def set_inputs(self, f_susp: float, z_road: float, z_road_dot: float, z_road_ddot: float,
+                   z_road_dddot: float = 0.0, f_susp_dot: float = 0.0) -> None:
+        """Inputs for the next step [N, m, m/s, m/s^2, m/s^3, N/s] at its start (module docstring)."""
 
     def do_step(self, t: float, dt: float) -> None:
         """Advance from ``t`` to ``t + dt`` [s]; raise :class:`StepRejected` if refused."""
@@ -119,36 +125,42 @@ class StateSpaceWheel:
         order += [names.index(n) for n in OUTPUTS[5:]]
         A, B = np.asarray(ss.A, dtype=float), np.asarray(ss.B, dtype=float)
         C, D = np.asarray(ss.C, dtype=float)[order], np.asarray(ss.D, dtype=float)[order]
-        # the road chain of the wheel FMU (fmu_src.wheel_pair): states zeta, zeta_v after the wheel's,
-        # the road felt inside a step z + zeta, z' + zeta_v with zeta' = z' + zeta_v, zeta_v' = z''
+        # the road and force chains of the wheel FMU (fmu_src.wheel_pair): states zeta, zeta_v, zeta_a, phi_F
+        # after the wheel's; inside a step the wheel feels z + zeta, z' + zeta_v, z'' + zeta_a and the
+        # upward force perturbation u_0 - phi_F, with zeta' = z' + zeta_v, zeta_v' = z'' + zeta_a,
+        # zeta_a' = z_dddot and phi_F' = F_susp_dot; u = [f_static - F_susp, z, z', z'', z_dddot, F_susp_dot]
         nw = A.shape[0]
-        self._A = np.zeros((nw + 2, nw + 2))
+        self._A = np.zeros((nw + 4, nw + 4))
         self._A[:nw, :nw] = A
-        self._A[:nw, nw] = B[:, 1]
-        self._A[:nw, nw + 1] = B[:, 2]
-        self._A[nw, nw + 1] = 1.0
-        self._B = np.zeros((nw + 2, 4))
-        self._B[:nw] = B
-        self._B[nw, 2] = 1.0
-        self._B[nw + 1, 3] = 1.0
-        self._C = np.hstack([C, D[:, 1:3]])
-        self._D = D
-        self._road = slice(nw, nw + 2)
-        self.n_states = nw + 2
+        self._A[:nw, nw:nw + 3] = B[:, 1:4]
+        self._A[:nw, nw + 3] = -B[:, 0]
+        self._A[nw, nw + 1] = self._A[nw + 1, nw + 2] = 1.0
+        self._B = np.zeros((nw + 4, 6))
+        self._B[:nw, :4] = B
+        self._B[nw, 2] = self._B[nw + 1, 3] = self._B[nw + 2, 4] = self._B[nw + 3, 5] = 1.0
+        self._C = np.hstack([C, D[:, 1:4], -D[:, :1]])
+        self._D = np.hstack([D, np.zeros((D.shape[0], 2))])
+        self._road = slice(nw, nw + 3)
+        self._force = nw + 3
+        self.n_states = nw + 4
         self._x = np.zeros(self.n_states)
-        self._u = np.zeros(4)
+        self._u = np.zeros(6)
         self._f_static = static_suspension_force(self.load_n, self.hub_mass, self.ring_mass)
         self._cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self._y = self._update_outputs(self._x, self._u)
         self._fresh = True
 
-    def set_inputs(self, f_susp: float, z_road: float, z_road_dot: float, z_road_ddot: float) -> None:
+    def set_inputs(self, f_susp: float, z_road: float, z_road_dot: float, z_road_ddot: float,
+                   z_road_dddot: float = 0.0, f_susp_dot: float = 0.0) -> None:
         """Inputs of the next step (see module docstring); F_susp converted to the upward perturbation."""
         self._u[0] = self._f_static - f_susp
         self._u[1] = z_road
         self._u[2] = z_road_dot
         self._u[3] = z_road_ddot
-        self._x[self._road] = 0.0  # the road chain restarts from the road just set
+        self._u[4] = z_road_dddot
+        self._u[5] = f_susp_dot
+        self._x[self._road] = 0.0  # the road and force chains restart from the values just set
+        self._x[self._force] = 0.0
         self._fresh = False
 
     def _discrete(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -363,8 +375,10 @@ class FmuWheel(_FmuInstance):
             self._get_real = fmu.fmi2GetReal
             self._get_bool = fmu.fmi2GetBoolean
             real_out = [n for n in OUTPUTS if n != "contact_lost"]
-            self._in_vr = (ctypes.c_uint * 4)(*[vr[n] for n in INPUTS])
-            self._in_val = (ctypes.c_double * 4)()
+            ins = list(INPUTS) + [n for n in INPUT_DERIVATIVES if n in vr]  # an older FMU lacks them
+            self._n_in = len(ins)
+            self._in_vr = (ctypes.c_uint * len(ins))(*[vr[n] for n in ins])
+            self._in_val = (ctypes.c_double * len(ins))()
             self._out_vr = (ctypes.c_uint * len(real_out))(*[vr[n] for n in real_out])
             self._out_val = (ctypes.c_double * len(real_out))()
             self._lost_vr = (ctypes.c_uint * 1)(vr["contact_lost"])
@@ -376,14 +390,19 @@ class FmuWheel(_FmuInstance):
             self.close()
             raise
 
-    def set_inputs(self, f_susp: float, z_road: float, z_road_dot: float, z_road_ddot: float) -> None:
-        """Write F_susp [N, down +, total], z_road [m], z_road_dot [m/s], z_road_ddot [m/s^2]."""
+    def set_inputs(self, f_susp: float, z_road: float, z_road_dot: float, z_road_ddot: float,
+                   z_road_dddot: float = 0.0, f_susp_dot: float = 0.0) -> None:
+        """Write F_susp [N, down +, total], z_road [m], z_road_dot [m/s], z_road_ddot [m/s^2] and, if the
+        FMU has them, z_road_dddot [m/s^3] and F_susp_dot [N/s]."""
         v = self._in_val
         v[0] = f_susp
         v[1] = z_road
         v[2] = z_road_dot
         v[3] = z_road_ddot
-        self._set_real(self._comp, self._in_vr, 4, v)
+        if self._n_in > 4:
+            v[4] = z_road_dddot
+            v[5] = f_susp_dot
+        self._set_real(self._comp, self._in_vr, self._n_in, v)
 
     def do_step(self, t: float, dt: float) -> None:
         """``fmi2DoStep(t, dt)``; fmi2Discard or worse raises :class:`StepRejected` with the FMU's log."""
@@ -527,7 +546,9 @@ class NativeWheel(_FmuInstance):
         def vrs(names: Sequence[str]) -> ctypes.Array:
             return (ctypes.c_uint * len(names))(*[V[n].valueReference for n in names])
 
-        self._in_vr, self._in = vrs(INPUTS), (ctypes.c_double * 4)()
+        ins = list(INPUTS) + [n for n in INPUT_DERIVATIVES if n in V]  # an older build lacks them
+        self._in_vr, self._in = vrs(ins), (ctypes.c_double * len(ins))()
+        self._n_in = ctypes.c_size_t(len(ins))
         # outputs straight into the master's layout: [hub_z, hub_v, hub_a, contact_force | lost | w...]
         self._vr_a, self._vr_b = vrs(OUTPUTS[:I_LOST]), vrs(OUTPUTS[I_LOST + 1:])
         self._na, self._nb = ctypes.c_size_t(I_LOST), ctypes.c_size_t(len(OUTPUTS) - I_LOST - 1)
@@ -546,11 +567,15 @@ class NativeWheel(_FmuInstance):
         fmu = native_wheel_fmu(hinges, load_n, speed_kmh, build_dir=build_dir, **params)
         return cls(fmu, float(paper_wheel(int(hinges)).ring_mass), instance_name=instance_name)
 
-    def set_inputs(self, f_susp: float, z_road: float, z_road_dot: float, z_road_ddot: float) -> None:
-        """Write F_susp [N, down +, total], z_road [m], z_road_dot [m/s], z_road_ddot [m/s^2]."""
+    def set_inputs(self, f_susp: float, z_road: float, z_road_dot: float, z_road_ddot: float,
+                   z_road_dddot: float = 0.0, f_susp_dot: float = 0.0) -> None:
+        """Write F_susp [N, down +, total], z_road [m], z_road_dot [m/s], z_road_ddot [m/s^2], z_road_dddot
+        [m/s^3], F_susp_dot [N/s] (the last two only if the build has them)."""
         v = self._in
         v[0], v[1], v[2], v[3] = f_susp, z_road, z_road_dot, z_road_ddot
-        self._set(self._c, self._in_vr, self._four, v)
+        if self._n_in.value > 4:
+            v[4], v[5] = z_road_dddot, f_susp_dot
+        self._set(self._c, self._in_vr, self._n_in, v)
 
     def do_step(self, t: float, dt: float) -> None:
         """``fmi2DoStep(t, dt)``; any status but fmi2OK raises :class:`StepRejected`."""

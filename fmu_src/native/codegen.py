@@ -27,6 +27,7 @@ import numpy as np
 
 from fmu_src.native.modal import ModalForm, modal_form
 from fmu_src.wheel_model import (
+    INPUT_DERIVATIVES,
     INPUTS,
     OUTPUTS,
     WHEEL_VARIABLES,
@@ -88,6 +89,7 @@ class NativeModel:
     road_reset: list = field(default_factory=list)  # per mode (W[rs, :], Winv[:, rs]) of the road chain states
     bilateral: bool = False   # one model twice (mode 1: contact force < 0, contact_lost), else contact/flight
     discard_on_loss: bool = False  # bilateral: a step in which the contact force reaches 0 is a Discard
+    road_groups: list = field(default_factory=lambda: [2, 0])  # chain states restarted by the road, by F_susp
     variables: list[NativeVariable] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
     token: str = ""
@@ -112,13 +114,20 @@ def native_model(params: Mapping[str, float | int | bool]) -> NativeModel:
     from fmu_src.wheel_pair import wheel_pair
 
     wp = wheel_pair(params, (lw, fw, p))
-    n_states, nu = wp.n_states, len(INPUTS)
+    n_states = wp.n_states
+    # the pair's u = [F_susp, z, zd, zdd, 1, zddd, F_susp_dot]: the C inputs are the table's (INPUTS, then
+    # INPUT_DERIVATIVES, the order of native_variables), the constant column 4 becomes b0, y0, g0
+    iu = [0, 1, 2, 3] + list(range(5, wp.pair.m))
+    nu = len(iu)
+    if nu != len(INPUTS) + len(INPUT_DERIVATIVES):  # pragma: no cover - the pair and the table go together
+        raise ValueError(f"the switched pair has {wp.pair.m} inputs, the table {len(INPUTS) + len(INPUT_DERIVATIVES)} + 1")
+    cu, c1 = [n_states + j for j in iu], n_states + 4
     mods = []
     for k, mode in enumerate(wp.pair.modes):
         Y = wp.Y[k]
         G = np.asarray(mode.guard, dtype=float)
-        mods.append(_modal(mode.A, mode.B[:, :nu], mode.B[:, nu], Y[:, :n_states], Y[:, n_states:n_states + nu],
-                           Y[:, n_states + nu], G[:n_states], G[n_states:n_states + nu], G[n_states + nu]))
+        mods.append(_modal(mode.A, mode.B[:, iu], mode.B[:, 4], Y[:, :n_states], Y[:, cu], Y[:, c1],
+                           G[:n_states], G[cu], G[c1]))
     contact, flight = mods
     resets = []
     for k, mode in enumerate(wp.pair.modes):  # exit reset of mode k: x <- R [x; u; 1], into mode 1 - k
@@ -130,9 +139,10 @@ def native_model(params: Mapping[str, float | int | bool]) -> NativeModel:
             # stored exactly (Wi @ W would be I up to 1e-16 and cost an N x N product per sign change)
             resets.append((np.eye(len(Wi)), np.zeros((len(Wi), nu)), np.zeros(len(Wi))))
             continue
-        resets.append((Wi @ R[:, :n_states] @ W, Wi @ R[:, n_states:n_states + nu], Wi @ R[:, n_states + nu]))
-    # road chain restart when a road input is set: x[rs] := 0, i.e. w <- w - Winv[:, rs] (W[rs, :] w) per mode
-    rs = list(wp.road_states)
+        resets.append((Wi @ R[:, :n_states] @ W, Wi @ R[:, cu], Wi @ R[:, c1]))
+    # chain restart when a road input (road chain) or F_susp (force chain) is set: x[rs] := 0, i.e.
+    # w <- w - Winv[:, rs] (W[rs, :] w) per mode, over the chain states whose group was set (MEW_RS_GROUP)
+    rs = list(wp.road_states) + list(wp.force_states)
     road_reset = [(m.form.W[rs, :], m.form.Winv[:, rs]) for m in mods]
     w0 = contact.form.Winv @ wp.x0
     guard_tol = float(wp.pair.guard_tol)
@@ -140,7 +150,8 @@ def native_model(params: Mapping[str, float | int | bool]) -> NativeModel:
     discard_on_loss = bool(params.get("discard_on_contact_loss", False))
     nm = NativeModel(params=params, contact=contact, flight=flight, resets=resets, w0=w0, f_static=f_static,
                      n_states=n_states, guard_tol=guard_tol, notes=list(lw.notes), road_reset=road_reset,
-                     bilateral=bilateral, discard_on_loss=discard_on_loss)
+                     bilateral=bilateral, discard_on_loss=discard_on_loss,
+                     road_groups=[len(wp.road_states), len(wp.force_states)])
     nm.variables = native_variables(params, f_static)
     nm.token = "{" + _token(nm) + "}"
     return nm
@@ -190,7 +201,7 @@ def native_variables(params: Mapping[str, float | int | bool], f_static: float) 
             add(s, kind, "local", "constant", value, unit, display, s.min, s.max,
                 "Build parameter (constant of this FMU): " + desc)
     for s in WHEEL_VARIABLES:
-        if s.causality == "input":
+        if s.causality == "input" and s.name not in INPUT_DERIVATIVES:
             start = round(f_static, 9) if s.name == "F_susp" else float(s.start)
             desc = s.description + (f"; static value for this build {f_static:.6f} N" if s.name == "F_susp" else "")
             add(s, K_INPUT, "input", "continuous", start, s.unit, None, s.min, s.max, desc)
@@ -206,6 +217,9 @@ def native_variables(params: Mapping[str, float | int | bool], f_static: float) 
     add(fs, K_CONST_REAL, "local", "constant", float(f_static), "N", None, -math.inf, math.inf,
         "Static suspension force for this build: F_susp at rest in static equilibrium (load_n minus the wheel's "
         "weight, hub + ring), N")
+    for s in WHEEL_VARIABLES:  # appended inputs: the value references above stay as they were
+        if s.causality == "input" and s.name in INPUT_DERIVATIVES:
+            add(s, K_INPUT, "input", "continuous", float(s.start), s.unit, None, s.min, s.max, s.description)
     return out
 
 
@@ -281,6 +295,11 @@ def model_header(nm: NativeModel, *, empty: bool = False) -> str:
     outputs = [v for v in nm.variables if v.kind == K_OUT_REAL]
     consts = {kind: [v for v in nm.variables if v.kind == kind] for kind in (K_CONST_REAL, K_CONST_INT, K_CONST_BOOL)}
     nvr = max(v.vr for v in nm.variables) + 1
+    u_names = [v.name for v in inputs]
+    road_mask = sum(1 << u_names.index(nme) for nme in ("z_road", "z_road_dot", "z_road_ddot", "z_road_dddot"))
+    # per chain state: the inputs whose setting restarts it (road states: the road inputs; force: F_susp)
+    n_road, n_force = nm.road_groups
+    rs_group = [road_mask] * n_road + [1 << u_names.index("F_susp")] * n_force
     vr_kind = [K_TIME] + [0] * (nvr - 1)
     vr_index = [0] * nvr
     vr_name = ["time"] + ["?"] * (nvr - 1)
@@ -293,7 +312,7 @@ def model_header(nm: NativeModel, *, empty: bool = False) -> str:
         f"#define MEW_N {n}\n#define MEW_NU {len(inputs)}\n#define MEW_NY {len(outputs)}\n#define MEW_KMAX {kmax}\n",
         f"#define MEW_HAS_FLIGHT {0 if nm.bilateral else 1}\n#define MEW_BILATERAL {int(nm.bilateral)}\n",
         f"#define MEW_DISCARD_ON_LOSS {int(nm.discard_on_loss)}\n#define MEW_NRS {len(nm.road_reset[0][0])}\n",
-        f"#define MEW_RS_INPUT_MASK {sum(1 << INPUTS.index(nme) for nme in ('z_road', 'z_road_dot', 'z_road_ddot'))}\n",
+        f"#define MEW_RS_INPUT_MASK {road_mask}\n#define MEW_FS_INPUT_MASK {1 << u_names.index('F_susp')}\n",
         f"#define MEW_GUARD_TOL {nm.guard_tol!r}\n",
         f"#define MEW_RESET_IDENTITY {int(all(_is_identity(*r) for r in nm.resets))}\n",
         f"#define MEW_Y_CONTACT_FORCE {OUTPUTS.index('contact_force')}\n#define MEW_NVR {nvr}\n",
@@ -315,6 +334,7 @@ def model_header(nm: NativeModel, *, empty: bool = False) -> str:
     lines.append("static const double *const MEW_TT0[2] = {MEW_T00, MEW_T01};\n")
     lines.append("static const double *const MEW_RSW[2] = {MEW_RSW0, MEW_RSW1};\n")
     lines.append("static const double *const MEW_RSI[2] = {MEW_RSI0, MEW_RSI1};\n")
+    lines.append(_arr("MEW_RS_GROUP", rs_group, "int"))
     lines += [
         _arr("MEW_W0", nm.w0),
         _arr("MEW_VR_KIND", vr_kind, "int"), _arr("MEW_VR_INDEX", vr_index, "int"), _strs("MEW_VR_NAME", vr_name),

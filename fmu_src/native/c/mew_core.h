@@ -8,8 +8,10 @@
  *   complex pair  zeta(t) = zeq + exp(mu t) (zeta0 - zeq),  zeta = a + i b
  *   cluster       [w; 1](t) = expm([[S, f], [0, 0]] t) [w0; 1]   (Jordan blocks at s = 0: the free hub,
  *                 the released tread's held compression, the road chain zeta, zeta_v)
- * The road chain (fmu_src/wheel_pair.py): inside a step the road advances as z + z' s + z'' s^2 / 2 with
- * the held inputs (states zeta, zeta_v); both are zeroed whenever a road input is set (mew_set_real).
+ * The road and force chains (fmu_src/wheel_pair.py): inside a step the road advances as the cubic
+ * z + z' s + z'' s^2/2 + z3 s^3/6 (z3 = z_road_dddot) of the held inputs (states zeta, zeta_v, zeta_a), the suspension force
+ * as F_susp + F_susp_dot s (state phi_F); a chain state is zeroed whenever an input of its group is set
+ * (MEW_RS_GROUP: the road inputs, or F_susp; mew_set_real).
  * so any step size is exact.  Contact events (take-off when the contact force falls to zero,
  * touch-down when the tread compression reaches zero) are located inside the step on this exact
  * solution (bound test, sampling, then a bracketing root finder), the model is switched there and the
@@ -259,13 +261,15 @@ static void mew_reset(int mode, const double *u, double *w) {
     memcpy(w, w1, sizeof w1);
 }
 
-/* road chain restart in model `mode`: x[rs] := 0, w <- w - RSI (RSW w) (modal coordinates of the model) */
-static void mew_road_restart(int mode, double *w) {
+/* chain restart in model `mode` after the inputs `set` (bit j: input j) were set: x[rs] := 0 for the chain
+ * states rs whose group (MEW_RS_GROUP) was set, w <- w - RSI (RSW w) (modal coordinates of the model) */
+static void mew_road_restart(int mode, double *w, int set) {
     const double *RW = MEW_RSW[mode], *RI = MEW_RSI[mode];
     double a[MEW_NRS > 0 ? MEW_NRS : 1];
     for (int r = 0; r < MEW_NRS; ++r) {
         double acc = 0.0;
-        for (int j = 0; j < MEW_N; ++j) acc += RW[r * MEW_N + j] * w[j];
+        if (MEW_RS_GROUP[r] & set)
+            for (int j = 0; j < MEW_N; ++j) acc += RW[r * MEW_N + j] * w[j];
         a[r] = acc;
     }
     for (int i = 0; i < MEW_N; ++i)
@@ -734,14 +738,15 @@ static int mew_set_real(mew_inst_t *c, const unsigned int *vr, size_t n, const d
             return mew_fail(c, m);
         }
     }
-    int road = 0;
+    int set = 0;
     for (size_t i = 0; i < n; ++i) {
         int j = MEW_VR_INDEX[vr[i]];
         c->d.u[j] = v[i];
-        road |= (MEW_RS_INPUT_MASK >> j) & 1;
+        set |= 1 << j;
     }
 #ifndef MEW_EMPTY
-    if (road) mew_road_restart(c->d.mode, c->d.w); /* new road data: the road chain restarts from it */
+    /* new road data / a new F_susp: the road / force chain restarts from it */
+    if (set & (MEW_RS_INPUT_MASK | MEW_FS_INPUT_MASK)) mew_road_restart(c->d.mode, c->d.w, set);
     c->y_stale = 1; /* outputs with feedthrough are recomputed on the next get */
 #endif
     return MEW_OK;
