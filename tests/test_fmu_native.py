@@ -167,7 +167,7 @@ def contact_reference(params: dict, tab: np.ndarray) -> np.ndarray:
 
     wp = wheel_pair(params)
     mode, rs = wp.pair.modes[0], list(wp.road_states)
-    assert len(rs) == 2  # the road chain is there
+    assert len(rs) == 3  # the road chain is there (zeta, zeta_v, zeta_a)
     n, m = mode.B.shape
     aug = np.zeros((n + m, n + m))
     aug[:n, :n], aug[:n, n:] = mode.A * H, mode.B * H
@@ -175,10 +175,11 @@ def contact_reference(params: dict, tab: np.ndarray) -> np.ndarray:
     Ad, Bd = E[:n, :n], E[:n, n:]
     Y = wp.Y[0].astype(np.longdouble)
     x = wp.x0.astype(np.longdouble)
+    tail = np.zeros(m - 5)  # the input derivatives z_road_dddot, F_susp_dot: 0 (not set by this test)
     u0 = np.r_[tab[0, 1], 0.0, 0.0, 0.0].astype(np.longdouble)  # the start values, read before any set
-    out = [Y @ np.r_[x, u0, 1.0]]
+    out = [Y @ np.r_[x, u0, 1.0, tail]]
     for k in range(len(tab) - 1):
-        u = np.r_[tab[k, 1:], 1.0].astype(np.longdouble)
+        u = np.r_[tab[k, 1:], 1.0, tail].astype(np.longdouble)
         x[rs] = 0.0  # the road inputs were set
         x = Ad @ x + Bd @ u
         out.append(Y @ np.r_[x, u])
@@ -216,15 +217,19 @@ class SwitchedReference:
         self.x = self.wp.x0.copy()
         self.mode, self.armed, self.events, self.K = 0, True, [], K
 
+    def _u(self, u):
+        """The pair's input: the 4 table inputs, the constant 1, the input derivatives (0 here)."""
+        return np.r_[u, 1.0, np.zeros(self.wp.pair.m - 5)]
+
     def _z(self, x, u):
-        return np.concatenate([x, u, [1.0]])
+        return np.concatenate([x, self._u(u)])
 
     def _g(self, mode, x, u) -> float:
         return float(self.modes[mode].guard @ self._z(x, u))
 
     def _aug(self, mode, u, tau):
         md = self.modes[mode]
-        b = md.B @ np.r_[u, 1.0]
+        b = md.B @ self._u(u)
         n = len(b)
         M = np.zeros((n + 1, n + 1))
         M[:n, :n], M[:n, n] = md.A * tau, b * tau
@@ -255,7 +260,7 @@ class SwitchedReference:
             x = self._switch(x, u)
             mode = self.mode
             self.mode, self.armed = keep
-        return self.wp.outputs(mode, x, np.r_[u, 1.0])
+        return self.wp.outputs(mode, x, self._u(u))
 
     def set_road(self) -> None:
         """A road input was set: the road chain restarts from it."""

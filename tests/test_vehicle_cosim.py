@@ -41,9 +41,9 @@ def _rel_rms(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.sqrt(np.mean((a - b) ** 2)) / np.sqrt(np.mean(b**2)))
 
 
-def _errors(dt: float) -> float:
+def _errors(dt: float, coupling: str = "linear") -> float:
     p, load, ss, road = _setup()
-    cs = cosimulate(CAR, StateSpaceWheel(p, load, SPEED), road, SPEED, DURATION, dt)
+    cs = cosimulate(CAR, StateSpaceWheel(p, load, SPEED), road, SPEED, DURATION, dt, coupling=coupling)
     mono = simulate_monolithic(CAR, p, road, SPEED, DURATION, dt, wheel_ss=ss)
     assert cs.t.shape == mono.t.shape
     return _rel_rms(cs.body_a, mono.body_a)
@@ -60,19 +60,24 @@ def test_static_equilibrium_stays_put() -> None:
 
 
 def test_cosim_matches_monolithic_within_1pct_at_1ms() -> None:
-    # Spec: 1 % RMS of body acceleration at the default step. Measured ~0.6 %: the margin covers
-    # other seeds/hinge counts (the error is the first-order coupling lag, ~ omega dt of the
-    # strut's relative motion).
+    # Spec: 1 % RMS of body acceleration at the default step. Measured 0.057 % with the linear coupling
+    # (0.48 % with the held force): the margin covers other seeds/hinge counts.
     assert _errors(1e-3) < 0.01
 
 
-def test_cosim_error_falls_about_linearly_with_step() -> None:
-    # explicit first-order coupling: halving the step halves the error once omega dt is small for the
-    # wheel-hop (~30 Hz: omega dt = 0.2 at 1 ms); measured slopes 1.10 (1 -> 0.5 ms) and 1.03
-    # (0.5 -> 0.25 ms); at 4 ms (omega dt ~ 0.75) the error is super-linear (slope 1.7), not asymptotic yet
-    e = [_errors(dt) for dt in (1e-3, 5e-4, 2.5e-4)]
+@pytest.mark.parametrize("coupling, order, e_1ms", [("hold", 1.0, 0.01), ("linear", 2.0, 1e-3)])
+def test_cosim_error_falls_with_the_order_of_the_coupling(coupling: str, order: float, e_1ms: float) -> None:
+    # the monolithic reference feels the same road inside a step, so only the coupling error is left.
+    # "hold" (F_susp of the step's start, the former coupling; this test asserted its slope ~1 before the
+    # linear coupling became the default): first order, measured slopes 1.01, 1.01 and 0.48 % at 1 ms;
+    # "linear" (F_susp extrapolated from its last two samples, vehicle.master): the force error over a
+    # step is s (s + dt) F''/2, so second order, measured slopes 2.02, 2.01 and 0.057 % at 1 ms (wheel hop
+    # ~30 Hz: omega dt = 0.2 at 1 ms, asymptotic already). Bounds: +-0.25 on the slope (a first-order
+    # coupling cannot pass the second-order band), the 1 ms error within 2x of the measured one.
+    e = [_errors(dt, coupling) for dt in (1e-3, 5e-4, 2.5e-4)]
     slopes = np.diff(np.log(e)) / np.log(0.5)
-    assert np.all(slopes > 0.8) and np.all(slopes < 1.3), (e, slopes)
+    assert np.all(np.abs(slopes - order) < 0.25), (e, slopes)
+    assert e[0] < e_1ms, e
 
 
 def test_bump_transient_agrees() -> None:
