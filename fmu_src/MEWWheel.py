@@ -149,7 +149,7 @@ class MEWWheel(LinearModalSlave):
         # Discard on contact loss a step needs no event search, only the end-of-step sign (advance_sign)
         self._sign_only = bool(getattr(pair, "bilateral", False)) and bool(getattr(pair.pair, "one_model", False))
         # u = [F_susp, z, zd, zdd, 1, zddd, F_susp_dot] (wheel_pair; a pair of 5 inputs takes the first 5)
-        self._u5 = np.zeros(pair.pair.m)
+        self._u5 = np.zeros(getattr(pair.pair, "m", 5))
         self._u5[4] = 1.0  # the constant input that carries the static load
         for note in notes:
             self.log(f"MEWWheel: {note}", Fmi2Status.ok)

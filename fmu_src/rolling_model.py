@@ -395,7 +395,7 @@ def rolling_pair(params, output_names: tuple[str, ...]) -> RollingPair:
     A = np.zeros((nx + 1, nx + 1))
     A[:nx, :nx] = Z[:nx, :nx]
     B = np.zeros((nx + 1, 6))  # the input derivatives (z_road_dddot, F_susp_dot): zero columns here
-    B[:nx] = Z[:nx, nx : nx + 4]
+    B[:nx, :4] = Z[:nx, nx : nx + 4]
     wts = trig_weights(w.psi_nodes.size, ((psi0 if w.omega == 0 else w.omega * ph0) % w.pitch) / w.pitch)
     Yr = np.tensordot(wts, modes[0].Y, axes=1)
     C = np.zeros((len(output_names), nx + 1))

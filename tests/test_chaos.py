@@ -94,11 +94,13 @@ def test_calm_unilateral_cell_is_reproduced_under_1e9_perturbation_and_converges
     ~ 3, with 30x room for the response's gain to a white perturbation; measured 1e-7 over 8 s) and
     their Wk RMS and DLC within 1e-7 relative (measured 8e-9).
 
-    Step: the explicit coupling (strut force held over a step) is first order, y(h) = y + C h + O(h^2),
-    so ||y(1 ms) - y(0.25 ms)|| = 1.5 ||y(1 ms) - y(0.5 ms)|| to leading order; body acceleration, hub
-    height and contact force traces must show it within 10 % (a second-order remainder D h^2 with
-    D h / C up to ~0.4; measured 1.52-1.53; an error that did not shrink with the step, e.g. an event
-    tied to the communication points, gives ~1). The Wk RMS and DLC change from 1 ms to 0.25 ms is
+    Step: the coupling (strut force extrapolated linearly over a step, vehicle.master) and the road (its
+    cubic piece over the step) are second order, y(h) = y + C h^2 + O(h^3), so ||y(1 ms) - y(0.25 ms)|| =
+    (15/16) / (3/4) = 1.25 ||y(1 ms) - y(0.5 ms)|| to leading order; body acceleration, hub height and
+    contact force traces must show it: 1.15-1.42 (measured 1.25, 1.25, 1.34; the former first-order
+    coupling gave 1.52-1.53, the first-order value 1.5 is outside the band; an error that did not shrink
+    with the step, e.g. an event tied to the communication points, gives ~1). This test asserted the
+    first-order 1.35-1.65 before the coupling became second order. The Wk RMS and DLC change from 1 ms to 0.25 ms is
     below 1 % (issue 10; measured 0.12 and 0.30 %)."""
     case = _case(*CALM, 4.0)
     road = case_road(case)
@@ -115,7 +117,7 @@ def test_calm_unilateral_cell_is_reproduced_under_1e9_perturbation_and_converges
     for name in ("body_a", "hub_z", "contact_force"):
         y1, y2, y4 = getattr(base, name)[i0:], getattr(r2, name)[::2][i0:], getattr(r4, name)[::4][i0:]
         ratio = np.linalg.norm(y1 - y4) / np.linalg.norm(y1 - y2)
-        assert 1.35 < ratio < 1.65, (name, ratio)
+        assert 1.15 < ratio < 1.42, (name, ratio)
     for key in ("awk_rms", "dlc"):
         assert abs(m1[key] - m4[key]) < 0.01 * m4[key], key
 

@@ -135,3 +135,34 @@ def test_step_cubics_bad_input() -> None:
         step_cubics(np.zeros(3), np.zeros(3), 0.0)
     with pytest.raises(MewInputError, match="step_cubics"):
         step_cubics(np.zeros(3), np.zeros(2), 1e-3)
+
+
+def test_native_wheel_feels_the_same_cubic_road_and_linear_force(tmp_path) -> None:
+    # the native C FMU (modal form, its own stepping) against the pure-Python wheel on one step with every
+    # chain input set, then a second step with only the road re-set (the force chain carries on): the same
+    # physics, so the outputs agree to the modal form's rounding (measured ~1e-12; bound 1e-9 of each
+    # output's swing); without the new inputs (0) both differ from this by > 1e-4
+    from vehicle.slaves import NativeWheel
+
+    p = paper_wheel(12)
+    py = StateSpaceWheel(p, 3000.0, 0.0, n_modes=12)
+    nat = NativeWheel.for_parameters(12, 3000.0, 0.0, hub_mass=p.hub_mass, n_modes=12, build_dir=tmp_path)
+    try:
+        f0 = py._f_static
+        ys = []
+        for w in (py, nat):
+            w.set_inputs(f0 + F[0], *Z, F[1])
+            w.do_step(0.0, H)
+            y1 = w.outputs()
+            w.set_inputs(f0 + F[0] + F[1] * H, Z[0], Z[1], Z[2], Z[3], F[1])
+            w.do_step(H, H)
+            ys.append((y1, w.outputs()))
+        for a, b in zip(*ys):
+            scale = np.maximum(np.abs(a), 1e-12)
+            assert np.all(np.abs(a - b) <= 1e-9 * scale + 1e-15), (a, b)
+        held = StateSpaceWheel(p, 3000.0, 0.0, n_modes=12)
+        held.set_inputs(f0 + F[0], Z[0], Z[1], Z[2])
+        held.do_step(0.0, H)
+        assert np.max(np.abs(held.outputs()[:2] - ys[1][0][:2]) / np.abs(ys[1][0][:2])) > 1e-4
+    finally:
+        nat.close()

@@ -449,7 +449,8 @@ def native_wheel_fmu(hinges: int, load_n: float, speed_kmh: float = 0.0, *, hub_
     The native FMU has its parameters as build-time constants, so every parameter set (hinge count,
     load, speed, ...: one per ride case) is its own FMU. The cache key is a SHA-256 of the full wheel
     parameter table (the FMU's parameter names; ``speed_kmh`` [km/h] here is converted to the table's
-    m/s) and of the native generator's sources (``fmu_src/native``: a changed code generator or C core
+    m/s) and of the native generator's sources (``fmu_src/native``, and the model it generates from,
+    ``fmu_src/wheel_pair.py``, ``wheel_model.py``, ``switched.py``: a changed model, code generator or C core
     rebuilds); the FMU is ``<build_dir>/<key[:16]>/MEWWheelNative2.fmu``, written through
     :func:`fmu_src.native.build.build_native_fmus` (all or nothing, ``mew/io/safe.py``: the finished zip is
     moved in by an atomic rename, so no other process ever sees a half-built FMU); concurrent processes
@@ -473,7 +474,8 @@ def native_wheel_fmu(hinges: int, load_n: float, speed_kmh: float = 0.0, *, hub_
                   tread_damping=float(tread_damping), discard_on_contact_loss=bool(discard_on_contact_loss))
     h = hashlib.sha256(json.dumps(sorted((k, repr(v)) for k, v in params.items())).encode())
     src = Path(nbuild.__file__).resolve().parent
-    for f in sorted([*src.glob("*.py"), *(src / "c").glob("*")]):
+    model_src = [src.parent / f for f in ("wheel_pair.py", "wheel_model.py", "switched.py")]  # the model it codes
+    for f in sorted([*src.glob("*.py"), *(src / "c").glob("*")]) + model_src:
         h.update(f.name.encode() + f.read_bytes())
     folder = Path(build_dir) if build_dir is not None else _native_build_dir()
     folder = folder / h.hexdigest()[:16]
