@@ -141,6 +141,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--lengths", type=float, nargs="+", default=None,
                     help="section 7's record lengths [s] (default 5 10 20 40; --full adds 80)")
     ap.add_argument("--workers", type=int, default=2, help="processes for section 8's reference runs")
+    ap.add_argument("--long", type=float, default=None, metavar="T",
+                    help="only section 7L: records of T s (full size: 600) on the chaotic and calm cells")
+    ap.add_argument("--runs", type=int, default=20, help="section 7L: perturbed runs per cell and step")
+    ap.add_argument("--cells", default="all", help="section 7L: 'all' or indices into LONG_CELLS, e.g. 0,2")
+    ap.add_argument("--steps", type=float, nargs="+", default=[1e-3, 2.5e-4], help="section 7L: steps [s]")
+    ap.add_argument("--json", type=Path, default=None, help="section 7L: write the runs' metrics here")
     ap.add_argument("--full", action="store_true",
                     help="sections 5-8 at full size (N6 too, 3 seeds, 6 reference cells, records to 80 s, "
                          "step ensembles of 20 x T*, 10 reference seeds of 6 s)")
@@ -153,6 +159,10 @@ def main(argv: list[str] | None = None) -> int:
         fmu = Path(fmu_build.build_wheel_fmu(tmp / "MEWWheel.fmu"))
     wheel_kind = f"wheel FMU {fmu.name}" if fmu else "state-space stand-in (no wheel FMU builder yet)"
 
+    if a.long is not None:
+        cells = LONG_CELLS if a.cells == "all" else tuple(LONG_CELLS[int(i)] for i in a.cells.split(","))
+        long_statistics(a.long, a.runs, a.workers, cells, tuple(a.steps), a.json)
+        return 0
     hinges = 12
     p = paper_wheel(hinges)
     load = CAR.static_load(p.hub_mass, p.ring_mass)
@@ -853,6 +863,100 @@ def blas_section(fmu: Path, quick: bool) -> int:
         rel = abs(a1 - a2) / abs(a1) if a1 else abs(a2)
         print(f"   {k:<20} {a1:>14.9g} {a2:>14.9g}   relative difference {rel:.1e}")
     return 0
+
+
+# --------------------------------------------------------------------------------------------------
+# section 7L: the chaotic cells' statistics on long records, run (not extrapolated)
+# --------------------------------------------------------------------------------------------------
+#: cells of section 7L: two chaotic (section 5) and one calm
+LONG_CELLS = (("passenger_car", "C", 40.0, 18), ("passenger_car", "B", 80.0, 18), ("passenger_car", "B", 20.0, 6))
+#: sub-lengths [s] at which the same records are also evaluated (the SD against the record length)
+LONG_SUBLENGTHS = (5.0, 10.0, 20.0, 40.0, 80.0, 150.0, 300.0, 600.0)
+
+
+def _sublengths(T: float) -> list[float]:
+    return sorted({s for s in LONG_SUBLENGTHS if s < T} | {float(T)})
+
+
+def _truncated(r, n: int):
+    """The first ``n + 1`` samples of a RideResult."""
+    from dataclasses import fields, replace
+
+    kw = {f.name: getattr(r, f.name)[: n + 1] for f in fields(r)
+          if isinstance(getattr(r, f.name), np.ndarray) and getattr(r, f.name).shape[:1] == r.t.shape}
+    return replace(r, **kw)
+
+
+def long_run(preset: str, rc: str, v: float, n: int, T: float, dt: float, j: int) -> dict:
+    """Section 7L's worker: one native co-simulation of ``T`` [s] at ``dt`` [s] on the cell's road (seed 1)
+    perturbed by 1e-9 relative (perturbation seed 1000 + j); metrics at every sub-length <= T, and the
+    CPU seconds of the run."""
+    from dataclasses import replace
+
+    from vehicle.chaos import perturbed_road
+    from vehicle.study import case_metrics
+
+    case = study_case(preset, rc, v, n, T)
+    road = perturbed_road(case_road(case), 1e-9, 1000 + j)
+    c0 = time.process_time()
+    r = native_run(case, dt, road)[0]
+    cpu = time.process_time() - c0
+    out = {}
+    for S in _sublengths(T):
+        m = case_metrics(replace(case, dt=dt, duration_s=S), _truncated(r, round(S / dt)))
+        out[repr(S)] = {k: float(m[k]) for k, _ in METRICS}
+    return {"metrics": out, "cpu_s": cpu}
+
+
+def long_statistics(T: float, n_runs: int, workers: int, cells=LONG_CELLS, steps=(1e-3, 2.5e-4),
+                    out_json: Path | None = None) -> dict:
+    """Section 7L: per cell ``n_runs`` records of ``T`` [s] on 1e-9-perturbed roads at each step of ``steps``
+    (native FMU, ``workers`` processes): the spread (SD / mean) at every sub-length, measured on the same
+    records, and the 1 ms against 0.25 ms change of the ensemble means with its 95 % CI (Welch)."""
+    import json
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    jobs = [(c, dt, j) for c in cells for dt in steps for j in range(n_runs)]
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as ex:
+        futs = [ex.submit(long_run, *c, T, dt, j) for c, dt, j in jobs]
+        got = [f.result() for f in futs]
+    wall = time.perf_counter() - t0
+    res: dict = {"T_s": T, "n_runs": n_runs, "wall_s": wall, "workers": workers, "cells": {}}
+    for (c, dt, j), g in zip(jobs, got):
+        cell = res["cells"].setdefault(" ".join(map(str, c)), {})
+        st = cell.setdefault(repr(dt), {"cpu_s": [], "runs": []})
+        st["cpu_s"].append(g["cpu_s"])
+        st["runs"].append(g["metrics"])
+    print(f"\n7L. long records, run (not extrapolated): per cell {n_runs} runs of {T:g} s on the cell's road "
+          f"(seed 1) x (1 + 1e-9 N(0,1)), native FMU at 1 and 0.25 ms (cubic road piece, linear coupling); "
+          f"{wall:.0f} s wall on {workers} processes (machine shared)")
+    for key, cell in res["cells"].items():
+        print(f"   {key} km/h N: spread SD / mean % over the {n_runs} runs, evaluated on the first S seconds "
+              f"(1 s left out)")
+        print(f"   {'S [s]':>7}" + "".join(f"{name + ' 1ms':>15}{name + ' .25ms':>15}" for _, name in METRICS))
+        for S in _sublengths(T):
+            row = f"   {S:>7g}"
+            for k, _ in METRICS:
+                for dt in steps:
+                    x = np.array([r[repr(S)][k] for r in cell[repr(dt)]["runs"]])
+                    row += f"{100 * x.std(ddof=1) / x.mean():>15.3f}"
+            print(row)
+        print(f"   1 ms against 0.25 ms at S = {T:g} s: ensemble means with 95 % CI, change % and its 95 % CI")
+        for k, name in METRICS:
+            a = np.array([r[repr(T)][k] for r in cell[repr(steps[0])]["runs"]])
+            b = np.array([r[repr(T)][k] for r in cell[repr(steps[-1])]["runs"]])
+            (ma, ha), (mb, hb) = _mean_ci(a), _mean_ci(b)
+            d, hd = _diff_ci(a, b)
+            print(f"     {name:<11}{ma:>11.5f} +-{ha:<8.5f}{mb:>11.5f} +-{hb:<8.5f}{d:>+9.3f} % +- {hd:.3f} %")
+        cpu = {dt: float(np.mean(cell[repr(dt)]["cpu_s"])) for dt in steps}
+        print("   CPU per run: " + ", ".join(f"{dt * 1e3:g} ms {c:.1f} s ({T / c:.0f}x real time)" for dt, c in cpu.items()))
+    if out_json is not None:
+        out_json.parent.mkdir(parents=True, exist_ok=True)
+        out_json.write_text(json.dumps(res, indent=1), encoding="utf-8")
+        print(f"   written {out_json}")
+    return res
 
 
 if __name__ == "__main__":
