@@ -65,7 +65,10 @@ typedef struct {           /* closed-form factors of one model over one time spa
 /* The event function over one whole communication step at its K sample instants, per model, as a table
  * (built once per step size): e(t_s) = E0 + row_s[0..N) . v + row_s[N..N+k) . fc with v = (w0 of the
  * cluster, w0 - weq of the other modes) and E0 the event function at the equilibrium, so a sample costs one
- * dot product of N + k instead of advancing all N states and evaluating e (the same numbers up to rounding) */
+ * dot product of N + k instead of advancing all N states and evaluating e (the same numbers up to rounding).
+ * Stored column-major (entry j of sample s at row[j K + s - 1]) so that all K samples are summed at once,
+ * term j after term j in the same order as a row loop (the same numbers to the bit), with K independent
+ * accumulators the compiler vectorises instead of one dependent chain per sample. */
 #define MEW_ETAB_MAX 512
 #define MEW_ETAB_W (MEW_N + (MEW_KMAX > 0 ? MEW_KMAX : 1))
 typedef struct {
@@ -192,7 +195,36 @@ static void mew_factors(const mew_model_t *M, double t, mew_factors_t *F) {
         F->f[k + r + 2 * j] = e * cos(wt);
         F->f[k + r + 2 * j + 1] = e * sin(wt);
     }
-    if (k > 0) { /* expm([[S, I], [0, 0]] t) = [[E, P], [0, I]] */
+    if (k > 0 && M->norm_s * t <= 4.0) {
+        /* E = expm(S t) = sum (S t)^p / p!, P = int_0^t expm(S s) ds = t sum (S t)^p / (p + 1)!, summed until
+         * the term is below 1e-17 of the sum (and at least k terms: the cluster is (nearly) nilpotent, its
+         * eigenvalues below the cluster tolerance, so its series ends after ~k terms).  A k x k product per
+         * term instead of the 2k x 2k scaling-and-squaring expm below: ~15x cheaper, and it is called at
+         * every root-finder iteration of the event search (|S t| <= 4: no cancellation to speak of). */
+        double T[MEW_KMAX * MEW_KMAX], N[MEW_KMAX * MEW_KMAX];
+        for (int i = 0; i < k * k; ++i) {
+            T[i] = (i % (k + 1) == 0) ? 1.0 : 0.0;
+            F->E[i] = T[i];
+            F->P[i] = T[i] * t;
+        }
+        for (int p = 1; p <= 60; ++p) {
+            double tmax = 0.0, emax = 0.0, c = t / p, cp = t / (p + 1);
+            for (int i = 0; i < k; ++i)
+                for (int j = 0; j < k; ++j) {
+                    double acc = 0.0;
+                    for (int l = 0; l < k; ++l) acc += T[i * k + l] * M->S[l * k + j];
+                    N[i * k + j] = acc * c;
+                }
+            for (int i = 0; i < k * k; ++i) {
+                T[i] = N[i];
+                F->E[i] += T[i];
+                F->P[i] += T[i] * cp;
+                if (fabs(T[i]) > tmax) tmax = fabs(T[i]);
+                if (fabs(F->E[i]) > emax) emax = fabs(F->E[i]);
+            }
+            if (p >= k && tmax <= 1e-17 * emax) break;
+        }
+    } else if (k > 0) { /* expm([[S, I], [0, 0]] t) = [[E, P], [0, I]] */
         double A[4 * MEW_KMAX * MEW_KMAX], X[4 * MEW_KMAX * MEW_KMAX];
         const int m = 2 * k;
         memset(A, 0, sizeof A);
@@ -369,19 +401,19 @@ static void mew_etab_build(const mew_model_t *M, double T, int K, mew_etab_t *tb
     const double dt = T / K;
     for (int s = 1; s <= K; ++s) {
         mew_factors_t F;
-        double *row = tb->row + (size_t)(s - 1) * MEW_ETAB_W;
+        double *row = tb->row + (s - 1); /* entry j at row[j K] */
         mew_factors(M, (s == K) ? T : s * dt, &F);
         for (int j = 0; j < k; ++j) { /* cluster: g_c . (E w0_c + P fc) */
             double a = 0.0, b = 0.0;
             for (int i = 0; i < k; ++i) { a += M->g[i] * F.E[i * k + j]; b += M->g[i] * F.P[i * k + j]; }
-            row[j] = a;
-            row[MEW_N + j] = b;
+            row[(size_t)j * K] = a;
+            row[(size_t)(MEW_N + j) * K] = b;
         }
-        for (int j = k; j < k + r; ++j) row[j] = M->g[j] * F.f[j];
+        for (int j = k; j < k + r; ++j) row[(size_t)j * K] = M->g[j] * F.f[j];
         for (int j = k + r; j < k + r + 2 * q; j += 2) {
             double cs = F.f[j], sn = F.f[j + 1], ga = M->g[j], gb = M->g[j + 1];
-            row[j] = ga * cs + gb * sn;
-            row[j + 1] = -ga * sn + gb * cs;
+            row[(size_t)j * K] = ga * cs + gb * sn;
+            row[(size_t)(j + 1) * K] = -ga * sn + gb * cs;
         }
     }
     tb->T = T;
@@ -442,11 +474,14 @@ static int mew_find_event(const mew_model_t *M, const double *w0, const double *
         for (int j = 0; j < MEW_NU; ++j) e0 += M->gd[j] * u[j];
         for (int j = 0; j < k; ++j) v[j] = w0[j];
         for (int j = k; j < MEW_N; ++j) { v[j] = w0[j] - weq[j]; e0 += M->g[j] * weq[j]; }
+        double acc[MEW_ETAB_MAX];
+        for (int s = 0; s < K; ++s) acc[s] = e0;
+        for (int j = 0; j < MEW_N + k; ++j) { /* all samples at once, term after term (see mew_etab_t) */
+            const double *col = tab->row + (size_t)j * K, vj = j < MEW_N ? v[j] : fc[j - MEW_N];
+            for (int s = 0; s < K; ++s) acc[s] += col[s] * vj;
+        }
         for (int s = 1; s <= K; ++s) {
-            const double *row = tab->row + (size_t)(s - 1) * MEW_ETAB_W;
-            double tb = (s == K) ? T : s * dt, eb = e0;
-            for (int j = 0; j < MEW_N; ++j) eb += row[j] * v[j];
-            for (int j = 0; j < k; ++j) eb += row[MEW_N + j] * fc[j];
+            double tb = (s == K) ? T : s * dt, eb = acc[s - 1];
             if (*armed && eb <= 0.0 && ea > 0.0) return mew_bracket(M, w0, u, weq, fc, ta, tb, ea, eb, tau);
             if (eb > MEW_GUARD_TOL) *armed = 1;
             ta = tb;
