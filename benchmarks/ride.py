@@ -924,7 +924,7 @@ def long_statistics(T: float, n_runs: int, workers: int, cells=LONG_CELLS, steps
         got = [f.result() for f in futs]
     wall = time.perf_counter() - t0
     res: dict = {"T_s": T, "n_runs": n_runs, "wall_s": wall, "workers": workers, "cells": {}}
-    for (c, dt, j), g in zip(jobs, got):
+    for (c, dt, _j), g in zip(jobs, got):
         cell = res["cells"].setdefault(" ".join(map(str, c)), {})
         st = cell.setdefault(repr(dt), {"cpu_s": [], "runs": []})
         st["cpu_s"].append(g["cpu_s"])
