@@ -146,7 +146,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--runs", type=int, default=20, help="section 7L: perturbed runs per cell and step")
     ap.add_argument("--cells", default="all", help="section 7L: 'all' or indices into LONG_CELLS, e.g. 0,2")
     ap.add_argument("--steps", type=float, nargs="+", default=[1e-3, 2.5e-4], help="section 7L: steps [s]")
-    ap.add_argument("--json", type=Path, default=None, help="section 7L: write the runs' metrics here")
+    ap.add_argument("--json", type=Path, default=None,
+                    help="section 7L: write the summary here (and each run, as it ends, to the same name + 'l')")
+    ap.add_argument("--summarize", type=Path, default=None, metavar="JSONL",
+                    help="section 7L: print the tables of the runs in JSONL so far (with --long T)")
     ap.add_argument("--full", action="store_true",
                     help="sections 5-8 at full size (N6 too, 3 seeds, 6 reference cells, records to 80 s, "
                          "step ensembles of 20 x T*, 10 reference seeds of 6 s)")
@@ -159,6 +162,12 @@ def main(argv: list[str] | None = None) -> int:
         fmu = Path(fmu_build.build_wheel_fmu(tmp / "MEWWheel.fmu"))
     wheel_kind = f"wheel FMU {fmu.name}" if fmu else "state-space stand-in (no wheel FMU builder yet)"
 
+    if a.long is not None and a.summarize is not None:
+        import json
+
+        summarize_long([json.loads(x) for x in a.summarize.read_text(encoding="utf-8").splitlines()], a.long,
+                       a.workers, tuple(a.steps))
+        return 0
     if a.long is not None:
         cells = LONG_CELLS if a.cells == "all" else tuple(LONG_CELLS[int(i)] for i in a.cells.split(","))
         long_statistics(a.long, a.runs, a.workers, cells, tuple(a.steps), a.json)
@@ -914,44 +923,70 @@ def long_statistics(T: float, n_runs: int, workers: int, cells=LONG_CELLS, steps
     (native FMU, ``workers`` processes): the spread (SD / mean) at every sub-length, measured on the same
     records, and the 1 ms against 0.25 ms change of the ensemble means with its 95 % CI (Welch)."""
     import json
-    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures import ProcessPoolExecutor, as_completed
     from multiprocessing import get_context
 
+    # cell by cell, 1 ms first: whatever is finished is usable (each run appended to out_json + "l" at once)
     jobs = [(c, dt, j) for c in cells for dt in steps for j in range(n_runs)]
     t0 = time.perf_counter()
+    log = None if out_json is None else out_json.with_suffix(out_json.suffix + "l")
+    if log is not None:
+        log.parent.mkdir(parents=True, exist_ok=True)
     with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as ex:
-        futs = [ex.submit(long_run, *c, T, dt, j) for c, dt, j in jobs]
-        got = [f.result() for f in futs]
+        futs = {ex.submit(long_run, *c, T, dt, j): (c, dt, j) for c, dt, j in jobs}
+        for f in as_completed(futs):
+            c, dt, j = futs[f]
+            if log is not None:
+                with open(log, "a", encoding="utf-8") as fh:
+                    fh.write(json.dumps({"cell": list(c), "dt": dt, "run": j, "T": T, **f.result()}) + "\n")
     wall = time.perf_counter() - t0
+    lines = [json.loads(x) for x in log.read_text(encoding="utf-8").splitlines()] if log is not None else \
+        [{"cell": list(futs[f][0]), "dt": futs[f][1], "T": T, **f.result()} for f in futs]
+    return summarize_long(lines, T, workers, steps, wall, out_json)
+
+
+def summarize_long(lines: list[dict], T: float, workers: int, steps=(1e-3, 2.5e-4), wall: float = float("nan"),
+                   out_json: Path | None = None) -> dict:
+    """Section 7L's tables from the runs (``long_statistics``; or ``--summarize FILE.jsonl`` of a run so far)."""
+    import json
+
+    lines = [x for x in lines if x["T"] == T]
+    n_runs = max((sum(1 for x in lines if x["cell"] == y["cell"] and x["dt"] == y["dt"]) for y in lines), default=0)
     res: dict = {"T_s": T, "n_runs": n_runs, "wall_s": wall, "workers": workers, "cells": {}}
-    for (c, dt, _j), g in zip(jobs, got):
-        cell = res["cells"].setdefault(" ".join(map(str, c)), {})
-        st = cell.setdefault(repr(dt), {"cpu_s": [], "runs": []})
+    for g in lines:
+        cell = res["cells"].setdefault(" ".join(map(str, g["cell"])), {})
+        st = cell.setdefault(repr(g["dt"]), {"cpu_s": [], "runs": []})
         st["cpu_s"].append(g["cpu_s"])
         st["runs"].append(g["metrics"])
+    steps = [dt for dt in steps if any(repr(dt) in c for c in res["cells"].values())]
     print(f"\n7L. long records, run (not extrapolated): per cell {n_runs} runs of {T:g} s on the cell's road "
           f"(seed 1) x (1 + 1e-9 N(0,1)), native FMU at 1 and 0.25 ms (cubic road piece, linear coupling); "
           f"{wall:.0f} s wall on {workers} processes (machine shared)")
     for key, cell in res["cells"].items():
-        print(f"   {key} km/h N: spread SD / mean % over the {n_runs} runs, evaluated on the first S seconds "
-              f"(1 s left out)")
-        print(f"   {'S [s]':>7}" + "".join(f"{name + ' 1ms':>15}{name + ' .25ms':>15}" for _, name in METRICS))
+        have = [dt for dt in steps if repr(dt) in cell]
+        counts = ", ".join(f"{len(cell[repr(dt)]['runs'])} at {dt * 1e3:g} ms" for dt in have)
+        print(f"   {key.replace(' ', ' / ')} (preset / class / km/h / hinges): spread SD / mean % over the runs "
+              f"({counts}), evaluated on the first S seconds of the same records (1 s left out)")
+        print(f"   {'S [s]':>7}" + "".join(f"{name + ' ' + format(dt * 1e3, 'g') + 'ms':>18}" for _, name in METRICS
+                                        for dt in have))
         for S in _sublengths(T):
             row = f"   {S:>7g}"
             for k, _ in METRICS:
-                for dt in steps:
+                for dt in have:
                     x = np.array([r[repr(S)][k] for r in cell[repr(dt)]["runs"]])
-                    row += f"{100 * x.std(ddof=1) / x.mean():>15.3f}"
+                    row += f"{100 * x.std(ddof=1) / x.mean() if x.size > 1 else float('nan'):>18.3f}"
             print(row)
+        cpu = {dt: float(np.mean(cell[repr(dt)]["cpu_s"])) for dt in have}
+        print("   CPU per run: " + ", ".join(f"{dt * 1e3:g} ms {c:.1f} s ({T / c:.0f}x real time)" for dt, c in cpu.items()))
+        if len(have) < 2 or min(len(cell[repr(dt)]["runs"]) for dt in have) < 2:
+            continue
         print(f"   1 ms against 0.25 ms at S = {T:g} s: ensemble means with 95 % CI, change % and its 95 % CI")
         for k, name in METRICS:
-            a = np.array([r[repr(T)][k] for r in cell[repr(steps[0])]["runs"]])
-            b = np.array([r[repr(T)][k] for r in cell[repr(steps[-1])]["runs"]])
+            a = np.array([r[repr(T)][k] for r in cell[repr(have[0])]["runs"]])
+            b = np.array([r[repr(T)][k] for r in cell[repr(have[-1])]["runs"]])
             (ma, ha), (mb, hb) = _mean_ci(a), _mean_ci(b)
             d, hd = _diff_ci(a, b)
             print(f"     {name:<11}{ma:>11.5f} +-{ha:<8.5f}{mb:>11.5f} +-{hb:<8.5f}{d:>+9.3f} % +- {hd:.3f} %")
-        cpu = {dt: float(np.mean(cell[repr(dt)]["cpu_s"])) for dt in steps}
-        print("   CPU per run: " + ", ".join(f"{dt * 1e3:g} ms {c:.1f} s ({T / c:.0f}x real time)" for dt, c in cpu.items()))
     if out_json is not None:
         out_json.parent.mkdir(parents=True, exist_ok=True)
         out_json.write_text(json.dumps(res, indent=1), encoding="utf-8")
