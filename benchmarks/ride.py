@@ -2,8 +2,9 @@
 
 Prints
 
-1. co-simulation vs monolithic error (RMS of body acceleration, relative) against the communication
-   step, with the observed convergence order (first-order explicit coupling: ~1);
+1. co-simulation vs monolithic error (RMS of body acceleration, travel and contact force, relative)
+   against the communication step, with the observed convergence order, for the held force (first
+   order: ~1) and the linearly extrapolated force (the default, second order: ~2);
 2. wall time of 10 s simulated at 1 ms for one quarter car through the wheel FMU (or, while the FMU
    builder is missing, the pure-Python state-space stand-in), the same through the monolithic
    reference, their ratio and the real-time factor (simulated / wall time);
@@ -137,6 +138,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="shorter runs (2 s) for a smoke test")
     ap.add_argument("--events", action="store_true", help="only the exact-event sections 5-8")
     ap.add_argument("--speed", action="store_true", help="only section 9 (real-time factor, default study time)")
+    ap.add_argument("--no-study", action="store_true", help="section 9 without the default study's timing")
+    ap.add_argument("--accuracy", action="store_true", help="only section 1 (co-simulation error and order)")
     ap.add_argument("--only", default="5,5r,5c,6,7,7b,8", help="with --events: the event sections to run, e.g. 7,8")
     ap.add_argument("--lengths", type=float, nargs="+", default=None,
                     help="section 7's record lengths [s] (default 5 10 20 40; --full adds 80)")
@@ -179,7 +182,7 @@ def main(argv: list[str] | None = None) -> int:
         if fmu is None:
             print("no wheel FMU: the speed section needs it")
             return 1
-        return speed_section(fmu, a.quick)
+        return speed_section(fmu, a.quick, study=not a.no_study)
     if a.events:
         if fmu is None:
             print("no wheel FMU: the event sections need it")
@@ -193,16 +196,24 @@ def main(argv: list[str] | None = None) -> int:
                     tread_stiffness=0.0)
     road = case_road(case)
     ss = loaded_wheel(p, load, 30.0).ss
-    print(f"   {'step [ms]':>10} {'err body_a [%]':>15} {'err travel [%]':>15} {'order':>6}")
-    prev = None
-    for dt in (4e-3, 2e-3, 1e-3, 5e-4, 2.5e-4):
-        cs = cosimulate(CAR, StateSpaceWheel(p, load, 30.0), road, 30.0, duration, dt)
-        mo = simulate_monolithic(CAR, p, road, 30.0, duration, dt, wheel_ss=ss)
-        e = np.sqrt(np.mean((cs.body_a - mo.body_a) ** 2) / np.mean(mo.body_a**2))
-        et = np.sqrt(np.mean((cs.travel - mo.travel) ** 2) / np.mean(mo.travel**2))
-        order = f"{np.log(prev / e) / np.log(2):6.2f}" if prev else "      "
-        print(f"   {dt * 1e3:>10.2f} {100 * e:>15.3f} {100 * et:>15.3f} {order}")
-        prev = e
+    print("   the monolithic reference feels the same road inside a step (its cubic piece), so only the coupling "
+          "error is left; coupling 'hold' (F_susp of the step's start, first order) against 'linear' (F_susp "
+          "extrapolated from its last two samples, the default: second order)")
+    print(f"   {'coupling':<9}{'step [ms]':>10} {'err body_a [%]':>15} {'err travel [%]':>15} {'err contact F [%]':>18} "
+          f"{'order':>6}")
+    for coupling in ("hold", "linear"):
+        prev = None
+        for dt in (4e-3, 2e-3, 1e-3, 5e-4, 2.5e-4):
+            cs = cosimulate(CAR, StateSpaceWheel(p, load, 30.0), road, 30.0, duration, dt, coupling=coupling)
+            mo = simulate_monolithic(CAR, p, road, 30.0, duration, dt, wheel_ss=ss)
+            e = np.sqrt(np.mean((cs.body_a - mo.body_a) ** 2) / np.mean(mo.body_a**2))
+            et = np.sqrt(np.mean((cs.travel - mo.travel) ** 2) / np.mean(mo.travel**2))
+            ef = np.sqrt(np.mean((cs.contact_force - mo.contact_force) ** 2) / np.mean((mo.contact_force - load) ** 2))
+            order = f"{np.log(prev / e) / np.log(2):6.2f}" if prev else "      "
+            print(f"   {coupling:<9}{dt * 1e3:>10.2f} {100 * e:>15.4f} {100 * et:>15.4f} {100 * ef:>18.4f} {order}")
+            prev = e
+    if a.accuracy:
+        return 0
 
     # 2. one quarter car, 10 s at 1 ms: the study's case (class C, 60 km/h, unilateral FMU); the
     # bilateral stand-in loses contact there, so without the FMU: class B, 30 km/h
@@ -317,7 +328,7 @@ def _split_case(case: RideCase, fmu: Path | None) -> tuple[float, float, float, 
     return c4 - c0, c1 - c0, c3 - c2, acc[0], row
 
 
-def speed_section(fmu: Path, quick: bool) -> int:
+def speed_section(fmu: Path, quick: bool, study: bool = True) -> int:
     """Section 9 (module docstring): per case native vs python wheel, per contact mode, and the default study."""
     from vehicle.study import STUDY_ROAD
 
@@ -339,7 +350,7 @@ def speed_section(fmu: Path, quick: bool) -> int:
     print("   (road: synthesis, patch, envelope; master: vehicle.master.cosimulate; doStep: the wheel's own step "
           "inside it, the rest is the Python master: strut, body step, inputs/outputs through ctypes)")
     seeds, sdur = ([1, 2], 2.0) if quick else ([1, 2, 3, 4, 5], 10.0)
-    for wheel in ("native",) if quick else ("native", "python"):
+    for wheel in () if not study else ("native",) if quick else ("native", "python"):
         cases = make_cases([6, 9, 12, 18], [40.0], ["B", "C"], seeds, duration_s=sdur, wheel=wheel, **STUDY_ROAD)
         t0, c0 = time.perf_counter(), _cpu()
         run_sweep(cases, fmu, workers=2, progress=False)
