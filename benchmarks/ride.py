@@ -140,7 +140,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--speed", action="store_true", help="only section 9 (real-time factor, default study time)")
     ap.add_argument("--no-study", action="store_true", help="section 9 without the default study's timing")
     ap.add_argument("--accuracy", action="store_true", help="only section 1 (co-simulation error and order)")
-    ap.add_argument("--only", default="5,5r,5c,6,7,7b,8", help="with --events: the event sections to run, e.g. 7,8")
+    ap.add_argument("--only", default="5,5r,5c,6,7,7b,8", help="with --events: the event sections to run, e.g. 7,8 "
+                    "(8 = 8h hop case, 8s chaotic cell statistics, 8c calm unilateral cell trajectories)")
     ap.add_argument("--lengths", type=float, nargs="+", default=None,
                     help="section 7's record lengths [s] (default 5 10 20 40; --full adds 80)")
     ap.add_argument("--workers", type=int, default=2, help="processes for section 8's reference runs")
@@ -151,7 +152,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=float, nargs="+", default=[1e-3, 2.5e-4], help="section 7L: steps [s]")
     ap.add_argument("--json", type=Path, default=None,
                     help="section 7L: write the summary here (and each run, as it ends, to the same name + 'l')")
-    ap.add_argument("--summarize", type=Path, default=None, metavar="JSONL",
+    ap.add_argument("--first-run", type=int, default=0, help="section 7L: index of the first perturbed run")
+    ap.add_argument("--summarize", type=Path, nargs="+", default=None, metavar="JSONL",
                     help="section 7L: print the tables of the runs in JSONL so far (with --long T)")
     ap.add_argument("--full", action="store_true",
                     help="sections 5-8 at full size (N6 too, 3 seeds, 6 reference cells, records to 80 s, "
@@ -168,12 +170,12 @@ def main(argv: list[str] | None = None) -> int:
     if a.long is not None and a.summarize is not None:
         import json
 
-        summarize_long([json.loads(x) for x in a.summarize.read_text(encoding="utf-8").splitlines()], a.long,
-                       a.workers, tuple(a.steps))
+        summarize_long([json.loads(x) for f in a.summarize for x in f.read_text(encoding="utf-8").splitlines()],
+                       a.long, a.workers, tuple(a.steps), out_json=a.json)
         return 0
     if a.long is not None:
         cells = LONG_CELLS if a.cells == "all" else tuple(LONG_CELLS[int(i)] for i in a.cells.split(","))
-        long_statistics(a.long, a.runs, a.workers, cells, tuple(a.steps), a.json)
+        long_statistics(a.long, a.runs, a.workers, cells, tuple(a.steps), a.json, a.first_run)
         return 0
     hinges = 12
     p = paper_wheel(hinges)
@@ -795,6 +797,29 @@ def hop_section(dref: float) -> None:
         print(f"     step {dt * 1e3:.2f} ms: RMS error body_a {ea:.3f} %, contact force {ef:.3f} % (of its RMS swing)")
 
 
+def calm_reference_section(dur: float = 4.0) -> None:
+    """Section 8c: a calm unilateral cell (no chaos, so trajectories can be compared) against the event
+    reference: RMS trajectory errors and the metrics' differences at 1 and 0.25 ms."""
+    preset, rc, v, n = CALM_CELL
+    case = study_case(preset, rc, v, n, dur)
+    road = case_road(case)
+    c0 = time.process_time()
+    ref, mref = ref_run(case, road, dur, dt=2.5e-4)
+    cref = time.process_time() - c0
+    print(f"   unilateral calm cell {preset} {rc} {v:g} km/h N{n}, {dur:g} s (1 s left out), off the ground "
+          f"{100 * mref['contact_loss_share']:.1f} % in the reference ({cref:.0f} s CPU): trajectory RMS error / RMS "
+          "swing, and metric differences, co-simulation - reference")
+    for dt in (1e-3, 2.5e-4):
+        r, m, _ = native_run(case, dt, road)
+        k, j0 = round(dt / 2.5e-4), round(1.0 / dt)
+        txt = []
+        for ch in ("body_a", "hub_z", "contact_force"):
+            y, yr = getattr(r, ch)[j0:], getattr(ref, ch)[::k][j0:]
+            txt.append(f"{ch} {100 * np.std(y - yr) / np.std(yr):.3f} %")
+        txt += [f"{name} {_pct(m[key], mref[key]):+.3f} %" for key, name in METRICS]
+        print(f"     step {dt * 1e3:.2f} ms: " + ", ".join(txt))
+
+
 def seed_statistics(full: bool, workers: int) -> None:
     """Section 8, second part: the chaotic cell's statistics, reference against co-simulation per road seed."""
     # the chaotic cell: statistics per road seed, reference and co-simulation on the same road (paired);
@@ -856,6 +881,8 @@ def events_sections(fmu: Path, quick: bool, full: bool = False, only: str = "5,5
         statistics_section(full, series="7" in todo, step="7b" in todo, lengths=lengths)
     if todo & {"8", "8h", "8s"} and not quick:
         reference_section(full, workers, hop_case=bool(todo & {"8", "8h"}), stats=bool(todo & {"8", "8s"}))
+    if todo & {"8", "8c"} and not quick:
+        calm_reference_section()
     return 0
 
 
@@ -929,7 +956,7 @@ def long_run(preset: str, rc: str, v: float, n: int, T: float, dt: float, j: int
 
 
 def long_statistics(T: float, n_runs: int, workers: int, cells=LONG_CELLS, steps=(1e-3, 2.5e-4),
-                    out_json: Path | None = None) -> dict:
+                    out_json: Path | None = None, first_run: int = 0) -> dict:
     """Section 7L: per cell ``n_runs`` records of ``T`` [s] on 1e-9-perturbed roads at each step of ``steps``
     (native FMU, ``workers`` processes): the spread (SD / mean) at every sub-length, measured on the same
     records, and the 1 ms against 0.25 ms change of the ensemble means with its 95 % CI (Welch)."""
@@ -938,7 +965,7 @@ def long_statistics(T: float, n_runs: int, workers: int, cells=LONG_CELLS, steps
     from multiprocessing import get_context
 
     # cell by cell, 1 ms first: whatever is finished is usable (each run appended to out_json + "l" at once)
-    jobs = [(c, dt, j) for c in cells for dt in steps for j in range(n_runs)]
+    jobs = [(c, dt, j) for c in cells for dt in steps for j in range(first_run, first_run + n_runs)]
     t0 = time.perf_counter()
     log = None if out_json is None else out_json.with_suffix(out_json.suffix + "l")
     if log is not None:
@@ -961,7 +988,11 @@ def summarize_long(lines: list[dict], T: float, workers: int, steps=(1e-3, 2.5e-
     """Section 7L's tables from the runs (``long_statistics``; or ``--summarize FILE.jsonl`` of a run so far)."""
     import json
 
-    lines = [x for x in lines if x["T"] == T]
+    seen: dict = {}
+    for x in lines:  # one record per cell, step and run (several JSONL files may hold the same run)
+        if x["T"] == T:
+            seen[(tuple(x["cell"]), x["dt"], x["run"])] = x
+    lines = list(seen.values())
     n_runs = max((sum(1 for x in lines if x["cell"] == y["cell"] and x["dt"] == y["dt"]) for y in lines), default=0)
     res: dict = {"T_s": T, "n_runs": n_runs, "wall_s": wall, "workers": workers, "cells": {}}
     for g in lines:
