@@ -33,7 +33,14 @@ Prints
    wall and CPU time (this process and its workers) of the default study (``mew ride`` defaults:
    hinges 6 9 12 18, classes B C, 40 km/h, 5 seeds, 10 s, on 2 workers) on each wheel.
 
-``--events`` runs sections 5-8 only (``--only 7,8`` a subset; ``--full`` at full size: N6 too, 3 seeds,
+7L. (``--long T``, full size ``--long 600 --runs 20``) the chaotic cells (car C 40 km/h and B 80 km/h,
+   N18) and a calm one: 20 records of T s on 1e-9-perturbed roads per step (1 and 0.25 ms), the spread
+   measured on sub-lengths of the same records (5 s .. T), and the 1 ms against 0.25 ms change of the
+   ensemble means with its 95 % CI; each run is appended to ``--json`` + ``l`` as it ends
+   (``--summarize`` prints the tables of the runs so far);
+8c. a calm unilateral cell's trajectories and metrics against the event reference at 1 and 0.25 ms.
+
+``--accuracy`` runs section 1 only. ``--events`` runs sections 5-8 only (``--only 7,8`` a subset; ``--full`` at full size: N6 too, 3 seeds,
 6 reference cells, records to 80 s and step ensembles of 20 x T*; reduced sizes by default, each table
 says so); ``--speed`` section 9 only; ``--quick`` shortens every run (the numbers printed say how long)
 and skips sections 7-8.

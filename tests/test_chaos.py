@@ -125,7 +125,8 @@ def test_calm_unilateral_cell_is_reproduced_under_1e9_perturbation_and_converges
 def test_chaotic_cell_diverges_exponentially_at_any_step(native_run) -> None:
     """Chaotic cell, 6 s: two runs whose roads differ by 1e-9 relative separate exponentially until they
     are 1e-2 of the motion apart (saturated) at a rate > 1 /s, at 1 ms and at 0.25 ms alike (measured
-    ~8 and ~3 /s: benchmarks/ride.py section 5; the exact event reference, sharing no code, gives
+    4.3 and 4.3 /s over road seeds 1-3 with the second-order coupling and the cubic road piece, ~8 and ~3 /s
+    before; benchmarks/ride.py section 5; the exact event reference, sharing no code, gives
     3.7 /s on this road: it is the system's, not the step's). A calm cell in the same fit gives
     ~0.1 /s and no saturation (previous test: < 1e-7 apart)."""
     case = _case(*CHAOTIC, 6.0)
