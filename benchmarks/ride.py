@@ -53,6 +53,7 @@ from __future__ import annotations
 
 import argparse
 import ctypes
+import os
 import sys
 import tempfile
 import time
@@ -378,11 +379,17 @@ def speed_section(fmu: Path, quick: bool, study: bool = True) -> int:
 UNI = {"unilateral": True, "tread_stiffness": TREAD_STIFFNESS, "tread_damping": TREAD_DAMPING}
 
 
+#: the co-simulation's road and coupling (vehicle.master.cosimulate) for the event sections: the defaults, or
+#: with MEW_BENCH_SCHEME=former (read by spawned workers too) the former quadratic road and held force
+SCHEME = ({"road_hold": "quadratic", "coupling": "hold"} if os.environ.get("MEW_BENCH_SCHEME") == "former"
+          else {})
+
+
 def _timed_cosim(case: RideCase, w, road, dt: float):
     """Co-simulate ``case`` on the wheel slave ``w`` (closed afterwards); (result, wall seconds)."""
     try:
         t0 = time.perf_counter()
-        r = cosimulate(case.car, w, road, case.speed_kmh, case.duration_s, dt)
+        r = cosimulate(case.car, w, road, case.speed_kmh, case.duration_s, dt, **SCHEME)
         return r, time.perf_counter() - t0
     finally:
         w.close()
@@ -1008,8 +1015,9 @@ def summarize_long(lines: list[dict], T: float, workers: int, steps=(1e-3, 2.5e-
         st["cpu_s"].append(g["cpu_s"])
         st["runs"].append(g["metrics"])
     steps = [dt for dt in steps if any(repr(dt) in c for c in res["cells"].values())]
+    scheme = "former quadratic road, held force" if SCHEME else "cubic road piece, linear coupling"
     print(f"\n7L. long records, run (not extrapolated): per cell {n_runs} runs of {T:g} s on the cell's road "
-          f"(seed 1) x (1 + 1e-9 N(0,1)), native FMU at 1 and 0.25 ms (cubic road piece, linear coupling); "
+          f"(seed 1) x (1 + 1e-9 N(0,1)), native FMU at 1 and 0.25 ms ({scheme}); "
           f"{wall:.0f} s wall on {workers} processes (machine shared)")
     for key, cell in res["cells"].items():
         have = [dt for dt in steps if repr(dt) in cell]
