@@ -166,3 +166,23 @@ def test_native_wheel_feels_the_same_cubic_road_and_linear_force(tmp_path) -> No
         assert np.max(np.abs(held.outputs()[:2] - ys[1][0][:2]) / np.abs(ys[1][0][:2])) > 1e-4
     finally:
         nat.close()
+
+
+def test_master_refuses_a_scheme_the_wheel_cannot_take() -> None:
+    from vehicle.master import cosimulate
+    from vehicle.quarter_car import QuarterCar
+    from vehicle.roads import RoadProfile
+
+    car = QuarterCar()
+    p = paper_wheel(12)
+    w = StateSpaceWheel(p, car.static_load(p.hub_mass, p.ring_mass), 0.0, n_modes=12)
+    flat = RoadProfile(np.array([0.0, 100.0]), np.array([0.0, 0.0]))
+    with pytest.raises(MewInputError, match="road_hold"):
+        cosimulate(car, w, flat, 10.0, 0.01, 1e-3, road_hold="spline")
+    with pytest.raises(MewInputError, match="coupling"):
+        cosimulate(car, w, flat, 10.0, 0.01, 1e-3, coupling="implicit")
+    w.input_derivatives = False  # as an FMU with the 4 table inputs only
+    with pytest.raises(MewInputError, match="does not take z_road_dddot"):
+        cosimulate(car, w, flat, 10.0, 0.01, 1e-3, coupling="linear")
+    r = cosimulate(car, w, flat, 10.0, 0.01, 1e-3)  # its default: quadratic road, held force
+    assert r.info["road_hold"] == "quadratic" and r.info["coupling"] == "hold"

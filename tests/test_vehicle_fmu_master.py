@@ -119,9 +119,10 @@ def test_fmu_wheel_equals_stand_in(double_fmu: Path) -> None:
     with FmuWheel(double_fmu, 12, load, 30.0, hub_mass=p.hub_mass) as w:
         y0 = w.outputs()
         assert y0[3] == pytest.approx(load) and y0[4] == 0.0 and abs(y0[0]) < 1e-12
-        # the test double has the 4 table inputs only (no z_road_dddot, F_susp_dot): both run the quadratic
-        # road and the held force, which it can take
-        a = cosimulate(CAR, w, road, 30.0, 1.5, 1e-3, road_hold="quadratic", coupling="hold")
+        # the test double has the 4 table inputs only (no z_road_dddot, F_susp_dot): the master gives it the
+        # quadratic road and the held force (its default for such a wheel), the stand-in is asked for the same
+        assert not w.input_derivatives
+        a = cosimulate(CAR, w, road, 30.0, 1.5, 1e-3)
     b = cosimulate(CAR, StateSpaceWheel(p, load, 30.0), road, 30.0, 1.5, 1e-3, road_hold="quadratic", coupling="hold")
     # the same arithmetic on both sides of fmpy: identical up to the float round trip (exact)
     np.testing.assert_allclose(a.body_a, b.body_a, rtol=0, atol=1e-12)

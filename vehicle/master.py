@@ -97,8 +97,8 @@ def time_grid(duration_s: float, dt: float) -> tuple[int, float]:
 
 def cosimulate(car: QuarterCar, wheel: WheelSlave, road: RoadProfile, speed_kmh: float, duration_s: float,
                dt: float = 1e-3, *, x0_m: float = 0.0, hold: str = "foh", substeps: int = 4,
-               progress: Callable[[int], None] | None = None, road_hold: str = "cubic",
-               coupling: str = "linear") -> RideResult:
+               progress: Callable[[int], None] | None = None, road_hold: str | None = None,
+               coupling: str | None = None) -> RideResult:
     """Run the quarter car over ``road`` at ``speed_kmh`` [km/h] for ``duration_s`` [s] at step ``dt`` [s].
 
     ``wheel``: any :class:`vehicle.slaves.WheelSlave` (the FMU or the stand-in), already initialised
@@ -106,13 +106,23 @@ def cosimulate(car: QuarterCar, wheel: WheelSlave, road: RoadProfile, speed_kmh:
     static equilibrium, the vehicle at road distance ``x0_m`` [m]. ``hold``/``substeps``: the body
     step (:class:`vehicle.quarter_car.BodyStepper`). ``progress(k)`` is called every 1000 steps.
     ``road_hold`` (``"cubic"`` or ``"quadratic"``) and ``coupling`` (``"linear"`` or ``"hold"``): the road
-    and the suspension force the wheel feels inside a step (module docstring).
+    and the suspension force the wheel feels inside a step (module docstring); by default cubic and linear
+    when the wheel takes the input derivatives (its ``input_derivatives`` attribute: the native and the
+    smeared pythonfmu FMU, the stand-in), else quadratic and hold (an FMU without z_road_dddot and
+    F_susp_dot, the discrete-hinge wheel, whose rolling model steps the quadratic road and the held
+    force); asking for cubic or linear with such a wheel is an input error.
 
     Raises :class:`MewInputError` for bad arguments, a road too short for the run, a load that does
     not match the car, or a step the wheel rejects (e.g. contact lost with a bilateral wheel, or a
     step size the FMU refuses); the message names the time and the wheel's own log.
     """
     n, dt = time_grid(duration_s, dt)
+    takes = bool(getattr(wheel, "input_derivatives", False))
+    road_hold = road_hold or ("cubic" if takes else "quadratic")
+    coupling = coupling or ("linear" if takes else "hold")
+    if not takes and (road_hold == "cubic" or coupling == "linear"):
+        raise MewInputError(f"the wheel does not take z_road_dddot and F_susp_dot, so road_hold {road_hold!r} / "
+                            f"coupling {coupling!r} cannot reach it; use quadratic / hold", where="wheel")
     if road_hold not in ("cubic", "quadratic"):
         raise MewInputError(f"unknown road hold {road_hold!r}; valid: cubic, quadratic", where="road_hold")
     if coupling not in ("linear", "hold"):
@@ -142,7 +152,13 @@ def cosimulate(car: QuarterCar, wheel: WheelSlave, road: RoadProfile, speed_kmh:
     Y = np.empty((n + 1, len(OUTPUTS)))
     body = np.empty((n + 1, 3))
     f_susp = np.empty(n + 1)
-    set_inputs, do_step, outputs = wheel.set_inputs, wheel.do_step, wheel.outputs
+    do_step, outputs = wheel.do_step, wheel.outputs
+    if takes:
+        set_inputs = wheel.set_inputs
+    else:  # a wheel with the 4 table inputs only: the derivatives (0 here) are not passed
+
+        def set_inputs(f: float, z: float, zd: float, zdd: float, _zddd: float, _fd: float) -> None:
+            wheel.set_inputs(f, z, zd, zdd)
     hub_motion = getattr(wheel, "hub_motion", None)
     if hub_motion is None:
         def hub_motion() -> tuple[float, float]:

@@ -5,6 +5,8 @@ The master (:mod:`vehicle.master`) talks to the wheel only through :class:`Wheel
 * ``set_inputs(f_susp, z_road, z_road_dot, z_road_ddot, z_road_dddot=0, f_susp_dot=0)``: the inputs of
   the next step at its start; over the step the wheel feels the cubic road
   ``z + z' s + z'' s^2/2 + z_dddot s^3/6`` and the force ``F_susp + F_susp_dot s`` they describe;
+  a wheel whose ``input_derivatives`` attribute is missing or false takes the first four only (the
+  master then gives it the quadratic road and the held force);
 * ``do_step(t, dt)``: advance from ``t`` to ``t + dt`` [s]; a rejected step raises :class:`StepRejected`;
 * ``outputs()``: the outputs at the current time as a float array in the order of :data:`OUTPUTS`.
 
@@ -142,6 +144,7 @@ class StateSpaceWheel:
         self._D = np.hstack([D, np.zeros((D.shape[0], 2))])
         self._road = slice(nw, nw + 3)
         self._force = nw + 3
+        self.input_derivatives = True
         self.n_states = nw + 4
         self._x = np.zeros(self.n_states)
         self._u = np.zeros(6)
@@ -375,8 +378,11 @@ class FmuWheel(_FmuInstance):
             self._get_real = fmu.fmi2GetReal
             self._get_bool = fmu.fmi2GetBoolean
             real_out = [n for n in OUTPUTS if n != "contact_lost"]
-            ins = list(INPUTS) + [n for n in INPUT_DERIVATIVES if n in vr]  # an older FMU lacks them
+            # an older FMU lacks the input derivatives; the discrete-hinge model (hinge_model 1) has them as
+            # variables but steps the quadratic road and the held force, so they are not passed to it
+            ins = list(INPUTS) + [n for n in INPUT_DERIVATIVES if n in vr and not hinge_model]
             self._n_in = len(ins)
+            self.input_derivatives = self._n_in > 4
             self._in_vr = (ctypes.c_uint * len(ins))(*[vr[n] for n in ins])
             self._in_val = (ctypes.c_double * len(ins))()
             self._out_vr = (ctypes.c_uint * len(real_out))(*[vr[n] for n in real_out])
@@ -551,6 +557,7 @@ class NativeWheel(_FmuInstance):
         ins = list(INPUTS) + [n for n in INPUT_DERIVATIVES if n in V]  # an older build lacks them
         self._in_vr, self._in = vrs(ins), (ctypes.c_double * len(ins))()
         self._n_in = ctypes.c_size_t(len(ins))
+        self.input_derivatives = len(ins) > 4
         # outputs straight into the master's layout: [hub_z, hub_v, hub_a, contact_force | lost | w...]
         self._vr_a, self._vr_b = vrs(OUTPUTS[:I_LOST]), vrs(OUTPUTS[I_LOST + 1:])
         self._na, self._nb = ctypes.c_size_t(I_LOST), ctypes.c_size_t(len(OUTPUTS) - I_LOST - 1)
