@@ -161,6 +161,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", type=Path, default=None,
                     help="section 7L: write the summary here (and each run, as it ends, to the same name + 'l')")
     ap.add_argument("--first-run", type=int, default=0, help="section 7L: index of the first perturbed run")
+    ap.add_argument("--compare", type=Path, nargs=2, default=None, metavar=("A_JSONL", "B_JSONL"),
+                    help="section 7L': means of A's 1 ms runs against B's 0.25 ms runs on their first --long seconds")
     ap.add_argument("--summarize", type=Path, nargs="+", default=None, metavar="JSONL",
                     help="section 7L: print the tables of the runs in JSONL so far (with --long T)")
     ap.add_argument("--full", action="store_true",
@@ -175,6 +177,9 @@ def main(argv: list[str] | None = None) -> int:
         fmu = Path(fmu_build.build_wheel_fmu(tmp / "MEWWheel.fmu"))
     wheel_kind = f"wheel FMU {fmu.name}" if fmu else "state-space stand-in (no wheel FMU builder yet)"
 
+    if a.compare is not None:
+        compare_long(a.compare[0], a.compare[1], a.long or 300.0)
+        return 0
     if a.long is not None and a.summarize is not None:
         import json
 
@@ -1049,6 +1054,29 @@ def summarize_long(lines: list[dict], T: float, workers: int, steps=(1e-3, 2.5e-
         out_json.write_text(json.dumps(res, indent=1), encoding="utf-8")
         print(f"   written {out_json}")
     return res
+
+
+def compare_long(a: Path, b: Path, S: float, step_a: float = 1e-3, step_b: float = 2.5e-4) -> None:
+    """Section 7L's before/after line: the ensemble means of the runs in JSONL ``a`` at ``step_a`` against
+    those in ``b`` at ``step_b``, per common cell, on their first ``S`` seconds (95 % Welch CI)."""
+    import json
+
+    def load(f: Path, dt: float) -> dict:
+        out: dict = {}
+        for x in (json.loads(y) for y in f.read_text(encoding="utf-8").splitlines()):
+            if x["dt"] == dt and repr(S) in x["metrics"]:
+                out.setdefault(" / ".join(map(str, x["cell"])), {})[x["run"]] = x["metrics"][repr(S)]
+        return out
+
+    ra, rb = load(a, step_a), load(b, step_b)
+    print(f"\n7L'. {a.name} at {step_a * 1e3:g} ms against {b.name} at {step_b * 1e3:g} ms, first {S:g} s of each record")
+    for cell in sorted(set(ra) & set(rb)):
+        print(f"   {cell}: {len(ra[cell])} against {len(rb[cell])} runs")
+        for k, name in METRICS:
+            xa = np.array([m[k] for m in ra[cell].values()])
+            xb = np.array([m[k] for m in rb[cell].values()])
+            d, hd = _diff_ci(xa, xb)
+            print(f"     {name:<11}{xa.mean():>11.5f}{xb.mean():>11.5f}{d:>+9.3f} % +- {hd:.3f} %")
 
 
 if __name__ == "__main__":
