@@ -12,8 +12,9 @@ the contact force and of F_susp into hub_a), including a take-off or touch-down 
 at that instant (not committed before the next ``do_step``, which makes the same switch).
 
 Every contact mode steps through :mod:`fmu_src.wheel_pair` (the switched pair of
-:mod:`fmu_src.switched`, with the road chain: inside a step the road advances with the held
-``z_road_dot`` and ``z_road_ddot``). With ``unilateral`` false (pinned ring, ``tread_stiffness`` 0,
+:mod:`fmu_src.switched`, with the road and force chains: inside a step the road advances as the cubic
+of ``z_road`` .. ``z_road_dddot`` and F_susp as ``F_susp + F_susp_dot s``; the discrete-hinge model
+keeps the quadratic road and the held force and ignores the two appended inputs). With ``unilateral`` false (pinned ring, ``tread_stiffness`` 0,
 or a bilateral tread) the linear contact holds in tension like the
 paper's model, with ``contact_lost`` set while the force is negative (the default: pythonfmu turns any
 Discard into a permanent fmi2Terminated), or, with ``discard_on_contact_loss`` true, a step in which

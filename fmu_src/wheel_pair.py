@@ -19,7 +19,7 @@ realised exactly by the linear chain states ``zeta' = z' + zeta_v``, ``zeta_v' =
 so the wheel sees ``z + zeta``, ``z' + zeta_v``, ``z'' + zeta_a`` and ``F_susp + phi_F``; the road
 states are zeroed whenever a road input is set, ``phi_F`` whenever F_susp is set (the inputs are the
 values at that instant). With ``z''' = F_susp_dot = 0`` this is the former quadratic road and held
-force. The road chain is the exact solution for a cubic road (tests/test_wheel_events.py: 1e-12); the
+force. The road chain is the exact solution for a cubic road (tests/test_input_chains.py: 1e-12); the
 master (:mod:`vehicle.master`) passes per step the cubic Hermite piece of the road between the two
 communication points (z, z' at both ends) and the suspension force extrapolated linearly from its last
 two values, which makes the coupling second order. (Without a chain, class B at 60 km/h and 1 ms, the
@@ -66,7 +66,8 @@ class WheelPair:
     """The switched pair and its outputs: ``pair`` (modes CONTACT, FLIGHT), ``Y`` (2, p, n + m) output
     rows per mode in :data:`OUTPUTS` order, ``x0`` the state at static equilibrium (zeros), and the
     constants it was built with (``load_n`` [N], ``f_static`` [N], ``k_t`` [N/m], ``c_t`` [N s/m],
-    ``static_compression`` [m])."""
+    ``static_compression`` [m]); ``road_states`` / ``force_states``: the chain states zeroed when a road
+    input / F_susp is set."""
 
     pair: SwitchedPair
     Y: np.ndarray

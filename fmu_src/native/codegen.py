@@ -2,15 +2,17 @@
 
 :func:`native_model` takes the SAME model as the pythonfmu FMU: the switched pair of
 :func:`fmu_src.wheel_pair.wheel_pair` (``fmu_src.wheel_model.build_wheel`` for the reduced wheel), taken over
-as it stands, with its road chain (states ``zeta``, ``zeta_v``: inside a step the road advances as
-``z + z' s + z'' s^2 / 2`` with the held inputs; both zeroed whenever a road input is set, in C a rank-2
-update of the modal state per mode, ``w -= Winv[:, rs] (W[rs, :] w)``):
+as it stands, with its road and force chains (states ``zeta``, ``zeta_v``, ``zeta_a``, ``phi_F``: inside
+a step the road advances as the cubic of the held road inputs and F_susp as ``F_susp + F_susp_dot s``;
+a chain state is zeroed whenever an input of its group is set (``MEW_RS_GROUP``: the road inputs, or
+F_susp), in C a low-rank update of the modal state per mode, ``w -= Winv[:, rs] (W[rs, :] w)``):
 
 * pinned or bilateral: one model twice, mode 1 only tracks a negative contact force (``contact_lost``); a
   step in which it falls to zero is a Discard only with ``discard_on_contact_loss``;
 * unilateral: contact and flight on one state plus the released tread's compression, guards in N, exit
-  resets (``u = [F_susp, z_road, z_road_dot, z_road_ddot, 1]``: the constant column becomes ``b0``,
-  ``y0``, ``g0`` and the reset's constant).
+  resets (the pair's ``u = [F_susp, z_road, z_road_dot, z_road_ddot, 1, z_road_dddot, F_susp_dot]``: the
+  constant column becomes ``b0``, ``y0``, ``g0`` and the reset's constant; the C inputs are the other six,
+  the two appended ones last in value-reference order).
 
 Each model goes to block-modal coordinates (:mod:`fmu_src.native.modal`); :func:`model_header` writes
 the numbers (``%.17g``: exact round trip) for the one C core in ``c/``.

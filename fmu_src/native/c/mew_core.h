@@ -7,12 +7,11 @@
  *   real mode     w(t) = weq + exp(lam t) (w0 - weq)
  *   complex pair  zeta(t) = zeq + exp(mu t) (zeta0 - zeq),  zeta = a + i b
  *   cluster       [w; 1](t) = expm([[S, f], [0, 0]] t) [w0; 1]   (Jordan blocks at s = 0: the free hub,
- *                 the released tread's held compression, the road chain zeta, zeta_v)
+ *                 the released tread's held compression, the road and force chains)
  * The road and force chains (fmu_src/wheel_pair.py): inside a step the road advances as the cubic
- * z + z' s + z'' s^2/2 + z3 s^3/6 (z3 = z_road_dddot) of the held inputs (states zeta, zeta_v, zeta_a), the suspension force
- * as F_susp + F_susp_dot s (state phi_F); a chain state is zeroed whenever an input of its group is set
- * (MEW_RS_GROUP: the road inputs, or F_susp; mew_set_real).
- * so any step size is exact.  Contact events (take-off when the contact force falls to zero,
+ * z + z' s + z'' s^2/2 + z3 s^3/6 (z3 = z_road_dddot) of the held inputs (states zeta, zeta_v, zeta_a),
+ * the suspension force as F_susp + F_susp_dot s (state phi_F); a chain state is zeroed whenever an input
+ * of its group is set (MEW_RS_GROUP: the road inputs, or F_susp; mew_set_real); so any step size is exact.  Contact events (take-off when the contact force falls to zero,
  * touch-down when the tread compression reaches zero) are located inside the step on this exact
  * solution (bound test, sampling, then a bracketing root finder), the model is switched there and the
  * step finished on the other model.  No allocation per step; no Python.
