@@ -2,8 +2,9 @@
 
 Prints
 
-1. co-simulation vs monolithic error (RMS of body acceleration, relative) against the communication
-   step, with the observed convergence order (first-order explicit coupling: ~1);
+1. co-simulation vs monolithic error (RMS of body acceleration, travel and contact force, relative)
+   against the communication step, with the observed convergence order, for the held force (first
+   order: ~1) and the linearly extrapolated force (the default, second order: ~2);
 2. wall time of 10 s simulated at 1 ms for one quarter car through the wheel FMU (or, while the FMU
    builder is missing, the pure-Python state-space stand-in), the same through the monolithic
    reference, their ratio and the real-time factor (simulated / wall time);
@@ -32,7 +33,14 @@ Prints
    wall and CPU time (this process and its workers) of the default study (``mew ride`` defaults:
    hinges 6 9 12 18, classes B C, 40 km/h, 5 seeds, 10 s, on 2 workers) on each wheel.
 
-``--events`` runs sections 5-8 only (``--only 7,8`` a subset; ``--full`` at full size: N6 too, 3 seeds,
+7L. (``--long T``, full size ``--long 600 --runs 20``) the chaotic cells (car C 40 km/h and B 80 km/h,
+   N18) and a calm one: 20 records of T s on 1e-9-perturbed roads per step (1 and 0.25 ms), the spread
+   measured on sub-lengths of the same records (5 s .. T), and the 1 ms against 0.25 ms change of the
+   ensemble means with its 95 % CI; each run is appended to ``--json`` + ``l`` as it ends
+   (``--summarize`` prints the tables of the runs so far);
+8c. a calm unilateral cell's trajectories and metrics against the event reference at 1 and 0.25 ms.
+
+``--accuracy`` runs section 1 only. ``--events`` runs sections 5-8 only (``--only 7,8`` a subset; ``--full`` at full size: N6 too, 3 seeds,
 6 reference cells, records to 80 s and step ensembles of 20 x T*; reduced sizes by default, each table
 says so); ``--speed`` section 9 only; ``--quick`` shortens every run (the numbers printed say how long)
 and skips sections 7-8.
@@ -45,6 +53,7 @@ from __future__ import annotations
 
 import argparse
 import ctypes
+import os
 import sys
 import tempfile
 import time
@@ -137,10 +146,25 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="shorter runs (2 s) for a smoke test")
     ap.add_argument("--events", action="store_true", help="only the exact-event sections 5-8")
     ap.add_argument("--speed", action="store_true", help="only section 9 (real-time factor, default study time)")
-    ap.add_argument("--only", default="5,5r,5c,6,7,7b,8", help="with --events: the event sections to run, e.g. 7,8")
+    ap.add_argument("--no-study", action="store_true", help="section 9 without the default study's timing")
+    ap.add_argument("--accuracy", action="store_true", help="only section 1 (co-simulation error and order)")
+    ap.add_argument("--only", default="5,5r,5c,6,7,7b,8", help="with --events: the event sections to run, e.g. 7,8 "
+                    "(8 = 8h hop case, 8s chaotic cell statistics, 8c calm unilateral cell trajectories)")
     ap.add_argument("--lengths", type=float, nargs="+", default=None,
                     help="section 7's record lengths [s] (default 5 10 20 40; --full adds 80)")
     ap.add_argument("--workers", type=int, default=2, help="processes for section 8's reference runs")
+    ap.add_argument("--long", type=float, default=None, metavar="T",
+                    help="only section 7L: records of T s (full size: 600) on the chaotic and calm cells")
+    ap.add_argument("--runs", type=int, default=20, help="section 7L: perturbed runs per cell and step")
+    ap.add_argument("--cells", default="all", help="section 7L: 'all' or indices into LONG_CELLS, e.g. 0,2")
+    ap.add_argument("--steps", type=float, nargs="+", default=[1e-3, 2.5e-4], help="section 7L: steps [s]")
+    ap.add_argument("--json", type=Path, default=None,
+                    help="section 7L: write the summary here (and each run, as it ends, to the same name + 'l')")
+    ap.add_argument("--first-run", type=int, default=0, help="section 7L: index of the first perturbed run")
+    ap.add_argument("--compare", type=Path, nargs=2, default=None, metavar=("A_JSONL", "B_JSONL"),
+                    help="section 7L': means of A's 1 ms runs against B's 0.25 ms runs on their first --long seconds")
+    ap.add_argument("--summarize", type=Path, nargs="+", default=None, metavar="JSONL",
+                    help="section 7L: print the tables of the runs in JSONL so far (with --long T)")
     ap.add_argument("--full", action="store_true",
                     help="sections 5-8 at full size (N6 too, 3 seeds, 6 reference cells, records to 80 s, "
                          "step ensembles of 20 x T*, 10 reference seeds of 6 s)")
@@ -153,6 +177,19 @@ def main(argv: list[str] | None = None) -> int:
         fmu = Path(fmu_build.build_wheel_fmu(tmp / "MEWWheel.fmu"))
     wheel_kind = f"wheel FMU {fmu.name}" if fmu else "state-space stand-in (no wheel FMU builder yet)"
 
+    if a.compare is not None:
+        compare_long(a.compare[0], a.compare[1], a.long or 300.0)
+        return 0
+    if a.long is not None and a.summarize is not None:
+        import json
+
+        summarize_long([json.loads(x) for f in a.summarize for x in f.read_text(encoding="utf-8").splitlines()],
+                       a.long, a.workers, tuple(a.steps), out_json=a.json)
+        return 0
+    if a.long is not None:
+        cells = LONG_CELLS if a.cells == "all" else tuple(LONG_CELLS[int(i)] for i in a.cells.split(","))
+        long_statistics(a.long, a.runs, a.workers, cells, tuple(a.steps), a.json, a.first_run)
+        return 0
     hinges = 12
     p = paper_wheel(hinges)
     load = CAR.static_load(p.hub_mass, p.ring_mass)
@@ -160,7 +197,7 @@ def main(argv: list[str] | None = None) -> int:
         if fmu is None:
             print("no wheel FMU: the speed section needs it")
             return 1
-        return speed_section(fmu, a.quick)
+        return speed_section(fmu, a.quick, study=not a.no_study)
     if a.events:
         if fmu is None:
             print("no wheel FMU: the event sections need it")
@@ -174,16 +211,24 @@ def main(argv: list[str] | None = None) -> int:
                     tread_stiffness=0.0)
     road = case_road(case)
     ss = loaded_wheel(p, load, 30.0).ss
-    print(f"   {'step [ms]':>10} {'err body_a [%]':>15} {'err travel [%]':>15} {'order':>6}")
-    prev = None
-    for dt in (4e-3, 2e-3, 1e-3, 5e-4, 2.5e-4):
-        cs = cosimulate(CAR, StateSpaceWheel(p, load, 30.0), road, 30.0, duration, dt)
-        mo = simulate_monolithic(CAR, p, road, 30.0, duration, dt, wheel_ss=ss)
-        e = np.sqrt(np.mean((cs.body_a - mo.body_a) ** 2) / np.mean(mo.body_a**2))
-        et = np.sqrt(np.mean((cs.travel - mo.travel) ** 2) / np.mean(mo.travel**2))
-        order = f"{np.log(prev / e) / np.log(2):6.2f}" if prev else "      "
-        print(f"   {dt * 1e3:>10.2f} {100 * e:>15.3f} {100 * et:>15.3f} {order}")
-        prev = e
+    print("   the monolithic reference feels the same road inside a step (its cubic piece), so only the coupling "
+          "error is left; coupling 'hold' (F_susp of the step's start, first order) against 'linear' (F_susp "
+          "extrapolated from its last two samples, the default: second order)")
+    print(f"   {'coupling':<9}{'step [ms]':>10} {'err body_a [%]':>15} {'err travel [%]':>15} {'err contact F [%]':>18} "
+          f"{'order':>6}")
+    for coupling in ("hold", "linear"):
+        prev = None
+        for dt in (4e-3, 2e-3, 1e-3, 5e-4, 2.5e-4):
+            cs = cosimulate(CAR, StateSpaceWheel(p, load, 30.0), road, 30.0, duration, dt, coupling=coupling)
+            mo = simulate_monolithic(CAR, p, road, 30.0, duration, dt, wheel_ss=ss)
+            e = np.sqrt(np.mean((cs.body_a - mo.body_a) ** 2) / np.mean(mo.body_a**2))
+            et = np.sqrt(np.mean((cs.travel - mo.travel) ** 2) / np.mean(mo.travel**2))
+            ef = np.sqrt(np.mean((cs.contact_force - mo.contact_force) ** 2) / np.mean((mo.contact_force - load) ** 2))
+            order = f"{np.log(prev / e) / np.log(2):6.2f}" if prev else "      "
+            print(f"   {coupling:<9}{dt * 1e3:>10.2f} {100 * e:>15.4f} {100 * et:>15.4f} {100 * ef:>18.4f} {order}")
+            prev = e
+    if a.accuracy:
+        return 0
 
     # 2. one quarter car, 10 s at 1 ms: the study's case (class C, 60 km/h, unilateral FMU); the
     # bilateral stand-in loses contact there, so without the FMU: class B, 30 km/h
@@ -298,7 +343,7 @@ def _split_case(case: RideCase, fmu: Path | None) -> tuple[float, float, float, 
     return c4 - c0, c1 - c0, c3 - c2, acc[0], row
 
 
-def speed_section(fmu: Path, quick: bool) -> int:
+def speed_section(fmu: Path, quick: bool, study: bool = True) -> int:
     """Section 9 (module docstring): per case native vs python wheel, per contact mode, and the default study."""
     from vehicle.study import STUDY_ROAD
 
@@ -320,7 +365,7 @@ def speed_section(fmu: Path, quick: bool) -> int:
     print("   (road: synthesis, patch, envelope; master: vehicle.master.cosimulate; doStep: the wheel's own step "
           "inside it, the rest is the Python master: strut, body step, inputs/outputs through ctypes)")
     seeds, sdur = ([1, 2], 2.0) if quick else ([1, 2, 3, 4, 5], 10.0)
-    for wheel in ("native",) if quick else ("native", "python"):
+    for wheel in () if not study else ("native",) if quick else ("native", "python"):
         cases = make_cases([6, 9, 12, 18], [40.0], ["B", "C"], seeds, duration_s=sdur, wheel=wheel, **STUDY_ROAD)
         t0, c0 = time.perf_counter(), _cpu()
         run_sweep(cases, fmu, workers=2, progress=False)
@@ -339,11 +384,17 @@ def speed_section(fmu: Path, quick: bool) -> int:
 UNI = {"unilateral": True, "tread_stiffness": TREAD_STIFFNESS, "tread_damping": TREAD_DAMPING}
 
 
+#: the co-simulation's road and coupling (vehicle.master.cosimulate) for the event sections: the defaults, or
+#: with MEW_BENCH_SCHEME=former (read by spawned workers too) the former quadratic road and held force
+SCHEME = ({"road_hold": "quadratic", "coupling": "hold"} if os.environ.get("MEW_BENCH_SCHEME") == "former"
+          else {})
+
+
 def _timed_cosim(case: RideCase, w, road, dt: float):
     """Co-simulate ``case`` on the wheel slave ``w`` (closed afterwards); (result, wall seconds)."""
     try:
         t0 = time.perf_counter()
-        r = cosimulate(case.car, w, road, case.speed_kmh, case.duration_s, dt)
+        r = cosimulate(case.car, w, road, case.speed_kmh, case.duration_s, dt, **SCHEME)
         return r, time.perf_counter() - t0
     finally:
         w.close()
@@ -765,6 +816,29 @@ def hop_section(dref: float) -> None:
         print(f"     step {dt * 1e3:.2f} ms: RMS error body_a {ea:.3f} %, contact force {ef:.3f} % (of its RMS swing)")
 
 
+def calm_reference_section(dur: float = 4.0) -> None:
+    """Section 8c: a calm unilateral cell (no chaos, so trajectories can be compared) against the event
+    reference: RMS trajectory errors and the metrics' differences at 1 and 0.25 ms."""
+    preset, rc, v, n = CALM_CELL
+    case = study_case(preset, rc, v, n, dur)
+    road = case_road(case)
+    c0 = time.process_time()
+    ref, mref = ref_run(case, road, dur, dt=2.5e-4)
+    cref = time.process_time() - c0
+    print(f"   unilateral calm cell {preset} {rc} {v:g} km/h N{n}, {dur:g} s (1 s left out), off the ground "
+          f"{100 * mref['contact_loss_share']:.1f} % in the reference ({cref:.0f} s CPU): trajectory RMS error / RMS "
+          "swing, and metric differences, co-simulation - reference")
+    for dt in (1e-3, 2.5e-4):
+        r, m, _ = native_run(case, dt, road)
+        k, j0 = round(dt / 2.5e-4), round(1.0 / dt)
+        txt = []
+        for ch in ("body_a", "hub_z", "contact_force"):
+            y, yr = getattr(r, ch)[j0:], getattr(ref, ch)[::k][j0:]
+            txt.append(f"{ch} {100 * np.std(y - yr) / np.std(yr):.3f} %")
+        txt += [f"{name} {_pct(m[key], mref[key]):+.3f} %" for key, name in METRICS]
+        print(f"     step {dt * 1e3:.2f} ms: " + ", ".join(txt))
+
+
 def seed_statistics(full: bool, workers: int) -> None:
     """Section 8, second part: the chaotic cell's statistics, reference against co-simulation per road seed."""
     # the chaotic cell: statistics per road seed, reference and co-simulation on the same road (paired);
@@ -826,6 +900,8 @@ def events_sections(fmu: Path, quick: bool, full: bool = False, only: str = "5,5
         statistics_section(full, series="7" in todo, step="7b" in todo, lengths=lengths)
     if todo & {"8", "8h", "8s"} and not quick:
         reference_section(full, workers, hop_case=bool(todo & {"8", "8h"}), stats=bool(todo & {"8", "8s"}))
+    if todo & {"8", "8c"} and not quick:
+        calm_reference_section()
     return 0
 
 
@@ -853,6 +929,154 @@ def blas_section(fmu: Path, quick: bool) -> int:
         rel = abs(a1 - a2) / abs(a1) if a1 else abs(a2)
         print(f"   {k:<20} {a1:>14.9g} {a2:>14.9g}   relative difference {rel:.1e}")
     return 0
+
+
+# --------------------------------------------------------------------------------------------------
+# section 7L: the chaotic cells' statistics on long records, run (not extrapolated)
+# --------------------------------------------------------------------------------------------------
+#: cells of section 7L: two chaotic (section 5) and one calm
+LONG_CELLS = (("passenger_car", "C", 40.0, 18), ("passenger_car", "B", 80.0, 18), ("passenger_car", "B", 20.0, 6))
+#: sub-lengths [s] at which the same records are also evaluated (the SD against the record length)
+LONG_SUBLENGTHS = (5.0, 10.0, 20.0, 40.0, 80.0, 150.0, 300.0, 600.0)
+
+
+def _sublengths(T: float) -> list[float]:
+    return sorted({s for s in LONG_SUBLENGTHS if s < T} | {float(T)})
+
+
+def _truncated(r, n: int):
+    """The first ``n + 1`` samples of a RideResult."""
+    from dataclasses import fields, replace
+
+    kw = {f.name: getattr(r, f.name)[: n + 1] for f in fields(r)
+          if isinstance(getattr(r, f.name), np.ndarray) and getattr(r, f.name).shape[:1] == r.t.shape}
+    return replace(r, **kw)
+
+
+def long_run(preset: str, rc: str, v: float, n: int, T: float, dt: float, j: int) -> dict:
+    """Section 7L's worker: one native co-simulation of ``T`` [s] at ``dt`` [s] on the cell's road (seed 1)
+    perturbed by 1e-9 relative (perturbation seed 1000 + j); metrics at every sub-length <= T, and the
+    CPU seconds of the run."""
+    from dataclasses import replace
+
+    from vehicle.chaos import perturbed_road
+    from vehicle.study import case_metrics
+
+    case = study_case(preset, rc, v, n, T)
+    road = perturbed_road(case_road(case), 1e-9, 1000 + j)
+    c0 = time.process_time()
+    r = native_run(case, dt, road)[0]
+    cpu = time.process_time() - c0
+    out = {}
+    for S in _sublengths(T):
+        m = case_metrics(replace(case, dt=dt, duration_s=S), _truncated(r, round(S / dt)))
+        out[repr(S)] = {k: float(m[k]) for k, _ in METRICS}
+    return {"metrics": out, "cpu_s": cpu}
+
+
+def long_statistics(T: float, n_runs: int, workers: int, cells=LONG_CELLS, steps=(1e-3, 2.5e-4),
+                    out_json: Path | None = None, first_run: int = 0) -> dict:
+    """Section 7L: per cell ``n_runs`` records of ``T`` [s] on 1e-9-perturbed roads at each step of ``steps``
+    (native FMU, ``workers`` processes): the spread (SD / mean) at every sub-length, measured on the same
+    records, and the 1 ms against 0.25 ms change of the ensemble means with its 95 % CI (Welch)."""
+    import json
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from multiprocessing import get_context
+
+    # cell by cell, 1 ms first: whatever is finished is usable (each run appended to out_json + "l" at once)
+    jobs = [(c, dt, j) for c in cells for dt in steps for j in range(first_run, first_run + n_runs)]
+    t0 = time.perf_counter()
+    log = None if out_json is None else out_json.with_suffix(out_json.suffix + "l")
+    if log is not None:
+        log.parent.mkdir(parents=True, exist_ok=True)
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as ex:
+        futs = {ex.submit(long_run, *c, T, dt, j): (c, dt, j) for c, dt, j in jobs}
+        for f in as_completed(futs):
+            c, dt, j = futs[f]
+            if log is not None:
+                with open(log, "a", encoding="utf-8") as fh:
+                    fh.write(json.dumps({"cell": list(c), "dt": dt, "run": j, "T": T, **f.result()}) + "\n")
+    wall = time.perf_counter() - t0
+    lines = [json.loads(x) for x in log.read_text(encoding="utf-8").splitlines()] if log is not None else \
+        [{"cell": list(futs[f][0]), "dt": futs[f][1], "T": T, **f.result()} for f in futs]
+    return summarize_long(lines, T, workers, steps, wall, out_json)
+
+
+def summarize_long(lines: list[dict], T: float, workers: int, steps=(1e-3, 2.5e-4), wall: float = float("nan"),
+                   out_json: Path | None = None) -> dict:
+    """Section 7L's tables from the runs (``long_statistics``; or ``--summarize FILE.jsonl`` of a run so far)."""
+    import json
+
+    seen: dict = {}
+    for x in lines:  # one record per cell, step and run (several JSONL files may hold the same run)
+        if x["T"] == T:
+            seen[(tuple(x["cell"]), x["dt"], x["run"])] = x
+    lines = list(seen.values())
+    n_runs = max((sum(1 for x in lines if x["cell"] == y["cell"] and x["dt"] == y["dt"]) for y in lines), default=0)
+    res: dict = {"T_s": T, "n_runs": n_runs, "wall_s": wall, "workers": workers, "cells": {}}
+    for g in lines:
+        cell = res["cells"].setdefault(" ".join(map(str, g["cell"])), {})
+        st = cell.setdefault(repr(g["dt"]), {"cpu_s": [], "runs": []})
+        st["cpu_s"].append(g["cpu_s"])
+        st["runs"].append(g["metrics"])
+    steps = [dt for dt in steps if any(repr(dt) in c for c in res["cells"].values())]
+    scheme = "former quadratic road, held force" if SCHEME else "cubic road piece, linear coupling"
+    print(f"\n7L. long records, run (not extrapolated): per cell {n_runs} runs of {T:g} s on the cell's road "
+          f"(seed 1) x (1 + 1e-9 N(0,1)), native FMU at 1 and 0.25 ms ({scheme}); "
+          f"{wall:.0f} s wall on {workers} processes (machine shared)")
+    for key, cell in res["cells"].items():
+        have = [dt for dt in steps if repr(dt) in cell]
+        counts = ", ".join(f"{len(cell[repr(dt)]['runs'])} at {dt * 1e3:g} ms" for dt in have)
+        print(f"   {key.replace(' ', ' / ')} (preset / class / km/h / hinges): spread SD / mean % over the runs "
+              f"({counts}), evaluated on the first S seconds of the same records (1 s left out)")
+        print(f"   {'S [s]':>7}" + "".join(f"{name + ' ' + format(dt * 1e3, 'g') + 'ms':>18}" for _, name in METRICS
+                                        for dt in have))
+        for S in _sublengths(T):
+            row = f"   {S:>7g}"
+            for k, _ in METRICS:
+                for dt in have:
+                    x = np.array([r[repr(S)][k] for r in cell[repr(dt)]["runs"]])
+                    row += f"{100 * x.std(ddof=1) / x.mean() if x.size > 1 else float('nan'):>18.3f}"
+            print(row)
+        cpu = {dt: float(np.mean(cell[repr(dt)]["cpu_s"])) for dt in have}
+        print("   CPU per run: " + ", ".join(f"{dt * 1e3:g} ms {c:.1f} s ({T / c:.0f}x real time)" for dt, c in cpu.items()))
+        if len(have) < 2 or min(len(cell[repr(dt)]["runs"]) for dt in have) < 2:
+            continue
+        print(f"   1 ms against 0.25 ms at S = {T:g} s: ensemble means with 95 % CI, change % and its 95 % CI")
+        for k, name in METRICS:
+            a = np.array([r[repr(T)][k] for r in cell[repr(have[0])]["runs"]])
+            b = np.array([r[repr(T)][k] for r in cell[repr(have[-1])]["runs"]])
+            (ma, ha), (mb, hb) = _mean_ci(a), _mean_ci(b)
+            d, hd = _diff_ci(a, b)
+            print(f"     {name:<11}{ma:>11.5f} +-{ha:<8.5f}{mb:>11.5f} +-{hb:<8.5f}{d:>+9.3f} % +- {hd:.3f} %")
+    if out_json is not None:
+        out_json.parent.mkdir(parents=True, exist_ok=True)
+        out_json.write_text(json.dumps(res, indent=1), encoding="utf-8")
+        print(f"   written {out_json}")
+    return res
+
+
+def compare_long(a: Path, b: Path, S: float, step_a: float = 1e-3, step_b: float = 2.5e-4) -> None:
+    """Section 7L's before/after line: the ensemble means of the runs in JSONL ``a`` at ``step_a`` against
+    those in ``b`` at ``step_b``, per common cell, on their first ``S`` seconds (95 % Welch CI)."""
+    import json
+
+    def load(f: Path, dt: float) -> dict:
+        out: dict = {}
+        for x in (json.loads(y) for y in f.read_text(encoding="utf-8").splitlines()):
+            if x["dt"] == dt and repr(S) in x["metrics"]:
+                out.setdefault(" / ".join(map(str, x["cell"])), {})[x["run"]] = x["metrics"][repr(S)]
+        return out
+
+    ra, rb = load(a, step_a), load(b, step_b)
+    print(f"\n7L'. {a.name} at {step_a * 1e3:g} ms against {b.name} at {step_b * 1e3:g} ms, first {S:g} s of each record")
+    for cell in sorted(set(ra) & set(rb)):
+        print(f"   {cell}: {len(ra[cell])} against {len(rb[cell])} runs")
+        for k, name in METRICS:
+            xa = np.array([m[k] for m in ra[cell].values()])
+            xb = np.array([m[k] for m in rb[cell].values()])
+            d, hd = _diff_ci(xa, xb)
+            print(f"     {name:<11}{xa.mean():>11.5f}{xb.mean():>11.5f}{d:>+9.3f} % +- {hd:.3f} %")
 
 
 if __name__ == "__main__":

@@ -201,3 +201,28 @@ def test_cli_step_size_refused_by_name(tmp_path):
     assert res.returncode == 2
     assert "--step-size" in res.stderr and len(res.stderr.strip().splitlines()) == 1
     assert "Traceback" not in res.stderr and not out.exists()
+
+
+def test_native_discrete_wheel_takes_the_former_scheme_in_the_master(builds):
+    """The discrete-hinge build carries z_road_dddot and F_susp_dot in its table (shared with the smeared
+    core) but steps the quadratic road and the held force: NativeWheel must say it does not take them, so
+    the master gives it the former scheme (quadratic road, held force) instead of inputs it would ignore,
+    and asking for the cubic road is refused by name."""
+    from mew.errors import MewInputError
+    from vehicle.master import cosimulate
+    from vehicle.quarter_car import G, QuarterCar
+    from vehicle.roads import iso8608_road
+    from vehicle.slaves import NativeWheel
+
+    fmu = next(p for p in builds["bil"] if p.name.endswith("2.fmu"))
+    wheel = NativeWheel(fmu, float(wheel_params(params(False)).ring_mass))
+    try:
+        assert wheel.input_derivatives is False
+        road = iso8608_road("B", 60.0, seed=3)
+        car = QuarterCar(body_mass=LOAD / G - wheel.hub_mass - wheel.ring_mass)  # the load the FMU was built for
+        res = cosimulate(car, wheel, road, 40.0, 0.2, H)
+        assert res.info["road_hold"] == "quadratic" and res.info["coupling"] == "hold"
+        with pytest.raises(MewInputError, match="z_road_dddot"):
+            cosimulate(car, wheel, road, 40.0, 0.2, H, road_hold="cubic")
+    finally:
+        wheel.close()

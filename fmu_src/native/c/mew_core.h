@@ -7,10 +7,11 @@
  *   real mode     w(t) = weq + exp(lam t) (w0 - weq)
  *   complex pair  zeta(t) = zeq + exp(mu t) (zeta0 - zeq),  zeta = a + i b
  *   cluster       [w; 1](t) = expm([[S, f], [0, 0]] t) [w0; 1]   (Jordan blocks at s = 0: the free hub,
- *                 the released tread's held compression, the road chain zeta, zeta_v)
- * The road chain (fmu_src/wheel_pair.py): inside a step the road advances as z + z' s + z'' s^2 / 2 with
- * the held inputs (states zeta, zeta_v); both are zeroed whenever a road input is set (mew_set_real).
- * so any step size is exact.  Contact events (take-off when the contact force falls to zero,
+ *                 the released tread's held compression, the road and force chains)
+ * The road and force chains (fmu_src/wheel_pair.py): inside a step the road advances as the cubic
+ * z + z' s + z'' s^2/2 + z3 s^3/6 (z3 = z_road_dddot) of the held inputs (states zeta, zeta_v, zeta_a),
+ * the suspension force as F_susp + F_susp_dot s (state phi_F); a chain state is zeroed whenever an input
+ * of its group is set (MEW_RS_GROUP: the road inputs, or F_susp; mew_set_real); so any step size is exact.  Contact events (take-off when the contact force falls to zero,
  * touch-down when the tread compression reaches zero) are located inside the step on this exact
  * solution (bound test, sampling, then a bracketing root finder), the model is switched there and the
  * step finished on the other model.  No allocation per step; no Python.
@@ -63,7 +64,10 @@ typedef struct {           /* closed-form factors of one model over one time spa
 /* The event function over one whole communication step at its K sample instants, per model, as a table
  * (built once per step size): e(t_s) = E0 + row_s[0..N) . v + row_s[N..N+k) . fc with v = (w0 of the
  * cluster, w0 - weq of the other modes) and E0 the event function at the equilibrium, so a sample costs one
- * dot product of N + k instead of advancing all N states and evaluating e (the same numbers up to rounding) */
+ * dot product of N + k instead of advancing all N states and evaluating e (the same numbers up to rounding).
+ * Stored column-major (entry j of sample s at row[j K + s - 1]) so that all K samples are summed at once,
+ * term j after term j in the same order as a row loop (the same numbers to the bit), with K independent
+ * accumulators the compiler vectorises instead of one dependent chain per sample. */
 #define MEW_ETAB_MAX 512
 #define MEW_ETAB_W (MEW_N + (MEW_KMAX > 0 ? MEW_KMAX : 1))
 typedef struct {
@@ -199,7 +203,36 @@ static void mew_factors(const mew_model_t *M, double t, mew_factors_t *F) {
         F->f[k + r + 2 * j] = e * cos(wt);
         F->f[k + r + 2 * j + 1] = e * sin(wt);
     }
-    if (k > 0) { /* expm([[S, I], [0, 0]] t) = [[E, P], [0, I]] */
+    if (k > 0 && M->norm_s * t <= 4.0) {
+        /* E = expm(S t) = sum (S t)^p / p!, P = int_0^t expm(S s) ds = t sum (S t)^p / (p + 1)!, summed until
+         * the term is below 1e-17 of the sum (and at least k terms: the cluster is (nearly) nilpotent, its
+         * eigenvalues below the cluster tolerance, so its series ends after ~k terms).  A k x k product per
+         * term instead of the 2k x 2k scaling-and-squaring expm below: ~15x cheaper, and it is called at
+         * every root-finder iteration of the event search (|S t| <= 4: no cancellation to speak of). */
+        double T[MEW_KMAX * MEW_KMAX], N[MEW_KMAX * MEW_KMAX];
+        for (int i = 0; i < k * k; ++i) {
+            T[i] = (i % (k + 1) == 0) ? 1.0 : 0.0;
+            F->E[i] = T[i];
+            F->P[i] = T[i] * t;
+        }
+        for (int p = 1; p <= 60; ++p) {
+            double tmax = 0.0, emax = 0.0, c = t / p, cp = t / (p + 1);
+            for (int i = 0; i < k; ++i)
+                for (int j = 0; j < k; ++j) {
+                    double acc = 0.0;
+                    for (int l = 0; l < k; ++l) acc += T[i * k + l] * M->S[l * k + j];
+                    N[i * k + j] = acc * c;
+                }
+            for (int i = 0; i < k * k; ++i) {
+                T[i] = N[i];
+                F->E[i] += T[i];
+                F->P[i] += T[i] * cp;
+                if (fabs(T[i]) > tmax) tmax = fabs(T[i]);
+                if (fabs(F->E[i]) > emax) emax = fabs(F->E[i]);
+            }
+            if (p >= k && tmax <= 1e-17 * emax) break;
+        }
+    } else if (k > 0) { /* expm([[S, I], [0, 0]] t) = [[E, P], [0, I]] */
         double A[4 * MEW_KMAX * MEW_KMAX], X[4 * MEW_KMAX * MEW_KMAX];
         const int m = 2 * k;
         memset(A, 0, sizeof A);
@@ -268,13 +301,15 @@ static void mew_reset(int mode, const double *u, double *w) {
     memcpy(w, w1, sizeof w1);
 }
 
-/* road chain restart in model `mode`: x[rs] := 0, w <- w - RSI (RSW w) (modal coordinates of the model) */
-static void mew_road_restart(int mode, double *w) {
+/* chain restart in model `mode` after the inputs `set` (bit j: input j) were set: x[rs] := 0 for the chain
+ * states rs whose group (MEW_RS_GROUP) was set, w <- w - RSI (RSW w) (modal coordinates of the model) */
+static void mew_road_restart(int mode, double *w, int set) {
     const double *RW = MEW_RSW[mode], *RI = MEW_RSI[mode];
     double a[MEW_NRS > 0 ? MEW_NRS : 1];
     for (int r = 0; r < MEW_NRS; ++r) {
         double acc = 0.0;
-        for (int j = 0; j < MEW_N; ++j) acc += RW[r * MEW_N + j] * w[j];
+        if (MEW_RS_GROUP[r] & set)
+            for (int j = 0; j < MEW_N; ++j) acc += RW[r * MEW_N + j] * w[j];
         a[r] = acc;
     }
     for (int i = 0; i < MEW_N; ++i)
@@ -377,19 +412,19 @@ static void mew_etab_build(const mew_model_t *M, double T, int K, mew_etab_t *tb
     const double dt = T / K;
     for (int s = 1; s <= K; ++s) {
         mew_factors_t F;
-        double *row = tb->row + (size_t)(s - 1) * MEW_ETAB_W;
+        double *row = tb->row + (s - 1); /* entry j at row[j K] */
         mew_factors(M, (s == K) ? T : s * dt, &F);
         for (int j = 0; j < k; ++j) { /* cluster: g_c . (E w0_c + P fc) */
             double a = 0.0, b = 0.0;
             for (int i = 0; i < k; ++i) { a += M->g[i] * F.E[i * k + j]; b += M->g[i] * F.P[i * k + j]; }
-            row[j] = a;
-            row[MEW_N + j] = b;
+            row[(size_t)j * K] = a;
+            row[(size_t)(MEW_N + j) * K] = b;
         }
-        for (int j = k; j < k + r; ++j) row[j] = M->g[j] * F.f[j];
+        for (int j = k; j < k + r; ++j) row[(size_t)j * K] = M->g[j] * F.f[j];
         for (int j = k + r; j < k + r + 2 * q; j += 2) {
             double cs = F.f[j], sn = F.f[j + 1], ga = M->g[j], gb = M->g[j + 1];
-            row[j] = ga * cs + gb * sn;
-            row[j + 1] = -ga * sn + gb * cs;
+            row[(size_t)j * K] = ga * cs + gb * sn;
+            row[(size_t)(j + 1) * K] = -ga * sn + gb * cs;
         }
     }
     tb->T = T;
@@ -450,11 +485,14 @@ static int mew_find_event(const mew_model_t *M, const double *w0, const double *
         for (int j = 0; j < MEW_NU; ++j) e0 += M->gd[j] * u[j];
         for (int j = 0; j < k; ++j) v[j] = w0[j];
         for (int j = k; j < MEW_N; ++j) { v[j] = w0[j] - weq[j]; e0 += M->g[j] * weq[j]; }
+        double acc[MEW_ETAB_MAX];
+        for (int s = 0; s < K; ++s) acc[s] = e0;
+        for (int j = 0; j < MEW_N + k; ++j) { /* all samples at once, term after term (see mew_etab_t) */
+            const double *col = tab->row + (size_t)j * K, vj = j < MEW_N ? v[j] : fc[j - MEW_N];
+            for (int s = 0; s < K; ++s) acc[s] += col[s] * vj;
+        }
         for (int s = 1; s <= K; ++s) {
-            const double *row = tab->row + (size_t)(s - 1) * MEW_ETAB_W;
-            double tb = (s == K) ? T : s * dt, eb = e0;
-            for (int j = 0; j < MEW_N; ++j) eb += row[j] * v[j];
-            for (int j = 0; j < k; ++j) eb += row[MEW_N + j] * fc[j];
+            double tb = (s == K) ? T : s * dt, eb = acc[s - 1];
             if (*armed && eb <= 0.0 && ea > 0.0) return mew_bracket(M, w0, u, weq, fc, ta, tb, ea, eb, tau);
             if (eb > MEW_GUARD_TOL) *armed = 1;
             ta = tb;
@@ -752,16 +790,17 @@ static int mew_set_real(mew_inst_t *c, const unsigned int *vr, size_t n, const d
             return mew_fail(c, m);
         }
     }
-    int road = 0;
+    int set = 0;
     for (size_t i = 0; i < n; ++i) {
         int j = MEW_VR_INDEX[vr[i]];
         c->d.u[j] = v[i];
-        road |= (MEW_RS_INPUT_MASK >> j) & 1;
+        set |= 1 << j;
     }
 #ifndef MEW_EMPTY
-    if (road) mew_road_restart(c->d.mode, c->d.w); /* new road data: the road chain restarts from it */
+    /* new road data / a new F_susp: the road / force chain restarts from it */
+    if (set & (MEW_RS_INPUT_MASK | MEW_FS_INPUT_MASK)) mew_road_restart(c->d.mode, c->d.w, set);
 #ifdef MEW_ROLLING
-    if (road) mew_roll_road_restart(&c->d.roll);
+    if (set & MEW_RS_INPUT_MASK) mew_roll_road_restart(&c->d.roll); /* the discrete wheel's road chain */
 #endif
     c->y_stale = 1; /* outputs with feedthrough are recomputed on the next get */
 #endif
