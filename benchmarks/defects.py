@@ -233,7 +233,8 @@ def run_case(kind: str | None, level: str, seed: int, full: bool = False, force:
                            "unexplained_before": doc["verdict"].get("unexplained_before"),
                            "truth_field": truth.get("truth_field"), "generator": generator,
                            "library_terms": [p for p in doc["verdict"]["physics"]
-                                             if p != "none" and not str(p).startswith("field:")]}
+                                             if p != "none" and not str(p).startswith("field:")],
+                           "field_competition": doc["verdict"].get("field_competition")}
     if ff is not None:
         row["named"] = ff["physics"]
         row["center_deg"] = ff["field"]["center_deg"]

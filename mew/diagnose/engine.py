@@ -380,18 +380,28 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
         lo, hi = adq["band"]
         red_h = adq["chi2_per_dof"]
         unexplained = adq["unexplained"]
-        # 5b. spatial fields when the library leaves a residual above the noise (mew.diagnose.fields)
+        # 5b. spatial fields as competitors of the library's terms (mew.diagnose.fields): searched when
+        # the library leaves a residual above the noise or when it accepted a term (a defect no term
+        # names is often taken in part by a wrong one); the held-out chi2 decides term, field or both
         field_findings: list[dict] = []
-        if unexplained and obs.frf:
-            field_findings, fsel = _field_step(final_spec, final_fit, final_held, obs, max_nfev,
-                                               {"frf": rule["frf"]})  # FRF data: the floors, not the table null
+        replaced: list[str] = []
+        field_winner, field_why = "library", "not searched (the library's model is adequate and accepted no term)"
+        if (unexplained or accepted) and obs.frf:
+            comp = _field_competition(base, base_held, final, obs, max_nfev, {"frf": rule["frf"]})
+            field_findings = comp["findings"]
+            field_winner, field_why = comp["winner"], comp["why"]
             timings["fields_s"] = time.perf_counter() - t0
-            if fsel is not None:
+            if comp["winner"] != "library":
+                fsel = comp["selected"]
                 final_spec, final_fit, final_held = fsel.res.spec, fsel.res, fsel.held
                 adq = adequacy(final_spec, obs, "heldout", scale=rule["frf"].adequacy_scale)
                 lo, hi = adq["band"]
                 red_h = adq["chi2_per_dof"]
                 unexplained = adq["unexplained"]
+            if comp["winner"] == "field" and accepted:  # the field holds out better: the terms are dropped
+                replaced = [a.hyp.name for a in accepted]
+                obs.notes.append(comp["why"])
+                accepted, rounds, final = [], [], None
         residual_after = []
         if unexplained:
             residual_after, _ = _locate_or_note(final_spec, obs, band[1], {} if accepted else tables)
@@ -435,6 +445,9 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
     acc_names = [a.hyp.name for a in accepted]
     for f in findings:
         f["accepted"] = f["physics"] in acc_names
+        if any(f["physics"] == r or f["physics"] in r.split("+") for r in replaced):
+            f["replaced_by_field"] = True
+            f["evidence"] += f"; accepted by the library's selection, then replaced: {field_why}"
     findings.sort(key=lambda f: (not f["accepted"], -(f["score"]["heldout_chi2_drop"]
                                                       if f["score"]["heldout_chi2_drop"] is not None else -1e300)))
     for r in rounds[1:]:
@@ -480,6 +493,7 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
                                  "noise": adq["noise"], "chi2_per_dof_by_run": {k: _fmt(v) for k, v in adq["per_run"].items()},
                                  "common_gain_error_rms": {k: _fmt(v) for k, v in adq["gain_error"].items()}},
                     "residual_after": residual_after,
+                    "field_competition": {"winner": field_winner, "why": field_why, "replaced_terms": replaced},
                     "final_parameters": {k: _fmt(v) for k, v in final_fit.values.items()},
                     "rests_on": obs.rests_on()},
         "quality": obs.quality,
@@ -616,6 +630,68 @@ def _field_step(spec: ModelSpec, fit_res: FitResult, held: dict, obs: Observatio
                                  f"BIC drop {t['bic_drop'] if t['bic_drop'] is not None else float('nan'):.1f}); "
                                  f"{'accepted' if t['accepted'] else 'not significant'}")})
     return out, best
+
+
+def _field_competition(base: FitResult, base_held: dict, final: _Candidate | None, obs: Observations,
+                       max_nfev: int, rule: dict | None = None) -> dict:
+    """Step 5b: the spatial fields as competitors of the library's accepted terms (not a last resort).
+
+    Three models against each other, all on the held-out blocks (DECISIONS.md, fields as competitors):
+
+    * T, the library's selection (``final``: its accepted terms; None when it accepted nothing);
+    * F, the best field on the recalibrated baseline alone, accepted by this engine's test against the
+      baseline (:func:`_field_step`), the same test any library term passed;
+    * TF, the best field on top of T (the search on T's model), accepted by the test against T.
+
+    F replaces T when it passes its test and holds out better than T (lower held-out chi2: both were
+    selected on the fit blocks; the held-out blocks judge two models that are not nested); T's terms
+    then come back only if TF passes the engine's test against F with the terms' parameter count (the
+    terms explain something the field leaves). Otherwise TF when it passes against T, else T.
+    Returns {"winner": "library" | "field" | "terms+field", "selected": the field candidate or None,
+    "findings": every field finding (accepted flags as decided), "why": one line}."""
+    f_find, f_best = _field_step(base.spec, base, base_held, obs, max_nfev, rule)
+    for f in f_find:
+        f["on_top_of"] = []
+    if final is None:
+        return {"winner": "field" if f_best is not None else "library", "selected": f_best, "findings": f_find,
+                "why": "the field on the recalibrated baseline" if f_best is not None else "no field accepted"}
+    terms = [t for t in final.hyp.name.split("+") if t]
+    tf_find, tf_best = _field_step(final.res.spec, final.res, final.held, obs, max_nfev, rule)
+    for f in tf_find:
+        f["on_top_of"] = terms
+        f["physics_with_terms"] = "+".join([*terms, f["physics"]])
+
+    def _mark(finds: list[dict], keep: bool, why: str) -> None:
+        for f in finds:
+            if f["accepted"] and not keep:
+                f["accepted"] = False
+                f["evidence"] += f"; passed its test, not selected: {why}"
+
+    t_chi, f_chi = float(final.held["chi2"]), float(f_best.held["chi2"]) if f_best is not None else math.inf
+    if f_best is not None and f_chi < t_chi:
+        why_f = (f"{f_best.hyp.name} on the baseline holds out better than the library's {'+'.join(terms)} "
+                 f"(held-out chi2 {f_chi:.0f} vs {t_chi:.0f}): the terms are replaced by the field")
+        # do the terms add anything to the field? TF against F, k = the terms' parameters
+        if tf_best is not None:
+            term_free = tuple(p for p in final.free if p.name not in set(base.names))
+            tf_c = _Candidate(replace(tf_best.hyp, free=term_free),
+                              replace(tf_best.res, names=[*final.res.names, *[p.name for p in tf_best.hyp.free]]),
+                              tf_best.held)
+            f_ref = replace(f_best.res, names=[*base.names, *[p.name for p in f_best.hyp.free]])
+            t = _test(f_best.held, f_ref, tf_c, 1, rule)
+            if t["accepted"]:
+                _mark(f_find, False, "the library's terms add to it (terms + field)")
+                return {"winner": "terms+field", "selected": tf_best, "findings": [*tf_find, *f_find],
+                        "why": f"{'+'.join(terms)} + {tf_best.hyp.name} holds out better than the field alone "
+                               f"(p = {t['p_value']:.2g})"}
+        _mark(tf_find, False, "the field alone holds out better than the terms (the terms are dropped)")
+        return {"winner": "field", "selected": f_best, "findings": [*f_find, *tf_find], "why": why_f}
+    _mark(f_find, False, f"the library's {'+'.join(terms)} holds out better (held-out chi2 {t_chi:.0f} vs "
+                         f"{f_chi:.0f})" if f_best is not None else "")
+    if tf_best is not None:
+        return {"winner": "terms+field", "selected": tf_best, "findings": [*tf_find, *f_find],
+                "why": f"{tf_best.hyp.name} on top of {'+'.join(terms)}"}
+    return {"winner": "library", "selected": None, "findings": [*tf_find, *f_find], "why": "the library's terms"}
 
 
 def _given(spec: ModelSpec, name: str) -> float:

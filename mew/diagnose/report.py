@@ -121,7 +121,7 @@ def _fields_section(doc: dict) -> list[str]:
     fields = [f for f in doc["findings"] if str(f.get("physics", "")).startswith("field:")]
     if not fields:
         return []
-    L = ["", "## Spatial fields (searched because the library left a residual above the noise)", "",
+    L = ["", "## Spatial fields (searched when the library leaves a residual above the noise or accepts a term: they compete with its terms)", "",
          "| field | accepted | located | held-out error before -> after | p | BIC drop |", "|---|---|---|---|---|---|"]
     for f in fields:
         s, fd = f["score"], f.get("field") or {}
