@@ -61,7 +61,9 @@ a deeper or wider stretch), only depth x width is determined; the ring field is 
 "crack-like (local EI loss, width below the model's resolution ~X deg)" with EI loss x width +- sigma
 and the bounds width in [loss, X], depth in [loss / X, 1]. Kinds that hold out nearly as well (a
 point mass and a narrow EI loss: both shift the member of a pair with its antinode at the defect,
-their shift patterns over n = 2..7 ~0.9 collinear) are listed as ``confusable_with``.
+their split patterns over n = 2..7 in bandwidths 0.93 collinear: :mod:`mew.diagnose.field_kinds`
+derives them and the finding of a mass or a crack carries them as ``kind_evidence``) are listed as
+``confusable_with``.
 """
 
 from __future__ import annotations
@@ -152,6 +154,9 @@ class FieldCandidate:
     #: other kinds whose refined field holds out nearly as well ([(finding, held-out chi2)]:
     #: :func:`_confusable`)
     confusable: list = field(default_factory=list)
+    #: for a point mass or a narrow EI loss: what separates the two kinds in this recording's band (the
+    #: pair-split patterns, :func:`mew.diagnose.field_kinds.kind_evidence`)
+    kind_evidence: dict = field(default_factory=dict)
 
     def covariance(self) -> tuple[list[str], np.ndarray]:
         """(names, covariance) of the field's own parameters in their units ([-], [deg], [kg]): the fit's
@@ -210,9 +215,13 @@ class FieldCandidate:
                                   f"at {centre:.0f} +- {_g(sc)} deg")
                 if k.depth in at or k.width in at:  # a parameter on its bound: its sigma means nothing
                     out["summary"] += f" ({', '.join(at)} at its bound: uncertainty not defined)"
+        if self.kind_evidence:
+            out["kind_evidence"] = self.kind_evidence
         if self.confusable:
-            out["confusable_with"] = [{"kind": n.split(":", 1)[1], "heldout_chi2": float(x)}
-                                      for n, x in self.confusable]
+            ev = self.kind_evidence
+            out["confusable_with"] = [{"kind": n.split(":", 1)[1], "heldout_chi2": float(x),
+                                       **({"evidence": ev["reading"]} if ev.get("other_kind") == n.split(":", 1)[1]
+                                          else {})} for n, x in self.confusable]
             out["summary"] += (" (" + ", ".join(n.split(":", 1)[1] for n, _ in self.confusable)
                                + " fits nearly as well: kind not certain)")
         out["values"] = {n: float(v[n]) for n in names}
@@ -422,6 +431,14 @@ def search_fields(spec: ModelSpec, obs, *, max_nfev: int = 8, kinds: tuple[Field
     out.sort(key=lambda c: c.held["chi2"])
     if out:
         out[0].confusable = _confusable(out, _held_chi2(spec, obs))
+        best = out[0]
+        if best.res.values and best.kind.name in ("field:mass", "field:ring"):
+            from mew.diagnose.field_kinds import kind_evidence
+
+            q = quantity_values(best.kind, best.res.values)
+            best.kind_evidence = kind_evidence(spec, obs.frf[0].condition, q["center_deg"],
+                                               max(float(np.max(o.freq)) for o in obs.frf), best.kind.name,
+                                               q.get("mass_kg", q.get("loss_deg", float("nan"))))
     return out
 
 
@@ -436,8 +453,8 @@ def _confusable(cands: list[FieldCandidate], chi0_held: float) -> list[tuple[str
     """Kinds other than the best's whose held-out chi2 is within the engine's indistinguishability
     margin of the best's (as in the engine's step 6: 2 sqrt(2 n) max(chi2 / n, 1), at most a tenth of
     the best's drop from the current model). A point mass and a narrow EI loss shift the same member
-    of each pair and their shifts over n = 2..7 are ~0.9 collinear (only n = 1..3 tell them apart), so
-    the two are often within it."""
+    of each pair most and their pair splits over n = 2..7 in bandwidths are 0.93 collinear (a mass
+    splits n = 2, 3 more, :mod:`mew.diagnose.field_kinds`), so the two are often within it."""
     best = cands[0]
     n = max(int(best.held.get("n", 1)), 1)
     thr = 2.0 * math.sqrt(2.0 * n) * max(best.held["chi2"] / n, 1.0)
