@@ -347,8 +347,10 @@ def table(rows: list[dict[str, Any]], kinds=KINDS, levels=("strong", "mild")) ->
     """The printed table: per kind and level the rates with 95 % Wilson intervals; nulls' false alarms;
     the coverage of the stated 1-sigma."""
     L = ["named: the accepted field is the truth's kind; angle<10: its centre within 10 deg of the truth's; "
-         "[95 % Wilson interval]; lib: a library term accepted too",
-         f"{'kind':<11}{'level':<8}{'named':>22}{'angle<10':>22}{'median err':>11}{'lib':>5}{'err':>5}{'time s':>8}"]
+         "[95 % Wilson interval]; lib: a library term in the verdict too; repl: library terms the field replaced "
+         "(engine._field_competition)",
+         f"{'kind':<11}{'level':<8}{'named':>22}{'angle<10':>22}{'median err':>11}{'lib':>5}{'repl':>5}{'err':>5}"
+         f"{'time s':>8}"]
     for kind in [*kinds, None]:
         for level in (levels if kind else ["strong"]):
             rs = [r for r in rows if r["kind"] == kind and r["level"] == level]
@@ -356,18 +358,19 @@ def table(rows: list[dict[str, Any]], kinds=KINDS, levels=("strong", "mild")) ->
                 continue
             nerr = sum("error" in r for r in rs)
             nlib = sum(bool(r.get("library_terms")) for r in rs)
+            nrep = sum(bool((r.get("field_competition") or {}).get("replaced_terms")) for r in rs)
             tm = np.mean([r["time_s"] for r in rs])
             if kind is None:
                 fa = sum(r["named"] is not None for r in rs)
-                L.append(f"{'null':<11}{'-':<8}{'false alarms ' + _rate(fa, len(rs)):>44}{'':>11}{nlib:>5}{nerr:>5}"
-                         f"{tm:>8.1f}")
+                L.append(f"{'null':<11}{'-':<8}{'false alarms ' + _rate(fa, len(rs)):>44}{'':>11}{nlib:>5}{nrep:>5}"
+                         f"{nerr:>5}{tm:>8.1f}")
                 continue
             named = sum(r["named"] == FINDING[kind] for r in rs)
             ok = sum(r["angle_error_deg"] is not None and r["angle_error_deg"] <= 10 for r in rs)
             errs = [r["angle_error_deg"] for r in rs if r["angle_error_deg"] is not None]
             med = f"{np.median(errs):.1f}" if errs else "-"
             L.append(f"{kind:<11}{level:<8}{_rate(named, len(rs)):>22}{_rate(ok, len(rs)):>22}{med:>11}{nlib:>5}"
-                     f"{nerr:>5}{tm:>8.1f}")
+                     f"{nrep:>5}{nerr:>5}{tm:>8.1f}")
     defect_rows = [r for r in rows if r["kind"] is not None]
     if defect_rows:
         hit = sum(r["angle_error_deg"] is not None and r["angle_error_deg"] <= 10 for r in defect_rows)
