@@ -399,7 +399,7 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
                 red_h = adq["chi2_per_dof"]
                 unexplained = adq["unexplained"]
             if comp["winner"] == "field" and accepted:  # the field holds out better: the terms are dropped
-                replaced = [a.hyp.name for a in accepted]
+                replaced = [a.hyp.name.split("+")[-1] for a in accepted]
                 obs.notes.append(comp["why"])
                 accepted, rounds, final = [], [], None
         residual_after = []
