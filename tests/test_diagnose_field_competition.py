@@ -10,8 +10,8 @@ better (measured 1.7e3 vs 1.6e5), (b) read the mass near its truth (2 kg within 
 model-form error of a mass is ~0.3 %, the 15 % leaves room for the noise seed and 8 sensors; measured
 2.02 kg) at the truth's angle within 10 deg (the issue's criterion), and (c) the field on top of the
 wrong term holds out worse than the field alone (measured 1.9e4 vs 1.7e3: the wrong term costs fit).
-On a null (parameter error only) with the same wrong term forced in, nothing is accepted: the library
-keeps its model.
+On a null (parameter error only) with the same wrong term forced in and its model adequate, nothing is
+accepted and only the field on the bare baseline is searched: the library keeps its model.
 """
 
 from __future__ import annotations
@@ -50,6 +50,9 @@ def test_a_field_replaces_a_wrong_accepted_term(tmp_path):
 def test_no_field_on_a_null_with_a_wrong_term(tmp_path):
     path, _ = fe_recording(tmp_path / "rec", None, "strong", seed=3, n_sensors=8, f_max=F_MAX, runs=1)
     obs, base, held, wrong = _with_wrong_term(path, "sensor_mass")
-    comp = _field_competition(base, held, wrong, obs, 8)
+    # the term's model is adequate here (a null): the field on the baseline is searched (a wrong term
+    # must be caught), the field on top of the term is not (nothing is left for it)
+    comp = _field_competition(base, held, wrong, obs, 8, unexplained=False)
     assert comp["winner"] == "library" and comp["selected"] is None
     assert comp["findings"] and not any(f["accepted"] for f in comp["findings"])
+    assert all(f["on_top_of"] == [] for f in comp["findings"])

@@ -387,7 +387,7 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
         replaced: list[str] = []
         field_winner, field_why = "library", "not searched (the library's model is adequate and accepted no term)"
         if (unexplained or accepted) and obs.frf:
-            comp = _field_competition(base, base_held, final, obs, max_nfev, {"frf": rule["frf"]})
+            comp = _field_competition(base, base_held, final, obs, max_nfev, {"frf": rule["frf"]}, unexplained)
             field_findings = comp["findings"]
             field_winner, field_why = comp["winner"], comp["why"]
             timings["fields_s"] = time.perf_counter() - t0
@@ -633,7 +633,7 @@ def _field_step(spec: ModelSpec, fit_res: FitResult, held: dict, obs: Observatio
 
 
 def _field_competition(base: FitResult, base_held: dict, final: _Candidate | None, obs: Observations,
-                       max_nfev: int, rule: dict | None = None) -> dict:
+                       max_nfev: int, rule: dict | None = None, unexplained: bool = True) -> dict:
     """Step 5b: the spatial fields as competitors of the library's accepted terms (not a last resort).
 
     Three models against each other, all on the held-out blocks (DECISIONS.md, fields as competitors):
@@ -646,7 +646,9 @@ def _field_competition(base: FitResult, base_held: dict, final: _Candidate | Non
     F replaces T when it passes its test and holds out better than T (lower held-out chi2: both were
     selected on the fit blocks; the held-out blocks judge two models that are not nested); T's terms
     then come back only if TF passes the engine's test against F with the terms' parameter count (the
-    terms explain something the field leaves). Otherwise TF when it passes against T, else T.
+    terms explain something the field leaves). Otherwise TF when it passes against T, else T. TF is not
+    searched when T is adequate (``unexplained`` false) and F does not beat it: nothing is left for a
+    field on top of T to explain (as before fields competed), and it saves a search per recording.
     Returns {"winner": "library" | "field" | "terms+field", "selected": the field candidate or None,
     "findings": every field finding (accepted flags as decided), "why": one line}."""
     f_find, f_best = _field_step(base.spec, base, base_held, obs, max_nfev, rule)
@@ -656,6 +658,15 @@ def _field_competition(base: FitResult, base_held: dict, final: _Candidate | Non
         return {"winner": "field" if f_best is not None else "library", "selected": f_best, "findings": f_find,
                 "why": "the field on the recalibrated baseline" if f_best is not None else "no field accepted"}
     terms = [t for t in final.hyp.name.split("+") if t]
+    t_chi, f_chi = float(final.held["chi2"]), float(f_best.held["chi2"]) if f_best is not None else math.inf
+    if not unexplained and not f_chi < t_chi:
+        why = (f"the library's {'+'.join(terms)} is adequate and holds out better than any field on the baseline"
+               + (f" (held-out chi2 {t_chi:.0f} vs {f_chi:.0f})" if f_best is not None else ""))
+        for f in f_find:
+            if f["accepted"]:
+                f["accepted"] = False
+                f["evidence"] += f"; passed its test, not selected: {why}"
+        return {"winner": "library", "selected": None, "findings": f_find, "why": why}
     tf_find, tf_best = _field_step(final.res.spec, final.res, final.held, obs, max_nfev, rule)
     for f in tf_find:
         f["on_top_of"] = terms
@@ -667,7 +678,6 @@ def _field_competition(base: FitResult, base_held: dict, final: _Candidate | Non
                 f["accepted"] = False
                 f["evidence"] += f"; passed its test, not selected: {why}"
 
-    t_chi, f_chi = float(final.held["chi2"]), float(f_best.held["chi2"]) if f_best is not None else math.inf
     if f_best is not None and f_chi < t_chi:
         why_f = (f"{f_best.hyp.name} on the baseline holds out better than the library's {'+'.join(terms)} "
                  f"(held-out chi2 {f_chi:.0f} vs {t_chi:.0f}): the terms are replaced by the field")
