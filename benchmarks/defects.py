@@ -30,7 +30,8 @@ within 10 deg of the truth's (on the ring, mod 360), and on nulls (no defect) an
 
 By default each recording goes through :func:`direct_diagnosis` (the engine's recalibration,
 adequacy and field step with its acceptance test, without the library's candidates); ``--full`` runs
-the whole engine; ``--force`` runs the field step on adequate baselines too (the acceptance test's own
+the whole engine, where the fields compete with the library's accepted terms (engine._field_competition:
+each row keeps ``field_competition``, the table counts the terms a field replaced); ``--force`` runs the field step on adequate baselines too (the acceptance test's own
 false-alarm rate on nulls).
 
 ``--generator fe_synth`` takes the recordings from :mod:`mew.diagnose.fe_synth` instead (hammer time
