@@ -196,8 +196,8 @@ def make_fe_recording(out_dir: str | Path, effect: str | None, level: str = "mil
                       gain_error: float = 0.01, param_error: float = 0.03, n_elements: int = 36,
                       f_modes: float = 2000.0, pulse_s: float = 0.7e-3, soft_n: float = 150.0,
                       hard_n: float = 1500.0, f_band: float = 230.0, angles: tuple[float, ...] | None = None,
-                      test_kind: str = "impact", positions: tuple[float, ...] | None = None
-                      ) -> tuple[Path, dict[str, Any]]:
+                      test_kind: str = "impact", positions: tuple[float, ...] | None = None,
+                      slack_pretension_n: float | None = None) -> tuple[Path, dict[str, Any]]:
     """Write a ``mew.recording/1`` directory from the FE truth; return (path of recording.json, truth).
 
     Arguments as :func:`mew.diagnose.synth.make_recording` (effect from :data:`FE_EFFECTS` or None),
@@ -209,7 +209,8 @@ def make_fe_recording(out_dir: str | Path, effect: str | None, level: str = "mil
     sensor at 0 deg, the hammer at the layout's angles or ``positions``, one run per position:
     ``<plan>_pNN``) or ``multi_point`` (every sensor, the hammer at ``positions``, default
     :data:`mew.diagnose.synth.MULTI_POINT_DEG`), as :func:`mew.diagnose.synth.excitation_layout`.
-    ``slack_hinges`` is generated for ``impact`` only (its pre-tension is set from the hit at 0 deg).
+    ``slack_hinges`` is generated for ``impact`` only (its pre-tension is set from the hit at 0 deg,
+    or is ``slack_pretension_n`` [N] when given).
     """
     if level not in LEVELS:
         raise MewInputError(f"level must be one of {tuple(LEVELS)}, got {level!r}")
@@ -239,7 +240,13 @@ def make_fe_recording(out_dir: str | Path, effect: str | None, level: str = "mil
 
     value, speed = 0.0, 0.0
     mk = dict(n_elements=n_elements, angle=angle, offset=offset, angles=angles)
-    if effect == "slack_hinges":
+    if slack_pretension_n is not None and not (effect == "slack_hinges" and math.isfinite(slack_pretension_n)
+                                               and slack_pretension_n > 0):
+        raise MewInputError(f"slack_pretension_n must be a finite number > 0 N with effect slack_hinges, "
+                            f"got {slack_pretension_n!r} with effect {effect!r}")
+    if effect == "slack_hinges" and slack_pretension_n is not None:
+        value = float(slack_pretension_n)
+    elif effect == "slack_hinges":
         taut = assemble_fe(fe_model(params, effect, 1e9, **mk))
         mm = modal_model(taut, f_modes)
         kr = params.k_r * 2 * np.pi * params.R / hinges

@@ -28,6 +28,7 @@ import numpy as np
 
 from mew.diagnose.channels import Channel
 from mew.system import System
+from mew.terms.base import gauss_points
 from mew.terms.hinges import hinge_constants, hinge_rows
 
 #: clasp width of slack hinges in free runs, as a fraction of the hinge pitch (nearly smeared when taut)
@@ -169,6 +170,167 @@ def predict_slack_frf(system: System, obs, freq: np.ndarray, frf_fn) -> np.ndarr
             done[key] = Hk
         H += W[k][None, :] * Hk
     return H
+
+
+# ------------------------------------------------------------------------------------------------
+# the clipped-force route: first order in the force a slack hinge does not carry
+# ------------------------------------------------------------------------------------------------
+
+
+def clasp_points(system: System) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every hinge's clasp quadrature points: angles [deg], weights [-] (summing to 1 per hinge) and
+    the hinge each belongs to (as the term adds them, :func:`mew.terms.hinges.hinge_rows`)."""
+    ctx = system.context()
+    th = ctx.hinge_angles()
+    ang, wts, owner = [], [], []
+    for j in range(ctx.params.hinges):
+        p, w = gauss_points(th[j], np.deg2rad(ctx.params.hinge_width_deg))
+        ang.append(np.rad2deg(p))
+        wts.append(w)
+        owner.append(np.full(p.size, j))
+    return np.concatenate(ang), np.concatenate(wts), np.concatenate(owner)
+
+
+#: fine time step of the slack-hinge marching, as a fraction of the record's sample interval
+SLACK_SUBSTEPS = 16
+#: the marching stops once no clasp point has been slack for this long [s] (or at SLACK_MARCH_MAX_S)
+SLACK_QUIET_S = 0.03
+SLACK_MARCH_MAX_S = 0.3
+
+
+def _first_order_modes(system: System) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(lam, V, Vinv, Minv) of the first-order form z' = A z of M q'' + C q' + K q = Q (dense LAPACK)."""
+    import scipy.linalg as sla
+
+    M, C, K = system.M, system.C, system.K
+    n = M.shape[0]
+    Minv = np.linalg.inv(M)
+    A = np.zeros((2 * n, 2 * n), dtype=complex if np.iscomplexobj(K) else float)
+    A[:n, n:] = np.eye(n)
+    A[n:, :n] = -Minv @ K
+    A[n:, n:] = -Minv @ C
+    lam, V = sla.eig(A)
+    return lam, V, np.linalg.inv(V), Minv
+
+
+def clipped_forces(system: System, hits: HitForces, exc_angle: float, exc_dir: str, frf_fn,
+                   substeps: int = SLACK_SUBSTEPS) -> tuple[np.ndarray, np.ndarray, float]:
+    """The force [N] that the tension-only clasp points do NOT carry in each recorded hit, solved
+    self-consistently: (point angles [deg] of the points slack in some hit, forces (hits, points,
+    fine samples), fine step [s]) on a grid ``substeps`` times finer than the record's.
+
+    Clasp point p (weight w_p of its hinge, :func:`clasp_points`) is a tension-only spring w_p kappa_r
+    with pre-tension w_p T0; the term's all-taut ``system`` carries it as a linear spring, so the
+    tension-only wheel is that linear system plus the force c_p(t) = w_p min(0, T0 + kappa_r x_p(t))
+    on the ring (radial, negative = inward: the push a slack point cannot give), x_p the radial
+    elongation at p. Then x = x_lin + h (*) c exactly, x_lin the linear response to the recorded
+    force (band-limited to 0.45 fs, on the fine grid by zero-padded inverse FFT). Marched in the
+    system's complex modes with an exact exponential step and c held over each fine step
+    (zero-order hold: first order in the step): explicit, since the displacement responds to a force
+    only after it. Marching starts at the first slack instant of x_lin (none: the run is linear) and
+    stops once no point has been slack for ``SLACK_QUIET_S`` or at ``SLACK_MARCH_MAX_S`` after the
+    start; a response 1000 x the linear peak is a runaway (MewPhysicsError)."""
+    from mew.errors import MewPhysicsError
+
+    ctx = system.context()
+    ang, wts, _ = clasp_points(system)
+    kr = hinge_constants(ctx)[0]
+    t0 = float(system.params.hinge_pretension)
+    ch = [Channel(f"p{j}", float(a), "radial", "displacement", "ring") for j, a in enumerate(ang)]
+    f = np.array(hits.grid, dtype=float)
+    f[0] = 1e-3 * f[1]
+    band = f <= 0.45 * hits.fs
+    Hd = np.zeros((len(ch), len(f)), dtype=complex)
+    Hd[:, band] = frf_fn(system, f[band], exc_angle, exc_dir, ch, None)
+    Hd[:, 0] = Hd[:, 0].real
+    n = hits.force.shape[1]
+    up = int(substeps)
+    dt = 1.0 / (hits.fs * up)
+    nf = up * n
+    n_hits = hits.force.shape[0]
+    # x_lin on the fine grid: zero-padded inverse FFT (the DFT of the samples times up)
+    x_lin = np.stack([up * np.fft.irfft(Hd * hits.spectrum[k][None, :], n=up * hits.n_fft, axis=1)[:, :nf]
+                      for k in range(n_hits)])  # (hits, points, fine samples) [m]
+    slack_lin = t0 + kr * x_lin < 0
+    c = np.zeros_like(x_lin)
+    if not slack_lin.any():
+        return ang[:0], c[:, :0, :], dt
+    lam, V, Vinv, Minv = _first_order_modes(system)
+    nq = system.M.shape[0]
+    _, pw = ctx.basis.shapes(np.deg2rad(ang), absolute=False)  # (points, dofs) radial rows
+    Bp = Vinv[:, nq:] @ (Minv @ pw.T)                           # (2n, points): modal input per point force
+    Cp = pw @ V[:nq]                                            # (points, 2n): modal output
+    E = np.exp(lam * dt)
+    Gam = np.where(np.abs(lam * dt) > 1e-12, (E - 1.0) / np.where(lam == 0, 1.0, lam), dt)
+    quiet = int(round(SLACK_QUIET_S / dt))
+    for k in range(n_hits):
+        first = int(np.argmax(np.any(slack_lin[k], axis=0)))
+        if not slack_lin[k].any():
+            continue
+        stop = min(nf, first + int(round(SLACK_MARCH_MAX_S / dt)))
+        limit = 1e3 * float(np.max(np.abs(x_lin[k]))) + 1e-300
+        y = np.zeros(lam.size, dtype=complex)
+        last = first
+        for i in range(first, stop):
+            x = x_lin[k, :, i] + np.real(Cp @ y)
+            ci = wts * np.minimum(0.0, t0 + kr * x)
+            if ci.any():
+                last = i
+                c[k, :, i] = ci
+                y = E * y + Gam * (Bp @ ci)
+            else:
+                if i - last > quiet:
+                    break
+                y = E * y
+            if not np.all(np.abs(x) < limit):
+                raise MewPhysicsError("slack hinges: the hit response runs away (too many hinges slack at once)")
+    active = np.any(c < 0, axis=(0, 2))
+    return ang[active], c[:, active, :], dt
+
+
+def clipped_correction(system: System, obs, freq: np.ndarray, frf_fn) -> np.ndarray | None:
+    """First-order change of the run's H1 FRF (channels, lines) by the clipped hinge forces
+    (:func:`clipped_forces`), or None when no point goes slack.
+
+    A slack clasp point p adds the force c_p(t) to the linear system, so every hit's response is the
+    linear one plus sum_p H_cp (*) c_p. Through the same exponential window e^(-(t - t_k)/tau) (t_k the
+    hit's force peak) that the FRF estimate applies to force and response, the windowed response is
+    H_tau F_w + sum_p H_tau,cp C_w,p (H_tau: the FRF with s + 1/tau, C_w the DFT of the windowed c),
+    and the H1 average over hits gives H_tau + sum_k conj(F_w,k) sum_p H_tau,cp C_w,pk / sum_k |F_w,k|^2.
+    H_cp from the point to the channel by reciprocity (symmetric M, C, K: a free wheel at rest): the
+    channel's excitation, the points' displacements, times s^order of the channel's quantity."""
+    hits: HitForces = obs.hits
+    ang, c, dt = clipped_forces(system, hits, obs.exc_angle_deg, obs.exc_direction, frf_fn)
+    if ang.size == 0:
+        return None
+    fs = hits.fs
+    n = hits.force.shape[1]
+    t = np.arange(n) / fs
+    tau = obs.exp_tau_s
+    freq = np.asarray(freq, dtype=float)
+    E = np.exp(-2j * np.pi * np.outer(t, freq))  # (samples, lines)
+    Fw = np.empty((c.shape[0], len(freq)), dtype=complex)
+    Cw = np.zeros((c.shape[0], c.shape[1], len(freq)), dtype=complex)
+    tf = np.arange(c.shape[2]) * dt
+    for k in range(c.shape[0]):
+        tk = np.argmax(np.abs(hits.force[k])) / fs
+        w = np.exp(-(t - tk) / tau) if tau else np.ones(n)
+        Fw[k] = (hits.force[k] * w) @ E
+        on = np.flatnonzero(np.any(c[k] < 0, axis=0))
+        if on.size:  # the DFT of the samples (fs) from the fine grid: a Riemann sum times dt fs
+            sl = slice(on[0], on[-1] + 1)
+            wf = np.exp(-(tf[sl] - tk) / tau) if tau else np.ones(sl.stop - sl.start)
+            Cw[k] = (c[k][:, sl] * wf[None, :]) @ np.exp(-2j * np.pi * np.outer(tf[sl], freq)) * (dt * fs)
+    G = np.conj(Fw) / np.maximum(np.sum(np.abs(Fw) ** 2, axis=0), 1e-300)[None, :]
+    Q = np.einsum("kl,kpl->pl", G, Cw)  # (points, lines): the hits' H1-weighted clipped forces per N
+    pts = [Channel(f"p{j}", float(a), "radial", "displacement", "ring") for j, a in enumerate(ang)]
+    s = 2j * np.pi * freq + (1.0 / tau if tau else 0.0)
+    order = {"displacement": 0, "velocity": 1, "acceleration": 2}
+    out = np.empty((len(obs.channels), len(freq)), dtype=complex)
+    for i, chan in enumerate(obs.channels):
+        Hpc = frf_fn(system, freq, chan.angle_deg, chan.direction, pts, tau)  # (points, lines)
+        out[i] = np.sum(Hpc * Q, axis=0) * s ** order[chan.quantity]
+    return out
 
 
 __all__ = ["SLACK_WIDTH_SHARE", "describing_gain", "hinge_contributions", "hinge_gain_system",
