@@ -150,26 +150,15 @@ def hit_gains(system: System, hits: HitForces, exc_angle: float, exc_dir: str, f
 
 
 def predict_slack_frf(system: System, obs, freq: np.ndarray, frf_fn) -> np.ndarray:
-    """The run's H1 FRF of the equivalently linearised slack-hinge model (module doc): per hit the
-    all-taut ``system`` with its hinges' gains, averaged with weights |F_k(f)|^2."""
-    hits: HitForces = obs.hits
-    G = hit_gains(system, hits, obs.exc_angle_deg, obs.exc_direction, frf_fn)
-    if np.all(G >= 1.0):
-        return frf_fn(system, freq, obs.exc_angle_deg, obs.exc_direction, obs.channels, obs.exp_tau_s)
-    contrib = hinge_contributions(system)
-    F2 = np.abs(hits.at(freq)) ** 2
-    W = F2 / np.maximum(F2.sum(axis=0, keepdims=True), 1e-300)
-    H = np.zeros((len(obs.channels), len(freq)), dtype=complex)
-    done: dict = {}
-    for k in range(G.shape[0]):
-        key = tuple(np.round(G[k], 12))
-        Hk = done.get(key)
-        if Hk is None:
-            sk = hinge_gain_system(system, G[k], contrib)
-            Hk = frf_fn(sk, freq, obs.exc_angle_deg, obs.exc_direction, obs.channels, obs.exp_tau_s)
-            done[key] = Hk
-        H += W[k][None, :] * Hk
-    return H
+    """The run's H1 FRF of the tension-only hinges under its recorded hits: the all-taut ``system``'s
+    FRF plus the change by the force the slack clasp points do not carry (:func:`clipped_correction`,
+    solved self-consistently per hit; exact for the term's tension-only hinges up to the marching
+    step). Replaces the per-hit describing-function gains (:func:`hit_gains`, kept for the harmonic
+    truth's calibration), which held each hinge's peak softening over the whole record: on the FE
+    truth they predicted 0.6 bandwidths of n = 1 shift where the FE shows 0.004 (module doc)."""
+    H = frf_fn(system, freq, obs.exc_angle_deg, obs.exc_direction, obs.channels, obs.exp_tau_s)
+    d = clipped_correction(system, obs, freq, frf_fn)
+    return H if d is None else H + d
 
 
 # ------------------------------------------------------------------------------------------------
@@ -196,6 +185,8 @@ SLACK_SUBSTEPS = 16
 #: the marching stops once no clasp point has been slack for this long [s] (or at SLACK_MARCH_MAX_S)
 SLACK_QUIET_S = 0.03
 SLACK_MARCH_MAX_S = 0.3
+#: the marching starts this many record samples before the hit's force peak
+SLACK_LEAD_SAMPLES = 8
 
 
 def _first_order_modes(system: System) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -213,7 +204,7 @@ def _first_order_modes(system: System) -> tuple[np.ndarray, np.ndarray, np.ndarr
     return lam, V, np.linalg.inv(V), Minv
 
 
-def clipped_forces(system: System, hits: HitForces, exc_angle: float, exc_dir: str, frf_fn,
+def clipped_forces(system: System, hits: HitForces, exc_angle: float, exc_dir: str, frf_fn=None,
                    substeps: int = SLACK_SUBSTEPS) -> tuple[np.ndarray, np.ndarray, float]:
     """The force [N] that the tension-only clasp points do NOT carry in each recorded hit, solved
     self-consistently: (point angles [deg] of the points slack in some hit, forces (hits, points,
@@ -223,67 +214,62 @@ def clipped_forces(system: System, hits: HitForces, exc_angle: float, exc_dir: s
     with pre-tension w_p T0; the term's all-taut ``system`` carries it as a linear spring, so the
     tension-only wheel is that linear system plus the force c_p(t) = w_p min(0, T0 + kappa_r x_p(t))
     on the ring (radial, negative = inward: the push a slack point cannot give), x_p the radial
-    elongation at p. Then x = x_lin + h (*) c exactly, x_lin the linear response to the recorded
-    force (band-limited to 0.45 fs, on the fine grid by zero-padded inverse FFT). Marched in the
-    system's complex modes with an exact exponential step and c held over each fine step
-    (zero-order hold: first order in the step): explicit, since the displacement responds to a force
-    only after it. Marching starts at the first slack instant of x_lin (none: the run is linear) and
-    stops once no point has been slack for ``SLACK_QUIET_S`` or at ``SLACK_MARCH_MAX_S`` after the
-    start; a response 1000 x the linear peak is a runaway (MewPhysicsError)."""
+    elongation at p. Marched in the system's complex modes (exact exponential step, the recorded
+    force (band-limited interpolation onto the fine grid) and c held over each fine step: zero-order
+    hold, first order in the step); explicit, since the displacement responds to a force only after
+    it. From ``SLACK_LEAD_SAMPLES`` before the hit's force peak until no point has been slack for ``SLACK_QUIET_S`` (none in that time
+    after the peak: the hit is linear) or ``SLACK_MARCH_MAX_S``; a response 1000 x its peak over the
+    first millisecond of the marching is a runaway
+    (MewPhysicsError). ``frf_fn`` is unused (kept for the callers' uniform signature)."""
     from mew.errors import MewPhysicsError
 
     ctx = system.context()
     ang, wts, _ = clasp_points(system)
     kr = hinge_constants(ctx)[0]
     t0 = float(system.params.hinge_pretension)
-    ch = [Channel(f"p{j}", float(a), "radial", "displacement", "ring") for j, a in enumerate(ang)]
-    f = np.array(hits.grid, dtype=float)
-    f[0] = 1e-3 * f[1]
-    band = f <= 0.45 * hits.fs
-    Hd = np.zeros((len(ch), len(f)), dtype=complex)
-    Hd[:, band] = frf_fn(system, f[band], exc_angle, exc_dir, ch, None)
-    Hd[:, 0] = Hd[:, 0].real
     n = hits.force.shape[1]
     up = int(substeps)
     dt = 1.0 / (hits.fs * up)
     nf = up * n
     n_hits = hits.force.shape[0]
-    # x_lin on the fine grid: zero-padded inverse FFT (the DFT of the samples times up)
-    x_lin = np.stack([up * np.fft.irfft(Hd * hits.spectrum[k][None, :], n=up * hits.n_fft, axis=1)[:, :nf]
-                      for k in range(n_hits)])  # (hits, points, fine samples) [m]
-    slack_lin = t0 + kr * x_lin < 0
-    c = np.zeros_like(x_lin)
-    if not slack_lin.any():
-        return ang[:0], c[:, :0, :], dt
     lam, V, Vinv, Minv = _first_order_modes(system)
     nq = system.M.shape[0]
     _, pw = ctx.basis.shapes(np.deg2rad(ang), absolute=False)  # (points, dofs) radial rows
+    ev, ew = ctx.basis.shapes(np.deg2rad([float(exc_angle)]), absolute=False)
+    erow = (ew if exc_dir == "radial" else ev)[0]
     Bp = Vinv[:, nq:] @ (Minv @ pw.T)                           # (2n, points): modal input per point force
+    bF = Vinv[:, nq:] @ (Minv @ erow)                           # (2n,): the hammer's
     Cp = pw @ V[:nq]                                            # (points, 2n): modal output
     E = np.exp(lam * dt)
     Gam = np.where(np.abs(lam * dt) > 1e-12, (E - 1.0) / np.where(lam == 0, 1.0, lam), dt)
     quiet = int(round(SLACK_QUIET_S / dt))
+    c = np.zeros((n_hits, ang.size, nf))
+    band = hits.grid <= 0.45 * hits.fs
     for k in range(n_hits):
-        first = int(np.argmax(np.any(slack_lin[k], axis=0)))
-        if not slack_lin[k].any():
-            continue
-        stop = min(nf, first + int(round(SLACK_MARCH_MAX_S / dt)))
-        limit = 1e3 * float(np.max(np.abs(x_lin[k]))) + 1e-300
+        spec = np.where(band, hits.spectrum[k], 0.0)
+        Fu = up * np.fft.irfft(spec, n=up * hits.n_fft)[:nf]   # band-limited force on the fine grid
+        ipk = int(np.argmax(np.abs(Fu)))
+        start = max(0, ipk - SLACK_LEAD_SAMPLES * up)
+        stop = min(nf, start + int(round(SLACK_MARCH_MAX_S / dt)))
         y = np.zeros(lam.size, dtype=complex)
-        last = first
-        for i in range(first, stop):
-            x = x_lin[k, :, i] + np.real(Cp @ y)
+        last = ipk
+        scale = 0.0
+        for i in range(start, stop):
+            x = np.real(Cp @ y)
+            if i - start < int(1e-3 / dt):
+                scale = max(scale, float(np.max(np.abs(x))))
+            elif not np.all(np.abs(x) < 1e3 * scale):
+                raise MewPhysicsError("slack hinges: the hit response runs away (too many hinges slack at once)")
             ci = wts * np.minimum(0.0, t0 + kr * x)
-            if ci.any():
+            slack = ci.any()
+            if slack:
                 last = i
                 c[k, :, i] = ci
-                y = E * y + Gam * (Bp @ ci)
+                y = E * y + Gam * (bF * Fu[i] + Bp @ ci)
             else:
                 if i - last > quiet:
                     break
-                y = E * y
-            if not np.all(np.abs(x) < limit):
-                raise MewPhysicsError("slack hinges: the hit response runs away (too many hinges slack at once)")
+                y = E * y + Gam * (bF * Fu[i])
     active = np.any(c < 0, axis=(0, 2))
     return ang[active], c[:, active, :], dt
 

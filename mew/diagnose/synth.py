@@ -43,16 +43,15 @@ calibrated speed, sensors and hammer ring-fixed, ring-frame physics); slack hing
 hits (the soft hits are checked to leave every hinge taut); every other effect in all runs (two runs
 at rest, soft and hard hits: the same linear truth, different force levels).
 
-Slack hinges: EQUIVALENT LINEARISATION per hit (:mod:`mew.diagnose.slack`, shared with the
-diagnosis). The truth is ``slack_hinges`` with clasps of 0.999
-times the hinge pitch (so that, all taut, it is the smeared foundation to within 0.01 bandwidths) and
-a hinge at the hammer (0 deg). For each hit the linear all-taut response gives every hinge's peak
-inward deflection a_j (relative radial displacement at the hinge); the hinge's spring and dashpot are
-scaled by the describing-function gain of a tension-only spring with pre-deflection x0 = T0 / kappa_r
-under a sinusoid of amplitude a_j: g = 1 for a_j <= x0, else 1/2 + alpha/pi + r cos(alpha)/pi with
-r = x0 / a_j, alpha = asin r (g -> 1/2 for a hinge slack half of each cycle). One pass, no iteration.
-(:func:`mew.simulate.simulate_nonlinear` would be the exact route; it is too slow for a benchmark of
-hundreds of recordings.)
+Slack hinges: the TENSION-ONLY RESPONSE per hit (:mod:`mew.diagnose.slack`, shared with the
+diagnosis). The truth is ``slack_hinges`` with clasps of 0.999 times the hinge pitch (so that, all
+taut, it is the smeared foundation to within 0.01 bandwidths) and a hinge at the hammer (0 deg). Each
+hit's response is the linear all-taut one plus the response to the force the slack clasp points do
+not carry, solved self-consistently in time (:func:`mew.diagnose.slack.clipped_forces`, from the
+anti-alias-filtered force as the diagnosis sees it). The pre-tension is still SIZED by the
+describing-function shift of the hard hit (:func:`calibrate`: the gain of a tension-only spring
+under a sinusoid of the hinge's peak deflection, held over the record); that is only a size measure:
+it overstates the shift a decaying ring-down shows (see :mod:`mew.diagnose.slack`).
 
 Time histories (exact for a linear truth)
 -----------------------------------------
@@ -285,6 +284,44 @@ def hinge_peak_deflection(system: System, hit: HalfSine, fs: float, n_fft: int) 
     H = frf(system, f, [PointForce(HAMMER_DEG, "radial")], outs)[:, 0, :]
     x = np.fft.irfft(H * hit.spectrum(f)[None, :] * fs, n=n_fft, axis=1)
     return np.clip(-x.min(axis=1), 0.0, None)
+
+
+def _point_frf(system: System, freq: np.ndarray, exc_angle: float, exc_dir: str, channels,
+               tau_s: float | None = None) -> np.ndarray:
+    """The truth's FRF (channels, lines) in the form :mod:`mew.diagnose.slack` takes (mew.frf.frf)."""
+    if tau_s:
+        raise MewInputError("the synthetic truth has no exponential window")
+    outs = [PointResponse(float(c.angle_deg), c.direction, c.quantity) for c in channels]
+    return frf(system, np.asarray(freq, dtype=float), [PointForce(float(exc_angle), exc_dir)], outs)[:, 0, :]
+
+
+def slack_extra_response(system: System, force: np.ndarray, fs: float, exc_deg: float,
+                         angles: tuple[float, ...], n_fft: int) -> tuple[np.ndarray, float]:
+    """What the slack clasp points add to one hit's radial accelerations (sensors, samples) [m/s^2],
+    and the clipped impulse [N s] (0: all taut). The clipped forces
+    (:func:`mew.diagnose.slack.clipped_forces`) from the noise-free recorded ``force`` samples; their
+    response by reciprocity (the points' displacement under a force at each sensor, times (2 pi i f)^2),
+    through the acquisition's anti-alias filter."""
+    from mew.diagnose.channels import Channel
+    from mew.diagnose.slack import HitForces, clipped_forces
+
+    n = force.size
+    ang, c, dt = clipped_forces(system, HitForces(force[None, :], fs), exc_deg, "radial", _point_frf)
+    if ang.size == 0:
+        return np.zeros((len(angles), n)), 0.0
+    f = np.fft.rfftfreq(n_fft, 1.0 / fs)
+    on = np.flatnonzero(np.any(c[0] < 0, axis=0))
+    sl = slice(on[0], on[-1] + 1)
+    tf = np.arange(sl.start, sl.stop) * dt
+    C = (c[0][:, sl] @ np.exp(-2j * np.pi * np.outer(tf, f))) * (dt * fs)  # (points, lines): DFT at fs
+    pts = [Channel(f"p{j}", float(a), "radial", "displacement", "ring") for j, a in enumerate(ang)]
+    ff = np.array(f)
+    ff[0] = 1e-3 * ff[1]
+    Y = np.empty((len(angles), f.size), dtype=complex)
+    for i, a in enumerate(angles):
+        Y[i] = np.sum(_point_frf(system, ff, float(a), "radial", pts) * C, axis=0) * (2j * np.pi * ff) ** 2
+    y = np.fft.irfft(Y * antialias(f, fs)[None, :], n=n_fft, axis=1)[:, :n]
+    return y, float(np.sum(c) * dt)
 
 
 def slack_system(system: System, hit: HalfSine, fs: float, n_fft: int,
@@ -608,14 +645,13 @@ def make_recording(out_dir: str | Path, effect: str | None, level: str = "milder
         if effect == "slack_hinges":  # slack truth in every run (taut in soft hits), see docstring
             sys_p, eff = truth_p, effect
         system = truth_system(sys_p, eff, harmonics=harmonics, speed_kmh=plan.speed_kmh)
-        contrib = hinge_contributions(system) if effect == "slack_hinges" else None
         cond = {"hinges": hinges, "support": "free", "load_n": 0.0, "speed_kmh": round(plan.speed_kmh, 6),
                 "excitation_level": float(plan.amplitude_n)}  # nominal peak force [N]
         for j, pos in enumerate(positions):
             rid = position_run_id(plan.id, j, len(positions))
             exc = Excitation(name="force", node=EXC_NODE + (j if len(positions) > 1 else 0), dir=1,
                              angle_deg=float(pos), signal=signal)
-            H_run = None if effect == "slack_hinges" else grid_frf(system, angles, f, exc_deg=pos)
+            H_run = grid_frf(system, angles, f, exc_deg=pos)
             hit_info = []
             sys_k = system
             if shaker:
@@ -633,13 +669,13 @@ def make_recording(out_dir: str | Path, effect: str | None, level: str = "milder
                     hit = HalfSine(-amp, pulse_s * (1.0 + rng.uniform(-0.1, 0.1)), pretrig)
                     info: dict[str, Any] = {"peak_n": amp, "pulse_s": hit.duration}
                     sys_k, H_k = system, H_run
-                    if effect == "slack_hinges":
-                        sys_k, gains = slack_system(system, hit, fs, n_fft, contrib)
-                        info["hinge_gains"] = [float(x) for x in gains]
-                        if plan.level == "soft" and np.any(gains < 1.0):
-                            raise MewInputError("a soft hit slackened a hinge: lower soft_n")
-                        H_k = grid_frf(sys_k, angles, f)
                     fk, yk = synth_hit(sys_k, hit, angles, fs, n_samples, n_fft, H=H_k)
+                    if effect == "slack_hinges":
+                        extra, impulse = slack_extra_response(system, fk, fs, float(pos), angles, n_fft)
+                        info["clipped_impulse_ns"] = impulse
+                        if plan.level == "soft" and impulse < 0:
+                            raise MewInputError("a soft hit slackened a hinge: lower soft_n")
+                        yk = yk + extra
                     rms = np.sqrt(np.mean(yk**2, axis=1))
                     force[k] = fk + rng.normal(0.0, force_noise * amp, n_samples)
                     resp[:, k] = yk + rng.normal(0.0, 1.0, yk.shape) * (noise * rms)[:, None]
@@ -685,7 +721,7 @@ def make_recording(out_dir: str | Path, effect: str | None, level: str = "milder
         "test_kind": test_kind,
         "excitation_deg": [float(x) for x in positions],
         "runs": run_truth,
-        "slack_linearisation": "describing-function gain per hinge from the linear peak deflection"
+        "slack_linearisation": "tension-only clasp points: clipped force solved per hit (mew.diagnose.slack)"
         if effect == "slack_hinges" else None,
     }
     return path, truth
