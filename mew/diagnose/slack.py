@@ -218,8 +218,8 @@ def clipped_forces(system: System, hits: HitForces, exc_angle: float, exc_dir: s
     force (band-limited interpolation onto the fine grid) and c held over each fine step: zero-order
     hold, first order in the step); explicit, since the displacement responds to a force only after
     it. From ``SLACK_LEAD_SAMPLES`` before the hit's force peak until no point has been slack for ``SLACK_QUIET_S`` (none in that time
-    after the peak: the hit is linear) or ``SLACK_MARCH_MAX_S``; a response 1000 x its peak over the
-    first millisecond of the marching is a runaway
+    after the peak: the hit is linear) or ``SLACK_MARCH_MAX_S``; a response 1000 x its peak up to
+    1 ms after the force peak is a runaway
     (MewPhysicsError). ``frf_fn`` is unused (kept for the callers' uniform signature)."""
     from mew.errors import MewPhysicsError
 
@@ -256,7 +256,7 @@ def clipped_forces(system: System, hits: HitForces, exc_angle: float, exc_dir: s
         scale = 0.0
         for i in range(start, stop):
             x = np.real(Cp @ y)
-            if i - start < int(1e-3 / dt):
+            if i <= ipk + int(1e-3 / dt):
                 scale = max(scale, float(np.max(np.abs(x))))
             elif not np.all(np.abs(x) < 1e3 * scale):
                 raise MewPhysicsError("slack hinges: the hit response runs away (too many hinges slack at once)")
@@ -319,5 +319,32 @@ def clipped_correction(system: System, obs, freq: np.ndarray, frf_fn) -> np.ndar
     return out
 
 
-__all__ = ["SLACK_WIDTH_SHARE", "describing_gain", "hinge_contributions", "hinge_gain_system",
+def fit_poles(freq: np.ndarray, H: np.ndarray, f0: np.ndarray, zeta0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Natural frequencies [Hz] and damping ratios [-] of the modes near ``f0`` [Hz] (start ``zeta0``)
+    from FRFs H (channels, lines): one pole set common to every channel, residues per channel and
+    pole, plus per-channel constant, s and 1/s^2 terms for the modes outside (linear least squares
+    inside a scipy least-squares over the poles). A per-mode frequency estimator that treats a model's
+    FRF and a measurement's alike (the shift tables of benchmarks/slack_fe.py and the tests)."""
+    from scipy.optimize import least_squares
+
+    f0 = np.asarray(f0, dtype=float)
+    zeta0 = np.asarray(zeta0, dtype=float)
+    s = 2j * np.pi * np.asarray(freq, dtype=float)
+    scale = np.abs(H).max(axis=1, keepdims=True).T
+    m = f0.size
+
+    def res(x: np.ndarray) -> np.ndarray:
+        fn, zn = x[:m], np.clip(x[m:], 1e-5, 0.9)
+        lam = 2 * np.pi * fn * (-zn + 1j * np.sqrt(1 - zn**2))
+        B = np.concatenate([1 / (s[:, None] - lam[None, :]), 1 / (s[:, None] - np.conj(lam)[None, :]),
+                            np.ones((s.size, 1)), s[:, None], 1 / s[:, None] ** 2], axis=1)
+        coef, *_ = np.linalg.lstsq(B, H.T, rcond=None)
+        e = (B @ coef - H.T) / scale
+        return np.r_[e.real.ravel(), e.imag.ravel()]
+
+    x = least_squares(res, np.r_[f0, zeta0], x_scale=np.r_[f0 * zeta0, 0.1 * zeta0]).x
+    return x[:m], x[m:]
+
+
+__all__ = ["SLACK_WIDTH_SHARE", "clasp_points", "clipped_forces", "clipped_correction", "fit_poles", "describing_gain", "hinge_contributions", "hinge_gain_system",
            "pretension_deflection", "HitForces", "peak_deflections", "hit_gains", "predict_slack_frf"]

@@ -1,0 +1,250 @@
+"""Tension-only hinges in free tests on the FE truth: the physics, then the diagnosis.
+
+``--physics``: noise-free FE recordings (18 hinges, clasps 0.95 pitch, pre-tension ``--pretension``,
+soft and hard hits ``--soft-n`` / ``--hard-n``, exact parameters): per mode, the frequency shift from
+the soft to the hard run measured on the FE's H1 FRFs and on three predictions of the library's
+``slack_hinges`` term with the truth's parameters (the same common-pole estimator,
+:func:`mew.diagnose.slack.fit_poles`, on all): the exact tension-only response per recorded hit
+(:func:`mew.diagnose.slack.predict_slack_frf`, what the diagnosis fits), and the describing-function
+gains per hit held over the record (the term before, :func:`mew.diagnose.slack.hit_gains`); plus the
+relative size of the soft-to-hard FRF change and each prediction's misfit of it.
+
+Default (diagnosis): FE recordings (``make_fe_recording``: 8 sensors, 1 s, 2 hits per run, level
+``--level`` noise, 1 % gain errors, 3 % parameter errors) with tension-only hinges at each
+``--pretension`` and nulls hit at the same two levels with hinges that never slack (pre-tension 1e7 N:
+the same FE wheel, linear), ``--seeds`` each; every recording diagnosed by the full engine (f_max 250
+Hz). Scored: ``slack_hinges`` in the verdict (identified), a mismatch signature 'growing with
+excitation level' and on which modes, and on the nulls ``slack_hinges`` in the verdict (false alarm).
+Rates with 95 % Wilson intervals (scipy's binomtest). Results to ``--out`` (JSON), table to stdout.
+
+    python benchmarks/slack_fe.py --physics --pretension 250
+    python benchmarks/slack_fe.py --seeds 6 --pretension 250 300 --workers 2
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+import warnings
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+import numpy as np  # noqa: E402
+
+NULL_PRETENSION = 1e7  # N: hinges that never go slack (the null)
+
+
+def fe_recording(out: Path, seed: int, pretension: float, *, level: str = "milder", noise: float | None = None,
+                 exact: bool = False, n_elements: int = 36, duration: float = 1.0, hits: int = 2,
+                 soft_n: float = 200.0, hard_n: float = 1500.0, hinges: int = 18, n_sensors: int = 8):
+    """One FE recording with tension-only hinges at ``pretension`` [N]; ``exact``: no noise, gain or
+    parameter errors. Returns (recording.json path, truth)."""
+    from mew.diagnose.fe_synth import make_fe_recording
+
+    kw: dict[str, Any] = dict(noise=0.0, gain_error=0.0, param_error=0.0, force_noise=0.0) if exact else {}
+    if noise is not None and not exact:
+        kw["noise"] = noise
+    return make_fe_recording(out, "slack_hinges", level, seed, n_sensors=n_sensors, duration=duration, hits=hits,
+                             hinges=hinges, soft_n=soft_n, hard_n=hard_n, n_elements=n_elements,
+                             slack_pretension_n=pretension, **kw)
+
+
+def term_spec(params, pretension: float):
+    """The ``slack_hinges`` term's spec with the truth's parameters (clasps as the free-run hypothesis)."""
+    from mew.diagnose.engine import _spec_from
+    from mew.diagnose.slack import SLACK_WIDTH_SHARE
+
+    s = _spec_from(None).with_physics(add=("slack_hinges",), remove=("smeared_foundation",))
+    pitch = 360.0 / params.hinges
+    return replace(s, params=replace(params, hinge_width_deg=SLACK_WIDTH_SHARE * pitch, hinge_offset_deg=0.0,
+                                     hinge_pretension=pretension))
+
+
+def df_frf(system, obs, freq):
+    """The describing-function prediction (the term before): per hit the all-taut system with every
+    hinge's spring and dashpot times its gain, H1-averaged with weights |F_k|^2."""
+    from mew.diagnose.evaluate import system_frf
+    from mew.diagnose.slack import hinge_contributions, hinge_gain_system, hit_gains
+
+    G = hit_gains(system, obs.hits, obs.exc_angle_deg, obs.exc_direction, system_frf)
+    contrib = hinge_contributions(system)
+    F2 = np.abs(obs.hits.at(freq)) ** 2
+    W = F2 / F2.sum(axis=0, keepdims=True)
+    H = np.zeros((len(obs.channels), len(freq)), dtype=complex)
+    for k in range(G.shape[0]):
+        sk = hinge_gain_system(system, G[k], contrib)
+        H += W[k] * system_frf(sk, freq, obs.exc_angle_deg, obs.exc_direction, obs.channels, obs.exp_tau_s)
+    return H
+
+
+def physics_table(path: Path, truth: dict[str, Any], f_lo: float = 20.0, f_hi: float = 245.0) -> dict[str, Any]:
+    """Per-mode soft-to-hard shifts [half-power bandwidths of the all-taut model] of the FE and the
+    predictions (module doc), and the FRF-change sizes and misfits."""
+    from mew.diagnose.data import load_observations, read_recording_tolerant
+    from mew.diagnose.evaluate import model_modes, predict_frf, run_system
+    from mew.diagnose.slack import fit_poles
+    from mew.params import WheelParams
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        obs = load_observations(read_recording_tolerant(path.parent), (5.0, 250.0))
+        params = WheelParams.from_dict(truth["params"])
+        spec = term_spec(params, truth["value"])
+        taut = replace(spec, params=replace(spec.params, hinge_pretension=NULL_PRETENSION))
+        cond = obs.frf[0].condition
+        ms, seen = [], []
+        for m in model_modes(taut, cond, f_max=f_hi):
+            if all(abs(m.f_hz - x) > 0.5 for x in seen):
+                seen.append(m.f_hz)
+                ms.append(m)
+        f0 = np.array([m.f_hz for m in ms])
+        z0 = np.array([m.zeta for m in ms])
+        bw = 2 * z0 * f0
+        H: dict[str, dict[str, np.ndarray]] = {}
+        for o in obs.frf:
+            f = o.full.freq
+            sel = (f > f_lo) & (f < f_hi)
+            fr = f[sel]
+            H[o.run_id] = {"fe": o.full.H[:, sel], "exact": predict_frf(spec, o, fr),
+                           "df": df_frf(run_system(spec, o.condition), o, fr), "f": fr}
+    rows = []
+    est = {rid: {k: fit_poles(h["f"], h[k], f0, z0)[0] for k in ("fe", "exact", "df")} for rid, h in H.items()}
+    for i in range(len(ms)):
+        rows.append({"f_hz": round(float(f0[i]), 2), "bandwidth_hz": round(float(bw[i]), 2),
+                     **{f"shift_{k}_bw": round(float((est["hard"][k][i] - est["soft"][k][i]) / bw[i]), 4)
+                        for k in ("fe", "exact", "df")}})
+    d = {k: H["hard"][k] - H["soft"][k] for k in ("fe", "exact", "df")}
+    nh = np.linalg.norm(H["soft"]["fe"])
+    change = {k: round(float(np.linalg.norm(v) / nh), 4) for k, v in d.items()}
+    misfit = {k: round(float(np.linalg.norm(d[k] - d["fe"]) / np.linalg.norm(d["fe"])), 4) for k in ("exact", "df")}
+    resid = {f"{rid}_{k}": round(float(np.linalg.norm(h[k] - h["fe"]) / np.linalg.norm(h["fe"])), 4)
+             for rid, h in H.items() for k in ("exact", "df")}
+    hits = [{"peak_n": round(h["peak_n"], 1), "min_tension_n": round(h.get("min_hinge_tension_n", np.nan), 1)}
+            for r in truth["runs"] for h in r["hits"]]
+    return {"pretension_n": truth["value"], "modes": rows, "change": change, "misfit": misfit, "residual": resid,
+            "hits": hits}
+
+
+def print_physics(t: dict[str, Any]) -> None:
+    print(f"pre-tension {t['pretension_n']:.0f} N; hits {t['hits']}")
+    print("| mode f [Hz] | bandwidth [Hz] | FE shift [bw] | exact term [bw] | describing function [bw] |")
+    print("|---|---|---|---|---|")
+    for r in t["modes"]:
+        print(f"| {r['f_hz']:.2f} | {r['bandwidth_hz']:.2f} | {r['shift_fe_bw']:+.3f} | {r['shift_exact_bw']:+.3f} | "
+              f"{r['shift_df_bw']:+.3f} |")
+    c, m = t["change"], t["misfit"]
+    print(f"soft->hard FRF change |dH|/|H|: FE {c['fe']:.3f}, exact term {c['exact']:.3f}, describing function "
+          f"{c['df']:.3f}; misfit of the FE change: exact {m['exact']:.3f}, describing function {m['df']:.3f}")
+    print(f"FRF residual vs FE (relative): {t['residual']}")
+
+
+def diagnose_task(task: dict[str, Any]) -> dict[str, Any]:
+    """Generate and diagnose one recording (module doc)."""
+    from mew.diagnose.engine import diagnose
+    from mew.errors import MewInputError, MewPhysicsError
+
+    t0 = time.perf_counter()
+    row: dict[str, Any] = dict(task)
+    with tempfile.TemporaryDirectory() as tmp:
+        try:
+            path, truth = fe_recording(Path(tmp) / "rec", task["seed"], task["pretension"], level=task["level"])
+        except (MewInputError, MewPhysicsError) as exc:
+            row.update(status="not generated", error=str(exc)[:200])
+            return row
+        row["min_tension_n"] = [round(h["min_hinge_tension_n"], 1) for r in truth["runs"] for h in r["hits"]]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            try:
+                doc = diagnose(path.parent, plots=False, f_max=250.0)
+            except (MewInputError, MewPhysicsError) as exc:
+                row.update(status="refused", error=str(exc)[:200])
+                return row
+    v = doc["verdict"]
+    row.update(status="ok", physics=list(v["physics"]), unexplained=v.get("unexplained"),
+               seconds=round(time.perf_counter() - t0, 1))
+    f = next((f for f in doc["findings"] if f["physics"] == "slack_hinges"), None)
+    row["t0_found_n"] = f["parameters"].get("hinge_pretension") if f else None
+    lev = [m for m in doc.get("mismatch", []) if "excitation level" in str(m.get("signature", ""))]
+    row["level_modes"] = sorted({str(m.get("mode", "?")) for m in lev})
+    return row
+
+
+def wilson(k: int, n: int) -> tuple[float, float]:
+    from scipy.stats import binomtest
+
+    if n == 0:
+        return float("nan"), float("nan")
+    ci = binomtest(k, n).proportion_ci(0.95, method="wilson")
+    return float(ci.low), float(ci.high)
+
+
+def summary_table(rows: list[dict[str, Any]]) -> str:
+    out = ["| recordings | generated and diagnosed | slack_hinges named | 95 % interval | level signature | "
+           "T0 found / truth (median) |", "|---|---|---|---|---|---|"]
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for r in rows:
+        name = "null (hinges never slack)" if r["pretension"] >= NULL_PRETENSION else f"T0 = {r['pretension']:.0f} N"
+        groups.setdefault(f"{name}, {r['level']}", []).append(r)
+    for name, g in groups.items():
+        ok = [r for r in g if r["status"] == "ok"]
+        k = sum("slack_hinges" in r["physics"] for r in ok)
+        lo, hi = wilson(k, len(ok))
+        sig = sum(bool(r["level_modes"]) for r in ok)
+        ratio = [r["t0_found_n"] / r["pretension"] for r in ok if r.get("t0_found_n")]
+        med = f"{np.median(ratio):.2f}" if ratio and not name.startswith("null") else "-"
+        out.append(f"| {name} | {len(ok)} of {len(g)} | {k} of {len(ok)} | {100 * lo:.0f}-{100 * hi:.0f} % | "
+                   f"{sig} of {len(ok)} | {med} |")
+    return "\n".join(out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--physics", action="store_true", help="noise-free per-mode shift table only")
+    ap.add_argument("--pretension", type=float, nargs="+", default=[250.0])
+    ap.add_argument("--seeds", type=int, default=6)
+    ap.add_argument("--first-seed", type=int, default=0)
+    ap.add_argument("--level", nargs="+", default=["milder"], choices=["milder", "concealed"])
+    ap.add_argument("--no-nulls", action="store_true")
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "slack_fe.json")
+    a = ap.parse_args(argv)
+    if a.physics:
+        res = []
+        for T0 in a.pretension:
+            with tempfile.TemporaryDirectory() as tmp:
+                path, truth = fe_recording(Path(tmp) / "rec", a.first_seed, T0, exact=True)
+                t = physics_table(path, truth)
+            print_physics(t)
+            res.append(t)
+        return 0
+    tasks = [{"seed": s, "pretension": T0, "level": lev} for lev in a.level
+             for T0 in [*a.pretension, *([] if a.no_nulls else [NULL_PRETENSION])]
+             for s in range(a.first_seed, a.first_seed + a.seeds)]
+    t0 = time.perf_counter()
+    rows = []
+    with ProcessPoolExecutor(max_workers=a.workers) as ex:
+        for r in ex.map(diagnose_task, tasks):
+            rows.append(r)
+            print(json.dumps(r), flush=True)
+            a.out.parent.mkdir(parents=True, exist_ok=True)
+            a.out.write_text(json.dumps({"rows": rows}, indent=1))
+    print(summary_table(rows))
+    print(f"({time.perf_counter() - t0:.0f} s wall, {a.workers} worker(s))")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
