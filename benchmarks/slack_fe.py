@@ -177,6 +177,9 @@ def diagnose_task(task: dict[str, Any]) -> dict[str, Any]:
                seconds=round(time.perf_counter() - t0, 1))
     f = next((f for f in doc["findings"] if f["physics"] == "slack_hinges"), None)
     row["t0_found_n"] = f["parameters"].get("hinge_pretension") if f else None
+    if f:  # the candidate's own scores, accepted or not
+        row["slack_score"] = {k: f.get(k) for k in ("heldout_error_before", "heldout_error_after", "score")}
+    row["heldout_chi2_per_dof"] = v.get("heldout_chi2_per_dof")
     lev = [m for m in doc.get("mismatch", []) if "excitation level" in str(m.get("signature", ""))]
     row["level_modes"] = sorted({str(m.get("mode", "?")) for m in lev})
     return row

@@ -10,7 +10,8 @@ Signatures come from measured modes (``mew.io.modal.extract_modes``: LSCF + refi
 the model's by frequency and MAC (against the model pair's two-dimensional subspace for a degenerate
 pair): 'split peak' (two measured modes where the model has one degenerate pair), 'shift growing
 with speed' / 'with load' / 'with excitation level' (measured/model frequency ratio correlated with
-the run condition), 'damping trend against frequency', 'n = 1 only', 'higher-n stiffening', else
+the run condition), 'response change growing with excitation level' (the mode's excess in the
+hard-hit runs only), 'damping trend against frequency', 'n = 1 only', 'higher-n stiffening', else
 'amplitude/shape mismatch'. Modal-table runs are located by row (n) in the same way.
 """
 
@@ -217,6 +218,27 @@ def _table_signature(g: dict) -> str:
     return f"frequency shift (measured {100 * float(np.mean(rel)):+.1f} % from the model)"
 
 
+#: a mode's misfit is 'growing with excitation level' when this share of its excess chi^2 sits in the
+#: runs hit at or above the geometric mean of the softest and hardest levels (levels >= 1.5 apart)
+LEVEL_EXCESS_SHARE = 0.85
+
+
+def _level_change(obs, g: dict | None) -> bool:
+    """The mode's excess chi^2 sits in the hard-hit runs (:data:`LEVEL_EXCESS_SHARE`). A linear misfit
+    is whitened by a noise that scales with the level, so it spreads over soft and hard runs alike;
+    tension-only hinges change the hard runs' response (mostly its amplitude and phase near the
+    modes, little its frequencies: :mod:`mew.diagnose.slack`)."""
+    if not g:
+        return False
+    lv = {o.run_id: o.level for o in obs.frf if o.level and o.condition.get("support", "free") == "free"}
+    if len(lv) < 2 or max(lv.values()) < 1.5 * min(lv.values()):
+        return False
+    mid = float(np.sqrt(max(lv.values()) * min(lv.values())))
+    pos = {r: max(v, 0.0) for r, v in g["runs"].items() if r in lv}
+    tot = sum(pos.values())
+    return tot > 0 and sum(v for r, v in pos.items() if lv[r] >= mid) >= LEVEL_EXCESS_SHARE * tot
+
+
 def _signatures(obs, tables: dict, groups: dict) -> dict[str, str]:
     """Signature per group key from the paired measured modes and the run conditions."""
     sig: dict[str, str] = {}
@@ -262,6 +284,8 @@ def _signatures(obs, tables: dict, groups: dict) -> dict[str, str]:
             if len(set(x)) > 1 and abs(_corr(x, ys)) > 0.8 and np.ptp(ys) > 0.003:
                 sig[key] = f"shift growing with {label}"
                 break
+        if key not in sig and _level_change(obs, groups.get(key)):
+            sig[key] = "response change growing with excitation level"
     # global patterns
     sig_groups = {k: g for k, g in groups.items() if g["excess"] > 4 * np.sqrt(2 * max(g["dof"], 1))}
     tot = sum(max(g["excess"], 0) for g in groups.values()) or 1.0

@@ -1,0 +1,85 @@
+"""slack_hinges in free hammer tests: the term's tension-only response per recorded hit
+(mew.diagnose.slack.clipped_forces / predict_slack_frf) against two independent routes.
+
+1. The harmonic model's own nonlinear force law integrated in time (mew.simulate.simulate_nonlinear,
+   LSODA) on the same system: the clipped force's impulse per hit. Hinge dashpots off (the marching
+   keeps a slack point's dashpot, the force law drops it; with c_r = 0 both solve the same equations).
+   The pulse is 6 ms long so that the recorded samples (2048 Hz) hold it (the marching sees the force
+   band-limited to 0.45 fs). Tolerance 3 %: the zero-order hold over 1/16 sample is first order in the
+   step (30 us against a slack episode of ~5 ms: ~1 %), times 3.
+2. The FE truth (curved-beam elements, tension-only clasp points integrated by DOP853, a small mesh):
+   noise-free soft (200 N) and hard (1500 N) hits, 18 hinges, 250 N pre-tension. Per mode, the
+   soft-to-hard frequency shift (one common-pole estimator for both) and the size of the FRF change.
+   Tolerances derived in the test from the two models' all-taut disagreement r0 (the soft runs'
+   relative FRF residual): the change's misfit below 3 r0 / |dH_FE| + 0.03 (model-form part, plus the
+   marching's step error), every mode's shift within 0.01 bandwidths (measured 0.002 at 36 elements). The
+   describing-function term this replaces fails both (misfit 0.69, n = 1 shift -0.65 against -0.004
+   bandwidths), so the test can fail.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from benchmarks.slack_fe import fe_recording, physics_table
+from mew.diagnose import slack as L
+from mew.diagnose import synth as S
+from mew.diagnose.evaluate import system_frf
+from mew.simulate import simulate_nonlinear
+
+
+def test_clipped_force_equals_time_integration_of_the_force_law():
+    p = S._effect_params(S.baseline_params(12), "slack_hinges", 1.0, (), 0.0)
+    p = replace(p, c_r=0.0, c_v=0.0)
+    system = S.truth_system(p, "slack_hinges", harmonics=8)
+    fs, n, amp, tau, t0 = 2048.0, 512, -3000.0, 6e-3, 0.02
+    t = np.arange(n) / fs
+    force = np.where((t >= t0) & (t <= t0 + tau), amp * np.sin(np.pi * (t - t0) / tau), 0.0)
+    hits = L.HitForces(force[None, :], fs)
+    a = L.peak_deflections(system, hits, 0.0, "radial", system_frf)[0]
+    kr = L.hinge_constants(system.context())[0]
+    T0 = 0.5 * kr * a.max()  # the hinge under the hammer goes slack, the others not
+    system = S.truth_system(replace(p, hinge_pretension=T0), "slack_hinges", harmonics=8)
+    ang, c, dt = L.clipped_forces(system, hits, 0.0, "radial")
+    assert ang.size > 0
+    imp = float(np.sum(c) * dt)
+    # reference: LSODA on the force law, with the same band-limited force (fine interpolation)
+    up = L.SLACK_SUBSTEPS
+    Fu = up * np.fft.irfft(np.where(hits.grid <= 0.45 * fs, hits.spectrum[0], 0.0), n=up * hits.n_fft)[: up * n]
+    tf = np.arange(up * n) / (up * fs)
+    _, pw = system.basis.shapes(np.deg2rad([0.0]), absolute=False)
+    tt = tf[tf < 0.1]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        q = simulate_nonlinear(system, tt, pw.T, lambda s: np.interp(s, tf, Fu), rtol=1e-9, atol=1e-14)
+    angs, wts, _ = L.clasp_points(system)
+    _, pp = system.basis.shapes(np.deg2rad(angs), absolute=False)
+    c_ref = wts[:, None] * np.minimum(0.0, T0 + kr * (pp @ q))
+    imp_ref = float(np.sum(c_ref) * (tt[1] - tt[0]))
+    assert imp_ref < -1e-3 * abs(amp) * tau  # the reference goes slack too
+    assert imp == pytest.approx(imp_ref, rel=0.03)
+
+
+@pytest.fixture(scope="module")
+def fe_shift(tmp_path_factory):
+    path, truth = fe_recording(tmp_path_factory.mktemp("fe") / "rec", 0, 250.0, exact=True, n_elements=24,
+                               duration=0.5, hits=1)
+    return physics_table(path, truth)
+
+
+def test_term_matches_fe_level_change(fe_shift):
+    r0 = fe_shift["residual"]["soft_exact"]
+    tol = 3 * r0 / fe_shift["change"]["fe"] + 0.03
+    assert fe_shift["change"]["fe"] > 0.05  # the FE run does change with the level
+    assert fe_shift["misfit"]["exact"] < tol
+    assert fe_shift["misfit"]["df"] > tol  # the describing-function route fails the same check
+
+
+def test_term_matches_fe_per_mode_shift(fe_shift):
+    d = [abs(m["shift_exact_bw"] - m["shift_fe_bw"]) for m in fe_shift["modes"]]
+    assert max(d) < 0.01
+    assert max(abs(m["shift_df_bw"] - m["shift_fe_bw"]) for m in fe_shift["modes"]) > 0.01
