@@ -49,7 +49,8 @@ NULL_PRETENSION = 1e7  # N: hinges that never go slack (the null)
 
 def fe_recording(out: Path, seed: int, pretension: float, *, level: str = "milder", noise: float | None = None,
                  exact: bool = False, n_elements: int = 36, duration: float = 1.0, hits: int = 2,
-                 soft_n: float = 200.0, hard_n: float = 1500.0, hinges: int = 18, n_sensors: int = 8):
+                 soft_n: float = 200.0, hard_n: float = 1500.0, hinges: int = 18, n_sensors: int = 8,
+                 hit_spread: float = 0.2):
     """One FE recording with tension-only hinges at ``pretension`` [N]; ``exact``: no noise, gain or
     parameter errors. Returns (recording.json path, truth)."""
     from mew.diagnose.fe_synth import make_fe_recording
@@ -59,7 +60,7 @@ def fe_recording(out: Path, seed: int, pretension: float, *, level: str = "milde
         kw["noise"] = noise
     return make_fe_recording(out, "slack_hinges", level, seed, n_sensors=n_sensors, duration=duration, hits=hits,
                              hinges=hinges, soft_n=soft_n, hard_n=hard_n, n_elements=n_elements,
-                             slack_pretension_n=pretension, **kw)
+                             slack_pretension_n=pretension, hit_spread=hit_spread, **kw)
 
 
 def term_spec(params, pretension: float):
@@ -160,7 +161,8 @@ def diagnose_task(task: dict[str, Any]) -> dict[str, Any]:
     row: dict[str, Any] = dict(task)
     with tempfile.TemporaryDirectory() as tmp:
         try:
-            path, truth = fe_recording(Path(tmp) / "rec", task["seed"], task["pretension"], level=task["level"])
+            path, truth = fe_recording(Path(tmp) / "rec", task["seed"], task["pretension"], level=task["level"],
+                                       hit_spread=task.get("hit_spread", 0.2))
         except (MewInputError, MewPhysicsError) as exc:
             row.update(status="not generated", error=str(exc)[:200])
             return row
@@ -221,6 +223,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--first-seed", type=int, default=0)
     ap.add_argument("--level", nargs="+", default=["milder"], choices=["milder", "concealed"])
     ap.add_argument("--no-nulls", action="store_true")
+    ap.add_argument("--hit-spread", type=float, default=0.2, help="hits' amplitude spread (+-, relative)")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "slack_fe.json")
     a = ap.parse_args(argv)
@@ -233,7 +236,7 @@ def main(argv: list[str] | None = None) -> int:
             print_physics(t)
             res.append(t)
         return 0
-    tasks = [{"seed": s, "pretension": T0, "level": lev} for lev in a.level
+    tasks = [{"seed": s, "pretension": T0, "level": lev, "hit_spread": a.hit_spread} for lev in a.level
              for T0 in [*a.pretension, *([] if a.no_nulls else [NULL_PRETENSION])]
              for s in range(a.first_seed, a.first_seed + a.seeds)]
     t0 = time.perf_counter()

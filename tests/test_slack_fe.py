@@ -1,12 +1,11 @@
 """slack_hinges in free hammer tests: the term's tension-only response per recorded hit
 (mew.diagnose.slack.clipped_forces / predict_slack_frf) against two independent routes.
 
-1. The harmonic model's own nonlinear force law integrated in time (mew.simulate.simulate_nonlinear,
-   LSODA) on the same system: the clipped force's impulse per hit. Hinge dashpots off (the marching
-   keeps a slack point's dashpot, the force law drops it; with c_r = 0 both solve the same equations).
-   The pulse is 6 ms long so that the recorded samples (2048 Hz) hold it (the marching sees the force
-   band-limited to 0.45 fs). Tolerance 3 %: the zero-order hold over 1/16 sample is first order in the
-   step (30 us against a slack episode of ~5 ms: ~1 %), times 3.
+1. The same equations integrated directly by scipy's DOP853 (rtol 1e-9) in the model's own
+   coordinates: the clipped force's impulse and peak per hit. The pulse is 6 ms long so that the
+   recorded samples (2048 Hz) hold it (both routes take the force band-limited to 0.45 fs).
+   Tolerance 3 %: the zero-order hold over 1/16 sample (30 us) is first order in the step against a
+   slack episode of ~5 ms (measured 0.8 %), times ~3.
 2. The FE truth (curved-beam elements, tension-only clasp points integrated by DOP853, a small mesh):
    noise-free soft (200 N) and hard (1500 N) hits, 18 hinges, 250 N pre-tension. Per mode, the
    soft-to-hard frequency shift (one common-pole estimator for both) and the size of the FRF change.
@@ -19,22 +18,22 @@
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import replace
 
 import numpy as np
 import pytest
+from scipy.integrate import solve_ivp
 
 from benchmarks.slack_fe import fe_recording, physics_table
 from mew.diagnose import slack as L
 from mew.diagnose import synth as S
 from mew.diagnose.evaluate import system_frf
-from mew.simulate import simulate_nonlinear
 
 
-def test_clipped_force_equals_time_integration_of_the_force_law():
+def test_clipped_force_equals_direct_time_integration():
+    """The modal marching against scipy's DOP853 on the same equations in the model's own coordinates,
+    M q'' + C q' + K q = f_hammer(t) + sum_p pw_p c_p(q), with the same band-limited force."""
     p = S._effect_params(S.baseline_params(12), "slack_hinges", 1.0, (), 0.0)
-    p = replace(p, c_r=0.0, c_v=0.0)
     system = S.truth_system(p, "slack_hinges", harmonics=8)
     fs, n, amp, tau, t0 = 2048.0, 512, -3000.0, 6e-3, 0.02
     t = np.arange(n) / fs
@@ -42,26 +41,32 @@ def test_clipped_force_equals_time_integration_of_the_force_law():
     hits = L.HitForces(force[None, :], fs)
     a = L.peak_deflections(system, hits, 0.0, "radial", system_frf)[0]
     kr = L.hinge_constants(system.context())[0]
-    T0 = 0.5 * kr * a.max()  # the hinge under the hammer goes slack, the others not
+    T0 = 0.8 * kr * a.max()  # the hinges nearest the hammer go slack for ~5 ms
     system = S.truth_system(replace(p, hinge_pretension=T0), "slack_hinges", harmonics=8)
     ang, c, dt = L.clipped_forces(system, hits, 0.0, "radial")
     assert ang.size > 0
-    imp = float(np.sum(c) * dt)
-    # reference: LSODA on the force law, with the same band-limited force (fine interpolation)
     up = L.SLACK_SUBSTEPS
     Fu = up * np.fft.irfft(np.where(hits.grid <= 0.45 * fs, hits.spectrum[0], 0.0), n=up * hits.n_fft)[: up * n]
     tf = np.arange(up * n) / (up * fs)
-    _, pw = system.basis.shapes(np.deg2rad([0.0]), absolute=False)
-    tt = tf[tf < 0.1]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        q = simulate_nonlinear(system, tt, pw.T, lambda s: np.interp(s, tf, Fu), rtol=1e-9, atol=1e-14)
+    _, pe = system.basis.shapes(np.deg2rad([0.0]), absolute=False)
     angs, wts, _ = L.clasp_points(system)
     _, pp = system.basis.shapes(np.deg2rad(angs), absolute=False)
-    c_ref = wts[:, None] * np.minimum(0.0, T0 + kr * (pp @ q))
-    imp_ref = float(np.sum(c_ref) * (tt[1] - tt[0]))
-    assert imp_ref < -1e-3 * abs(amp) * tau  # the reference goes slack too
-    assert imp == pytest.approx(imp_ref, rel=0.03)
+    M, C, K = system.M, system.C, np.real(system.K)
+    Minv, nq = np.linalg.inv(M), M.shape[0]
+
+    def rhs(s, x):
+        q, v = x[:nq], x[nq:]
+        cc = wts * np.minimum(0.0, T0 + kr * (pp @ q))
+        return np.r_[v, Minv @ (pe[0] * np.interp(s, tf, Fu) + pp.T @ cc - K @ q - C @ v)]
+
+    tt = tf[tf < 0.06]
+    sol = solve_ivp(rhs, (0.0, tt[-1]), np.zeros(2 * nq), method="DOP853", t_eval=tt, rtol=1e-9, atol=1e-15,
+                    max_step=dt)
+    c_ref = wts[:, None] * np.minimum(0.0, T0 + kr * (pp @ sol.y[:nq]))
+    imp_ref = float(np.sum(c_ref) * dt)
+    assert imp_ref < -0.01 * abs(amp) * tau  # the reference goes slack
+    assert float(np.sum(c) * dt) == pytest.approx(imp_ref, rel=0.03)
+    assert float(c.sum(axis=1).min()) == pytest.approx(float(c_ref.sum(axis=0).min()), rel=0.03)
 
 
 @pytest.fixture(scope="module")

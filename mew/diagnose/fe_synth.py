@@ -197,13 +197,14 @@ def make_fe_recording(out_dir: str | Path, effect: str | None, level: str = "mil
                       f_modes: float = 2000.0, pulse_s: float = 0.7e-3, soft_n: float = 150.0,
                       hard_n: float = 1500.0, f_band: float = 230.0, angles: tuple[float, ...] | None = None,
                       test_kind: str = "impact", positions: tuple[float, ...] | None = None,
-                      slack_pretension_n: float | None = None) -> tuple[Path, dict[str, Any]]:
+                      slack_pretension_n: float | None = None, hit_spread: float = 0.2
+                      ) -> tuple[Path, dict[str, Any]]:
     """Write a ``mew.recording/1`` directory from the FE truth; return (path of recording.json, truth).
 
     Arguments as :func:`mew.diagnose.synth.make_recording` (effect from :data:`FE_EFFECTS` or None),
     plus gain_error (relative RMS of the sensors' calibration errors), n_elements and f_modes [Hz]
     (modes kept in the superposition). Runs: 'soft' and 'hard' at rest (rotation: 'rest', 'speed_half',
-    'speed_full'), ``hits`` hits each (+-20 % amplitude, +-15 % pulse width).
+    'speed_full'), ``hits`` hits each (+-``hit_spread`` amplitude, default 20 %, +-15 % pulse width).
 
     test_kind (:data:`FE_TEST_KINDS`): ``impact`` (the hammer at 0 deg), ``roving_hammer`` (one fixed
     sensor at 0 deg, the hammer at the layout's angles or ``positions``, one run per position:
@@ -214,6 +215,8 @@ def make_fe_recording(out_dir: str | Path, effect: str | None, level: str = "mil
     """
     if level not in LEVELS:
         raise MewInputError(f"level must be one of {tuple(LEVELS)}, got {level!r}")
+    if not (isinstance(hit_spread, int | float) and 0.0 <= hit_spread < 1.0):
+        raise MewInputError(f"hit_spread must be a number in [0, 1), got {hit_spread!r}")
     if effect is not None and effect not in FE_EFFECTS:
         raise MewInputError(f"unknown effect {effect!r} (known: {', '.join(FE_EFFECTS)}, or None)")
     if test_kind not in FE_TEST_KINDS:
@@ -283,7 +286,7 @@ def make_fe_recording(out_dir: str | Path, effect: str | None, level: str = "mil
             resp = np.empty((len(angles), hits, n_samples))
             info = []
             for k in range(hits):
-                amp = -amp0 * (1.0 + rng.uniform(-0.2, 0.2))
+                amp = -amp0 * (1.0 + hit_spread * rng.uniform(-1.0, 1.0))
                 tau = pulse_s * (1.0 + rng.uniform(-0.15, 0.15))
                 t0 = pretrig + rng.uniform(0.0, 1.0 / fs)
                 if effect == "slack_hinges":
