@@ -259,6 +259,10 @@ def _free_slack(spec: ModelSpec, obs, pitch: float) -> Hypothesis | None:
     levels = [float(np.max(o.hits.peak_n)) for o in free_runs]
     if len(free_runs) < 2 or max(levels) < LEVEL_RATIO_MIN * min(levels):
         return None
+    # the runs' own hinge count sets the pitch (a model for 12 hinges diagnosing an 18-hinge wheel: a
+    # clasp of 0.999 x 30 deg does not fit the 20 deg pitch, and the candidate was silently dropped)
+    counts = [int(o.condition.get("hinges") or spec.params.hinges) for o in free_runs]
+    pitch = 360.0 / max(counts)
     width = SLACK_WIDTH_SHARE * pitch
     s = spec.with_physics(add=("slack_hinges",), remove=("smeared_foundation",))
     s = _replace(s, params=_replace(s.params, hinge_width_deg=width, hinge_offset_deg=0.0))
