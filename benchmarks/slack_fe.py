@@ -237,8 +237,8 @@ def main(argv: list[str] | None = None) -> int:
             res.append(t)
         return 0
     tasks = [{"seed": s, "pretension": T0, "level": lev, "hit_spread": a.hit_spread} for lev in a.level
-             for T0 in [*a.pretension, *([] if a.no_nulls else [NULL_PRETENSION])]
-             for s in range(a.first_seed, a.first_seed + a.seeds)]
+             for s in range(a.first_seed, a.first_seed + a.seeds)
+             for T0 in [*a.pretension, *([] if a.no_nulls else [NULL_PRETENSION])]]  # seed-major: a partial run covers every group
     t0 = time.perf_counter()
     rows = []
     with ProcessPoolExecutor(max_workers=a.workers) as ex:
