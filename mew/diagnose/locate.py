@@ -239,6 +239,17 @@ def _level_change(obs, g: dict | None) -> bool:
     return tot > 0 and sum(v for r, v in pos.items() if lv[r] >= mid) >= LEVEL_EXCESS_SHARE * tot
 
 
+def _hard_runs_only(obs, runs: set, all_runs: set) -> bool:
+    """Every run in ``runs`` is hit at or above the geometric mean of the softest and hardest levels
+    and some run of ``all_runs`` below it (levels >= 1.5 apart)."""
+    lv = {o.run_id: o.level for o in obs.frf if o.level}
+    if len(lv) < 2 or max(lv.values()) < 1.5 * min(lv.values()):
+        return False
+    mid = float(np.sqrt(max(lv.values()) * min(lv.values())))
+    return (all(lv.get(r, 0.0) >= mid for r in runs)
+            and any(r in lv and lv[r] < mid for r in all_runs - runs))
+
+
 def _signatures(obs, tables: dict, groups: dict) -> dict[str, str]:
     """Signature per group key from the paired measured modes and the run conditions."""
     sig: dict[str, str] = {}
@@ -253,12 +264,14 @@ def _signatures(obs, tables: dict, groups: dict) -> dict[str, str]:
     dz = []
     for n, lst in per_n.items():
         key = f"n={n}"
-        split = [r for _, r in lst if r["pair"] and len(r["measured"]) == 2
+        split = [(rid, r) for rid, r in lst if r["pair"] and len(r["measured"]) == 2
                  and abs(r["measured"][1]["f_hz"] - r["measured"][0]["f_hz"]) > 0.004 * r["f_model"]]
         if split:
-            r = split[0]
+            rid, r = split[0]
             pct = 100 * (r["measured"][1]["f_hz"] - r["measured"][0]["f_hz"]) / r["f_model"]
             sig[key] = f"split peak ({pct:.1f} %)"
+            if _hard_runs_only(obs, {x for x, _ in split}, {x for x, _ in lst}) and _level_change(obs, groups.get(key)):
+                sig[key] = f"response change growing with excitation level (split peak {pct:.1f} % in the hard-hit runs only)"
             continue
         turned = [r for _, r in lst if r["pair"] and len(r["measured"]) == 1 and r["measured"][0]["mac"] >= 0.9
                   and r.get("mac_to_exciter_orientation") is not None and r["mac_to_exciter_orientation"] < 0.8]
@@ -285,6 +298,9 @@ def _signatures(obs, tables: dict, groups: dict) -> dict[str, str]:
                 sig[key] = f"shift growing with {label}"
                 break
         if key not in sig and _level_change(obs, groups.get(key)):
+            sig[key] = "response change growing with excitation level"
+    for key, g in groups.items():  # off-resonance and modes without measured rows
+        if key not in sig and _level_change(obs, g):
             sig[key] = "response change growing with excitation level"
     # global patterns
     sig_groups = {k: g for k, g in groups.items() if g["excess"] > 4 * np.sqrt(2 * max(g["dof"], 1))}
