@@ -198,7 +198,7 @@ def wilson(k: int, n: int) -> tuple[float, float]:
 
 def summary_table(rows: list[dict[str, Any]]) -> str:
     out = ["| recordings | generated and diagnosed | slack_hinges named | 95 % interval | level signature | "
-           "T0 found / truth (median) |", "|---|---|---|---|---|---|"]
+           "T0 found / truth when named (median) |", "|---|---|---|---|---|---|"]
     groups: dict[str, list[dict[str, Any]]] = {}
     for r in rows:
         name = "null (hinges never slack)" if r["pretension"] >= NULL_PRETENSION else f"T0 = {r['pretension']:.0f} N"
@@ -208,7 +208,7 @@ def summary_table(rows: list[dict[str, Any]]) -> str:
         k = sum("slack_hinges" in r["physics"] for r in ok)
         lo, hi = wilson(k, len(ok))
         sig = sum(bool(r["level_modes"]) for r in ok)
-        ratio = [r["t0_found_n"] / r["pretension"] for r in ok if r.get("t0_found_n")]
+        ratio = [r["t0_found_n"] / r["pretension"] for r in ok if r.get("t0_found_n") and "slack_hinges" in r["physics"]]
         med = f"{np.median(ratio):.2f}" if ratio and not name.startswith("null") else "-"
         out.append(f"| {name} | {len(ok)} of {len(g)} | {k} of {len(ok)} | {100 * lo:.0f}-{100 * hi:.0f} % | "
                    f"{sig} of {len(ok)} | {med} |")
