@@ -110,8 +110,10 @@ def test_effect_only_where_stated(tmp_path):
     assert t["runs"][2]["speed_kmh"] == pytest.approx(t["calibration"]["value"])
     _, t = S.make_recording(tmp_path / "slack", "slack_hinges", "milder", 3, **FAST)
     soft, hard = t["runs"]
-    assert all(g == 1.0 for h in soft["hits"] for g in h["hinge_gains"])
-    assert all(min(h["hinge_gains"]) < 1.0 for h in hard["hits"])
+    # the slack truth is the tension-only response per hit (mew.diagnose.slack): no clipped force in
+    # the soft hits, some in every hard one (was: describing-function gains 1 / < 1)
+    assert all(h["clipped_impulse_ns"] == 0.0 for h in soft["hits"])
+    assert all(h["clipped_impulse_ns"] < 0.0 for h in hard["hits"])
 
 
 def test_hinge_gains_match_taut_mask(truth_params):

@@ -1,23 +1,31 @@
-"""Slack hinges in free runs: the equivalent linearisation of tension-only hinges per hit.
+"""Slack hinges in free runs: the tension-only response to every recorded hit.
 
 Shared by the synthetic truth (:mod:`mew.diagnose.synth`) and the diagnosis (the ``slack_hinges``
 hypothesis for free runs hit at different levels, :mod:`mew.diagnose.hypotheses`), so that both model
 the same physics.
 
-A hinge j of the ``slack_hinges`` term is a tension-only spring with pre-tension T0: taut it carries
-T0 + kappa_r w_j (w_j its radial elongation), slack nothing. Under a hit the hinge near the hammer is
-pushed inward by a peak a_j (the peak inward relative radial deflection of the linear, all-taut
-response); while a_j <= x0 = T0 / kappa_r it stays taut, beyond it is slack part of each cycle. Its
-spring and dashpot are scaled by the describing-function gain of a tension-only spring with
-pre-deflection x0 under a sinusoid of amplitude a_j (:func:`describing_gain`): g = 1 for a_j <= x0,
-else 1/2 + alpha/pi + r cos(alpha)/pi, r = x0 / a_j, alpha = asin r (g -> 1/2 for a hinge slack half
-of each cycle). One pass, no iteration. The clasps are ``SLACK_WIDTH_SHARE`` of the pitch wide, so
-that all taut the model is the smeared foundation to within 0.01 bandwidths.
+A hinge of the ``slack_hinges`` term is a clasp of tension-only springs (its quadrature points, weight
+w_p) with pre-tension T0: taut a point carries w_p (T0 + kappa_r x_p) (x_p its radial elongation), slack
+nothing. The all-taut model is linear; the tension-only wheel is that model plus the force a slack
+point cannot carry, c_p = w_p min(0, T0 + kappa_r x_p) (:func:`clipped_forces`: solved together with the
+recorded hammer force, stepping the model's complex modes at fs / 16). The run's H1 FRF is then the
+linear one plus the clipped forces' response through the estimate's own exponential window and hit
+average (:func:`clipped_correction`, :func:`predict_slack_frf`). Exact for the term's hinges up to the
+step (tests/test_slack_fe.py: 0.8 % against DOP853, and the FE truth's level change within 2-4 %).
+A slack point keeps its dashpot (as the FE truth's; a 6 % share of its force at 150 Hz).
 
-The linearised model depends on the hit: soft hits leave every hinge taut, hard ones soften the
-hinges near the hammer, so the modes shift down with the excitation level (the signature 'shift
-growing with excitation level'). A run of several hits gives the H1 average of the per-hit FRFs,
-weighted by each hit's force spectrum |F_k(f)|^2 (:func:`predict_slack_frf`).
+What it predicts: the hinges near the hammer go slack during and just after a hard hit, for
+milliseconds; the force they cannot carry acts as a second, lagging force near the hammer, so the hard
+run's FRF changes in amplitude and phase (on the FE truth, 25 % of |H| at 250 N pre-tension and 1500 N
+hits) while the mode frequencies move by a few hundredths of a bandwidth. Signatures: 'response change
+growing with excitation level' or 'shift growing with excitation level' (:mod:`mew.diagnose.locate`).
+
+The describing-function route it replaces (:func:`describing_gain`, :func:`hit_gains`,
+:func:`hinge_gain_system`: each hinge's spring and dashpot scaled by the first-harmonic gain of a
+tension-only spring under a sinusoid of its peak deflection, 1/2 + alpha/pi + r cos(alpha)/pi with
+r = x0 / a, alpha = asin r) holds the peak softening over the whole record; on the FE truth it predicted
+0.65 bandwidths of n = 1 shift where the FE shows 0.004. It is kept to size the harmonic truth's
+pre-tension (:func:`mew.diagnose.synth.calibrate`) and for the benchmark's comparison.
 """
 
 from __future__ import annotations
