@@ -82,16 +82,27 @@ def test_calibrated_size_equals_target(effect, level, truth_params):
     angles = S.sensor_angles(10)
     v, c = S.calibrate(truth_params, effect, target, angles=angles, harmonics=12, offset_deg=4.0,
                        hard_hit=hard, n_fft=8192)
+    if effect == "slack_hinges":
+        # sized by the share of the hard hit's impulse the slack clasp points cannot carry (deliberate
+        # change: was the describing-function shift, which the exact response does not show);
+        # re-measured on a freshly assembled system (the marching itself is checked against DOP853
+        # in tests/test_slack_fe.py)
+        from mew.diagnose.slack import HitForces, clipped_forces
+
+        share = S.level_share(target)
+        assert c["achieved"] == pytest.approx(share, rel=0.02)
+        p = S._effect_params(truth_params, effect, v, angles, 0.0)
+        sysv = S.truth_system(p, effect, harmonics=12)
+        f = np.fft.rfftfreq(8192, 1.0 / 2048.0)
+        force = np.fft.irfft(S.antialias(f, 2048.0) * hard.spectrum(f) * 2048.0, n=8192)[:1024]
+        _, cl, dt = clipped_forces(sysv, HitForces(force[None, :], 2048.0), 0.0, "radial")
+        assert float(np.sum(cl) * dt) / float(np.sum(force) / 2048.0) == pytest.approx(share, rel=0.02)
+        return
     assert c["achieved"] == pytest.approx(target, rel=0.02)
     # independent re-measurement from freshly assembled systems
     if effect == "rotation":
         ref = S.truth_system(truth_params, effect, harmonics=12, speed_kmh=0.0)
         eff = S.truth_system(truth_params, effect, harmonics=12, speed_kmh=v)
-    elif effect == "slack_hinges":
-        p = S._effect_params(truth_params, effect, v, angles, 0.0)
-        ref = S.truth_system(p, effect, harmonics=12)
-        eff, gains = S.slack_system(ref, hard, 2048.0, 8192)
-        assert 0.5 < gains.min() < 1.0  # the hinge at the hammer goes partly slack
     else:
         ref = S.truth_system(truth_params, None, harmonics=12)
         eff = S.truth_system(S._effect_params(truth_params, effect, v, angles, 4.0), effect, harmonics=12)

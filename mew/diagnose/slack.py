@@ -24,8 +24,8 @@ The describing-function route it replaces (:func:`describing_gain`, :func:`hit_g
 :func:`hinge_gain_system`: each hinge's spring and dashpot scaled by the first-harmonic gain of a
 tension-only spring under a sinusoid of its peak deflection, 1/2 + alpha/pi + r cos(alpha)/pi with
 r = x0 / a, alpha = asin r) holds the peak softening over the whole record; on the FE truth it predicted
-0.65 bandwidths of n = 1 shift where the FE shows 0.004. It is kept to size the harmonic truth's
-pre-tension (:func:`mew.diagnose.synth.calibrate`) and for the benchmark's comparison.
+0.65 bandwidths of n = 1 shift where the FE shows 0.004. It is kept for benchmarks/slack_fe.py's
+comparison and :func:`mew.diagnose.synth.slack_system`.
 """
 
 from __future__ import annotations
@@ -161,8 +161,7 @@ def predict_slack_frf(system: System, obs, freq: np.ndarray, frf_fn) -> np.ndarr
     """The run's H1 FRF of the tension-only hinges under its recorded hits: the all-taut ``system``'s
     FRF plus the change by the force the slack clasp points do not carry (:func:`clipped_correction`,
     solved self-consistently per hit; exact for the term's tension-only hinges up to the marching
-    step). Replaces the per-hit describing-function gains (:func:`hit_gains`, kept for the harmonic
-    truth's calibration), which held each hinge's peak softening over the whole record: on the FE
+    step). Replaces the per-hit describing-function gains (:func:`hit_gains`), which held each hinge's peak softening over the whole record: on the FE
     truth they predicted 0.6 bandwidths of n = 1 shift where the FE shows 0.004 (module doc)."""
     H = frf_fn(system, freq, obs.exc_angle_deg, obs.exc_direction, obs.channels, obs.exp_tau_s)
     d = clipped_correction(system, obs, freq, frf_fn)

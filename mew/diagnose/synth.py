@@ -48,10 +48,9 @@ diagnosis). The truth is ``slack_hinges`` with clasps of 0.999 times the hinge p
 taut, it is the smeared foundation to within 0.01 bandwidths) and a hinge at the hammer (0 deg). Each
 hit's response is the linear all-taut one plus the response to the force the slack clasp points do
 not carry, solved self-consistently in time (:func:`mew.diagnose.slack.clipped_forces`, from the
-anti-alias-filtered force as the diagnosis sees it). The pre-tension is still SIZED by the
-describing-function shift of the hard hit (:func:`calibrate`: the gain of a tension-only spring
-under a sinusoid of the hinge's peak deflection, held over the record); that is only a size measure:
-it overstates the shift a decaying ring-down shows (see :mod:`mew.diagnose.slack`).
+anti-alias-filtered force as the diagnosis sees it). The pre-tension is SIZED by the share of the
+nominal hard hit's impulse that the slack points cannot carry (:data:`SLACK_IMPULSE_SHARE`), not by a
+mode shift: the exact response moves the modes by hundredths of a bandwidth.
 
 Time histories (exact for a linear truth)
 -----------------------------------------
@@ -382,6 +381,57 @@ def _n_fft(fs: float, duration: float) -> int:
     return 1 << int(math.ceil(math.log2(2 * n)))
 
 
+#: slack_hinges size: the share of the nominal hard hit's impulse that the slack clasp points cannot
+#: carry (the exact tension-only response, :func:`mew.diagnose.slack.clipped_forces`), per level's
+#: shift target (LEVELS: 0.5 milder, 0.25 concealed). A frequency shift is no size for it: the exact
+#: response moves the modes by hundredths of a bandwidth while it changes the hard run's FRF by tens of
+#: percent. 0.15 is the share of the milder recording the engine test names (seed 7: 0.11 / 0.21 per hit
+#: with the old describing-function sizing); the concealed level's 3x noise asks for a larger one.
+SLACK_IMPULSE_SHARE = {0.5: 0.15, 0.25: 0.4}
+
+
+def level_share(target: float) -> float:
+    """The clipped-impulse share for a level's shift target (:data:`SLACK_IMPULSE_SHARE`)."""
+    for k, v in SLACK_IMPULSE_SHARE.items():
+        if abs(k - target) < 1e-9:
+            return v
+    raise MewInputError(f"no slack_hinges size for the shift target {target}")
+
+
+def _calibrate_slack(params: WheelParams, angles: tuple[float, ...], harmonics: int, hard_hit: HalfSine | None,
+                     fs: float, n_fft: int, share: float) -> tuple[float, dict[str, Any]]:
+    """The pre-tension [N] whose nominal hard hit loses ``share`` of its impulse to slack clasp points
+    (brentq on log T0 between 0.3 and 1 x the hit's peak hinge load, all taut)."""
+    from mew.diagnose.slack import HitForces, clipped_forces
+
+    if hard_hit is None:
+        raise MewInputError("slack_hinges calibration needs the hard hit")
+    taut = truth_system(_effect_params(params, "slack_hinges", 1.0, angles, 0.0), "slack_hinges", harmonics=harmonics)
+    a = hinge_peak_deflection(taut, hard_hit, fs, n_fft)
+    kr = hinge_constants(taut.context())[0]
+    f = np.fft.rfftfreq(n_fft, 1.0 / fs)
+    n = int(round(0.5 * fs))
+    force = np.fft.irfft(antialias(f, fs) * hard_hit.spectrum(f) * fs, n=n_fft)[:n]
+    hits = HitForces(force[None, :], fs)
+    impulse = float(np.sum(force) / fs)
+
+    def lost(T0: float) -> float:
+        sysT = replace(taut, params=replace(taut.params, hinge_pretension=T0))
+        try:
+            _, c, dt = clipped_forces(sysT, hits, HAMMER_DEG, "radial")
+        except MewPhysicsError:  # runaway: more than everything
+            return 1.0
+        return float(np.sum(c) * dt) / impulse if c.size else 0.0
+
+    lo, hi = 0.3 * kr * a.max(), kr * a.max()
+    if not lost(lo) > share > lost(hi):
+        raise MewInputError(f"cannot size slack_hinges to an impulse share of {share}: "
+                            f"{lost(lo):.3g} .. {lost(hi):.3g} over T0 in [{lo:.3g}, {hi:.3g}] N")
+    v = math.exp(brentq(lambda x: lost(math.exp(x)) - share, math.log(lo), math.log(hi), xtol=1e-6))
+    return v, {"metric": "clipped_impulse_share", "target": share, "achieved": lost(v),
+               "parameter": "hinge_pretension", "value": v}
+
+
 def calibrate(params: WheelParams, effect: str, target: float, *, angles: tuple[float, ...],
               harmonics: int = 16, f_band: float = 230.0, offset_deg: float = 0.0,
               hard_hit: HalfSine | None = None, fs: float = 2048.0, n_fft: int = 16384
@@ -393,6 +443,8 @@ def calibrate(params: WheelParams, effect: str, target: float, *, angles: tuple[
     """
     metric = METRIC[effect]
     pitch = 360.0 / params.hinges
+    if effect == "slack_hinges":
+        return _calibrate_slack(params, angles, harmonics, hard_hit, fs, n_fft, level_share(target))
     if effect == "rotation":
         ref = truth_system(params, effect, harmonics=harmonics, speed_kmh=0.0)
 
