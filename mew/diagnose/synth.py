@@ -28,8 +28,9 @@ damping). The truth differs from it by
   ``hub_mass``                  hub mass [kg] (free hub x, z)       largest shift of a mode [bandwidths]
   ``rotation``                  speed of the fastest run [km/h]     largest forward/backward split
   ``pretension``                hoop pre-stress sigma0 [Pa]         largest shift of a mode [bandwidths]
-  ``slack_hinges``              hinge pre-tension T0 [N]            largest shift of a mode in the
-                                                                    nominal hard hit [bandwidths]
+  ``slack_hinges``              hinge pre-tension T0 [N]            share of the nominal hard hit's
+                                                                    impulse the slack points cannot
+                                                                    carry (SLACK_IMPULSE_SHARE)
   ============================  ==================================  ====================================
 
   "In band" means every non-rigid mode up to ``f_band`` (230 Hz: n = 1..6 of the 12-hinge wheel, the
