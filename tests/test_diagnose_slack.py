@@ -51,9 +51,8 @@ def test_slack_hinges_found_via_excitation_level(tmp_path):
     t0 = truth["calibration"]["value"]
     assert f["parameters"]["hinge_pretension"] == pytest.approx(t0, rel=0.3)
     # the exact tension-only response changes the hard runs' amplitude and phase near the modes more
-    # than their frequencies (mew.diagnose.slack): either level signature names it
-    assert any(m["signature"] in ("shift growing with excitation level", "response change growing with excitation level")
-               for m in doc["mismatch"])
+    # than their frequencies (mew.diagnose.slack): a shift or a response change growing with the level
+    assert any("growing with excitation level" in m["signature"] for m in doc["mismatch"])
 
 
 def test_heavy_hub_found(tmp_path):
