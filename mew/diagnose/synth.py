@@ -386,9 +386,10 @@ def _n_fft(fs: float, duration: float) -> int:
 #: carry (the exact tension-only response, :func:`mew.diagnose.slack.clipped_forces`), per level's
 #: shift target (LEVELS: 0.5 milder, 0.25 concealed). A frequency shift is no size for it: the exact
 #: response moves the modes by hundredths of a bandwidth while it changes the hard run's FRF by tens of
-#: percent. 0.15 is the share of the milder recording the engine test names (seed 7: 0.11 / 0.21 per hit
-#: with the old describing-function sizing); the concealed level's 3x noise asks for a larger one.
-SLACK_IMPULSE_SHARE = {0.5: 0.15, 0.25: 0.4}
+#: percent. Milder 0.2: near the engine test's recording under the old describing-function sizing
+#: (seed 7: 0.11 / 0.21 per hit; at 0.15 slack_hinges was still named, but no mode's misfit passed the
+#: locator's significance, so no signature); the concealed level's 3x noise asks for a larger one.
+SLACK_IMPULSE_SHARE = {0.5: 0.2, 0.25: 0.4}
 
 
 def level_share(target: float) -> float:
