@@ -50,7 +50,9 @@ def test_slack_hinges_found_via_excitation_level(tmp_path):
     f = next(f for f in doc["findings"] if f["physics"] == "slack_hinges")
     t0 = truth["calibration"]["value"]
     assert f["parameters"]["hinge_pretension"] == pytest.approx(t0, rel=0.3)
-    assert any(m["signature"] == "shift growing with excitation level" for m in doc["mismatch"])
+    # the exact tension-only response changes the hard runs' amplitude and phase near the modes more
+    # than their frequencies (mew.diagnose.slack): a shift or a response change growing with the level
+    assert any("growing with excitation level" in m["signature"] for m in doc["mismatch"])
 
 
 def test_heavy_hub_found(tmp_path):

@@ -1,23 +1,31 @@
-"""Slack hinges in free runs: the equivalent linearisation of tension-only hinges per hit.
+"""Slack hinges in free runs: the tension-only response to every recorded hit.
 
 Shared by the synthetic truth (:mod:`mew.diagnose.synth`) and the diagnosis (the ``slack_hinges``
 hypothesis for free runs hit at different levels, :mod:`mew.diagnose.hypotheses`), so that both model
 the same physics.
 
-A hinge j of the ``slack_hinges`` term is a tension-only spring with pre-tension T0: taut it carries
-T0 + kappa_r w_j (w_j its radial elongation), slack nothing. Under a hit the hinge near the hammer is
-pushed inward by a peak a_j (the peak inward relative radial deflection of the linear, all-taut
-response); while a_j <= x0 = T0 / kappa_r it stays taut, beyond it is slack part of each cycle. Its
-spring and dashpot are scaled by the describing-function gain of a tension-only spring with
-pre-deflection x0 under a sinusoid of amplitude a_j (:func:`describing_gain`): g = 1 for a_j <= x0,
-else 1/2 + alpha/pi + r cos(alpha)/pi, r = x0 / a_j, alpha = asin r (g -> 1/2 for a hinge slack half
-of each cycle). One pass, no iteration. The clasps are ``SLACK_WIDTH_SHARE`` of the pitch wide, so
-that all taut the model is the smeared foundation to within 0.01 bandwidths.
+A hinge of the ``slack_hinges`` term is a clasp of tension-only springs (its quadrature points, weight
+w_p) with pre-tension T0: taut a point carries w_p (T0 + kappa_r x_p) (x_p its radial elongation), slack
+nothing. The all-taut model is linear; the tension-only wheel is that model plus the force a slack
+point cannot carry, c_p = w_p min(0, T0 + kappa_r x_p) (:func:`clipped_forces`: solved together with the
+recorded hammer force, stepping the model's complex modes at fs / 16). The run's H1 FRF is then the
+linear one plus the clipped forces' response through the estimate's own exponential window and hit
+average (:func:`clipped_correction`, :func:`predict_slack_frf`). Exact for the term's hinges up to the
+step (tests/test_slack_fe.py: 0.8 % against DOP853, and the FE truth's level change within 2-4 %).
+A slack point keeps its dashpot (as the FE truth's; a 6 % share of its force at 150 Hz).
 
-The linearised model depends on the hit: soft hits leave every hinge taut, hard ones soften the
-hinges near the hammer, so the modes shift down with the excitation level (the signature 'shift
-growing with excitation level'). A run of several hits gives the H1 average of the per-hit FRFs,
-weighted by each hit's force spectrum |F_k(f)|^2 (:func:`predict_slack_frf`).
+What it predicts: the hinges near the hammer go slack during and just after a hard hit, for
+milliseconds; the force they cannot carry acts as a second, lagging force near the hammer, so the hard
+run's FRF changes in amplitude and phase (on the FE truth, 25 % of |H| at 250 N pre-tension and 1500 N
+hits) while the mode frequencies move by a few hundredths of a bandwidth. Signatures: 'response change
+growing with excitation level' or 'shift growing with excitation level' (:mod:`mew.diagnose.locate`).
+
+The describing-function route it replaces (:func:`describing_gain`, :func:`hit_gains`,
+:func:`hinge_gain_system`: each hinge's spring and dashpot scaled by the first-harmonic gain of a
+tension-only spring under a sinusoid of its peak deflection, 1/2 + alpha/pi + r cos(alpha)/pi with
+r = x0 / a, alpha = asin r) holds the peak softening over the whole record; on the FE truth it predicted
+0.65 bandwidths of n = 1 shift where the FE shows 0.004. It is kept for benchmarks/slack_fe.py's
+comparison and :func:`mew.diagnose.synth.slack_system`.
 """
 
 from __future__ import annotations
@@ -28,6 +36,7 @@ import numpy as np
 
 from mew.diagnose.channels import Channel
 from mew.system import System
+from mew.terms.base import gauss_points
 from mew.terms.hinges import hinge_constants, hinge_rows
 
 #: clasp width of slack hinges in free runs, as a fraction of the hinge pitch (nearly smeared when taut)
@@ -149,27 +158,200 @@ def hit_gains(system: System, hits: HitForces, exc_angle: float, exc_dir: str, f
 
 
 def predict_slack_frf(system: System, obs, freq: np.ndarray, frf_fn) -> np.ndarray:
-    """The run's H1 FRF of the equivalently linearised slack-hinge model (module doc): per hit the
-    all-taut ``system`` with its hinges' gains, averaged with weights |F_k(f)|^2."""
+    """The run's H1 FRF of the tension-only hinges under its recorded hits: the all-taut ``system``'s
+    FRF plus the change by the force the slack clasp points do not carry (:func:`clipped_correction`,
+    solved self-consistently per hit; exact for the term's tension-only hinges up to the marching
+    step). Replaces the per-hit describing-function gains (:func:`hit_gains`), which held each hinge's peak softening over the whole record: on the FE
+    truth they predicted 0.6 bandwidths of n = 1 shift where the FE shows 0.004 (module doc)."""
+    H = frf_fn(system, freq, obs.exc_angle_deg, obs.exc_direction, obs.channels, obs.exp_tau_s)
+    d = clipped_correction(system, obs, freq, frf_fn)
+    return H if d is None else H + d
+
+
+# ------------------------------------------------------------------------------------------------
+# the clipped-force route: first order in the force a slack hinge does not carry
+# ------------------------------------------------------------------------------------------------
+
+
+def clasp_points(system: System) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every hinge's clasp quadrature points: angles [deg], weights [-] (summing to 1 per hinge) and
+    the hinge each belongs to (as the term adds them, :func:`mew.terms.hinges.hinge_rows`)."""
+    ctx = system.context()
+    th = ctx.hinge_angles()
+    ang, wts, owner = [], [], []
+    for j in range(ctx.params.hinges):
+        p, w = gauss_points(th[j], np.deg2rad(ctx.params.hinge_width_deg))
+        ang.append(np.rad2deg(p))
+        wts.append(w)
+        owner.append(np.full(p.size, j))
+    return np.concatenate(ang), np.concatenate(wts), np.concatenate(owner)
+
+
+#: fine time step of the slack-hinge marching, as a fraction of the record's sample interval
+SLACK_SUBSTEPS = 16
+#: the marching stops once no clasp point has been slack for this long [s] (or at SLACK_MARCH_MAX_S)
+SLACK_QUIET_S = 0.03
+SLACK_MARCH_MAX_S = 0.3
+#: the marching starts this many record samples before the hit's force peak
+SLACK_LEAD_SAMPLES = 8
+
+
+def _first_order_modes(system: System) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(lam, V, Vinv, Minv) of the first-order form z' = A z of M q'' + C q' + K q = Q (dense LAPACK)."""
+    import scipy.linalg as sla
+
+    M, C, K = system.M, system.C, system.K
+    n = M.shape[0]
+    Minv = np.linalg.inv(M)
+    A = np.zeros((2 * n, 2 * n), dtype=complex if np.iscomplexobj(K) else float)
+    A[:n, n:] = np.eye(n)
+    A[n:, :n] = -Minv @ K
+    A[n:, n:] = -Minv @ C
+    lam, V = sla.eig(A)
+    return lam, V, np.linalg.inv(V), Minv
+
+
+def clipped_forces(system: System, hits: HitForces, exc_angle: float, exc_dir: str, frf_fn=None,
+                   substeps: int = SLACK_SUBSTEPS) -> tuple[np.ndarray, np.ndarray, float]:
+    """The force [N] that the tension-only clasp points do NOT carry in each recorded hit, solved
+    self-consistently: (point angles [deg] of the points slack in some hit, forces (hits, points,
+    fine samples), fine step [s]) on a grid ``substeps`` times finer than the record's.
+
+    Clasp point p (weight w_p of its hinge, :func:`clasp_points`) is a tension-only spring w_p kappa_r
+    with pre-tension w_p T0; the term's all-taut ``system`` carries it as a linear spring, so the
+    tension-only wheel is that linear system plus the force c_p(t) = w_p min(0, T0 + kappa_r x_p(t))
+    on the ring (radial, negative = inward: the push a slack point cannot give), x_p the radial
+    elongation at p. Marched in the system's complex modes (exact exponential step, the recorded
+    force (band-limited interpolation onto the fine grid) and c held over each fine step: zero-order
+    hold, first order in the step); explicit, since the displacement responds to a force only after
+    it. From ``SLACK_LEAD_SAMPLES`` before the hit's force peak until no point has been slack for ``SLACK_QUIET_S`` (none in that time
+    after the peak: the hit is linear) or ``SLACK_MARCH_MAX_S``; a response 1000 x its peak up to
+    1 ms after the force peak is a runaway
+    (MewPhysicsError). ``frf_fn`` is unused (kept for the callers' uniform signature)."""
+    from mew.errors import MewPhysicsError
+
+    ctx = system.context()
+    ang, wts, _ = clasp_points(system)
+    kr = hinge_constants(ctx)[0]
+    t0 = float(system.params.hinge_pretension)
+    n = hits.force.shape[1]
+    up = int(substeps)
+    dt = 1.0 / (hits.fs * up)
+    nf = up * n
+    n_hits = hits.force.shape[0]
+    lam, V, Vinv, Minv = _first_order_modes(system)
+    nq = system.M.shape[0]
+    _, pw = ctx.basis.shapes(np.deg2rad(ang), absolute=False)  # (points, dofs) radial rows
+    ev, ew = ctx.basis.shapes(np.deg2rad([float(exc_angle)]), absolute=False)
+    erow = (ew if exc_dir == "radial" else ev)[0]
+    Bp = Vinv[:, nq:] @ (Minv @ pw.T)                           # (2n, points): modal input per point force
+    bF = Vinv[:, nq:] @ (Minv @ erow)                           # (2n,): the hammer's
+    Cp = pw @ V[:nq]                                            # (points, 2n): modal output
+    E = np.exp(lam * dt)
+    Gam = np.where(np.abs(lam * dt) > 1e-12, (E - 1.0) / np.where(lam == 0, 1.0, lam), dt)
+    quiet = int(round(SLACK_QUIET_S / dt))
+    c = np.zeros((n_hits, ang.size, nf))
+    band = hits.grid <= 0.45 * hits.fs
+    for k in range(n_hits):
+        spec = np.where(band, hits.spectrum[k], 0.0)
+        Fu = up * np.fft.irfft(spec, n=up * hits.n_fft)[:nf]   # band-limited force on the fine grid
+        ipk = int(np.argmax(np.abs(Fu)))
+        start = max(0, ipk - SLACK_LEAD_SAMPLES * up)
+        stop = min(nf, start + int(round(SLACK_MARCH_MAX_S / dt)))
+        y = np.zeros(lam.size, dtype=complex)
+        last = ipk
+        scale = 0.0
+        for i in range(start, stop):
+            x = np.real(Cp @ y)
+            if i <= ipk + int(1e-3 / dt):
+                scale = max(scale, float(np.max(np.abs(x))))
+            elif not np.all(np.abs(x) < 1e3 * scale):
+                raise MewPhysicsError("slack hinges: the hit response runs away (too many hinges slack at once)")
+            ci = wts * np.minimum(0.0, t0 + kr * x)
+            slack = ci.any()
+            if slack:
+                last = i
+                c[k, :, i] = ci
+                y = E * y + Gam * (bF * Fu[i] + Bp @ ci)
+            else:
+                if i - last > quiet:
+                    break
+                y = E * y + Gam * (bF * Fu[i])
+    active = np.any(c < 0, axis=(0, 2))
+    return ang[active], c[:, active, :], dt
+
+
+def clipped_correction(system: System, obs, freq: np.ndarray, frf_fn) -> np.ndarray | None:
+    """First-order change of the run's H1 FRF (channels, lines) by the clipped hinge forces
+    (:func:`clipped_forces`), or None when no point goes slack.
+
+    A slack clasp point p adds the force c_p(t) to the linear system, so every hit's response is the
+    linear one plus sum_p H_cp (*) c_p. Through the same exponential window e^(-(t - t_k)/tau) (t_k the
+    hit's force peak) that the FRF estimate applies to force and response, the windowed response is
+    H_tau F_w + sum_p H_tau,cp C_w,p (H_tau: the FRF with s + 1/tau, C_w the DFT of the windowed c),
+    and the H1 average over hits gives H_tau + sum_k conj(F_w,k) sum_p H_tau,cp C_w,pk / sum_k |F_w,k|^2.
+    H_cp from the point to the channel by reciprocity (symmetric M, C, K: a free wheel at rest): the
+    channel's excitation, the points' displacements, times s^order of the channel's quantity."""
     hits: HitForces = obs.hits
-    G = hit_gains(system, hits, obs.exc_angle_deg, obs.exc_direction, frf_fn)
-    if np.all(G >= 1.0):
-        return frf_fn(system, freq, obs.exc_angle_deg, obs.exc_direction, obs.channels, obs.exp_tau_s)
-    contrib = hinge_contributions(system)
-    F2 = np.abs(hits.at(freq)) ** 2
-    W = F2 / np.maximum(F2.sum(axis=0, keepdims=True), 1e-300)
-    H = np.zeros((len(obs.channels), len(freq)), dtype=complex)
-    done: dict = {}
-    for k in range(G.shape[0]):
-        key = tuple(np.round(G[k], 12))
-        Hk = done.get(key)
-        if Hk is None:
-            sk = hinge_gain_system(system, G[k], contrib)
-            Hk = frf_fn(sk, freq, obs.exc_angle_deg, obs.exc_direction, obs.channels, obs.exp_tau_s)
-            done[key] = Hk
-        H += W[k][None, :] * Hk
-    return H
+    ang, c, dt = clipped_forces(system, hits, obs.exc_angle_deg, obs.exc_direction, frf_fn)
+    if ang.size == 0:
+        return None
+    fs = hits.fs
+    n = hits.force.shape[1]
+    t = np.arange(n) / fs
+    tau = obs.exp_tau_s
+    freq = np.asarray(freq, dtype=float)
+    E = np.exp(-2j * np.pi * np.outer(t, freq))  # (samples, lines)
+    Fw = np.empty((c.shape[0], len(freq)), dtype=complex)
+    Cw = np.zeros((c.shape[0], c.shape[1], len(freq)), dtype=complex)
+    tf = np.arange(c.shape[2]) * dt
+    for k in range(c.shape[0]):
+        tk = np.argmax(np.abs(hits.force[k])) / fs
+        w = np.exp(-(t - tk) / tau) if tau else np.ones(n)
+        Fw[k] = (hits.force[k] * w) @ E
+        on = np.flatnonzero(np.any(c[k] < 0, axis=0))
+        if on.size:  # the DFT of the samples (fs) from the fine grid: a Riemann sum times dt fs
+            sl = slice(on[0], on[-1] + 1)
+            wf = np.exp(-(tf[sl] - tk) / tau) if tau else np.ones(sl.stop - sl.start)
+            Cw[k] = (c[k][:, sl] * wf[None, :]) @ np.exp(-2j * np.pi * np.outer(tf[sl], freq)) * (dt * fs)
+    G = np.conj(Fw) / np.maximum(np.sum(np.abs(Fw) ** 2, axis=0), 1e-300)[None, :]
+    Q = np.einsum("kl,kpl->pl", G, Cw)  # (points, lines): the hits' H1-weighted clipped forces per N
+    pts = [Channel(f"p{j}", float(a), "radial", "displacement", "ring") for j, a in enumerate(ang)]
+    s = 2j * np.pi * freq + (1.0 / tau if tau else 0.0)
+    order = {"displacement": 0, "velocity": 1, "acceleration": 2}
+    out = np.empty((len(obs.channels), len(freq)), dtype=complex)
+    for i, chan in enumerate(obs.channels):
+        Hpc = frf_fn(system, freq, chan.angle_deg, chan.direction, pts, tau)  # (points, lines)
+        out[i] = np.sum(Hpc * Q, axis=0) * s ** order[chan.quantity]
+    return out
 
 
-__all__ = ["SLACK_WIDTH_SHARE", "describing_gain", "hinge_contributions", "hinge_gain_system",
+def fit_poles(freq: np.ndarray, H: np.ndarray, f0: np.ndarray, zeta0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Natural frequencies [Hz] and damping ratios [-] of the modes near ``f0`` [Hz] (start ``zeta0``)
+    from FRFs H (channels, lines): one pole set common to every channel, residues per channel and
+    pole, plus per-channel constant, s and 1/s^2 terms for the modes outside (linear least squares
+    inside a scipy least-squares over the poles). A per-mode frequency estimator that treats a model's
+    FRF and a measurement's alike (the shift tables of benchmarks/slack_fe.py and the tests)."""
+    from scipy.optimize import least_squares
+
+    f0 = np.asarray(f0, dtype=float)
+    zeta0 = np.asarray(zeta0, dtype=float)
+    s = 2j * np.pi * np.asarray(freq, dtype=float)
+    scale = np.abs(H).max(axis=1, keepdims=True).T
+    m = f0.size
+
+    def res(x: np.ndarray) -> np.ndarray:
+        fn, zn = x[:m], np.clip(x[m:], 1e-5, 0.9)
+        lam = 2 * np.pi * fn * (-zn + 1j * np.sqrt(1 - zn**2))
+        B = np.concatenate([1 / (s[:, None] - lam[None, :]), 1 / (s[:, None] - np.conj(lam)[None, :]),
+                            np.ones((s.size, 1)), s[:, None], 1 / s[:, None] ** 2], axis=1)
+        coef, *_ = np.linalg.lstsq(B, H.T, rcond=None)
+        e = (B @ coef - H.T) / scale
+        return np.r_[e.real.ravel(), e.imag.ravel()]
+
+    x = least_squares(res, np.r_[f0, zeta0], x_scale=np.r_[f0 * zeta0, 0.1 * zeta0]).x
+    return x[:m], x[m:]
+
+
+__all__ = ["SLACK_WIDTH_SHARE", "clasp_points", "clipped_forces", "clipped_correction", "fit_poles", "describing_gain", "hinge_contributions", "hinge_gain_system",
            "pretension_deflection", "HitForces", "peak_deflections", "hit_gains", "predict_slack_frf"]
