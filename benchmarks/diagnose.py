@@ -241,6 +241,7 @@ def run_task(task: dict[str, Any]) -> dict[str, Any]:
     gen = task.get("generator", "synth")
     tmp = Path(tempfile.mkdtemp(prefix="mewbench_"))
     out: dict[str, Any] = {"generator": gen, "effect": effect, "level": level, "seed": seed}
+    c_start = time.process_time()
     try:
         t0 = time.perf_counter()
         kind = task.get("test_kind", "impact")
@@ -279,6 +280,7 @@ def run_task(task: dict[str, Any]) -> dict[str, Any]:
             res = diagnose(path.parent, plots=False)
         out["engine_s"] = time.perf_counter() - t0
         v = res.get("verdict", {})
+        out.update(engine_record(res))
         out["verdict"] = list(v.get("physics", ["none"]))
         out["unexplained"] = bool(v.get("unexplained", False))
         out["confidence"] = v.get("confidence")
@@ -290,7 +292,28 @@ def run_task(task: dict[str, Any]) -> dict[str, Any]:
         out["traceback"] = traceback.format_exc(limit=4)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+    out["cpu_s"] = time.process_time() - c_start  # this worker's CPU seconds for the whole task
+    out["load_avg"] = os.getloadavg()[0]
     return out
+
+
+def engine_record(doc: dict[str, Any]) -> dict[str, Any]:
+    """What the summary re-scores from a diagnosis: the data type, the adequacy ratio (held-out
+    chi2/dof over the upper edge of its 99 % band: flagged at allowance s when ratio > s) and every
+    library candidate's first-round test (p value, BIC drop, relative held-out drop, held-out chi2)."""
+    v = doc.get("verdict", {})
+    band = v.get("noise_band_99") or [None, None]
+    red = v.get("heldout_chi2_per_dof")
+    ratio = red / band[1] if red is not None and band[1] else float("nan")
+    cands = []
+    for f in doc.get("findings", []):
+        sc = f.get("score", {})
+        if "chi2_heldout" not in sc or str(f.get("physics", "")).startswith("field:"):
+            continue
+        cands.append({"physics": f["physics"], "p": sc.get("p_value"), "bic": sc.get("bic_drop"),
+                      "rel": sc.get("relative_drop"), "chi2_heldout": sc.get("chi2_heldout")})
+    return {"data_type": v.get("adequacy", {}).get("data_type"), "ratio": ratio, "candidates": cands,
+            "timings": doc.get("timings_s", {})}
 
 
 # ------------------------------------------------------------------------------------------------
@@ -347,6 +370,106 @@ def summarise_one(results: list[dict[str, Any]]) -> dict[str, Any]:
                 row["identified_any"] = _rate([want in r["verdict"] for r in ok])
             rows.append(row)
     return {"sindy_thresholds": thresholds, "rows": rows}
+
+
+#: effects the library lacks (no term names them): a right verdict flags the residual ``unexplained``
+LACKING = ("foundation_defect", "crack", "lumped_mass")
+ALPHA = 0.01  # the engine's significance level (Bonferroni over the candidates)
+
+
+def first_verdict(r: dict[str, Any], bic_min: float, min_rel: float) -> str:
+    """The first-round verdict of recording ``r`` under acceptance floors (bic_min, min_rel): among
+    the library candidates with p < ALPHA / candidates, BIC drop > bic_min and relative held-out drop
+    > min_rel, the one of least held-out chi2; ``none`` when there is none. With the engine's floors
+    this is its own first pick (the engine's first round, re-scored from the stored tests)."""
+    cands = r.get("candidates") or []
+    n = max(len(cands), 1)
+    ok = [c for c in cands if c["p"] is not None and c["bic"] is not None and c["rel"] is not None
+          and c["p"] < ALPHA / n and c["bic"] > bic_min and c["rel"] > min_rel]
+    return min(ok, key=lambda c: c["chi2_heldout"])["physics"] if ok else "none"
+
+
+def calibrated_bic_floor(nulls: list[dict[str, Any]], min_rel: float, rate: float = 0.05) -> float:
+    """Smallest BIC floor (>= 0) that leaves at most ``rate`` of the null recordings ``nulls`` with a
+    candidate passing the F-test, the relative-drop floor and that BIC floor (a false alarm)."""
+    best = []
+    for r in nulls:
+        cands = r.get("candidates") or []
+        n = max(len(cands), 1)
+        b = [c["bic"] for c in cands if c["p"] is not None and c["bic"] is not None and c["rel"] is not None
+             and c["p"] < ALPHA / n and c["rel"] > min_rel]
+        best.append(max(b) if b else -math.inf)
+    if not best:
+        return float("nan")
+    k = int(math.floor(rate * len(best)))  # this many nulls may still pass
+    srt = sorted(best, reverse=True)
+    return float(max(0.0, srt[k])) if k < len(srt) else 0.0
+
+
+def calibration_across(results: list[dict[str, Any]]) -> dict[str, Any]:
+    """Thresholds calibrated on one generator's nulls, applied to the other's recordings (and to its
+    own, for comparison): the adequacy allowance s (smallest s >= 1 leaving <= 5 % of the nulls
+    flagged, :func:`adequacy.allowance`) and the BIC floor at the engine's relative-drop floor
+    (:func:`calibrated_bic_floor`). Per target generator: false alarms and adequacy flags on its nulls,
+    first-named identification of library effects and flags on effects the library lacks, each
+    k / n with a two-sided 95 % Clopper-Pearson interval."""
+    from adequacy import allowance, interval95
+
+    from mew.diagnose.calibration import FRF_RULES
+
+    rule = FRF_RULES["time_history"]
+    ok = [r for r in results if r["verdict"] != ["error"] and math.isfinite(r.get("ratio", float("nan")))]
+    gens = [g for g in ("synth", "fe") if any(r["generator"] == g for r in ok)]
+
+    def rate(k: int, n: int) -> dict[str, Any]:
+        lo, hi = interval95(k, n) if n else (float("nan"), float("nan"))
+        return {"k": k, "n": n, "rate": k / n if n else float("nan"), "ci95": [lo, hi]}
+
+    out: dict[str, Any] = {"engine_rule": {"bic_min": rule.bic_min, "min_rel_drop": rule.min_rel_drop,
+                                           "adequacy_scale": rule.adequacy_scale}, "by": []}
+    for src in gens:
+        src_nulls = [r for r in ok if r["generator"] == src and r["effect"] is None]
+        s = allowance([r["ratio"] for r in src_nulls])
+        b = calibrated_bic_floor(src_nulls, rule.min_rel_drop)
+        for tgt in gens:
+            for lv in sorted({r["level"] for r in ok if r["generator"] == tgt}, key=list(S.LEVELS).index):
+                part = [r for r in ok if r["generator"] == tgt and r["level"] == lv]
+                nulls = [r for r in part if r["effect"] is None]
+                lib = [r for r in part if r["effect"] is not None and r["effect"] not in LACKING]
+                lack = [r for r in part if r["effect"] in LACKING]
+                row = {"calibrated_on": src, "applied_to": tgt, "level": lv,
+                       "data_types": sorted({str(r.get("data_type")) for r in part}),
+                       "allowance": s, "bic_floor": b,
+                       "false_alarm": rate(sum(first_verdict(r, b, rule.min_rel_drop) != "none" for r in nulls),
+                                           len(nulls)),
+                       "nulls_flagged": rate(sum(r["ratio"] > s for r in nulls), len(nulls)),
+                       "identified_first": rate(sum(first_verdict(r, b, rule.min_rel_drop) == FS.expected_verdict(
+                           r["effect"]) for r in lib), len(lib)),
+                       "lacking_flagged": rate(sum(r["ratio"] > s for r in lack), len(lack)),
+                       "effects_flagged": rate(sum(r["ratio"] > s for r in lib), len(lib))}
+                out["by"].append(row)
+    return out
+
+
+def _ci(d: dict[str, Any]) -> str:
+    if not d["n"]:
+        return "-"
+    return f"{d['k']}/{d['n']} = {100 * d['rate']:.0f} % [{100 * d['ci95'][0]:.0f}, {100 * d['ci95'][1]:.0f}]"
+
+
+def calibration_table(cal: dict[str, Any]) -> str:
+    """The printed table of :func:`calibration_across`."""
+    lines = ["| thresholds from | applied to | level | allowance s | BIC floor | false alarms (nulls) | nulls flagged "
+             "| library effects named first | effects flagged | lacking effects flagged |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in cal["by"]:
+        lines.append(f"| {r['calibrated_on']} nulls | {r['applied_to']} | {r['level']} | {r['allowance']:.3g} | "
+                     f"{r['bic_floor']:.3g} | {_ci(r['false_alarm'])} | {_ci(r['nulls_flagged'])} | "
+                     f"{_ci(r['identified_first'])} | {_ci(r['effects_flagged'])} | {_ci(r['lacking_flagged'])} |")
+    e = cal["engine_rule"]
+    lines.append(f"(the engine ships BIC > {e['bic_min']:g}, relative drop > {e['min_rel_drop']:g}, allowance "
+                 f"{e['adequacy_scale']:g}; 95 % intervals two-sided Clopper-Pearson)")
+    return "\n".join(lines)
 
 
 def _pct(x: float) -> str:
@@ -428,7 +551,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--estimate", action="store_true",
                     help="time one recording per generator and effect (first level and seed, one process) and "
                          "print the estimated time of the run asked for, without running it")
+    ap.add_argument("--partial", type=Path, default=None,
+                    help="JSON-lines log of finished recordings (default: --out with .partial.jsonl)")
+    ap.add_argument("--resume", action="store_true", help="skip the recordings already in --partial")
+    ap.add_argument("--stop-after", type=float, default=None,
+                    help="start no new recording after this many seconds; summarise what is done")
+    ap.add_argument("--summarize-only", action="store_true", help="summarise --partial without running anything")
     args = ap.parse_args(argv)
+    if args.partial is None:
+        args.partial = args.out.with_suffix(".partial.jsonl")
     seeds = 3 if args.quick else (2 if args.selftest and args.seeds == 20 else args.seeds)
     if args.test_kind != "impact" and args.out == RESULTS:
         args.out = RESULTS.with_name(f"diagnose_{args.test_kind}.json")
@@ -445,24 +576,57 @@ def main(argv: list[str] | None = None) -> int:
                    "hits": args.hits, "selftest": args.selftest, "sindy": not args.no_sindy,
                    "test_kind": args.test_kind, "positions": args.positions}
                   for lv in args.levels for e in effects for s in range(args.first_seed, args.first_seed + seeds)]
+    # seed-major order: a run stopped early (--stop-after) has the same seeds of every cell done
+    tasks.sort(key=lambda t: (t["seed"], t["generator"], t["level"]))
     if args.estimate:
         return estimate(tasks, args.workers)
+    if args.summarize_only:
+        results = [json.loads(line) for line in args.partial.read_text().splitlines() if line.strip()]
+        return finish(args, results, seeds, float("nan"), len(tasks))
+    done: list[dict[str, Any]] = []
+    if args.resume and args.partial.exists():
+        done = [json.loads(line) for line in args.partial.read_text().splitlines() if line.strip()]
+
+    def key(t: dict[str, Any]) -> tuple:
+        return (t["generator"], t["level"], str(t["effect"]), t["seed"])
+
+    have = {key(r) for r in done}
+    todo = [t for t in tasks if key(t) not in have]
     print(f"{len(tasks)} recordings ({seeds} seeds, generators {', '.join(args.generator)}, test kind "
-          f"{args.test_kind}, {len(args.levels)} levels), {args.workers} workers", flush=True)
+          f"{args.test_kind}, {len(args.levels)} levels), {len(todo)} to run, {args.workers} workers", flush=True)
     t0 = time.perf_counter()
-    results = []
-    with ProcessPoolExecutor(max_workers=args.workers) as pool:
-        futs = [pool.submit(run_task, t) for t in tasks]
+    results = [r for r in done if key(r) in {key(t) for t in tasks}]
+    args.partial.parent.mkdir(parents=True, exist_ok=True)
+    with ProcessPoolExecutor(max_workers=args.workers) as pool, args.partial.open("a" if args.resume else "w", encoding="utf-8") as log:
+        futs = [pool.submit(run_task, t) for t in todo]
+        stopped = False
         for i, fu in enumerate(as_completed(futs), 1):
             r = fu.result()
             results.append(r)
-            print(f"[{i:3d}/{len(tasks)} {time.perf_counter() - t0:6.0f}s] {r['generator']:5s} {str(r['effect']):18s} {r['level']:9s} "
-                  f"seed {r['seed']}: {','.join(r['verdict'])}  sindy {r.get('sindy', {}).get('stat', float('nan')):.3g}"
+            log.write(json.dumps(r, default=float) + "\n")
+            log.flush()
+            print(f"[{i:3d}/{len(todo)} {time.perf_counter() - t0:6.0f}s] {r['generator']:5s} {str(r['effect']):18s} {r['level']:9s} "
+                  f"seed {r['seed']}: {','.join(r['verdict'])}  cpu {r.get('cpu_s', 0):.0f}s"
                   + (f"  ERROR {r['error']}" if "error" in r else ""), flush=True)
+            if not stopped and args.stop_after and time.perf_counter() - t0 > args.stop_after:
+                stopped = True  # no new task starts; the running ones finish
+                n_cancel = sum(f.cancel() for f in futs)
+                print(f"--stop-after {args.stop_after:.0f} s reached: {n_cancel} tasks not started", flush=True)
     elapsed = time.perf_counter() - t0
+    return finish(args, results, seeds, elapsed, len(tasks))
+
+
+def finish(args: argparse.Namespace, results: list[dict[str, Any]], seeds: int, elapsed: float, n_tasks: int) -> int:
+    """Summarise ``results``, write the results JSON and print the tables."""
     results.sort(key=lambda r: (r["generator"], r["level"], str(r["effect"]), r["seed"]))
     summary = summarise(results)
+    if not args.selftest and any("ratio" in r for r in results):
+        summary["calibration_across"] = calibration_across(results)
+    cpu = [r["cpu_s"] for r in results if "cpu_s" in r]
+    summary["cpu_s_per_recording"] = float(np.mean(cpu)) if cpu else float("nan")
+    summary["estimated_full_min"] = (float(np.mean(cpu)) * n_tasks / 60 / max(args.workers, 1)) if cpu else float("nan")
     doc = {"schema": "mew.benchmark.diagnose/1", "selftest": args.selftest, "seeds": seeds,
+           "planned": n_tasks, "done": len(results), "commit": _commit(),
            "generators": list(args.generator),
            "test_kind": args.test_kind,
            "duration_s": args.duration, "hits": args.hits, "workers": args.workers, "elapsed_s": elapsed,
@@ -473,8 +637,23 @@ def main(argv: list[str] | None = None) -> int:
     args.out.write_text(json.dumps(doc, indent=1, default=float) + "\n", encoding="utf-8")
     print()
     print(table(summary))
-    print(f"\nelapsed {elapsed:.0f} s; results in {args.out}")
+    if "calibration_across" in summary:
+        print()
+        print(calibration_table(summary["calibration_across"]))
+    print(f"\n{len(results)} of {n_tasks} recordings; mean CPU {summary['cpu_s_per_recording']:.1f} s per recording: "
+          f"the {n_tasks} on {args.workers} idle workers ~{summary['estimated_full_min']:.0f} min")
+    print(f"elapsed {elapsed:.0f} s; results in {args.out}")
     return 0
+
+
+def _commit() -> str:
+    import subprocess
+
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True,
+                              timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return ""
 
 
 if __name__ == "__main__":

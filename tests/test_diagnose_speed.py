@@ -12,7 +12,8 @@
 * the cache keys hold everything a system depends on: a changed parameter, hinge count, speed,
   load or sensor frame gives a new system; an unrelated condition field (the excitation level) does not;
 * the nuisance least squares (:func:`mew.diagnose.nuisance._lstsq`) equals numpy's lstsq: residual
-  to 1e-9 relative and the same numerical rank, also on a rank-deficient matrix;
+  to 1e-9 relative and the same numerical rank, also on a rank-deficient matrix, and (its columns
+  scaled by their norms) does not depend on the columns' units;
 * the one-call harmonic diagonal of :func:`mew.terms.base.harmonic_diag` is bitwise the per-n one,
   and falls back to per n for a function that branches on n.
 
@@ -155,3 +156,23 @@ def test_harmonic_diag_one_call_is_the_per_n_one():
         per_n = np.zeros(basis.size)
         per_n[: basis.n_ring] = [fn(int(k)) for k in basis.harmonics]
         assert np.array_equal(np.diag(harmonic_diag(basis, fn)), per_n)
+
+
+def test_nuisance_lstsq_does_not_depend_on_the_columns_units():
+    """The whitened nuisance columns span ~24 orders of magnitude (measured on a loaded run: column
+    norms 8.7e3 .. 2.9e26, cond 8e24; scaled, cond 5e2). Unscaled, the rank test eps s_max counted 6
+    of its 20 columns and dropped the rest (the upper residuals); scaled by their norms the solve is
+    the same whatever the units: residual to 1e-12 relative (round-off of a cond ~1e2 problem is
+    ~1e-14; a dropped column changes it at order 1), full rank, coefficients x scale equal to 1e-10."""
+    rng = np.random.default_rng(11)
+    B = rng.normal(size=(3000, 20))  # well-conditioned directions
+    b = B @ rng.normal(size=20) + rng.normal(size=3000)
+    scales = np.logspace(-2, 26, 20)
+    x0, r0 = _lstsq(B, b)
+    x1, r1 = _lstsq(B * scales, b)
+    assert r0 == r1 == 20
+    res0, res1 = b - B @ x0, b - (B * scales) @ x1
+    assert np.linalg.norm(res1 - res0) < 1e-12 * np.linalg.norm(res0)
+    assert np.allclose(x1 * scales, x0, rtol=1e-10, atol=0)
+    # what the scaling prevents: numpy's unscaled rank test drops the small columns
+    assert np.linalg.lstsq(B * scales, b, rcond=None)[2] < 20

@@ -99,17 +99,31 @@ def _columns(o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray) -> np.ndarray:
 
 def _lstsq(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, int]:
     """min ||A x - b|| and the numerical rank of A, as ``numpy.linalg.lstsq(A, b, rcond=None)`` (the
-    minimum-norm solution on the singular values above eps max(m, n) s_max) but through the
-    triangular factor of the QR factorisation of [A b] (R and Q^T b at once; then the SVD of the
-    small R, whose singular values are A's): ~2x faster for these tall matrices (2 ch lines x ~20),
-    and whitened_residual is called at every residual evaluation of every fit (profiled)."""
+    minimum-norm solution on the singular values above eps max(m, n) s_max) of the COLUMN-SCALED
+    matrix, through the triangular factor of the QR factorisation of [A D^-1 b] (R and Q^T b at once;
+    then the SVD of the small R): ~2x faster than lstsq for these tall matrices (2 ch lines x ~20),
+    and whitened_residual is called at every residual evaluation of every fit (profiled).
+
+    Column scaling (D = the columns' 2-norms, a zero column left at 1): the whitened nuisance columns
+    span ~30 orders of magnitude (a gain column ~|H| / sigma ~ 1e2, an acceleration upper residual
+    (2 pi f)^2 / sigma up to ~3e26), so unscaled cond(A) is set by the units, not by the problem; the
+    rank test eps s_max then judges the small columns against the largest and the solution carries
+    round-off of order eps cond(A) ~ 1e-8 that differs between runs (BLAS blocking follows memory
+    alignment) and between cache states, enough to move a fit's path. Scaled, cond is that of the
+    columns' directions (~1e2-1e3 on the benchmark's recordings), the rank is the directions' rank,
+    and x = D^-1 y is exact to ~eps cond. A scaling by powers of two would be exact in floating point;
+    the 2-norm is used because it is what the conditioning depends on, and the rescaling error
+    (~1 ulp per element) is far below the solution's round-off."""
     m, n = A.shape
-    Rb = np.linalg.qr(np.column_stack([A, b]), mode="r")
+    d = np.sqrt(np.einsum("ij,ij->j", A, A))
+    d[~(d > 0.0)] = 1.0
+    As = A / d
+    Rb = np.linalg.qr(np.column_stack([As, b]), mode="r")
     R, c = Rb[:n, :n], Rb[:n, n]
     U, sv, Vt = np.linalg.svd(R)
     rank = int(np.sum(sv > np.finfo(float).eps * max(m, n) * (sv[0] if sv.size else 0.0)))
-    x = Vt[:rank].T @ ((U[:, :rank].T @ c) / sv[:rank])
-    return x, rank
+    y = Vt[:rank].T @ ((U[:, :rank].T @ c) / sv[:rank])
+    return y / d, rank
 
 
 def profiles(n_channels: int, n_lines: int) -> bool:
