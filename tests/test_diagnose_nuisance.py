@@ -198,3 +198,32 @@ def test_fe_null_sits_in_the_noise_band_once_sensor_gains_are_profiled(monkeypat
     monkeypatch.setattr(nuisance, "CHANNEL_GAIN_PRIOR", 1e-9)
     a0 = adequacy(base.spec, obs)
     assert a0["unexplained"] and a0["chi2_per_dof"] > 2 * a0["band"][1]
+
+
+def test_block_elimination_equals_the_dense_least_squares():
+    """mew.diagnose.nuisance._solve_blocks (each channel's own columns eliminated channel by channel)
+    gives the dense solve's profiled residual to 1e-12 relative and its coefficients to 1e-9 (both
+    are column-scaled least squares of a cond ~1e2-1e3 problem: round-off ~1e-14 and ~1e-12; a wrong
+    projection or a misplaced column is wrong at order 1), and the same rank; with displacement and
+    velocity channels (other upper-residual powers), an exponential window, and the channel gains held
+    at zero (FRF files: prior 1e-9)."""
+    from mew.diagnose import nuisance as N
+
+    rng = np.random.default_rng(4)
+    freq = np.arange(5.0, 230.0, 0.5)
+    phi = rng.normal(size=(6, len(F_HZ)))
+    Hm = _modal(freq, F_HZ, phi)
+    sigma = 0.01 * np.sqrt(np.mean(np.abs(Hm) ** 2, axis=1, keepdims=True)) * np.ones_like(freq)[None, :]
+    H = (1.003 + 0.002j) * Hm + sigma * (rng.normal(size=Hm.shape) + 1j * rng.normal(size=Hm.shape))
+    for tau, quantities, hits in ((None, ["acceleration"] * 6, 3), (0.4, ["displacement", "velocity"] * 3, 3),
+                                  (None, ["acceleration"] * 6, None)):
+        o = _obs(H, sigma)
+        o.exp_tau_s, o.hits = tau, hits
+        o.channels = [Channel(f"a{i}", 30.0 * i, "radial", q, "ring") for i, q in enumerate(quantities)]
+        d = (o.H - Hm) / sigma
+        prior = N._prior_weights(6, N.channel_gain_prior(o))
+        r1, b1, k1 = N._solve_dense(o, freq, Hm, sigma, d, prior)
+        r2, b2, k2 = N._solve_blocks(o, freq, Hm, sigma, d, prior)
+        assert k1 == k2 == 2 * (GAIN_DEGREE + 1) + 12
+        assert np.linalg.norm(r2 - r1) < 1e-12 * np.linalg.norm(r1)
+        assert np.max(np.abs(b2 - b1)) < 1e-9 * np.max(np.abs(b1))

@@ -155,19 +155,82 @@ def _prior_weights(n_channels: int, channel_prior: float = CHANNEL_GAIN_PRIOR) -
 
 
 def _solve(o, Hm: np.ndarray, m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int] | None:
-    """MAP fit of the nuisance terms at the lines ``m``: (d whitened raw residual, A design, beta,
-    prior weights, rank), or None when the run is too small to profile."""
+    """MAP fit of the nuisance terms at the lines ``m``: (d whitened raw residual (channels, lines),
+    r the profiled residual (channels, lines), beta in the column order of :func:`_columns`, prior
+    weights, rank), or None when the run is too small to profile. Solved by :func:`_solve_blocks`
+    (the per-channel columns eliminated channel by channel); the dense route :func:`_solve_dense` when
+    a channel's own columns are (numerically) dependent."""
     sig = noise_sigma(o)[:, m] * np.sqrt(o.noise.inflation)
     d = (o.H[:, m] - Hm) / sig
     if not profiles(d.shape[0], d.shape[1]):
         return None
-    A = _columns(o, o.freq[m], Hm, sig)
     prior = _prior_weights(d.shape[0], channel_gain_prior(o))
+    sol = _solve_blocks(o, o.freq[m], Hm, sig, d, prior)
+    if sol is None:
+        sol = _solve_dense(o, o.freq[m], Hm, sig, d, prior)
+    r, beta, rank = sol
+    return d, r, beta, prior, rank
+
+
+def _solve_dense(o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray, d: np.ndarray, prior: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, int]:
+    """The nuisance MAP fit as one dense least squares of :func:`_columns` and the prior rows (the
+    reference route of :func:`_solve_blocks`): (r profiled residual, beta, rank)."""
+    A = _columns(o, f, Hm, sig)
     P = np.zeros((prior.size, A.shape[1]))
     P[np.arange(prior.size), np.arange(prior.size)] = prior
     dr = np.concatenate([d.real.ravel(), d.imag.ravel()])
     beta, rank = _lstsq(np.vstack([A, P]), np.concatenate([dr, np.zeros(prior.size)]))
-    return d, A, beta, prior, int(rank)
+    rr = dr - A @ beta
+    return (rr[: d.size] + 1j * rr[d.size:]).reshape(d.shape), beta, int(rank)
+
+
+def _solve_blocks(o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray, d: np.ndarray, prior: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, int] | None:
+    """The same MAP fit as :func:`_solve_dense`, exploiting the design's structure (written here: no
+    library solves a block-angular least squares): each channel's own two columns (its real gain, with
+    its prior row, and its upper residual) touch only that channel's rows, so they are eliminated
+    channel by channel (a batched QR of (channels, 2 lines + 1, 2) blocks; the residual of channel c
+    is (I - Q_c Q_c^T)(b_c - G_c g)), leaving a least squares in the 2 (GAIN_DEGREE + 1) common-gain
+    coefficients g alone (the projected rows and g's prior rows, column-scaled, :func:`_lstsq`).
+    In exact arithmetic this is the dense solution; the cost per call drops from a QR of
+    (2 channels lines) x (8 + 2 channels) to one of x 8 (profiled: the dense solve was ~30 % of a
+    diagnosis). Returns None when a channel's block is numerically rank-deficient (the dense route
+    then decides the rank)."""
+    n_ch, L = d.shape
+    ng = 2 * (GAIN_DEGREE + 1)
+    x = _unit(f)
+    Z = Hm / sig  # (ch, L) whitened model FRF: the gain columns' complex values
+    # common gain columns, real rows per channel [Re; Im]: Z x^j and i Z x^j
+    Zx = Z[:, :, None] * np.stack([x ** j for j in range(GAIN_DEGREE + 1)], axis=1)[None]  # (ch, L, deg+1)
+    G = np.empty((n_ch, 2 * L + 1, ng))
+    G[:, :L, 0::2], G[:, L:2 * L, 0::2] = Zx.real, Zx.imag
+    G[:, :L, 1::2], G[:, L:2 * L, 1::2] = -Zx.imag, Zx.real
+    G[:, 2 * L, :] = 0.0
+    s_ = 2j * np.pi * f + (1.0 / o.exp_tau_s if o.exp_tau_s else 0.0)
+    U = np.stack([s_ ** _ORDER.get(c.quantity, 2) for c in o.channels]) / sig  # (ch, L) upper residuals
+    C = np.zeros((n_ch, 2 * L + 1, 2))
+    C[:, :L, 0], C[:, L:2 * L, 0], C[:, 2 * L, 0] = Z.real, Z.imag, prior[ng:]
+    C[:, :L, 1], C[:, L:2 * L, 1] = U.real, U.imag
+    b = np.zeros((n_ch, 2 * L + 1))
+    b[:, :L], b[:, L:2 * L] = d.real, d.imag
+    cn = np.sqrt(np.einsum("cij,cij->cj", C, C))
+    cn[~(cn > 0.0)] = 1.0
+    Q, R = np.linalg.qr(C / cn[:, None, :])
+    rd = np.abs(np.diagonal(R, axis1=1, axis2=2))
+    if not np.all(rd > np.finfo(float).eps * (2 * L + 1) * 1e3):
+        return None
+    Gp = G - Q @ np.einsum("cij,cik->cjk", Q, G)
+    bp = b - np.einsum("cij,cj->ci", Q, np.einsum("cij,ci->cj", Q, b))
+    Ared = np.vstack([Gp.reshape(-1, ng), np.diag(prior[:ng])])
+    g, rank_g = _lstsq(Ared, np.concatenate([bp.ravel(), np.zeros(ng)]))
+    res = bp - Gp @ g  # (ch, 2L + 1): data rows, then the channel-gain prior row (-w a_c)
+    # the channels' own coefficients: R_c (cn * [a_c, u_c]) = Q_c^T (b_c - G_c g)
+    rhs = np.einsum("cij,ci->cj", Q, b - G @ g)
+    loc = np.linalg.solve(R, rhs[..., None])[..., 0] / cn
+    beta = np.concatenate([g, loc[:, 0], loc[:, 1]])
+    r = res[:, :L] + 1j * res[:, L:2 * L]
+    return r, beta, int(rank_g) + 2 * n_ch
 
 
 def whitened_residual(o, Hm: np.ndarray, mask: np.ndarray | None = None, *, profile: bool = True
@@ -185,10 +248,7 @@ def whitened_residual(o, Hm: np.ndarray, mask: np.ndarray | None = None, *, prof
     if sol is None:
         sig = noise_sigma(o)[:, m] * np.sqrt(o.noise.inflation)
         return (o.H[:, m] - Hm) / sig, 0, np.zeros(len(f), dtype=complex), np.zeros(0)
-    d, A, beta, prior, rank = sol
-    dr = np.concatenate([d.real.ravel(), d.imag.ravel()])
-    rr = dr - A @ beta
-    r = (rr[: d.size] + 1j * rr[d.size:]).reshape(d.shape)
+    d, r, beta, prior, rank = sol
     x = _unit(f)
     g = sum((beta[2 * j] + 1j * beta[2 * j + 1]) * x ** j for j in range(GAIN_DEGREE + 1))
     return r, rank, np.asarray(g, dtype=complex), beta[: prior.size] * prior
