@@ -36,8 +36,24 @@ recording that way (mew.diagnose.synth.make_recording's ``test_kind``; results i
 diagnose_<kind>.json); the fe generator writes impact, roving_hammer (``--positions`` hammer positions,
 default 6, one fixed sensor at 0 deg) and multi_point (10 sensors, the hammer at 0, 137 and 251 deg).
 
+Thresholds calibrated on the other generator (``calibration_across`` in the JSON, second table): from
+one generator's nulls, the adequacy allowance s (smallest s >= 1 leaving <= 5 % of them flagged) and
+the BIC floor (smallest floor leaving <= 5 % of them with a candidate that passes the F-test, the
+engine's 5 % relative-drop floor and that floor); both applied to the other generator's recordings
+(re-scored from each recording's stored first-round candidate tests, so the first-named term under
+the calibrated floor), with two-sided 95 % Clopper-Pearson intervals, per level and data type.
+
+Long runs: tasks run seed-major (every cell's seed S before any seed S + 1), every finished recording
+is appended to ``--partial`` (JSON lines; ``--resume`` skips what it holds, ``--summarize-only``
+summarises it), ``--stop-after T`` starts no recording after T s, so a run cut short is still the
+first seeds of the full benchmark. Each row records its CPU seconds; the summary's
+``estimated_full_min`` is the mean CPU per recording x the planned recordings / the workers (an idle
+machine). The workers are one ProcessPoolExecutor for the whole run: imports (numpy, scipy, sdypy,
+mew: ~2 s per process idle) are paid once per worker, not per recording.
+
 Usage: ``python benchmarks/diagnose.py [--quick | --seeds N] [--workers 2] [--duration 1.5]
-[--effects E ...] [--levels L ...] [--first-seed S] [--generator synth fe] [--no-sindy] [--estimate]`` (seeds
+[--effects E ...] [--levels L ...] [--first-seed S] [--generator synth fe] [--no-sindy] [--estimate]
+[--stop-after T] [--resume] [--summarize-only]`` (seeds
 S .. S + N - 1, default 1000);
 ``--selftest`` runs the harness with a trivial stand-in diagnosis (verdict from the comparator's
 own recalibrated residual, never the truth) to check the plumbing without the engine.
