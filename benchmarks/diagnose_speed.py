@@ -17,6 +17,8 @@ Stages (from the ``timings_s`` of ``mew.diagnosis/1``, differences of its cumula
 select (greedy pairs and polishing), adequacy, fields (only when the final model is unexplained),
 the rest (indistinguishable effects, the document).
 
+``--bitwise`` diagnoses each case cold, after another diagnosis (warm caches) and with the caches off,
+and compares the verdicts' floats at full precision (results in ``<out>_bitwise.json``).
 ``--check REF.json`` compares verdicts and final parameters with a previous run's ``--out`` (the
 speed work must not change results: parameters to ``--rtol``, 1e-6 relative);
 ``benchmarks/diagnose_speed_reference.json`` holds the ``--equality`` set from the code before it. Usage:
@@ -197,6 +199,47 @@ def compare(rows: list[dict], ref: list[dict], rtol: float = 1e-6) -> list[str]:
     return bad
 
 
+def bitwise(case: str, seed: int, shaker_s: float | None) -> dict[str, Any]:
+    """Diagnose one recording three ways in this process: first (cold caches), again after another
+    recording's diagnosis (warm caches holding other systems) and with the caches off
+    (``mew.diagnose.evaluate.CACHE = False``), every float of the verdict at full precision (the
+    document rounds to 6 digits: ``engine._fmt`` is replaced for the run); whether the three verdicts
+    are bitwise equal, and the largest relative difference of any final parameter or chi2."""
+    from mew.diagnose import engine as EN
+    from mew.diagnose import evaluate as EV
+
+    tmp = Path(tempfile.mkdtemp(prefix="mewbit_"))
+    fmt = EN._fmt
+    EN._fmt = lambda v: float(v) if v == v and math.isfinite(v) else None  # type: ignore[assignment]
+    try:
+        path = make_case(case, tmp / "rec", seed, shaker_s)
+        other = S.make_recording(tmp / "other", "hub_mass", "milder", seed + 1, n_sensors=6, duration=1.0)[0]
+        out = []
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            for mode in ("cold", "warm", "no_cache"):
+                if mode == "warm":
+                    EN.diagnose(other.parent, plots=False)
+                EV.CACHE = mode != "no_cache"
+                try:
+                    v = EN.diagnose(path.parent, plots=False)["verdict"]
+                finally:
+                    EV.CACHE = True
+                out.append({"physics": v["physics"], "unexplained": v["unexplained"],
+                            "heldout_chi2_per_dof": v["heldout_chi2_per_dof"], **v["final_parameters"]})
+    finally:
+        EN._fmt = fmt
+        shutil.rmtree(tmp, ignore_errors=True)
+    worst = 0.0
+    for o in out[1:]:
+        for k, a in out[0].items():
+            b = o.get(k)
+            if isinstance(a, float) and isinstance(b, float) and a != b:
+                worst = max(worst, abs(a - b) / max(abs(a), 1e-300))
+    return {"case": case, "seed": seed, "identical": all(o == out[0] for o in out), "max_rel_diff": worst,
+            "verdicts": out}
+
+
 def table(rows: list[dict]) -> str:
     head = ["case", "runs", "CPU s", "wall s", *[k[:-2] for k in STAGES], "rest", "verdict", "load"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -223,7 +266,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rtol", type=float, default=1e-6, help="relative tolerance of --check on parameters")
     ap.add_argument("--rows", type=Path, nargs="+", default=None,
                     help="with --check: compare these --out files' rows instead of running anything")
+    ap.add_argument("--bitwise", action="store_true",
+                    help="diagnose every case cold, with warm caches and with the caches off; compare bitwise")
     args = ap.parse_args(argv)
+    if args.bitwise:
+        cases = [f"eq:{g}:{e or 'none'}" for g, e in EQUALITY] if args.equality else args.cases
+        res = []
+        for case in cases:
+            res.append(bitwise(case, args.seed, args.shaker_s))
+            r = res[-1]
+            print(f"{case}: {'bitwise identical' if r['identical'] else 'DIFFERENT'} across cold / warm / no cache "
+                  f"(largest relative difference {r['max_rel_diff']:.2g}; verdict {r['verdicts'][0]['physics']})",
+                  flush=True)
+        out = args.out.with_name(args.out.stem + "_bitwise.json")
+        out.write_text(json.dumps({"schema": "mew.benchmark.diagnose_bitwise/1", "rows": res}, indent=1) + "\n",
+                       encoding="utf-8")
+        return 0 if all(r["identical"] for r in res) else 1
     if args.rows and args.check:
         bad = compare([r for f in args.rows for r in json.loads(f.read_text())["rows"]],
                       [r for f in args.check for r in json.loads(f.read_text())["rows"]], args.rtol)
