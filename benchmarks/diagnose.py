@@ -488,6 +488,32 @@ def calibration_table(cal: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def markdown_table(results: list[dict[str, Any]]) -> str:
+    """The README's table: per effect (rows) and generator x level (columns) the recordings whose
+    first-named term is the truth's (nulls: named something, a false alarm), as k/n, and how many of
+    them were flagged ``unexplained`` (the adequacy rule) in brackets when any."""
+    ok = [r for r in results if r["verdict"] != ["error"]]
+    cols = [(g, lv) for g in ("synth", "fe") for lv in S.LEVELS if any(r["generator"] == g and r["level"] == lv
+                                                                      for r in ok)]
+    effects = [None] + [e for e in dict.fromkeys([*S.EFFECTS, *FS.FE_EFFECTS]) if any(r["effect"] == e for r in ok)]
+    head = "| effect (right verdict) | " + " | ".join(f"{g}, {lv}" for g, lv in cols) + " |"
+    lines = [head, "|---|" + "---|" * len(cols)]
+    for e in effects:
+        want = FS.expected_verdict(e)
+        cells = []
+        for g, lv in cols:
+            rs = [r for r in ok if r["generator"] == g and r["level"] == lv and r["effect"] == e]
+            if not rs:
+                cells.append("-")
+                continue
+            k = sum((r["verdict"] != ["none"]) if e is None else (r["verdict"][:1] == [want]) for r in rs)
+            u = sum(bool(r.get("unexplained")) for r in rs)
+            cells.append(f"{k}/{len(rs)}" + (f" [{u} unexpl.]" if u else ""))
+        name = "nothing missing (false alarms)" if e is None else (e if want == e else f"{e} ({want})")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def _pct(x: float) -> str:
     return "   -" if x is None or not math.isfinite(x) else f"{100 * x:4.0f}"
 
@@ -656,6 +682,8 @@ def finish(args: argparse.Namespace, results: list[dict[str, Any]], seeds: int, 
     if "calibration_across" in summary:
         print()
         print(calibration_table(summary["calibration_across"]))
+    print()
+    print(markdown_table(results))
     print(f"\n{len(results)} of {n_tasks} recordings; mean CPU {summary['cpu_s_per_recording']:.1f} s per recording: "
           f"the {n_tasks} on {args.workers} idle workers ~{summary['estimated_full_min']:.0f} min")
     print(f"elapsed {elapsed:.0f} s; results in {args.out}")
