@@ -490,8 +490,9 @@ def calibration_table(cal: dict[str, Any]) -> str:
 
 def markdown_table(results: list[dict[str, Any]]) -> str:
     """The README's table: per effect (rows) and generator x level (columns) the recordings whose
-    first-named term is the truth's (nulls: named something, a false alarm), as k/n, and how many of
-    them were flagged ``unexplained`` (the adequacy rule) in brackets when any."""
+    first-named term is the truth's (nulls: named something, a false alarm; defects no term names:
+    their spatial field named anywhere in the verdict, and first), as k/n, and how many of them were
+    flagged ``unexplained`` (the adequacy rule) in brackets when any."""
     ok = [r for r in results if r["verdict"] != ["error"]]
     cols = [(g, lv) for g in ("synth", "fe") for lv in S.LEVELS if any(r["generator"] == g and r["level"] == lv
                                                                       for r in ok)]
@@ -508,7 +509,11 @@ def markdown_table(results: list[dict[str, Any]]) -> str:
                 continue
             k = sum((r["verdict"] != ["none"]) if e is None else (r["verdict"][:1] == [want]) for r in rs)
             u = sum(bool(r.get("unexplained")) for r in rs)
-            cells.append(f"{k}/{len(rs)}" + (f" [{u} unexpl.]" if u else ""))
+            if want != e and e is not None:  # a defect: its field anywhere in the verdict, and first
+                k_any = sum(want in r["verdict"] for r in rs)
+                cells.append(f"{k_any}/{len(rs)} ({k} first)" + (f" [{u} unexpl.]" if u else ""))
+            else:
+                cells.append(f"{k}/{len(rs)}" + (f" [{u} unexpl.]" if u else ""))
         name = "nothing missing (false alarms)" if e is None else (e if want == e else f"{e} ({want})")
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
