@@ -648,6 +648,8 @@ def main(argv: list[str] | None = None) -> int:
         futs = [pool.submit(run_task, t) for t in todo]
         stopped = False
         for i, fu in enumerate(as_completed(futs), 1):
+            if fu.cancelled():  # not started (--stop-after)
+                continue
             r = fu.result()
             results.append(r)
             log.write(json.dumps(r, default=float) + "\n")
