@@ -17,6 +17,9 @@ from fmpy.fmi2 import (
 )
 from fmpy.model_description import ModelDescription
 
+#: callbacks whose logger fmpy's logging proxy may point at (see Instance): never collected
+_PROXY_TARGETS: list = []
+
 
 def load_fmu(path: Path) -> tuple[ModelDescription, str]:
     """(model description, directory it is extracted into) of an FMU file."""
@@ -45,6 +48,9 @@ class Instance:
         from fmpy.logging import addLoggerProxy
 
         addLoggerProxy(ctypes.byref(self._callbacks))
+        # the proxy's process-wide target is now this instance's logger: keep it alive for the process, or
+        # every later FMU on fmpy's default callbacks crashes on its first message (vehicle/slaves.NativeWheel)
+        _PROXY_TARGETS.append(self._callbacks)
         self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
                              modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
         self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)

@@ -73,6 +73,24 @@ def python_run(prm: dict, U: np.ndarray) -> tuple[np.ndarray, int]:
     return np.array(Y), events
 
 
+def own_callbacks():
+    """FMI 2 callbacks owned by the caller (kept alive with the instance): fmpy's defaults route messages
+    through its logging proxy, whose one process-wide target other code re-points and may leave dangling."""
+    from fmpy import calloc, free
+    from fmpy.fmi2 import (
+        fmi2CallbackAllocateMemoryTYPE,
+        fmi2CallbackFreeMemoryTYPE,
+        fmi2CallbackFunctions,
+        fmi2CallbackLoggerTYPE,
+    )
+
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(lambda *a: None)
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    return cb
+
+
 def native_run(path, U: np.ndarray, h: float = H, set_every: int = 1) -> np.ndarray:
     """Outputs after every step of the native FMU at ``path`` (inputs set every ``set_every`` steps)."""
     md = read_model_description(str(path))
@@ -80,7 +98,8 @@ def native_run(path, U: np.ndarray, h: float = H, set_every: int = 1) -> np.ndar
     cls = FMU3Slave if md.fmiVersion.startswith("3") else FMU2Slave
     s = cls(guid=md.guid, unzipDirectory=extract(str(path)), modelIdentifier=md.coSimulation.modelIdentifier,
             instanceName="discrete")
-    s.instantiate()
+    cb = own_callbacks() if cls is FMU2Slave else None
+    s.instantiate(callbacks=cb) if cb is not None else s.instantiate()
     if cls is FMU2Slave:
         s.setupExperiment(startTime=0.0)
     s.enterInitializationMode()
@@ -137,7 +156,8 @@ def test_native_discrete_whole_multiple_steps_and_refuses_others(builds):
     md = read_model_description(str(path))
     s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)), modelIdentifier=md.coSimulation.modelIdentifier,
                   instanceName="odd")
-    s.instantiate()
+    cb = own_callbacks()
+    s.instantiate(callbacks=cb)
     s.setupExperiment(startTime=0.0)
     s.enterInitializationMode()
     s.exitInitializationMode()
@@ -226,3 +246,24 @@ def test_native_discrete_wheel_takes_the_former_scheme_in_the_master(builds):
             cosimulate(car, wheel, road, 40.0, 0.2, H, road_hold="cubic")
     finally:
         wheel.close()
+
+
+def test_native_wheel_owns_its_fmi_callbacks(builds):
+    """fmpy's default callbacks route messages through its logging proxy, whose one process-wide target
+    fmpy.simulate_fmu (and any addLoggerProxy call) re-points at a logger that is later collected: in the
+    full test suite a Discard message of the native wheel then crashed the worker (segmentation fault in
+    fmpy's logMessage). NativeWheel must own its callbacks (not fmpy's defaults) and keep the FMU's
+    messages: a discarded step raises StepRejected carrying the FMU's reason."""
+    import fmpy.fmi2
+
+    from vehicle.slaves import NativeWheel, StepRejected
+
+    fmu = next(p for p in builds["bil"] if p.name.endswith("2.fmu"))
+    w = NativeWheel(fmu, float(wheel_params(params(False)).ring_mass))
+    try:
+        assert w._fmu.callbacks is not fmpy.fmi2.defaultCallbacks
+        with pytest.raises(StepRejected) as info:
+            w.do_step(0.0, 1.5e-3)
+        assert any("whole multiple" in m for m in info.value.messages), info.value.messages
+    finally:
+        w.close()

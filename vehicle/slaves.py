@@ -540,7 +540,29 @@ class NativeWheel(_FmuInstance):
         self.ring_mass = check_number("ring_mass", ring_mass, positive=True)
         self._fmu = FMU2Slave(guid=md.guid, unzipDirectory=extracted_fmu(path),
                               modelIdentifier=md.coSimulation.modelIdentifier, instanceName=instance_name)
-        self._fmu.instantiate()
+        # our own callbacks, kept on self: fmpy's default ones go through its logging proxy, whose one
+        # process-wide target is re-pointed by every addLoggerProxy call (fmpy.simulate_fmu does it with
+        # a local logger) and dangles once that logger is collected; the FMU's first message then crashes
+        # the process (seen: a Discard message after an fmpy.simulate_fmu call). The C core formats its
+        # messages itself and passes no '%', so no proxy is needed.
+        self.messages: list[str] = []
+
+        def _log(env, instance, status, category, message) -> None:  # noqa: ANN001
+            self.messages.append(message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message))
+
+        from fmpy import calloc, free
+        from fmpy.fmi2 import (
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+        )
+
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = fmi2CallbackLoggerTYPE(_log)
+        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self._fmu.instantiate(callbacks=self._callbacks)
         try:
             self._fmu.setupExperiment(startTime=0.0)
             self._fmu.enterInitializationMode()
@@ -598,7 +620,7 @@ class NativeWheel(_FmuInstance):
         """``fmi2DoStep(t, dt)``; any status but fmi2OK raises :class:`StepRejected`."""
         self._t.value, self._h.value = t, dt
         if self._step(self._c, self._t, self._h, 1) != 0:
-            raise StepRejected(f"the native wheel FMU rejected the step at t = {t:.6g} s")
+            raise StepRejected(f"the native wheel FMU rejected the step at t = {t:.6g} s", self.messages[-3:])
 
     def hub_motion(self) -> tuple[float, float]:
         """hub_z [m], hub_v [m/s] now (one ``fmi2GetReal`` of two values: the master's per-step read)."""
