@@ -212,7 +212,9 @@ def documentation_html(nm: NativeModel, model_identifier: str, fmi_version: int,
               ("bilateral contact: a step in which the contact force would fall to zero returns Discard"
                if nm.discard_on_loss else "bilateral contact: the linear contact holds in tension, contact_lost is "
                "true while the contact force is negative") + "; road chain: inside a step the road advances as "
-              "z + z' s + z'' s^2/2 with the held road inputs, restarted whenever a road input is set")
+              "z + z' s + z'' s^2/2 + z''' s^3/6 (z''' = z_road_dddot) with the held road inputs, restarted "
+              "whenever a road input is set; F_susp advances as F_susp + F_susp_dot s, restarted when F_susp is "
+              "set (the discrete-hinge build ignores z_road_dddot and F_susp_dot)")
     notes = "".join(f"<li>{esc(n)}</li>" for n in nm.notes)
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{esc(model_identifier)}</title></head><body>
