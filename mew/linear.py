@@ -196,6 +196,18 @@ def build(system: System, inputs, outputs, T: np.ndarray | None = None) -> Secon
     return SecondOrderModel(Mp, Cp, Kp, Bu, T, Qu_arr, F_ext, Y, names, units, onames, ounits, system)
 
 
+def first_order_matrix(M: np.ndarray, C: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """A [1/s, 1/s^2] of z' = A z, z = [q, q'], for M q'' + C q' + K q = 0 (complex when K is: structural
+    damping)."""
+    n = M.shape[0]
+    Minv = np.linalg.inv(M)
+    A = np.zeros((2 * n, 2 * n), dtype=complex if np.iscomplexobj(K) else float)
+    A[:n, n:] = np.eye(n)
+    A[n:, :n] = -Minv @ K
+    A[n:, n:] = -Minv @ C
+    return A
+
+
 def state_space_matrices(model: SecondOrderModel):
     """(A, B, C, D) of x = [p, p'] for a SecondOrderModel."""
     s = model.system

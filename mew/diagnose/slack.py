@@ -35,6 +35,7 @@ from dataclasses import replace
 import numpy as np
 
 from mew.diagnose.channels import Channel
+from mew.linear import first_order_matrix
 from mew.system import System
 from mew.terms.base import gauss_points
 from mew.terms.hinges import hinge_constants, hinge_rows
@@ -200,15 +201,8 @@ def _first_order_modes(system: System) -> tuple[np.ndarray, np.ndarray, np.ndarr
     """(lam, V, Vinv, Minv) of the first-order form z' = A z of M q'' + C q' + K q = Q (dense LAPACK)."""
     import scipy.linalg as sla
 
-    M, C, K = system.M, system.C, system.K
-    n = M.shape[0]
-    Minv = np.linalg.inv(M)
-    A = np.zeros((2 * n, 2 * n), dtype=complex if np.iscomplexobj(K) else float)
-    A[:n, n:] = np.eye(n)
-    A[n:, :n] = -Minv @ K
-    A[n:, n:] = -Minv @ C
-    lam, V = sla.eig(A)
-    return lam, V, np.linalg.inv(V), Minv
+    lam, V = sla.eig(first_order_matrix(system.M, system.C, system.K))
+    return lam, V, np.linalg.inv(V), np.linalg.inv(system.M)
 
 
 def clipped_forces(system: System, hits: HitForces, exc_angle: float, exc_dir: str, frf_fn=None,
