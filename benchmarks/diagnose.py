@@ -273,8 +273,8 @@ def run_task(task: dict[str, Any]) -> dict[str, Any]:
             path, truth = S.make_recording(tmp / "rec", effect, level, seed, duration=task["duration"],
                                            hits=task["hits"], test_kind=kind, **layout)
             cal = truth["calibration"]
-            out["calibration"] = None if cal is None else {k: cal[k] for k in ("parameter", "value", "achieved",
-                                                                                "mode", "metric")}
+            out["calibration"] = None if cal is None else {k: cal.get(k) for k in ("parameter", "value", "achieved",
+                                                                                    "mode", "metric")}
         out["synth_s"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         if not task.get("sindy", True):
