@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from mew.diagnose.channels import Channel
+from mew.diagnose.level_noise import apply_level_noise, pretrigger_variance
 from mew.diagnose.noise import NoiseModel, noise_model
 from mew.diagnose.quality import Screen, screen_frf, screen_time, truncation
 from mew.diagnose.slack import HitForces
@@ -60,6 +61,7 @@ class FrfObs:
     kind: str = "frf"
     hits: Any = None  # mew.diagnose.slack.HitForces: the recorded hits (time-history runs only)
     sigma_channel: np.ndarray | None = None  # channel noise alone at the selected lines (noise.py), or None
+    level_scatter: Any = None  # mew.diagnose.level_noise.LevelScatter: scatter against the level-independent noise
 
 
 @dataclass
@@ -291,7 +293,8 @@ def load_observations(recording: Recording, band: tuple[float, float],
                 T = data.n_samples / data.fs
                 w = window or ImpactWindow(exp_tau_s=T / 4)
                 level = float(np.median(np.max(np.abs(data.force), axis=1)))
-                hits = HitForces(data.force, data.fs)
+                resp = np.stack([np.asarray(data.responses[n], dtype=float) for n in data.responses], axis=1)
+                hits = HitForces(data.force, data.fs, pretrigger_variance(data.force, resp))
                 data = estimate_frf(data, w, f_max=min(data.fs / 2, 2 * band[1]))
             from_file = False
         else:
@@ -312,6 +315,7 @@ def load_observations(recording: Recording, band: tuple[float, float],
             obs.notes.append(f"run {run.id!r}: excitation level {raw!r} is not a number nor a known category "
                              f"({', '.join(sorted(LEVEL_WORDS))}): ignored")
     truncation(obs.screens, hits_read)
+    obs.notes += apply_level_noise(obs.frf)  # runs hit harder than another: noise from the level-independent part
     if not obs.frf and not obs.modal and obs.screens:
         fails = [f for sc in obs.screens.values() for f in sc.findings if f.severity == "fail" and f.channel != "*"]
         f = fails[0] if fails else next(f for sc in obs.screens.values() for f in sc.findings)

@@ -11,7 +11,9 @@ the model's by frequency and MAC (against the model pair's two-dimensional subsp
 pair): 'split peak' (two measured modes where the model has one degenerate pair), 'shift growing
 with speed' / 'with load' / 'with excitation level' (measured/model frequency ratio correlated with
 the run condition), 'response change growing with excitation level' (the mode's excess in the
-hard-hit runs only), 'damping trend against frequency', 'n = 1 only', 'higher-n stiffening', else
+hard-hit runs only), 'hit-to-hit scatter above the noise grows with excitation level' (a hard run's
+hits differ by more than its level-independent noise at the mode's lines, :mod:`mew.diagnose.level_noise`),
+'damping trend against frequency', 'n = 1 only', 'higher-n stiffening', else
 'amplitude/shape mismatch'. Modal-table runs are located by row (n) in the same way.
 """
 
@@ -147,6 +149,7 @@ def locate(spec: ModelSpec, obs, *, f_hi: float = 250.0, tables: dict | None = N
             for c, v in zip(o.channels, e):
                 g["sensors"][c.name] = g["sensors"].get(c.name, 0.0) + float(v)
             g["f"].append(float(f))
+            g.setdefault("lines", {}).setdefault(o.run_id, []).append(k)
     for o in obs.modal:
         paired = predict_modal(spec, o)
         for row, mm in zip(o.rows, paired):
@@ -250,6 +253,24 @@ def _hard_runs_only(obs, runs: set, all_runs: set) -> bool:
             and any(r in lv and lv[r] < mid for r in all_runs - runs))
 
 
+def _scatter_over_noise(obs, g: dict) -> tuple[float, str] | None:
+    """The largest median ratio, over the mode's lines of a hard run whose hit-to-hit scatter exceeds
+    its level-independent noise (:mod:`mew.diagnose.level_noise`), of that scatter to the noise, when
+    above :data:`mew.diagnose.level_noise.LEVEL_SCATTER_RATIO`, and the run; else None."""
+    from mew.diagnose.level_noise import LEVEL_SCATTER_RATIO
+
+    best = None
+    for o in obs.frf:
+        ls = getattr(o, "level_scatter", None)
+        idx = g.get("lines", {}).get(o.run_id)
+        if ls is None or not ls.applied or not idx:
+            continue
+        r = float(np.median(ls.line_ratio[idx]))
+        if r > LEVEL_SCATTER_RATIO and (best is None or r > best[0]):
+            best = (r, o.run_id)
+    return best
+
+
 def _signatures(obs, tables: dict, groups: dict) -> dict[str, str]:
     """Signature per group key from the paired measured modes and the run conditions."""
     sig: dict[str, str] = {}
@@ -302,6 +323,10 @@ def _signatures(obs, tables: dict, groups: dict) -> dict[str, str]:
     for key, g in groups.items():  # off-resonance and modes without measured rows
         if key not in sig and _level_change(obs, g):
             sig[key] = "response change growing with excitation level"
+    for key, g in groups.items():
+        so = _scatter_over_noise(obs, g)
+        if key not in sig and so is not None:
+            sig[key] = f"hit-to-hit scatter above the noise grows with excitation level ({so[0]:.3g} x in run {so[1]!r})"
     # global patterns
     sig_groups = {k: g for k, g in groups.items() if g["excess"] > 4 * np.sqrt(2 * max(g["dof"], 1))}
     tot = sum(max(g["excess"], 0) for g in groups.values()) or 1.0

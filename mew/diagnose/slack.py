@@ -104,11 +104,13 @@ def pretension_deflection(system: System) -> float:
 class HitForces:
     """The recorded force of every hit of a run: ``force`` (hits, samples) [N] at ``fs`` [Hz]; its
     spectrum on a zero-padded grid (for the hinge deflections) and at given lines (for the H1
-    weights), both cached."""
+    weights), both cached; ``pre_var`` (hits,) the responses' pre-trigger noise variance summed over
+    the channels (:func:`mew.diagnose.level_noise.pretrigger_variance`), or None."""
 
-    def __init__(self, force: np.ndarray, fs: float) -> None:
+    def __init__(self, force: np.ndarray, fs: float, pre_var: np.ndarray | None = None) -> None:
         self.force = np.atleast_2d(np.asarray(force, dtype=float))
         self.fs = float(fs)
+        self.pre_var = None if pre_var is None else np.asarray(pre_var, dtype=float)
         n = self.force.shape[1]
         self.n_fft = 1 << int(np.ceil(np.log2(2 * n)))
         self.grid = np.fft.rfftfreq(self.n_fft, 1.0 / self.fs)
