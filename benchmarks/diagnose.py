@@ -305,6 +305,9 @@ def run_task(task: dict[str, Any]) -> dict[str, Any]:
     except Exception as exc:  # noqa: BLE001 - recorded per task
         out["verdict"] = ["error"]
         out["error"] = f"{type(exc).__name__}: {exc}"
+        # a recording the generator refuses with its reason (a slack truth that runs away): not generated,
+        # counted apart from the diagnosis' errors
+        out["not_generated"] = str(exc).startswith(S.NOT_GENERATED)
         out["traceback"] = traceback.format_exc(limit=4)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -372,7 +375,9 @@ def summarise_one(results: list[dict[str, Any]]) -> dict[str, Any]:
             detect = [r["verdict"] != ["none"] for r in ok]
             st = [r["sindy"]["stat"] for r in rs if "sindy" in r and math.isfinite(r["sindy"]["stat"])]
             sdet = [s > thresholds[lv] for s in st]
-            row: dict[str, Any] = {"effect": eff or "none", "level": lv, "n": len(rs), "errors": len(rs) - len(ok),
+            n_gen = sum(bool(r.get("not_generated")) for r in rs)
+            row: dict[str, Any] = {"effect": eff or "none", "level": lv, "n": len(rs),
+                                   "errors": len(rs) - len(ok) - n_gen, "not_generated": n_gen,
                                    "engine_detect": _rate(detect), "sindy_detect": _rate(sdet),
                                    "engine_s_mean": _rate([r.get("engine_s", float("nan")) for r in ok]),
                                    "generate_s_mean": _rate([r.get("synth_s", float("nan")) for r in ok]),
@@ -526,7 +531,7 @@ def _pct(x: float) -> str:
 def table(summary: dict[str, Any]) -> str:
     """The printed table."""
     lines = [f"{'gen':5s} {'effect':20s} {'level':10s} {'n':>3s} {'ident%':>7s} {'any%':>5s} {'detect%':>8s} "
-             f"{'sindy%':>7s} {'unexpl%':>8s} {'err':>4s} {'eng_s':>6s} {'gen_s':>6s}"]
+             f"{'sindy%':>7s} {'unexpl%':>8s} {'err':>4s} {'ngen':>4s} {'eng_s':>6s} {'gen_s':>6s}"]
     for r in summary["rows"]:
         if r["effect"] == "none":
             ident = anyp = "  (FA)"
@@ -534,8 +539,10 @@ def table(summary: dict[str, Any]) -> str:
             ident, anyp = _pct(r["identified_first"]), _pct(r["identified_any"])
         lines.append(f"{r.get('generator', 'synth'):5s} {r['effect']:20s} {r['level']:10s} {r['n']:3d} {ident:>7s} {anyp:>5s} "
                      f"{_pct(r['engine_detect']):>8s} {_pct(r['sindy_detect']):>7s} {_pct(r['unexplained']):>8s} "
-                     f"{r['errors']:4d} "
+                     f"{r['errors']:4d} {r.get('not_generated', 0):4d} "
                      f"{r['engine_s_mean']:6.1f} {r['generate_s_mean']:6.1f}")
+    lines.append("ngen: recordings the generator refused with its reason (a slack truth that runs away), not "
+                 "diagnosed and not counted in n's rates")
     lines.append("unexpl%: verdicts that call the remaining residual above the noise (adequacy test); for the "
                  "FE defects (no term names them) ident% counts the spatial field that names them (field:foundation, "
                  "field:ring for a crack, field:mass) and unexpl% is the adequacy rule's detection")

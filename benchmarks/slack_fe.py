@@ -162,11 +162,12 @@ def diagnose_task(task: dict[str, Any]) -> dict[str, Any]:
     with tempfile.TemporaryDirectory() as tmp:
         try:
             path, truth = fe_recording(Path(tmp) / "rec", task["seed"], task["pretension"], level=task["level"],
-                                       hit_spread=task.get("hit_spread", 0.2))
+                                       hit_spread=task.get("hit_spread", 0.2), hinges=task.get("hinges", 18))
         except (MewInputError, MewPhysicsError) as exc:
             row.update(status="not generated", error=str(exc)[:200])
             return row
         row["min_tension_n"] = [round(h["min_hinge_tension_n"], 1) for r in truth["runs"] for h in r["hits"]]
+        row["scatter_over_noise"] = scatter_ratio(path)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             try:
@@ -187,6 +188,18 @@ def diagnose_task(task: dict[str, Any]) -> dict[str, Any]:
     return row
 
 
+def scatter_ratio(path: Path) -> float | None:
+    """The hard run's hit-to-hit channel scatter over its level-independent noise
+    (:mod:`mew.diagnose.level_noise`), or None when not compared."""
+    from mew.diagnose.data import load_observations, read_recording_tolerant
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        obs = load_observations(read_recording_tolerant(path.parent), (5.0, 250.0))
+    ls = [o.level_scatter for o in obs.frf if o.level_scatter is not None]
+    return round(float(ls[0].ratio), 3) if ls else None
+
+
 def wilson(k: int, n: int) -> tuple[float, float]:
     from scipy.stats import binomtest
 
@@ -197,12 +210,15 @@ def wilson(k: int, n: int) -> tuple[float, float]:
 
 
 def summary_table(rows: list[dict[str, Any]]) -> str:
-    out = ["| recordings | generated and diagnosed | slack_hinges named | 95 % interval | level signature | "
-           "T0 found / truth when named (median) |", "|---|---|---|---|---|---|"]
+    out = ["| recordings | generated and diagnosed | hinges slack in a hit | slack_hinges named | 95 % interval | "
+           "level signature | hit-to-hit scatter above the noise | T0 found / truth when named (median) |",
+           "|---|---|---|---|---|---|---|---|"]
+    from mew.diagnose.level_noise import LEVEL_SCATTER_RATIO
+
     groups: dict[str, list[dict[str, Any]]] = {}
     for r in rows:
         name = "null (hinges never slack)" if r["pretension"] >= NULL_PRETENSION else f"T0 = {r['pretension']:.0f} N"
-        groups.setdefault(f"{name}, {r['level']}", []).append(r)
+        groups.setdefault(f"{name}, {r['level']}, {r.get('hinges', 18)} hinges", []).append(r)
     for name, g in groups.items():
         ok = [r for r in g if r["status"] == "ok"]
         k = sum("slack_hinges" in r["physics"] for r in ok)
@@ -210,8 +226,10 @@ def summary_table(rows: list[dict[str, Any]]) -> str:
         sig = sum(bool(r["level_modes"]) for r in ok)
         ratio = [r["t0_found_n"] / r["pretension"] for r in ok if r.get("t0_found_n") and "slack_hinges" in r["physics"]]
         med = f"{np.median(ratio):.2f}" if ratio and not name.startswith("null") else "-"
-        out.append(f"| {name} | {len(ok)} of {len(g)} | {k} of {len(ok)} | {100 * lo:.0f}-{100 * hi:.0f} % | "
-                   f"{sig} of {len(ok)} | {med} |")
+        slack = sum(min(r.get("min_tension_n") or [1.0]) < 0 for r in ok)
+        scat = sum((r.get("scatter_over_noise") or 0.0) > LEVEL_SCATTER_RATIO for r in ok)
+        out.append(f"| {name} | {len(ok)} of {len(g)} | {slack} of {len(ok)} | {k} of {len(ok)} | "
+                   f"{100 * lo:.0f}-{100 * hi:.0f} % | {sig} of {len(ok)} | {scat} of {len(ok)} | {med} |")
     return "\n".join(out)
 
 
@@ -224,6 +242,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--level", nargs="+", default=["milder"], choices=["milder", "concealed"])
     ap.add_argument("--no-nulls", action="store_true")
     ap.add_argument("--hit-spread", type=float, default=0.2, help="hits' amplitude spread (+-, relative)")
+    ap.add_argument("--hinges", type=int, default=18, help="hinge count of the FE wheel (default 18)")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "slack_fe.json")
     a = ap.parse_args(argv)
@@ -236,7 +255,7 @@ def main(argv: list[str] | None = None) -> int:
             print_physics(t)
             res.append(t)
         return 0
-    tasks = [{"seed": s, "pretension": T0, "level": lev, "hit_spread": a.hit_spread} for lev in a.level
+    tasks = [{"seed": s, "pretension": T0, "level": lev, "hit_spread": a.hit_spread, "hinges": a.hinges} for lev in a.level
              for s in range(a.first_seed, a.first_seed + a.seeds)
              for T0 in [*a.pretension, *([] if a.no_nulls else [NULL_PRETENSION])]]  # seed-major: a partial run covers every group
     t0 = time.perf_counter()

@@ -390,6 +390,10 @@ def _n_fft(fs: float, duration: float) -> int:
 #: (seed 7: 0.11 / 0.21 per hit; at 0.15 slack_hinges was still named, but no mode's misfit passed the
 #: locator's significance, so no signature); the concealed level's 3x noise asks for a larger one.
 SLACK_IMPULSE_SHARE = {0.5: 0.2, 0.25: 0.4}
+#: how a slack_hinges recording that cannot be generated is refused (a hit of +20 % over the nominal one
+#: the pre-tension is sized on can run away in the truth, e.g. seed 1001 concealed): benchmarks count it
+#: as not generated
+NOT_GENERATED = "slack_hinges recording not generated"
 
 
 def level_share(target: float) -> float:
@@ -725,7 +729,15 @@ def make_recording(out_dir: str | Path, effect: str | None, level: str = "milder
                     sys_k, H_k = system, H_run
                     fk, yk = synth_hit(sys_k, hit, angles, fs, n_samples, n_fft, H=H_k)
                     if effect == "slack_hinges":
-                        extra, impulse = slack_extra_response(system, fk, fs, float(pos), angles, n_fft)
+                        try:
+                            extra, impulse = slack_extra_response(system, fk, fs, float(pos), angles, n_fft)
+                        except MewPhysicsError as exc:
+                            raise MewInputError(
+                                f"{NOT_GENERATED}: hit {k + 1} of run {rid!r} ({amp:.0f} N, "
+                                f"{amp / plan.amplitude_n:.2f} x the nominal hit the pre-tension "
+                                f"{truth_p.hinge_pretension:.0f} N was sized on) runs away in the truth ({exc}: "
+                                "n = 1 is left to the smeared k_v < 0 once the hinges near the hammer are slack)"
+                            ) from exc
                         info["clipped_impulse_ns"] = impulse
                         if plan.level == "soft" and impulse < 0:
                             raise MewInputError("a soft hit slackened a hinge: lower soft_n")
