@@ -18,6 +18,7 @@ excitation level' and on which modes, and on the nulls ``slack_hinges`` in the v
 Rates with 95 % Wilson intervals (scipy's binomtest). Results to ``--out`` (JSON), table to stdout.
 
     python benchmarks/slack_fe.py --physics --pretension 250
+    python benchmarks/slack_fe.py --stability
     python benchmarks/slack_fe.py --seeds 6 --pretension 250 300 --workers 2
 """
 
@@ -152,6 +153,38 @@ def print_physics(t: dict[str, Any]) -> None:
     print(f"FRF residual vs FE (relative): {t['residual']}")
 
 
+def stability_table(hinges: int = 18, kv_values: tuple[float | None, ...] = (None, 0.0), max_slack: int = 6
+                    ) -> list[dict[str, Any]]:
+    """Why a hard hit can run away (the issue's 150 N case): the lowest eigenvalue [rad^2/s^2] of
+    M^-1 K of the all-taut ``slack_hinges`` model (the baseline parameters, ``hinges`` clasps of 0.999 of
+    the pitch, a hinge at the hammer) with the m hinges nearest the hammer slack (their springs and
+    dashpots removed), for the baseline's k_v (None) and the given ones. Negative: the wheel has no
+    static equilibrium while those hinges stay slack, and the response grows as exp(sqrt(-lambda) t)."""
+    from mew.diagnose import slack as L
+    from mew.diagnose import synth as S
+
+    out = []
+    for kv in kv_values:
+        p = S.baseline_params(hinges)
+        if kv is not None:
+            p = replace(p, k_v=kv)
+        pitch = 360.0 / hinges
+        system = S.truth_system(replace(p, hinge_width_deg=0.999 * pitch, hinge_offset_deg=0.0, hinge_pretension=250.0),
+                                "slack_hinges", harmonics=16)
+        contrib = L.hinge_contributions(system)
+        ang = np.rad2deg(system.context().hinge_angles())
+        order = np.argsort(np.abs((ang + 180.0) % 360.0 - 180.0))
+        Lc = np.linalg.cholesky(system.M)
+        for m in range(max_slack + 1):
+            g = np.ones(ang.size)
+            g[order[:m]] = 0.0
+            K = np.real(L.hinge_gain_system(system, g, contrib).K)
+            A = np.linalg.solve(Lc, np.linalg.solve(Lc, 0.5 * (K + K.T)).T)
+            out.append({"k_v": float(p.k_v), "k_r": float(p.k_r), "slack_hinges": m,
+                        "lowest_eig_rad2_s2": round(float(np.linalg.eigvalsh(0.5 * (A + A.T))[0]), 1)})
+    return out
+
+
 def diagnose_task(task: dict[str, Any]) -> dict[str, Any]:
     """Generate and diagnose one recording (module doc)."""
     from mew.diagnose.engine import diagnose
@@ -236,6 +269,8 @@ def summary_table(rows: list[dict[str, Any]]) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--physics", action="store_true", help="noise-free per-mode shift table only")
+    ap.add_argument("--stability", action="store_true",
+                    help="lowest eigenvalue of the model with the hinges nearest the hammer slack (k_v as is and 0)")
     ap.add_argument("--pretension", type=float, nargs="+", default=[250.0])
     ap.add_argument("--seeds", type=int, default=6)
     ap.add_argument("--first-seed", type=int, default=0)
@@ -246,6 +281,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "slack_fe.json")
     a = ap.parse_args(argv)
+    if a.stability:
+        print("| k_v [N/m^2] | hinges slack nearest the hammer | lowest eigenvalue of M^-1 K [rad^2/s^2] |")
+        print("|---|---|---|")
+        for r in stability_table(a.hinges):
+            print(f"| {r['k_v']:.4g} | {r['slack_hinges']} | {r['lowest_eig_rad2_s2']:.4g} |")
+        return 0
     if a.physics:
         res = []
         for T0 in a.pretension:
