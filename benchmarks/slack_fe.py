@@ -16,6 +16,9 @@ the same FE wheel, linear), ``--seeds`` each; every recording diagnosed by the f
 Hz). Scored: ``slack_hinges`` in the verdict (identified), a mismatch signature 'growing with
 excitation level' and on which modes, and on the nulls ``slack_hinges`` in the verdict (false alarm).
 Rates with 95 % Wilson intervals (scipy's binomtest). Results to ``--out`` (JSON), table to stdout.
+``--reuse PREVIOUS.json``: a recording whose hard run's hit-to-hit scatter is not above its
+level-independent noise (:mod:`mew.diagnose.level_noise`) has the observations of the code before
+that module, so its verdict is taken from PREVIOUS (marked ``reused``) instead of a new diagnosis.
 
     python benchmarks/slack_fe.py --physics --pretension 250
     python benchmarks/slack_fe.py --stability
@@ -188,6 +191,7 @@ def stability_table(hinges: int = 18, kv_values: tuple[float | None, ...] = (Non
 def diagnose_task(task: dict[str, Any]) -> dict[str, Any]:
     """Generate and diagnose one recording (module doc)."""
     from mew.diagnose.engine import diagnose
+    from mew.diagnose.level_noise import LEVEL_SCATTER_RATIO
     from mew.errors import MewInputError, MewPhysicsError
 
     t0 = time.perf_counter()
@@ -201,6 +205,16 @@ def diagnose_task(task: dict[str, Any]) -> dict[str, Any]:
             return row
         row["min_tension_n"] = [round(h["min_hinge_tension_n"], 1) for r in truth["runs"] for h in r["hits"]]
         row["scatter_over_noise"] = scatter_ratio(path)
+        if task.get("scatter_only"):
+            row["status"] = "scatter only"
+            return row
+        prev = task.get("reuse")
+        if prev is not None and not (row["scatter_over_noise"] or 0.0) > LEVEL_SCATTER_RATIO:
+            # below the threshold the observations are those of the code that wrote ``prev`` (no run is
+            # re-whitened), so its verdict is carried over, not recomputed (module doc, --reuse)
+            row.update({k: v for k, v in prev.items() if k not in ("min_tension_n", "scatter_over_noise")},
+                       reused=True)
+            return row
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             try:
@@ -218,6 +232,7 @@ def diagnose_task(task: dict[str, Any]) -> dict[str, Any]:
     row["heldout_chi2_per_dof"] = v.get("heldout_chi2_per_dof")
     lev = [m for m in doc.get("mismatch", []) if "excitation level" in str(m.get("signature", ""))]
     row["level_modes"] = sorted({str(m.get("mode", "?")) for m in lev})
+    row["scatter_modes"] = sorted({str(m.get("mode", "?")) for m in lev if "hit-to-hit scatter" in str(m["signature"])})
     return row
 
 
@@ -278,6 +293,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-nulls", action="store_true")
     ap.add_argument("--hit-spread", type=float, default=0.2, help="hits' amplitude spread (+-, relative)")
     ap.add_argument("--hinges", type=int, default=18, help="hinge count of the FE wheel (default 18)")
+    ap.add_argument("--scatter-only", action="store_true",
+                    help="generate and measure the hard run's scatter over the level-independent noise only")
+    ap.add_argument("--reuse", type=Path, default=None,
+                    help="a previous results JSON: recordings whose hard run is not re-whitened (scatter over the "
+                         "level-independent noise <= LEVEL_SCATTER_RATIO) take its verdict instead of a diagnosis")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "slack_fe.json")
     a = ap.parse_args(argv)
@@ -296,13 +316,20 @@ def main(argv: list[str] | None = None) -> int:
             print_physics(t)
             res.append(t)
         return 0
-    tasks = [{"seed": s, "pretension": T0, "level": lev, "hit_spread": a.hit_spread, "hinges": a.hinges} for lev in a.level
+    tasks = [{"seed": s, "pretension": T0, "level": lev, "hit_spread": a.hit_spread, "hinges": a.hinges,
+              "scatter_only": a.scatter_only} for lev in a.level
              for s in range(a.first_seed, a.first_seed + a.seeds)
              for T0 in [*a.pretension, *([] if a.no_nulls else [NULL_PRETENSION])]]  # seed-major: a partial run covers every group
+    if a.reuse is not None:
+        prev = {(r["seed"], r["pretension"], r["level"], r.get("hinges", 18)): r
+                for r in json.loads(a.reuse.read_text())["rows"] if r.get("status") == "ok"}
+        for t in tasks:
+            t["reuse"] = prev.get((t["seed"], t["pretension"], t["level"], t["hinges"]))
     t0 = time.perf_counter()
     rows = []
     with ProcessPoolExecutor(max_workers=a.workers) as ex:
         for r in ex.map(diagnose_task, tasks):
+            r.pop("reuse", None)
             rows.append(r)
             print(json.dumps(r), flush=True)
             a.out.parent.mkdir(parents=True, exist_ok=True)
