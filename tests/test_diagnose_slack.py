@@ -13,6 +13,7 @@ from mew.diagnose import synth as S
 from mew.diagnose.data import excitation_level
 from mew.diagnose.engine import diagnose
 from mew.diagnose.evaluate import ModelSpec, system_frf
+from mew.errors import MewInputError
 from tests.test_diagnose_engine import FREE, SMEARED, _run, truth_params
 
 
@@ -70,3 +71,13 @@ def test_text_excitation_levels_are_ordinal():
     assert excitation_level({"excitation_level": "whack"}) is None
     assert excitation_level({"excitation_level": 300}) == 300.0
     assert excitation_level({"excitation_level": "hard"}, measured=812.0) == 812.0
+
+
+def test_runaway_slack_truth_is_refused_with_its_reason(tmp_path):
+    """A hit +20 % over the nominal one the pre-tension is sized on can run away in the harmonic truth
+    (n = 1 left to the smeared k_v < 0 once the hinges near the hammer are slack: benchmarks/slack_fe.py
+    --stability): the generator refuses the recording with the hit, its size and the reason (seed 2 at
+    8 sensors, 1 s, 2 hits: the hard run's first hit), writing nothing to diagnose."""
+    with pytest.raises(MewInputError, match=S.NOT_GENERATED + r": hit \d of run 'hard' .* runs away in the truth"):
+        S.make_recording(tmp_path / "rec", "slack_hinges", "milder", 2, n_sensors=8, duration=1.0, hits=2)
+    assert not (tmp_path / "rec" / "recording.json").exists()
