@@ -7,9 +7,10 @@
    edge of its 99 % band (the side the adequacy flag tests) both with the run's own hit-to-hit scatter
    (the present estimate) and with the prediction from the soft run (measured: synth inside the band;
    FE 0.84 and 0.78 against a band 0.84-1.17: both over-estimate the FE noise slightly), and the two
-   chi2 agree within 25 % (the prediction carries the pre-trigger's sampling error,
-   ~0.2 relative for two runs of 2 x 8 x ~90 samples of half-pink noise: module doc; measured 0.83-1.08
-   on 10 nulls of each generator). The detection ratio stays below LEVEL_SCATTER_RATIO, so nothing is
+   chi2 agree within 25 % (the chi2 ratio is ~ the inverse of the detection ratio, which spans
+   0.83-1.19 on the FE nulls, at most 19 % off; the prediction carries the pre-trigger's sampling error,
+   ~0.2 relative for two runs of 2 x 8 x ~90 samples of half-pink noise: module doc; the detection ratio
+   measured 0.83-1.19 on 6 FE nulls and 0.85-1.08 on 19 harmonic-generator ones). The detection ratio stays below LEVEL_SCATTER_RATIO, so nothing is
    replaced on a null.
 2. A tension-only FE recording (250 N pre-tension, 200 / 1500 N hits, its hardest hit slackens the
    hinges): the hard run's channel scatter is far above the prediction (ratio > 10; measured 43), the

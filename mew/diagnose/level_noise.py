@@ -20,8 +20,10 @@ noise proportional to the signal scales V_k, not the shape). So a run's variance
 reference run's: Var_run = Var_ref A_run / A_ref (:func:`predicted_variance`). The reference is the
 softest run of the same sensors, exciter and condition; its hits are the least likely to differ.
 
-Under a linear wheel the prediction and the run's own scatter estimate the same variance (measured on
-FE nulls: the median ratio of the channel scatter to the prediction 0.83-1.03). When the run's own
+Under a linear wheel the prediction and the run's own scatter estimate the same variance (the median
+ratio of the channel scatter to the prediction, measured: 0.83-1.19 on 6 FE nulls of
+benchmarks/slack_fe.py, 0.74-1.10 at its concealed level, 0.85-1.08 on 19 harmonic-generator
+recordings with linear hinges, 8 and 4 sensors). When the run's own
 scatter exceeds the prediction by more than :data:`LEVEL_SCATTER_RATIO`, its hits differ by more than
 noise: a level effect, itself evidence (the located signature 'hit-to-hit scatter above the noise
 grows with excitation level', :mod:`mew.diagnose.locate`). That run is then whitened by the
@@ -36,8 +38,9 @@ both pooled over the same +-k lines with the same hit count, so under the null t
 dof and the log ratio is symmetric about the log of the pre-trigger ratio's error. That error: ~90
 pre-trigger samples per hit and channel, 2 hits and 8 channels per run, coloured noise (half pink) at
 ~4 samples per independent one: a relative error of ~sqrt(2 / (2 8 90 / 4)) = 0.15 per run, ~0.21 for
-the ratio of two runs; a factor 2 is 3.3 of those (measured on nulls: 0.83-1.03). A slack run's is
-10-200.
+the ratio of two runs; a factor 2 is 3.3 of those (the nulls above: |ln ratio| <= 0.3). Where the
+hard hits slacken differently it is 3-50 (FE: 43 at 250 N seed 0, 50 and 3.3 with 12 hinges; harmonic
+generator 3.1-51); where they slacken alike it stays ~1 (the test cannot see a common change).
 """
 
 from __future__ import annotations
