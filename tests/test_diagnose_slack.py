@@ -54,6 +54,10 @@ def test_slack_hinges_found_via_excitation_level(tmp_path):
     # the exact tension-only response changes the hard runs' amplitude and phase near the modes more
     # than their frequencies (mew.diagnose.slack): a shift or a response change growing with the level
     assert any("growing with excitation level" in m["signature"] for m in doc["mismatch"])
+    # its two hard hits slacken differently (hit-to-hit scatter 3.1 x the level-independent noise,
+    # mew.diagnose.level_noise): the hard run is whitened by that prediction, the soft run by its own scatter
+    src = {n["run"]: n["source"] for n in doc["noise"]}
+    assert "level-independent noise" in src["hard"] and "level-independent" not in src["soft"]
 
 
 def test_heavy_hub_found(tmp_path):
