@@ -16,8 +16,12 @@ the same FE wheel, linear), ``--seeds`` each; every recording diagnosed by the f
 Hz). Scored: ``slack_hinges`` in the verdict (identified), a mismatch signature 'growing with
 excitation level' and on which modes, and on the nulls ``slack_hinges`` in the verdict (false alarm).
 Rates with 95 % Wilson intervals (scipy's binomtest). Results to ``--out`` (JSON), table to stdout.
+``--reuse PREVIOUS.json``: a recording whose hard run's hit-to-hit scatter is not above its
+level-independent noise (:mod:`mew.diagnose.level_noise`) has the observations of the code before
+that module, so its verdict is taken from PREVIOUS (marked ``reused``) instead of a new diagnosis.
 
     python benchmarks/slack_fe.py --physics --pretension 250
+    python benchmarks/slack_fe.py --stability
     python benchmarks/slack_fe.py --seeds 6 --pretension 250 300 --workers 2
 """
 
@@ -152,9 +156,42 @@ def print_physics(t: dict[str, Any]) -> None:
     print(f"FRF residual vs FE (relative): {t['residual']}")
 
 
+def stability_table(hinges: int = 18, kv_values: tuple[float | None, ...] = (None, 0.0), max_slack: int = 6
+                    ) -> list[dict[str, Any]]:
+    """Why a hard hit can run away (the issue's 150 N case): the lowest eigenvalue [rad^2/s^2] of
+    M^-1 K of the all-taut ``slack_hinges`` model (the baseline parameters, ``hinges`` clasps of 0.999 of
+    the pitch, a hinge at the hammer) with the m hinges nearest the hammer slack (their springs and
+    dashpots removed), for the baseline's k_v (None) and the given ones. Negative: the wheel has no
+    static equilibrium while those hinges stay slack, and the response grows as exp(sqrt(-lambda) t)."""
+    from mew.diagnose import slack as L
+    from mew.diagnose import synth as S
+
+    out = []
+    for kv in kv_values:
+        p = S.baseline_params(hinges)
+        if kv is not None:
+            p = replace(p, k_v=kv)
+        pitch = 360.0 / hinges
+        system = S.truth_system(replace(p, hinge_width_deg=0.999 * pitch, hinge_offset_deg=0.0, hinge_pretension=250.0),
+                                "slack_hinges", harmonics=16)
+        contrib = L.hinge_contributions(system)
+        ang = np.rad2deg(system.context().hinge_angles())
+        order = np.argsort(np.abs((ang + 180.0) % 360.0 - 180.0))
+        Lc = np.linalg.cholesky(system.M)
+        for m in range(max_slack + 1):
+            g = np.ones(ang.size)
+            g[order[:m]] = 0.0
+            K = np.real(L.hinge_gain_system(system, g, contrib).K)
+            A = np.linalg.solve(Lc, np.linalg.solve(Lc, 0.5 * (K + K.T)).T)
+            out.append({"k_v": float(p.k_v), "k_r": float(p.k_r), "slack_hinges": m,
+                        "lowest_eig_rad2_s2": round(float(np.linalg.eigvalsh(0.5 * (A + A.T))[0]), 1)})
+    return out
+
+
 def diagnose_task(task: dict[str, Any]) -> dict[str, Any]:
     """Generate and diagnose one recording (module doc)."""
     from mew.diagnose.engine import diagnose
+    from mew.diagnose.level_noise import LEVEL_SCATTER_RATIO
     from mew.errors import MewInputError, MewPhysicsError
 
     t0 = time.perf_counter()
@@ -162,11 +199,22 @@ def diagnose_task(task: dict[str, Any]) -> dict[str, Any]:
     with tempfile.TemporaryDirectory() as tmp:
         try:
             path, truth = fe_recording(Path(tmp) / "rec", task["seed"], task["pretension"], level=task["level"],
-                                       hit_spread=task.get("hit_spread", 0.2))
+                                       hit_spread=task.get("hit_spread", 0.2), hinges=task.get("hinges", 18))
         except (MewInputError, MewPhysicsError) as exc:
             row.update(status="not generated", error=str(exc)[:200])
             return row
         row["min_tension_n"] = [round(h["min_hinge_tension_n"], 1) for r in truth["runs"] for h in r["hits"]]
+        row["scatter_over_noise"] = scatter_ratio(path)
+        if task.get("scatter_only"):
+            row["status"] = "scatter only"
+            return row
+        prev = task.get("reuse")
+        if prev is not None and not (row["scatter_over_noise"] or 0.0) > LEVEL_SCATTER_RATIO:
+            # below the threshold the observations are those of the code that wrote ``prev`` (no run is
+            # re-whitened), so its verdict is carried over, not recomputed (module doc, --reuse)
+            row.update({k: v for k, v in prev.items() if k not in ("min_tension_n", "scatter_over_noise")},
+                       reused=True)
+            return row
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             try:
@@ -184,7 +232,20 @@ def diagnose_task(task: dict[str, Any]) -> dict[str, Any]:
     row["heldout_chi2_per_dof"] = v.get("heldout_chi2_per_dof")
     lev = [m for m in doc.get("mismatch", []) if "excitation level" in str(m.get("signature", ""))]
     row["level_modes"] = sorted({str(m.get("mode", "?")) for m in lev})
+    row["scatter_modes"] = sorted({str(m.get("mode", "?")) for m in lev if "hit-to-hit scatter" in str(m["signature"])})
     return row
+
+
+def scatter_ratio(path: Path) -> float | None:
+    """The hard run's hit-to-hit channel scatter over its level-independent noise
+    (:mod:`mew.diagnose.level_noise`), or None when not compared."""
+    from mew.diagnose.data import load_observations, read_recording_tolerant
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        obs = load_observations(read_recording_tolerant(path.parent), (5.0, 250.0))
+    ls = [o.level_scatter for o in obs.frf if o.level_scatter is not None]
+    return round(float(ls[0].ratio), 3) if ls else None
 
 
 def wilson(k: int, n: int) -> tuple[float, float]:
@@ -197,12 +258,15 @@ def wilson(k: int, n: int) -> tuple[float, float]:
 
 
 def summary_table(rows: list[dict[str, Any]]) -> str:
-    out = ["| recordings | generated and diagnosed | slack_hinges named | 95 % interval | level signature | "
-           "T0 found / truth when named (median) |", "|---|---|---|---|---|---|"]
+    out = ["| recordings | generated and diagnosed | hinges slack in a hit | slack_hinges named | 95 % interval | "
+           "level signature | hit-to-hit scatter above the noise | T0 found / truth when named (median) |",
+           "|---|---|---|---|---|---|---|---|"]
+    from mew.diagnose.level_noise import LEVEL_SCATTER_RATIO
+
     groups: dict[str, list[dict[str, Any]]] = {}
     for r in rows:
         name = "null (hinges never slack)" if r["pretension"] >= NULL_PRETENSION else f"T0 = {r['pretension']:.0f} N"
-        groups.setdefault(f"{name}, {r['level']}", []).append(r)
+        groups.setdefault(f"{name}, {r['level']}, {r.get('hinges', 18)} hinges", []).append(r)
     for name, g in groups.items():
         ok = [r for r in g if r["status"] == "ok"]
         k = sum("slack_hinges" in r["physics"] for r in ok)
@@ -210,23 +274,39 @@ def summary_table(rows: list[dict[str, Any]]) -> str:
         sig = sum(bool(r["level_modes"]) for r in ok)
         ratio = [r["t0_found_n"] / r["pretension"] for r in ok if r.get("t0_found_n") and "slack_hinges" in r["physics"]]
         med = f"{np.median(ratio):.2f}" if ratio and not name.startswith("null") else "-"
-        out.append(f"| {name} | {len(ok)} of {len(g)} | {k} of {len(ok)} | {100 * lo:.0f}-{100 * hi:.0f} % | "
-                   f"{sig} of {len(ok)} | {med} |")
+        slack = sum(min(r.get("min_tension_n") or [1.0]) < 0 for r in ok)
+        scat = sum((r.get("scatter_over_noise") or 0.0) > LEVEL_SCATTER_RATIO for r in ok)
+        out.append(f"| {name} | {len(ok)} of {len(g)} | {slack} of {len(ok)} | {k} of {len(ok)} | "
+                   f"{100 * lo:.0f}-{100 * hi:.0f} % | {sig} of {len(ok)} | {scat} of {len(ok)} | {med} |")
     return "\n".join(out)
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--physics", action="store_true", help="noise-free per-mode shift table only")
+    ap.add_argument("--stability", action="store_true",
+                    help="lowest eigenvalue of the model with the hinges nearest the hammer slack (k_v as is and 0)")
     ap.add_argument("--pretension", type=float, nargs="+", default=[250.0])
     ap.add_argument("--seeds", type=int, default=6)
     ap.add_argument("--first-seed", type=int, default=0)
     ap.add_argument("--level", nargs="+", default=["milder"], choices=["milder", "concealed"])
     ap.add_argument("--no-nulls", action="store_true")
     ap.add_argument("--hit-spread", type=float, default=0.2, help="hits' amplitude spread (+-, relative)")
+    ap.add_argument("--hinges", type=int, default=18, help="hinge count of the FE wheel (default 18)")
+    ap.add_argument("--scatter-only", action="store_true",
+                    help="generate and measure the hard run's scatter over the level-independent noise only")
+    ap.add_argument("--reuse", type=Path, default=None,
+                    help="a previous results JSON: recordings whose hard run is not re-whitened (scatter over the "
+                         "level-independent noise <= LEVEL_SCATTER_RATIO) take its verdict instead of a diagnosis")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "slack_fe.json")
     a = ap.parse_args(argv)
+    if a.stability:
+        print("| k_v [N/m^2] | hinges slack nearest the hammer | lowest eigenvalue of M^-1 K [rad^2/s^2] |")
+        print("|---|---|---|")
+        for r in stability_table(a.hinges):
+            print(f"| {r['k_v']:.4g} | {r['slack_hinges']} | {r['lowest_eig_rad2_s2']:.4g} |")
+        return 0
     if a.physics:
         res = []
         for T0 in a.pretension:
@@ -236,13 +316,20 @@ def main(argv: list[str] | None = None) -> int:
             print_physics(t)
             res.append(t)
         return 0
-    tasks = [{"seed": s, "pretension": T0, "level": lev, "hit_spread": a.hit_spread} for lev in a.level
+    tasks = [{"seed": s, "pretension": T0, "level": lev, "hit_spread": a.hit_spread, "hinges": a.hinges,
+              "scatter_only": a.scatter_only} for lev in a.level
              for s in range(a.first_seed, a.first_seed + a.seeds)
              for T0 in [*a.pretension, *([] if a.no_nulls else [NULL_PRETENSION])]]  # seed-major: a partial run covers every group
+    if a.reuse is not None:
+        prev = {(r["seed"], r["pretension"], r["level"], r.get("hinges", 18)): r
+                for r in json.loads(a.reuse.read_text())["rows"] if r.get("status") == "ok"}
+        for t in tasks:
+            t["reuse"] = prev.get((t["seed"], t["pretension"], t["level"], t["hinges"]))
     t0 = time.perf_counter()
     rows = []
     with ProcessPoolExecutor(max_workers=a.workers) as ex:
         for r in ex.map(diagnose_task, tasks):
+            r.pop("reuse", None)
             rows.append(r)
             print(json.dumps(r), flush=True)
             a.out.parent.mkdir(parents=True, exist_ok=True)
