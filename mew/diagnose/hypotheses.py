@@ -103,7 +103,11 @@ def library(spec: ModelSpec, obs, *, per_sensor_masses: bool = False) -> list[Hy
     frf_ids = tuple(o.run_id for o in obs.frf)
     out: list[Hypothesis] = []
     N = spec.params.hinges
-    pitch = 360.0 / N
+    # the runs' own hinge count sets the pitch (as for the free-run slack_hinges): a 12-hinge model
+    # diagnosing an 18-hinge wheel offered clasps up to 0.99 x 30 deg, which cannot be built on the runs'
+    # 20 deg pitch (run_params refuses them, the fit scores a penalty): the wide-clasp starts always lost
+    pitch = run_pitch_deg(spec, obs)
+    n_runs = int(round(360.0 / pitch))
     foundation_free = not (have & set(FOUNDATION_REPLACING))
 
     rel = ids(lambda c: c.get("speed_kmh", 0) > 0)
@@ -126,7 +130,8 @@ def library(spec: ModelSpec, obs, *, per_sensor_masses: bool = False) -> list[Hy
                   FreeParam("hinge_width_deg", 0.0, HINGE_WIDTH_MAX * pitch, x0=0.1 * pitch, log=False,
                             scale=2.0)),
             fixed={"hinges": N}, starts=starts, relevant=tuple(r.run_id for r in runs),
-            why=f"{N} hinges at their own angles: couples n, p with n +- p a multiple of N, splits pairs with N | 2n"))
+            why=f"{n_runs} hinges at their own angles: couples n, p with n +- p a multiple of N, splits pairs with "
+                "N | 2n"))
     rel = ids(lambda c: c.get("support") == "ground" and c.get("load_n", 0) > 0)
     if "slack_hinges" not in have and foundation_free and rel:
         out.append(Hypothesis(
@@ -239,6 +244,16 @@ def _viscous_hypotheses(spec: ModelSpec, obs, have: set) -> list[Hypothesis]:
 
 #: free runs whose hardest hits differ by less than this factor are "the same level"
 LEVEL_RATIO_MIN = 1.5
+
+
+def run_pitch_deg(spec: ModelSpec, obs) -> float:
+    """The clasp's pitch [deg]: 360 / the largest hinge count of the recording's runs and the model. The
+    run's count is what :func:`mew.diagnose.evaluate.run_params` builds each run's wheel with; with
+    several counts the smallest pitch keeps a clasp valid on every run, and the model's own count is
+    included because its parameters are checked against it (a 6-hinge run on a 12-hinge model gets
+    clasps up to the model's 30 deg pitch, not the run's 60)."""
+    counts = [int(r.condition.get("hinges") or spec.params.hinges) for r in obs.runs]
+    return 360.0 / max([*counts, int(spec.params.hinges)])
 
 
 def _free_slack(spec: ModelSpec, obs, pitch: float) -> Hypothesis | None:
