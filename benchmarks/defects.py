@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import tempfile
 import time
@@ -209,6 +210,32 @@ def truth_field(defect: Defect | None) -> dict[str, float] | None:
     return {"depth": 1.0 - float(defect.factor), "width_deg": float(defect.width_deg)}
 
 
+#: elements of each generator's FE ring (this file's fe_recording: 48; mew.diagnose.fe_synth: 36)
+N_ELEMENTS = {"fe": 48, "fe_synth": 36}
+
+
+def effective_truth(kind: str, center_deg: float, width_deg: float, depth: float, n_elements: int
+                    ) -> dict[str, float]:
+    """The stretch the FE ring really has: :class:`mew.fe.Defect` scales EI or the foundation at the FE's
+    quadrature points inside [c - w/2, c + w/2] (8 Gauss points per element, mew.fe.ring), so its edges
+    sit on those points and its centre is their weight-centroid, not the nominal c (up to 0.85 deg off on
+    36 elements, 0.6 deg on 48: the centres' 'model-form' error measured before scoring against this
+    was mostly that). Returns centre [deg] (quadrature weight-centroid of the covered points), width
+    [deg] (their weights' sum), depth (the nominal: the factor is applied as given) and the loss
+    depth x width [deg]."""
+    from mew.fe.ring import Defect as FeDefect
+    from mew.fe.ring import FeModel as FeM
+    from mew.fe.ring import _quadrature  # the FE's own points: the effective edges are where IT samples
+
+    th, wq = _quadrature(FeM(baseline_params(12), n_elements))
+    cov = FeDefect("foundation" if kind == "foundation" else "crack", center_deg, width_deg, 0.5).covers(th)
+    rel = (np.rad2deg(th[cov]) - center_deg + 180.0) % 360.0 - 180.0
+    w = np.rad2deg(wq[cov])
+    width = float(w.sum())
+    centre = (center_deg + float(rel @ w) / width) % 360.0 if width > 0 else center_deg
+    return {"center_deg": centre, "width_deg": width, "depth": float(depth), "loss_deg": float(depth) * width}
+
+
 def run_case(kind: str | None, level: str, seed: int, full: bool = False, force: bool = False,
              generator: str = "fe", **kw: Any) -> dict[str, Any]:
     """Generate one FE recording, diagnose it (full engine, or :func:`direct_diagnosis`), score it."""
@@ -263,10 +290,12 @@ def _rate(k: int, n: int) -> str:
     return f"{k}/{n} [{100 * lo:.0f}-{100 * hi:.0f} %]" if n else "-"
 
 
-def field_errors(row: dict[str, Any]) -> dict[str, tuple[float, float, float]] | None:
+def field_errors(row: dict[str, Any], nominal: bool = False) -> dict[str, tuple[float, float, float]] | None:
     """Per quantity of a rightly named field: (estimate - truth, statistical 1-sigma, estimate), from the
     row's stored values and Gauss-Newton covariance (so a stored run is re-scored with the current
-    :data:`mew.diagnose.fields.MODEL_FORM`). None when the field is not the truth's kind."""
+    :data:`mew.diagnose.fields.MODEL_FORM`). The truth of a foundation defect or a crack is the FE's
+    :func:`effective_truth` (``nominal``: the defect as specified). None when the field is not the
+    truth's kind."""
     from mew.diagnose.fields import KINDS as FKINDS
     from mew.diagnose.fields import quantity_sigmas, quantity_values
 
@@ -280,18 +309,25 @@ def field_errors(row: dict[str, Any]) -> dict[str, tuple[float, float, float]] |
     truth = {"center_deg": float(row["truth_center_deg"]), **{k: float(v) for k, v in tf.items()}}
     if "depth" in truth:
         truth["loss_deg"] = truth["depth"] * truth["width_deg"]
+        if not nominal:
+            truth = effective_truth(row["kind"], truth["center_deg"], truth["width_deg"], truth["depth"],
+                                    N_ELEMENTS[row.get("generator", "fe")])
     out = {}
     for key, est in q.items():
         if key not in truth:
             continue
-        e = angle_error(est, truth[key]) if key == "center_deg" else est - truth[key]
-        out[key] = (float(e), float(st.get(key, 0.0)), float(est))
+        e = (est - truth[key] + 180.0) % 360.0 - 180.0 if key == "center_deg" else est - truth[key]
+        out[key] = (float(e), float(st.get(key, 0.0)), float(est), float(f.get("resolution_deg", np.nan)))
     return out
 
 
-def _covered(errs: list[tuple[float, float, float]], key: str, sig_m: float) -> float:
-    rel = key.endswith("_rel")
-    return float(np.mean([abs(e) < np.hypot(s, sig_m * abs(v) if rel else sig_m) for e, s, v in errs]))
+def _unit(key: str, est: float, res: float) -> float:
+    """What a model-form coefficient multiplies (:func:`mew.diagnose.fields.model_form_sigma`)."""
+    return abs(est) if key.endswith("_rel") else (res if key.endswith("_res") else 1.0)
+
+
+def _covered(errs: list[tuple[float, float, float, float]], key: str, sig_m: float) -> float:
+    return float(np.mean([abs(e) < np.hypot(s, sig_m * _unit(key, v, r)) for e, s, v, r in errs]))
 
 
 def _errors_by_quantity(rows: list[dict[str, Any]], kind: str) -> dict[str, list]:
@@ -304,43 +340,101 @@ def _errors_by_quantity(rows: list[dict[str, Any]], kind: str) -> dict[str, list
     return per
 
 
-def calibrate_model_form(rows: list[dict[str, Any]], level: float = 0.683) -> dict[str, dict[str, float]]:
-    """Per finding and quantity, the model-form 1-sigma that makes |estimate - truth| < sqrt(stat^2 +
-    model^2) in ``level`` of the rows (bisection; 0 when the statistical sigma alone covers that many).
-    Centre, depth, width absolute; the loss and the mass relative (``*_rel``)."""
+#: the form of each quantity's model-form sigma per finding (the suffix of its MODEL_FORM key, :func:`mew.
+#: diagnose.fields.model_form_sigma`): "_res" times the model's resolution [deg], "_rel" times |value|,
+#: "" absolute; None: not calibrated (a crack's depth and width, not identifiable; a foundation defect's
+#: loss, derived from its depth's and width's). Chosen by :func:`compare_forms` on the calibration seeds
+FORMS: dict[str, dict[str, str | None]] = {
+    "field:foundation": {"center_deg": "_res", "depth": "", "width_deg": "_res", "loss_deg": None},
+    "field:ring": {"center_deg": "_res", "loss_deg": "_rel", "depth": None, "width_deg": None},
+    "field:mass": {"center_deg": "_res", "mass_kg": "_rel"},
+}
+
+
+def _key(fname: str, key: str, forms: dict | None = None) -> str | None:
+    f = (forms or FORMS).get(fname, {}).get(key, "")
+    return None if f is None else key + f
+
+
+def _coefficient(errs: list, k2: str, level: float) -> float:
+    """The model-form coefficient that makes the total cover ``level`` of ``errs`` (bisection; 0 when the
+    statistical sigma alone covers that many)."""
+    if _covered(errs, k2, 0.0) >= level:
+        return 0.0
+    lo, hi = 0.0, 1e4
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if _covered(errs, k2, mid) >= level else (mid, hi)
+    return float(hi)
+
+
+def calibrate_model_form(rows: list[dict[str, Any]], level: float = 0.683, forms: dict | None = None
+                         ) -> dict[str, dict[str, float]]:
+    """Per finding and quantity, the model-form coefficient (in the form :data:`FORMS`) that makes
+    |estimate - truth| < sqrt(stat^2 + model^2) in ``level`` of the rows."""
     out: dict[str, dict[str, float]] = {}
+    for kind, fname in FINDING.items():
+        for key, errs in _errors_by_quantity(rows, kind).items():
+            k2 = _key(fname, key, forms)
+            if k2 is not None:
+                out.setdefault(fname, {})[k2] = _coefficient(errs, k2, level)
+    return out
+
+
+def _strata(rows: list[dict[str, Any]]) -> dict[str, list[dict[str, Any]]]:
+    out: dict[str, list] = {}
+    for r in rows:
+        out.setdefault(f"{r.get('generator', 'fe')}/{r['level']}", []).append(r)
+    return out
+
+
+def compare_forms(rows: list[dict[str, Any]], level: float = 0.683) -> dict[str, dict[str, Any]]:
+    """For every finding and quantity, each form (absolute, x resolution, x value) calibrated on all
+    ``rows`` pooled, and the coverage it then gives in each stratum (generator x level): the form whose
+    strata stay nearest ``level`` (smallest worst deviation) is the one the errors scale with."""
+    out: dict[str, dict[str, Any]] = {}
+    strata = _strata(rows)
     for kind, fname in FINDING.items():
         per = _errors_by_quantity(rows, kind)
         for key, errs in per.items():
-            k2 = f"{key}_rel" if key in ("loss_deg", "mass_kg") else key
-            if kind == "crack" and key in ("depth", "width_deg"):
-                continue  # not identifiable for a crack (only their product)
-            lo, hi = 0.0, 1e4
-            if _covered(errs, k2, 0.0) >= level:
-                out.setdefault(fname, {})[k2] = 0.0
-                continue
-            for _ in range(60):
-                mid = 0.5 * (lo + hi)
-                lo, hi = (lo, mid) if _covered(errs, k2, mid) >= level else (mid, hi)
-            out.setdefault(fname, {})[k2] = float(hi)
+            res: dict[str, Any] = {}
+            for form in ("", "_res", "_rel"):
+                k2 = key + form
+                a = _coefficient(errs, k2, level)
+                cov = {}
+                for sname, srows in strata.items():
+                    e = _errors_by_quantity(srows, kind).get(key, [])
+                    if e:
+                        cov[sname] = [round(_covered(e, k2, a), 2), len(e)]
+                worst = max((abs(c - level) for c, _ in cov.values()), default=float("nan"))
+                res[form or "_abs"] = {"coefficient": a, "strata": cov, "worst_deviation": round(worst, 2)}
+            out.setdefault(fname, {})[key] = res
     return out
 
 
 def coverage(rows: list[dict[str, Any]], model_form: dict | None = None) -> dict[str, dict[str, Any]]:
     """Per finding and quantity: the share of rightly named fields with |estimate - truth| below the
-    statistical 1-sigma alone and below the total 1-sigma (with ``model_form``, default the library's)."""
-    from mew.diagnose.fields import MODEL_FORM
+    statistical 1-sigma alone and below the total 1-sigma (:func:`mew.diagnose.fields.total_sigma` with
+    ``model_form``, default the library's MODEL_FORM: derived parts included), with the count covered
+    (``k``) for a Wilson interval."""
+    from mew.diagnose.fields import model_form_sigma
 
-    mf = MODEL_FORM if model_form is None else model_form
     out: dict[str, dict[str, Any]] = {}
     for kind, fname in FINDING.items():
-        per = _errors_by_quantity(rows, kind)
-        for key, errs in per.items():
-            k2 = f"{key}_rel" if key in ("loss_deg", "mass_kg") else key
-            if k2 not in mf.get(fname, {}):
+        hits: dict[str, list[tuple[bool, bool]]] = {}
+        for r in rows:
+            fe_ = field_errors(r) if r.get("kind") == kind else None
+            if not fe_:
                 continue
-            out.setdefault(fname, {})[key] = {"n": len(errs), "stat_only": _covered(errs, k2, 0.0),
-                                              "total": _covered(errs, k2, mf[fname][k2])}
+            q = {k: t[2] for k, t in fe_.items()}
+            mf = model_form_sigma(fname, q, next(iter(fe_.values()))[3], model_form)
+            for key, (e, st, _, _) in fe_.items():
+                if key in mf:
+                    hits.setdefault(key, []).append((abs(e) < st, abs(e) < math.hypot(st, mf[key])))
+        for key, h in hits.items():
+            k = sum(t for _, t in h)
+            out.setdefault(fname, {})[key] = {"n": len(h), "stat_only": float(np.mean([s for s, _ in h])),
+                                              "total": k / len(h), "k": k}
     return out
 
 
@@ -378,13 +472,16 @@ def table(rows: list[dict[str, Any]], kinds=KINDS, levels=("strong", "mild")) ->
         named = sum(r["named"] == FINDING[r["kind"]] for r in defect_rows)
         L.append(f"all defects: named {_rate(named, len(defect_rows))}, angle within 10 deg "
                  f"{_rate(hit, len(defect_rows))}")
-    cov = coverage(rows)
-    if cov:
-        L.append("coverage of the stated 1-sigma (|estimate - truth| < sigma; 68 % wanted): "
-                 "statistical only -> total (with the model-form error)")
+    gens = sorted({r.get("generator", "fe") for r in rows})
+    for gen in [*gens, "all"] if len(gens) > 1 else gens:
+        cov = coverage([r for r in rows if gen == "all" or r.get("generator", "fe") == gen])
+        if not cov:
+            continue
+        L.append(f"coverage of the stated 1-sigma ({gen}; |estimate - FE's effective truth| < sigma; 68 % wanted): "
+                 "statistical only -> total (with the model-form error) [95 % Wilson interval of the total]")
         for fname, per in cov.items():
-            L.append(f"  {fname:<17}" + "; ".join(f"{k} {100 * v['stat_only']:.0f} -> {100 * v['total']:.0f} % "
-                                                  f"(n {v['n']})" for k, v in per.items()))
+            L.append(f"  {fname:<17}" + "; ".join(
+                f"{k} {100 * v['stat_only']:.0f} -> {_rate(v['k'], v['n'])}" for k, v in per.items()))
     return "\n".join(L)
 
 
@@ -408,7 +505,10 @@ def main(argv: list[str] | None = None) -> int:
     if a.table or a.calibrate:
         stored = [r for f in (a.table or a.calibrate) for r in json.loads(Path(f).read_text(encoding="utf-8"))]
         if a.calibrate:
-            print(json.dumps(calibrate_model_form(stored), indent=1))
+            gens = sorted({r.get("generator", "fe") for r in stored})
+            print(json.dumps({"forms": compare_forms(stored), "pooled": calibrate_model_form(stored),
+                              **{g: calibrate_model_form([r for r in stored if r.get("generator", "fe") == g])
+                                 for g in gens}}, indent=1))
         else:
             print(table(stored, a.kinds, a.levels))
         return 0

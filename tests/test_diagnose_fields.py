@@ -138,13 +138,15 @@ def test_loss_sigma_is_the_linear_propagation_checked_by_monte_carlo():
 
 
 def test_total_sigma_adds_the_model_form_in_quadrature():
-    from mew.diagnose.fields import MODEL_FORM, total_sigma
+    """The library's own MODEL_FORM (its forms: tests/test_diagnose_field_sigma.py)."""
+    from mew.diagnose.fields import model_form_sigma, total_sigma
 
-    mf = MODEL_FORM["field:mass"]
     q = {"center_deg": 100.0, "mass_kg": 2.0}
-    tot = total_sigma("field:mass", q, {"center_deg": 0.3, "mass_kg": 0.01})
+    mf = model_form_sigma("field:mass", q, 6.4)
+    assert mf["center_deg"] > 0 and mf["mass_kg"] > 0
+    tot = total_sigma("field:mass", q, {"center_deg": 0.3, "mass_kg": 0.01}, 6.4)
     assert tot["center_deg"] == pytest.approx(np.hypot(0.3, mf["center_deg"]), rel=1e-12)
-    assert tot["mass_kg"] == pytest.approx(np.hypot(0.01, mf["mass_kg_rel"] * 2.0), rel=1e-12)
+    assert tot["mass_kg"] == pytest.approx(np.hypot(0.01, mf["mass_kg"]), rel=1e-12)
     assert all(tot[k] >= s for k, s in {"center_deg": 0.3, "mass_kg": 0.01}.items())
 
 

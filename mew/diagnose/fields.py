@@ -157,6 +157,10 @@ class FieldCandidate:
     #: for a point mass or a narrow EI loss: what separates the two kinds in this recording's band (the
     #: pair-split patterns, :func:`mew.diagnose.field_kinds.kind_evidence`)
     kind_evidence: dict = field(default_factory=dict)
+    #: the baseline's parameters fitted together with the field (stage B kept): its Gauss-Newton
+    #: covariance, and so the statistical sigma, is then profiled over them; empty when the field-only
+    #: fit (stage A) held out better and was kept
+    profiled: list = field(default_factory=list)
 
     def covariance(self) -> tuple[list[str], np.ndarray]:
         """(names, covariance) of the field's own parameters in their units ([-], [deg], [kg]): the fit's
@@ -180,15 +184,17 @@ class FieldCandidate:
         k, v = self.kind, self.res.values
         names, cov = self.covariance()
         stat = quantity_sigmas(k, v, names, cov)
-        tot = total_sigma(k.name, quantity_values(k, v), stat)
+        tot = total_sigma(k.name, quantity_values(k, v), stat, self.resolution_deg)
         centre = float(v[k.center]) % 360.0
         sc = tot.get("center_deg", float("nan"))
         out: dict = {"kind": k.name.split(":", 1)[1], "term": k.term, "center_deg": centre, "center_sigma_deg": sc,
                      "aliases_deg": [float(a) % 360.0 for a in self.aliases],
                      "profile_deg_chi2": [[float(a), float(c)] for a, c in self.profile],
                      "search_timings_s": {k: round(v, 2) for k, v in self.timings_s.items()},
-                     "sigma_statistical": stat, "sigma_model_form": model_form_sigma(k.name, quantity_values(k, v)),
-                     "uncertainty_method": UNCERTAINTY_METHOD, "resolution_deg": self.resolution_deg}
+                     "sigma_statistical": stat, "sigma_model_form": model_form_sigma(k.name, quantity_values(k, v),
+                                                                         self.resolution_deg),
+                     "uncertainty_method": UNCERTAINTY_METHOD, "resolution_deg": self.resolution_deg,
+                     "profiled_over": list(self.profiled)}
         at = [p.name for p in self.hyp.free if p.name in v and min(abs(v[p.name] - p.lo), abs(p.hi - v[p.name]))
               <= 1e-3 * (p.hi - p.lo)]
         out["at_bound"] = at
@@ -263,24 +269,38 @@ def quantity_sigmas(kind: FieldKind, values: dict, names: list[str], cov: np.nda
     return out
 
 
-def model_form_sigma(name: str, q: dict[str, float]) -> dict[str, float]:
-    """The model-form 1-sigma of each quantity (:data:`MODEL_FORM`: absolute, or relative to the value
-    for the entries ending in ``_rel``)."""
+def model_form_sigma(name: str, q: dict[str, float], resolution: float = float("nan"),
+                     table: dict[str, dict[str, float]] | None = None) -> dict[str, float]:
+    """The model-form 1-sigma of each quantity of finding ``name`` (``table``, default
+    :data:`MODEL_FORM`): an entry ``<quantity>_rel`` is a coefficient times |value| (depth, integrated
+    loss, mass), ``<quantity>_res`` a coefficient times the model's ``resolution`` [deg]
+    (:func:`resolution_deg`: centres, widths), a bare ``<quantity>`` an absolute sigma in its unit. A
+    ``_res`` entry with an undefined resolution falls back to the resolution at n_max = 7. A loss
+    depth x width without an entry of its own gets sqrt((w s_depth)^2 + (d s_width)^2)."""
+    res = resolution if math.isfinite(resolution) and resolution > 0 else resolution_deg(7)
     out = {}
-    for key, val in MODEL_FORM.get(name, {}).items():
+    for key, val in (MODEL_FORM if table is None else table).get(name, {}).items():
         if key.endswith("_rel"):
             base = key[: -len("_rel")]
             if base in q:
                 out[base] = abs(val * q[base])
+        elif key.endswith("_res"):
+            base = key[: -len("_res")]
+            if base in q:
+                out[base] = float(val) * res
         elif key in q:
             out[key] = float(val)
+    if "loss_deg" in q and "loss_deg" not in out and "depth" in out and "width_deg" in out:
+        # no entry of its own: propagated from the depth's and the width's (independent) parts
+        out["loss_deg"] = math.hypot(q["width_deg"] * out["depth"], q["depth"] * out["width_deg"])
     return out
 
 
-def total_sigma(name: str, q: dict[str, float], stat: dict[str, float]) -> dict[str, float]:
+def total_sigma(name: str, q: dict[str, float], stat: dict[str, float], resolution: float = float("nan"),
+                table: dict[str, dict[str, float]] | None = None) -> dict[str, float]:
     """sqrt(statistical^2 + model-form^2) per quantity (the two are independent: noise and the harmonic
-    top-hat model's systematic misfit of the FE truth)."""
-    mf = model_form_sigma(name, q)
+    top-hat model's systematic misfit of the FE truth; :func:`model_form_sigma`)."""
+    mf = model_form_sigma(name, q, resolution, table)
     return {k: math.hypot(stat.get(k, 0.0) if math.isfinite(stat.get(k, 0.0)) else 0.0, mf.get(k, 0.0))
             for k in set(stat) | set(mf)}
 
@@ -411,6 +431,7 @@ def search_fields(spec: ModelSpec, obs, *, max_nfev: int = 8, kinds: tuple[Field
         res, held = _fit_scored(c.res.spec, [*bfree, *ffree], obs, max_nfev)
         if held["chi2"] <= c.held["chi2"]:
             c.res, c.held = res, held
+            c.profiled = [p.name for p in bfree]
     tm = {"grid": t_grid, "stage_a": t_a - t_grid, "stage_b": time.perf_counter() - t0 - t_a}
     xr = resolution_deg(_n_max(spec, obs))
     for c in out:
@@ -423,7 +444,7 @@ def search_fields(spec: ModelSpec, obs, *, max_nfev: int = 8, kinds: tuple[Field
         if c.res.values:  # the findings' uncertainties are the totals (statistical and model-form)
             q = quantity_values(c.kind, c.res.values)
             names, cov = c.covariance()
-            tot = total_sigma(c.kind.name, q, quantity_sigmas(c.kind, c.res.values, names, cov))
+            tot = total_sigma(c.kind.name, q, quantity_sigmas(c.kind, c.res.values, names, cov), xr)
             for pname, qname in ((c.kind.center, "center_deg"), (c.kind.depth, "mass_kg" if c.kind.width is None
                                                                    else "depth"), (c.kind.width, "width_deg")):
                 if pname is not None and qname in tot:
