@@ -29,9 +29,9 @@ terms), on the FIT blocks only:
    of the best kind, are refined by the engine's least-squares fit over the field's parameters (the
    centre bounded to +- ``CENTRE_WINDOW_DEG`` around its grid start, so each start stays in its
    basin); the best field of each of the two best kinds on the held-out blocks is refined again with
-   the baseline's k_r, k_v, EI free too, and only then is the kind chosen (a 1 kg mass was named a
-   crack when only the first kind was refined: the two differ mainly at n = 1..3, where k_r and k_v
-   trade off with them); the 1-sigma uncertainties as below;
+   the baseline's k_r, k_v, EI, c_r, c_v free too (:data:`REFIT`), and only then is the kind chosen (a
+   1 kg mass was named a crack when only the first kind was refined: the two differ mainly at
+   n = 1..3, where k_r and k_v trade off with them); the 1-sigma uncertainties as below;
 3. the held-out score of each refined field is returned; the engine accepts the best only by its own
    acceptance test with the field's parameter count (F-test, BIC and relative-drop floors) and keeps
    ``unexplained`` when even that fails. Other grid minima whose misfit drop is at least
@@ -47,13 +47,20 @@ Uncertainty (1 sigma, every reported quantity): sqrt(statistical^2 + model-form^
 * statistical: the fit's Gauss-Newton covariance (scaled by chi2/dof) times the residuals' correlation
   factor c (neighbouring FRF lines are correlated: n / c independent points, as in the acceptance
   test), propagated linearly to the derived quantities (the integrated loss depth x width);
+  The covariance is that of the joint fit with the baseline's :data:`REFIT` parameters (stage B), so
+  the field's sigma is profiled over them (``profiled_over`` in the finding; empty when the field-only
+  fit held out better and was kept);
 * model-form: against a finite-element truth (another discretisation, a kink where the model has 20
-  harmonics) the statistical sigma covered the truth in 0-44 % of the cases for the centres and the
-  integrated losses (30 FE recordings), not 68 %: the misfit is
-  the model's form, not the noise, and it does not shrink with more data. :data:`MODEL_FORM` holds its
-  size per kind and quantity, calibrated on FE-truth recordings (``benchmarks/defects.py
-  --calibrate``) as the value that makes the total cover 68.3 % of them; the benchmark's other seeds
-  and the other generator check the coverage.
+  harmonics) the statistical sigma alone does not cover the truth 68 % of the time: the misfit is the
+  model's form, not the noise, and it does not shrink with more data. :data:`MODEL_FORM` holds its
+  size per kind and quantity in the form the errors scale with (chosen per quantity on the
+  calibration seeds by ``benchmarks/defects.py --calibrate``, which compares the forms across
+  generators and levels): centres and widths in units of the model's resolution, a foundation
+  defect's depth absolute (its errors were the same size at depths 0.05 and 0.5), a crack's loss and a
+  mass relative to their value, a foundation defect's loss propagated from its depth's and width's;
+  each coefficient the value that makes the total cover 68.3 % of the calibration cases. The truth it
+  is calibrated against is the FE's effective defect (the FE scales its field at its quadrature points,
+  so a stretch's edges and centre sit on them: ``benchmarks.defects.effective_truth``).
 
 Identifiability: the model resolves a stretch no narrower than :func:`resolution_deg` (~6 deg with
 modes to n = 7): below it, or with the depth on its bound (a crack: the FE's 6 deg kink is matched by
@@ -87,10 +94,14 @@ ALIAS_SHARE = 0.8
 #: harmonic ring cannot concentrate curvature in a few degrees, so a deep narrow FE crack is matched
 #: by a somewhat wider stretch of the model (depth and width then correlate; both are reported)
 WIDTHS = {"field:foundation": (30.0, 5.0, 120.0), "field:ring": (8.0, 2.0, 30.0)}
-#: the baseline's parameters refitted with a field (the stiffnesses it trades off against)
-REFIT = ("k_r", "k_v", "EI")
-#: how many kinds (their best stage-A fields) are refined with the baseline's stiffnesses before the
-#: kind is chosen
+#: the baseline's parameters refitted with a field: the stiffnesses it trades off against, and the
+#: foundation's damping c_r, c_v (a foundation defect takes the stretch's damping with its stiffness,
+#: and the recalibration had already lowered c_r, c_v for it, so with them held the field's damping
+#: was counted twice: on an fe_synth foundation defect the depth came out 4 % low at 4.9 statistical
+#: sigma, with them free 0.3 % high at 1.3 sigma, docs/DECISIONS.md)
+REFIT = ("k_r", "k_v", "EI", "c_r", "c_v")
+#: how many kinds (their best stage-A fields) are refined with the baseline's :data:`REFIT` parameters
+#: before the kind is chosen
 STAGE_B_KINDS = 2
 #: sinc(x) = 0.9 at x = 0.786 (:func:`resolution_deg`)
 RESOLUTION_SINC_ARG = 0.786
