@@ -317,17 +317,17 @@ def field_errors(row: dict[str, Any], nominal: bool = False) -> dict[str, tuple[
         if key not in truth:
             continue
         e = (est - truth[key] + 180.0) % 360.0 - 180.0 if key == "center_deg" else est - truth[key]
-        out[key] = (float(e), float(st.get(key, 0.0)), float(est), float(f.get("resolution_deg", np.nan)))
+        out[key] = (float(e), float(st.get(key, 0.0)), float(est), float(f.get("resolution_deg", np.nan)), q)
     return out
 
 
-def _unit(key: str, est: float, res: float) -> float:
-    """What a model-form coefficient multiplies (:func:`mew.diagnose.fields.model_form_sigma`)."""
-    return abs(est) if key.endswith("_rel") else (res if key.endswith("_res") else 1.0)
+def _covered(errs: list[tuple], key: str, sig_m: float) -> float:
+    """Share of ``errs`` (estimate - truth, statistical sigma, estimate, resolution, all quantities) with
+    |error| below sqrt(stat^2 + (sig_m x the unit of ``key``'s form)^2)."""
+    from mew.diagnose.fields import model_form_unit
 
-
-def _covered(errs: list[tuple[float, float, float, float]], key: str, sig_m: float) -> float:
-    return float(np.mean([abs(e) < np.hypot(s, sig_m * _unit(key, v, r)) for e, s, v, r in errs]))
+    return float(np.mean([abs(t[0]) < np.hypot(t[1], sig_m * model_form_unit(key, t[4], t[3])[1])
+                          for t in errs]))
 
 
 def _errors_by_quantity(rows: list[dict[str, Any]], kind: str) -> dict[str, list]:
@@ -342,12 +342,14 @@ def _errors_by_quantity(rows: list[dict[str, Any]], kind: str) -> dict[str, list
 
 #: the form of each quantity's model-form sigma per finding (the suffix of its MODEL_FORM key, :func:`mew.
 #: diagnose.fields.model_form_sigma`): "_res" times the model's resolution [deg], "_rel" times |value|,
-#: "" absolute; None: not calibrated (a crack's depth and width, not identifiable; a foundation defect's
-#: loss, derived from its depth's and width's). Chosen by :func:`compare_forms` on the calibration seeds
+#: "" absolute; None: not calibrated (a crack's depth and width, not identifiable). Chosen by
+#: :func:`compare_forms` on the calibration seeds (seeds 10-19, both generators): the form whose
+#: strata (generator x level) stay nearest 68 % with one pooled coefficient, among those that mean
+#: something (an angle relative to its own value does not)
 FORMS: dict[str, dict[str, str | None]] = {
-    "field:foundation": {"center_deg": "_res", "depth": "", "width_deg": "_res", "loss_deg": None},
-    "field:ring": {"center_deg": "_res", "loss_deg": "_rel", "depth": None, "width_deg": None},
-    "field:mass": {"center_deg": "_res", "mass_kg": "_rel"},
+    "field:foundation": {"center_deg": "_res", "depth": "", "width_deg": "_res", "loss_deg": "_rel"},
+    "field:ring": {"center_deg": "_res", "loss_deg": "_sq", "depth": None, "width_deg": None},
+    "field:mass": {"center_deg": "_res", "mass_kg": "_sq"},
 }
 
 
@@ -389,7 +391,7 @@ def _strata(rows: list[dict[str, Any]]) -> dict[str, list[dict[str, Any]]]:
 
 
 def compare_forms(rows: list[dict[str, Any]], level: float = 0.683) -> dict[str, dict[str, Any]]:
-    """For every finding and quantity, each form (absolute, x resolution, x value) calibrated on all
+    """For every finding and quantity, each form (:data:`mew.diagnose.fields.MODEL_FORM_UNITS`) calibrated on all
     ``rows`` pooled, and the coverage it then gives in each stratum (generator x level): the form whose
     strata stay nearest ``level`` (smallest worst deviation) is the one the errors scale with."""
     out: dict[str, dict[str, Any]] = {}
@@ -398,7 +400,7 @@ def compare_forms(rows: list[dict[str, Any]], level: float = 0.683) -> dict[str,
         per = _errors_by_quantity(rows, kind)
         for key, errs in per.items():
             res: dict[str, Any] = {}
-            for form in ("", "_res", "_rel"):
+            for form in ("", "_res", "_rel", "_sq", "_sqres", *(("_loss",) if kind != "mass" else ())):
                 k2 = key + form
                 a = _coefficient(errs, k2, level)
                 cov = {}
@@ -428,7 +430,7 @@ def coverage(rows: list[dict[str, Any]], model_form: dict | None = None) -> dict
                 continue
             q = {k: t[2] for k, t in fe_.items()}
             mf = model_form_sigma(fname, q, next(iter(fe_.values()))[3], model_form)
-            for key, (e, st, _, _) in fe_.items():
+            for key, (e, st, _, _, _) in fe_.items():
                 if key in mf:
                     hits.setdefault(key, []).append((abs(e) < st, abs(e) < math.hypot(st, mf[key])))
         for key, h in hits.items():

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from benchmarks.defects import _coefficient, _covered, effective_truth
-from mew.diagnose.fields import MODEL_FORM, model_form_sigma, resolution_deg, total_sigma
+from mew.diagnose.fields import MODEL_FORM, MODEL_FORM_UNITS, model_form_sigma, resolution_deg, total_sigma
 
 TABLE = {"field:foundation": {"center_deg_res": 0.1, "depth_rel": 0.02, "width_deg_res": 0.05, "loss_deg_rel": 0.03,
                               "ignored": 1.0},
@@ -35,6 +35,13 @@ def test_model_form_forms_and_quadrature_sum():
     # a negative value's relative part is |value| x coefficient; absolute entries ignore the resolution
     m = model_form_sigma("field:mass", {"center_deg": 10.0, "mass_kg": -2.0}, 6.0, TABLE)
     assert m == pytest.approx({"center_deg": 0.02, "mass_kg": 0.008}, rel=1e-12)
+    # second-order and loss-scaled forms: 0.001 m^2, 0.04 loss^2, 0.02 loss^2 / res, a centre in losses
+    sq = {"field:mass": {"mass_kg_sq": 0.001}, "field:ring": {"loss_deg_sq": 0.04, "center_deg_loss": 0.05}}
+    assert model_form_sigma("field:mass", {"center_deg": 1.0, "mass_kg": 3.0}, 7.0, sq)["mass_kg"] == pytest.approx(0.009)
+    ring = model_form_sigma("field:ring", {"center_deg": 9.0, "loss_deg": 5.0, "depth": 0.9, "width_deg": 5.6}, 7.0, sq)
+    assert ring == pytest.approx({"loss_deg": 1.0, "center_deg": 0.25}, rel=1e-12)
+    sqres = {"field:ring": {"loss_deg_sqres": 0.02}}
+    assert model_form_sigma("field:ring", {"loss_deg": 5.0}, 6.25, sqres)["loss_deg"] == pytest.approx(0.08)
     # an undefined resolution falls back to the one at n_max = 7
     r = model_form_sigma("field:foundation", q, float("nan"), TABLE)
     assert r["center_deg"] == pytest.approx(0.1 * resolution_deg(7), rel=1e-12)
@@ -46,7 +53,8 @@ def test_library_model_form_has_a_form_for_every_reported_quantity():
     want = {"field:foundation": {"center_deg", "depth", "width_deg", "loss_deg"},
             "field:ring": {"center_deg", "loss_deg"}, "field:mass": {"center_deg", "mass_kg"}}
     for name, keys in want.items():
-        got = {k.rsplit("_", 1)[0] if k.endswith(("_rel", "_res")) else k for k in MODEL_FORM[name]}
+        got = {next((k[: -len(u)] for u in MODEL_FORM_UNITS if k.endswith(u) and k[: -len(u)] in keys), k)
+               for k in MODEL_FORM[name]}
         assert got == keys, name
         assert all(v >= 0 and math.isfinite(v) for v in MODEL_FORM[name].values())
 
@@ -63,7 +71,7 @@ def test_calibration_recovers_a_known_model_form_and_covers_68_percent():
         s = np.exp(rng.uniform(np.log(0.02), np.log(0.5), n))
         res = rng.uniform(6.4, 7.5, n)
         e = rng.normal(0.0, s) + rng.normal(0.0, 0.06 * res)
-        return [(float(a), float(b), 100.0, float(c)) for a, b, c in zip(e, s, res)]
+        return [(float(a), float(b), 100.0, float(c), {"center_deg": 100.0, "x": 100.0}) for a, b, c in zip(e, s, res)]
 
     cal, fresh = draw(4000), draw(4000)
     a = _coefficient(cal, "center_deg_res", 0.683)
@@ -71,7 +79,7 @@ def test_calibration_recovers_a_known_model_form_and_covers_68_percent():
     assert _covered(fresh, "center_deg_res", a) == pytest.approx(0.683, abs=0.025)
     assert _covered(fresh, "center_deg_res", 0.0) < 0.45
     # the relative form scales with the value: the same errors at a tenth of the value need 10x the share
-    at = {v: _coefficient([(e, s, v, r) for e, s, _, r in cal], "x_rel", 0.683) for v in (10.0, 100.0)}
+    at = {v: _coefficient([(e, s, v, r, {"x": v}) for e, s, _, r, _ in cal], "x_rel", 0.683) for v in (10.0, 100.0)}
     assert at[10.0] == pytest.approx(10.0 * at[100.0], rel=1e-6)
 
 

@@ -105,17 +105,25 @@ REFIT = ("k_r", "k_v", "EI", "c_r", "c_v")
 STAGE_B_KINDS = 2
 #: sinc(x) = 0.9 at x = 0.786 (:func:`resolution_deg`)
 RESOLUTION_SINC_ARG = 0.786
-#: Model-form 1-sigma of the harmonic top-hat field against the FE truth, per finding and quantity
-#: (absolute; ``*_rel`` relative to the value), calibrated on FE-truth FRF recordings by
-#: ``benchmarks/defects.py --calibrate`` (the value that makes |estimate - truth| < total 1-sigma in
-#: 68.3 % of the calibration cases, rounded up; seeds 10-14, direct route, 3 kinds x 2 levels: 30
-#: recordings, 12 sensors, 2 % noise): the statistical sigma alone covered 0-70 % of them (the centre
-#: of a foundation defect 10 %, its depth x width 20 %, a crack's centre 11 % and EI loss x width 0 %). A crack's depth and width are
-#: not identifiable (only their product, :meth:`FieldCandidate.describe`) and have no entry.
+#: Model-form 1-sigma of the harmonic top-hat field against the FE truth, per finding and quantity, in
+#: the form the errors scale with (:func:`model_form_sigma`; forms chosen and coefficients calibrated by
+#: ``benchmarks/defects.py --calibrate``: the value that makes |estimate - FE's effective truth| < total
+#: 1-sigma in 68.3 % of the calibration cases, rounded up; seeds 10-19, both generators (FE FRF files and
+#: fe_synth hammer time histories), 3 kinds x 2 levels: 120 recordings, 12 sensors, through the engine's
+#: field step on the recalibrated baseline; the per-generator coefficients agree within a factor 2, so
+#: one set). With the FE's effective defect as the truth and the baseline's damping refitted with the
+#: field (:data:`REFIT`) a foundation defect's depth and width need none (the statistical sigma covers
+#: 70 and 73 %), its centre and loss ~0.02 deg and 0.24 %. A crack's EI loss x width is read 1.1-1.9 x
+#: the FE's effective loss for its 6 deg kinks (a 20-harmonic stretch cannot concentrate the curvature)
+#: and within -37 to +27 % for fe_synth's 10 deg cracks: its relative error grows with the loss, so ``_sq``
+#: (sigma = 0.042 loss^2 [1/deg]: 19 % at 4.5 deg, 38 % at 9 deg). A point mass is read high by ~0.05 %
+#: per kg (0.05 % at 1 kg, 0.22 % at 3.6 kg): second order in mu = m / ring mass (a point mass couples
+#: every harmonic, the model keeps 20), so ``_sq``. A crack's depth and width are not identifiable (only
+#: their product, :meth:`FieldCandidate.describe`) and have no entry.
 MODEL_FORM: dict[str, dict[str, float]] = {
-    "field:foundation": {"center_deg": 0.38, "depth": 0.0026, "width_deg": 0.0, "loss_deg_rel": 0.011},
-    "field:ring": {"center_deg": 0.78, "loss_deg_rel": 0.29},
-    "field:mass": {"center_deg": 0.025, "mass_kg_rel": 0.0033},
+    "field:foundation": {"center_deg_res": 0.0035, "depth": 0.0, "width_deg_res": 0.0, "loss_deg_rel": 0.0024},
+    "field:ring": {"center_deg_res": 0.021, "loss_deg_sq": 0.042},
+    "field:mass": {"center_deg_res": 0.00045, "mass_kg_sq": 0.00073},
 }
 UNCERTAINTY_METHOD = ("1 sigma = sqrt(statistical^2 + model-form^2): statistical = Gauss-Newton covariance x "
                       "chi2/dof x the residuals' correlation factor; model-form = the harmonic top-hat field's "
@@ -280,27 +288,41 @@ def quantity_sigmas(kind: FieldKind, values: dict, names: list[str], cov: np.nda
     return out
 
 
+#: the forms of a model-form entry: key suffix -> what its coefficient multiplies (q: the finding's
+#: quantities, :func:`quantity_values`; res: :func:`resolution_deg` [deg]); no suffix: absolute
+MODEL_FORM_UNITS = {
+    "_rel": lambda v, q, res: abs(v),  # relative to the value
+    "_res": lambda v, q, res: res,  # in units of the model's resolution
+    "_sq": lambda v, q, res: v * v,  # second order in the value (a point mass: mu^2, module docstring)
+    "_sqres": lambda v, q, res: v * v / res,  # relative, growing with the value per resolution cell
+    "_loss": lambda v, q, res: abs(q.get("loss_deg", float("nan"))),  # in units of the integrated loss
+}
+
+
+def model_form_unit(key: str, q: dict[str, float], resolution: float) -> tuple[str, float]:
+    """(quantity, multiplier) of a model-form entry ``key`` (:data:`MODEL_FORM_UNITS`); an undefined
+    resolution falls back to the resolution at n_max = 7."""
+    res = resolution if math.isfinite(resolution) and resolution > 0 else resolution_deg(7)
+    for suf, f in MODEL_FORM_UNITS.items():
+        base = key[: -len(suf)]
+        if key.endswith(suf) and base in q:
+            return base, float(f(q[base], q, res))
+    return key, 1.0
+
+
 def model_form_sigma(name: str, q: dict[str, float], resolution: float = float("nan"),
                      table: dict[str, dict[str, float]] | None = None) -> dict[str, float]:
     """The model-form 1-sigma of each quantity of finding ``name`` (``table``, default
-    :data:`MODEL_FORM`): an entry ``<quantity>_rel`` is a coefficient times |value| (depth, integrated
-    loss, mass), ``<quantity>_res`` a coefficient times the model's ``resolution`` [deg]
-    (:func:`resolution_deg`: centres, widths), a bare ``<quantity>`` an absolute sigma in its unit. A
-    ``_res`` entry with an undefined resolution falls back to the resolution at n_max = 7. A loss
-    depth x width without an entry of its own gets sqrt((w s_depth)^2 + (d s_width)^2)."""
-    res = resolution if math.isfinite(resolution) and resolution > 0 else resolution_deg(7)
+    :data:`MODEL_FORM`): each entry a coefficient times its form's unit (:func:`model_form_unit`:
+    ``<quantity>_rel`` times |value|, ``_res`` times the model's ``resolution`` [deg], ``_sq`` times the
+    value squared, ``_sqres`` times value^2 / resolution, ``_loss`` times the integrated loss [deg]; a
+    bare ``<quantity>`` absolute, in its unit). A loss depth x width without an entry of its own gets
+    sqrt((w s_depth)^2 + (d s_width)^2)."""
     out = {}
     for key, val in (MODEL_FORM if table is None else table).get(name, {}).items():
-        if key.endswith("_rel"):
-            base = key[: -len("_rel")]
-            if base in q:
-                out[base] = abs(val * q[base])
-        elif key.endswith("_res"):
-            base = key[: -len("_res")]
-            if base in q:
-                out[base] = float(val) * res
-        elif key in q:
-            out[key] = float(val)
+        base, unit = model_form_unit(key, q, resolution)
+        if base in q and math.isfinite(unit):
+            out[base] = abs(float(val) * unit)
     if "loss_deg" in q and "loss_deg" not in out and "depth" in out and "width_deg" in out:
         # no entry of its own: propagated from the depth's and the width's (independent) parts
         out["loss_deg"] = math.hypot(q["width_deg"] * out["depth"], q["depth"] * out["width_deg"])
@@ -535,5 +557,6 @@ def _sep(a: float, b: float) -> float:
     return abs((a - b + 180.0) % 360.0 - 180.0)
 
 
-__all__ = ["KINDS", "MODEL_FORM", "FieldKind", "FieldCandidate", "model_form_sigma", "quantity_sigmas",
+__all__ = ["KINDS", "MODEL_FORM", "MODEL_FORM_UNITS", "FieldKind", "FieldCandidate", "model_form_sigma",
+           "model_form_unit", "quantity_sigmas",
            "quantity_values", "resolution_deg", "search_fields", "total_sigma"]
