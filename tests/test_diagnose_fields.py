@@ -21,7 +21,7 @@ import os
 import numpy as np
 import pytest
 
-from benchmarks.defects import angle_error, fe_recording
+from benchmarks.defects import angle_error, effective_truth, fe_recording
 from mew.diagnose.data import load_observations, read_recording_tolerant
 from mew.diagnose.engine import _field_step, _grid_starts, _spec_from, diagnose
 from mew.diagnose.evaluate import model_modes
@@ -55,10 +55,12 @@ def test_foundation_defect_is_located(tmp_path):
     assert f["field"]["width_deg"] == pytest.approx(30.0, abs=10.0)
     assert f["field"]["center_sigma_deg"] > 0 and f["heldout_error_after"] < f["heldout_error_before"]
     assert "foundation stiffness down" in f["field"]["summary"]
-    # the stated (total) 1-sigma is honest here: each within 2 sigma of the FE truth (measured: 0.6-0.8)
+    # the stated (total) 1-sigma is honest here: each within 2 sigma of the FE truth, the defect as the FE
+    # has it (its quadrature points: benchmarks.defects.effective_truth; the nominal centre is 0.1 deg off)
     fd = f["field"]
-    assert angle_error(fd["center_deg"], truth["center_deg"]) < 2 * fd["center_sigma_deg"]
-    assert abs(fd["depth"] - 0.5) < 2 * fd["depth_sigma"] and abs(fd["width_deg"] - 30.0) < 2 * fd["width_sigma_deg"]
+    eff = effective_truth("foundation", truth["center_deg"], 30.0, 0.5, 48)
+    assert angle_error(fd["center_deg"], eff["center_deg"]) < 2 * fd["center_sigma_deg"]
+    assert abs(fd["depth"] - 0.5) < 2 * fd["depth_sigma"] and abs(fd["width_deg"] - eff["width_deg"]) < 2 * fd["width_sigma_deg"]
 
 
 def test_nothing_accepted_on_a_null(tmp_path):
