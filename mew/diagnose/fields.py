@@ -113,7 +113,7 @@ RESOLUTION_SINC_ARG = 0.786
 #: field step on the recalibrated baseline; the per-generator coefficients agree within a factor 2, so
 #: one set). With the FE's effective defect as the truth and the baseline's damping refitted with the
 #: field (:data:`REFIT`) a foundation defect's depth and width need none (the statistical sigma covers
-#: 70 and 73 %), its centre and loss ~0.02 deg and 0.24 %. A crack's EI loss x width is read 1.1-1.9 x
+#: 70 and 72 %), its centre and loss ~0.02 deg and 0.24 %. A crack's EI loss x width is read 1.1-1.9 x
 #: the FE's effective loss for its 6 deg kinks (a 20-harmonic stretch cannot concentrate the curvature)
 #: and within -37 to +27 % for fe_synth's 10 deg cracks: its relative error grows with the loss, so ``_sq``
 #: (sigma = 0.042 loss^2 [1/deg]: 19 % at 4.5 deg, 38 % at 9 deg). A point mass is read high by ~0.05 %
