@@ -27,6 +27,12 @@ search, not the H1 estimator.)
 Scored per recording: the verdict names ``field:<kind>`` (identification), the located centre angle
 within 10 deg of the truth's (on the ring, mod 360), and on nulls (no defect) any ``field:*`` accepted
 (false alarm). Prints a table; ``--seeds N`` (default 2), ``--kinds``, ``--levels``, ``--nulls N``.
+The stated 1 sigma is scored against the FE's effective defect (:func:`effective_truth`: the stretch
+as the FE's quadrature points have it), per generator, with Wilson intervals; ``--calibrate ROWS.json``
+prints the model-form coefficients (:data:`mew.diagnose.fields.MODEL_FORM`) that cover 68.3 % of the
+stored rows, pooled and per generator, and the comparison of the forms across strata
+(:func:`compare_forms`). Calibration seeds 10-19, evaluation 20 onwards
+(``benchmarks/results/defects_sigma_*.json``).
 
 By default each recording goes through :func:`direct_diagnosis` (the engine's recalibration,
 adequacy and field step with its acceptance test, without the library's candidates); ``--full`` runs
