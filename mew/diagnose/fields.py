@@ -29,9 +29,9 @@ terms), on the FIT blocks only:
    of the best kind, are refined by the engine's least-squares fit over the field's parameters (the
    centre bounded to +- ``CENTRE_WINDOW_DEG`` around its grid start, so each start stays in its
    basin); the best field of each of the two best kinds on the held-out blocks is refined again with
-   the baseline's k_r, k_v, EI free too, and only then is the kind chosen (a 1 kg mass was named a
-   crack when only the first kind was refined: the two differ mainly at n = 1..3, where k_r and k_v
-   trade off with them); the 1-sigma uncertainties as below;
+   the baseline's k_r, k_v, EI, c_r, c_v free too (:data:`REFIT`), and only then is the kind chosen (a
+   1 kg mass was named a crack when only the first kind was refined: the two differ mainly at
+   n = 1..3, where k_r and k_v trade off with them); the 1-sigma uncertainties as below;
 3. the held-out score of each refined field is returned; the engine accepts the best only by its own
    acceptance test with the field's parameter count (F-test, BIC and relative-drop floors) and keeps
    ``unexplained`` when even that fails. Other grid minima whose misfit drop is at least
@@ -47,13 +47,20 @@ Uncertainty (1 sigma, every reported quantity): sqrt(statistical^2 + model-form^
 * statistical: the fit's Gauss-Newton covariance (scaled by chi2/dof) times the residuals' correlation
   factor c (neighbouring FRF lines are correlated: n / c independent points, as in the acceptance
   test), propagated linearly to the derived quantities (the integrated loss depth x width);
+  The covariance is that of the joint fit with the baseline's :data:`REFIT` parameters (stage B), so
+  the field's sigma is profiled over them (``profiled_over`` in the finding; empty when the field-only
+  fit held out better and was kept);
 * model-form: against a finite-element truth (another discretisation, a kink where the model has 20
-  harmonics) the statistical sigma covered the truth in 0-44 % of the cases for the centres and the
-  integrated losses (30 FE recordings), not 68 %: the misfit is
-  the model's form, not the noise, and it does not shrink with more data. :data:`MODEL_FORM` holds its
-  size per kind and quantity, calibrated on FE-truth recordings (``benchmarks/defects.py
-  --calibrate``) as the value that makes the total cover 68.3 % of them; the benchmark's other seeds
-  and the other generator check the coverage.
+  harmonics) the statistical sigma alone does not cover the truth 68 % of the time: the misfit is the
+  model's form, not the noise, and it does not shrink with more data. :data:`MODEL_FORM` holds its
+  size per kind and quantity in the form the errors scale with (chosen per quantity on the
+  calibration seeds by ``benchmarks/defects.py --calibrate``, which compares the forms across
+  generators and levels): centres and widths in units of the model's resolution, a foundation
+  defect's depth absolute (its errors were the same size at depths 0.05 and 0.5), a crack's loss and a
+  mass relative to their value, a foundation defect's loss propagated from its depth's and width's;
+  each coefficient the value that makes the total cover 68.3 % of the calibration cases. The truth it
+  is calibrated against is the FE's effective defect (the FE scales its field at its quadrature points,
+  so a stretch's edges and centre sit on them: ``benchmarks.defects.effective_truth``).
 
 Identifiability: the model resolves a stretch no narrower than :func:`resolution_deg` (~6 deg with
 modes to n = 7): below it, or with the depth on its bound (a crack: the FE's 6 deg kink is matched by
@@ -87,24 +94,36 @@ ALIAS_SHARE = 0.8
 #: harmonic ring cannot concentrate curvature in a few degrees, so a deep narrow FE crack is matched
 #: by a somewhat wider stretch of the model (depth and width then correlate; both are reported)
 WIDTHS = {"field:foundation": (30.0, 5.0, 120.0), "field:ring": (8.0, 2.0, 30.0)}
-#: the baseline's parameters refitted with a field (the stiffnesses it trades off against)
-REFIT = ("k_r", "k_v", "EI")
-#: how many kinds (their best stage-A fields) are refined with the baseline's stiffnesses before the
-#: kind is chosen
+#: the baseline's parameters refitted with a field: the stiffnesses it trades off against, and the
+#: foundation's damping c_r, c_v (a foundation defect takes the stretch's damping with its stiffness,
+#: and the recalibration had already lowered c_r, c_v for it, so with them held the field's damping
+#: was counted twice: on an fe_synth foundation defect the depth came out 4 % low at 4.9 statistical
+#: sigma, with them free 0.3 % high at 1.3 sigma, docs/DECISIONS.md)
+REFIT = ("k_r", "k_v", "EI", "c_r", "c_v")
+#: how many kinds (their best stage-A fields) are refined with the baseline's :data:`REFIT` parameters
+#: before the kind is chosen
 STAGE_B_KINDS = 2
 #: sinc(x) = 0.9 at x = 0.786 (:func:`resolution_deg`)
 RESOLUTION_SINC_ARG = 0.786
-#: Model-form 1-sigma of the harmonic top-hat field against the FE truth, per finding and quantity
-#: (absolute; ``*_rel`` relative to the value), calibrated on FE-truth FRF recordings by
-#: ``benchmarks/defects.py --calibrate`` (the value that makes |estimate - truth| < total 1-sigma in
-#: 68.3 % of the calibration cases, rounded up; seeds 10-14, direct route, 3 kinds x 2 levels: 30
-#: recordings, 12 sensors, 2 % noise): the statistical sigma alone covered 0-70 % of them (the centre
-#: of a foundation defect 10 %, its depth x width 20 %, a crack's centre 11 % and EI loss x width 0 %). A crack's depth and width are
-#: not identifiable (only their product, :meth:`FieldCandidate.describe`) and have no entry.
+#: Model-form 1-sigma of the harmonic top-hat field against the FE truth, per finding and quantity, in
+#: the form the errors scale with (:func:`model_form_sigma`; forms chosen and coefficients calibrated by
+#: ``benchmarks/defects.py --calibrate``: the value that makes |estimate - FE's effective truth| < total
+#: 1-sigma in 68.3 % of the calibration cases, rounded up; seeds 10-19, both generators (FE FRF files and
+#: fe_synth hammer time histories), 3 kinds x 2 levels: 120 recordings, 12 sensors, through the engine's
+#: field step on the recalibrated baseline; the per-generator coefficients agree within a factor 2, so
+#: one set). With the FE's effective defect as the truth and the baseline's damping refitted with the
+#: field (:data:`REFIT`) a foundation defect's depth and width need none (the statistical sigma covers
+#: 70 and 72 %), its centre and loss ~0.02 deg and 0.24 %. A crack's EI loss x width is read 1.1-1.9 x
+#: the FE's effective loss for its 6 deg kinks (a 20-harmonic stretch cannot concentrate the curvature)
+#: and within -37 to +27 % for fe_synth's 10 deg cracks: its relative error grows with the loss, so ``_sq``
+#: (sigma = 0.042 loss^2 [1/deg]: 19 % at 4.5 deg, 38 % at 9 deg). A point mass is read high by ~0.05 %
+#: per kg (0.05 % at 1 kg, 0.22 % at 3.6 kg): second order in mu = m / ring mass (a point mass couples
+#: every harmonic, the model keeps 20), so ``_sq``. A crack's depth and width are not identifiable (only
+#: their product, :meth:`FieldCandidate.describe`) and have no entry.
 MODEL_FORM: dict[str, dict[str, float]] = {
-    "field:foundation": {"center_deg": 0.38, "depth": 0.0026, "width_deg": 0.0, "loss_deg_rel": 0.011},
-    "field:ring": {"center_deg": 0.78, "loss_deg_rel": 0.29},
-    "field:mass": {"center_deg": 0.025, "mass_kg_rel": 0.0033},
+    "field:foundation": {"center_deg_res": 0.0035, "depth": 0.0, "width_deg_res": 0.0, "loss_deg_rel": 0.0024},
+    "field:ring": {"center_deg_res": 0.021, "loss_deg_sq": 0.042},
+    "field:mass": {"center_deg_res": 0.00045, "mass_kg_sq": 0.00073},
 }
 UNCERTAINTY_METHOD = ("1 sigma = sqrt(statistical^2 + model-form^2): statistical = Gauss-Newton covariance x "
                       "chi2/dof x the residuals' correlation factor; model-form = the harmonic top-hat field's "
@@ -157,6 +176,10 @@ class FieldCandidate:
     #: for a point mass or a narrow EI loss: what separates the two kinds in this recording's band (the
     #: pair-split patterns, :func:`mew.diagnose.field_kinds.kind_evidence`)
     kind_evidence: dict = field(default_factory=dict)
+    #: the baseline's parameters fitted together with the field (stage B kept): its Gauss-Newton
+    #: covariance, and so the statistical sigma, is then profiled over them; empty when the field-only
+    #: fit (stage A) held out better and was kept
+    profiled: list = field(default_factory=list)
 
     def covariance(self) -> tuple[list[str], np.ndarray]:
         """(names, covariance) of the field's own parameters in their units ([-], [deg], [kg]): the fit's
@@ -180,15 +203,17 @@ class FieldCandidate:
         k, v = self.kind, self.res.values
         names, cov = self.covariance()
         stat = quantity_sigmas(k, v, names, cov)
-        tot = total_sigma(k.name, quantity_values(k, v), stat)
+        tot = total_sigma(k.name, quantity_values(k, v), stat, self.resolution_deg)
         centre = float(v[k.center]) % 360.0
         sc = tot.get("center_deg", float("nan"))
         out: dict = {"kind": k.name.split(":", 1)[1], "term": k.term, "center_deg": centre, "center_sigma_deg": sc,
                      "aliases_deg": [float(a) % 360.0 for a in self.aliases],
                      "profile_deg_chi2": [[float(a), float(c)] for a, c in self.profile],
                      "search_timings_s": {k: round(v, 2) for k, v in self.timings_s.items()},
-                     "sigma_statistical": stat, "sigma_model_form": model_form_sigma(k.name, quantity_values(k, v)),
-                     "uncertainty_method": UNCERTAINTY_METHOD, "resolution_deg": self.resolution_deg}
+                     "sigma_statistical": stat, "sigma_model_form": model_form_sigma(k.name, quantity_values(k, v),
+                                                                         self.resolution_deg),
+                     "uncertainty_method": UNCERTAINTY_METHOD, "resolution_deg": self.resolution_deg,
+                     "profiled_over": list(self.profiled)}
         at = [p.name for p in self.hyp.free if p.name in v and min(abs(v[p.name] - p.lo), abs(p.hi - v[p.name]))
               <= 1e-3 * (p.hi - p.lo)]
         out["at_bound"] = at
@@ -263,24 +288,52 @@ def quantity_sigmas(kind: FieldKind, values: dict, names: list[str], cov: np.nda
     return out
 
 
-def model_form_sigma(name: str, q: dict[str, float]) -> dict[str, float]:
-    """The model-form 1-sigma of each quantity (:data:`MODEL_FORM`: absolute, or relative to the value
-    for the entries ending in ``_rel``)."""
+#: the forms of a model-form entry: key suffix -> what its coefficient multiplies (q: the finding's
+#: quantities, :func:`quantity_values`; res: :func:`resolution_deg` [deg]); no suffix: absolute
+MODEL_FORM_UNITS = {
+    "_rel": lambda v, q, res: abs(v),  # relative to the value
+    "_res": lambda v, q, res: res,  # in units of the model's resolution
+    "_sq": lambda v, q, res: v * v,  # second order in the value (a point mass: mu^2, module docstring)
+    "_sqres": lambda v, q, res: v * v / res,  # relative, growing with the value per resolution cell
+    "_loss": lambda v, q, res: abs(q.get("loss_deg", float("nan"))),  # in units of the integrated loss
+}
+
+
+def model_form_unit(key: str, q: dict[str, float], resolution: float) -> tuple[str, float]:
+    """(quantity, multiplier) of a model-form entry ``key`` (:data:`MODEL_FORM_UNITS`); an undefined
+    resolution falls back to the resolution at n_max = 7."""
+    res = resolution if math.isfinite(resolution) and resolution > 0 else resolution_deg(7)
+    for suf, f in MODEL_FORM_UNITS.items():
+        base = key[: -len(suf)]
+        if key.endswith(suf) and base in q:
+            return base, float(f(q[base], q, res))
+    return key, 1.0
+
+
+def model_form_sigma(name: str, q: dict[str, float], resolution: float = float("nan"),
+                     table: dict[str, dict[str, float]] | None = None) -> dict[str, float]:
+    """The model-form 1-sigma of each quantity of finding ``name`` (``table``, default
+    :data:`MODEL_FORM`): each entry a coefficient times its form's unit (:func:`model_form_unit`:
+    ``<quantity>_rel`` times |value|, ``_res`` times the model's ``resolution`` [deg], ``_sq`` times the
+    value squared, ``_sqres`` times value^2 / resolution, ``_loss`` times the integrated loss [deg]; a
+    bare ``<quantity>`` absolute, in its unit). A loss depth x width without an entry of its own gets
+    sqrt((w s_depth)^2 + (d s_width)^2)."""
     out = {}
-    for key, val in MODEL_FORM.get(name, {}).items():
-        if key.endswith("_rel"):
-            base = key[: -len("_rel")]
-            if base in q:
-                out[base] = abs(val * q[base])
-        elif key in q:
-            out[key] = float(val)
+    for key, val in (MODEL_FORM if table is None else table).get(name, {}).items():
+        base, unit = model_form_unit(key, q, resolution)
+        if base in q and math.isfinite(unit):
+            out[base] = abs(float(val) * unit)
+    if "loss_deg" in q and "loss_deg" not in out and "depth" in out and "width_deg" in out:
+        # no entry of its own: propagated from the depth's and the width's (independent) parts
+        out["loss_deg"] = math.hypot(q["width_deg"] * out["depth"], q["depth"] * out["width_deg"])
     return out
 
 
-def total_sigma(name: str, q: dict[str, float], stat: dict[str, float]) -> dict[str, float]:
+def total_sigma(name: str, q: dict[str, float], stat: dict[str, float], resolution: float = float("nan"),
+                table: dict[str, dict[str, float]] | None = None) -> dict[str, float]:
     """sqrt(statistical^2 + model-form^2) per quantity (the two are independent: noise and the harmonic
-    top-hat model's systematic misfit of the FE truth)."""
-    mf = model_form_sigma(name, q)
+    top-hat model's systematic misfit of the FE truth; :func:`model_form_sigma`)."""
+    mf = model_form_sigma(name, q, resolution, table)
     return {k: math.hypot(stat.get(k, 0.0) if math.isfinite(stat.get(k, 0.0)) else 0.0, mf.get(k, 0.0))
             for k in set(stat) | set(mf)}
 
@@ -411,6 +464,7 @@ def search_fields(spec: ModelSpec, obs, *, max_nfev: int = 8, kinds: tuple[Field
         res, held = _fit_scored(c.res.spec, [*bfree, *ffree], obs, max_nfev)
         if held["chi2"] <= c.held["chi2"]:
             c.res, c.held = res, held
+            c.profiled = [p.name for p in bfree]
     tm = {"grid": t_grid, "stage_a": t_a - t_grid, "stage_b": time.perf_counter() - t0 - t_a}
     xr = resolution_deg(_n_max(spec, obs))
     for c in out:
@@ -423,7 +477,7 @@ def search_fields(spec: ModelSpec, obs, *, max_nfev: int = 8, kinds: tuple[Field
         if c.res.values:  # the findings' uncertainties are the totals (statistical and model-form)
             q = quantity_values(c.kind, c.res.values)
             names, cov = c.covariance()
-            tot = total_sigma(c.kind.name, q, quantity_sigmas(c.kind, c.res.values, names, cov))
+            tot = total_sigma(c.kind.name, q, quantity_sigmas(c.kind, c.res.values, names, cov), xr)
             for pname, qname in ((c.kind.center, "center_deg"), (c.kind.depth, "mass_kg" if c.kind.width is None
                                                                    else "depth"), (c.kind.width, "width_deg")):
                 if pname is not None and qname in tot:
@@ -503,5 +557,6 @@ def _sep(a: float, b: float) -> float:
     return abs((a - b + 180.0) % 360.0 - 180.0)
 
 
-__all__ = ["KINDS", "MODEL_FORM", "FieldKind", "FieldCandidate", "model_form_sigma", "quantity_sigmas",
+__all__ = ["KINDS", "MODEL_FORM", "MODEL_FORM_UNITS", "FieldKind", "FieldCandidate", "model_form_sigma",
+           "model_form_unit", "quantity_sigmas",
            "quantity_values", "resolution_deg", "search_fields", "total_sigma"]
