@@ -58,6 +58,10 @@ N_BOOT = 20000
 #: relative step of the finite-difference Jacobian (in the fit's coordinates: log or scaled)
 STEP = 1e-3
 SEED = 20261214
+#: prior std of a replicate refit's move in the fit's coordinates (log p, or p / scale): module doc
+RIDGE_PRIOR = 1.0
+#: smallest held-out chi2 drop a table candidate needs (whitened: one row's noise variance); module doc
+MIN_TABLE_DROP = 1.0
 
 
 def data_type(obs) -> str:
@@ -133,7 +137,10 @@ def _heldout_chi2(offset: np.ndarray, J: np.ndarray, E: np.ndarray, held: np.nda
     Y = offset[:, None] + E
     if J.shape[1]:
         Jf = J[fitr]
-        dx = np.linalg.lstsq(Jf, Y[fitr], rcond=None)[0]  # r = Y - J dx minimised on the fit rows
+        # r = Y - J dx minimised on the fit rows with a unit Gaussian prior on dx (ridge, RIDGE_PRIOR:
+        # module doc): a direction the fit rows do not determine does not follow the noise unbounded
+        A = Jf.T @ Jf + np.eye(J.shape[1]) / RIDGE_PRIOR ** 2
+        dx = np.linalg.solve(A, Jf.T @ Y[fitr])
         R = Y - J @ dx
     else:
         R = Y
@@ -164,6 +171,8 @@ class TableNull:
         cand_held, _ = _heldout_chi2(d, Jc, self.E, self.held)
         drops = self.null_held - cand_held
         p = (1.0 + float(np.sum(drops >= observed_drop))) / (drops.size + 1.0)
+        if not observed_drop >= MIN_TABLE_DROP:
+            p = 1.0  # below one row's noise variance: not evidence (MIN_TABLE_DROP)
         return {"p_boot": p, "null_drop_q99": float(np.quantile(drops, 0.99)),
                 "null_drop_q999": float(np.quantile(drops, 0.999))}
 
