@@ -136,7 +136,7 @@ def _fast(rec_dir: Path) -> dict[str, Any]:
     obs = load_observations(rec, band, peaks, model_frf_for=baseline_frf(rec, spec0))
     base = fit(spec0, baseline_free(spec0), obs, part="fit", max_nfev=24, starts=_grid_starts(spec0, []))
     a = adequacy(base.spec, obs, "heldout")
-    return {"verdict": ["none"], "ratio": a["chi2_per_dof"] / a["band"][1], "chi2_per_dof": a["chi2_per_dof"],
+    return {"verdict": ["none"], "ratio": a["chi2_per_dof"] / a["band"][1], "chi2_per_dof": a["chi2_per_dof"], "band_lo": a["band"][0],
             "best_bic_drop": float("nan"), "best_rel_drop": float("nan"), "runs": sorted(a["per_run"])}
 
 

@@ -81,13 +81,17 @@ LAYOUTS: dict[str, tuple[tuple[int, ...], bool, bool]] = {
     "free4_f": ((6, 9, 12, 18), True, False),
     "one12_f_zeta": ((12,), True, True),
     "one12_f": ((12,), True, False),
+    # both modes of every pair listed (a lab lists a split doublet as two rows of the same n)
+    "one12_pairs_f_zeta": ((12,), True, True),
 }
+#: layouts whose tables list two rows (the two lowest modes) per harmonic n
+PAIRS = ("one12_pairs_f_zeta",)
 #: table effects the library lacks: effect -> (generators, layouts' requirement, library terms removed)
-TABLE_EFFECTS: dict[str, tuple[tuple[str, ...], str, tuple[str, ...]]] = {
-    "hinge_loss": (("synth", "fe"), "zeta", STRUCTURAL),
-    "foundation_defect": (("fe",), "f", ()),
-    "crack": (("fe",), "f", ()),
-    "lumped_mass": (("fe",), "f", ()),
+TABLE_EFFECTS: dict[str, tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...]]] = {
+    "hinge_loss": (("synth", "fe"), ("free4_zeta", "free4_f_zeta"), STRUCTURAL),
+    "foundation_defect": (("fe",), ("free4_f_zeta", "one12_pairs_f_zeta"), ()),
+    "crack": (("fe",), ("free4_f_zeta", "one12_pairs_f_zeta"), ()),
+    "lumped_mass": (("fe",), ("free4_f_zeta", "one12_pairs_f_zeta"), ()),
 }
 #: effect sizes of the tables' effects: name -> (shift in half-power bandwidths, relative damping change);
 #: milder = mew.diagnose.synth.LEVELS["milder"]
@@ -109,7 +113,7 @@ def table_template(layout: str) -> dict:
     doc["runs"] = [{"id": f"free_{h}_hinges", "condition": {"hinges": h, "support": "free", "load_n": 0.0,
                                                              "speed_kmh": 0.0},
                     "modes": [{"n": n, "f_hz": 1.0 if has_f else None, **({"zeta": 0.01} if has_z else {})}
-                              for n in range(1, 7)]} for h in hinges]
+                              for n in range(1, 7) for _ in range(2 if layout in PAIRS else 1)]} for h in hinges]
     doc["description"] = f"simulated modal tables, layout {layout}"
     return doc
 
@@ -126,28 +130,30 @@ def _truth_params(seed: int, generator: str = "synth"):
     return base, p, rng
 
 
-def _synth_modes(spec, hinges: int) -> dict[int, tuple[float, float]]:
+def _synth_modes(spec, hinges: int) -> dict[int, list[tuple[float, float]]]:
+    """n -> [(f [Hz], zeta)] of the harmonic model's modes below 400 Hz, lowest first."""
     from mew.diagnose.evaluate import model_modes
 
     cond = {"hinges": hinges, "support": "free", "load_n": 0.0, "speed_kmh": 0.0}
-    out: dict[int, tuple[float, float]] = {}
+    out: dict[int, list[tuple[float, float]]] = {}
     for m in sorted(model_modes(spec, cond, f_max=400.0), key=lambda m: m.f_hz):
-        if m.kind != "hub" and m.n not in out:
-            out[m.n] = (float(m.f_hz), float(m.zeta))
+        if m.kind != "hub":
+            out.setdefault(m.n, []).append((float(m.f_hz), float(m.zeta)))
     return out
 
 
-def _fe_modes(params, hinges: int, effect: str | None, value: float, angle: float) -> dict[int, tuple[float, float]]:
+def _fe_modes(params, hinges: int, effect: str | None, value: float, angle: float
+              ) -> dict[int, list[tuple[float, float]]]:
+    """n -> [(f [Hz], zeta)] of the FE ring's modes below 400 Hz (n: the dominant harmonic), lowest first."""
     from mew.diagnose.fe_synth import fe_model
     from mew.fe import assemble_fe
     from mew.fe.dynamics import fe_modes
 
     p = params.with_hinges(hinges) if hinges != params.hinges else params
     fe = assemble_fe(fe_model(p, effect, value, n_elements=36, angle=angle, offset=0.0))
-    out: dict[int, tuple[float, float]] = {}
+    out: dict[int, list[tuple[float, float]]] = {}
     for m in fe_modes(fe, f_max=400.0):
-        if m.n not in out:
-            out[m.n] = (float(m.f_hz), float(m.zeta))
+        out.setdefault(m.n, []).append((float(m.f_hz), float(m.zeta)))
     return out
 
 
@@ -159,7 +165,7 @@ def _synth_loss_value(spec, target: float) -> float:
     def size(log_eta: float) -> float:
         s = replace(spec.with_physics(add=("hinge_loss",)), params=replace(spec.params, eta_hinge=math.exp(log_eta)))
         m = _synth_modes(s, 12)
-        return max(abs(m[n][1] - ref[n][1]) / ref[n][1] for n in range(1, 7) if n in m and n in ref) - target
+        return max(abs(m[n][0][1] - ref[n][0][1]) / ref[n][0][1] for n in range(1, 7) if n in m and n in ref) - target
 
     return math.exp(brentq(size, math.log(1e-5), math.log(0.5), xtol=1e-6))
 
@@ -170,6 +176,7 @@ def table_task(task: dict[str, Any]) -> dict[str, Any]:
     from mew.diagnose import engine as E
     from mew.diagnose.data import TABLE_SIGMA_F_REL, TABLE_SIGMA_ZETA_REL
     from mew.diagnose.fe_synth import calibrate_fe
+    from mew.errors import MewInputError
 
     out: dict[str, Any] = {**task}
     tmp = Path(tempfile.mkdtemp(prefix="mewdt_"))
@@ -192,14 +199,21 @@ def table_task(task: dict[str, Any]) -> dict[str, Any]:
         else:
             if eff is not None:
                 target = size_damp if eff == "hinge_loss" else size_bw
-                value = calibrate_fe(p, eff, target, n_elements=36, angle=angle, offset=0.0, angles=())
+                try:
+                    value = calibrate_fe(p, eff, target, n_elements=36, angle=angle, offset=0.0, angles=())
+                except MewInputError:  # a crack cannot shift a mode by 2 bandwidths: the largest it can (1)
+                    target = 1.0
+                    value = calibrate_fe(p, eff, target, n_elements=36, angle=angle, offset=0.0, angles=())
+                out["effect_target"] = target
             modes = {h: _fe_modes(p, h, eff, value, angle) for h in LAYOUTS[task["layout"]][0]}
         out["effect_value"] = value
         doc = copy.deepcopy(table_template(task["layout"]))
         for run in doc["runs"]:
             ms = modes[run["condition"]["hinges"]]
+            seen: dict[int, int] = {}
             for row in run["modes"]:
-                f, z = ms[row["n"]]
+                j = seen[row["n"]] = seen.get(row["n"], -1) + 1
+                f, z = ms[row["n"]][min(j, len(ms[row["n"]]) - 1)]
                 if row.get("f_hz") is not None:
                     row["f_hz"] = round(f * (1 + TABLE_SIGMA_F_REL * rng.standard_normal()), 4)
                 if row.get("zeta") is not None:
@@ -227,9 +241,8 @@ def table_tasks(n_null: int, n_eff: int, first_seed: int, sizes: tuple[str, ...]
         for gen in ("synth", "fe"):
             cases.append([{"part": "tables", "generator": gen, "layout": layout, "effect": None, "removed": [],
                            "seed": first_seed + i} for i in range(n_null)])
-        has_f, has_z = LAYOUTS[layout][1:]
-        for eff, (gens, need, removed) in TABLE_EFFECTS.items():
-            if (need == "f" and not has_f) or (need == "zeta" and not has_z):
+        for eff, (gens, layouts, removed) in TABLE_EFFECTS.items():
+            if layout not in layouts:
                 continue
             for gen in gens:
                 for size in sizes:

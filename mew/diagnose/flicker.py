@@ -100,11 +100,12 @@ def diff_var(w: np.ndarray, a: float, b: float) -> float:
     return float(max(-0.5 * float(c @ v), 0.0))
 
 
-def step_se(x: np.ndarray, pre: int, tail: int) -> float:
+def step_se(x: np.ndarray, pre: int, tail: int, ab: tuple[float, float] | None = None) -> float:
     """Null standard error of mean(x[-tail:]) - mean(x[:pre]) for one hit's record ``x`` whose noise is
-    white + flicker, fitted on those two segments (the pre-trigger and the record's end)."""
+    white + flicker, fitted on those two segments (the pre-trigger and the record's end), or ``ab`` =
+    (A, B) of that fit when the caller has it."""
     n = len(x)
-    a, b = fit_flicker([x[:pre], x[n - tail:]])
+    a, b = fit_flicker([x[:pre], x[n - tail:]]) if ab is None else ab
     w = np.zeros(n)
     w[:pre] = -1.0 / pre
     w[n - tail:] = 1.0 / tail

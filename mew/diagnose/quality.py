@@ -26,8 +26,17 @@ Time-history checks (:func:`screen_time`), per channel (the force included):
   twice the pre-trigger noise (the vertex's scatter): the signal was cut below its own peak. A smooth
   peak, quantised or not, has its vertex at its top level. This catches a single short transient
   (the largest peaks of one hit clipped, one sample each);
-* ``dc_offset``: the pre-trigger mean differs from zero by more than z sigma / sqrt(m_eff)
-  (z = the two-sided normal quantile of ``P_FALSE``); corrected (that mean subtracted from the hit);
+* ``dc_offset``: the pre-trigger mean differs from zero by more than z times its standard error
+  under white + flicker (1/f) noise (z = the two-sided normal quantile of ``P_FALSE``); corrected
+  (that mean subtracted from the hit). The standard error (:func:`offset_se`): the noise's spectrum
+  s(nu) = A + B / |nu| is fitted on the pre-trigger (and, for acceleration and force, the record's last
+  quarter, where the response has died out) as for ``step`` (:mod:`mew.diagnose.flicker`); the
+  pre-trigger mean of m samples has the variance sum_k s(nu_k) / N |D_m(nu_k)|^2 over the record's N
+  lines nu_k = k / N, D_m the mean's transfer function (a Dirichlet kernel), s at the 0 line taken
+  as at the first (1/f noise goes on below 1/N: a record cannot tell its slowest wander from an
+  offset, and the flicker part of the noise has a record mean of its own). White noise (B = 0) gives
+  A / m. The AR(1) count m (1 - rho) / (1 + rho) used before sees only the lag-1 correlation: on the FE
+  generator's half-pink noise the pre-trigger mean wanders by several of its standard errors;
 * ``step`` (acceleration and force only: a free wheel ends at rest in acceleration, not in velocity
   or displacement): the mean of the record's last quarter differs from the pre-trigger mean by more
   than z times the standard error of the difference: a level that does not come back (cable glitch);
@@ -78,7 +87,8 @@ tests/data_mutators.py named in 5 of 5 recordings, except a short clip at 0.8 of
 it cuts a single sample on one side only, nothing in the record shows it). On clean recordings of the
 FE generator (mew.diagnose.fe_synth: noise half pink, causal anti-alias filter; 8 recordings, 500 per-hit
 step tests) no ``step`` beyond z (largest 2.2; 94 of 500 with the AR(1) standard error used before);
-``dc_offset`` warnings remain there (flicker noise's pre-trigger mean is off zero; corrected).
+``dc_offset``: with the AR(1) standard error, false warnings on those recordings (flicker noise's
+pre-trigger mean is off zero); with :func:`offset_se` none (benchmarks/quality.py --generator fe).
 
 Truncation: a run with fewer hits than the other runs of the recording (a UFF cut at a dataset
 boundary after a whole hit; a cut inside one is refused by the reader) is a warning.
@@ -93,7 +103,7 @@ import numpy as np
 from scipy.stats import binom, norm
 from scipy.stats import f as f_dist
 
-from mew.diagnose.flicker import step_se
+from mew.diagnose.flicker import fit_flicker, step_se
 from mew.io.types import FrfData, TimeData
 
 #: false-alarm probability of each single test of the screen
@@ -183,6 +193,27 @@ def m_eff(x: np.ndarray) -> float:
         return float(m)
     rho = float(np.clip((d[1:] @ d[:-1]) / v, -0.99, 0.99))
     return float(np.clip(m * (1 - rho) / (1 + rho), 1.0, m))
+
+
+def offset_se(x: np.ndarray, pre: int, tail: int = 0, ab: tuple[float, float] | None = None) -> float:
+    """Null standard error of the pre-trigger mean ``mean(x[:pre])`` of one hit's record ``x`` (N
+    samples) under white + flicker noise fitted on the pre-trigger and, when ``tail`` > 0, on the
+    record's last ``tail`` samples (module doc, ``dc_offset``), or ``ab`` = (A, B) of that fit when the
+    caller has it. 0 when the pre-trigger is empty."""
+    n = len(x)
+    if pre < 1:
+        return 0.0
+    if ab is None:
+        ab = fit_flicker([x[:pre]] + ([x[n - tail:]] if tail >= 8 else []))
+    a, b = ab
+    if a <= 0 and b <= 0:
+        return 0.0
+    nu = np.fft.fftfreq(n)
+    s = a + b / np.maximum(np.abs(nu), 1.0 / n)  # the 0 line at the first line's level (module doc)
+    box = np.zeros(n)
+    box[:pre] = 1.0 / pre
+    d2 = np.abs(np.fft.fft(box)) ** 2  # |D_m(nu_k)|^2
+    return float(math.sqrt(max(float(np.sum(s * d2)) / n, 0.0)))
 
 
 def lsb(x: np.ndarray) -> float:
@@ -403,11 +434,16 @@ def screen_time(run_id: str, data: TimeData, quantities: dict[str, str], force_n
         if has_pre:
             # DC offset (corrected)
             offs = []
+            quiet_tail = qty.get(name) in ("acceleration", "force")
+            # white + flicker fit per hit on the pre-trigger (+ the quiet tail): shared with the step check
+            fits = [fit_flicker([X[k, : pre[k]]] + ([X[k, n - n // 4:]] if quiet_tail and n // 4 >= 8 else []))
+                    for k in range(n_hits)]
             for k in range(n_hits):
                 seg = X[k, : pre[k]]
-                mu, s, me = float(seg.mean()), float(seg.std()), m_eff(seg)
-                if s > 0 and abs(mu) > Z * s / math.sqrt(me):
-                    offs.append((k, mu, abs(mu) / (s / math.sqrt(me))))
+                mu = float(seg.mean())
+                se = offset_se(X[k], int(pre[k]), ab=fits[k])
+                if se > 0 and abs(mu) > Z * se:
+                    offs.append((k, mu, abs(mu) / se))
             if offs:
                 for k, mu, _z in offs:
                     X[k] -= mu
@@ -419,7 +455,9 @@ def screen_time(run_id: str, data: TimeData, quantities: dict[str, str], force_n
                 steps = []
                 for k in range(n_hits):
                     a, b = X[k, : pre[k]], X[k, n - n // 4:]
-                    se = step_se(X[k], int(pre[k]), n // 4)  # white + flicker noise (mew.diagnose.flicker)
+                    # white + flicker noise (mew.diagnose.flicker), fitted on the hit as recorded (before
+                    # the offset correction: the fit removes each segment's mean, so it is the same)
+                    se = step_se(X[k], int(pre[k]), n // 4, ab=fits[k] if n // 4 >= 8 else None)
                     d = float(b.mean() - a.mean())
                     if se > 0 and abs(d) > Z * se:
                         steps.append((k, d, abs(d) / se))

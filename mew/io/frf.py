@@ -47,6 +47,31 @@ channel noise, each channel's share divided by 1 - h_s (h_s = w_s |H_s|^2 / sum 
 in the common part, clipped at 0.9) so that it stays unbiased.
 The diagnosis whitens its residuals by it and fits the common part as a nuisance gain
 (:mod:`mew.diagnose.nuisance`).
+
+One channel (a roving-hammer run: one sensor, one hammer position). The common part cannot be
+separated from the channel noise by comparing channels, but the nuisance gain still takes it up, so
+whitening by ``noise_var`` counted the force channel's noise twice (one-sensor roving nulls sat at a
+held-out chi2/dof of 0.66-0.81 against bands of 0.75-0.89). What the pre-trigger tells: the force
+channel's ADDITIVE noise e(t) (electronic noise of the force sensor and its amplifier), stationary over
+the record, is there on its own before the hit. The hit's force error inside the force window is
+E_k = DFT(w_k e), w_k the hit's window (force window times the exponential window), so its power per
+line P_k(f) = E |DFT(w_k e)|^2 is measured by laying the hit's own window over noise-only stretches
+of the force pre-triggers (every hit's, their common level removed and the power that removal takes
+put back; half-overlapping positions): this
+holds for coloured noise too (the window sees the noise's own correlation over its few samples). A
+hammer's variation in the SHAPE of the hit (tip, angle, double hits) is not noise for H1: the force
+is measured, so a different shape is only a different F_k; what stays unseen is a force error that
+follows the pulse (a gain that varies from hit to hit), which the pre-trigger cannot show, and which
+is left in the channel noise (conservative). With R_k = N_k - H E_k, the scatter's expectation is
+sum_k (v_N,k + |H|^2 P_k) (1 - |F_k|^2 / S), so the force part of ``noise_var`` is
+|H|^2 sum_k P_k (1 - |F_k|^2 / S) times the same factor a / (2 b) (p, per line: it follows |H|^2).
+The channel part c (v_N over the force spectrum: no |H|^2 in it, smooth in frequency) is the mean of
+``noise_var`` - p over ``SHARE_LINES`` lines, weighted by 1 / (c + p)^2 (iterated: a line's scatter
+is proportional to its expectation) and at least ``SHARE_FLOOR`` of the local scatter, and
+``noise_var_channel`` = ``noise_var`` c / (c + p) per line: unbiased when c and p are, never negative
+(a per-line difference of a 2 (n - 1)-dof estimate would often be).
+Runs with two or more channels are unchanged (``ONE_CHANNEL_FORCE_NOISE`` switches the one-channel
+estimate off).
 """
 
 from __future__ import annotations
@@ -57,6 +82,14 @@ import numpy as np
 
 from mew.errors import MewInputError
 from mew.io.types import QUANTITY_ORDER, FrfData, TimeData
+
+#: one-channel runs: take the force channel's noise, measured on the pre-trigger, out of the channel
+#: noise (module doc, "One channel"); False leaves ``noise_var_channel`` None for them as before
+ONE_CHANNEL_FORCE_NOISE = True
+#: lines of the local mean of the channel part (smooth in frequency) in a one-channel run
+SHARE_LINES = 41
+#: smallest channel part kept, relative to the local mean of the whole scatter
+SHARE_FLOOR = 0.02
 
 
 @dataclass(frozen=True)
@@ -204,6 +237,37 @@ def _channel_noise(H: np.ndarray, U_k: list, sff_k: list, noise: np.ndarray) -> 
     return out / np.clip(1.0 - lev, 0.1, 1.0)
 
 
+def _one_channel_noise(H: np.ndarray, noise: np.ndarray, F: np.ndarray, F_raw: np.ndarray, W: np.ndarray,
+                       sff_k: list, sff: np.ndarray, ratio: np.ndarray, fft_len: int) -> np.ndarray | None:
+    """``noise_var_channel`` of a one-channel run: ``noise`` less its force-noise part (module doc,
+    "One channel"); None when the pre-trigger cannot measure the force noise."""
+    from scipy.ndimage import uniform_filter1d
+
+    P = force_noise_power(F_raw, W, fft_len)
+    if P is None:
+        return None
+    Fw = np.fft.rfft(F - F.mean(axis=1, keepdims=True), n=fft_len, axis=1)  # as pyFRF (mean removed)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = np.where(np.abs(Fw) > 0, P / np.abs(Fw) ** 2, 0.0)  # relative force-noise power per hit and line
+    resid_f = np.abs(H[0]) ** 2 * sum(rel[k] * sff_k[k] * (1.0 - sff_k[k] / sff) for k in range(F.shape[0]))
+    part = resid_f * ratio / 2
+    # the channel part v_N / |F|^2-like is smooth in frequency (no |H|^2 in it): its local mean over
+    # SHARE_LINES lines of noise - part; the force part follows |H|^2 and is kept per line
+    floor = SHARE_FLOOR * uniform_filter1d(noise[0], SHARE_LINES, mode="nearest")
+    chan = np.maximum(uniform_filter1d(noise[0] - part, SHARE_LINES, mode="nearest"), floor)
+    d = noise[0] - part
+    for _ in range(4):
+        # weighted by 1 / (c + p)^2: a line's scatter is proportional to its expected value, so the
+        # lines at a resonance (large p) would otherwise swamp the mean of their neighbours
+        w = (floor / np.maximum(chan + part, floor)) ** 2  # scaled: no overflow
+        with np.errstate(divide="ignore", invalid="ignore"):
+            c = uniform_filter1d(w * d, SHARE_LINES, mode="nearest") / uniform_filter1d(w, SHARE_LINES, mode="nearest")
+        chan = np.maximum(np.where(np.isfinite(c), c, 0.0), floor)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        keep = np.where(chan + part > 0, chan / (chan + part), 1.0)
+    return (noise[0] * keep)[None, :]
+
+
 def hit_noise_scales(force: np.ndarray, resp: np.ndarray, min_samples: int = 16) -> np.ndarray:
     """Relative noise variance lam_k of each hit (mean 1) from the responses' pre-trigger samples.
 
@@ -241,6 +305,38 @@ def hit_noise_scales(force: np.ndarray, resp: np.ndarray, min_samples: int = 16)
     return 1.0 + shrink * (raw - 1.0)
 
 
+def force_noise_power(force_raw: np.ndarray, windows: np.ndarray, fft_len: int) -> np.ndarray | None:
+    """Power per line P_k(f) of the force channel's additive noise after hit k's window, from the
+    pre-triggers (module doc, "One channel"). ``force_raw`` (hits, N) as recorded, ``windows`` (hits,
+    N) each hit's whole window (force window times the exponential window). Returns (hits, lines) in
+    the units of |rfft(w f, fft_len)|^2, or None when a pre-trigger is shorter than the window."""
+    n_hits, _ = force_raw.shape
+    pres, supports = [], []
+    for k in range(n_hits):
+        p = int(np.argmax(np.abs(force_raw[k])))
+        pres.append(p - 3 * _pulse_duration(force_raw[k], p) - 8)
+        nz = np.flatnonzero(windows[k] > 0)
+        if nz.size == 0:
+            return None
+        supports.append(windows[k, nz[0]:nz[-1] + 1])
+    L = max(len(w) for w in supports)
+    if min(pres) < L:
+        return None
+    pre_all = np.concatenate([force_raw[k, :pres[k]] for k in range(n_hits)])
+    level = float(np.mean(pre_all))
+    var_pre = float(np.var(pre_all))
+    segs = [force_raw[k, j:j + L] - level for k in range(n_hits) for j in range(0, pres[k] - L + 1, max(L // 2, 1))]
+    E = np.stack(segs)
+    out = np.empty((n_hits, fft_len // 2 + 1))
+    for k, w in enumerate(supports):
+        out[k] = np.mean(np.abs(np.fft.rfft(E[:, : len(w)] * w[None, :], n=fft_len, axis=1)) ** 2, axis=0)
+        # removing the level (the mean of M pre-trigger samples) takes sigma^2 |W(f)|^2 / M out of
+        # E |DFT(w (e - level))|^2 for white noise: put it back (16 % at 0 Hz for 17-sample windows
+        # and M = 99; to first order for coloured noise)
+        out[k] += var_pre * np.abs(np.fft.rfft(w, n=fft_len)) ** 2 / pre_all.size
+    return out
+
+
 def estimate_frf(data: TimeData, window: ImpactWindow | None = ImpactWindow(), n_freq: int | None = None,
                  f_max: float | None = None) -> FrfData:
     """H1 FRFs [response unit per N] of every sensor from impact time histories, averaged over hits.
@@ -261,6 +357,8 @@ def estimate_frf(data: TimeData, window: ImpactWindow | None = ImpactWindow(), n
     if F.shape != (n_hits, N):
         raise MewInputError(f"force has shape {F.shape}, responses ({n_hits}, {N})", where="time data")
     lam = hit_noise_scales(F, X)
+    F_raw = F.copy()
+    W = np.ones_like(F)  # each hit's whole window on the force
     tau = None
     if window is not None:
         tau = window.exp_tau_s
@@ -269,11 +367,14 @@ def estimate_frf(data: TimeData, window: ImpactWindow | None = ImpactWindow(), n
         for k in range(n_hits):
             p = int(np.argmax(np.abs(F[k])))
             if window.use_force_window:
-                F[k] *= force_window(F[k], data.fs, window.force_width_s, window.force_taper_s)
+                fw = force_window(F[k], data.fs, window.force_width_s, window.force_taper_s)
+                F[k] *= fw
+                W[k] *= fw
             if tau is not None:
                 w = exponential_window(N, data.fs, tau, p / data.fs)
                 F[k] *= w
                 X[k] *= w
+                W[k] *= w
     fft_len = N if n_freq is None else 2 * int(n_freq)
     if fft_len < 4:
         raise MewInputError(f"{n_freq!r} is too small", where="n_freq")
@@ -311,6 +412,8 @@ def estimate_frf(data: TimeData, window: ImpactWindow | None = ImpactWindow(), n
         noise = np.clip(resid, 0.0, None) * ratio / 2
         if n_s > 1:
             noise_ch = _channel_noise(H, U_k, sff_k, noise) * ratio / 2
+        elif ONE_CHANNEL_FORCE_NOISE and window is not None and window.use_force_window:
+            noise_ch = _one_channel_noise(H, noise, F, F_raw, W, sff_k, sff, ratio, fft_len)
     with np.errstate(divide="ignore", invalid="ignore"):
         g2 = np.clip(coh, 1e-300, 1.0)
         noise_coh = (1 - g2) / (2 * n_hits * g2) * np.abs(H) ** 2
