@@ -17,8 +17,17 @@ the fits to the measured table: with whitened residual Jacobians J_b (null model
 (d = 0 for the null model itself), so B = 20000 replicates are matrix products of a few
 milliseconds (a nonlinear refit per replicate would take minutes per diagnosis). The parameter bounds
 are ignored (a loss factor may go negative in a replicate): more freedom than the real fit, so the
-null drops are if anything larger and the test conservative. Accepted: the measured held-out chi2
-drop exceeds the replicate drops with bootstrap p < alpha / (number of candidates) (Bonferroni).
+null drops are if anything larger and the test conservative. The replicate refit has a unit Gaussian
+prior on its move in the fit's coordinates (ridge, ``RIDGE_PRIOR``: within a factor e of the fit to
+the measured table): without it a direction the fit rows barely determine (a loss factor on a
+frequency-only table, a finite-difference column of ~1e-10) followed the replicate noise without
+bound, the null's held-out quantile reached ~1e10 and no table of one hinge count could be flagged;
+the bounded nonlinear fit does not move that way, and a well-determined direction (singular value
+>> 1) is left as it was. Accepted: the measured held-out chi2 drop exceeds the replicate drops with
+bootstrap p < alpha / (number of candidates) (Bonferroni) and is at least ``MIN_TABLE_DROP`` (1: one
+row's noise variance; the linearised null of a term with no effect has drops of ~0 while nonlinear
+fits differ by more than that through optimiser tolerance: three loss factors were accepted on a
+frequency-only null table on drops of 0.008).
 
 Adequacy of tables: the held-out chi2 of the final model against the (1 - alpha) quantile of the
 same linearised null (the held-out rows carry the refit's parameter error: their chi2 has mean
