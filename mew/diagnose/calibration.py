@@ -33,7 +33,14 @@ Adequacy of tables: the held-out chi2 of the final model against the (1 - alpha)
 same linearised null (the held-out rows carry the refit's parameter error: their chi2 has mean
 n_h + tr(J_h (J_f^T J_f)^-1 J_h^T), above the n_h of a plain chi2 band).
 
-Measured (reduced runs under a machine load of 10-19 on 2 cores, so few seeds; benchmarks/diagnose_calib.py):
+Measured on both generators (``benchmarks/dtypes.py --part tables``, full engine, machine shared): 144
+null tables (72 harmonic-model, 72 FE-ring, 12 per layout in six layouts: 4 hinge counts or one, f
+and/or zeta, one row per harmonic or both modes of each pair): adequacy flag 1 of 144 (one-sided 95 %
+bound 3.3 %), a term accepted 7 of 144 (4.9 %, bound 8.9 %); effects the library lacks flagged in 13
+of 18 tables listing both modes of each pair and 4 of 42 with one row per harmonic (a local defect
+is refitted away by the baseline's stiffnesses there; a hinge loss is not seen either).
+Before the ridge prior and the drop floor (reduced runs under a machine load of 10-19 on 2 cores, so
+few seeds; benchmarks/diagnose_calib.py):
 null tables in the paper's free layout (4 runs x 6 damping ratios), full engine: 0 false alarms
 and 0 adequacy flags in 42 (seeds 3000-3041; Clopper-Pearson 95 % upper bound 6.9 %); the p-value of a ring_loss
 candidate refitted nonlinearly on 28 null tables of 2 runs (f and zeta, n = 1..6): 6 below 0.25,
@@ -104,13 +111,16 @@ class FrfRule:
 #: 26/26 (87-100 %). Before, the fe nulls sat at a median 4.3 times the band edge and an allowance
 #: of 6 (from 2 seeds) hid missing effects below that. Acceptance floors unchanged (BIC drop 40,
 #: held-out drop 5 %): the best candidate's BIC drop on 16 engine nulls at most 9.4 (fe), -2.6
-#: (synth), no false alarm (0/16, 95 % interval 0-21 %).
+#: (synth), no false alarm (0/16, 95 % interval 0-21 %). FRF files ("frf"): the allowance is the one the
+#: FE generator's FRF-file nulls set (1.09; benchmarks/dtypes.py --part frf), the generator the rules
+#: were not built from; the synth nulls' allowance (1) leaves 6 of 60 FE nulls flagged (10 %).
 FRF_RULES: dict[str, FrfRule] = {
     "time_history": FrfRule(40.0, 0.05, 1.0, "floors: no null of either generator near them; adequacy: the plain "
                             "99 % band, <= 5 % of the nulls of each generator above it (benchmarks/adequacy.py)"),
-    "frf": FrfRule(40.0, 0.05, 1.0, "as time_history; adequacy measured on synth nulls written as FRF files "
-                   "(benchmarks/adequacy.py, synth-frf, with the channel gains then on; FRF files no longer "
-                   "get them: mew.diagnose.nuisance.channel_gain_prior)"),
+    "frf": FrfRule(40.0, 0.05, 1.09, "floors as time_history; adequacy allowance 1.09 set by the FE generator's "
+                   "nulls exported as analyser FRF files (H1 + coherence; 60 nulls: 6 above the plain band, its "
+                   "1 % sensor gain errors are not profiled on FRF files), checked on 60 synth ones (0 flagged) "
+                   "and 5 effects the library lacks (5 flagged): benchmarks/dtypes.py --part frf"),
 }
 
 
