@@ -314,8 +314,8 @@ def frf_task(task: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def frf_tasks(n_null: int, n_eff: int, first_seed: int) -> list[dict]:
-    cases = [[{"part": "frf", "generator": g, "effect": None, "removed": [], "mode": "fast", "seed": first_seed + i}
+def frf_tasks(n_null: int, n_eff: int, first_seed: int, null_mode: str = "fast") -> list[dict]:
+    cases = [[{"part": "frf", "generator": g, "effect": None, "removed": [], "mode": null_mode, "seed": first_seed + i}
               for i in range(n_null)] for g in ("synth", "fe")]
     cases += [[{"part": "frf", "generator": g, "effect": e, "removed": list(rm), "mode": "engine",
                 "seed": first_seed + 500 + i} for i in range(n_eff)] for g, e, rm in FRF_EFFECTS]
@@ -400,6 +400,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--first-seed", type=int, default=9000)
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--sizes", default="milder", help="table effect sizes (comma list of SIZES' names)")
+    ap.add_argument("--null-mode", choices=("fast", "engine"), default="fast",
+                    help="FRF-file nulls: the recalibrated baseline only (fast) or the full engine")
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--summarise", type=Path, nargs="*", default=None)
     args = ap.parse_args(argv)
@@ -412,7 +414,7 @@ def main(argv: list[str] | None = None) -> int:
             results += d["results"] if isinstance(d, dict) else d
     else:
         tasks = (table_tasks(args.seeds, args.effect_seeds, args.first_seed, tuple(args.sizes.split(",")))
-                 if args.part == "tables" else frf_tasks(args.seeds, args.effect_seeds, args.first_seed))
+                 if args.part == "tables" else frf_tasks(args.seeds, args.effect_seeds, args.first_seed, args.null_mode))
         fn = table_task if args.part == "tables" else frf_task
         with ProcessPoolExecutor(max_workers=args.workers) as pool:
             futs = [pool.submit(fn, t) for t in tasks]
