@@ -301,8 +301,12 @@ def frf_task(task: dict[str, Any]) -> dict[str, Any]:
             d = E.diagnose(rec.parent, plots=False)
             v = d["verdict"]
             out["verdict"], out["unexplained_engine"] = v["physics"], bool(v["unexplained"])
-            out["ratio"] = float(v["heldout_chi2_per_dof"] / v["noise_band_99"][1])
+            from mew.diagnose.calibration import FRF_RULES
+
             out["data_type"] = v["adequacy"].get("data_type")
+            scale = FRF_RULES.get(out["data_type"], FRF_RULES["frf"]).adequacy_scale
+            # the plain band's edge (the verdict's band includes the data type's allowance)
+            out["ratio"] = float(v["heldout_chi2_per_dof"] / (v["noise_band_99"][1] / scale))
         out["engine_s"] = time.perf_counter() - t0
         out["unexplained"] = bool(out["ratio"] > 1.0)
     except Exception as exc:  # noqa: BLE001 - recorded per task
