@@ -121,7 +121,7 @@ FRF_RULES: dict[str, FrfRule] = {
     "frf": FrfRule(40.0, 0.05, 1.09, "floors as time_history; adequacy allowance 1.09 set by the FE generator's "
                    "nulls exported as analyser FRF files (H1 + coherence; 60 nulls: 6 above the plain band, its "
                    "1 % sensor gain errors are not profiled on FRF files), checked on 60 synth ones (0 flagged) "
-                   "and 5 effects the library lacks (5 flagged): benchmarks/dtypes.py --part frf"),
+                   "and 25 effects the library lacks (25 flagged): benchmarks/dtypes.py --part frf"),
 }
 
 
