@@ -36,8 +36,9 @@ n_h + tr(J_h (J_f^T J_f)^-1 J_h^T), above the n_h of a plain chi2 band).
 Measured on both generators (``benchmarks/dtypes.py --part tables``, full engine, machine shared): 168
 null tables (84 harmonic-model, 84 FE-ring, 14 per layout in six layouts: 4 hinge counts or one, f
 and/or zeta, one row per harmonic or both modes of each pair): adequacy flag 3 of 168 (one-sided 95 %
-bound 4.6 %), a term accepted 11 of 168 (6.5 %, bound 10.6 %: hub_mass 5 and discrete_hinges 4, whose
-multi-start or bounded nonlinear fits the linearised null does not follow); effects the library lacks flagged in 13
+bound 4.6 %), a term accepted 11 of 168 (6.5 %, bound 10.6 %: hub_mass 5 and discrete_hinges 4, likely
+because their multi-start or bounded nonlinear fits are not what the linearised null follows; not
+checked); effects the library lacks flagged in 13
 of 18 tables listing both modes of each pair and 4 of 42 with one row per harmonic (a local defect
 is refitted away by the baseline's stiffnesses there; a hinge loss is not seen either).
 Before the ridge prior and the drop floor (reduced runs under a machine load of 10-19 on 2 cores, so
