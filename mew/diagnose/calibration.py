@@ -17,14 +17,32 @@ the fits to the measured table: with whitened residual Jacobians J_b (null model
 (d = 0 for the null model itself), so B = 20000 replicates are matrix products of a few
 milliseconds (a nonlinear refit per replicate would take minutes per diagnosis). The parameter bounds
 are ignored (a loss factor may go negative in a replicate): more freedom than the real fit, so the
-null drops are if anything larger and the test conservative. Accepted: the measured held-out chi2
-drop exceeds the replicate drops with bootstrap p < alpha / (number of candidates) (Bonferroni).
+null drops are if anything larger and the test conservative. The replicate refit has a unit Gaussian
+prior on its move in the fit's coordinates (ridge, ``RIDGE_PRIOR``: within a factor e of the fit to
+the measured table): without it a direction the fit rows barely determine (a loss factor on a
+frequency-only table, a finite-difference column of ~1e-10) followed the replicate noise without
+bound, the null's held-out quantile reached ~1e10 and no table of one hinge count could be flagged;
+the bounded nonlinear fit does not move that way, and a well-determined direction (singular value
+>> 1) is left as it was. Accepted: the measured held-out chi2 drop exceeds the replicate drops with
+bootstrap p < alpha / (number of candidates) (Bonferroni) and is at least ``MIN_TABLE_DROP`` (1: one
+row's noise variance; the linearised null of a term with no effect has drops of ~0 while nonlinear
+fits differ by more than that through optimiser tolerance: three loss factors were accepted on a
+frequency-only null table on drops of 0.008).
 
 Adequacy of tables: the held-out chi2 of the final model against the (1 - alpha) quantile of the
 same linearised null (the held-out rows carry the refit's parameter error: their chi2 has mean
 n_h + tr(J_h (J_f^T J_f)^-1 J_h^T), above the n_h of a plain chi2 band).
 
-Measured (reduced runs under a machine load of 10-19 on 2 cores, so few seeds; benchmarks/diagnose_calib.py):
+Measured on both generators (``benchmarks/dtypes.py --part tables``, full engine, machine shared): 168
+null tables (84 harmonic-model, 84 FE-ring, 14 per layout in six layouts: 4 hinge counts or one, f
+and/or zeta, one row per harmonic or both modes of each pair): adequacy flag 3 of 168 (one-sided 95 %
+bound 4.6 %), a term accepted 11 of 168 (6.5 %, bound 10.6 %: hub_mass 5 and discrete_hinges 4, likely
+because their multi-start or bounded nonlinear fits are not what the linearised null follows; not
+checked); effects the library lacks flagged in 13
+of 18 tables listing both modes of each pair and 4 of 42 with one row per harmonic (a local defect
+is refitted away by the baseline's stiffnesses there; a hinge loss is not seen either).
+Before the ridge prior and the drop floor (reduced runs under a machine load of 10-19 on 2 cores, so
+few seeds; benchmarks/diagnose_calib.py):
 null tables in the paper's free layout (4 runs x 6 damping ratios), full engine: 0 false alarms
 and 0 adequacy flags in 42 (seeds 3000-3041; Clopper-Pearson 95 % upper bound 6.9 %); the p-value of a ring_loss
 candidate refitted nonlinearly on 28 null tables of 2 runs (f and zeta, n = 1..6): 6 below 0.25,
@@ -58,6 +76,10 @@ N_BOOT = 20000
 #: relative step of the finite-difference Jacobian (in the fit's coordinates: log or scaled)
 STEP = 1e-3
 SEED = 20261214
+#: prior std of a replicate refit's move in the fit's coordinates (log p, or p / scale): module doc
+RIDGE_PRIOR = 1.0
+#: smallest held-out chi2 drop a table candidate needs (whitened: one row's noise variance); module doc
+MIN_TABLE_DROP = 1.0
 
 
 def data_type(obs) -> str:
@@ -91,13 +113,16 @@ class FrfRule:
 #: 26/26 (87-100 %). Before, the fe nulls sat at a median 4.3 times the band edge and an allowance
 #: of 6 (from 2 seeds) hid missing effects below that. Acceptance floors unchanged (BIC drop 40,
 #: held-out drop 5 %): the best candidate's BIC drop on 16 engine nulls at most 9.4 (fe), -2.6
-#: (synth), no false alarm (0/16, 95 % interval 0-21 %).
+#: (synth), no false alarm (0/16, 95 % interval 0-21 %). FRF files ("frf"): the allowance is the one the
+#: FE generator's FRF-file nulls set (1.09; benchmarks/dtypes.py --part frf), the generator the rules
+#: were not built from; the synth nulls' allowance (1) leaves 6 of 60 FE nulls flagged (10 %).
 FRF_RULES: dict[str, FrfRule] = {
     "time_history": FrfRule(40.0, 0.05, 1.0, "floors: no null of either generator near them; adequacy: the plain "
                             "99 % band, <= 5 % of the nulls of each generator above it (benchmarks/adequacy.py)"),
-    "frf": FrfRule(40.0, 0.05, 1.0, "as time_history; adequacy measured on synth nulls written as FRF files "
-                   "(benchmarks/adequacy.py, synth-frf, with the channel gains then on; FRF files no longer "
-                   "get them: mew.diagnose.nuisance.channel_gain_prior)"),
+    "frf": FrfRule(40.0, 0.05, 1.09, "floors as time_history; adequacy allowance 1.09 set by the FE generator's "
+                   "nulls exported as analyser FRF files (H1 + coherence; 60 nulls: 6 above the plain band, its "
+                   "1 % sensor gain errors are not profiled on FRF files), checked on 60 synth ones (0 flagged) "
+                   "and 25 effects the library lacks (25 flagged): benchmarks/dtypes.py --part frf"),
 }
 
 
@@ -133,7 +158,10 @@ def _heldout_chi2(offset: np.ndarray, J: np.ndarray, E: np.ndarray, held: np.nda
     Y = offset[:, None] + E
     if J.shape[1]:
         Jf = J[fitr]
-        dx = np.linalg.lstsq(Jf, Y[fitr], rcond=None)[0]  # r = Y - J dx minimised on the fit rows
+        # r = Y - J dx minimised on the fit rows with a unit Gaussian prior on dx (ridge, RIDGE_PRIOR:
+        # module doc): a direction the fit rows do not determine does not follow the noise unbounded
+        A = Jf.T @ Jf + np.eye(J.shape[1]) / RIDGE_PRIOR ** 2
+        dx = np.linalg.solve(A, Jf.T @ Y[fitr])
         R = Y - J @ dx
     else:
         R = Y
@@ -164,6 +192,8 @@ class TableNull:
         cand_held, _ = _heldout_chi2(d, Jc, self.E, self.held)
         drops = self.null_held - cand_held
         p = (1.0 + float(np.sum(drops >= observed_drop))) / (drops.size + 1.0)
+        if not observed_drop >= MIN_TABLE_DROP:
+            p = 1.0  # below one row's noise variance: not evidence (MIN_TABLE_DROP)
         return {"p_boot": p, "null_drop_q99": float(np.quantile(drops, 0.99)),
                 "null_drop_q999": float(np.quantile(drops, 0.999))}
 
