@@ -35,6 +35,7 @@ from dataclasses import replace
 import numpy as np
 
 from mew.diagnose.channels import Channel
+from mew.diagnose.slack_march import Marcher, fine_forces
 from mew.linear import first_order_matrix
 from mew.system import System
 from mew.terms.base import gauss_points
@@ -222,8 +223,6 @@ def clipped_forces(system: System, hits: HitForces, exc_angle: float, exc_dir: s
     after the peak: the hit is linear) or ``SLACK_MARCH_MAX_S``; a response 1000 x its peak up to
     1 ms after the force peak is a runaway
     (MewPhysicsError). ``frf_fn`` is unused (kept for the callers' uniform signature)."""
-    from mew.errors import MewPhysicsError
-
     ctx = system.context()
     ang, wts, _ = clasp_points(system)
     kr = hinge_constants(ctx)[0]
@@ -240,39 +239,23 @@ def clipped_forces(system: System, hits: HitForces, exc_angle: float, exc_dir: s
     erow = (ew if exc_dir == "radial" else ev)[0]
     Bp = Vinv[:, nq:] @ (Minv @ pw.T)                           # (2n, points): modal input per point force
     bF = Vinv[:, nq:] @ (Minv @ erow)                           # (2n,): the hammer's
-    Cp = pw @ V[:nq]                                            # (points, 2n): modal output
-    E = np.exp(lam * dt)
-    Gam = np.where(np.abs(lam * dt) > 1e-12, (E - 1.0) / np.where(lam == 0, 1.0, lam), dt)
+    # marched with the taut stretches in blocks (mew.diagnose.slack_march: same recursion, ~5x faster)
+    marcher = Marcher(lam, V[:nq], pw, Bp, bF, wts, t0, kr, dt)
     quiet = int(round(SLACK_QUIET_S / dt))
     c = np.zeros((n_hits, ang.size, nf))
-    band = hits.grid <= 0.45 * hits.fs
+    fine = fine_forces(hits, up)  # band-limited force on the fine grid (cached per record)
+    spans = []
     for k in range(n_hits):
-        spec = np.where(band, hits.spectrum[k], 0.0)
-        Fu = up * np.fft.irfft(spec, n=up * hits.n_fft)[:nf]   # band-limited force on the fine grid
+        Fu = fine[k]
         ipk = int(np.argmax(np.abs(Fu)))
         start = max(0, ipk - SLACK_LEAD_SAMPLES * up)
         stop = min(nf, start + int(round(SLACK_MARCH_MAX_S / dt)))
-        y = np.zeros(lam.size, dtype=complex)
-        last = ipk
-        scale = 0.0
-        for i in range(start, stop):
-            x = np.real(Cp @ y)
-            if i <= ipk + int(1e-3 / dt):
-                scale = max(scale, float(np.max(np.abs(x))))
-            elif not np.all(np.abs(x) < 1e3 * scale):
-                raise MewPhysicsError("slack hinges: the hit response runs away (too many hinges slack at once)")
-            ci = wts * np.minimum(0.0, t0 + kr * x)
-            slack = ci.any()
-            if slack:
-                last = i
-                c[k, :, i] = ci
-                y = E * y + Gam * (bF * Fu[i] + Bp @ ci)
-            else:
-                if i - last > quiet:
-                    break
-                y = E * y + Gam * (bF * Fu[i])
-    active = np.any(c < 0, axis=(0, 2))
-    return ang[active], c[:, active, :], dt
+        spans.append(marcher.march(Fu, start, stop, ipk, quiet, int(1e-3 / dt), c[k]))
+    lo, hi = min(a for a, b in spans if b > a) if any(b > a for a, b in spans) else 0, max(b for _, b in spans)
+    active = np.any(c[:, :, lo:hi] < 0, axis=(0, 2))  # only the slack steps were written
+    out = np.zeros((n_hits, int(active.sum()), nf))
+    out[:, :, lo:hi] = c[:, active, lo:hi]
+    return ang[active], out, dt
 
 
 def clipped_correction(system: System, obs, freq: np.ndarray, frf_fn) -> np.ndarray | None:

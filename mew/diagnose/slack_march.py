@@ -1,0 +1,176 @@
+"""The marching of one hit's tension-only clasp forces (:func:`mew.diagnose.slack.clipped_forces`),
+taut stretches in blocks.
+
+The recursion (per fine step i, complex modal state y, lam the first-order eigenvalues):
+x_i = Re(C_p y_i) the clasp points' radial elongations, c_i = w min(0, T0 + kappa_r x_i) the force the
+slack points do not carry, y_(i+1) = E y_i + Gam (b_F F_i + B_p c_i), E = exp(lam dt),
+Gam = (E - 1) / lam. It is explicit, so it has to be stepped where some point is slack. Where every
+point is taut (c_i = 0, most of the steps: the whole window of a hit that slackens nothing, the ring-
+down after a slack spell) it is a linear recurrence with a known input, and B steps of it are
+y_(i+b) = E^b y_i + sum_(j<b) E^(b-1-j) g F_(i+j) (g = Gam b_F): the elongations of a whole block
+follow from one product through the dofs, x = P_w Re(V_q (E^b y_i)) + (h * F)(b - 1) with the
+dofs' discrete impulse response h_k = Re(V_q E^k g) (a causal convolution, by FFT). The block ends at
+its first slack step (then stepped one by one as before) or at the quiet limit.
+
+The same arithmetic in exact arithmetic as the step-by-step loop (:func:`march_hit_stepwise`, kept as
+the reference of tests/test_slack_march.py); in floating point the elongations differ by round-off
+(~1e-15 of their range) through the other order of the sums. Written here because no library steps a
+piecewise-linear (clipped) modal recursion; the per-step loop was ~70 % of a diagnosis (profiled:
+a null recording's slack candidate marches ~1100 taut fine steps per hit and evaluation).
+"""
+
+from __future__ import annotations
+
+import weakref
+
+import numpy as np
+from scipy.signal import fftconvolve
+
+from mew.errors import MewPhysicsError
+
+#: block lengths [fine steps] of the taut marching: the first after a slack spell, the largest
+BLOCK_MIN = 32
+BLOCK_MAX = 1024
+
+_RUNAWAY = "slack hinges: the hit response runs away (too many hinges slack at once)"
+
+
+_FINE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def fine_forces(hits, up: int) -> np.ndarray:
+    """Every hit's force [N] band-limited to 0.45 fs and interpolated onto the grid ``up`` times finer
+    (hits, up x samples), as :func:`mew.diagnose.slack.clipped_forces` marches it; cached per
+    HitForces object (it depends on the record only, and every evaluation of a fit marches it)."""
+    per = _FINE.setdefault(hits, {})
+    F = per.get(up)
+    if F is None:
+        nf = up * hits.force.shape[1]
+        spec = np.where((hits.grid <= 0.45 * hits.fs)[None, :], hits.spectrum, 0.0)
+        F = per[up] = up * np.fft.irfft(spec, n=up * hits.n_fft, axis=1)[:, :nf]
+    return F
+
+
+class Marcher:
+    """The hit-independent tables of one system's marching: ``lam`` (2n,) first-order eigenvalues
+    [1/s], ``Vq`` (nq, 2n) their displacement rows, ``pw`` (points, nq) the clasp points' radial rows,
+    ``Bp`` (2n, points) and ``bF`` (2n,) the modal inputs of a unit point force and of the hammer,
+    ``wts`` (points,) the clasp weights, ``t0`` [N] the pre-tension, ``kr`` [N/m] the hinge stiffness,
+    ``dt`` [s] the fine step."""
+
+    def __init__(self, lam, Vq, pw, Bp, bF, wts, t0: float, kr: float, dt: float, block_max: int = BLOCK_MAX) -> None:
+        self.E = np.exp(lam * dt)
+        self.Gam = np.where(np.abs(lam * dt) > 1e-12, (self.E - 1.0) / np.where(lam == 0, 1.0, lam), dt)
+        self.Cp = pw @ Vq
+        self.Vq, self.pw, self.Bp, self.bF, self.wts = Vq, pw, Bp, bF, wts
+        self.t0, self.kr = float(t0), float(kr)
+        self.g = self.Gam * bF
+        self.block_max = int(block_max)
+        self.P = np.exp(np.outer(lam * dt, np.arange(self.block_max + 1)))  # E^b, b = 0..block_max
+        self.h = (Vq @ (self.P[:, :self.block_max] * self.g[:, None])).real  # (nq, block_max): h_k
+
+    def _block(self, y: np.ndarray, F: np.ndarray) -> np.ndarray:
+        """Elongations (points, len(F)) of the taut steps from state ``y`` under the forces ``F``."""
+        n = F.size
+        q = (self.Vq @ (self.P[:, :n] * y[:, None])).real
+        if n > 1:
+            q[:, 1:] += fftconvolve(self.h[:, :n - 1], F[None, :n - 1], axes=1)[:, :n - 1]
+        return self.pw @ q
+
+    def _advance(self, y: np.ndarray, F: np.ndarray) -> np.ndarray:
+        """The state after len(F) taut steps from ``y``."""
+        e = F.size
+        return self.P[:, e] * y + (self.P[:, e - 1::-1] * self.g[:, None]) @ F if e else y
+
+    def march(self, Fu: np.ndarray, start: int, stop: int, ipk: int, quiet: int, m1: int,
+              out: np.ndarray) -> tuple[int, int]:
+        """March one hit from ``start`` to ``stop`` (fine steps) under the fine-grid force ``Fu`` [N]:
+        the clipped forces of the slack steps into ``out`` (points, fine steps); stops once no point
+        has been slack for ``quiet`` steps after the last slack step (or ``ipk``, the force peak); the
+        largest |x| up to ``ipk + m1`` sets the runaway scale, a later |x| of 1000 x it raises
+        MewPhysicsError (as :func:`march_hit_stepwise`). Returns the range [first, last + 1) of the
+        slack steps ((0, 0): none)."""
+        E, Gam, bF, Bp, Cp, wts, t0, kr = self.E, self.Gam, self.bF, self.Bp, self.Cp, self.wts, self.t0, self.kr
+        y = np.zeros(E.size, dtype=complex)
+        last, scale, first = ipk, 0.0, -1
+        i, B, stepping = start, self.block_max, False
+        while i < stop:
+            if stepping:  # one step as the reference loop
+                x = np.real(Cp @ y)
+                if i <= ipk + m1:
+                    scale = max(scale, float(np.max(np.abs(x))))
+                elif not np.all(np.abs(x) < 1e3 * scale):
+                    raise MewPhysicsError(_RUNAWAY)
+                ci = wts * np.minimum(0.0, t0 + kr * x)
+                if ci.any():
+                    last = i
+                    first = i if first < 0 else first
+                    out[:, i] = ci
+                    y = E * y + Gam * (bF * Fu[i] + Bp @ ci)
+                else:
+                    if i - last > quiet:
+                        break
+                    y = E * y + Gam * (bF * Fu[i])
+                    stepping = False
+                i += 1
+                continue
+            n = min(B, stop - i, self.block_max, max(last + quiet + 2 - i, 1))  # no step past the quiet limit
+            x = self._block(y, Fu[i:i + n])
+            xmin, xmax = x.min(axis=0), x.max(axis=0)
+            # some point slack at a step: t0 + kr x < 0 at the smallest x (rounding is monotone; kr > 0)
+            slack = np.flatnonzero(t0 + kr * xmin < 0.0) if kr > 0 else \
+                np.flatnonzero(np.any(wts[:, None] * np.minimum(0.0, t0 + kr * x) != 0.0, axis=0))
+            b_s = int(slack[0]) if slack.size else n  # first slack step of the block (n: none)
+            b_q = max(last + quiet + 1 - i, 0)  # the quiet limit: the loop ends at this taut step
+            end = min(b_s, n)
+            quit_here = b_q < end
+            checked = b_q + 1 if quit_here else end  # steps whose elongations the loop looks at
+            if checked:
+                ax = np.maximum(xmax[:checked], -xmin[:checked])  # max |x| per step
+                steps = i + np.arange(checked)
+                early = steps <= ipk + m1
+                if np.any(early):
+                    scale = max(scale, float(np.max(ax[early])))
+                if not np.all(ax[~early] < 1e3 * scale):
+                    raise MewPhysicsError(_RUNAWAY)
+            if quit_here:
+                break
+            if end == 0:  # slack at once: step it
+                stepping = True
+                continue
+            y = self._advance(y, Fu[i:i + end])
+            i += end
+            if b_s < n:
+                stepping, B = True, BLOCK_MIN
+            else:
+                B = min(2 * B, self.block_max)
+        return (first, last + 1) if first >= 0 else (0, 0)
+
+
+def march_hit_stepwise(m: Marcher, Fu: np.ndarray, start: int, stop: int, ipk: int, quiet: int, m1: int,
+                       out: np.ndarray) -> tuple[int, int]:
+    """The step-by-step loop :meth:`Marcher.march` replaces (the reference of its test); returns
+    the same span."""
+    E, Gam, bF, Bp, Cp, wts, t0, kr = m.E, m.Gam, m.bF, m.Bp, m.Cp, m.wts, m.t0, m.kr
+    y = np.zeros(E.size, dtype=complex)
+    last, scale, first = ipk, 0.0, -1
+    for i in range(start, stop):
+        x = np.real(Cp @ y)
+        if i <= ipk + m1:
+            scale = max(scale, float(np.max(np.abs(x))))
+        elif not np.all(np.abs(x) < 1e3 * scale):
+            raise MewPhysicsError(_RUNAWAY)
+        ci = wts * np.minimum(0.0, t0 + kr * x)
+        if ci.any():
+            last = i
+            first = i if first < 0 else first
+            out[:, i] = ci
+            y = E * y + Gam * (bF * Fu[i] + Bp @ ci)
+        else:
+            if i - last > quiet:
+                break
+            y = E * y + Gam * (bF * Fu[i])
+    return (first, last + 1) if first >= 0 else (0, 0)
+
+
+__all__ = ["BLOCK_MAX", "BLOCK_MIN", "Marcher", "fine_forces", "march_hit_stepwise"]

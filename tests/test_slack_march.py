@@ -1,0 +1,66 @@
+"""The block marching of the tension-only clasp forces (mew.diagnose.slack_march) is the step-by-step
+recursion it replaced: the same slack steps and points, forces equal to round-off.
+
+Tolerance 1e-10 of the largest clipped force: the two routes sum the same terms in another order
+(a block's elongations through the dofs and an FFT convolution against a per-step modal product), so
+they agree to a few 1e-14 (measured up to 1e-13 on a diagnosis's systems); a wrong block boundary,
+a lost input term or a step off by one changes the force by its own size (1e-3 and more). Cases: a
+hit that slackens nothing (the fast path of a null's candidate), one that slackens the hinges near
+the hammer for a few ms, and a runaway (the same error from both)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from mew.diagnose import slack as L
+from mew.diagnose import slack_march as SM
+from mew.diagnose import synth as S
+from mew.diagnose.evaluate import system_frf
+from mew.errors import MewPhysicsError
+
+
+def _case(share: float, amp: float = -3000.0):
+    p = S._effect_params(S.baseline_params(12), "slack_hinges", 1.0, (), 0.0)
+    system = S.truth_system(p, "slack_hinges", harmonics=8)
+    fs, n, tau, t0 = 2048.0, 768, 1.2e-3, 0.02
+    t = np.arange(n) / fs
+    force = np.where((t >= t0) & (t <= t0 + tau), amp * np.sin(np.pi * (t - t0) / tau), 0.0)
+    hits = L.HitForces(np.stack([force, 0.5 * np.roll(force, 100)]), fs)
+    a = L.peak_deflections(system, hits, 0.0, "radial", system_frf)[0]
+    kr = L.hinge_constants(system.context())[0]
+    return S.truth_system(replace(p, hinge_pretension=share * kr * a.max()), "slack_hinges", harmonics=8), hits
+
+
+def _both(system, hits, monkeypatch):
+    fast = L.clipped_forces(system, hits, 0.0, "radial")
+    with monkeypatch.context() as m:
+        m.setattr(SM.Marcher, "march", lambda self, *a: SM.march_hit_stepwise(self, *a))
+        ref = L.clipped_forces(system, hits, 0.0, "radial")
+    return fast, ref
+
+
+@pytest.mark.parametrize("share", [1.5, 0.7])
+def test_block_marching_equals_stepwise(share, monkeypatch):
+    system, hits = _case(share)
+    (ang, c, dt), (ang_r, c_r, dt_r) = _both(system, hits, monkeypatch)
+    assert dt == dt_r
+    np.testing.assert_array_equal(ang, ang_r)
+    if share > 1.0:  # pre-tension above every peak load: nothing slack
+        assert ang.size == 0 and c.shape == (2, 0, c.shape[2])
+        return
+    assert ang.size > 0 and np.min(c_r) < 0.0
+    np.testing.assert_array_equal(c < 0, c_r < 0)  # the same slack points at the same steps
+    assert np.max(np.abs(c - c_r)) <= 1e-10 * np.max(np.abs(c_r))
+
+
+def test_runaway_raises_on_both_routes(monkeypatch):
+    system, hits = _case(0.05, amp=-3e5)
+    with pytest.raises(MewPhysicsError, match="runs away"):
+        L.clipped_forces(system, hits, 0.0, "radial")
+    with monkeypatch.context() as m:
+        m.setattr(SM.Marcher, "march", lambda self, *a: SM.march_hit_stepwise(self, *a))
+        with pytest.raises(MewPhysicsError, match="runs away"):
+            L.clipped_forces(system, hits, 0.0, "radial")
