@@ -206,6 +206,24 @@ def _first_order_modes(system: System) -> tuple[np.ndarray, np.ndarray, np.ndarr
     return lam, V, np.linalg.inv(V), np.linalg.inv(system.M)
 
 
+def _marcher(system: System, exc_angle: float, exc_dir: str, dt: float) -> tuple[np.ndarray, Marcher]:
+    """(clasp point angles [deg], the :class:`mew.diagnose.slack_march.Marcher` of ``system`` for a
+    hammer at ``exc_angle`` [deg] in ``exc_dir`` and the fine step ``dt`` [s])."""
+    ctx = system.context()
+    ang, wts, _ = clasp_points(system)
+    kr = hinge_constants(ctx)[0]
+    t0 = float(system.params.hinge_pretension)
+    lam, V, Vinv, Minv = _first_order_modes(system)
+    nq = system.M.shape[0]
+    _, pw = ctx.basis.shapes(np.deg2rad(ang), absolute=False)  # (points, dofs) radial rows
+    ev, ew = ctx.basis.shapes(np.deg2rad([float(exc_angle)]), absolute=False)
+    erow = (ew if exc_dir == "radial" else ev)[0]
+    Bp = Vinv[:, nq:] @ (Minv @ pw.T)                           # (2n, points): modal input per point force
+    bF = Vinv[:, nq:] @ (Minv @ erow)                           # (2n,): the hammer's
+    # marched with the taut stretches in blocks (mew.diagnose.slack_march: the same recursion)
+    return ang, Marcher(lam, V[:nq], pw, Bp, bF, wts, t0, kr, dt)
+
+
 def clipped_forces(system: System, hits: HitForces, exc_angle: float, exc_dir: str, frf_fn=None,
                    substeps: int = SLACK_SUBSTEPS) -> tuple[np.ndarray, np.ndarray, float]:
     """The force [N] that the tension-only clasp points do NOT carry in each recorded hit, solved
@@ -223,24 +241,16 @@ def clipped_forces(system: System, hits: HitForces, exc_angle: float, exc_dir: s
     after the peak: the hit is linear) or ``SLACK_MARCH_MAX_S``; a response 1000 x its peak up to
     1 ms after the force peak is a runaway
     (MewPhysicsError). ``frf_fn`` is unused (kept for the callers' uniform signature)."""
-    ctx = system.context()
-    ang, wts, _ = clasp_points(system)
-    kr = hinge_constants(ctx)[0]
-    t0 = float(system.params.hinge_pretension)
+    from mew.diagnose.evaluate import per_system
+
     n = hits.force.shape[1]
     up = int(substeps)
     dt = 1.0 / (hits.fs * up)
     nf = up * n
     n_hits = hits.force.shape[0]
-    lam, V, Vinv, Minv = _first_order_modes(system)
-    nq = system.M.shape[0]
-    _, pw = ctx.basis.shapes(np.deg2rad(ang), absolute=False)  # (points, dofs) radial rows
-    ev, ew = ctx.basis.shapes(np.deg2rad([float(exc_angle)]), absolute=False)
-    erow = (ew if exc_dir == "radial" else ev)[0]
-    Bp = Vinv[:, nq:] @ (Minv @ pw.T)                           # (2n, points): modal input per point force
-    bF = Vinv[:, nq:] @ (Minv @ erow)                           # (2n,): the hammer's
-    # marched with the taut stretches in blocks (mew.diagnose.slack_march: same recursion, ~5x faster)
-    marcher = Marcher(lam, V[:nq], pw, Bp, bF, wts, t0, kr, dt)
+    # the modal tables, once per system (both runs of a hammer test share it; mew.diagnose.evaluate cache)
+    ang, marcher = per_system(system, ("slack_marcher", float(exc_angle), exc_dir, dt),
+                              lambda s: _marcher(s, exc_angle, exc_dir, dt))
     quiet = int(round(SLACK_QUIET_S / dt))
     c = np.zeros((n_hits, ang.size, nf))
     fine = fine_forces(hits, up)  # band-limited force on the fine grid (cached per record)
