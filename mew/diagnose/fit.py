@@ -84,11 +84,15 @@ def _select(obs, part: str):
     return obs.heldout if part == "heldout" else ~obs.heldout
 
 
-def residuals(spec: ModelSpec, obs, part: str = "all", runs=None) -> tuple[np.ndarray, float, float]:
+def residuals(spec: ModelSpec, obs, part: str = "all", runs=None, blocks: list | None = None
+              ) -> tuple[np.ndarray, float, float]:
     """(whitened residual vector, numerator, denominator of the normalised error) on ``part`` ('all',
     'fit' or 'heldout') of the runs (ids) given (all when None). The error is the FRF one
     (noise.ERROR_MEASURE) when there are FRF runs, else the mean squared relative error of the
-    tabulated frequencies and damping ratios (also 0 = perfect, 1 = predicting zero)."""
+    tabulated frequencies and damping ratios (also 0 = perfect, 1 = predicting zero). ``blocks``: a
+    list to which every FRF run with >= 2 selected lines appends (r complex (channels, lines), lines
+    [Hz], line spacing [Hz]), what :func:`lag_correlation_factor` reads (:func:`score` takes the
+    correlation factor from the same evaluation instead of predicting the FRFs again)."""
     out, num, den = [], 0.0, 0.0
     num_m, den_m = 0.0, 0.0
     for o in obs.frf:
@@ -101,6 +105,8 @@ def residuals(spec: ModelSpec, obs, part: str = "all", runs=None) -> tuple[np.nd
         d = o.H[:, m] - Hm
         r, _p, _g, prior = whitened_residual(o, Hm, m)  # nuisance terms profiled out (mew.diagnose.nuisance)
         out += [r.real.ravel(), r.imag.ravel(), prior]
+        if blocks is not None and np.sum(m) >= 2:
+            blocks.append((r, o.freq[m], float(np.median(np.diff(o.freq))) if len(o.freq) > 1 else 1.0))
         num += float(np.sum(np.abs(d) ** 2))
         den += float(np.sum(np.abs(o.H[:, m]) ** 2))
     for o in obs.modal:
@@ -264,13 +270,24 @@ def fit(spec: ModelSpec, free: list[FreeParam], obs, *, part: str = "all", senso
     hi = np.array([_to_x(p, p.hi, ref[p.name]) for p in free])
 
     bad_penalty = [None]
+    # residuals already evaluated at exactly this x (the starts' costs, the prefit's comparison,
+    # least_squares' first evaluation and its last accepted point, the final model): looked up, not
+    # recomputed (the same arrays, so the same numbers); failed evaluations are not kept
+    memo: dict[bytes, tuple[np.ndarray, float, float]] = {}
 
     def model(x):
         return with_values(spec, {p.name: _from_x(p, xi, ref[p.name]) for p, xi in zip(free, x)}, sensor_angles)
 
+    def evaluate(x):
+        key = np.asarray(x, dtype=float).tobytes()
+        hit = memo.get(key)
+        if hit is None:
+            hit = memo[key] = residuals(model(x), obs, part)
+        return hit
+
     def fun(x):
         try:
-            r, _, _ = residuals(model(x), obs, part)
+            r = evaluate(x)[0].copy()
         except (MewInputError, MewPhysicsError, np.linalg.LinAlgError, ValueError):
             if bad_penalty[0] is None:
                 return np.full(_n_resid(), 1e6)
@@ -309,7 +326,7 @@ def fit(spec: ModelSpec, free: list[FreeParam], obs, *, part: str = "all", senso
         else:
             x, J, nfev, ok, msg = x0, np.zeros((0, 0)), 1, True, "no free parameters"
         final = model(x)
-        r, num, den = residuals(final, obs, part)
+        r, num, den = evaluate(x)
     chi2 = float(np.sum(r ** 2))
     n = len(r)
     dof = max(n - len(free), 1)
@@ -391,9 +408,10 @@ def lag_correlation_factor(blocks, max_lag: int = MAX_LAG) -> float:
 def score(spec: ModelSpec, obs, part: str, *, correlation: bool = False) -> dict:
     """chi2, n and normalised error of a fixed model on ``part`` of the data (with ``correlation``
     also ``c``, the residuals' :func:`correlation_factor`)."""
+    blocks: list | None = [] if correlation else None
     with _one_blas_thread():
-        r, num, den = residuals(spec, obs, part)
+        r, num, den = residuals(spec, obs, part, blocks=blocks)
     out = {"chi2": float(np.sum(r ** 2)), "n": int(len(r)), "error": num / den if den > 0 else float("nan")}
     if correlation:
-        out["c"] = correlation_factor(spec, obs, part)
+        out["c"] = lag_correlation_factor(blocks)  # = correlation_factor(spec, obs, part), one evaluation
     return out

@@ -228,7 +228,8 @@ def clipped_forces(system: System, hits: HitForces, exc_angle: float, exc_dir: s
                    substeps: int = SLACK_SUBSTEPS) -> tuple[np.ndarray, np.ndarray, float]:
     """The force [N] that the tension-only clasp points do NOT carry in each recorded hit, solved
     self-consistently: (point angles [deg] of the points slack in some hit, forces (hits, points,
-    fine samples), fine step [s]) on a grid ``substeps`` times finer than the record's.
+    fine samples up to the last slack one: zero after it), fine step [s]) on a grid ``substeps`` times
+    finer than the record's.
 
     Clasp point p (weight w_p of its hinge, :func:`clasp_points`) is a tension-only spring w_p kappa_r
     with pre-tension w_p T0; the term's all-taut ``system`` carries it as a linear spring, so the
@@ -252,19 +253,26 @@ def clipped_forces(system: System, hits: HitForces, exc_angle: float, exc_dir: s
     ang, marcher = per_system(system, ("slack_marcher", float(exc_angle), exc_dir, dt),
                               lambda s: _marcher(s, exc_angle, exc_dir, dt))
     quiet = int(round(SLACK_QUIET_S / dt))
-    c = np.zeros((n_hits, ang.size, nf))
     fine = fine_forces(hits, up)  # band-limited force on the fine grid (cached per record)
-    spans = []
+    steps: list[list] = []
     for k in range(n_hits):
         Fu = fine[k]
         ipk = int(np.argmax(np.abs(Fu)))
         start = max(0, ipk - SLACK_LEAD_SAMPLES * up)
         stop = min(nf, start + int(round(SLACK_MARCH_MAX_S / dt)))
-        spans.append(marcher.march(Fu, start, stop, ipk, quiet, int(1e-3 / dt), c[k]))
-    lo, hi = min(a for a, b in spans if b > a) if any(b > a for a, b in spans) else 0, max(b for _, b in spans)
-    active = np.any(c[:, :, lo:hi] < 0, axis=(0, 2))  # only the slack steps were written
-    out = np.zeros((n_hits, int(active.sum()), nf))
-    out[:, :, lo:hi] = c[:, active, lo:hi]
+        steps.append([])
+        marcher.march(Fu, start, stop, ipk, quiet, int(1e-3 / dt), steps[-1])
+    # only the slack steps hold forces: the array ends at the last one (a full-length array of zeros
+    # cost more than the marching, in page faults)
+    hi = 1 + max((st[-1][0] for st in steps if st), default=-1)
+    active = np.zeros(ang.size, dtype=bool)
+    for st in steps:
+        for _, ci in st:
+            active |= ci < 0
+    out = np.zeros((n_hits, int(active.sum()), hi))
+    for k, st in enumerate(steps):
+        for i, ci in st:
+            out[k, :, i] = ci[active]
     return ang[active], out, dt
 
 

@@ -9,7 +9,8 @@ point is taut (c_i = 0, most of the steps: the whole window of a hit that slacke
 down after a slack spell) it is a linear recurrence with a known input, and B steps of it are
 y_(i+b) = E^b y_i + sum_(j<b) E^(b-1-j) g F_(i+j) (g = Gam b_F): the elongations of a whole block
 follow from one product through the dofs, x = P_w Re(V_q (E^b y_i)) + (h * F)(b - 1) with the
-dofs' discrete impulse response h_k = Re(V_q E^k g) (a causal convolution, by FFT). The block ends at
+dofs' discrete impulse response h_k = Re(V_q E^k g) (a causal convolution: a Toeplitz product
+for short blocks, by FFT for long ones). The block ends at
 its first slack step (then stepped one by one as before) or at the quiet limit.
 
 The same arithmetic in exact arithmetic as the step-by-step loop (:func:`march_hit_stepwise`, kept as
@@ -24,13 +25,15 @@ from __future__ import annotations
 import weakref
 
 import numpy as np
-from scipy.signal import fftconvolve
+from scipy.linalg import toeplitz
 
 from mew.errors import MewPhysicsError
 
 #: block lengths [fine steps] of the taut marching: the first after a slack spell, the largest
 BLOCK_MIN = 32
 BLOCK_MAX = 1024
+#: blocks up to this length take the convolution as a Toeplitz product, longer ones by FFT
+DIRECT_MAX = 128
 
 _RUNAWAY = "slack hinges: the hit response runs away (too many hinges slack at once)"
 
@@ -68,13 +71,20 @@ class Marcher:
         self.block_max = int(block_max)
         self.P = np.exp(np.outer(lam * dt, np.arange(self.block_max + 1)))  # E^b, b = 0..block_max
         self.h = (Vq @ (self.P[:, :self.block_max] * self.g[:, None])).real  # (nq, block_max): h_k
+        self._nfft = 2 * self.block_max
+        self._Hf = None  # rfft of h on 2 block_max points (the FFT route of long blocks), when first needed
 
     def _block(self, y: np.ndarray, F: np.ndarray) -> np.ndarray:
         """Elongations (points, len(F)) of the taut steps from state ``y`` under the forces ``F``."""
         n = F.size
         q = (self.Vq @ (self.P[:, :n] * y[:, None])).real
-        if n > 1:
-            q[:, 1:] += fftconvolve(self.h[:, :n - 1], F[None, :n - 1], axes=1)[:, :n - 1]
+        if 1 < n <= DIRECT_MAX:  # q[:, b] += sum_(j<b) h[:, b-1-j] F[j] as a product with a Toeplitz matrix
+            q += self.h[:, :n - 1] @ toeplitz(np.zeros(n - 1), np.r_[0.0, F[:n - 1]])
+        elif n > 1:  # the same causal convolution by FFT (h's transform kept; no wrap: 2 block_max points)
+            if self._Hf is None:
+                self._Hf = np.fft.rfft(self.h, self._nfft, axis=1)
+            conv = np.fft.irfft(self._Hf * np.fft.rfft(F[:n - 1], self._nfft)[None, :], self._nfft, axis=1)
+            q[:, 1:] += conv[:, :n - 1]
         return self.pw @ q
 
     def _advance(self, y: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -83,9 +93,9 @@ class Marcher:
         return self.P[:, e] * y + (self.P[:, e - 1::-1] * self.g[:, None]) @ F if e else y
 
     def march(self, Fu: np.ndarray, start: int, stop: int, ipk: int, quiet: int, m1: int,
-              out: np.ndarray) -> tuple[int, int]:
+              out: list) -> tuple[int, int]:
         """March one hit from ``start`` to ``stop`` (fine steps) under the fine-grid force ``Fu`` [N]:
-        the clipped forces of the slack steps into ``out`` (points, fine steps); stops once no point
+        every slack step's (index, clipped forces (points,)) appended to ``out``; stops once no point
         has been slack for ``quiet`` steps after the last slack step (or ``ipk``, the force peak); the
         largest |x| up to ``ipk + m1`` sets the runaway scale, a later |x| of 1000 x it raises
         MewPhysicsError (as :func:`march_hit_stepwise`). Returns the range [first, last + 1) of the
@@ -105,7 +115,7 @@ class Marcher:
                 if ci.any():
                     last = i
                     first = i if first < 0 else first
-                    out[:, i] = ci
+                    out.append((i, ci))
                     y = E * y + Gam * (bF * Fu[i] + Bp @ ci)
                 else:
                     if i - last > quiet:
@@ -148,7 +158,7 @@ class Marcher:
 
 
 def march_hit_stepwise(m: Marcher, Fu: np.ndarray, start: int, stop: int, ipk: int, quiet: int, m1: int,
-                       out: np.ndarray) -> tuple[int, int]:
+                       out: list) -> tuple[int, int]:
     """The step-by-step loop :meth:`Marcher.march` replaces (the reference of its test); returns
     the same span."""
     E, Gam, bF, Bp, Cp, wts, t0, kr = m.E, m.Gam, m.bF, m.Bp, m.Cp, m.wts, m.t0, m.kr
@@ -164,7 +174,7 @@ def march_hit_stepwise(m: Marcher, Fu: np.ndarray, start: int, stop: int, ipk: i
         if ci.any():
             last = i
             first = i if first < 0 else first
-            out[:, i] = ci
+            out.append((i, ci))
             y = E * y + Gam * (bF * Fu[i] + Bp @ ci)
         else:
             if i - last > quiet:
