@@ -35,7 +35,7 @@ from dataclasses import replace
 import numpy as np
 
 from mew.diagnose.channels import Channel
-from mew.diagnose.slack_march import Marcher, fine_forces
+from mew.diagnose.slack_march import Marcher, fine_dft_rows, fine_forces, windowed_force_dft
 from mew.linear import first_order_matrix
 from mew.system import System
 from mew.terms.base import gauss_points
@@ -292,23 +292,18 @@ def clipped_correction(system: System, obs, freq: np.ndarray, frf_fn) -> np.ndar
     if ang.size == 0:
         return None
     fs = hits.fs
-    n = hits.force.shape[1]
-    t = np.arange(n) / fs
     tau = obs.exp_tau_s
     freq = np.asarray(freq, dtype=float)
-    E = np.exp(-2j * np.pi * np.outer(t, freq))  # (samples, lines)
-    Fw = np.empty((c.shape[0], len(freq)), dtype=complex)
+    Fw = windowed_force_dft(hits, freq, tau)  # (hits, lines), cached per record (model-independent)
     Cw = np.zeros((c.shape[0], c.shape[1], len(freq)), dtype=complex)
     tf = np.arange(c.shape[2]) * dt
     for k in range(c.shape[0]):
         tk = np.argmax(np.abs(hits.force[k])) / fs
-        w = np.exp(-(t - tk) / tau) if tau else np.ones(n)
-        Fw[k] = (hits.force[k] * w) @ E
         on = np.flatnonzero(np.any(c[k] < 0, axis=0))
         if on.size:  # the DFT of the samples (fs) from the fine grid: a Riemann sum times dt fs
             sl = slice(on[0], on[-1] + 1)
             wf = np.exp(-(tf[sl] - tk) / tau) if tau else np.ones(sl.stop - sl.start)
-            Cw[k] = (c[k][:, sl] * wf[None, :]) @ np.exp(-2j * np.pi * np.outer(tf[sl], freq)) * (dt * fs)
+            Cw[k] = (c[k][:, sl] * wf[None, :]) @ fine_dft_rows(hits, k, freq, dt, sl.start, sl.stop) * (dt * fs)
     G = np.conj(Fw) / np.maximum(np.sum(np.abs(Fw) ** 2, axis=0), 1e-300)[None, :]
     Q = np.einsum("kl,kpl->pl", G, Cw)  # (points, lines): the hits' H1-weighted clipped forces per N
     pts = [Channel(f"p{j}", float(a), "radial", "displacement", "ring") for j, a in enumerate(ang)]

@@ -45,13 +45,61 @@ def fine_forces(hits, up: int) -> np.ndarray:
     """Every hit's force [N] band-limited to 0.45 fs and interpolated onto the grid ``up`` times finer
     (hits, up x samples), as :func:`mew.diagnose.slack.clipped_forces` marches it; cached per
     HitForces object (it depends on the record only, and every evaluation of a fit marches it)."""
-    per = _FINE.setdefault(hits, {})
+    per = _per_hits(hits)
     F = per.get(up)
     if F is None:
         nf = up * hits.force.shape[1]
         spec = np.where((hits.grid <= 0.45 * hits.fs)[None, :], hits.spectrum, 0.0)
         F = per[up] = up * np.fft.irfft(spec, n=up * hits.n_fft, axis=1)[:, :nf]
     return F
+
+
+def _per_hits(hits) -> dict:
+    return _FINE.setdefault(hits, {})
+
+
+def windowed_force_dft(hits, freq: np.ndarray, tau: float | None) -> np.ndarray:
+    """DFT (hits, lines) at ``freq`` [Hz] of every hit's force under the exponential window
+    exp(-(t - t_k) / tau) from its peak t_k (none when ``tau`` is None), as
+    :func:`mew.diagnose.slack.clipped_correction` weighs the hits; cached per HitForces object, lines
+    and window (it does not depend on the model)."""
+    key = ("Fw", freq.tobytes(), tau)
+    per = _per_hits(hits)
+    Fw = per.get(key)
+    if Fw is None:
+        fs, n = hits.fs, hits.force.shape[1]
+        t = np.arange(n) / fs
+        E = np.exp(-2j * np.pi * np.outer(t, freq))  # (samples, lines)
+        Fw = np.empty((hits.force.shape[0], len(freq)), dtype=complex)
+        for k in range(hits.force.shape[0]):
+            tk = np.argmax(np.abs(hits.force[k])) / fs
+            w = np.exp(-(t - tk) / tau) if tau else np.ones(n)
+            Fw[k] = (hits.force[k] * w) @ E
+        per[key] = Fw
+    return Fw
+
+
+#: the largest span [fine steps] of DFT rows kept per hit and set of lines (:func:`fine_dft_rows`)
+DFT_ROWS_MAX = 4096
+
+
+def fine_dft_rows(hits, k: int, freq: np.ndarray, dt: float, lo: int, hi: int) -> np.ndarray:
+    """exp(-2 pi i t f) (hi - lo, lines) at the fine steps t = i dt, i in [lo, hi), for hit ``k``:
+    elementwise the same numbers as computed afresh, kept per HitForces object, hit and lines over
+    the union of the spans asked for (the slack spells of a fit's evaluations overlap) up to
+    ``DFT_ROWS_MAX`` rows."""
+    key = ("rows", k, freq.tobytes(), dt)
+    per = _per_hits(hits)
+    have = per.get(key)
+    if have is not None and have[0] <= lo and hi <= have[1]:
+        return have[2][lo - have[0]:hi - have[0]]
+    a, b = (min(lo, have[0]), max(hi, have[1])) if have is not None else (lo, hi)
+    if b - a > DFT_ROWS_MAX:
+        a, b = lo, hi
+    rows = np.exp(-2j * np.pi * np.outer(np.arange(a, b) * dt, freq))
+    if b - a <= DFT_ROWS_MAX:
+        per[key] = (a, b, rows)
+    return rows[lo - a:hi - a]
 
 
 class Marcher:
@@ -183,4 +231,5 @@ def march_hit_stepwise(m: Marcher, Fu: np.ndarray, start: int, stop: int, ipk: i
     return (first, last + 1) if first >= 0 else (0, 0)
 
 
-__all__ = ["BLOCK_MAX", "BLOCK_MIN", "Marcher", "fine_forces", "march_hit_stepwise"]
+__all__ = ["BLOCK_MAX", "BLOCK_MIN", "Marcher", "fine_dft_rows", "fine_forces", "march_hit_stepwise",
+           "windowed_force_dft"]
