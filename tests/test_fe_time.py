@@ -86,3 +86,24 @@ def test_tension_only_switch_to_closed_form_changes_nothing():
     part, _ = tension_only_response(*args, pretension=250.0, kappa_r=kr, t_switch=0.01)
     assert tm.min() < 0  # it did go slack
     np.testing.assert_allclose(part, full, rtol=0, atol=1e-5 * np.max(np.abs(full)))
+
+
+def test_half_sine_response_equals_its_plain_evaluation():
+    """The column-restricted, output-folded evaluation (mew.fe.dynamics.half_sine_response) against the
+    plain one it replaced (every mode at every sample, then coordinates, then outputs), for the three
+    output quantities: to 1e-12 of the peak (both are the same closed form summed in another order:
+    round-off ~1e-15; a pulse sample put in the wrong branch or a dropped force term is off by ~1e-3
+    and more), on a grid that samples the pulse (16 samples in it), and a hit between samples."""
+    from mew.fe.dynamics import _half_sine_response_plain
+
+    fe = assemble_fe(FeModel(P, 12, "hinges", hub_dofs=("x", "z")))
+    mm = modal_model(fe, f_modes=3000.0)
+    frow = fe.rows(0.0, "radial")
+    out = np.array([fe.rows(a, "radial") for a in (0.0, 77.0, 196.0)])
+    t = np.arange(4096) / 32768.0
+    for quantity in ("displacement", "velocity", "acceleration"):
+        for t0 in (T0, T0 + 0.37 / 32768.0):
+            y = half_sine_response(mm, t, AMP, TAU, t0, frow, out, quantity)
+            ref = _half_sine_response_plain(mm, t, AMP, TAU, t0, frow, out, quantity)
+            assert np.max(np.abs(ref)) > 0
+            np.testing.assert_allclose(y, ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)))

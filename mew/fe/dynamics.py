@@ -122,7 +122,49 @@ def half_sine_response(mm: ModalModel, t: np.ndarray, amplitude: float, tau: flo
                        force_row: np.ndarray, out_rows: np.ndarray, quantity: str = "acceleration") -> np.ndarray:
     """Exact response (n_out, len(t)) of the modal model to a half-sine force A sin(pi (t - t0) / tau)
     [N] on 0 <= t - t0 <= tau along ``force_row`` (z-row: generalised force = F row), outputs
-    ``out_rows`` @ z (displacement [m], velocity [m/s] or acceleration [m/s^2])."""
+    ``out_rows`` @ z (displacement [m], velocity [m/s] or acceleration [m/s^2]).
+
+    Per complex mode (lam, input b): during the pulse (a e^(lam s) - lam sin(a s) - a cos(a s)) /
+    (lam^2 + a^2), after it e^(lam (s - tau)) a (e^(lam tau) + 1) / (lam^2 + a^2), s = t - t0,
+    a = pi / tau; each evaluated only on its own samples, and the outputs taken as one
+    (outputs x 2 modes) product with the modal samples (the output rows folded into the modal
+    matrices first): the numbers of :func:`_half_sine_response_plain` to round-off, ~5x cheaper
+    (profiled: this was most of an FE recording's synthesis at 16 x fs)."""
+    m = mm.omega.size
+    if quantity not in ("displacement", "velocity", "acceleration"):
+        raise MewInputError(f"quantity must be displacement, velocity or acceleration, got {quantity!r}")
+    pf = mm.Phi.T @ force_row
+    b = mm.Xinv @ np.r_[np.zeros(m), pf]
+    a = np.pi / tau
+    lam = mm.lam[:, None]
+    tt = (t - t0)[None, :]
+    den = lam**2 + a * a
+    on = (tt[0] >= 0) & (tt[0] <= tau)
+    after = tt[0] > tau
+    y = np.zeros((lam.size, tt.shape[1]), dtype=complex)
+    s_on = tt[:, on]
+    y[:, on] = (a * np.exp(lam * s_on) - lam * np.sin(a * s_on) - a * np.cos(a * s_on)) / den
+    y[:, after] = np.exp(lam * (tt[:, after] - tau)) * (a * (np.exp(lam * tau) + 1.0) / den)
+    y *= b[:, None] * amplitude
+    W = out_rows @ mm.Phi  # (outputs, m)
+    if quantity == "displacement":
+        G = W @ mm.X[:m]
+    elif quantity == "velocity":
+        G = W @ mm.X[m:]
+    else:  # q = -omega^2 eta - D eta' + Phi^T f(t)
+        G = W @ (-(mm.omega**2)[:, None] * mm.X[:m] - mm.D @ mm.X[m:])
+    out = np.real(G @ y)
+    if quantity == "acceleration":
+        f = np.zeros(tt.shape[1])
+        f[on] = amplitude * np.sin(a * s_on[0])
+        out += np.real(W @ pf)[:, None] * f[None, :]
+    return out
+
+
+def _half_sine_response_plain(mm: ModalModel, t: np.ndarray, amplitude: float, tau: float, t0: float,
+                       force_row: np.ndarray, out_rows: np.ndarray, quantity: str = "acceleration") -> np.ndarray:
+    """:func:`half_sine_response` as first written (every mode's pulse and free response at every
+    sample, then the modal coordinates, then the outputs): the reference of its test."""
     m = mm.omega.size
     b = mm.Xinv @ np.r_[np.zeros(m), mm.Phi.T @ force_row]
     a = np.pi / tau
