@@ -206,6 +206,28 @@ def _first_order_modes(system: System) -> tuple[np.ndarray, np.ndarray, np.ndarr
     return lam, V, np.linalg.inv(V), np.linalg.inv(system.M)
 
 
+def _modal_inputs(system: System, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(lam, V, V^-1 [0; M^-1 F]) of the first-order form of ``system`` for the generalised forces
+    ``F`` (dofs, k): the diagnosis's own modal solution of the system when it has one for these
+    matrices (mew.diagnose.evaluate, computed for the linear FRF anyway: a free wheel without hub dofs
+    or contact), else :func:`_first_order_modes`."""
+    import scipy.linalg as sla
+
+    from mew.diagnose.evaluate import _modal
+
+    nq = system.M.shape[0]
+    if not system.basis.hub_dofs and system.contact is None:
+        md = _modal(system)
+        if md.lu is not None and md.n == nq:
+            rhs = np.zeros((2 * nq, F.shape[1]), dtype=md.V.dtype)
+            rhs[nq:] = md.Minv @ F
+            out = sla.lu_solve(md.lu, rhs, check_finite=False)
+            if np.all(np.isfinite(out)):
+                return md.lam, md.V, out
+    lam, V, Vinv, Minv = _first_order_modes(system)
+    return lam, V, Vinv[:, nq:] @ (Minv @ F)
+
+
 def _marcher(system: System, exc_angle: float, exc_dir: str, dt: float) -> tuple[np.ndarray, Marcher]:
     """(clasp point angles [deg], the :class:`mew.diagnose.slack_march.Marcher` of ``system`` for a
     hammer at ``exc_angle`` [deg] in ``exc_dir`` and the fine step ``dt`` [s])."""
@@ -213,13 +235,12 @@ def _marcher(system: System, exc_angle: float, exc_dir: str, dt: float) -> tuple
     ang, wts, _ = clasp_points(system)
     kr = hinge_constants(ctx)[0]
     t0 = float(system.params.hinge_pretension)
-    lam, V, Vinv, Minv = _first_order_modes(system)
     nq = system.M.shape[0]
     _, pw = ctx.basis.shapes(np.deg2rad(ang), absolute=False)  # (points, dofs) radial rows
     ev, ew = ctx.basis.shapes(np.deg2rad([float(exc_angle)]), absolute=False)
     erow = (ew if exc_dir == "radial" else ev)[0]
-    Bp = Vinv[:, nq:] @ (Minv @ pw.T)                           # (2n, points): modal input per point force
-    bF = Vinv[:, nq:] @ (Minv @ erow)                           # (2n,): the hammer's
+    lam, V, inputs = _modal_inputs(system, np.column_stack([pw.T, erow]))
+    Bp, bF = inputs[:, :-1], inputs[:, -1]                      # (2n, points), (2n,): modal inputs per point force, the hammer's
     # marched with the taut stretches in blocks (mew.diagnose.slack_march: the same recursion)
     return ang, Marcher(lam, V[:nq], pw, Bp, bF, wts, t0, kr, dt)
 

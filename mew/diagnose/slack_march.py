@@ -117,15 +117,20 @@ class Marcher:
         self.t0, self.kr = float(t0), float(kr)
         self.g = self.Gam * bF
         self.block_max = int(block_max)
-        self.P = np.exp(np.outer(lam * dt, np.arange(self.block_max + 1)))  # E^b, b = 0..block_max
-        self.h = (Vq @ (self.P[:, :self.block_max] * self.g[:, None])).real  # (nq, block_max): h_k
+        # E^b, b = 0..block_max, as E^(32 i) E^j (two short exponentials and a product: 2 ulp)
+        b = np.arange(self.block_max + 1)
+        hi_, lo_ = np.exp(np.outer(lam * dt, 32.0 * np.arange(b[-1] // 32 + 1))), np.exp(np.outer(lam * dt, b[:32]))
+        self.P = (hi_[:, :, None] * lo_[:, None, :]).reshape(lam.size, -1)[:, : b.size]
+        self.Pg = self.P * self.g[:, None]
+        self.h = (Vq @ self.Pg[:, :self.block_max]).real  # (nq, block_max): h_k
         self._nfft = 2 * self.block_max
         self._Hf = None  # rfft of h on 2 block_max points (the FFT route of long blocks), when first needed
 
     def _block(self, y: np.ndarray, F: np.ndarray) -> np.ndarray:
         """Elongations (points, len(F)) of the taut steps from state ``y`` under the forces ``F``."""
         n = F.size
-        q = (self.Vq @ (self.P[:, :n] * y[:, None])).real
+        # the free response of the state (none from rest: the first block of a hit)
+        q = (self.Vq @ (self.P[:, :n] * y[:, None])).real if y.any() else np.zeros((self.Vq.shape[0], n))
         if 1 < n <= DIRECT_MAX:  # q[:, b] += sum_(j<b) h[:, b-1-j] F[j] as a product with a Toeplitz matrix
             q += self.h[:, :n - 1] @ toeplitz(np.zeros(n - 1), np.r_[0.0, F[:n - 1]])
         elif n > 1:  # the same causal convolution by FFT (h's transform kept; no wrap: 2 block_max points)
@@ -138,7 +143,7 @@ class Marcher:
     def _advance(self, y: np.ndarray, F: np.ndarray) -> np.ndarray:
         """The state after len(F) taut steps from ``y``."""
         e = F.size
-        return self.P[:, e] * y + (self.P[:, e - 1::-1] * self.g[:, None]) @ F if e else y
+        return self.P[:, e] * y + self.Pg[:, e - 1::-1] @ F if e else y
 
     def march(self, Fu: np.ndarray, start: int, stop: int, ipk: int, quiet: int, m1: int,
               out: list) -> tuple[int, int]:
