@@ -113,6 +113,7 @@ class Marcher:
         self.E = np.exp(lam * dt)
         self.Gam = np.where(np.abs(lam * dt) > 1e-12, (self.E - 1.0) / np.where(lam == 0, 1.0, lam), dt)
         self.Cp = pw @ Vq
+        self.a = np.max(np.abs(pw), axis=0)  # (nq,): the largest |radial row| of every dof over the points
         self.Vq, self.pw, self.Bp, self.bF, self.wts = Vq, pw, Bp, bF, wts
         self.t0, self.kr = float(t0), float(kr)
         self.g = self.Gam * bF
@@ -128,6 +129,10 @@ class Marcher:
 
     def _block(self, y: np.ndarray, F: np.ndarray) -> np.ndarray:
         """Elongations (points, len(F)) of the taut steps from state ``y`` under the forces ``F``."""
+        return self.pw @ self._dofs(y, F)
+
+    def _dofs(self, y: np.ndarray, F: np.ndarray) -> np.ndarray:
+        """The dofs (nq, len(F)) of the taut steps from state ``y`` under the forces ``F``."""
         n = F.size
         # the free response of the state (none from rest: the first block of a hit)
         q = (self.Vq @ (self.P[:, :n] * y[:, None])).real if y.any() else np.zeros((self.Vq.shape[0], n))
@@ -138,7 +143,7 @@ class Marcher:
                 self._Hf = np.fft.rfft(self.h, self._nfft, axis=1)
             conv = np.fft.irfft(self._Hf * np.fft.rfft(F[:n - 1], self._nfft)[None, :], self._nfft, axis=1)
             q[:, 1:] += conv[:, :n - 1]
-        return self.pw @ q
+        return q
 
     def _advance(self, y: np.ndarray, F: np.ndarray) -> np.ndarray:
         """The state after len(F) taut steps from ``y``."""
@@ -178,8 +183,22 @@ class Marcher:
                 i += 1
                 continue
             n = min(B, stop - i, self.block_max, max(last + quiet + 2 - i, 1))  # no step past the quiet limit
-            x = self._block(y, Fu[i:i + n])
-            xmin, xmax = x.min(axis=0), x.max(axis=0)
+            q = self._dofs(y, Fu[i:i + n])
+            xmin = xmax = None
+            ne = min(max(ipk + m1 - i + 1, 0), n)  # the block's steps that set the runaway scale
+            if kr > 0 and n > ne:
+                # |x_p| <= sum_d max_p |pw_pd| |q_d| (with a margin far above round-off): where that is
+                # below the slack elongation T0 / kr and below the runaway limit, no point is slack
+                # and none runs away, and the points' elongations need not be formed
+                xe = self.pw @ q[:, :ne]
+                sc = max(scale, float(np.max(np.abs(xe)))) if ne else scale
+                bound = (self.a @ np.abs(q[:, ne:])) * (1.0 + 1e-9)
+                if np.all(kr * bound < t0) and np.all(bound < 1e3 * sc):
+                    xmin = np.concatenate([xe.min(axis=0), np.full(n - ne, np.inf)])
+                    xmax = np.concatenate([xe.max(axis=0), np.zeros(n - ne)])
+            if xmin is None:
+                x = self.pw @ q
+                xmin, xmax = x.min(axis=0), x.max(axis=0)
             # some point slack at a step: t0 + kr x < 0 at the smallest x (rounding is monotone; kr > 0)
             slack = np.flatnonzero(t0 + kr * xmin < 0.0) if kr > 0 else \
                 np.flatnonzero(np.any(wts[:, None] * np.minimum(0.0, t0 + kr * x) != 0.0, axis=0))
