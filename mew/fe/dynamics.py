@@ -118,6 +118,23 @@ def modal_model(fe: FeSystem, f_modes: float) -> ModalModel:
     return ModalModel(fe, Phi, w, D, lam, X, np.linalg.inv(X))
 
 
+def _exp_grid(lam: np.ndarray, s: np.ndarray, block: int = 64) -> np.ndarray:
+    """exp(lam s) (modes, samples) for the times ``s`` [s]; on a uniform grid s_0 + k ds as
+    exp(lam s_0) exp(lam ds block i) exp(lam ds j) (k = block i + j: three short exponentials and two
+    products, a few ulp from the direct exponential, ~10x cheaper for 16 x fs records), else directly."""
+    n = s.size
+    if n < 4 * block:
+        return np.exp(np.outer(lam, s))
+    ds = (s[-1] - s[0]) / (n - 1)
+    k = np.arange(n)
+    if not np.allclose(s, s[0] + k * ds, rtol=0.0, atol=1e-9 * abs(ds)):
+        return np.exp(np.outer(lam, s))
+    hi = np.exp(np.outer(lam, ds * block * np.arange((n + block - 1) // block)))
+    lo = np.exp(np.outer(lam, ds * np.arange(block)))
+    out = (hi[:, :, None] * lo[:, None, :]).reshape(lam.size, -1)[:, :n]
+    return out * np.exp(lam * s[0])[:, None]
+
+
 def half_sine_response(mm: ModalModel, t: np.ndarray, amplitude: float, tau: float, t0: float,
                        force_row: np.ndarray, out_rows: np.ndarray, quantity: str = "acceleration") -> np.ndarray:
     """Exact response (n_out, len(t)) of the modal model to a half-sine force A sin(pi (t - t0) / tau)
@@ -144,7 +161,7 @@ def half_sine_response(mm: ModalModel, t: np.ndarray, amplitude: float, tau: flo
     y = np.zeros((lam.size, tt.shape[1]), dtype=complex)
     s_on = tt[:, on]
     y[:, on] = (a * np.exp(lam * s_on) - lam * np.sin(a * s_on) - a * np.cos(a * s_on)) / den
-    y[:, after] = np.exp(lam * (tt[:, after] - tau)) * (a * (np.exp(lam * tau) + 1.0) / den)
+    y[:, after] = _exp_grid(lam[:, 0], tt[0, after] - tau) * (a * (np.exp(lam * tau) + 1.0) / den)
     y *= b[:, None] * amplitude
     W = out_rows @ mm.Phi  # (outputs, m)
     if quantity == "displacement":
