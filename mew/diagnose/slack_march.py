@@ -7,15 +7,16 @@ slack points do not carry, y_(i+1) = E y_i + Gam (b_F F_i + B_p c_i), E = exp(la
 Gam = (E - 1) / lam. It is explicit, so it has to be stepped where some point is slack. Where every
 point is taut (c_i = 0, most of the steps: the whole window of a hit that slackens nothing, the ring-
 down after a slack spell) it is a linear recurrence with a known input, and B steps of it are
-y_(i+b) = E^b y_i + sum_(j<b) E^(b-1-j) g F_(i+j) (g = Gam b_F): the elongations of a whole block
-follow from one product through the dofs, x = P_w Re(V_q (E^b y_i)) + (h * F)(b - 1) with the
-dofs' discrete impulse response h_k = Re(V_q E^k g) (a causal convolution: a Toeplitz product
-for short blocks, by FFT for long ones). The block ends at
-its first slack step (then stepped one by one as before) or at the quiet limit.
+y_(i+b) = E^b y_i + sum_(j<b) E^(b-1-j) g F_(i+j) (g = Gam b_F): the dofs of a whole block
+follow from one product, q = Re(V_q (E^b y_i)) + (h * F)(b - 1), with the dofs' discrete impulse
+response h_k = Re(V_q E^k g) (a causal convolution: a Toeplitz product for short blocks, by FFT for
+long ones), and the elongations x = P_w q; where the bound |x_p| <= sum_d max_p |P_w,pd| |q_d| is
+already below the slack elongation T0 / kappa_r and the runaway limit, x is not formed. The block
+ends at its first slack step (then stepped one by one as before) or at the quiet limit.
 
 The same arithmetic in exact arithmetic as the step-by-step loop (:func:`march_hit_stepwise`, kept as
 the reference of tests/test_slack_march.py); in floating point the elongations differ by round-off
-(~1e-15 of their range) through the other order of the sums. Written here because no library steps a
+(measured up to 1e-13 of the largest clipped force) through the other order of the sums. Written here because no library steps a
 piecewise-linear (clipped) modal recursion; the per-step loop was ~70 % of a diagnosis (profiled:
 a null recording's slack candidate marches ~1100 taut fine steps per hit and evaluation).
 """
