@@ -228,31 +228,3 @@ def test_block_elimination_equals_the_dense_least_squares():
         assert np.linalg.norm(r2 - r1) < 1e-12 * np.linalg.norm(r1)
         assert np.max(np.abs(b2 - b1)) < 1e-9 * np.max(np.abs(b1))
 
-
-def test_nuisance_columns_kept_per_run_give_the_dense_chi2_for_every_model():
-    """The model-independent nuisance columns (gain powers, unit upper-residual vectors) are kept on the
-    run after its first evaluation (mew.diagnose.nuisance._fixed) and reused for every later model:
-    the profiled chi2 of three different models, each evaluated after the others on the same run, equals
-    the dense least squares's (built afresh, nothing kept) to 1e-10 relative (both are column-scaled
-    least squares of a cond ~1e2 problem: round-off ~1e-14; stale columns of another line set or
-    whitening would be wrong at order 1), on the fit lines and then on the held-out lines."""
-    from mew.diagnose import nuisance as N
-
-    rng = np.random.default_rng(7)
-    freq = np.arange(5.0, 230.0, 0.5)
-    phi = rng.normal(size=(5, len(F_HZ)))
-    Hm0 = _modal(freq, F_HZ, phi)
-    sigma = 0.01 * np.sqrt(np.mean(np.abs(Hm0) ** 2, axis=1, keepdims=True)) * np.ones_like(freq)[None, :]
-    o = _obs(Hm0 + sigma * (rng.normal(size=Hm0.shape) + 1j * rng.normal(size=Hm0.shape)), sigma)
-    models = [_modal(freq, F_HZ * (1 + dk), phi) for dk in (0.0, 0.004, -0.01)]
-    for mask in (np.arange(freq.size) % 2 == 0, np.arange(freq.size) % 2 == 1):
-        for Hm in models + models[::-1]:
-            r, _p, _g, prior = whitened_residual(o, Hm[:, mask], mask)
-            chi2 = float(np.sum(np.abs(r) ** 2) + np.sum(prior ** 2))
-            sig = N.noise_sigma(o)[:, mask] * np.sqrt(o.noise.inflation)
-            d = (o.H[:, mask] - Hm[:, mask]) / sig
-            pw = N._prior_weights(5, N.channel_gain_prior(o))
-            rd, bd, _k = N._solve_dense(o, freq[mask], Hm[:, mask], sig, d, pw)
-            ref = float(np.sum(np.abs(rd) ** 2) + np.sum((bd[: pw.size] * pw) ** 2))
-            assert abs(chi2 - ref) <= 1e-10 * ref
-    assert len(o.__dict__["_nuisance_fixed"]) == 2  # one entry per line set, reused

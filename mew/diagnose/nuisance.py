@@ -185,115 +185,52 @@ def _solve_dense(o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray, d: np.ndarra
     return (rr[: d.size] + 1j * rr[d.size:]).reshape(d.shape), beta, int(rank)
 
 
-def _fixed_columns(o, f: np.ndarray, sig: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The model-independent parts of a run's nuisance design at the lines ``f`` (whitening ``sig``):
-    the gain polynomial's powers (lines, deg + 1) and every channel's upper-residual column as a unit
-    vector over its 2 lines + 1 rows [Re; Im; 0 (the prior row)] (channels, 2 lines + 1) with its norm
-    (channels,). Kept per run and line set (:func:`_fixed`): every residual evaluation of every fit
-    reuses them."""
-    x = _unit(f)
-    X = np.stack([x ** j for j in range(GAIN_DEGREE + 1)], axis=1)
-    s_ = 2j * np.pi * f + (1.0 / o.exp_tau_s if o.exp_tau_s else 0.0)
-    U = np.stack([s_ ** _ORDER.get(c.quantity, 2) for c in o.channels]) / sig  # (ch, L) upper residuals
-    L = f.size
-    u = np.zeros((U.shape[0], 2 * L + 1))
-    u[:, :L], u[:, L:2 * L] = U.real, U.imag
-    un = np.sqrt(np.einsum("cj,cj->c", u, u))
-    un[~(un > 0.0)] = 1.0
-    return X, u / un[:, None], un
-
-
-def _fixed(o, f: np.ndarray, sig: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`_fixed_columns`, cached on the run object by the exact lines and whitening."""
-    key = (f.tobytes(), sig.tobytes(), o.exp_tau_s, tuple(c.quantity for c in o.channels))
-    cache = o.__dict__.setdefault("_nuisance_fixed", {}) if hasattr(o, "__dict__") else {}
-    hit = cache.get(key)
-    if hit is None:
-        if len(cache) > 8:
-            cache.clear()
-        hit = cache[key] = _fixed_columns(o, f, sig)
-    return hit
-
-
 def _solve_blocks(o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray, d: np.ndarray, prior: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray, int] | None:
     """The same MAP fit as :func:`_solve_dense`, exploiting the design's structure (written here: no
     library solves a block-angular least squares): each channel's own two columns (its real gain, with
     its prior row, and its upper residual) touch only that channel's rows, so they are eliminated
-    channel by channel: an orthonormal basis [u_c, q_c] of the two (u_c the upper residual's unit
-    vector, model-independent and kept per run (:func:`_fixed`); q_c the gain column made orthogonal
-    to it, Gram-Schmidt twice), the residual of channel c is (I - u u^T - q q^T)(b_c - G_c g), leaving
-    a least squares in the 2 (GAIN_DEGREE + 1) common-gain coefficients g alone (the projected rows
-    and g's prior rows, column-scaled as :func:`_lstsq`, through the triangular factors of each
-    channel's block stacked and factored again). In exact arithmetic this is the dense solution (to
-    round-off: tests/test_diagnose_nuisance.py); the cost per call drops from a QR of
-    (2 channels lines) x (8 + 2 channels) to products with (2 lines + 1) x 8 blocks (profiled: the
-    dense solve was ~30 % of a diagnosis, the batched QR route that replaced it still ~10 %). Returns
-    None when a channel's two columns are numerically dependent (the dense route then decides the rank)."""
+    channel by channel (a batched QR of (channels, 2 lines + 1, 2) blocks; the residual of channel c
+    is (I - Q_c Q_c^T)(b_c - G_c g)), leaving a least squares in the 2 (GAIN_DEGREE + 1) common-gain
+    coefficients g alone (the projected rows and g's prior rows, column-scaled, :func:`_lstsq`).
+    In exact arithmetic this is the dense solution; the cost per call drops from a QR of
+    (2 channels lines) x (8 + 2 channels) to one of x 8 (profiled: the dense solve was ~30 % of a
+    diagnosis). Returns None when a channel's block is numerically rank-deficient (the dense route
+    then decides the rank)."""
     n_ch, L = d.shape
     ng = 2 * (GAIN_DEGREE + 1)
-    X, u, _un = _fixed(o, f, sig)
+    x = _unit(f)
     Z = Hm / sig  # (ch, L) whitened model FRF: the gain columns' complex values
-    # common gain columns, real rows per channel [Re; Im; prior row 0]: Z x^j and i Z x^j
-    Zx = Z[:, :, None] * X[None]  # (ch, L, deg+1)
+    # common gain columns, real rows per channel [Re; Im]: Z x^j and i Z x^j
+    Zx = Z[:, :, None] * np.stack([x ** j for j in range(GAIN_DEGREE + 1)], axis=1)[None]  # (ch, L, deg+1)
     G = np.empty((n_ch, 2 * L + 1, ng))
     G[:, :L, 0::2], G[:, L:2 * L, 0::2] = Zx.real, Zx.imag
     G[:, :L, 1::2], G[:, L:2 * L, 1::2] = -Zx.imag, Zx.real
     G[:, 2 * L, :] = 0.0
-    z = np.empty((n_ch, 2 * L + 1))
-    z[:, :L], z[:, L:2 * L], z[:, 2 * L] = Z.real, Z.imag, prior[ng:]
-    zn = np.sqrt(np.einsum("cj,cj->c", z, z))
-    zn[~(zn > 0.0)] = 1.0
-    q = z / zn[:, None]
-    r12 = np.einsum("cj,cj->c", u, q)
-    q = q - u * r12[:, None]
-    r12b = np.einsum("cj,cj->c", u, q)  # second pass (classical Gram-Schmidt twice: orthogonal to eps)
-    q = q - u * r12b[:, None]
-    r12 = r12 + r12b
-    r22 = np.sqrt(np.einsum("cj,cj->c", q, q))
-    if not np.all(r22 > np.finfo(float).eps * (2 * L + 1) * 1e3):
-        return None
-    q = q / r22[:, None]
+    s_ = 2j * np.pi * f + (1.0 / o.exp_tau_s if o.exp_tau_s else 0.0)
+    U = np.stack([s_ ** _ORDER.get(c.quantity, 2) for c in o.channels]) / sig  # (ch, L) upper residuals
+    C = np.zeros((n_ch, 2 * L + 1, 2))
+    C[:, :L, 0], C[:, L:2 * L, 0], C[:, 2 * L, 0] = Z.real, Z.imag, prior[ng:]
+    C[:, :L, 1], C[:, L:2 * L, 1] = U.real, U.imag
     b = np.zeros((n_ch, 2 * L + 1))
     b[:, :L], b[:, L:2 * L] = d.real, d.imag
-
-    def project(v):  # (I - u u^T - q q^T) v per channel, v (ch, rows) or (ch, rows, k)
-        if v.ndim == 2:
-            return v - u * np.einsum("cj,cj->c", u, v)[:, None] - q * np.einsum("cj,cj->c", q, v)[:, None]
-        return (v - u[:, :, None] * np.einsum("cj,cjk->ck", u, v)[:, None, :]
-                - q[:, :, None] * np.einsum("cj,cjk->ck", q, v)[:, None, :])
-
-    Gp, bp = project(G), project(b)
-    g, rank_g = _lstsq_blocks(Gp, bp, prior[:ng])
+    cn = np.sqrt(np.einsum("cij,cij->cj", C, C))
+    cn[~(cn > 0.0)] = 1.0
+    Q, R = np.linalg.qr(C / cn[:, None, :])
+    rd = np.abs(np.diagonal(R, axis1=1, axis2=2))
+    if not np.all(rd > np.finfo(float).eps * (2 * L + 1) * 1e3):
+        return None
+    Gp = G - Q @ np.einsum("cij,cik->cjk", Q, G)
+    bp = b - np.einsum("cij,cj->ci", Q, np.einsum("cij,ci->cj", Q, b))
+    Ared = np.vstack([Gp.reshape(-1, ng), np.diag(prior[:ng])])
+    g, rank_g = _lstsq(Ared, np.concatenate([bp.ravel(), np.zeros(ng)]))
     res = bp - Gp @ g  # (ch, 2L + 1): data rows, then the channel-gain prior row (-w a_c)
-    # the channels' own coefficients: in the basis [q, u] of the scaled columns [z / zn, u]:
-    # (b_c - G_c g) = a' z/zn + v' u + residual, a' = (q . e) / r22, v' = u . e - r12 a'
-    e = b - G @ g
-    a_s = np.einsum("cj,cj->c", q, e) / r22
-    v_s = np.einsum("cj,cj->c", u, e) - r12 * a_s
-    beta = np.concatenate([g, a_s / zn, v_s / _un])
+    # the channels' own coefficients: R_c (cn * [a_c, u_c]) = Q_c^T (b_c - G_c g)
+    rhs = np.einsum("cij,ci->cj", Q, b - G @ g)
+    loc = np.linalg.solve(R, rhs[..., None])[..., 0] / cn
+    beta = np.concatenate([g, loc[:, 0], loc[:, 1]])
     r = res[:, :L] + 1j * res[:, L:2 * L]
     return r, beta, int(rank_g) + 2 * n_ch
-
-
-def _lstsq_blocks(A: np.ndarray, b: np.ndarray, prior: np.ndarray) -> tuple[np.ndarray, int]:
-    """:func:`_lstsq` of the stacked system [A_1; ...; A_ch; diag(prior)] x = [b_1; ...; b_ch; 0]
-    (A (ch, rows, n), b (ch, rows)): the same column scaling and rank rule, the triangular factor of
-    the whole from each block's (a batched QR) stacked and factored again (the same R up to signs)."""
-    n_ch, rows, n = A.shape
-    m = n_ch * rows + prior.size
-    d = np.sqrt(np.einsum("cij,cij->j", A, A) + prior ** 2)
-    d[~(d > 0.0)] = 1.0
-    Ab = np.concatenate([A / d, b[:, :, None]], axis=2)  # (ch, rows, n + 1)
-    Rc = np.linalg.qr(Ab, mode="r")  # (ch, n + 1, n + 1)
-    P = np.zeros((prior.size, n + 1))
-    P[np.arange(prior.size), np.arange(prior.size)] = prior / d[: prior.size]
-    Rb = np.linalg.qr(np.vstack([Rc.reshape(-1, n + 1), P]), mode="r")
-    R, c = Rb[:n, :n], Rb[:n, n]
-    U, sv, Vt = np.linalg.svd(R)
-    rank = int(np.sum(sv > np.finfo(float).eps * max(m, n) * (sv[0] if sv.size else 0.0)))
-    y = Vt[:rank].T @ ((U[:, :rank].T @ c) / sv[:rank])
-    return y / d, rank
 
 
 def whitened_residual(o, Hm: np.ndarray, mask: np.ndarray | None = None, *, profile: bool = True
