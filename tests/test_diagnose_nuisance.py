@@ -227,4 +227,3 @@ def test_block_elimination_equals_the_dense_least_squares():
         assert k1 == k2 == 2 * (GAIN_DEGREE + 1) + 12
         assert np.linalg.norm(r2 - r1) < 1e-12 * np.linalg.norm(r1)
         assert np.max(np.abs(b2 - b1)) < 1e-9 * np.max(np.abs(b1))
-
