@@ -312,6 +312,20 @@ def _modal_solution(system: System) -> _Modal:
     return _Modal(M, C, K, Minv, T, lam, V, lu)
 
 
+def _pole_factors(md: _Modal, s: np.ndarray) -> np.ndarray:
+    """1 / (s - lam_m) (2n, lines) of a modal solution at the Laplace points ``s``, kept on the
+    solution for the last two line sets (a slack run's correction asks for the same lines once per
+    channel, after the linear FRF): the same numbers as computed afresh. Callers must not modify it."""
+    cache = md.__dict__.setdefault("_poles", {})
+    key = s.tobytes()
+    P = cache.get(key)
+    if P is None:
+        if len(cache) >= 2:  # the fit lines and the held-out lines
+            cache.pop(next(iter(cache)))
+        P = cache[key] = 1.0 / (s[None, :] - md.lam[:, None])
+    return P
+
+
 def system_frf(system: System, freq: np.ndarray, exc_angle: float, exc_dir: str, channels,
                tau_s: float | None = None) -> np.ndarray:
     """H (channels, freq) of ``system``: response quantity per N at the channels' angles.
@@ -341,7 +355,7 @@ def system_frf(system: System, freq: np.ndarray, exc_angle: float, exc_dir: str,
                   < 1e8 * (np.max(np.abs(B)) + 1e-300))
     H = np.empty((len(channels), len(s)), dtype=complex)
     if ok:
-        P = 1.0 / (s[None, :] - md.lam[:, None])  # (2n, lines)
+        P = _pole_factors(md, s)  # (2n, lines)
         for k in (0, 1, 2):
             m = order == k
             if not np.any(m):
