@@ -21,7 +21,8 @@ the rest (indistinguishable effects, the document).
 and compares the verdicts' floats at full precision (results in ``<out>_bitwise.json``).
 ``--check REF.json`` compares verdicts and final parameters with a previous run's ``--out`` (the
 speed work must not change results: parameters to ``--rtol``, 1e-6 relative);
-``benchmarks/diagnose_speed_reference.json`` holds the ``--equality`` set from the code before it. Usage:
+``benchmarks/diagnose_speed_reference.json`` holds the ``--equality`` set from main before the second speed pass
+(9feaab9; the first pass's reference no longer matched main itself). Usage:
 ``python benchmarks/diagnose_speed.py [--cases effect null ...] [--out results/diagnose_speed.json]``.
 Prints a table; the machine's load (``os.getloadavg``) is printed with it.
 """
