@@ -35,6 +35,7 @@ from dataclasses import replace
 import numpy as np
 
 from mew.diagnose.channels import Channel
+from mew.diagnose.slack_march import Marcher, fine_dft_rows, fine_forces, windowed_force_dft
 from mew.linear import first_order_matrix
 from mew.system import System
 from mew.terms.base import gauss_points
@@ -207,11 +208,51 @@ def _first_order_modes(system: System) -> tuple[np.ndarray, np.ndarray, np.ndarr
     return lam, V, np.linalg.inv(V), np.linalg.inv(system.M)
 
 
+def _modal_inputs(system: System, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(lam, V, V^-1 [0; M^-1 F]) of the first-order form of ``system`` for the generalised forces
+    ``F`` (dofs, k): the diagnosis's own modal solution of the system when it has one for these
+    matrices (mew.diagnose.evaluate, computed for the linear FRF anyway: a free wheel without hub dofs
+    or contact), else :func:`_first_order_modes`."""
+    import scipy.linalg as sla
+
+    from mew.diagnose.evaluate import _modal
+
+    nq = system.M.shape[0]
+    if not system.basis.hub_dofs and system.contact is None:
+        md = _modal(system)
+        if md.lu is not None and md.n == nq:
+            rhs = np.zeros((2 * nq, F.shape[1]), dtype=md.V.dtype)
+            rhs[nq:] = md.Minv @ F
+            out = sla.lu_solve(md.lu, rhs, check_finite=False)
+            if np.all(np.isfinite(out)):
+                return md.lam, md.V, out
+    lam, V, Vinv, Minv = _first_order_modes(system)
+    return lam, V, Vinv[:, nq:] @ (Minv @ F)
+
+
+def _marcher(system: System, exc_angle: float, exc_dir: str, dt: float) -> tuple[np.ndarray, Marcher]:
+    """(clasp point angles [deg], the :class:`mew.diagnose.slack_march.Marcher` of ``system`` for a
+    hammer at ``exc_angle`` [deg] in ``exc_dir`` and the fine step ``dt`` [s])."""
+    ctx = system.context()
+    ang, wts, _ = clasp_points(system)
+    kr = hinge_constants(ctx)[0]
+    t0 = float(system.params.hinge_pretension)
+    nq = system.M.shape[0]
+    _, pw = ctx.basis.shapes(np.deg2rad(ang), absolute=False)  # (points, dofs) radial rows
+    ev, ew = ctx.basis.shapes(np.deg2rad([float(exc_angle)]), absolute=False)
+    erow = (ew if exc_dir == "radial" else ev)[0]
+    lam, V, inputs = _modal_inputs(system, np.column_stack([pw.T, erow]))
+    Bp, bF = inputs[:, :-1], inputs[:, -1]                      # (2n, points), (2n,): modal inputs per point force, the hammer's
+    # marched with the taut stretches in blocks (mew.diagnose.slack_march: the same recursion)
+    return ang, Marcher(lam, V[:nq], pw, Bp, bF, wts, t0, kr, dt)
+
+
 def clipped_forces(system: System, hits: HitForces, exc_angle: float, exc_dir: str, frf_fn=None,
                    substeps: int = SLACK_SUBSTEPS) -> tuple[np.ndarray, np.ndarray, float]:
     """The force [N] that the tension-only clasp points do NOT carry in each recorded hit, solved
     self-consistently: (point angles [deg] of the points slack in some hit, forces (hits, points,
-    fine samples), fine step [s]) on a grid ``substeps`` times finer than the record's.
+    fine samples up to the last slack one: zero after it), fine step [s]) on a grid ``substeps`` times
+    finer than the record's.
 
     Clasp point p (weight w_p of its hinge, :func:`clasp_points`) is a tension-only spring w_p kappa_r
     with pre-tension w_p T0; the term's all-taut ``system`` carries it as a linear spring, so the
@@ -224,57 +265,38 @@ def clipped_forces(system: System, hits: HitForces, exc_angle: float, exc_dir: s
     after the peak: the hit is linear) or ``SLACK_MARCH_MAX_S``; a response 1000 x its peak up to
     1 ms after the force peak is a runaway
     (MewPhysicsError). ``frf_fn`` is unused (kept for the callers' uniform signature)."""
-    from mew.errors import MewPhysicsError
+    from mew.diagnose.evaluate import per_system
 
-    ctx = system.context()
-    ang, wts, _ = clasp_points(system)
-    kr = hinge_constants(ctx)[0]
-    t0 = float(system.params.hinge_pretension)
     n = hits.force.shape[1]
     up = int(substeps)
     dt = 1.0 / (hits.fs * up)
     nf = up * n
     n_hits = hits.force.shape[0]
-    lam, V, Vinv, Minv = _first_order_modes(system)
-    nq = system.M.shape[0]
-    _, pw = ctx.basis.shapes(np.deg2rad(ang), absolute=False)  # (points, dofs) radial rows
-    ev, ew = ctx.basis.shapes(np.deg2rad([float(exc_angle)]), absolute=False)
-    erow = (ew if exc_dir == "radial" else ev)[0]
-    Bp = Vinv[:, nq:] @ (Minv @ pw.T)                           # (2n, points): modal input per point force
-    bF = Vinv[:, nq:] @ (Minv @ erow)                           # (2n,): the hammer's
-    Cp = pw @ V[:nq]                                            # (points, 2n): modal output
-    E = np.exp(lam * dt)
-    Gam = np.where(np.abs(lam * dt) > 1e-12, (E - 1.0) / np.where(lam == 0, 1.0, lam), dt)
+    # the modal tables, once per system (both runs of a hammer test share it; mew.diagnose.evaluate cache)
+    ang, marcher = per_system(system, ("slack_marcher", float(exc_angle), exc_dir, dt),
+                              lambda s: _marcher(s, exc_angle, exc_dir, dt))
     quiet = int(round(SLACK_QUIET_S / dt))
-    c = np.zeros((n_hits, ang.size, nf))
-    band = hits.grid <= 0.45 * hits.fs
+    fine = fine_forces(hits, up)  # band-limited force on the fine grid (cached per record)
+    steps: list[list] = []
     for k in range(n_hits):
-        spec = np.where(band, hits.spectrum[k], 0.0)
-        Fu = up * np.fft.irfft(spec, n=up * hits.n_fft)[:nf]   # band-limited force on the fine grid
+        Fu = fine[k]
         ipk = int(np.argmax(np.abs(Fu)))
         start = max(0, ipk - SLACK_LEAD_SAMPLES * up)
         stop = min(nf, start + int(round(SLACK_MARCH_MAX_S / dt)))
-        y = np.zeros(lam.size, dtype=complex)
-        last = ipk
-        scale = 0.0
-        for i in range(start, stop):
-            x = np.real(Cp @ y)
-            if i <= ipk + int(1e-3 / dt):
-                scale = max(scale, float(np.max(np.abs(x))))
-            elif not np.all(np.abs(x) < 1e3 * scale):
-                raise MewPhysicsError("slack hinges: the hit response runs away (too many hinges slack at once)")
-            ci = wts * np.minimum(0.0, t0 + kr * x)
-            slack = ci.any()
-            if slack:
-                last = i
-                c[k, :, i] = ci
-                y = E * y + Gam * (bF * Fu[i] + Bp @ ci)
-            else:
-                if i - last > quiet:
-                    break
-                y = E * y + Gam * (bF * Fu[i])
-    active = np.any(c < 0, axis=(0, 2))
-    return ang[active], c[:, active, :], dt
+        steps.append([])
+        marcher.march(Fu, start, stop, ipk, quiet, int(1e-3 / dt), steps[-1])
+    # only the slack steps hold forces: the array ends at the last one (a full-length array of zeros
+    # cost more than the marching, in page faults)
+    hi = 1 + max((st[-1][0] for st in steps if st), default=-1)
+    active = np.zeros(ang.size, dtype=bool)
+    for st in steps:
+        for _, ci in st:
+            active |= ci < 0
+    out = np.zeros((n_hits, int(active.sum()), hi))
+    for k, st in enumerate(steps):
+        for i, ci in st:
+            out[k, :, i] = ci[active]
+    return ang[active], out, dt
 
 
 def clipped_correction(system: System, obs, freq: np.ndarray, frf_fn) -> np.ndarray | None:
@@ -293,23 +315,18 @@ def clipped_correction(system: System, obs, freq: np.ndarray, frf_fn) -> np.ndar
     if ang.size == 0:
         return None
     fs = hits.fs
-    n = hits.force.shape[1]
-    t = np.arange(n) / fs
     tau = obs.exp_tau_s
     freq = np.asarray(freq, dtype=float)
-    E = np.exp(-2j * np.pi * np.outer(t, freq))  # (samples, lines)
-    Fw = np.empty((c.shape[0], len(freq)), dtype=complex)
+    Fw = windowed_force_dft(hits, freq, tau)  # (hits, lines), cached per record (model-independent)
     Cw = np.zeros((c.shape[0], c.shape[1], len(freq)), dtype=complex)
     tf = np.arange(c.shape[2]) * dt
     for k in range(c.shape[0]):
         tk = np.argmax(np.abs(hits.force[k])) / fs
-        w = np.exp(-(t - tk) / tau) if tau else np.ones(n)
-        Fw[k] = (hits.force[k] * w) @ E
         on = np.flatnonzero(np.any(c[k] < 0, axis=0))
         if on.size:  # the DFT of the samples (fs) from the fine grid: a Riemann sum times dt fs
             sl = slice(on[0], on[-1] + 1)
             wf = np.exp(-(tf[sl] - tk) / tau) if tau else np.ones(sl.stop - sl.start)
-            Cw[k] = (c[k][:, sl] * wf[None, :]) @ np.exp(-2j * np.pi * np.outer(tf[sl], freq)) * (dt * fs)
+            Cw[k] = (c[k][:, sl] * wf[None, :]) @ fine_dft_rows(hits, k, freq, dt, sl.start, sl.stop) * (dt * fs)
     G = np.conj(Fw) / np.maximum(np.sum(np.abs(Fw) ** 2, axis=0), 1e-300)[None, :]
     Q = np.einsum("kl,kpl->pl", G, Cw)  # (points, lines): the hits' H1-weighted clipped forces per N
     pts = [Channel(f"p{j}", float(a), "radial", "displacement", "ring") for j, a in enumerate(ang)]

@@ -1,0 +1,260 @@
+"""The marching of one hit's tension-only clasp forces (:func:`mew.diagnose.slack.clipped_forces`),
+taut stretches in blocks.
+
+The recursion (per fine step i, complex modal state y, lam the first-order eigenvalues):
+x_i = Re(C_p y_i) the clasp points' radial elongations, c_i = w min(0, T0 + kappa_r x_i) the force the
+slack points do not carry, y_(i+1) = E y_i + Gam (b_F F_i + B_p c_i), E = exp(lam dt),
+Gam = (E - 1) / lam. It is explicit, so it has to be stepped where some point is slack. Where every
+point is taut (c_i = 0, most of the steps: the whole window of a hit that slackens nothing, the ring-
+down after a slack spell) it is a linear recurrence with a known input, and B steps of it are
+y_(i+b) = E^b y_i + sum_(j<b) E^(b-1-j) g F_(i+j) (g = Gam b_F): the dofs of a whole block
+follow from one product, q = Re(V_q (E^b y_i)) + (h * F)(b - 1), with the dofs' discrete impulse
+response h_k = Re(V_q E^k g) (a causal convolution: a Toeplitz product for short blocks, by FFT for
+long ones), and the elongations x = P_w q; where the bound |x_p| <= sum_d max_p |P_w,pd| |q_d| is
+already below the slack elongation T0 / kappa_r and the runaway limit, x is not formed. The block
+ends at its first slack step (then stepped one by one as before) or at the quiet limit.
+
+The same arithmetic in exact arithmetic as the step-by-step loop (:func:`march_hit_stepwise`, kept as
+the reference of tests/test_slack_march.py); in floating point the elongations differ by round-off
+(measured up to 1e-13 of the largest clipped force) through the other order of the sums. Written here because no library steps a
+piecewise-linear (clipped) modal recursion; the per-step loop was ~70 % of a diagnosis (profiled:
+a null recording's slack candidate marches ~1100 taut fine steps per hit and evaluation).
+"""
+
+from __future__ import annotations
+
+import weakref
+
+import numpy as np
+from scipy.linalg import toeplitz
+
+from mew.errors import MewPhysicsError
+
+#: block lengths [fine steps] of the taut marching: the first after a slack spell, the largest
+BLOCK_MIN = 32
+BLOCK_MAX = 1024
+#: blocks up to this length take the convolution as a Toeplitz product, longer ones by FFT
+DIRECT_MAX = 128
+
+_RUNAWAY = "slack hinges: the hit response runs away (too many hinges slack at once)"
+
+
+_FINE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def fine_forces(hits, up: int) -> np.ndarray:
+    """Every hit's force [N] band-limited to 0.45 fs and interpolated onto the grid ``up`` times finer
+    (hits, up x samples), as :func:`mew.diagnose.slack.clipped_forces` marches it; cached per
+    HitForces object (it depends on the record only, and every evaluation of a fit marches it)."""
+    per = _per_hits(hits)
+    F = per.get(up)
+    if F is None:
+        nf = up * hits.force.shape[1]
+        spec = np.where((hits.grid <= 0.45 * hits.fs)[None, :], hits.spectrum, 0.0)
+        F = per[up] = up * np.fft.irfft(spec, n=up * hits.n_fft, axis=1)[:, :nf]
+    return F
+
+
+def _per_hits(hits) -> dict:
+    return _FINE.setdefault(hits, {})
+
+
+def windowed_force_dft(hits, freq: np.ndarray, tau: float | None) -> np.ndarray:
+    """DFT (hits, lines) at ``freq`` [Hz] of every hit's force under the exponential window
+    exp(-(t - t_k) / tau) from its peak t_k (none when ``tau`` is None), as
+    :func:`mew.diagnose.slack.clipped_correction` weighs the hits; cached per HitForces object, lines
+    and window (it does not depend on the model)."""
+    key = ("Fw", freq.tobytes(), tau)
+    per = _per_hits(hits)
+    Fw = per.get(key)
+    if Fw is None:
+        fs, n = hits.fs, hits.force.shape[1]
+        t = np.arange(n) / fs
+        E = np.exp(-2j * np.pi * np.outer(t, freq))  # (samples, lines)
+        Fw = np.empty((hits.force.shape[0], len(freq)), dtype=complex)
+        for k in range(hits.force.shape[0]):
+            tk = np.argmax(np.abs(hits.force[k])) / fs
+            w = np.exp(-(t - tk) / tau) if tau else np.ones(n)
+            Fw[k] = (hits.force[k] * w) @ E
+        per[key] = Fw
+    return Fw
+
+
+#: the largest span [fine steps] of DFT rows kept per hit and set of lines (:func:`fine_dft_rows`)
+DFT_ROWS_MAX = 4096
+
+
+def fine_dft_rows(hits, k: int, freq: np.ndarray, dt: float, lo: int, hi: int) -> np.ndarray:
+    """exp(-2 pi i t f) (hi - lo, lines) at the fine steps t = i dt, i in [lo, hi), for hit ``k``:
+    elementwise the same numbers as computed afresh, kept per HitForces object, hit and lines over
+    the union of the spans asked for (the slack spells of a fit's evaluations overlap) up to
+    ``DFT_ROWS_MAX`` rows."""
+    key = ("rows", k, freq.tobytes(), dt)
+    per = _per_hits(hits)
+    have = per.get(key)
+    if have is not None and have[0] <= lo and hi <= have[1]:
+        return have[2][lo - have[0]:hi - have[0]]
+    a, b = (min(lo, have[0]), max(hi, have[1])) if have is not None else (lo, hi)
+    if b - a > DFT_ROWS_MAX:
+        a, b = lo, hi
+    rows = np.exp(-2j * np.pi * np.outer(np.arange(a, b) * dt, freq))
+    if b - a <= DFT_ROWS_MAX:
+        per[key] = (a, b, rows)
+    return rows[lo - a:hi - a]
+
+
+class Marcher:
+    """The hit-independent tables of one system's marching: ``lam`` (2n,) first-order eigenvalues
+    [1/s], ``Vq`` (nq, 2n) their displacement rows, ``pw`` (points, nq) the clasp points' radial rows,
+    ``Bp`` (2n, points) and ``bF`` (2n,) the modal inputs of a unit point force and of the hammer,
+    ``wts`` (points,) the clasp weights, ``t0`` [N] the pre-tension, ``kr`` [N/m] the hinge stiffness,
+    ``dt`` [s] the fine step."""
+
+    def __init__(self, lam, Vq, pw, Bp, bF, wts, t0: float, kr: float, dt: float, block_max: int = BLOCK_MAX) -> None:
+        self.E = np.exp(lam * dt)
+        self.Gam = np.where(np.abs(lam * dt) > 1e-12, (self.E - 1.0) / np.where(lam == 0, 1.0, lam), dt)
+        self.Cp = pw @ Vq
+        self.a = np.max(np.abs(pw), axis=0)  # (nq,): the largest |radial row| of every dof over the points
+        self.Vq, self.pw, self.Bp, self.bF, self.wts = Vq, pw, Bp, bF, wts
+        self.t0, self.kr = float(t0), float(kr)
+        self.g = self.Gam * bF
+        self.block_max = int(block_max)
+        # E^b, b = 0..block_max, as E^(32 i) E^j (two short exponentials and a product: 2 ulp)
+        b = np.arange(self.block_max + 1)
+        hi_, lo_ = np.exp(np.outer(lam * dt, 32.0 * np.arange(b[-1] // 32 + 1))), np.exp(np.outer(lam * dt, b[:32]))
+        self.P = (hi_[:, :, None] * lo_[:, None, :]).reshape(lam.size, -1)[:, : b.size]
+        self.Pg = self.P * self.g[:, None]
+        self.h = (Vq @ self.Pg[:, :self.block_max]).real  # (nq, block_max): h_k
+        self._nfft = 2 * self.block_max
+        self._Hf = None  # rfft of h on 2 block_max points (the FFT route of long blocks), when first needed
+
+    def _block(self, y: np.ndarray, F: np.ndarray) -> np.ndarray:
+        """Elongations (points, len(F)) of the taut steps from state ``y`` under the forces ``F``."""
+        return self.pw @ self._dofs(y, F)
+
+    def _dofs(self, y: np.ndarray, F: np.ndarray) -> np.ndarray:
+        """The dofs (nq, len(F)) of the taut steps from state ``y`` under the forces ``F``."""
+        n = F.size
+        # the free response of the state (none from rest: the first block of a hit)
+        q = (self.Vq @ (self.P[:, :n] * y[:, None])).real if y.any() else np.zeros((self.Vq.shape[0], n))
+        if 1 < n <= DIRECT_MAX:  # q[:, b] += sum_(j<b) h[:, b-1-j] F[j] as a product with a Toeplitz matrix
+            q += self.h[:, :n - 1] @ toeplitz(np.zeros(n - 1), np.r_[0.0, F[:n - 1]])
+        elif n > 1:  # the same causal convolution by FFT (h's transform kept; no wrap: 2 block_max points)
+            if self._Hf is None:
+                self._Hf = np.fft.rfft(self.h, self._nfft, axis=1)
+            conv = np.fft.irfft(self._Hf * np.fft.rfft(F[:n - 1], self._nfft)[None, :], self._nfft, axis=1)
+            q[:, 1:] += conv[:, :n - 1]
+        return q
+
+    def _advance(self, y: np.ndarray, F: np.ndarray) -> np.ndarray:
+        """The state after len(F) taut steps from ``y``."""
+        e = F.size
+        return self.P[:, e] * y + self.Pg[:, e - 1::-1] @ F if e else y
+
+    def march(self, Fu: np.ndarray, start: int, stop: int, ipk: int, quiet: int, m1: int,
+              out: list) -> tuple[int, int]:
+        """March one hit from ``start`` to ``stop`` (fine steps) under the fine-grid force ``Fu`` [N]:
+        every slack step's (index, clipped forces (points,)) appended to ``out``; stops once no point
+        has been slack for ``quiet`` steps after the last slack step (or ``ipk``, the force peak); the
+        largest |x| up to ``ipk + m1`` sets the runaway scale, a later |x| of 1000 x it raises
+        MewPhysicsError (as :func:`march_hit_stepwise`). Returns the range [first, last + 1) of the
+        slack steps ((0, 0): none)."""
+        E, Gam, bF, Bp, Cp, wts, t0, kr = self.E, self.Gam, self.bF, self.Bp, self.Cp, self.wts, self.t0, self.kr
+        y = np.zeros(E.size, dtype=complex)
+        last, scale, first = ipk, 0.0, -1
+        i, B, stepping = start, self.block_max, False
+        while i < stop:
+            if stepping:  # one step as the reference loop
+                x = np.real(Cp @ y)
+                if i <= ipk + m1:
+                    scale = max(scale, float(np.max(np.abs(x))))
+                elif not np.all(np.abs(x) < 1e3 * scale):
+                    raise MewPhysicsError(_RUNAWAY)
+                ci = wts * np.minimum(0.0, t0 + kr * x)
+                if ci.any():
+                    last = i
+                    first = i if first < 0 else first
+                    out.append((i, ci))
+                    y = E * y + Gam * (bF * Fu[i] + Bp @ ci)
+                else:
+                    if i - last > quiet:
+                        break
+                    y = E * y + Gam * (bF * Fu[i])
+                    stepping = False
+                i += 1
+                continue
+            n = min(B, stop - i, self.block_max, max(last + quiet + 2 - i, 1))  # no step past the quiet limit
+            q = self._dofs(y, Fu[i:i + n])
+            xmin = xmax = None
+            ne = min(max(ipk + m1 - i + 1, 0), n)  # the block's steps that set the runaway scale
+            if kr > 0 and n > ne:
+                # |x_p| <= sum_d max_p |pw_pd| |q_d| (with a margin far above round-off): where that is
+                # below the slack elongation T0 / kr and below the runaway limit, no point is slack
+                # and none runs away, and the points' elongations need not be formed
+                xe = self.pw @ q[:, :ne]
+                sc = max(scale, float(np.max(np.abs(xe)))) if ne else scale
+                bound = (self.a @ np.abs(q[:, ne:])) * (1.0 + 1e-9)
+                if np.all(kr * bound < t0) and np.all(bound < 1e3 * sc):
+                    xmin = np.concatenate([xe.min(axis=0), np.full(n - ne, np.inf)])
+                    xmax = np.concatenate([xe.max(axis=0), np.zeros(n - ne)])
+            if xmin is None:
+                x = self.pw @ q
+                xmin, xmax = x.min(axis=0), x.max(axis=0)
+            # some point slack at a step: t0 + kr x < 0 at the smallest x (rounding is monotone; kr > 0)
+            slack = np.flatnonzero(t0 + kr * xmin < 0.0) if kr > 0 else \
+                np.flatnonzero(np.any(wts[:, None] * np.minimum(0.0, t0 + kr * x) != 0.0, axis=0))
+            b_s = int(slack[0]) if slack.size else n  # first slack step of the block (n: none)
+            b_q = max(last + quiet + 1 - i, 0)  # the quiet limit: the loop ends at this taut step
+            end = min(b_s, n)
+            quit_here = b_q < end
+            checked = b_q + 1 if quit_here else end  # steps whose elongations the loop looks at
+            if checked:
+                ax = np.maximum(xmax[:checked], -xmin[:checked])  # max |x| per step
+                steps = i + np.arange(checked)
+                early = steps <= ipk + m1
+                if np.any(early):
+                    scale = max(scale, float(np.max(ax[early])))
+                if not np.all(ax[~early] < 1e3 * scale):
+                    raise MewPhysicsError(_RUNAWAY)
+            if quit_here:
+                break
+            if end == 0:  # slack at once: step it
+                stepping = True
+                continue
+            y = self._advance(y, Fu[i:i + end])
+            i += end
+            if b_s < n:
+                stepping, B = True, BLOCK_MIN
+            else:
+                B = min(2 * B, self.block_max)
+        return (first, last + 1) if first >= 0 else (0, 0)
+
+
+def march_hit_stepwise(m: Marcher, Fu: np.ndarray, start: int, stop: int, ipk: int, quiet: int, m1: int,
+                       out: list) -> tuple[int, int]:
+    """The step-by-step loop :meth:`Marcher.march` replaces (the reference of its test); returns
+    the same span."""
+    E, Gam, bF, Bp, Cp, wts, t0, kr = m.E, m.Gam, m.bF, m.Bp, m.Cp, m.wts, m.t0, m.kr
+    y = np.zeros(E.size, dtype=complex)
+    last, scale, first = ipk, 0.0, -1
+    for i in range(start, stop):
+        x = np.real(Cp @ y)
+        if i <= ipk + m1:
+            scale = max(scale, float(np.max(np.abs(x))))
+        elif not np.all(np.abs(x) < 1e3 * scale):
+            raise MewPhysicsError(_RUNAWAY)
+        ci = wts * np.minimum(0.0, t0 + kr * x)
+        if ci.any():
+            last = i
+            first = i if first < 0 else first
+            out.append((i, ci))
+            y = E * y + Gam * (bF * Fu[i] + Bp @ ci)
+        else:
+            if i - last > quiet:
+                break
+            y = E * y + Gam * (bF * Fu[i])
+    return (first, last + 1) if first >= 0 else (0, 0)
+
+
+__all__ = ["BLOCK_MAX", "BLOCK_MIN", "Marcher", "fine_dft_rows", "fine_forces", "march_hit_stepwise",
+           "windowed_force_dft"]
