@@ -203,11 +203,11 @@ def compare(rows: list[dict], ref: list[dict], rtol: float = 1e-6) -> list[str]:
 def bitwise(case: str, seed: int, shaker_s: float | None) -> dict[str, Any]:
     """Diagnose one recording three ways in this process: first (cold caches), again after another
     recording's diagnosis (warm caches holding other systems) and with the caches off
-    (``mew.diagnose.evaluate.CACHE = False``), every float of the verdict at full precision (the
+    (``mew.diagnose.modal_cache.CACHE = False``), every float of the verdict at full precision (the
     document rounds to 6 digits: ``engine._fmt`` is replaced for the run); whether the three verdicts
     are bitwise equal, and the largest relative difference of any final parameter or chi2."""
     from mew.diagnose import engine as EN
-    from mew.diagnose import evaluate as EV
+    from mew.diagnose import modal_cache as MC
 
     tmp = Path(tempfile.mkdtemp(prefix="mewbit_"))
     fmt = EN._fmt
@@ -221,11 +221,11 @@ def bitwise(case: str, seed: int, shaker_s: float | None) -> dict[str, Any]:
             for mode in ("cold", "warm", "no_cache"):
                 if mode == "warm":
                     EN.diagnose(other.parent, plots=False)
-                EV.CACHE = mode != "no_cache"
+                MC.CACHE = mode != "no_cache"
                 try:
                     v = EN.diagnose(path.parent, plots=False)["verdict"]
                 finally:
-                    EV.CACHE = True
+                    MC.CACHE = True
                 out.append({"physics": v["physics"], "unexplained": v["unexplained"],
                             "heldout_chi2_per_dof": v["heldout_chi2_per_dof"], **v["final_parameters"]})
     finally:

@@ -29,6 +29,7 @@ import numpy as np
 import pytest
 
 from mew.diagnose import evaluate as E
+from mew.diagnose import modal_cache as MC
 from mew.diagnose.channels import Channel
 from mew.diagnose.engine import _spec_from
 from mew.diagnose.nuisance import _lstsq
@@ -125,12 +126,12 @@ def test_cache_keys_hold_everything_a_system_depends_on():
     assert len({id(o) for o in others}) == len(others)
     assert others[0].params.k_r != a.params.k_r and others[1].params.hinges == 9
     # off, every call assembles afresh and gives the same matrices
-    E.CACHE = False
+    MC.CACHE = False
     try:
         b = E.run_system(s0, FREE)
         assert b is not a and np.array_equal(b.K, a.K) and np.array_equal(b.M, a.M)
     finally:
-        E.CACHE = True
+        MC.CACHE = True
 
 
 def test_nuisance_lstsq_equals_numpy_also_rank_deficient():

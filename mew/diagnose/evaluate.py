@@ -12,20 +12,28 @@ An exponential window on the measured FRFs is applied to the model too (evaluate
 
 from __future__ import annotations
 
-import math
 import warnings
-from collections import OrderedDict
 from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
+from mew.diagnose import modal_cache as _mc
+from mew.diagnose.modal_cache import (  # noqa: F401  (block_eig, per_system, SUSPENSION_HZ: also imported from here by fit.py and tests)
+    _SYSTEMS,
+    SUSPENSION_HZ,
+    _Modal,
+    _modal,
+    _pole_factors,
+    _remember,
+    block_eig,
+    per_system,
+)
 from mew.errors import MewWarning
 from mew.linear import point_rows
 from mew.params import SensorMass, WheelParams
 from mew.system import System, assemble
 
-SUSPENSION_HZ = 0.3
 #: parameters that are not WheelParams fields
 PSEUDO = ("sensor_mass",)
 HARMONICS = 20
@@ -102,14 +110,6 @@ def run_params(spec: ModelSpec, condition: dict) -> WheelParams:
     return p
 
 
-#: assembled systems and their modal solutions, most recent last (:func:`run_system`, :func:`_modal`)
-_SYSTEMS: OrderedDict = OrderedDict()
-_MODAL: OrderedDict = OrderedDict()
-CACHE_SIZE = 24
-#: False: every call assembles and solves afresh (the reference route of tests/test_diagnose_speed.py)
-CACHE = True
-
-
 def _spec_key(spec: ModelSpec, condition: dict, sensor_frame: str) -> tuple:
     """Everything :func:`run_system` reads, exactly (float reprs round-trip): the spec and the
     condition's hinges, speed, load and support (not e.g. its excitation level)."""
@@ -118,19 +118,12 @@ def _spec_key(spec: ModelSpec, condition: dict, sensor_frame: str) -> tuple:
     return (repr(spec.params), spec.physics, repr(sorted(spec.options.items())), spec.hub_dofs, cond, sensor_frame)
 
 
-def _remember(cache: OrderedDict, key, value):
-    cache[key] = value
-    if len(cache) > CACHE_SIZE:
-        cache.popitem(last=False)
-    return value
-
-
 def run_system(spec: ModelSpec, condition: dict, *, sensor_frame: str = "ring") -> System:
     """Assemble ``spec`` at a run's condition (module doc). The system is cached by the exact spec,
     condition and frame: runs that share a condition (the soft and hard runs of a hammer test, every
     position of a roving hammer) and the scores of a fitted model reuse one assembly and one modal
     solution (:func:`_modal`). Callers must not modify the returned system in place."""
-    if not CACHE:
+    if not _mc.CACHE:
         return _run_system(spec, condition, sensor_frame)
     key = _spec_key(spec, condition, sensor_frame)
     hit = _SYSTEMS.get(key)
@@ -183,147 +176,6 @@ def _rows(system: System, angle: float, direction: str) -> np.ndarray:
         r = point_rows(system, float(angle), direction, relative=False)
         _ROWS[key] = r
     return r
-
-
-@dataclass
-class _Modal:
-    """The first-order modal solution of a system for :func:`system_frf`: the (constrained, suspended)
-    M, C, K, the eigenvalues ``lam`` and eigenvectors ``V`` of A = [[0, I], [-M^-1 K, -M^-1 C]], the
-    LU factors of V, M^-1 and the null-space basis T of the contact constraints (or None)."""
-
-    M: np.ndarray
-    C: np.ndarray
-    K: np.ndarray
-    Minv: np.ndarray
-    T: np.ndarray | None
-    lam: np.ndarray
-    V: np.ndarray
-    lu: Any  # scipy.linalg.lu_factor of V, or None when V is singular
-
-    @property
-    def n(self) -> int:
-        return self.M.shape[0]
-
-
-def per_system(system: System, tag: str, compute):
-    """``compute(system)``, cached per system object (and ``tag``) while the system is in the cache
-    (the cache holds the system, so its id cannot be reused meanwhile); with CACHE off, computed."""
-    if not CACHE:
-        return compute(system)
-    key = (id(system), tag)
-    hit = _MODAL.get(key)
-    if hit is not None and hit[0] is system:
-        _MODAL.move_to_end(key)
-        return hit[1]
-    return _remember(_MODAL, key, (system, compute(system)))[1]
-
-
-#: an off-diagonal entry below this share of sqrt(|X_ii X_jj|) does not couple two coordinates
-#: (roundoff of the quadratures: a discrete-hinge model's exact zeros come out at ~1e-17)
-COUPLING_TOL = 1e-13
-
-
-def _coupled(X: np.ndarray) -> np.ndarray:
-    d = np.sqrt(np.abs(np.outer(np.diag(X), np.diag(X))))
-    return np.abs(X) > COUPLING_TOL * d
-
-
-def block_eig(M: np.ndarray, C: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Eigenvalues lam (2n,) [rad/s] and eigenvectors V (2n, 2n) of the first-order matrix
-    A = [[0, I], [-M^-1 K, -M^-1 C]], solved block by block: the coordinates split into the
-    connected components of the coupling graph of M, C and K (each harmonic alone for a smeared,
-    axisymmetric model at rest; the n = p mod N groups of discrete hinges) and the blocks of equal
-    size are solved as one stacked ``numpy.linalg.eig``. The same eigen-solution as one dense eig of A
-    (the blocks are exactly decoupled up to ``COUPLING_TOL``), for a fraction of the cost: the dense
-    2n x 2n eig was half of a diagnosis (profiled). Written here because LAPACK has no block-diagonal
-    driver and scipy's sparse eigensolvers want a few modes, not all."""
-    n = M.shape[0]
-    lam = np.empty(2 * n, dtype=complex)
-    V = np.zeros((2 * n, 2 * n), dtype=complex)
-    col = 0
-    for idx in _components(_coupled(M) | _coupled(C) | _coupled(K)):  # (k, m): k blocks of m coordinates
-        k, m = idx.shape
-        Mb, Cb, Kb = (X[idx[:, :, None], idx[:, None, :]] for X in (M, C, K))
-        Minv = np.linalg.inv(Mb)
-        A = np.zeros((k, 2 * m, 2 * m), dtype=complex if np.iscomplexobj(Kb) or np.iscomplexobj(Cb) else float)
-        A[:, :m, m:] = np.eye(m)
-        A[:, m:, :m] = -Minv @ Kb
-        A[:, m:, m:] = -Minv @ Cb
-        lb, Vb = np.linalg.eig(A)
-        rows = np.concatenate([idx, n + idx], axis=1)  # (k, 2m) state rows of each block
-        cols = col + np.arange(2 * m * k).reshape(k, 2 * m)
-        V[rows[:, :, None], cols[:, None, :]] = Vb
-        lam[cols] = lb
-        col += 2 * m * k
-    return lam, V
-
-
-def _components(B: np.ndarray) -> list[np.ndarray]:
-    """Connected components of the symmetric boolean coupling matrix ``B``, grouped by size: a list of
-    (k, m) index arrays (k components of m coordinates each, every row sorted). Reachability by
-    repeated squaring (log2 n boolean products of an n x n matrix; n <= ~200 here)."""
-    n = B.shape[0]
-    Bs = B | B.T
-    np.fill_diagonal(Bs, False)
-    if not Bs.any():  # diagonal (a smeared model at rest): every coordinate alone
-        return [np.arange(n)[:, None]]
-    Rc = (Bs | np.eye(n, dtype=bool)).astype(float)
-    for _ in range(int(np.ceil(np.log2(max(n, 2)))) + 1):
-        R2 = ((Rc @ Rc) > 0).astype(float)  # float: BLAS (an integer product is not)
-        if np.array_equal(R2, Rc):
-            break
-        Rc = R2
-    label = np.argmax(Rc > 0, axis=1)  # the smallest coordinate of each one's component
-    groups: dict[int, list[np.ndarray]] = {}
-    for lab in np.unique(label):
-        members = np.flatnonzero(label == lab)
-        groups.setdefault(len(members), []).append(members)
-    return [np.array(groups[m]) for m in sorted(groups)]
-
-
-def _modal(system: System) -> _Modal:
-    """The modal solution of ``system`` (:func:`per_system`)."""
-    return per_system(system, "frf", _modal_solution)
-
-
-def _modal_solution(system: System) -> _Modal:
-    import scipy.linalg as sla
-
-    M, C, K = system.M, system.C, system.K
-    K = np.array(K, copy=True)
-    if system.basis.hub_dofs:
-        m_tot = system.params.ring_mass + system.params.hub_mass
-        ks = m_tot * (2 * math.pi * SUSPENSION_HZ) ** 2
-        for d in system.basis.hub_dofs:
-            k = system.basis.index(f"hub_{d}")
-            K[k, k] += ks if d != "psi" else system.params.hub_inertia * (2 * math.pi * SUSPENSION_HZ) ** 2
-    T = sla.null_space(system.contact.H.T) if system.contact is not None else None
-    if T is not None:
-        M, C, K = T.T @ M @ T, T.T @ C @ T, T.T @ K @ T
-    Minv = np.linalg.inv(M)
-    lam, V = block_eig(M, C, K)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # a singular V is handled (lu None: the direct solve)
-        try:
-            lu = sla.lu_factor(V, check_finite=False)
-            lu = lu if np.all(np.abs(np.diag(lu[0])) > 0) else None
-        except (ValueError, np.linalg.LinAlgError):
-            lu = None
-    return _Modal(M, C, K, Minv, T, lam, V, lu)
-
-
-def _pole_factors(md: _Modal, s: np.ndarray) -> np.ndarray:
-    """1 / (s - lam_m) (2n, lines) of a modal solution at the Laplace points ``s``, kept on the
-    solution for the last two line sets (a slack run's correction asks for the same lines once per
-    channel, after the linear FRF): the same numbers as computed afresh. Callers must not modify it."""
-    cache = md.__dict__.setdefault("_poles", {})
-    key = s.tobytes()
-    P = cache.get(key)
-    if P is None:
-        if len(cache) >= 2:  # the fit lines and the held-out lines
-            cache.pop(next(iter(cache)))
-        P = cache[key] = 1.0 / (s[None, :] - md.lam[:, None])
-    return P
 
 
 def system_frf(system: System, freq: np.ndarray, exc_angle: float, exc_dir: str, channels,

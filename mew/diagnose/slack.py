@@ -211,11 +211,11 @@ def _first_order_modes(system: System) -> tuple[np.ndarray, np.ndarray, np.ndarr
 def _modal_inputs(system: System, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(lam, V, V^-1 [0; M^-1 F]) of the first-order form of ``system`` for the generalised forces
     ``F`` (dofs, k): the diagnosis's own modal solution of the system when it has one for these
-    matrices (mew.diagnose.evaluate, computed for the linear FRF anyway: a free wheel without hub dofs
+    matrices (mew.diagnose.modal_cache, computed for the linear FRF anyway: a free wheel without hub dofs
     or contact), else :func:`_first_order_modes`."""
     import scipy.linalg as sla
 
-    from mew.diagnose.evaluate import _modal
+    from mew.diagnose.modal_cache import _modal
 
     nq = system.M.shape[0]
     if not system.basis.hub_dofs and system.contact is None:
@@ -265,14 +265,14 @@ def clipped_forces(system: System, hits: HitForces, exc_angle: float, exc_dir: s
     after the peak: the hit is linear) or ``SLACK_MARCH_MAX_S``; a response 1000 x its peak up to
     1 ms after the force peak is a runaway
     (MewPhysicsError). ``frf_fn`` is unused (kept for the callers' uniform signature)."""
-    from mew.diagnose.evaluate import per_system
+    from mew.diagnose.modal_cache import per_system
 
     n = hits.force.shape[1]
     up = int(substeps)
     dt = 1.0 / (hits.fs * up)
     nf = up * n
     n_hits = hits.force.shape[0]
-    # the modal tables, once per system (both runs of a hammer test share it; mew.diagnose.evaluate cache)
+    # the modal tables, once per system (both runs of a hammer test share it; mew.diagnose.modal_cache)
     ang, marcher = per_system(system, ("slack_marcher", float(exc_angle), exc_dir, dt),
                               lambda s: _marcher(s, exc_angle, exc_dir, dt))
     quiet = int(round(SLACK_QUIET_S / dt))
