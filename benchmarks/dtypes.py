@@ -408,11 +408,30 @@ def main(argv: list[str] | None = None) -> int:
                     help="FRF-file nulls: the recalibrated baseline only (fast) or the full engine")
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--summarise", type=Path, nargs="*", default=None)
+    ap.add_argument("--rescore", type=Path, nargs="*", default=None,
+                    help="saved table results: re-run (full engine) only those where a term was accepted, keep "
+                         "the rest (a change to the acceptance that can only refuse more leaves them as they were)")
     args = ap.parse_args(argv)
     out = args.out or ROOT / "benchmarks" / "results" / f"dtypes_{args.part}.json"
     results: list[dict] = []
     t0 = time.perf_counter()
-    if args.summarise:
+    if args.rescore:
+        old = [r for f in args.rescore for r in (lambda d: d["results"] if isinstance(d, dict) else d)(
+            json.loads(f.read_text()))]
+        redo = [r for r in old if "error" not in r and r["verdict"] != ["none"]]
+        results = [r for r in old if r not in redo]
+        keys = ("part", "generator", "layout", "effect", "size", "removed", "seed")
+        tasks = [{k: r[k] for k in keys if k in r} for r in redo]
+        with ProcessPoolExecutor(max_workers=args.workers) as pool:
+            futs = {pool.submit(table_task, t): r for t, r in zip(tasks, redo)}
+            for i, fu in enumerate(as_completed(futs), 1):
+                r = {**fu.result(), "verdict_before": futs[fu]["verdict"], "unexplained_before": futs[fu]["unexplained"]}
+                results.append(r)
+                print(f"[rescore {i}/{len(tasks)} {time.perf_counter() - t0:5.0f}s] {r['generator']} {r['layout']} "
+                      f"{r['effect']} seed {r['seed']}: {','.join(r['verdict_before'])} -> {','.join(r['verdict'])} "
+                      f"unexplained {r['unexplained_before']} -> {r.get('unexplained')} {r.get('engine_s', 0):.0f}s "
+                      f"{r.get('error', '')}", flush=True)
+    elif args.summarise:
         for f in args.summarise:
             d = json.loads(f.read_text())
             results += d["results"] if isinstance(d, dict) else d

@@ -62,7 +62,9 @@ correlation factor), and with the sensor gains profiled both generators' nulls s
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import copy
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -80,6 +82,12 @@ SEED = 20261214
 RIDGE_PRIOR = 1.0
 #: smallest held-out chi2 drop a table candidate needs (whitened: one row's noise variance); module doc
 MIN_TABLE_DROP = 1.0
+#: the nonlinear check of a table candidate that passed the linearised test (module doc): accepted only
+#: when its held-out drop exceeds every one of ``NL_REPLICATES`` replicate drops, i.e. their (1 -
+#: ``NL_ALPHA``) quantile at the resolution 1 / (NL_REPLICATES + 1) = 0.05 that 19 replicates give
+NL_ALPHA = 0.05
+NL_REPLICATES = 19
+NL_SEED = 20261215
 
 
 def data_type(obs) -> str:
@@ -168,11 +176,41 @@ def _heldout_chi2(offset: np.ndarray, J: np.ndarray, E: np.ndarray, held: np.nda
     return np.sum(R[held] ** 2, axis=0), np.sum(R[fitr] ** 2, axis=0)
 
 
-class TableNull:
-    """The linearised parametric bootstrap of one null model on modal tables (module doc)."""
+def replicate_tables(spec, obs, rng: np.random.Generator):
+    """A copy of the modal-table Observations ``obs`` whose every f [Hz] and zeta [-] is the paired mode
+    of ``spec`` (ModelSpec) times (1 + sigma_rel e), e standard normal, with the run's stated scatter
+    (the tables' noise model): one replicate table under the null ``spec``. Rows the model cannot pair
+    keep their measured values (their fixed residual does not depend on the data)."""
+    from mew.diagnose.fit import _predict_modal
 
-    def __init__(self, spec, free: list[FreeParam], obs, n_boot: int = N_BOOT, seed: int = SEED) -> None:
+    rep = copy.copy(obs)
+    rep.modal = []
+    for o in obs.modal:
+        paired = _predict_modal(spec, o)
+        rows = []
+        for row, mm in zip(o.rows, paired):
+            f, z = row.f_hz, row.zeta
+            if mm is not None and f is not None:
+                f = float(mm.f_hz * (1.0 + o.sigma_f_rel * rng.standard_normal()))
+            if mm is not None and z is not None and z > 0:
+                z = float(mm.zeta * (1.0 + o.sigma_zeta_rel * rng.standard_normal()))
+                z = z if z > 0 else row.zeta  # a ratio drawn <= 0 is not a table entry (P ~ 1e-23 at 10 %)
+            rows.append(replace(row, f_hz=f, zeta=z))
+        rep.modal.append(replace(o, rows=rows))
+    return rep
+
+
+class TableNull:
+    """The linearised parametric bootstrap of one null model on modal tables (module doc); with
+    ``refit`` (replicate Observations -> held-out chi2 of the null model refitted on its fit rows, as
+    the engine fits it) also the nonlinear check of :meth:`nonlinear_check`."""
+
+    def __init__(self, spec, free: list[FreeParam], obs, n_boot: int = N_BOOT, seed: int = SEED,
+                 refit: Callable[[object], float] | None = None) -> None:
         self.obs = obs
+        self.spec = spec
+        self.refit = refit
+        self._reps: list = []  # replicate tables and the null's refitted held-out chi2 on each (shared)
         self.held = _mask_heldout(obs)
         self.r0, self.J = jacobian(spec, free, obs)
         self.pred0 = self.r0  # whitened residual of the null model at the measured table
@@ -196,6 +234,41 @@ class TableNull:
             p = 1.0  # below one row's noise variance: not evidence (MIN_TABLE_DROP)
         return {"p_boot": p, "null_drop_q99": float(np.quantile(drops, 0.99)),
                 "null_drop_q999": float(np.quantile(drops, 0.999))}
+
+    def _replicate(self, k: int) -> tuple[object, float]:
+        """Replicate table k (deterministic: seed NL_SEED, drawn in order) and the null model's
+        held-out chi2 refitted on it; shared by every candidate tested against this null."""
+        if not self._reps:
+            self._rng = np.random.default_rng(NL_SEED)
+        while len(self._reps) <= k:
+            rep = replicate_tables(self.spec, self.obs, self._rng)
+            self._reps.append((rep, float(self.refit(rep))))
+        return self._reps[k]
+
+    def nonlinear_check(self, observed_drop: float, refit_cand: Callable[[object], float],
+                        n_rep: int = NL_REPLICATES, alpha: float = NL_ALPHA) -> dict:
+        """The nonlinear parametric bootstrap of a candidate (module doc): on ``n_rep`` replicate tables
+        of the null model with the tables' scatter, the null model and the candidate (``refit_cand``:
+        replicate Observations -> the candidate's held-out chi2, fitted as the engine fits it) are both
+        refitted; accepted when ``observed_drop`` exceeds the (1 - alpha) quantile of the replicate
+        drops, p = (1 + #{drops >= observed}) / (n_rep + 1) <= alpha. Stops at the first replicate
+        that rules acceptance out (same decision, fewer fits); ``p_nonlinear`` is then a lower bound."""
+        if self.refit is None:
+            raise ValueError("nonlinear_check needs the null model's refit (TableNull(refit=...))")
+        allowed = int(np.floor(alpha * (n_rep + 1) + 1e-9)) - 1  # replicate drops >= observed that still accept
+        drops: list[float] = []
+        above = 0
+        for k in range(n_rep):
+            rep, null_chi2 = self._replicate(k)
+            c = float(refit_cand(rep))
+            drops.append(null_chi2 - c if np.isfinite(c) else -np.inf)
+            above += drops[-1] >= observed_drop
+            if above > allowed:
+                break
+        p = (1.0 + above) / (n_rep + 1.0)
+        return {"accepted": bool(above <= allowed and len(drops) == n_rep), "p_nonlinear": p,
+                "nonlinear_replicates": len(drops), "complete": len(drops) == n_rep,
+                "nonlinear_drop_max": float(max(drops)) if drops else None}
 
     def adequacy_threshold(self, alpha: float) -> float:
         """(1 - alpha) quantile of the null model's held-out chi2 under its own noise model."""
@@ -238,4 +311,5 @@ def simulate_tables(template: dict, spec, rng: np.random.Generator, out_dir) -> 
     return out
 
 
-__all__ = ["FRF_RULES", "FrfRule", "N_BOOT", "TableNull", "data_type", "jacobian", "simulate_tables"]
+__all__ = ["FRF_RULES", "NL_ALPHA", "NL_REPLICATES", "FrfRule", "N_BOOT", "TableNull", "data_type", "jacobian",
+           "replicate_tables", "simulate_tables"]

@@ -114,9 +114,17 @@ class _Candidate:
         self.hyp, self.res, self.held = hyp, res, held
         self.free = list(free or [])  # every parameter fitted (baseline's and the term's)
         self.boot: dict = {}  # the bootstrap test against the current null (calibration.TableNull)
+        #: replicate Observations -> held-out chi2 of this candidate fitted there as it was fitted here
+        #: (the nonlinear bootstrap of modal tables, calibration.TableNull.nonlinear_check), or None
+        self.refit = None
 
 
-def _test(base_held: dict, base_fit: FitResult, cand: _Candidate, n_cands: int, rule: dict | None = None) -> dict:
+def _test(base_held: dict, base_fit: FitResult, cand: _Candidate, n_cands: int, rule: dict | None = None,
+          nonlinear: bool = False) -> dict:
+    """The acceptance test of ``cand`` against the current model. Modal tables: the linearised
+    bootstrap, then (``nonlinear``, or its result cached from an earlier call) the nonlinear one;
+    a table candidate that passed the linearised test but was not checked nonlinearly (a candidate with
+    a lower held-out chi2 was accepted first) says so in ``nonlinear_check``."""
     k = max(cand.hyp.k, 1)
     if not math.isfinite(cand.held["chi2"]):
         return {"heldout_chi2_drop": None, "F": None, "p_value": None, "bic_drop": None, "k": cand.hyp.k,
@@ -145,9 +153,20 @@ def _test(base_held: dict, base_fit: FitResult, cand: _Candidate, n_cands: int, 
             cand.boot = {"key": key, **null.drop_pvalue(cand.res.spec, cand.free, drop)}
         pb = cand.boot["p_boot"]
         accept = drop > 0 and pb < ALPHA / max(n_cands, 1)
+        checkable = accept and null.refit is not None and cand.refit is not None
+        if checkable and nonlinear and "nonlinear" not in cand.boot:
+            # passed the linearised test: the nonlinear bootstrap decides (calibration.NL_*)
+            cand.boot["nonlinear"] = null.nonlinear_check(drop, cand.refit)
+        nl = cand.boot.get("nonlinear") or {}
+        if checkable and nl:
+            accept = nl["accepted"]
         return {"heldout_chi2_drop": _fmt(drop), "F": _fmt(F), "p_value": _fmt(pb), "p_value_F": _fmt(p),
                 "bic_drop": _fmt(bic_drop), "relative_drop": _fmt(rel), "k": cand.hyp.k,
                 "null_drop_q99": _fmt(cand.boot.get("null_drop_q99") or float("nan")),
+                **({"p_value_nonlinear": _fmt(nl["p_nonlinear"]), "nonlinear_replicates": nl["nonlinear_replicates"],
+                    "nonlinear_drop_max": _fmt(nl["nonlinear_drop_max"])} if nl else {}),
+                **({"nonlinear_check": "not run (passed the linearised test; a candidate with a lower held-out "
+                                       "chi2 was accepted)"} if checkable and not nl else {}),
                 "rule": "bootstrap", "correlation_factor": _fmt(c), "accepted": bool(accept)}
     frf_rule = rule.get("frf", FRF_RULES["time_history"])
     accept = p < ALPHA / max(n_cands, 1) and bic_drop > frf_rule.bic_min and rel > frf_rule.min_rel_drop
@@ -177,7 +196,10 @@ def _fit_hyp(spec: ModelSpec, hyp: Hypothesis, obs: Observations, extra_free=(),
         # the physics refuses this model at these data (e.g. an unstable mode): a candidate that failed
         res = FitResult(s, {}, {}, np.zeros((0, 0)), [], float("inf"), 1, 1, float("nan"), 0, False, str(exc))
         held = {"chi2": float("inf"), "n": 1, "error": float("nan")}
-    return _Candidate(hyp, res, held, free)
+    cand = _Candidate(hyp, res, held, free)
+    if obs.modal and not obs.frf:  # modal tables: the same fit on a replicate table (nonlinear bootstrap)
+        cand.refit = lambda o: _fit_hyp(spec, hyp, o, extra_free, max_nfev, start_from, prefit).held["chi2"]
+    return cand
 
 
 def _grid_starts(spec: ModelSpec, starts: list[dict]) -> list[dict]:
@@ -325,30 +347,43 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
         dtype = data_type(obs)
         rule: dict = {"frf": FRF_RULES.get(dtype, FRF_RULES["frf"])}
         if dtype == "modal_table":
-            rule["null"] = TableNull(base.spec, base_free, obs)
+            def _refit_base(o: Observations) -> float:  # the recalibration above, on a replicate table
+                r = fit(spec0, base_free, o, part="fit", max_nfev=max_nfev * 2, starts=_grid_starts(spec0, []))
+                return score(r.spec, o, "heldout")["chi2"]
+
+            rule["null"] = TableNull(base.spec, base_free, obs, refit=_refit_base)
         timings["calibration_s"] = time.perf_counter() - t0
         tests = {c.hyp.name: _test(base_held, base, c, n_cands, rule) for c in cands}
+        rule0 = dict(rule)  # the first round's null: the tests above are redone with its nonlinear results
         accepted: list[_Candidate] = []
         current_fit, current_held, _current_spec = base, base_held, base.spec
         pool = list(cands)
         rounds: list[dict] = []
         while pool and len(accepted) < MAX_TERMS:
             trial = {c.hyp.name: _test(current_held, current_fit, c, n_cands, rule) for c in pool}
-            good = [c for c in pool if trial[c.hyp.name]["accepted"]]
-            if not good:
+            # the passing candidates in order of held-out chi2; on tables the nonlinear bootstrap is run
+            # on them in that order until one passes it (the same choice as checking all, fewer fits)
+            best = None
+            for c in sorted((c for c in pool if trial[c.hyp.name]["accepted"]), key=lambda c: c.held["chi2"]):
+                trial[c.hyp.name] = _test(current_held, current_fit, c, n_cands, rule, nonlinear=True)
+                if trial[c.hyp.name]["accepted"]:
+                    best = c
+                    break
+            if best is None:
                 break
-            best = min(good, key=lambda c: c.held["chi2"])
             # polish the accepted model before trying more terms on top of it
             acc_free = [p for a in [*accepted, best] for p in a.hyp.free]
             pol = fit(best.res.spec, [*baseline_free(spec0), *{p.name: replace(p, x0=None) for p in acc_free}.values()],
                       obs, part="fit", max_nfev=max_nfev * 3)
             if pol.chi2 < best.res.chi2:
+                refit = best.refit
                 best = _Candidate(best.hyp, pol, score(pol.spec, obs, "heldout", correlation=True), best.free)
+                best.refit = refit  # the replicate null of the next round: the term's fit (polish not repeated)
             accepted.append(best)
             rounds.append({"added": best.hyp.name, **trial[best.hyp.name]})
             current_fit, current_held = best.res, best.held
             if dtype == "modal_table":  # the null of the next round: the model accepted so far
-                rule["null"] = TableNull(best.res.spec, best.free, obs)
+                rule["null"] = TableNull(best.res.spec, best.free, obs, refit=best.refit)
             pool = [c for c in pool if c is not best and c.hyp.name != best.hyp.name]
             if not pool or len(accepted) >= MAX_TERMS:
                 break
@@ -358,6 +393,8 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
             pool = [_fit_hyp(spec0, _Named(c.hyp, combo), obs, extra_free=acc_free, max_nfev=max_nfev,
                              start_from=best.res.spec) for c in pool
                     if not (set(c.hyp.replaces) & set(combo.replaces))]
+        if rule0.get("null") is not None:
+            tests = {c.hyp.name: _test(base_held, base, c, n_cands, rule0) for c in cands}
         final = accepted[-1] if accepted else None
         final_spec = final.res.spec if final else base.spec
         final_fit = final.res if final else base
