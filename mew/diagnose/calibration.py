@@ -233,7 +233,16 @@ class TableNull:
         if not observed_drop >= MIN_TABLE_DROP:
             p = 1.0  # below one row's noise variance: not evidence (MIN_TABLE_DROP)
         return {"p_boot": p, "null_drop_q99": float(np.quantile(drops, 0.99)),
-                "null_drop_q999": float(np.quantile(drops, 0.999))}
+                "null_drop_q999": float(np.quantile(drops, 0.999)), "_lin": (d, Jc, drops)}
+
+    def linear_drop(self, rep, lin: tuple) -> float:
+        """The linearised null's drop at replicate table ``rep`` (its whitened noise: the null model's
+        residual there), for the candidate of ``lin`` = (d, Jc, drops) from :meth:`drop_pvalue`."""
+        e, _, _ = residuals(self.spec, rep, "all")
+        d, Jc, _ = lin
+        nh, _ = _heldout_chi2(np.zeros(len(e)), self.J, e[:, None], self.held)
+        ch, _ = _heldout_chi2(d, Jc, e[:, None], self.held)
+        return float(nh[0] - ch[0])
 
     def _replicate(self, k: int) -> tuple[object, float]:
         """Replicate table k (deterministic: seed NL_SEED, drawn in order) and the null model's
@@ -246,29 +255,46 @@ class TableNull:
         return self._reps[k]
 
     def nonlinear_check(self, observed_drop: float, refit_cand: Callable[[object], float],
-                        n_rep: int = NL_REPLICATES, alpha: float = NL_ALPHA) -> dict:
+                        n_rep: int = NL_REPLICATES, alpha: float = NL_ALPHA, lin: tuple | None = None,
+                        alpha_lin: float | None = None) -> dict:
         """The nonlinear parametric bootstrap of a candidate (module doc): on ``n_rep`` replicate tables
         of the null model with the tables' scatter, the null model and the candidate (``refit_cand``:
         replicate Observations -> the candidate's held-out chi2, fitted as the engine fits it) are both
         refitted; accepted when ``observed_drop`` exceeds the (1 - alpha) quantile of the replicate
         drops, p = (1 + #{drops >= observed}) / (n_rep + 1) <= alpha. Stops at the first replicate
-        that rules acceptance out (same decision, fewer fits); ``p_nonlinear`` is then a lower bound."""
+        that rules acceptance out (same decision, fewer fits); ``p_nonlinear`` is then a lower bound.
+        With ``lin`` (from :meth:`drop_pvalue`) and ``alpha_lin``, also the linearised null widened by
+        the nonlinear refits: its drops times s = the RMS ratio of the positive nonlinear and linearised
+        drops on the same replicates (s >= 1), and p_scaled = P(s x linearised drop >= observed) <
+        alpha_lin (the Bonferroni level the 19 replicates cannot resolve)."""
         if self.refit is None:
             raise ValueError("nonlinear_check needs the null model's refit (TableNull(refit=...))")
         allowed = int(np.floor(alpha * (n_rep + 1) + 1e-9)) - 1  # replicate drops >= observed that still accept
         drops: list[float] = []
+        lins: list[float] = []
         above = 0
         for k in range(n_rep):
             rep, null_chi2 = self._replicate(k)
             c = float(refit_cand(rep))
             drops.append(null_chi2 - c if np.isfinite(c) else -np.inf)
+            if lin is not None:
+                lins.append(self.linear_drop(rep, lin))
             above += drops[-1] >= observed_drop
             if above > allowed:
                 break
         p = (1.0 + above) / (n_rep + 1.0)
-        return {"accepted": bool(above <= allowed and len(drops) == n_rep), "p_nonlinear": p,
-                "nonlinear_replicates": len(drops), "complete": len(drops) == n_rep,
-                "nonlinear_drop_max": float(max(drops)) if drops else None}
+        accepted = bool(above <= allowed and len(drops) == n_rep)
+        out = {"p_nonlinear": p, "nonlinear_replicates": len(drops), "complete": len(drops) == n_rep,
+               "nonlinear_drop_max": float(max(drops)) if drops else None}
+        if lin is not None and alpha_lin is not None and accepted:
+            nl = np.maximum(np.asarray(drops), 0.0)
+            li = np.maximum(np.asarray(lins), 0.0)
+            scale = max(1.0, float(np.sqrt(np.mean(nl ** 2) / max(np.mean(li ** 2), 1e-300))))
+            p_s = (1.0 + float(np.sum(scale * lin[2] >= observed_drop))) / (lin[2].size + 1.0)
+            out.update({"nonlinear_scale": scale, "p_scaled": p_s})
+            accepted = p_s < alpha_lin
+        out["accepted"] = accepted
+        return out
 
     def adequacy_threshold(self, alpha: float) -> float:
         """(1 - alpha) quantile of the null model's held-out chi2 under its own noise model."""

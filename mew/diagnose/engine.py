@@ -156,7 +156,8 @@ def _test(base_held: dict, base_fit: FitResult, cand: _Candidate, n_cands: int, 
         checkable = accept and null.refit is not None and cand.refit is not None
         if checkable and nonlinear and "nonlinear" not in cand.boot:
             # passed the linearised test: the nonlinear bootstrap decides (calibration.NL_*)
-            cand.boot["nonlinear"] = null.nonlinear_check(drop, cand.refit)
+            cand.boot["nonlinear"] = null.nonlinear_check(drop, cand.refit, lin=cand.boot.get("_lin"),
+                                                          alpha_lin=ALPHA / max(n_cands, 1))
         nl = cand.boot.get("nonlinear") or {}
         if checkable and nl:
             accept = nl["accepted"]
@@ -164,7 +165,9 @@ def _test(base_held: dict, base_fit: FitResult, cand: _Candidate, n_cands: int, 
                 "bic_drop": _fmt(bic_drop), "relative_drop": _fmt(rel), "k": cand.hyp.k,
                 "null_drop_q99": _fmt(cand.boot.get("null_drop_q99") or float("nan")),
                 **({"p_value_nonlinear": _fmt(nl["p_nonlinear"]), "nonlinear_replicates": nl["nonlinear_replicates"],
-                    "nonlinear_drop_max": _fmt(nl["nonlinear_drop_max"])} if nl else {}),
+                    "nonlinear_drop_max": _fmt(nl["nonlinear_drop_max"]),
+                    "nonlinear_scale": _fmt(nl.get("nonlinear_scale", float("nan"))),
+                    "p_value_scaled": _fmt(nl.get("p_scaled", float("nan")))} if nl else {}),
                 **({"nonlinear_check": "not run (passed the linearised test; a candidate with a lower held-out "
                                        "chi2 was accepted)"} if checkable and not nl else {}),
                 "rule": "bootstrap", "correlation_factor": _fmt(c), "accepted": bool(accept)}
