@@ -67,7 +67,8 @@ def test_decision_is_the_replicate_quantile(tmp_path):
     replicate drop (p = 1/20); the first replicate drop at or above it refuses it and stops (a
     candidate that finds drop 3 on every replicate is refused at an observed drop of 3 after one
     replicate and accepted at 3.01 after all 19). The null's replicate refits are shared between
-    candidates (counted)."""
+    candidates (counted). The widened linearised null: scale = RMS(nonlinear) / RMS(linearised) drops
+    on the same replicates, p_scaled = P(scale x linearised drop >= observed), exact counts."""
     truth, obs = _tables(tmp_path, 12)
     calls = []
 
@@ -84,6 +85,14 @@ def test_decision_is_the_replicate_quantile(tmp_path):
     assert len(calls) == 19  # 1 + 18 more: the first replicate's null refit reused
     # a candidate whose fit fails on a replicate (inf chi2) does not count as beating the observation
     assert null.nonlinear_check(0.5, lambda o: float("inf"))["accepted"]
+    # the widened linearised null: nonlinear drops 2 where the linearised ones are 1 on the same
+    # replicates -> scale 2; linearised null drops uniform on [0, 3]: p_scaled = P(2 x >= observed)
+    null.linear_drop = lambda rep, lin: 1.0
+    lin = (None, None, np.linspace(0.0, 3.0, 1000))
+    wide = null.nonlinear_check(5.0, lambda o: 8.0, lin=lin, alpha_lin=0.01)
+    assert abs(wide["nonlinear_scale"] - 2.0) < 1e-12
+    assert abs(wide["p_scaled"] - (1 + np.sum(lin[2] >= 2.5)) / 1001) < 1e-12 and not wide["accepted"]
+    assert null.nonlinear_check(6.5, lambda o: 8.0, lin=lin, alpha_lin=0.01)["accepted"]
 
 
 def test_real_effect_passes_and_its_null_drops_are_small(tmp_path):
