@@ -88,6 +88,8 @@ MIN_TABLE_DROP = 1.0
 NL_ALPHA = 0.05
 NL_REPLICATES = 19
 NL_SEED = 20261215
+#: the widened linearised null needs this many replicates with a positive linearised drop (its scale)
+NL_MIN_PAIRS = 3
 
 
 def data_type(obs) -> str:
@@ -266,7 +268,8 @@ class TableNull:
         With ``lin`` (from :meth:`drop_pvalue`) and ``alpha_lin``, also the linearised null widened by
         the nonlinear refits: its drops times s = the RMS ratio of the positive nonlinear and linearised
         drops on the same replicates (s >= 1), and p_scaled = P(s x linearised drop >= observed) <
-        alpha_lin (the Bonferroni level the 19 replicates cannot resolve)."""
+        alpha_lin (the Bonferroni level the 19 replicates cannot resolve), when at least NL_MIN_PAIRS
+        replicates have a positive linearised drop."""
         if self.refit is None:
             raise ValueError("nonlinear_check needs the null model's refit (TableNull(refit=...))")
         allowed = int(np.floor(alpha * (n_rep + 1) + 1e-9)) - 1  # replicate drops >= observed that still accept
@@ -286,9 +289,11 @@ class TableNull:
         accepted = bool(above <= allowed and len(drops) == n_rep)
         out = {"p_nonlinear": p, "nonlinear_replicates": len(drops), "complete": len(drops) == n_rep,
                "nonlinear_drop_max": float(max(drops)) if drops else None}
-        if lin is not None and alpha_lin is not None and accepted:
+        li = np.maximum(np.asarray(lins), 0.0)
+        if lin is not None and alpha_lin is not None and accepted and np.count_nonzero(li > 0) >= NL_MIN_PAIRS:
+            # (fewer positive linearised drops: that null has no spread to widen, e.g. a candidate whose
+            # linearised drops are all negative; the replicate test alone decides)
             nl = np.maximum(np.asarray(drops), 0.0)
-            li = np.maximum(np.asarray(lins), 0.0)
             scale = max(1.0, float(np.sqrt(np.mean(nl ** 2) / max(np.mean(li ** 2), 1e-300))))
             p_s = (1.0 + float(np.sum(scale * lin[2] >= observed_drop))) / (lin[2].size + 1.0)
             out.update({"nonlinear_scale": scale, "p_scaled": p_s})
