@@ -29,6 +29,23 @@ row's noise variance; the linearised null of a term with no effect has drops of 
 fits differ by more than that through optimiser tolerance: three loss factors were accepted on a
 frequency-only null table on drops of 0.008).
 
+The nonlinear check (only for a candidate that passed the linearised test; the engine runs it on the
+passing candidates in order of held-out chi2 until one passes). The linearised null is too narrow for
+candidates whose real fit is multi-start or bounded (``hub_mass`` from 17 starts over five decades,
+``discrete_hinges`` with a bounded width: the best of many fits finds more on noise than a
+linearisation about one fit predicts; 11 of 168 null tables accepted a term at linearised p = 5e-5 to
+1e-3). ``NL_REPLICATES`` = 19 replicate tables of the null model with the tables' scatter (seeded
+``NL_SEED``, shared by every candidate against that null) are refitted nonlinearly, the null model
+and the candidate each exactly as the engine fitted them (same starts, bounds, max_nfev; the
+candidate's starts from the measured table's recalibrated model where the engine uses it); the
+candidate is accepted only when (a) its held-out drop exceeds all 19 replicate drops (the 95 %
+quantile, ``NL_ALPHA`` = 0.05 at the resolution 1/20 that 19 give) and (b) it passes the linearised
+null WIDENED by the nonlinear refits: the linearised drops times s = RMS(positive nonlinear drops) /
+RMS(positive linearised drops) on the same 19 replicates (s >= 1; needs ``NL_MIN_PAIRS`` positive
+linearised drops), at the Bonferroni level alpha / candidates that 19 replicates cannot resolve. (a)
+alone is too loose (per candidate, no Bonferroni: 9 of the 11 null acceptances passed it); (b) borrows
+the linearised null's shape and takes its spread from the refits the engine really does.
+
 Adequacy of tables: the held-out chi2 of the final model against the (1 - alpha) quantile of the
 same linearised null (the held-out rows carry the refit's parameter error: their chi2 has mean
 n_h + tr(J_h (J_f^T J_f)^-1 J_h^T), above the n_h of a plain chi2 band).
@@ -36,11 +53,11 @@ n_h + tr(J_h (J_f^T J_f)^-1 J_h^T), above the n_h of a plain chi2 band).
 Measured on both generators (``benchmarks/dtypes.py --part tables``, full engine, machine shared): 168
 null tables (84 harmonic-model, 84 FE-ring, 14 per layout in six layouts: 4 hinge counts or one, f
 and/or zeta, one row per harmonic or both modes of each pair): adequacy flag 3 of 168 (one-sided 95 %
-bound 4.6 %), a term accepted 11 of 168 (6.5 %, bound 10.6 %: hub_mass 5 and discrete_hinges 4, likely
-because their multi-start or bounded nonlinear fits are not what the linearised null follows; not
-checked); effects the library lacks flagged in 13
-of 18 tables listing both modes of each pair and 4 of 42 with one row per harmonic (a local defect
-is refitted away by the baseline's stiffnesses there; a hinge loss is not seen either).
+bound 4.6 %), a term accepted 11 of 168 with the linearised test alone (6.5 %, bound 10.6 %), 7 of 168
+with the nonlinear check (4.2 %, one-sided 95 % bound 7.7 %: hub_mass 5, discrete_hinges 2; re-scored:
+``benchmarks/dtypes.py --rescore``, results/dtypes_tables_rescored.json); effects the library lacks
+flagged in 13 of 18 tables listing both modes of each pair and 5 of 42 (4 before the check) with one row per harmonic (a
+local defect is refitted away by the baseline's stiffnesses there; a hinge loss is mostly not seen).
 Before the ridge prior and the drop floor (reduced runs under a machine load of 10-19 on 2 cores, so
 few seeds; benchmarks/diagnose_calib.py):
 null tables in the paper's free layout (4 runs x 6 damping ratios), full engine: 0 false alarms

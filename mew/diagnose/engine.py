@@ -26,7 +26,8 @@ Steps (DESIGN.md section 8):
    per data type (:data:`mew.diagnose.calibration.FRF_RULES`). Modal tables (~30 numbers can never
    pass a BIC floor set on 10^4 FRF lines) are instead judged by a parametric bootstrap under the
    null (:class:`mew.diagnose.calibration.TableNull`: the current model with the tables' assumed
-   scatter, linearised refits): the held-out drop must beat the null's with p < 1 % / candidates.
+   scatter, linearised refits): the held-out drop must beat the null's with p < 1 % / candidates, and
+   then a small nonlinear bootstrap (19 replicate tables refitted as here: ``TableNull.nonlinear_check``).
    Greedy forward selection: the best accepted
    term is added and the remaining candidates are tried again on top of it (pairs, triples);
 5. adequacy (:mod:`mew.diagnose.adequacy`): chi2/dof of the best model on the held-out data,
