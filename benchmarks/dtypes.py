@@ -40,7 +40,9 @@ nulls flagged, applied to the other generator's nulls and effects. Rates with tw
 intervals (and the one-sided 95 % Clopper-Pearson upper bound for nulls).
 
 Usage: ``python benchmarks/dtypes.py --part tables --seeds 32 --effect-seeds 10 --workers 2`` and
-``--part frf --seeds 60 --effect-seeds 4``; ``--summarise FILE...`` tabulates saved results. Writes
+``--part frf --seeds 60 --effect-seeds 4``; ``--summarise FILE...`` tabulates saved results; ``--rescore FILE...`` re-runs only the saved tables
+where a term was accepted (after a change to the acceptance that can only refuse more: the table
+nonlinear check, results/dtypes_tables_rescored.json) and keeps the rest. Writes
 benchmarks/results/dtypes_<part>.json (partial results as they come: .partial.json).
 """
 
