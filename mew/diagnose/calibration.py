@@ -29,6 +29,23 @@ row's noise variance; the linearised null of a term with no effect has drops of 
 fits differ by more than that through optimiser tolerance: three loss factors were accepted on a
 frequency-only null table on drops of 0.008).
 
+The nonlinear check (only for a candidate that passed the linearised test; the engine runs it on the
+passing candidates in order of held-out chi2 until one passes). The linearised null is too narrow for
+candidates whose real fit is multi-start or bounded (``hub_mass`` from 17 starts over five decades,
+``discrete_hinges`` with a bounded width: the best of many fits finds more on noise than a
+linearisation about one fit predicts; 11 of 168 null tables accepted a term at linearised p = 5e-5 to
+1e-3). ``NL_REPLICATES`` = 19 replicate tables of the null model with the tables' scatter (seeded
+``NL_SEED``, shared by every candidate against that null) are refitted nonlinearly, the null model
+and the candidate each exactly as the engine fitted them (same starts, bounds, max_nfev; the
+candidate's starts from the measured table's recalibrated model where the engine uses it); the
+candidate is accepted only when (a) its held-out drop exceeds all 19 replicate drops (the 95 %
+quantile, ``NL_ALPHA`` = 0.05 at the resolution 1/20 that 19 give) and (b) it passes the linearised
+null WIDENED by the nonlinear refits: the linearised drops times s = RMS(positive nonlinear drops) /
+RMS(positive linearised drops) on the same 19 replicates (s >= 1; needs ``NL_MIN_PAIRS`` positive
+linearised drops), at the Bonferroni level alpha / candidates that 19 replicates cannot resolve. (a)
+alone is too loose (per candidate, no Bonferroni: 9 of the 11 null acceptances passed it); (b) borrows
+the linearised null's shape and takes its spread from the refits the engine really does.
+
 Adequacy of tables: the held-out chi2 of the final model against the (1 - alpha) quantile of the
 same linearised null (the held-out rows carry the refit's parameter error: their chi2 has mean
 n_h + tr(J_h (J_f^T J_f)^-1 J_h^T), above the n_h of a plain chi2 band).
@@ -36,11 +53,11 @@ n_h + tr(J_h (J_f^T J_f)^-1 J_h^T), above the n_h of a plain chi2 band).
 Measured on both generators (``benchmarks/dtypes.py --part tables``, full engine, machine shared): 168
 null tables (84 harmonic-model, 84 FE-ring, 14 per layout in six layouts: 4 hinge counts or one, f
 and/or zeta, one row per harmonic or both modes of each pair): adequacy flag 3 of 168 (one-sided 95 %
-bound 4.6 %), a term accepted 11 of 168 (6.5 %, bound 10.6 %: hub_mass 5 and discrete_hinges 4, likely
-because their multi-start or bounded nonlinear fits are not what the linearised null follows; not
-checked); effects the library lacks flagged in 13
-of 18 tables listing both modes of each pair and 4 of 42 with one row per harmonic (a local defect
-is refitted away by the baseline's stiffnesses there; a hinge loss is not seen either).
+bound 4.6 %), a term accepted 11 of 168 with the linearised test alone (6.5 %, bound 10.6 %), 7 of 168
+with the nonlinear check (4.2 %, one-sided 95 % bound 7.7 %: hub_mass 5, discrete_hinges 2; re-scored:
+``benchmarks/dtypes.py --rescore``, results/dtypes_tables_rescored.json); effects the library lacks
+flagged in 13 of 18 tables listing both modes of each pair and 5 of 42 (4 before the check) with one row per harmonic (a
+local defect is refitted away by the baseline's stiffnesses there; a hinge loss is mostly not seen).
 Before the ridge prior and the drop floor (reduced runs under a machine load of 10-19 on 2 cores, so
 few seeds; benchmarks/diagnose_calib.py):
 null tables in the paper's free layout (4 runs x 6 damping ratios), full engine: 0 false alarms
@@ -62,7 +79,9 @@ correlation factor), and with the sensor gains profiled both generators' nulls s
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import copy
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -80,6 +99,14 @@ SEED = 20261214
 RIDGE_PRIOR = 1.0
 #: smallest held-out chi2 drop a table candidate needs (whitened: one row's noise variance); module doc
 MIN_TABLE_DROP = 1.0
+#: the nonlinear check of a table candidate that passed the linearised test (module doc): accepted only
+#: when its held-out drop exceeds every one of ``NL_REPLICATES`` replicate drops, i.e. their (1 -
+#: ``NL_ALPHA``) quantile at the resolution 1 / (NL_REPLICATES + 1) = 0.05 that 19 replicates give
+NL_ALPHA = 0.05
+NL_REPLICATES = 19
+NL_SEED = 20261215
+#: the widened linearised null needs this many replicates with a positive linearised drop (its scale)
+NL_MIN_PAIRS = 3
 
 
 def data_type(obs) -> str:
@@ -168,11 +195,41 @@ def _heldout_chi2(offset: np.ndarray, J: np.ndarray, E: np.ndarray, held: np.nda
     return np.sum(R[held] ** 2, axis=0), np.sum(R[fitr] ** 2, axis=0)
 
 
-class TableNull:
-    """The linearised parametric bootstrap of one null model on modal tables (module doc)."""
+def replicate_tables(spec, obs, rng: np.random.Generator):
+    """A copy of the modal-table Observations ``obs`` whose every f [Hz] and zeta [-] is the paired mode
+    of ``spec`` (ModelSpec) times (1 + sigma_rel e), e standard normal, with the run's stated scatter
+    (the tables' noise model): one replicate table under the null ``spec``. Rows the model cannot pair
+    keep their measured values (their fixed residual does not depend on the data)."""
+    from mew.diagnose.fit import _predict_modal
 
-    def __init__(self, spec, free: list[FreeParam], obs, n_boot: int = N_BOOT, seed: int = SEED) -> None:
+    rep = copy.copy(obs)
+    rep.modal = []
+    for o in obs.modal:
+        paired = _predict_modal(spec, o)
+        rows = []
+        for row, mm in zip(o.rows, paired):
+            f, z = row.f_hz, row.zeta
+            if mm is not None and f is not None:
+                f = float(mm.f_hz * (1.0 + o.sigma_f_rel * rng.standard_normal()))
+            if mm is not None and z is not None and z > 0:
+                z = float(mm.zeta * (1.0 + o.sigma_zeta_rel * rng.standard_normal()))
+                z = z if z > 0 else row.zeta  # a ratio drawn <= 0 is not a table entry (P ~ 1e-23 at 10 %)
+            rows.append(replace(row, f_hz=f, zeta=z))
+        rep.modal.append(replace(o, rows=rows))
+    return rep
+
+
+class TableNull:
+    """The linearised parametric bootstrap of one null model on modal tables (module doc); with
+    ``refit`` (replicate Observations -> held-out chi2 of the null model refitted on its fit rows, as
+    the engine fits it) also the nonlinear check of :meth:`nonlinear_check`."""
+
+    def __init__(self, spec, free: list[FreeParam], obs, n_boot: int = N_BOOT, seed: int = SEED,
+                 refit: Callable[[object], float] | None = None) -> None:
         self.obs = obs
+        self.spec = spec
+        self.refit = refit
+        self._reps: list = []  # replicate tables and the null's refitted held-out chi2 on each (shared)
         self.held = _mask_heldout(obs)
         self.r0, self.J = jacobian(spec, free, obs)
         self.pred0 = self.r0  # whitened residual of the null model at the measured table
@@ -195,7 +252,71 @@ class TableNull:
         if not observed_drop >= MIN_TABLE_DROP:
             p = 1.0  # below one row's noise variance: not evidence (MIN_TABLE_DROP)
         return {"p_boot": p, "null_drop_q99": float(np.quantile(drops, 0.99)),
-                "null_drop_q999": float(np.quantile(drops, 0.999))}
+                "null_drop_q999": float(np.quantile(drops, 0.999)), "_lin": (d, Jc, drops)}
+
+    def linear_drop(self, rep, lin: tuple) -> float:
+        """The linearised null's drop at replicate table ``rep`` (its whitened noise: the null model's
+        residual there), for the candidate of ``lin`` = (d, Jc, drops) from :meth:`drop_pvalue`."""
+        e, _, _ = residuals(self.spec, rep, "all")
+        d, Jc, _ = lin
+        nh, _ = _heldout_chi2(np.zeros(len(e)), self.J, e[:, None], self.held)
+        ch, _ = _heldout_chi2(d, Jc, e[:, None], self.held)
+        return float(nh[0] - ch[0])
+
+    def _replicate(self, k: int) -> tuple[object, float]:
+        """Replicate table k (deterministic: seed NL_SEED, drawn in order) and the null model's
+        held-out chi2 refitted on it; shared by every candidate tested against this null."""
+        if not self._reps:
+            self._rng = np.random.default_rng(NL_SEED)
+        while len(self._reps) <= k:
+            rep = replicate_tables(self.spec, self.obs, self._rng)
+            self._reps.append((rep, float(self.refit(rep))))
+        return self._reps[k]
+
+    def nonlinear_check(self, observed_drop: float, refit_cand: Callable[[object], float],
+                        n_rep: int = NL_REPLICATES, alpha: float = NL_ALPHA, lin: tuple | None = None,
+                        alpha_lin: float | None = None) -> dict:
+        """The nonlinear parametric bootstrap of a candidate (module doc): on ``n_rep`` replicate tables
+        of the null model with the tables' scatter, the null model and the candidate (``refit_cand``:
+        replicate Observations -> the candidate's held-out chi2, fitted as the engine fits it) are both
+        refitted; accepted when ``observed_drop`` exceeds the (1 - alpha) quantile of the replicate
+        drops, p = (1 + #{drops >= observed}) / (n_rep + 1) <= alpha. Stops at the first replicate
+        that rules acceptance out (same decision, fewer fits); ``p_nonlinear`` is then a lower bound.
+        With ``lin`` (from :meth:`drop_pvalue`) and ``alpha_lin``, also the linearised null widened by
+        the nonlinear refits: its drops times s = the RMS ratio of the positive nonlinear and linearised
+        drops on the same replicates (s >= 1), and p_scaled = P(s x linearised drop >= observed) <
+        alpha_lin (the Bonferroni level the 19 replicates cannot resolve), when at least NL_MIN_PAIRS
+        replicates have a positive linearised drop."""
+        if self.refit is None:
+            raise ValueError("nonlinear_check needs the null model's refit (TableNull(refit=...))")
+        allowed = int(np.floor(alpha * (n_rep + 1) + 1e-9)) - 1  # replicate drops >= observed that still accept
+        drops: list[float] = []
+        lins: list[float] = []
+        above = 0
+        for k in range(n_rep):
+            rep, null_chi2 = self._replicate(k)
+            c = float(refit_cand(rep))
+            drops.append(null_chi2 - c if np.isfinite(c) else -np.inf)
+            if lin is not None:
+                lins.append(self.linear_drop(rep, lin))
+            above += drops[-1] >= observed_drop
+            if above > allowed:
+                break
+        p = (1.0 + above) / (n_rep + 1.0)
+        accepted = bool(above <= allowed and len(drops) == n_rep)
+        out = {"p_nonlinear": p, "nonlinear_replicates": len(drops), "complete": len(drops) == n_rep,
+               "nonlinear_drop_max": float(max(drops)) if drops else None}
+        li = np.maximum(np.asarray(lins), 0.0)
+        if lin is not None and alpha_lin is not None and accepted and np.count_nonzero(li > 0) >= NL_MIN_PAIRS:
+            # (fewer positive linearised drops: that null has no spread to widen, e.g. a candidate whose
+            # linearised drops are all negative; the replicate test alone decides)
+            nl = np.maximum(np.asarray(drops), 0.0)
+            scale = max(1.0, float(np.sqrt(np.mean(nl ** 2) / max(np.mean(li ** 2), 1e-300))))
+            p_s = (1.0 + float(np.sum(scale * lin[2] >= observed_drop))) / (lin[2].size + 1.0)
+            out.update({"nonlinear_scale": scale, "p_scaled": p_s})
+            accepted = p_s < alpha_lin
+        out["accepted"] = accepted
+        return out
 
     def adequacy_threshold(self, alpha: float) -> float:
         """(1 - alpha) quantile of the null model's held-out chi2 under its own noise model."""
@@ -238,4 +359,5 @@ def simulate_tables(template: dict, spec, rng: np.random.Generator, out_dir) -> 
     return out
 
 
-__all__ = ["FRF_RULES", "FrfRule", "N_BOOT", "TableNull", "data_type", "jacobian", "simulate_tables"]
+__all__ = ["FRF_RULES", "NL_ALPHA", "NL_REPLICATES", "FrfRule", "N_BOOT", "TableNull", "data_type", "jacobian",
+           "replicate_tables", "simulate_tables"]
