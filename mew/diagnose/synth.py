@@ -458,20 +458,6 @@ def calibrate(params: WheelParams, effect: str, target: float, *, angles: tuple[
             return truth_system(params, effect, harmonics=harmonics, speed_kmh=v)
 
         lo, hi, name = 1e-3, 200.0, "speed_kmh"
-    elif effect == "slack_hinges":
-        if hard_hit is None:
-            raise MewInputError("slack_hinges calibration needs the hard hit")
-        taut = truth_system(_effect_params(params, effect, 1.0, angles, 0.0), effect, harmonics=harmonics)
-        ref = taut
-        a = hinge_peak_deflection(taut, hard_hit, fs, n_fft)
-        kr = hinge_constants(taut.context())[0]
-        contrib = hinge_contributions(taut)
-
-        def build(v: float) -> System:
-            g = describing_gain(a, v / kr)
-            return hinge_gain_system(replace(taut, params=replace(taut.params, hinge_pretension=v)), g, contrib)
-
-        lo, hi, name = 1e-4 * kr * a.max(), kr * a.max(), "hinge_pretension"
     else:
         ref = truth_system(params, None, harmonics=harmonics)
 
