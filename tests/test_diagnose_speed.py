@@ -34,7 +34,7 @@ from mew.diagnose.channels import Channel
 from mew.diagnose.engine import _spec_from
 from mew.diagnose.nuisance import _lstsq
 from mew.frf import frf as reference_frf
-from mew.linear import PointForce, PointResponse
+from mew.linear import PointForce, PointResponse, first_order_matrix
 from mew.terms.base import harmonic_diag
 
 pytestmark = pytest.mark.usefixtures("quiet_mew_warnings")
@@ -54,13 +54,8 @@ def _specs():
 
 
 def _dense_eigenvalues(M, C, K):
-    n = M.shape[0]
-    Minv = np.linalg.inv(M)
-    A = np.zeros((2 * n, 2 * n), dtype=complex if np.iscomplexobj(K) else float)
-    A[:n, n:] = np.eye(n)
-    A[n:, :n] = -Minv @ K
-    A[n:, n:] = -Minv @ C
-    return np.linalg.eigvals(A)
+    """One dense eig of the whole first-order matrix (the route block_eig must reproduce)."""
+    return np.linalg.eigvals(first_order_matrix(M, C, K))
 
 
 def _sorted(lam):
