@@ -237,7 +237,9 @@ def table_task(task: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def table_tasks(n_null: int, n_eff: int, first_seed: int, sizes: tuple[str, ...] = ("milder",)) -> list[dict]:
+def table_tasks(n_null: int, n_eff: int, first_seed: int, sizes: tuple[str, ...] = ("milder",),
+                effect_first_seed: int | None = None) -> list[dict]:
+    e0 = first_seed + 500 if effect_first_seed is None else effect_first_seed
     cases = []
     for layout in LAYOUTS:
         for gen in ("synth", "fe"):
@@ -249,7 +251,7 @@ def table_tasks(n_null: int, n_eff: int, first_seed: int, sizes: tuple[str, ...]
             for gen in gens:
                 for size in sizes:
                     cases.append([{"part": "tables", "generator": gen, "layout": layout, "effect": eff, "size": size,
-                                   "removed": list(removed), "seed": first_seed + 500 + i} for i in range(n_eff)])
+                                   "removed": list(removed), "seed": e0 + i} for i in range(n_eff)])
     return [c[i] for i in range(max(map(len, cases), default=0)) for c in cases if i < len(c)]
 
 
@@ -404,6 +406,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=4, help="nulls per generator (and layout, for tables)")
     ap.add_argument("--effect-seeds", type=int, default=2, help="recordings per effect case")
     ap.add_argument("--first-seed", type=int, default=9000)
+    ap.add_argument("--effect-first-seed", type=int, default=None,
+                    help="first seed of the effect tables (default first-seed + 500): the same effects on fresh nulls")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--sizes", default="milder", help="table effect sizes (comma list of SIZES' names)")
     ap.add_argument("--null-mode", choices=("fast", "engine"), default="fast",
@@ -438,7 +442,8 @@ def main(argv: list[str] | None = None) -> int:
             d = json.loads(f.read_text())
             results += d["results"] if isinstance(d, dict) else d
     else:
-        tasks = (table_tasks(args.seeds, args.effect_seeds, args.first_seed, tuple(args.sizes.split(",")))
+        tasks = (table_tasks(args.seeds, args.effect_seeds, args.first_seed, tuple(args.sizes.split(",")),
+                             args.effect_first_seed)
                  if args.part == "tables" else frf_tasks(args.seeds, args.effect_seeds, args.first_seed, args.null_mode))
         fn = table_task if args.part == "tables" else frf_task
         with ProcessPoolExecutor(max_workers=args.workers) as pool:

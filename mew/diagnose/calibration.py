@@ -46,6 +46,32 @@ linearised drops), at the Bonferroni level alpha / candidates that 19 replicates
 alone is too loose (per candidate, no Bonferroni: 9 of the 11 null acceptances passed it); (b) borrows
 the linearised null's shape and takes its spread from the refits the engine really does.
 
+Determined by the fit rows (before any bootstrap; ``MIN_TERM_INFORMATION``). A held-out drop is
+evidence only if the fit rows chose the term's value: the term must move the fit rows in a direction
+the baseline's own parameters cannot, by at least one row's noise variance per factor-e change
+(whitened, in the fit's coordinates: the largest singular value of its columns with the baseline's
+span projected out, the square root of its profiled Fisher information, at least 1 = the prior
+precision of the replicate refits). Otherwise the fit has a valley along which its fit rows do not
+change and its held-out rows do, and the engine's multi-start fit stops somewhere along it (the
+starts' tie broken at 1e-4 chi2): the held-out drop is drawn, not predicted. The linearised null cannot
+follow it (its ridge prior dominates such a direction: this is why it was too narrow), nor could a
+19-replicate nonlinear check at the Bonferroni level. Measured on the null acceptances that survived
+the nonlinear check: ``hub_mass`` on one hinge count with frequencies only (3 fit rows fitted exactly
+by k_r, k_v, EI: information 0, held-out drop 1.3), on four hinge counts with damping only
+(information 1e-4 at m = 1.2e4 kg: a heavy hub's n = 1 shift is a c_r, c_v change on the fit rows;
+held-out drop 12.7, linearised p 5e-5, widened p 1e-3), against 5-14 for the terms the paper's tables
+accept. The rule is a property of the table layout and the term, not of the 168 diagnosed nulls.
+
+Doublets (tables that list both modes of a pair as two rows of the same n). The loader holds out
+every other row in order of (n, f), so of two rows of one n the upper is held out. Under the null the
+two rows of a degenerate pair differ by scatter only, and the upper one is the larger of two draws:
+the held-out rows sit ~0.56 sigma above the model and the fit rows ~0.56 sigma below it (order
+statistics of two normals), so a term that separates the rows of a pair (``discrete_hinges``, any
+split) "predicts" held-out rows the baseline fitted on the lower ones cannot. Replicates that keep the
+draw's row unsorted do not have that bias: both nulls (the linearised one and the replicate tables of
+the nonlinear check) now sort each replicate's modes of one n onto the rows in their measured order,
+as the loader did with the measured table (``_sorted_doublet_noise``, :func:`replicate_tables`).
+
 Adequacy of tables: the held-out chi2 of the final model against the (1 - alpha) quantile of the
 same linearised null (the held-out rows carry the refit's parameter error: their chi2 has mean
 n_h + tr(J_h (J_f^T J_f)^-1 J_h^T), above the n_h of a plain chi2 band).
@@ -107,6 +133,11 @@ NL_REPLICATES = 19
 NL_SEED = 20261215
 #: the widened linearised null needs this many replicates with a positive linearised drop (its scale)
 NL_MIN_PAIRS = 3
+#: a table candidate is testable only when its own parameters are determined by the fit rows: the
+#: largest singular value of their whitened columns, the baseline's span projected out, at least this
+#: (a factor-e move of the term costs one row's noise variance on the fit rows; the prior precision
+#: 1 / RIDGE_PRIOR^2 of the replicate refits): module doc, "Determined by the fit rows"
+MIN_TERM_INFORMATION = 1.0 / RIDGE_PRIOR
 
 
 def data_type(obs) -> str:
@@ -215,8 +246,66 @@ def replicate_tables(spec, obs, rng: np.random.Generator):
                 z = float(mm.zeta * (1.0 + o.sigma_zeta_rel * rng.standard_normal()))
                 z = z if z > 0 else row.zeta  # a ratio drawn <= 0 is not a table entry (P ~ 1e-23 at 10 %)
             rows.append(replace(row, f_hz=f, zeta=z))
+        # rows of one harmonic (a listed doublet) carry their modes in order of frequency, as a table
+        # lists them and as the loader assigns the held-out rows (mew.diagnose.data.modal_obs: every other
+        # row in order of (n, f)): the replicate's modes are sorted within each such group onto the rows
+        # in their measured order, so its held-out row is again the upper one (module doc, "Doublets")
+        for idx in _same_n_groups(o):
+            drawn = sorted(((rows[i].f_hz, rows[i].zeta) for i in idx), key=lambda t: t[0])
+            for i, (f, z) in zip(idx, drawn):
+                rows[i] = replace(rows[i], f_hz=f, zeta=z)
         rep.modal.append(replace(o, rows=rows))
     return rep
+
+
+def _same_n_groups(o) -> list[list[int]]:
+    """Indices of the rows of modal-table run ``o`` that share a harmonic n (two or more, each with a
+    frequency), per n in order of their measured frequency."""
+    by_n: dict[int, list[int]] = {}
+    for i, row in enumerate(o.rows):
+        if row.n is not None and row.f_hz is not None:
+            by_n.setdefault(row.n, []).append(i)
+    return [sorted(v, key=lambda i: o.rows[i].f_hz) for v in by_n.values() if len(v) > 1]
+
+
+def _sorted_doublet_noise(spec, obs, E: np.ndarray) -> np.ndarray:
+    """The whitened replicate noise ``E`` (components x replicates, in the order of
+    ``residuals(spec, obs, 'all')``) with the rows of each same-n group carrying their drawn modes in
+    order of frequency (as :func:`replicate_tables`): replicate values y = m (1 + sigma e) of the null's
+    paired modes m, sorted onto the rows in measured order, whitened as the residual is, (y - m) / (sigma y).
+    The damping components follow their rows (their offset between the two modes of a pair neglected:
+    the null's doublets are degenerate or split by far more than the scatter)."""
+    from mew.diagnose.fit import _predict_modal
+
+    E = E.copy()
+    k = 0
+    for o in obs.modal:
+        comp_f: dict[int, int] = {}
+        comp_z: dict[int, int] = {}
+        for i, row in enumerate(o.rows):
+            if row.f_hz is not None:
+                comp_f[i] = k
+                k += 1
+            if row.zeta is not None and row.zeta > 0:
+                comp_z[i] = k
+                k += 1
+        groups = _same_n_groups(o)
+        if not groups:
+            continue
+        paired = _predict_modal(spec, o)
+        for idx in groups:
+            if any(paired[i] is None for i in idx):
+                continue
+            m = np.array([paired[i].f_hz for i in idx])[:, None]
+            cf = [comp_f[i] for i in idx]
+            y = m * (1.0 + o.sigma_f_rel * E[cf])
+            order = np.argsort(y, axis=0, kind="stable")
+            ys = np.take_along_axis(y, order, axis=0)
+            E[cf] = (ys - m) / (o.sigma_f_rel * ys)
+            if all(i in comp_z for i in idx):
+                cz = [comp_z[i] for i in idx]
+                E[cz] = np.take_along_axis(E[cz], order, axis=0)
+    return E
 
 
 class TableNull:
@@ -232,9 +321,10 @@ class TableNull:
         self._reps: list = []  # replicate tables and the null's refitted held-out chi2 on each (shared)
         self.held = _mask_heldout(obs)
         self.r0, self.J = jacobian(spec, free, obs)
+        self.free_names = {p.name for p in free}
         self.pred0 = self.r0  # whitened residual of the null model at the measured table
         rng = np.random.default_rng(seed)
-        self.E = rng.standard_normal((len(self.r0), n_boot))
+        self.E = _sorted_doublet_noise(spec, obs, rng.standard_normal((len(self.r0), n_boot)))
         self.null_held, _ = _heldout_chi2(np.zeros(len(self.r0)), self.J, self.E, self.held)
 
     def drop_pvalue(self, cand_spec, cand_free: list[FreeParam], observed_drop: float) -> dict:
@@ -246,13 +336,34 @@ class TableNull:
         # replicate tables are null model + noise: the candidate's whitened residual at them is its
         # residual at the measured table minus the null model's residual there (d = r_c - r_b) + e
         d = r_c - self.r0
+        info = self.term_information(Jc, cand_free)
         cand_held, _ = _heldout_chi2(d, Jc, self.E, self.held)
         drops = self.null_held - cand_held
         p = (1.0 + float(np.sum(drops >= observed_drop))) / (drops.size + 1.0)
         if not observed_drop >= MIN_TABLE_DROP:
             p = 1.0  # below one row's noise variance: not evidence (MIN_TABLE_DROP)
-        return {"p_boot": p, "null_drop_q99": float(np.quantile(drops, 0.99)),
+        determined = not info or max(info) >= MIN_TERM_INFORMATION
+        if not determined:
+            p = 1.0  # the fit rows do not determine the term: its held-out drop is no prediction (module doc)
+        return {"p_boot": p, "null_drop_q99": float(np.quantile(drops, 0.99)), "term_information": info,
+                "determined": determined,
                 "null_drop_q999": float(np.quantile(drops, 0.999)), "_lin": (d, Jc, drops)}
+
+    def term_information(self, Jc: np.ndarray, cand_free: list[FreeParam]) -> list[float]:
+        """Singular values (whitened, per unit move in the fit's coordinates) of the candidate's own
+        parameters' columns on the fit rows after projecting out the span of the baseline's columns
+        (the null's free parameters, at the candidate's fit): the square roots of the profiled Fisher
+        information of the term's parameters on the fit rows, largest first."""
+        fitr = ~self.held
+        new = np.array([p.name not in self.free_names for p in cand_free], dtype=bool)
+        if not new.any():
+            return []
+        Jn, Jb = Jc[fitr][:, new], Jc[fitr][:, ~new]
+        if Jb.shape[1]:
+            U, s, _ = np.linalg.svd(Jb, full_matrices=False)
+            Q = U[:, : int(np.sum(s > 1e-9 * max(s.max(), 1e-300)))]
+            Jn = Jn - Q @ (Q.T @ Jn)
+        return [float(v) for v in np.linalg.svd(Jn, compute_uv=False)]
 
     def linear_drop(self, rep, lin: tuple) -> float:
         """The linearised null's drop at replicate table ``rep`` (its whitened noise: the null model's
@@ -359,5 +470,5 @@ def simulate_tables(template: dict, spec, rng: np.random.Generator, out_dir) -> 
     return out
 
 
-__all__ = ["FRF_RULES", "NL_ALPHA", "NL_REPLICATES", "FrfRule", "N_BOOT", "TableNull", "data_type", "jacobian",
+__all__ = ["FRF_RULES", "MIN_TERM_INFORMATION", "NL_ALPHA", "NL_REPLICATES", "FrfRule", "N_BOOT", "TableNull", "data_type", "jacobian",
            "replicate_tables", "simulate_tables"]

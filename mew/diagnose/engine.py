@@ -165,6 +165,10 @@ def _test(base_held: dict, base_fit: FitResult, cand: _Candidate, n_cands: int, 
         return {"heldout_chi2_drop": _fmt(drop), "F": _fmt(F), "p_value": _fmt(pb), "p_value_F": _fmt(p),
                 "bic_drop": _fmt(bic_drop), "relative_drop": _fmt(rel), "k": cand.hyp.k,
                 "null_drop_q99": _fmt(cand.boot.get("null_drop_q99") or float("nan")),
+                "term_information": [_fmt(v) for v in cand.boot.get("term_information", [])],
+                **({} if cand.boot.get("determined", True) else
+                   {"not_determined": "the fit rows do not determine this term (its profiled information is below "
+                                      "calibration.MIN_TERM_INFORMATION): its held-out drop is not a prediction"}),
                 **({"p_value_nonlinear": _fmt(nl["p_nonlinear"]), "nonlinear_replicates": nl["nonlinear_replicates"],
                     "nonlinear_drop_max": _fmt(nl["nonlinear_drop_max"]),
                     "nonlinear_scale": _fmt(nl.get("nonlinear_scale", float("nan"))),
