@@ -18,7 +18,13 @@ from pathlib import Path
 
 import numpy as np
 
-from mew.diagnose.calibration import MIN_TERM_INFORMATION, TableNull, replicate_tables, simulate_tables
+from mew.diagnose.calibration import (
+    MIN_TERM_INFORMATION,
+    TableNull,
+    replicate_tables,
+    simulate_tables,
+    table_blind_to_local_defects,
+)
 from mew.diagnose.data import load_observations
 from mew.diagnose.engine import _spec_from
 from mew.diagnose.fit import residuals
@@ -106,3 +112,14 @@ def test_replicates_hold_out_the_upper_row_of_a_doublet(tmp_path):
     E = TableNull(truth, baseline_free(truth), obs, n_boot=2000).E
     assert abs(E[is_f & held].mean() - e_max) < 0.03
     assert abs(E[is_f & ~held].mean() + e_max) < 0.03
+
+
+def test_one_mode_per_harmonic_cannot_show_a_local_defect(tmp_path):
+    """The diagnosis says (cannot_tell_apart) that a table of one mode per n cannot tell a local defect
+    from a uniform change (tests/test_defect_pair_mean.py), and does not say it of a table of doublets."""
+    warnings.simplefilter("ignore")
+    _, one = _obs(tmp_path, _doc((6, 12), zeta=True), 24)
+    _, pairs = _obs(tmp_path, _doc((12,), zeta=True, rows_per_n=2), 25)
+    lines = table_blind_to_local_defects(one)
+    assert len(lines) == 1 and "local defect" in lines[0] and "uniform" in lines[0]
+    assert table_blind_to_local_defects(pairs) == []

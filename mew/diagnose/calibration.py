@@ -439,6 +439,27 @@ class TableNull:
 
 
 
+def table_blind_to_local_defects(obs) -> list[str]:
+    """What a modal table of one mode per harmonic cannot tell apart: a local defect of the ring from a
+    uniform change of the baseline (one line, for ``cannot_tell_apart``), when every modal-table run
+    lists at most one mode of each n. To first order a local change of the foundation, of EI or of
+    the ring's mass over a stretch moves the mean of each split pair exactly as the same change spread
+    uniformly round the ring (the trace of its 2x2 block), and its split is first order too but shows
+    only in the pair's second mode; for a narrow stretch even the lowest mode alone is a uniform k_r
+    change (tests/test_defect_pair_mean.py). Empty when a run lists both modes of some pair."""
+    if not obs.modal or obs.frf:
+        return []
+    for o in obs.modal:
+        ns = [r.n for r in o.rows if r.n is not None and r.f_hz is not None]
+        if len(ns) != len(set(ns)):
+            return []
+    return ["a local defect of the ring (a stretch of damaged foundation, a crack, a lumped mass) and a uniform "
+            "change of k_r, k_v, EI or the ring's mass: the tables list one mode per harmonic, and to first order a "
+            "local defect moves the mean of each split pair as the uniform change does; its split shows only "
+            "when both modes of a pair are listed (a 30 deg stretch with 30 % of the foundation lost, n = 1 down "
+            "21 %, leaves 0.26 % rms on n = 1..6 after k_r, k_v, EI are refitted, against the 1 % table scatter)"]
+
+
 def simulate_tables(template: dict, spec, rng: np.random.Generator, out_dir) -> Path:
     """Write a ``mew.recording/1`` of modal tables drawn from ``spec`` (ModelSpec) with the assumed
     table scatter (Gaussian, relative ``TABLE_SIGMA_F_REL`` on f [Hz], ``TABLE_SIGMA_ZETA_REL`` on
@@ -471,4 +492,4 @@ def simulate_tables(template: dict, spec, rng: np.random.Generator, out_dir) -> 
 
 
 __all__ = ["FRF_RULES", "MIN_TERM_INFORMATION", "NL_ALPHA", "NL_REPLICATES", "FrfRule", "N_BOOT", "TableNull", "data_type", "jacobian",
-           "replicate_tables", "simulate_tables"]
+           "replicate_tables", "simulate_tables", "table_blind_to_local_defects"]

@@ -57,7 +57,7 @@ import numpy as np
 from scipy.stats import f as f_dist
 
 from mew.diagnose.adequacy import adequacy
-from mew.diagnose.calibration import FRF_RULES, TableNull, data_type
+from mew.diagnose.calibration import FRF_RULES, TableNull, data_type, table_blind_to_local_defects
 from mew.diagnose.channels import Channel
 from mew.diagnose.data import (
     TABLE_SIGMA_F_REL,
@@ -460,9 +460,15 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
                     continue
                 d = c.held["chi2"] - accepted[0].held["chi2"]
                 thr = 2 * math.sqrt(2 * max(accepted[0].held["n"], 1)) * max(accepted[0].held["chi2"] / n_h, 1)
-                if abs(d) < min(thr, 0.1 * max(base_held["chi2"] - accepted[0].held["chi2"], 0)) and tests[c.hyp.name]["accepted"]:
+                close = abs(d) < min(thr, 0.1 * max(base_held["chi2"] - accepted[0].held["chi2"], 0))
+                if close and tests[c.hyp.name]["accepted"] and rule0.get("null") is not None:
+                    # tables: the same acceptance as the verdict's, nonlinear check included (run here only
+                    # for a close competitor that passed the linearised test; cached on the candidate)
+                    tests[c.hyp.name] = _test(base_held, base, c, n_cands, rule0, nonlinear=True)
+                if close and tests[c.hyp.name]["accepted"]:
                     cannot.append(f"{accepted[0].hyp.name} and {c.hyp.name} explain the held-out data equally well "
                                   f"(held-out chi2 {accepted[0].held['chi2']:.0f} vs {c.held['chi2']:.0f})")
+        cannot += table_blind_to_local_defects(obs)
         if obs.frf:
             try:
                 cannot += _blind_pairs(final_spec, obs, band[1])
