@@ -123,3 +123,25 @@ def test_one_mode_per_harmonic_cannot_show_a_local_defect(tmp_path):
     lines = table_blind_to_local_defects(one)
     assert len(lines) == 1 and "local defect" in lines[0] and "uniform" in lines[0]
     assert table_blind_to_local_defects(pairs) == []
+
+
+def test_without_linearised_spread_the_nonlinear_drops_set_a_chi2_tail(tmp_path):
+    """A candidate whose linearised drops are all negative (fitted far from the null: the paper's
+    tread_damping) is judged at the Bonferroni level by its nonlinear replicate drops as s chi2_k,
+    s = RMS(drops) / RMS(chi2_k) = RMS / sqrt(k^2 + 2k): 19 drops of 2 with k = 2 give s = 1/sqrt(2),
+    so an observed drop of 10 has p = exp(-10 / s / 2) = 8.5e-4 (accepted at alpha_lin 0.01, refused at
+    5e-4) and a drop of 5, which beats all 19 replicate drops, p = 0.029: refused at 0.01."""
+    from scipy.stats import chi2
+
+    warnings.simplefilter("ignore")
+    truth, obs = _obs(tmp_path, _doc((12,), zeta=True), 26)
+    null = TableNull(truth, baseline_free(truth), obs, n_boot=100, refit=lambda o: 10.0)
+    null.linear_drop = lambda rep, lin: -5.0  # no positive linearised drop
+    lin = (None, None, np.full(100, -5.0), 2)
+    s = np.sqrt(4.0 / 8.0)
+    a = null.nonlinear_check(10.0, lambda o: 8.0, lin=lin, alpha_lin=0.01)
+    assert abs(a["nonlinear_scale_chi2"] - s) < 1e-12
+    assert abs(a["p_scaled"] - chi2.sf(10.0 / s, 2)) < 1e-15 and a["accepted"]
+    assert not null.nonlinear_check(10.0, lambda o: 8.0, lin=lin, alpha_lin=0.0005)["accepted"]
+    b = null.nonlinear_check(5.0, lambda o: 8.0, lin=lin, alpha_lin=0.01)
+    assert b["p_nonlinear"] == 0.05 and not b["accepted"]  # beats all 19, not the tail

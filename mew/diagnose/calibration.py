@@ -46,6 +46,15 @@ linearised drops), at the Bonferroni level alpha / candidates that 19 replicates
 alone is too loose (per candidate, no Bonferroni: 9 of the 11 null acceptances passed it); (b) borrows
 the linearised null's shape and takes its spread from the refits the engine really does.
 
+Fitted far from the null. The linearised replicate refit starts from the candidate's fit to the
+measured table and its ridge prior holds it within a factor e there; a candidate fitted far from the
+null (the paper's tread_damping, c_tread_r = 2372 N s/m^2 against 0) cannot return to the null on a
+replicate of it, so every linearised drop is negative (the paper: q99 = -11.8; before the ridge prior,
+entry 58, the plain least squares could return, and the same quantile was 3.6) and the linearised
+test would pass any positive drop. Then the nonlinear replicates alone set the tail at the Bonferroni
+level: their drops taken as s chi2_k (k the term's parameters, the held-out drop of a nested
+k-parameter term), s from their RMS (the paper: 19 drops up to 3.2 against 219, p_scaled ~ 1e-30).
+
 Determined by the fit rows (before any bootstrap; ``MIN_TERM_INFORMATION``). A held-out drop is
 evidence only if the fit rows chose the term's value: the term must move the fit rows in a direction
 the baseline's own parameters cannot, by at least one row's noise variance per factor-e change
@@ -111,6 +120,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
+from scipy.stats import chi2 as chi2_dist
 
 from mew.diagnose.evaluate import get_value, with_values
 from mew.diagnose.fit import FreeParam, _scale, residuals
@@ -347,7 +357,7 @@ class TableNull:
             p = 1.0  # the fit rows do not determine the term: its held-out drop is no prediction (module doc)
         return {"p_boot": p, "null_drop_q99": float(np.quantile(drops, 0.99)), "term_information": info,
                 "determined": determined,
-                "null_drop_q999": float(np.quantile(drops, 0.999)), "_lin": (d, Jc, drops)}
+                "null_drop_q999": float(np.quantile(drops, 0.999)), "_lin": (d, Jc, drops, max(len(info), 1))}
 
     def term_information(self, Jc: np.ndarray, cand_free: list[FreeParam]) -> list[float]:
         """Singular values (whitened, per unit move in the fit's coordinates) of the candidate's own
@@ -369,7 +379,7 @@ class TableNull:
         """The linearised null's drop at replicate table ``rep`` (its whitened noise: the null model's
         residual there), for the candidate of ``lin`` = (d, Jc, drops) from :meth:`drop_pvalue`."""
         e, _, _ = residuals(self.spec, rep, "all")
-        d, Jc, _ = lin
+        d, Jc = lin[0], lin[1]
         nh, _ = _heldout_chi2(np.zeros(len(e)), self.J, e[:, None], self.held)
         ch, _ = _heldout_chi2(d, Jc, e[:, None], self.held)
         return float(nh[0] - ch[0])
@@ -425,6 +435,18 @@ class TableNull:
             scale = max(1.0, float(np.sqrt(np.mean(nl ** 2) / max(np.mean(li ** 2), 1e-300))))
             p_s = (1.0 + float(np.sum(scale * lin[2] >= observed_drop))) / (lin[2].size + 1.0)
             out.update({"nonlinear_scale": scale, "p_scaled": p_s})
+            accepted = p_s < alpha_lin
+        elif lin is not None and alpha_lin is not None and accepted:
+            # the linearised null has no spread to widen: its drops are (nearly) all negative, the
+            # candidate's linearised refit cannot return to the null (fitted far from it in its own
+            # coordinates, where the ridge holds it: module doc, "Fitted far from the null"). The tail at
+            # the Bonferroni level then comes from the nonlinear drops alone, as a nested k-parameter term's
+            # scaled chi2_k: s chi2_k with s = RMS(positive nonlinear drops) / RMS(chi2_k)
+            k = int(lin[3]) if len(lin) > 3 else 1
+            nl = np.maximum(np.asarray(drops), 0.0)
+            scale = float(np.sqrt(np.mean(nl ** 2) / (k * k + 2.0 * k)))
+            p_s = float(chi2_dist.sf(observed_drop / scale, k)) if scale > 0 else 0.0
+            out.update({"nonlinear_scale_chi2": scale, "p_scaled": p_s, "scaled_shape": f"chi2_{k}"})
             accepted = p_s < alpha_lin
         out["accepted"] = accepted
         return out
