@@ -172,13 +172,63 @@ def _synth_loss_value(spec, target: float) -> float:
     return math.exp(brentq(size, math.log(1e-5), math.log(0.5), xtol=1e-6))
 
 
+def table_modes(task: dict[str, Any]) -> tuple[dict[int, dict[int, list[tuple[float, float]]]], float, float | None,
+                                                  np.random.Generator]:
+    """The truth's modes of one table task: hinge count -> n -> [(f [Hz], zeta)], lowest first; the
+    effect's size parameter (0 for nulls), the FE effect's calibrated target (bandwidths or damping
+    change; None otherwise) and the task's random stream after the truth's draws (for the scatter)."""
+    from mew.errors import MewInputError
+
+    eff, gen = task["effect"], task["generator"]
+    base, p, rng = _truth_params(task["seed"], gen)
+    angle = float(rng.uniform(0.0, 360.0))
+    size_bw, size_damp = SIZES[task.get("size", "milder")]
+    value, target = 0.0, None
+    if gen == "synth":
+        spec = replace(base, params=p)
+        if eff == "hinge_loss":
+            value = _synth_loss_value(spec, size_damp)
+            spec = replace(spec.with_physics(add=("hinge_loss",)), params=replace(p, eta_hinge=value))
+        modes = {h: _synth_modes(spec, h) for h in LAYOUTS[task["layout"]][0]}
+    else:
+        from mew.diagnose.fe_synth import calibrate_fe
+
+        if eff is not None:
+            target = size_damp if eff == "hinge_loss" else size_bw
+            try:
+                value = calibrate_fe(p, eff, target, n_elements=36, angle=angle, offset=0.0, angles=())
+            except MewInputError:  # a crack cannot shift a mode by 2 bandwidths: the largest it can (1)
+                target = 1.0
+                value = calibrate_fe(p, eff, target, n_elements=36, angle=angle, offset=0.0, angles=())
+        modes = {h: _fe_modes(p, h, eff, value, angle) for h in LAYOUTS[task["layout"]][0]}
+    return modes, value, target, rng
+
+
+def pair_splits(modes: dict[int, dict[int, list[tuple[float, float]]]], sigma_f_rel: float,
+                ns: range = range(1, 7)) -> dict[str, float]:
+    """What a table of doublets (n in ``ns``) can show of the truth's splits: the largest split in units
+    of the scatter of a listed split (sigma_f_rel sqrt(2) f) and its n, and the noncentrality
+    lambda = sum over hinge counts and n of (split / (sigma_f_rel f))^2: the held-out chi2 excess the
+    splits give when the fit rows (the lower mode of each pair) fix the baseline and the held-out rows
+    (the upper ones) carry the split (a one-row scatter each)."""
+    best, n_best, lam = 0.0, 0, 0.0
+    for ms in modes.values():
+        for n in ns:
+            v = ms.get(n, [])
+            if len(v) >= 2:
+                f1, f2 = v[0][0], v[1][0]
+                lam += ((f2 - f1) / (sigma_f_rel * f2)) ** 2
+                z = abs(f2 - f1) / (sigma_f_rel * math.sqrt(2.0) * 0.5 * (f1 + f2))
+                if z > best:
+                    best, n_best = z, n
+    return {"max_split_sigma": best, "max_split_n": n_best, "split_noncentrality": lam}
+
+
 def table_task(task: dict[str, Any]) -> dict[str, Any]:
     """Simulate one table recording and diagnose it (module doc)."""
     warnings.simplefilter("ignore")
     from mew.diagnose import engine as E
     from mew.diagnose.data import TABLE_SIGMA_F_REL, TABLE_SIGMA_ZETA_REL
-    from mew.diagnose.fe_synth import calibrate_fe
-    from mew.errors import MewInputError
 
     out: dict[str, Any] = {**task}
     tmp = Path(tempfile.mkdtemp(prefix="mewdt_"))
@@ -187,28 +237,12 @@ def table_task(task: dict[str, Any]) -> dict[str, Any]:
     E.library = lambda spec, obs, **kw: [h for h in lib0(spec, obs, **kw)  # noqa: E731 - leave-terms-out
                                          if not set(h.name.split("+")) & removed]
     try:
-        eff, gen = task["effect"], task["generator"]
-        base, p, rng = _truth_params(task["seed"], gen)
-        angle = float(rng.uniform(0.0, 360.0))
-        size_bw, size_damp = SIZES[task.get("size", "milder")]
-        value = 0.0
-        if gen == "synth":
-            spec = replace(base, params=p)
-            if eff == "hinge_loss":
-                value = _synth_loss_value(spec, size_damp)
-                spec = replace(spec.with_physics(add=("hinge_loss",)), params=replace(p, eta_hinge=value))
-            modes = {h: _synth_modes(spec, h) for h in LAYOUTS[task["layout"]][0]}
-        else:
-            if eff is not None:
-                target = size_damp if eff == "hinge_loss" else size_bw
-                try:
-                    value = calibrate_fe(p, eff, target, n_elements=36, angle=angle, offset=0.0, angles=())
-                except MewInputError:  # a crack cannot shift a mode by 2 bandwidths: the largest it can (1)
-                    target = 1.0
-                    value = calibrate_fe(p, eff, target, n_elements=36, angle=angle, offset=0.0, angles=())
-                out["effect_target"] = target
-            modes = {h: _fe_modes(p, h, eff, value, angle) for h in LAYOUTS[task["layout"]][0]}
+        modes, value, target, rng = table_modes(task)
+        if target is not None:
+            out["effect_target"] = target
         out["effect_value"] = value
+        if task["layout"] in PAIRS:
+            out.update(pair_splits(modes, TABLE_SIGMA_F_REL))
         doc = copy.deepcopy(table_template(task["layout"]))
         for run in doc["runs"]:
             ms = modes[run["condition"]["hinges"]]

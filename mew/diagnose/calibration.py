@@ -53,7 +53,7 @@ replicate of it, so every linearised drop is negative (the paper: q99 = -11.8; b
 entry 58, the plain least squares could return, and the same quantile was 3.6) and the linearised
 test would pass any positive drop. Then the nonlinear replicates alone set the tail at the Bonferroni
 level: their drops taken as s chi2_k (k the term's parameters, the held-out drop of a nested
-k-parameter term), s from their RMS (the paper: 19 drops up to 3.2 against 219, p_scaled ~ 1e-30).
+k-parameter term), s from their RMS (the paper: 19 drops up to 3.2 against 219, p_scaled 1e-178).
 
 Determined by the fit rows (before any bootstrap; ``MIN_TERM_INFORMATION``). A held-out drop is
 evidence only if the fit rows chose the term's value: the term must move the fit rows in a direction
