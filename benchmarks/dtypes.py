@@ -42,7 +42,8 @@ intervals (and the one-sided 95 % Clopper-Pearson upper bound for nulls).
 Usage: ``python benchmarks/dtypes.py --part tables --seeds 32 --effect-seeds 10 --workers 2`` and
 ``--part frf --seeds 60 --effect-seeds 4``; ``--summarise FILE...`` tabulates saved results; ``--rescore FILE...`` re-runs only the saved tables
 where a term was accepted (after a change to the acceptance that can only refuse more: the table
-nonlinear check, results/dtypes_tables_rescored.json) and keeps the rest. Writes
+nonlinear check, results/dtypes_tables_rescored.json) and keeps the rest; ``--add-splits`` records the
+doublet tables' split noncentrality (``pair_splits``) on saved results that lack it. Writes
 benchmarks/results/dtypes_<part>.json (partial results as they come: .partial.json).
 """
 
@@ -410,6 +411,14 @@ def summarise(results: list[dict]) -> dict:
     keys = sorted({key(r) for r in ok})
     groups = [(" ".join(k), [r for r in ok if key(r) == k]) for k in keys]
     groups += [(f"ALL {g} nulls", v) for g, v in nulls.items() if v]
+    if all(nulls.values()):
+        groups.append(("ALL nulls (both generators)", [r for v in nulls.values() for r in v]))
+    pairs_eff = [r for r in ok if r["effect"] is not None and r.get("layout") in PAIRS]
+    if pairs_eff:  # the doublet tables by what their splits can show (pair_splits' noncentrality)
+        for lo, hi in ((0.0, 20.0), (20.0, 50.0), (50.0, math.inf)):
+            sel = [r for r in pairs_eff if lo <= r.get("split_noncentrality", -1.0) < hi]
+            if sel:
+                groups.append((f"doublet effects, split noncentrality {lo:g}-{hi:g}", sel))
     eff = {g: [r for r in ok if r["generator"] == g and r["effect"] is not None] for g in ("synth", "fe")}
     for size in sorted({r.get("size", "-") for r in ok if r["effect"] is not None}):
         groups += [(f"ALL {g} effects {size}", [r for r in v if r.get("size", "-") == size]) for g, v in eff.items()
@@ -429,6 +438,10 @@ def summarise(results: list[dict]) -> dict:
         if is_null:
             k = sum((r["verdict"] != ["none"]) or r["ratio"] > 1.0 for r in sel)
             row["any_alarm_u95"] = f"{k}/{len(sel)} (95 % upper bound {upper95(k, len(sel)):.1%})"
+            ka = sum(r["verdict"] != ["none"] for r in sel)
+            kf = sum(r["ratio"] > 1.0 for r in sel)
+            row["accepted_u95"] = f"{ka}/{len(sel)} (95 % upper bound {upper95(ka, len(sel)):.1%})"
+            row["flagged_u95"] = f"{kf}/{len(sel)} (95 % upper bound {upper95(kf, len(sel)):.1%})"
         rows.append(row)
     return {"allowance_from_nulls": s_from, "rows": rows,
             "errors": [f"{r['generator']} {r['effect']} {r['seed']}: {r['error']}" for r in results if "error" in r]}
@@ -451,6 +464,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rescore", type=Path, nargs="*", default=None,
                     help="saved table results: re-run (full engine) only those where a term was accepted, keep "
                          "the rest (a change to the acceptance that can only refuse more leaves them as they were)")
+    ap.add_argument("--add-splits", action="store_true",
+                    help="with --summarise/--rescore: record pair_splits (the truth's doublet splits, table_modes of "
+                         "the same task) on saved doublet-layout effect tables that lack it")
     args = ap.parse_args(argv)
     out = args.out or ROOT / "benchmarks" / "results" / f"dtypes_{args.part}.json"
     results: list[dict] = []
@@ -490,6 +506,14 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"[{i}/{len(tasks)} {time.perf_counter() - t0:5.0f}s] {r['generator']} {r.get('layout', '')} "
                       f"{r['effect']} seed {r['seed']}: {','.join(r['verdict'])} ratio {r.get('ratio', float('nan')):.3g} "
                       f"{r.get('engine_s', 0):.0f}s {r.get('error', '')}", flush=True)
+    if args.add_splits:
+        from mew.diagnose.data import TABLE_SIGMA_F_REL
+
+        for r in results:
+            if r.get("layout") in PAIRS and r["effect"] is not None and "split_noncentrality" not in r:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    r.update(pair_splits(table_modes(r)[0], TABLE_SIGMA_F_REL))
     summ = summarise(results)
     doc = {"schema": "mew.benchmark.dtypes/1", "args": {k: str(v) for k, v in vars(args).items()}, **summ,
            "results": results, "elapsed_s": time.perf_counter() - t0}
