@@ -93,6 +93,13 @@ with the nonlinear check (4.2 %, one-sided 95 % bound 7.7 %: hub_mass 5, discret
 ``benchmarks/dtypes.py --rescore``, results/dtypes_tables_rescored.json); effects the library lacks
 flagged in 13 of 18 tables listing both modes of each pair and 5 of 42 (4 before the check) with one row per harmonic (a
 local defect is refitted away by the baseline's stiffnesses there; a hinge loss is mostly not seen).
+With the fit-row determination, the doublet replicates and the chi2 tail (above), on 300 FRESH nulls
+(seeds 30000-30024, never used to derive those rules; results/dtypes_tables_fresh*.json): a term
+accepted synth 0 of 150 (one-sided 95 % bound 2.0 %), FE 1 of 150 (3.1 %); adequacy flag synth 0 of 150,
+FE 5 of 150 (6.9 %), together 5 of 300 (3.5 %); effects the library lacks (same seeds as before)
+flagged 5 of 42 with one row per harmonic (where a local defect is first-order a uniform change:
+:func:`table_blind_to_local_defects`) and 11 of 18 doublet tables (9 of 9 whose splits have a
+noncentrality >= 72, 2 of 6 at 24-30, 0 of 3 at 9: docs/DECISIONS.md 68).
 Before the ridge prior and the drop floor (reduced runs under a machine load of 10-19 on 2 cores, so
 few seeds; benchmarks/diagnose_calib.py):
 null tables in the paper's free layout (4 runs x 6 damping ratios), full engine: 0 false alarms
