@@ -66,8 +66,16 @@ from mew.diagnose.data import (
     load_observations,
     read_recording_tolerant,
 )
-from mew.diagnose.evaluate import ModelSpec, _rows, model_modes, predict_modal, run_system, system_frf
-from mew.diagnose.fit import FitResult, fit, score
+from mew.diagnose.evaluate import (
+    ModelSpec,
+    _rows,
+    model_modes,
+    predict_modal,
+    run_system,
+    system_frf,
+    with_values,
+)
+from mew.diagnose.fit import FitResult, fit, residuals, score
 from mew.diagnose.hypotheses import Hypothesis, baseline_free, combine, library
 from mew.diagnose.locate import locate
 from mew.diagnose.noise import ERROR_MEASURE
@@ -194,7 +202,13 @@ def _fit_hyp(spec: ModelSpec, hyp: Hypothesis, obs: Observations, extra_free=(),
             free.append(replace(p, x0=None) if start_from is not None and p.name in _fitted_names(start_from) else p)
     starts = _grid_starts(s, list(hyp.starts))
     try:
-        res = fit(s, free, obs, part="fit", max_nfev=max_nfev, starts=starts, prefit=prefit)
+        if hyp.basins > 1 and len(hyp.starts) > 1:
+            # several basins (Hypothesis.basins): a fit from each of the best own starts, the lowest kept
+            fits = [fit(s, free, obs, part="fit", max_nfev=max_nfev, starts=_grid_starts(s, [st]), prefit=prefit)
+                    for st in _ranked_starts(s, hyp.starts, obs)[: hyp.basins]]
+            res = min(fits, key=lambda r: r.chi2)
+        else:
+            res = fit(s, free, obs, part="fit", max_nfev=max_nfev, starts=starts, prefit=prefit)
         held = score(res.spec, obs, "heldout", correlation=True)
     except (MewPhysicsError, MewInputError, np.linalg.LinAlgError) as exc:
         # the physics refuses this model at these data (e.g. an unstable mode): a candidate that failed
@@ -204,6 +218,19 @@ def _fit_hyp(spec: ModelSpec, hyp: Hypothesis, obs: Observations, extra_free=(),
     if obs.modal and not obs.frf:  # modal tables: the same fit on a replicate table (nonlinear bootstrap)
         cand.refit = lambda o: _fit_hyp(spec, hyp, o, extra_free, max_nfev, start_from, prefit).held["chi2"]
     return cand
+
+
+def _ranked_starts(spec: ModelSpec, starts, obs: Observations) -> list[dict]:
+    """``starts`` (name -> value) ordered by the misfit on the fit part of ``spec`` at each (one
+    evaluation each; a start the physics refuses last)."""
+    def cost(st: dict) -> float:
+        try:
+            return float(np.sum(residuals(with_values(spec, st, obs.sensor_angles), obs, "fit")[0] ** 2))
+        except (MewPhysicsError, MewInputError, np.linalg.LinAlgError, ValueError):
+            return float("inf")
+
+    costs = [cost(st) for st in starts]
+    return [dict(starts[i]) for i in np.argsort(costs, kind="stable")]
 
 
 def _grid_starts(spec: ModelSpec, starts: list[dict]) -> list[dict]:

@@ -41,6 +41,11 @@ from mew.diagnose.fit import FreeParam
 FOUNDATION_REPLACING = ("discrete_hinges", "slack_hinges")
 #: hub_mass bounds [kg] (log-parametrised)
 HUB_MASS_BOUNDS = (0.5, 1e5)
+#: hub_mass starts fitted (docs/DECISIONS.md, the hub-mass basins): a free test's misfit has a basin
+#: where n = 1 sits in the band at f1 sqrt(1 + m_ring / m_hub) (f1 the fixed-hub frequency) and one for
+#: every hub light enough to push it above the band (only the total-mass line is left, which the common
+#: gain g(f) follows); the starts' costs at the baseline differ by ~1 % and do not rank them
+HUB_MASS_BASINS = 3
 #: widest clasp tried by discrete_hinges, as a fraction of the hinge pitch
 HINGE_WIDTH_MAX = 0.99
 
@@ -64,6 +69,10 @@ class Hypothesis:
     #: start from the recalibrated baseline (not the model as given): for terms whose starts are
     #: ranked by one evaluation and whose landscape has several minima (the hinge offset)
     from_recalibrated: bool = False
+    #: fitted from this many of its own ``starts`` (the best by one evaluation each; the lowest fitted
+    #: chi2 kept), not from the single best: for terms whose misfit has separate basins that one
+    #: evaluation cannot rank (the hub mass: a light hub pushes n = 1 out of the band)
+    basins: int = 1
 
     def apply(self, spec: ModelSpec) -> ModelSpec:
         from dataclasses import replace
@@ -159,7 +168,7 @@ def library(spec: ModelSpec, obs, *, per_sensor_masses: bool = False) -> list[Hy
                               free=(FreeParam("hub_mass", HUB_MASS_BOUNDS[0], HUB_MASS_BOUNDS[1],
                                               x0=max(get_value(spec, "hub_mass"), 1.0)),),
                               starts=tuple({"hub_mass": float(m)} for m in np.geomspace(1.0, 6.4e4, 17)),
-                              relevant=rel, hub_dofs=("x", "z"),
+                              relevant=rel, hub_dofs=("x", "z"), basins=HUB_MASS_BASINS,
                               why="free-suspension test: the hub moves (n = 1 rises to the reduced-mass frequency)"))
     if "sensor_mass" not in have and frf_ids:
         if per_sensor_masses:
