@@ -206,7 +206,7 @@ def test_block_elimination_equals_the_dense_least_squares():
     are column-scaled least squares of a cond ~1e2-1e3 problem: round-off ~1e-14 and ~1e-12; a wrong
     projection or a misplaced column is wrong at order 1), and the same rank; with displacement and
     velocity channels (other upper-residual powers), an exponential window, and the channel gains held
-    at zero (FRF files: prior 1e-9)."""
+    at zero (runs with neither hits nor a file, i.e. shaker runs: prior 1e-9)."""
     from mew.diagnose import nuisance as N
 
     rng = np.random.default_rng(4)

@@ -62,6 +62,7 @@ class FrfObs:
     hits: Any = None  # mew.diagnose.slack.HitForces: the recorded hits (time-history runs only)
     sigma_channel: np.ndarray | None = None  # channel noise alone at the selected lines (noise.py), or None
     level_scatter: Any = None  # mew.diagnose.level_noise.LevelScatter: scatter against the level-independent noise
+    from_file: bool = False  # FRFs read as given (an FRF file), not estimated here from time histories
 
 
 @dataclass
@@ -310,6 +311,7 @@ def load_observations(recording: Recording, band: tuple[float, float],
             continue
         obs.frf.append(frf_obs(run, data, recording, band, model_peaks_for(run), level=level))
         obs.frf[-1].hits = hits
+        obs.frf[-1].from_file = from_file
         raw = run.condition.get("level", run.condition.get("excitation_level"))
         if isinstance(raw, str) and obs.frf[-1].level is None:
             obs.notes.append(f"run {run.id!r}: excitation level {raw!r} is not a number nor a known category "

@@ -31,7 +31,7 @@ Per run, fitted by linear least squares to the whitened residual (H_meas - H_mod
   looks like a gain. Unprofiled on the FE truth, a 1 % gain error is worth ~(0.01 / noise)^2 x the
   lines of that channel: at 1 % noise, about one chi^2 per component (the FE nulls sat at a median
   4.3 times the band edge, worst on the channels with the largest gain errors). Profiled on runs
-  estimated from recorded hits only (:func:`channel_gain_prior`).
+  estimated from recorded hits and on FRF files (:func:`channel_gain_prior`), not on shaker runs yet.
 
 All are smooth across the band (a cubic g(f) over 5-230 Hz; one s^k curve and one constant per
 channel), so they cannot take up what missing physics leaves: narrow features at the modes, a few
@@ -139,12 +139,24 @@ def n_prior_rows(n_channels: int, n_lines: int) -> int:
 
 def channel_gain_prior(o) -> float:
     """Prior std of the channel gains of FrfObs ``o``: ``CHANNEL_GAIN_PRIOR`` for runs estimated from
-    recorded time histories (``o.hits``), ~0 (the gains held at zero, the residual count unchanged)
-    for FRF files and tables. Why not FRF files yet: on the engine test's FRF-file free test with a
-    15 kg hub mass (tests/test_diagnose_engine.py) the gains moved the hub-mass estimate from 15 to
-    2.3 kg, even at a 1 % prior; not understood yet (the rigid-body mass line of a free test is flat
-    per channel, a suspect), so they stay off there."""
-    return CHANNEL_GAIN_PRIOR if getattr(o, "hits", None) is not None else 1e-9
+    recorded hits (``o.hits``) and for FRF files (``o.from_file``: an analyser's H1 carries the
+    sensor's calibration error unchanged, as a run's H1 estimated here does); ~0 (the gains held at
+    zero, the residual count unchanged) for shaker runs, not yet measured with them.
+
+    The FRF-file gains were off while a free test's hub-mass fit fell to 2.3 kg (truth 15) with them
+    on: not the gains' doing (the 15 kg basin fits better with them, chi2 2354 against 2929) but the
+    hub-mass start chosen by one evaluation, which the gains reordered
+    (:data:`mew.diagnose.hypotheses.HUB_MASS_BASINS`). What a flat real gain per sensor can mimic of a
+    hub mass: the hub couples only to n = 1 (smeared foundation, uniform ring), so the hub's change
+    of the FRF is dH_1(omega) cos(theta_c - theta_e) on every sensor c; a gain gives a_c H_c(omega),
+    H_c the sum over all n. Equal only where n = 1 dominates H_c and dH_1 / H_1 is flat: below the
+    n = 2 pair, where a free wheel's FRF is the total-mass line 1 / (m_ring + m_hub) and a change of
+    the hub mass is a change of scale -dm / m_total, the same on every sensor: the common gain's
+    direction (degree 0 of g(f), 5 % prior), not a per-sensor one. Above it, the n >= 2 modes are not
+    moved by the hub, a gain would scale them too, and the n = 1 peak's position is no gain's."""
+    if getattr(o, "hits", None) is not None or getattr(o, "from_file", False):
+        return CHANNEL_GAIN_PRIOR
+    return 1e-9
 
 
 def _prior_weights(n_channels: int, channel_prior: float = CHANNEL_GAIN_PRIOR) -> np.ndarray:
