@@ -9,9 +9,9 @@ across neighbouring lines (:func:`mew.diagnose.fit.lag_correlation_factor`). Mod
 with their assumed scatter. Above the band: ``unexplained``.
 
 The engine passes the data type's allowance ``scale`` (:data:`mew.diagnose.calibration.FRF_RULES`):
-1.09 for FRF files (set by the FE generator's analyser-exported FRF-file nulls, whose sensor gain
-errors are not profiled there: benchmarks/dtypes.py --part frf); for time histories 1 (the plain
-band) since the sensor gains are profiled, measured
+1 for FRF files (the plain band: with the sensor gains profiled there too, no analyser-exported
+FRF-file null of either generator sits above it, benchmarks/dtypes.py --part frf); for time
+histories 1 (the plain band) since the sensor gains are profiled, measured
 across both generators by ``benchmarks/adequacy.py`` (the FE generator's nulls, which sat at a median
 4.3 times the band edge with a per-run gain only, now sit inside it: 1 of 39 above, 0 of 48 synth); modal tables are judged against a
 bootstrap quantile instead (:class:`mew.diagnose.calibration.TableNull`).

@@ -140,16 +140,20 @@ class FrfRule:
 #: 26/26 (87-100 %). Before, the fe nulls sat at a median 4.3 times the band edge and an allowance
 #: of 6 (from 2 seeds) hid missing effects below that. Acceptance floors unchanged (BIC drop 40,
 #: held-out drop 5 %): the best candidate's BIC drop on 16 engine nulls at most 9.4 (fe), -2.6
-#: (synth), no false alarm (0/16, 95 % interval 0-21 %). FRF files ("frf"): the allowance is the one the
-#: FE generator's FRF-file nulls set (1.09; benchmarks/dtypes.py --part frf), the generator the rules
-#: were not built from; the synth nulls' allowance (1) leaves 6 of 60 FE nulls flagged (10 %).
+#: (synth), no false alarm (0/16, 95 % interval 0-21 %). FRF files ("frf"): the plain band too, since the
+#: sensor gains are profiled on FRF files (benchmarks/dtypes.py --part frf, 8 sensors, 1 s, 3 hits,
+#: milder level, results/dtypes_frf_gains*.json): 0 of 60 nulls of either generator above it (Wilson
+#: 95 % 0-6 %; FE ratios 0.37-0.47 of the band edge, synth 0.32-0.38), so each generator's nulls set
+#: an allowance of 1 for the other; effects the library lacks 25 of 25 flagged (87-100 %; ratios
+#: 1.27-287). Before (gains off on FRF files) the FE nulls set 1.09 (6 of 60 above the plain band).
+#: Shaker runs fall under "frf" too; their gains are not profiled yet (mew.diagnose.nuisance).
 FRF_RULES: dict[str, FrfRule] = {
     "time_history": FrfRule(40.0, 0.05, 1.0, "floors: no null of either generator near them; adequacy: the plain "
                             "99 % band, <= 5 % of the nulls of each generator above it (benchmarks/adequacy.py)"),
-    "frf": FrfRule(40.0, 0.05, 1.09, "floors as time_history; adequacy allowance 1.09 set by the FE generator's "
-                   "nulls exported as analyser FRF files (H1 + coherence; 60 nulls: 6 above the plain band, its "
-                   "1 % sensor gain errors are not profiled on FRF files), checked on 60 synth ones (0 flagged) "
-                   "and 25 effects the library lacks (25 flagged): benchmarks/dtypes.py --part frf"),
+    "frf": FrfRule(40.0, 0.05, 1.0, "floors as time_history; adequacy: the plain 99 % band, the allowance the "
+                   "nulls of each generator exported as analyser FRF files (H1 + coherence, sensor gains profiled) "
+                   "set for the other (0 of 60 FE, 0 of 60 synth above it; 25 of 25 effects the library lacks "
+                   "flagged): benchmarks/dtypes.py --part frf"),
 }
 
 

@@ -202,8 +202,9 @@ def _fit_hyp(spec: ModelSpec, hyp: Hypothesis, obs: Observations, extra_free=(),
             free.append(replace(p, x0=None) if start_from is not None and p.name in _fitted_names(start_from) else p)
     starts = _grid_starts(s, list(hyp.starts))
     try:
-        if hyp.basins > 1 and len(hyp.starts) > 1:
-            # several basins (Hypothesis.basins): a fit from each of the best own starts, the lowest kept
+        if hyp.basins > 1 and len(hyp.starts) > 1 and obs.frf:
+            # several basins (Hypothesis.basins): a fit from each of the best own starts, the lowest kept;
+            # FRF data only (measured there; the modal tables' bootstrap was calibrated on one start)
             fits = [fit(s, free, obs, part="fit", max_nfev=max_nfev, starts=_grid_starts(s, [st]), prefit=prefit)
                     for st in _ranked_starts(s, hyp.starts, obs)[: hyp.basins]]
             res = min(fits, key=lambda r: r.chi2)
