@@ -191,8 +191,12 @@ def test_confusable_kinds_are_those_within_the_engines_margin():
 def test_fe_crack_is_named_crack_like_and_its_loss_covered(tmp_path):
     """The FE truth's crack (EI x 0.1 over 6 deg: depth x width 5.4 deg) is accepted as a ring field,
     named crack-like (its depth runs to the bound), located within 10 deg; its EI loss x width is
-    within 2 total sigma of the truth's, and outside 3 statistical sigma (the model-form part is what
-    makes the stated uncertainty honest: the FE's kink is not a 20-harmonic ring's)."""
+    within 2 total sigma of the truth's, and outside 2 statistical sigma, the model-form part more than
+    twice the statistical one (it is what makes the stated uncertainty honest: the FE's kink is not a
+    20-harmonic ring's). Changed with the sensor gains profiled on FRF files (docs/DECISIONS.md 66):
+    the statistical sigma of the loss grew from 0.10 to 0.99 deg (a sensor's flat gain takes up part
+    of what a crack near it does), the error 2.17 -> 2.30 deg, the total sigma 2.41 -> 2.68 deg; the
+    assertion was err > 3 statistical sigma (2.3 now)."""
     path, truth = fe_recording(tmp_path / "rec", "crack", "strong", seed=3, n_sensors=8, f_max=F_MAX, runs=1)
     obs, base, held = _recalibrated(path)
     findings, best = _field_step(base.spec, base, held, obs, max_nfev=8)
@@ -201,4 +205,5 @@ def test_fe_crack_is_named_crack_like_and_its_loss_covered(tmp_path):
     assert fd["summary"].startswith("crack-like") and angle_error(fd["center_deg"], truth["center_deg"]) <= 10.0
     err = abs(fd["loss_deg"] - 0.9 * 6.0)
     assert err < 2.0 * fd["loss_sigma_deg"]
-    assert err > 3.0 * fd["sigma_statistical"]["loss_deg"]
+    assert err > 2.0 * fd["sigma_statistical"]["loss_deg"]
+    assert fd["loss_sigma_deg"] > 2.0 * fd["sigma_statistical"]["loss_deg"]
