@@ -193,7 +193,7 @@ def test_fe_crack_is_named_crack_like_and_its_loss_covered(tmp_path):
     named crack-like (its depth runs to the bound), located within 10 deg; its EI loss x width is
     within 2 total sigma of the truth's, and outside 2 statistical sigma, the model-form part more than
     twice the statistical one (it is what makes the stated uncertainty honest: the FE's kink is not a
-    20-harmonic ring's). Changed with the sensor gains profiled on FRF files (docs/DECISIONS.md 66):
+    20-harmonic ring's). Changed with the sensor gains profiled on FRF files (docs/DECISIONS.md 71):
     the statistical sigma of the loss grew from 0.10 to 0.99 deg (a sensor's flat gain takes up part
     of what a crack near it does), the error 2.17 -> 2.30 deg, the total sigma 2.41 -> 2.68 deg; the
     assertion was err > 3 statistical sigma (2.3 now)."""

@@ -28,7 +28,7 @@ Per run, fitted by linear least squares to the whitened residual (H_meas - H_mod
   follow physics: a stiffness, mass or damping change moves the FRF near some modes and not at
   others, a mode-shape change moves each mode's share differently; only a change that scales all
   modes of one channel alike (it does not exist on a ring: every mode's shape at one angle differs)
-  looks like a gain (a local defect next to a sensor comes closest: docs/DECISIONS.md 66). Unprofiled on the FE truth, a 1 % gain error is worth ~(0.01 / noise)^2 x the
+  looks like a gain (a local defect next to a sensor comes closest: docs/DECISIONS.md 71). Unprofiled on the FE truth, a 1 % gain error is worth ~(0.01 / noise)^2 x the
   lines of that channel: at 1 % noise, about one chi^2 per component (the FE nulls sat at a median
   4.3 times the band edge, worst on the channels with the largest gain errors). Profiled on runs
   estimated from recorded hits and on FRF files (:func:`channel_gain_prior`), not on shaker runs yet.
