@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import least_squares
 
-from mew.diagnose.evaluate import ModelSpec, get_value, pair_rows, predict_frf, with_values
+from mew.diagnose.evaluate import ModelSpec, get_value, pair_rows, predict_frf, run_system, with_values
 from mew.diagnose.nuisance import n_prior_rows, whitened_residual
 from mew.errors import MewInputError, MewPhysicsError
 
@@ -84,15 +84,17 @@ def _select(obs, part: str):
     return obs.heldout if part == "heldout" else ~obs.heldout
 
 
-def residuals(spec: ModelSpec, obs, part: str = "all", runs=None, blocks: list | None = None
-              ) -> tuple[np.ndarray, float, float]:
+def residuals(spec: ModelSpec, obs, part: str = "all", runs=None, blocks: list | None = None,
+              keep: dict | None = None) -> tuple[np.ndarray, float, float]:
     """(whitened residual vector, numerator, denominator of the normalised error) on ``part`` ('all',
     'fit' or 'heldout') of the runs (ids) given (all when None). The error is the FRF one
     (noise.ERROR_MEASURE) when there are FRF runs, else the mean squared relative error of the
     tabulated frequencies and damping ratios (also 0 = perfect, 1 = predicting zero). ``blocks``: a
     list to which every FRF run with >= 2 selected lines appends (r complex (channels, lines), lines
     [Hz], line spacing [Hz]), what :func:`lag_correlation_factor` reads (:func:`score` takes the
-    correlation factor from the same evaluation instead of predicting the FRFs again)."""
+    correlation factor from the same evaluation instead of predicting the FRFs again). ``keep``: a
+    dict that receives, per FRF run id, (model FRF, profiled residual, common gain, prior rows) at the
+    selected lines (what the analytic Jacobian at the same point reads, mew.diagnose.jacobian)."""
     out, num, den = [], 0.0, 0.0
     num_m, den_m = 0.0, 0.0
     for o in obs.frf:
@@ -105,6 +107,8 @@ def residuals(spec: ModelSpec, obs, part: str = "all", runs=None, blocks: list |
         d = o.H[:, m] - Hm
         r, _p, _g, prior = whitened_residual(o, Hm, m)  # nuisance terms profiled out (mew.diagnose.nuisance)
         out += [r.real.ravel(), r.imag.ravel(), prior]
+        if keep is not None:
+            keep[o.run_id] = (Hm, r, _g, prior)
         if blocks is not None and np.sum(m) >= 2:
             blocks.append((r, o.freq[m], float(np.median(np.diff(o.freq))) if len(o.freq) > 1 else 1.0))
         num += float(np.sum(np.abs(d) ** 2))
@@ -152,7 +156,7 @@ def fast_modes(spec: ModelSpec, condition: dict, f_max: float = 300.0) -> list[_
     n and the hub/ring split are classified for all modes at once (the energy argument of
     ``mew.modes._label``, vectorised) instead of per mode, the shapes are not normalised. Written
     here because the per-mode labelling was ~25 % of a modal-table diagnosis (profiled)."""
-    from mew.diagnose.evaluate import per_system, run_system
+    from mew.diagnose.evaluate import per_system
     from mew.modes import RIGID_HZ
 
     system = run_system(spec, condition)
@@ -250,6 +254,124 @@ def modal_prefit_residuals(spec: ModelSpec, obs, measured: dict) -> np.ndarray:
     return np.concatenate(out) if out else np.zeros(0)
 
 
+#: relative step of the finite-difference Jacobian columns (scipy's 2-point rule), where they remain
+DIFF_STEP = 1e-3
+#: False: every fit takes scipy's 2-point Jacobian (the route before the analytic one; tests, benchmarks)
+ANALYTIC_JACOBIAN = True
+
+
+def _fd_step(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """scipy's 2-point step: DIFF_STEP sign(x) max(1, |x|), reversed where it would leave the bounds."""
+    h = DIFF_STEP * np.where(x >= 0, 1.0, -1.0) * np.maximum(1.0, np.abs(x))
+    out = (x + h < lo) | (x + h > hi)
+    h[out] = -h[out]
+    return (x + h) - x
+
+
+def _run_rows(obs, part: str) -> list[tuple[object, slice, bool]]:
+    """(run, its rows in the vector of :func:`residuals`, whether it is an FRF run) for every run
+    with rows on ``part``."""
+    out, k = [], 0
+    for o in obs.frf:
+        lines = int(np.sum(_select(o, part)))
+        if lines:
+            n = 2 * len(o.channels) * lines + n_prior_rows(len(o.channels), lines)
+            out.append((o, slice(k, k + n), True))
+            k += n
+    for o in obs.modal:
+        n = sum((row.f_hz is not None) + (row.zeta is not None and row.zeta > 0) for row in o.rows
+                if part == "all" or row.heldout == (part == "heldout"))
+        out.append((o, slice(k, k + n), False))
+        k += n
+    return out
+
+
+def _jacobian_for(free, ref, lo, hi, model, evaluate, fun, obs, part, sensor_angles, spec, x0, kept=None):
+    """The ``jac`` of the fit's least squares: a callable assembling the Jacobian run by run, analytic
+    where the run's model is matrix-based (:mod:`mew.diagnose.jacobian`), 2-point finite differences
+    (the same rule as scipy's) elsewhere; ``"2-point"`` itself when no run of the start model is
+    analytic (loaded runs, the tension-only hinges' hit response, tables: nothing changes there)."""
+    from mew.diagnose import jacobian as JA
+    from mew.diagnose import modal_cache as MC
+
+    if not ANALYTIC_JACOBIAN:
+        return "2-point"
+    try:
+        s0 = model(x0)
+        if not any(JA.analytic_run(s0, o) for o in obs.frf if np.any(_select(o, part))):
+            return "2-point"
+    except (MewInputError, MewPhysicsError, np.linalg.LinAlgError, ValueError):
+        return "2-point"
+    rows = _run_rows(obs, part)
+
+    def fd_columns(x, r0, o, sl):
+        h = _fd_step(x, lo, hi)
+        cols = np.empty((sl.stop - sl.start, len(x)))
+        for i in range(len(x)):
+            xi = np.array(x, dtype=float)
+            xi[i] += h[i]
+            try:
+                ri = residuals(model(xi), obs, part, runs={o.run_id})[0]
+            except (MewInputError, MewPhysicsError, np.linalg.LinAlgError, ValueError):
+                ri = fun(xi)[sl]
+            cols[:, i] = (ri - r0[sl]) / h[i]
+        return cols
+
+    def jac(x, *_args):
+        x = np.asarray(x, dtype=float)
+        r0 = fun(x)
+        try:
+            spec_x = model(x)
+            evaluate(x)
+        except (MewInputError, MewPhysicsError, np.linalg.LinAlgError, ValueError):
+            return _fd_all(x, r0)
+        vals = {p.name: _from_x(p, xi, ref[p.name]) for p, xi in zip(free, x)}
+        here = (kept or {}).get(x.tobytes(), {})
+        dmats: dict[tuple, list | None] = {}
+        J = np.empty((len(r0), len(x)))
+        for o, sl, is_frf in rows:
+            block = None
+            if is_frf and JA.analytic_run(spec_x, o):
+                frame = o.channels[0].frame if o.channels else "ring"
+                key = (repr(o.condition.get("hinges", spec.params.hinges)), repr(o.condition.get("speed_kmh", 0.0)),
+                       repr(o.condition.get("load_n", 0.0)), repr(o.condition.get("support", "free")), frame)
+                if key not in dmats:
+                    system = run_system(spec_x, o.condition, sensor_frame=frame)
+                    base = MC.suspended_matrices(system)[:3]
+                    dm: list | None = []
+                    for p in free:
+                        v = vals[p.name]
+                        dp_dx = v if p.is_log() else _scale(p, ref[p.name])
+                        d = JA.matrix_derivatives(lambda pv, p=p: with_values(spec, {**vals, p.name: pv}, sensor_angles),
+                                                  v, dp_dx, o.condition, frame, JA.ASSEMBLY_STEP * abs(dp_dx),
+                                                  base=base, linear=p.name in JA.LINEAR)
+                        if d is None:
+                            dm = None
+                            break
+                        dm.append(d)
+                    dmats[key] = None if dm is None else JA.modal_blocks(system, dm)
+                if dmats[key] is not None:
+                    block = JA.frf_block_jacobian(spec_x, o, _select(o, part), dmats[key], here.get(o.run_id))
+            if block is not None and block.shape == (sl.stop - sl.start, len(x)):
+                J[sl] = block
+                JA.BLOCKS["analytic"] += 1
+            else:
+                J[sl] = fd_columns(x, r0, o, sl)
+                JA.BLOCKS["finite differences"] += 1
+        return J
+
+    def _fd_all(x, r0):
+        h = _fd_step(x, lo, hi)
+        J = np.empty((len(r0), len(x)))
+        for i in range(len(x)):
+            xi = np.array(x, dtype=float)
+            xi[i] += h[i]
+            J[:, i] = (fun(xi) - r0) / h[i]
+        return J
+
+    return jac
+
+
 def fit(spec: ModelSpec, free: list[FreeParam], obs, *, part: str = "all", sensor_angles=None,
         max_nfev: int = 20, starts: list[dict[str, float]] | None = None,
         prefit: dict | None = None) -> FitResult:
@@ -278,11 +400,15 @@ def fit(spec: ModelSpec, free: list[FreeParam], obs, *, part: str = "all", senso
     def model(x):
         return with_values(spec, {p.name: _from_x(p, xi, ref[p.name]) for p, xi in zip(free, x)}, sensor_angles)
 
+    kept: dict[bytes, dict] = {}  # per point: the runs' model FRFs and nuisance fits (the Jacobian's)
+
     def evaluate(x):
         key = np.asarray(x, dtype=float).tobytes()
         hit = memo.get(key)
         if hit is None:
-            hit = memo[key] = residuals(model(x), obs, part)
+            keep: dict = {}
+            hit = memo[key] = residuals(model(x), obs, part, keep=keep)
+            kept[key] = keep
         return hit
 
     def fun(x):
@@ -320,8 +446,9 @@ def fit(spec: ModelSpec, free: list[FreeParam], obs, *, part: str = "all", senso
             except ValueError:
                 pass
         if free:
-            sol = least_squares(fun, x0, bounds=(lo, hi), method="trf", max_nfev=max_nfev, x_scale=1.0,
-                                diff_step=1e-3)
+            jac = _jacobian_for(free, ref, lo, hi, model, evaluate, fun, obs, part, sensor_angles, spec, x0, kept)
+            sol = least_squares(fun, x0, jac=jac, bounds=(lo, hi), method="trf", max_nfev=max_nfev, x_scale=1.0,
+                                diff_step=DIFF_STEP)
             x, J, nfev, ok, msg = sol.x, sol.jac, sol.nfev, sol.success, sol.message
         else:
             x, J, nfev, ok, msg = x0, np.zeros((0, 0)), 1, True, "no free parameters"

@@ -54,6 +54,9 @@ class _Modal:
     lam: np.ndarray
     V: np.ndarray
     lu: Any  # scipy.linalg.lu_factor of V, or None when V is singular
+    #: the blocks of the eigen-solution: (coordinates (k, m), their eigen-columns (k, 2m)) per block
+    #: size (:func:`block_eig_groups`), or None
+    groups: list | None = None
 
     @property
     def n(self) -> int:
@@ -92,9 +95,18 @@ def block_eig(M: np.ndarray, C: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, 
     (the blocks are exactly decoupled up to ``COUPLING_TOL``), for a fraction of the cost: the dense
     2n x 2n eig was half of a diagnosis (profiled). Written here because LAPACK has no block-diagonal
     driver and scipy's sparse eigensolvers want a few modes, not all."""
+    lam, V, _groups = block_eig_groups(M, C, K)
+    return lam, V
+
+
+def block_eig_groups(M: np.ndarray, C: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray, list]:
+    """:func:`block_eig` and its blocks: per block size, the coordinates (k, m) of its k blocks and
+    their eigen-columns (k, 2m) in V (V is zero outside them: what the analytic Jacobian's double
+    modal sum exploits, mew.diagnose.jacobian)."""
     n = M.shape[0]
     lam = np.empty(2 * n, dtype=complex)
     V = np.zeros((2 * n, 2 * n), dtype=complex)
+    groups = []
     col = 0
     for idx in _components(_coupled(M) | _coupled(C) | _coupled(K)):  # (k, m): k blocks of m coordinates
         k, m = idx.shape
@@ -109,8 +121,9 @@ def block_eig(M: np.ndarray, C: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, 
         cols = col + np.arange(2 * m * k).reshape(k, 2 * m)
         V[rows[:, :, None], cols[:, None, :]] = Vb
         lam[cols] = lb
+        groups.append((idx, cols))
         col += 2 * m * k
-    return lam, V
+    return lam, V, groups
 
 
 def _components(B: np.ndarray) -> list[np.ndarray]:
@@ -141,7 +154,10 @@ def _modal(system: System) -> _Modal:
     return per_system(system, "frf", _modal_solution)
 
 
-def _modal_solution(system: System) -> _Modal:
+def suspended_matrices(system: System) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+    """The M, C, K [kg, N s/m, N/m per coordinate] that the modal solution is taken of: the hub dofs on
+    their soft suspension (``SUSPENSION_HZ``), and with contact constraints reduced to their null space
+    T (returned, else None). Also what the analytic Jacobian differentiates (mew.diagnose.jacobian)."""
     import scipy.linalg as sla
 
     M, C, K = system.M, system.C, system.K
@@ -155,8 +171,15 @@ def _modal_solution(system: System) -> _Modal:
     T = sla.null_space(system.contact.H.T) if system.contact is not None else None
     if T is not None:
         M, C, K = T.T @ M @ T, T.T @ C @ T, T.T @ K @ T
+    return M, C, K, T
+
+
+def _modal_solution(system: System) -> _Modal:
+    import scipy.linalg as sla
+
+    M, C, K, T = suspended_matrices(system)
     Minv = np.linalg.inv(M)
-    lam, V = block_eig(M, C, K)
+    lam, V, groups = block_eig_groups(M, C, K)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # a singular V is handled (lu None: the direct solve)
         try:
@@ -164,7 +187,7 @@ def _modal_solution(system: System) -> _Modal:
             lu = lu if np.all(np.abs(np.diag(lu[0])) > 0) else None
         except (ValueError, np.linalg.LinAlgError):
             lu = None
-    return _Modal(M, C, K, Minv, T, lam, V, lu)
+    return _Modal(M, C, K, Minv, T, lam, V, lu, groups)
 
 
 def _pole_factors(md: _Modal, s: np.ndarray) -> np.ndarray:

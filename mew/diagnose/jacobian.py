@@ -1,0 +1,256 @@
+"""Analytic Jacobian of the fit's whitened residuals (mew.diagnose.fit) for matrix-based models.
+
+Derivation. A run's model FRF at a line s = i w (+ 1/tau under an exponential window) is
+H_k(s) = s^k R Z(s)^-1 f with Z(s) = K + s C + s^2 M (the suspended, assembled matrices of
+:func:`mew.diagnose.modal_cache.suspended_matrices`; gyroscopic and circulatory terms sit in C and K,
+hysteretic damping makes K complex), R the channels' point rows, f the excitation's row and k = 0, 1, 2
+for displacement, velocity, acceleration. So dH_k/dp = -s^k R Z^-1 (dZ/dp) Z^-1 f. Through the modal
+solution the FRF already has (first-order form, eigenvalues lam, right eigenvectors V, the positions'
+rows X = V[:n], left rows Y = (V^-1)[:, n:] M^-1 so that Z(s)^-1 = X diag(1 / (s - lam)) Y):
+
+    dH_k/dp (s) = -s^k (R X) diag(P(s)) [Y dK X + s Y dC X + s^2 Y dM X] diag(P(s)) (Y f),
+
+P_m(s) = 1 / (s - lam_m): a double modal sum, exact for the finite model (no truncation: all 2n
+modes). Y dX X keeps the block pattern of the block-by-block eigen-solution (the coupling graph of
+M, C, K), so it is formed and applied block by block (a smeared model at rest: 2 x 2 blocks).
+dM/dp, dC/dp, dK/dp come from the ASSEMBLY, never from the FRFs: for the parameters every term is
+linear in (:data:`LINEAR`: stiffnesses, dampings, masses, loss factors, pre-stress) the one-sided
+difference (X(p + h) - X(p)) / h against the system already assembled, which for a linear term IS
+the analytic derivative (exact up to round-off, ~1e-11 relative); for the others (the clasp
+geometry: hinge width and offset, spatial fields) central differences, step 1e-4 of the parameter's
+scale (truncation ~1e-8 relative). An assembly costs 0.1-0.5 ms; a residual evaluation (eigen-
+solution, FRFs and nuisance solve of every run) several times that.
+
+The residual is the nuisance-profiled one (variable projection, mew.diagnose.nuisance): with the
+whitened design A(p) (common and channel gains scale the model FRF; upper residuals do not depend
+on p) and its prior rows W, r = P_perp [b; 0], b = (H_meas - H_model) / sigma. Golub & Pereyra
+(SIAM J. Numer. Anal. 10, 1973) give dr = P_perp (db - dA beta) - (A^+)^T dA^T r; Kaufman (BIT 15,
+1975) drops the second term. Here db - dA beta = -(1 + g + a_c) dH / sigma (the fitted common gain g
+and channel gain a_c), and the second term is cheap (dA^T r is the gains' inner products of dH with
+the residual), so it is kept: the Jacobian is the exact derivative of what the fit minimises
+(tests/test_diagnose_jacobian.py: against central differences, 1e-5 per column).
+
+Not matrix-based, hence finite differences (scipy's 2-point rule, the fit's ``diff_step``): a loaded
+run (its static contact and constraint basis move with the stiffness), a free run of the tension-only
+hinges under recorded hits (their time-stepped response, mew.diagnose.slack) and modal-table rows. A
+model whose modal solution is ill-conditioned (the FRF's direct-solve route) also takes them.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import numpy as np
+import scipy.linalg as sla
+
+from mew.diagnose.evaluate import _rows, _run_system, predict_frf, run_system
+from mew.diagnose.modal_cache import _modal, _pole_factors, suspended_matrices
+from mew.diagnose.nuisance import (
+    GAIN_DEGREE,
+    _columns,
+    _prior_weights,
+    _solve,
+    _unit,
+    channel_gain_prior,
+    noise_sigma,
+    profiles,
+)
+
+#: relative step (of the parameter's scale) of the assembly's central differences
+ASSEMBLY_STEP = 1e-4
+_ORDER = {"displacement": 0, "velocity": 1, "acceleration": 2}
+#: False: Kaufman's approximation (the projection's second term dropped; tests show what it costs)
+GOLUB_PEREYRA = True
+#: Jacobian blocks taken analytically and by finite differences since import (run blocks, per kind)
+BLOCKS: Counter = Counter()
+
+
+def analytic_run(spec, o) -> bool:
+    """Whether FrfObs ``o`` of model ``spec`` takes the analytic route (module doc): a matrix-based
+    system (no contact constraints, not the tension-only hit response) with a usable modal solution."""
+    frame = o.channels[0].frame if o.channels else "ring"
+    system = run_system(spec, o.condition, sensor_frame=frame)
+    if system.contact is not None:
+        return False
+    if ("slack_hinges" in system.physics and not system.basis.hub_dofs
+            and getattr(o, "hits", None) is not None):
+        return False
+    return _modal(system).lu is not None
+
+
+def _left_rows(md) -> np.ndarray:
+    """Y = (V^-1)[:, n:] M^-1 (2n, n) of a modal solution, kept on it."""
+    Y = md.__dict__.get("_Y")
+    if Y is None:
+        n = md.n
+        E = np.zeros((2 * n, n), dtype=md.V.dtype)
+        E[n:] = np.eye(n)
+        Y = md.__dict__["_Y"] = sla.lu_solve(md.lu, E, check_finite=False) @ md.Minv
+    return Y
+
+
+#: parameters every term's assembly is LINEAR in (the others held): their matrix derivative is the
+#: exact one-sided difference (X(p + h) - X(p)) / h, against the system already assembled at p (one
+#: assembly instead of two). Bilinear products (hysteretic K (1 + i eta): dK/dk_r depends on eta)
+#: stay exact: the difference is taken at the current values of all the others.
+LINEAR = frozenset({"k_r", "k_v", "EI", "c_r", "c_v", "eta", "eta_ring", "eta_hinge", "sigma0", "hub_mass",
+                    "sensor_mass", "c_tread_r", "c_tread_v", "alpha_m"})
+
+
+def matrix_derivatives(spec_at, p_phys: float, dp_dx: float, condition: dict, frame: str, step: float,
+                       base=None, linear: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """dM/dx, dC/dx, dK/dx of the suspended matrices at a condition by differences of the assembly:
+    ``spec_at(p)`` is the model with the parameter at physical value p, ``step`` its physical step,
+    ``dp_dx`` the fit coordinate's derivative (p for log parameters, the scale for linear ones).
+    ``linear`` (the parameter is in :data:`LINEAR`) with ``base`` (the suspended (M, C, K) at p): the
+    one-sided difference, exact up to round-off; else central differences. None when the assembly
+    changes shape or gains contact constraints (then finite differences)."""
+    points = (p_phys + step,) if linear and base is not None else (p_phys + step, p_phys - step)
+    out = []
+    for p in points:
+        sy = _run_system(spec_at(p), condition, frame)
+        if sy.contact is not None:
+            return None
+        out.append(suspended_matrices(sy)[:3])
+    lo, h = (base, step) if len(out) == 1 else (out[1], 2.0 * step)
+    if any(a.shape != b.shape for a, b in zip(out[0], lo)):
+        return None
+    f = dp_dx / h
+    return tuple((a - b) * f for a, b in zip(out[0], lo))  # type: ignore[return-value]
+
+
+def _in_blocks(md) -> np.ndarray:
+    """(n, n) bool: the coordinate pairs inside one block of the modal solution, kept on it."""
+    mask = md.__dict__.get("_in_blocks")
+    if mask is None:
+        mask = np.zeros((md.n, md.n), dtype=bool)
+        for idx, _cols in md.groups:
+            mask[idx[:, :, None], idx[:, None, :]] = True
+        md.__dict__["_in_blocks"] = mask
+    return mask
+
+
+#: an entry of dM, dC or dK outside the eigen-solution's blocks up to this share of its largest one
+#: is round-off of the quadratures (coupling zeros come out at ~1e-17 of the diagonal) and dropped
+BLOCK_TOL = 1e-10
+
+
+def modal_blocks(system, dmats: list) -> list | None:
+    """Y dX X of every matrix derivative, block by block: per block size of the eigen-solution
+    (coordinates idx (k, m), eigen-columns cols (k, 2m)) the arrays (3, params, k, 2m, 2m) for
+    dK, dC, dM. None when a derivative couples two blocks (a parameter that creates a coupling the
+    model at its value does not have: then finite differences)."""
+    md = _modal(system)
+    if md.groups is None or md.lu is None:
+        return None
+    inside = _in_blocks(md)
+    n = md.n
+    X, Y = md.V[:n], _left_rows(md)
+    D = np.stack([np.stack([d[2], d[1], d[0]]) for d in dmats], axis=1)  # (3, params, n, n): dK, dC, dM
+    big = np.max(np.abs(D), axis=(2, 3), keepdims=True)
+    if np.any(np.abs(D[:, :, ~inside]) > BLOCK_TOL * big[:, :, :, 0]):
+        return None
+    out = []
+    for idx, cols in md.groups:
+        Yb = Y[cols[:, :, None], idx[:, None, :]]  # (k, 2m, m)
+        Xb = X[idx[:, :, None], cols[:, None, :]]  # (k, m, 2m)
+        Db = D[:, :, idx[:, :, None], idx[:, None, :]]  # (3, params, k, m, m)
+        out.append(Yb[None, None] @ Db @ Xb[None, None])
+    return out
+
+
+def frf_derivative(system, o, freq: np.ndarray, blocks: list) -> np.ndarray:
+    """dH/dx (params, channels, lines) of the run's model FRF (module doc) from the block matrices
+    of :func:`modal_blocks`."""
+    md = _modal(system)
+    n = md.n
+    f = _rows(system, o.exc_angle_deg, o.exc_direction)
+    R = np.array([_rows(system, c.angle_deg, c.direction) for c in o.channels])
+    order = np.array([_ORDER[c.quantity] for c in o.channels])
+    s = 2j * np.pi * np.asarray(freq, dtype=float)
+    if o.exp_tau_s:
+        s = s + 1.0 / o.exp_tau_s
+    P = _pole_factors(md, s)
+    u = P * (_left_rows(md) @ f)[:, None]  # (2n, lines): Z^-1 f in modal coordinates
+    spow = np.stack([np.ones_like(s), s, s * s])  # (3, lines): dK, s dC, s^2 dM
+    W = np.zeros((blocks[0].shape[1], 2 * n, len(s)), dtype=complex)
+    for (_idx, cols), Db in zip(md.groups, blocks):
+        ub = u[cols]  # (k, 2m, lines)
+        Wb = np.einsum("tpkij,kjl,tl->pkil", Db, ub, spow, optimize=True)
+        W[:, cols] = Wb
+    RX = R @ md.V[:n]
+    sk = np.stack([s ** k for k in range(3)])[order]  # (channels, lines)
+    return -(RX[None] @ (P[None] * W)) * sk[None]
+
+
+def profiled_derivative(o, Hm: np.ndarray, m: np.ndarray, dH: np.ndarray, fitted=None) -> np.ndarray | None:
+    """d(residual)/dx (k, rows) of FrfObs ``o``'s block of :func:`mew.diagnose.fit.residuals`
+    ([Re r, Im r, prior rows], nuisance profiled) for model FRF derivatives ``dH`` (k, channels,
+    lines) at the lines ``m``: the variable-projection derivative of Golub & Pereyra (module doc).
+    ``fitted``: (profiled residual r, common gain g, prior rows) of the same point as
+    :func:`mew.diagnose.fit.residuals` kept them (else the nuisance is solved again). None when the
+    nuisance design is numerically rank-deficient (then finite differences)."""
+    sig = noise_sigma(o)[:, m] * np.sqrt(o.noise.inflation)
+    n_ch, L = Hm.shape
+    dZ = dH / sig[None]  # (k, ch, L) whitened model derivative
+    if not profiles(n_ch, L):
+        return -np.concatenate([dZ.real.reshape(len(dH), -1), dZ.imag.reshape(len(dH), -1)], axis=1)
+    f = o.freq[m]
+    x = _unit(f)
+    ng = 2 * (GAIN_DEGREE + 1)
+    weights = _prior_weights(n_ch, channel_gain_prior(o))
+    if fitted is not None:
+        r, g, prior_rows = fitted
+        a = prior_rows[ng: ng + n_ch] / weights[ng:]
+    else:
+        sol = _solve(o, Hm, m)
+        if sol is None:
+            return None
+        _d, r, beta, _w, _rank = sol
+        g = sum((beta[2 * j] + 1j * beta[2 * j + 1]) * x ** j for j in range(GAIN_DEGREE + 1))
+        a = beta[ng: ng + n_ch]
+    A = _columns(o, f, Hm, sig)
+    q = weights.size
+    Wp = np.zeros((q, A.shape[1]))
+    Wp[np.arange(q), np.arange(q)] = weights
+    Aa = np.vstack([A, Wp])
+    dn = np.sqrt(np.einsum("ij,ij->j", Aa, Aa))
+    dn[~(dn > 0.0)] = 1.0
+    Q, Rq = np.linalg.qr(Aa / dn)
+    rd = np.abs(np.diag(Rq))
+    if not np.all(rd > np.finfo(float).eps * Aa.shape[0] * 1e3 * max(rd.max(), 1e-300)):
+        return None
+    k = len(dH)
+    # P_perp (db - dA beta): db - dA beta = -(1 + g + a_c) dZ, prior rows 0
+    v = -(1.0 + g[None, None, :] + a[None, :, None]) * dZ
+    V = np.concatenate([v.real.reshape(k, -1), v.imag.reshape(k, -1), np.zeros((k, q))], axis=1).T
+    term1 = V - Q @ (Q.T @ V)
+    # (A^+)^T dA^T r: the gain columns' inner products of dZ with the profiled residual r
+    w = np.zeros((A.shape[1], k))
+    for j in range(GAIN_DEGREE + 1):
+        ip = np.einsum("kcl,cl->k", np.conj(dZ * (x ** j)[None, None, :]), r)
+        w[2 * j], w[2 * j + 1] = ip.real, ip.imag
+    w[ng: ng + n_ch] = np.einsum("kcl,cl->ck", np.conj(dZ), r).real
+    drho = term1  # (rows, k) of rho = [b - A beta; -W beta]
+    if GOLUB_PEREYRA:
+        drho = term1 - Q @ sla.solve_triangular(Rq, w / dn[:, None], trans="T")
+    drho[-q:] *= -1.0  # the residual vector carries +W beta (fit.residuals)
+    return drho.T
+
+
+def frf_block_jacobian(spec, o, m: np.ndarray, blocks: list, kept=None) -> np.ndarray | None:
+    """The analytic Jacobian block (rows, params) of one FRF run from its system's
+    :func:`modal_blocks`; ``kept``: (model FRF, profiled residual, common gain, prior rows) of this
+    point from :func:`mew.diagnose.fit.residuals` (else recomputed). None: take finite differences."""
+    frame = o.channels[0].frame if o.channels else "ring"
+    system = run_system(spec, o.condition, sensor_frame=frame)
+    Hm = kept[0] if kept is not None else predict_frf(spec, o, o.freq[m])
+    dH = frf_derivative(system, o, o.freq[m], blocks)
+    if not np.all(np.isfinite(dH)):
+        return None
+    J = profiled_derivative(o, Hm, m, dH, None if kept is None or not profiles(*Hm.shape) else kept[1:])
+    return None if J is None else J.T
+
+
+__all__ = ["ASSEMBLY_STEP", "analytic_run", "frf_block_jacobian", "frf_derivative", "matrix_derivatives",
+           "modal_blocks", "profiled_derivative"]

@@ -1,0 +1,154 @@
+"""The fit's analytic Jacobian (mew.diagnose.jacobian) is the derivative of the residual it fits.
+
+On one small time-history recording (6 sensors, 1 s, a soft and a hard run: channel gains profiled
+under their 2 % prior) the analytic Jacobian of the whitened, nuisance-profiled residual vector
+(:func:`mew.diagnose.fit.residuals` as the fit evaluates it) is compared column by column with
+Richardson-extrapolated central differences of that vector, for models whose matrices depend on
+their parameters in every way the library has: linear stiffness and damping (smeared foundation),
+a complex stiffness (hysteretic loss), the free hub's extra dofs and suspension, point masses that
+couple every harmonic, the clasp geometry of discrete hinges (nonlinear in the assembly) and the
+gyroscopic and centrifugal terms of rotation.
+
+Tolerance 1e-5 relative per column (2-norm). The central difference at h = 2e-5 has a truncation
+error h^2 f'''/6 that the difference of the h and h/2 estimates measures (at most 3e-6 of a
+column here, on the hinges' EI); Richardson's (4 J(h/2) - J(h)) / 3 removes that term and leaves
+O(h^4) ~ 1e-11 and round-off ~ eps |r| / h ~ 1e-9, so the reference is good to ~1e-8 and the
+analytic Jacobian (exact up to its own assembly differences, ~1e-8 for the clasp geometry) must
+match it well inside 1e-5. The test can fail: Kaufman's approximation (the projection's second
+term dropped) misses by 0.07-0.8 per column on the same points, and any error in the modal double
+sum, the assembly derivative or the gain terms is of order one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from mew.diagnose import fit as F
+from mew.diagnose import jacobian as JA
+from mew.diagnose import synth as S
+from mew.diagnose.data import load_observations, read_recording_tolerant
+from mew.diagnose.engine import _band, _spec_from
+from mew.diagnose.fit import FreeParam
+from mew.diagnose.hypotheses import baseline_free
+
+pytestmark = pytest.mark.usefixtures("quiet_mew_warnings")
+TOL = 1e-5
+H = 2e-5
+
+
+@pytest.fixture(scope="module")
+def obs(tmp_path_factory):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        path, _ = S.make_recording(tmp_path_factory.mktemp("jac") / "rec", None, "milder", 3, n_sensors=6,
+                                   duration=1.0)
+        rec = read_recording_tolerant(path.parent)
+        return load_observations(rec, _band(rec, _spec_from(None), None))
+
+
+def _cases():
+    s0 = _spec_from(None)
+    base = baseline_free(s0)
+    hinges = replace(s0.with_physics(add=("discrete_hinges",), remove=("smeared_foundation",)),
+                     params=replace(s0.params, hinge_width_deg=4.0, hinge_offset_deg=7.0))
+    return {
+        "smeared": (s0, base, False),
+        "hysteretic": (replace(s0.with_physics(add=("hysteretic_damping",)), params=replace(s0.params, eta=0.02)),
+                       [*base, FreeParam("eta", 1e-4, 0.3, x0=0.02)], False),
+        "hub_mass": (s0.with_physics(add=("hub_mass",)), [*base, FreeParam("hub_mass", 0.1, 100.0, x0=5.0)], False),
+        "sensor_mass": (s0.with_physics(add=("sensor_mass",)), [*base, FreeParam("sensor_mass", 1e-4, 1.0, x0=0.05)],
+                        False),
+        "discrete_hinges": (hinges, [*base, FreeParam("hinge_offset_deg", -0.01, 30.01, x0=7.0, log=False, scale=2.0),
+                                     FreeParam("hinge_width_deg", 0.0, 27.0, x0=4.0, log=False, scale=2.0)], False),
+        "rotation": (s0.with_physics(add=("rotation",)), base, True),
+    }
+
+
+def _objective(spec, free, obs):
+    """The fit's own objective pieces (as :func:`mew.diagnose.fit.fit` builds them)."""
+    ref = {p.name: (F.get_value(spec, p.name) if p.x0 is None else p.x0) for p in free}
+    lo = np.array([F._to_x(p, p.lo, ref[p.name]) for p in free])
+    hi = np.array([F._to_x(p, p.hi, ref[p.name]) for p in free])
+
+    def model(x):
+        return F.with_values(spec, {p.name: F._from_x(p, xi, ref[p.name]) for p, xi in zip(free, x)},
+                             obs.sensor_angles)
+
+    memo, kept = {}, {}
+
+    def evaluate(x):
+        key = np.asarray(x, dtype=float).tobytes()
+        if key not in memo:
+            keep: dict = {}
+            memo[key] = F.residuals(model(x), obs, "fit", keep=keep)
+            kept[key] = keep
+        return memo[key]
+
+    def fun(x):
+        return evaluate(x)[0].copy()
+
+    return ref, lo, hi, model, evaluate, fun, kept
+
+
+def _jacobians(obs, name):
+    spec, free, spinning = _cases()[name]
+    if spinning:  # the same measured FRFs, diagnosed as if run at 40 km/h (the model then spins)
+        obs = dataclasses.replace(obs, frf=[dataclasses.replace(o, condition=dict(o.condition, speed_kmh=40.0))
+                                            for o in obs.frf])
+    ref, lo, hi, model, evaluate, fun, kept = _objective(spec, free, obs)
+    x = np.full(len(free), 0.01)  # off the start point: nonzero residual, gains and model misfit
+    jac = F._jacobian_for(free, ref, lo, hi, model, evaluate, fun, obs, "fit", obs.sensor_angles, spec, x, kept)
+    assert callable(jac), "the analytic route must be taken for a matrix-based model"
+    before = JA.BLOCKS["analytic"]
+    fun(x)
+    Ja = jac(x)
+    assert JA.BLOCKS["analytic"] - before == len(obs.frf)  # every run analytic, none by differences
+
+    def central(h):
+        J = np.empty_like(Ja)
+        for i in range(len(x)):
+            e = np.zeros(len(x))
+            e[i] = h
+            J[:, i] = (fun(x + e) - fun(x - e)) / (2 * h)
+        return J
+
+    J1, J2 = central(H), central(H / 2)
+    return Ja, J1, J2
+
+
+@pytest.mark.parametrize("name", list(_cases()))
+def test_analytic_jacobian_matches_central_differences(obs, name):
+    Ja, J1, J2 = _jacobians(obs, name)
+    ref = (4 * J2 - J1) / 3  # Richardson: the h^2 truncation removed
+    norm = np.linalg.norm(ref, axis=0)
+    assert np.all(norm > 0), "every parameter moves the residual"
+    assert np.max(np.linalg.norm(J1 - J2, axis=0) / norm) < TOL  # the reference itself is converged
+    err = np.linalg.norm(Ja - ref, axis=0) / norm
+    assert np.max(err) < TOL, f"{name}: column errors {err}"
+
+
+def test_kaufman_approximation_is_outside_the_tolerance(obs, monkeypatch):
+    """The tolerance discriminates: without the projection's second term the columns are off by far more."""
+    monkeypatch.setattr(JA, "GOLUB_PEREYRA", False)
+    Ja, J1, J2 = _jacobians(obs, "smeared")
+    ref = (4 * J2 - J1) / 3
+    err = np.linalg.norm(Ja - ref, axis=0) / np.linalg.norm(ref, axis=0)
+    assert np.min(err) > 100 * TOL
+
+
+def test_tension_only_hit_response_keeps_finite_differences(obs):
+    """slack_hinges' time-stepped response of recorded hits is not matrix-based: scipy's 2-point rule."""
+    s0 = _spec_from(None)
+    spec = replace(s0.with_physics(add=("slack_hinges",), remove=("smeared_foundation",)),
+                   params=replace(s0.params, hinge_width_deg=29.0, hinge_offset_deg=0.0, hinge_pretension=300.0))
+    free = [*baseline_free(s0), FreeParam("hinge_pretension", 1.0, 1e4, x0=300.0)]
+    ref, lo, hi, model, evaluate, fun, kept = _objective(spec, free, obs)
+    x = np.zeros(len(free))
+    assert not any(JA.analytic_run(model(x), o) for o in obs.frf)
+    assert F._jacobian_for(free, ref, lo, hi, model, evaluate, fun, obs, "fit", obs.sensor_angles, spec, x,
+                           kept) == "2-point"
