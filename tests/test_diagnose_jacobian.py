@@ -6,8 +6,9 @@ under their 2 % prior) the analytic Jacobian of the whitened, nuisance-profiled 
 Richardson-extrapolated central differences of that vector, for models whose matrices depend on
 their parameters in every way the library has: linear stiffness and damping (smeared foundation),
 a complex stiffness (hysteretic loss), the free hub's extra dofs and suspension, point masses that
-couple every harmonic, the clasp geometry of discrete hinges (nonlinear in the assembly) and the
-gyroscopic and centrifugal terms of rotation.
+couple every harmonic, the clasp geometry of discrete hinges (nonlinear in the assembly; also at a
+symmetric offset, where the derivative couples blocks the model's eigen-solution keeps apart) and
+the gyroscopic and centrifugal terms of rotation.
 
 Tolerance 1e-5 relative per column (2-norm). The central difference at h = 2e-5 has a truncation
 error h^2 f'''/6 that the difference of the h and h/2 estimates measures (at most 3e-6 of a
@@ -66,6 +67,10 @@ def _cases():
         "discrete_hinges": (hinges, [*base, FreeParam("hinge_offset_deg", -0.01, 30.01, x0=7.0, log=False, scale=2.0),
                                      FreeParam("hinge_width_deg", 0.0, 27.0, x0=4.0, log=False, scale=2.0)], False),
         "rotation": (s0.with_physics(add=("rotation",)), base, True),
+        # the clasp offset at a quarter pitch: the model's blocks decouple there, the offset's derivative
+        # does not (applied densely); evaluated with the offset exactly at 7.5 deg
+        "hinges_symmetric": (hinges, [*base, FreeParam("hinge_offset_deg", -0.01, 30.01, x0=7.5, log=False,
+                                                       scale=2.0)], False),
     }
 
 
@@ -102,6 +107,8 @@ def _jacobians(obs, name):
                                             for o in obs.frf])
     ref, lo, hi, model, evaluate, fun, kept = _objective(spec, free, obs)
     x = np.full(len(free), 0.01)  # off the start point: nonzero residual, gains and model misfit
+    if name == "hinges_symmetric":
+        x[-1] = 0.0
     jac = F._jacobian_for(free, ref, lo, hi, model, evaluate, fun, obs, "fit", obs.sensor_angles, spec, x, kept)
     assert callable(jac), "the analytic route must be taken for a matrix-based model"
     before = JA.BLOCKS["analytic"]

@@ -330,8 +330,9 @@ def _jacobian_for(free, ref, lo, hi, model, evaluate, fun, obs, part, sensor_ang
         dmats: dict[tuple, list | None] = {}
         J = np.empty((len(r0), len(x)))
         for o, sl, is_frf in rows:
-            block = None
+            block, why = None, "not matrix-based"
             if is_frf and JA.analytic_run(spec_x, o):
+                why = "derivative couples blocks or assembly changed"
                 frame = o.channels[0].frame if o.channels else "ring"
                 key = (repr(o.condition.get("hinges", spec.params.hinges)), repr(o.condition.get("speed_kmh", 0.0)),
                        repr(o.condition.get("load_n", 0.0)), repr(o.condition.get("support", "free")), frame)
@@ -351,13 +352,14 @@ def _jacobian_for(free, ref, lo, hi, model, evaluate, fun, obs, part, sensor_ang
                         dm.append(d)
                     dmats[key] = None if dm is None else JA.modal_blocks(system, dm)
                 if dmats[key] is not None:
+                    why = "rank-deficient nuisance or non-finite derivative"
                     block = JA.frf_block_jacobian(spec_x, o, _select(o, part), dmats[key], here.get(o.run_id))
             if block is not None and block.shape == (sl.stop - sl.start, len(x)):
                 J[sl] = block
                 JA.BLOCKS["analytic"] += 1
             else:
                 J[sl] = fd_columns(x, r0, o, sl)
-                JA.BLOCKS["finite differences"] += 1
+                JA.BLOCKS[f"finite differences: {why}"] += 1
         return J
 
     def _fd_all(x, r0):

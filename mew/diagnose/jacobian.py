@@ -12,7 +12,8 @@ rows X = V[:n], left rows Y = (V^-1)[:, n:] M^-1 so that Z(s)^-1 = X diag(1 / (s
 
 P_m(s) = 1 / (s - lam_m): a double modal sum, exact for the finite model (no truncation: all 2n
 modes). Y dX X keeps the block pattern of the block-by-block eigen-solution (the coupling graph of
-M, C, K), so it is formed and applied block by block (a smeared model at rest: 2 x 2 blocks).
+M, C, K), so it is formed and applied block by block (a smeared model at rest: 2 x 2 blocks); a
+derivative that couples two blocks is applied densely.
 dM/dp, dC/dp, dK/dp come from the ASSEMBLY, never from the FRFs: for the parameters every term is
 linear in (:data:`LINEAR`: stiffnesses, dampings, masses, loss factors, pre-stress) the one-sided
 difference (X(p + h) - X(p)) / h against the system already assembled, which for a linear term IS
@@ -131,15 +132,19 @@ def _in_blocks(md) -> np.ndarray:
 
 
 #: an entry of dM, dC or dK outside the eigen-solution's blocks up to this share of its largest one
-#: is round-off of the quadratures (coupling zeros come out at ~1e-17 of the diagonal) and dropped
+#: is round-off of the quadratures (coupling zeros come out at ~1e-17 of the diagonal) and dropped;
+#: above it the parameter's derivative is applied as a dense matrix
 BLOCK_TOL = 1e-10
 
 
-def modal_blocks(system, dmats: list) -> list | None:
-    """Y dX X of every matrix derivative, block by block: per block size of the eigen-solution
-    (coordinates idx (k, m), eigen-columns cols (k, 2m)) the arrays (3, params, k, 2m, 2m) for
-    dK, dC, dM. None when a derivative couples two blocks (a parameter that creates a coupling the
-    model at its value does not have: then finite differences)."""
+def modal_blocks(system, dmats: list) -> tuple[list, dict] | None:
+    """Y dX X of every matrix derivative (``dmats``: (dM, dC, dK) per parameter) in modal coordinates:
+    block by block where the derivative keeps the eigen-solution's blocks (per block size, with
+    coordinates idx (k, m) and eigen-columns cols (k, 2m): arrays (3, params, k, 2m, 2m) for dK, dC,
+    dM), and as dense (3, 2n, 2n) matrices for the parameters whose derivative couples two blocks
+    (the clasp offset at a symmetric position, where the model's a_n / b_p coupling vanishes and its
+    derivative does not). Returns (blocks, {parameter index: dense}), or None without a usable modal
+    solution."""
     md = _modal(system)
     if md.groups is None or md.lu is None:
         return None
@@ -147,21 +152,23 @@ def modal_blocks(system, dmats: list) -> list | None:
     n = md.n
     X, Y = md.V[:n], _left_rows(md)
     D = np.stack([np.stack([d[2], d[1], d[0]]) for d in dmats], axis=1)  # (3, params, n, n): dK, dC, dM
-    big = np.max(np.abs(D), axis=(2, 3), keepdims=True)
-    if np.any(np.abs(D[:, :, ~inside]) > BLOCK_TOL * big[:, :, :, 0]):
-        return None
+    big = np.max(np.abs(D), axis=(2, 3))
+    off = np.max(np.abs(D[:, :, ~inside]), axis=2) if (~inside).any() else np.zeros_like(big)
+    coupling = np.flatnonzero(np.any(off > BLOCK_TOL * big, axis=0))
+    dense = {int(i): (Y[None] @ D[:, i]) @ X[None] for i in coupling}
+    D[:, coupling] = 0.0
     out = []
     for idx, cols in md.groups:
         Yb = Y[cols[:, :, None], idx[:, None, :]]  # (k, 2m, m)
         Xb = X[idx[:, :, None], cols[:, None, :]]  # (k, m, 2m)
         Db = D[:, :, idx[:, :, None], idx[:, None, :]]  # (3, params, k, m, m)
         out.append(Yb[None, None] @ Db @ Xb[None, None])
-    return out
+    return out, dense
 
 
-def frf_derivative(system, o, freq: np.ndarray, blocks: list) -> np.ndarray:
-    """dH/dx (params, channels, lines) of the run's model FRF (module doc) from the block matrices
-    of :func:`modal_blocks`."""
+def frf_derivative(system, o, freq: np.ndarray, blocks: tuple[list, dict]) -> np.ndarray:
+    """dH/dx (params, channels, lines) of the run's model FRF (module doc) from the modal-coordinate
+    matrices of :func:`modal_blocks`."""
     md = _modal(system)
     n = md.n
     f = _rows(system, o.exc_angle_deg, o.exc_direction)
@@ -173,11 +180,13 @@ def frf_derivative(system, o, freq: np.ndarray, blocks: list) -> np.ndarray:
     P = _pole_factors(md, s)
     u = P * (_left_rows(md) @ f)[:, None]  # (2n, lines): Z^-1 f in modal coordinates
     spow = np.stack([np.ones_like(s), s, s * s])  # (3, lines): dK, s dC, s^2 dM
-    W = np.zeros((blocks[0].shape[1], 2 * n, len(s)), dtype=complex)
-    for (_idx, cols), Db in zip(md.groups, blocks):
+    parts, dense = blocks
+    W = np.zeros((parts[0].shape[1], 2 * n, len(s)), dtype=complex)
+    for (_idx, cols), Db in zip(md.groups, parts):
         ub = u[cols]  # (k, 2m, lines)
-        Wb = np.einsum("tpkij,kjl,tl->pkil", Db, ub, spow, optimize=True)
-        W[:, cols] = Wb
+        W[:, cols] = np.einsum("tpkij,kjl,tl->pkil", Db, ub, spow, optimize=True)
+    for i, Dd in dense.items():
+        W[i] += np.einsum("tij,jl,tl->il", Dd, u, spow, optimize=True)
     RX = R @ md.V[:n]
     sk = np.stack([s ** k for k in range(3)])[order]  # (channels, lines)
     return -(RX[None] @ (P[None] * W)) * sk[None]
