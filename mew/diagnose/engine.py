@@ -194,7 +194,7 @@ def _fit_hyp(spec: ModelSpec, hyp: Hypothesis, obs: Observations, extra_free=(),
             free.append(replace(p, x0=None) if start_from is not None and p.name in _fitted_names(start_from) else p)
     starts = _grid_starts(s, list(hyp.starts))
     try:
-        res = fit(s, free, obs, part="fit", max_nfev=max_nfev, starts=starts, prefit=prefit)
+        res = fit(s, free, obs, part="fit", max_nfev=max_nfev, starts=starts, prefit=prefit, start_grid=len(GRID))
         held = score(res.spec, obs, "heldout", correlation=True)
     except (MewPhysicsError, MewInputError, np.linalg.LinAlgError) as exc:
         # the physics refuses this model at these data (e.g. an unstable mode): a candidate that failed
@@ -211,8 +211,11 @@ def _grid_starts(spec: ModelSpec, starts: list[dict]) -> list[dict]:
     moves the peaks leaves local minima of the FRF misfit in the stiffnesses (seen with discrete hinges)."""
     p = spec.params
     base = starts or [{}]
-    grid = ((1.0, 1.0), (0.97, 1.0), (1.03, 1.0), (1.0, 0.97), (1.0, 1.03))
-    return [dict(st, k_r=p.k_r * a, EI=p.EI * b) for st in base for a, b in grid]
+    return [dict(st, k_r=p.k_r * a, EI=p.EI * b) for st in base for a, b in GRID]
+
+
+#: the k_r, EI factors of :func:`_grid_starts` (the unchanged stiffness first: fit's start groups)
+GRID = ((1.0, 1.0), (0.97, 1.0), (1.03, 1.0), (1.0, 0.97), (1.0, 1.03))
 
 
 def _fitted_names(spec: ModelSpec) -> set:

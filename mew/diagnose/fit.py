@@ -374,13 +374,44 @@ def _jacobian_for(free, ref, lo, hi, model, evaluate, fun, obs, part, sensor_ang
     return jac
 
 
+#: True: starts given as groups (``start_grid``) are chosen group head first (:func:`_choose_start`)
+SEPARABLE_STARTS = False
+#: a list: every grouped start choice appends what the separable rule would choose against the full
+#: search (which is then used): {"starts", "full", "separable", "cost_ratio"} (benchmarks only)
+START_AUDIT: list | None = None
+
+
+def _choose_start(cands: list[np.ndarray], fun, group: int) -> int:
+    """Index of the start of least cost. ``group`` > 0: ``cands[1:]`` come in consecutive groups of
+    that many (a candidate's own start, then its stiffness variations: engine._grid_starts); with
+    SEPARABLE_STARTS only the first of each group is evaluated, then the rest of the best group's
+    (1 + groups + group - 1 evaluations instead of 1 + groups x group), else all of them."""
+    heads = [0] + list(range(1, len(cands), group)) if group > 0 else list(range(len(cands)))
+    if group > 0 and SEPARABLE_STARTS and START_AUDIT is None:
+        cost = {i: float(np.sum(fun(cands[i]) ** 2)) for i in heads}
+        best_head = min(heads[1:], key=lambda i: cost[i]) if len(heads) > 1 else 0
+        for i in range(best_head + 1, min(best_head + group, len(cands))):
+            cost[i] = float(np.sum(fun(cands[i]) ** 2))
+        return min(cost, key=lambda i: cost[i])
+    costs = [float(np.sum(fun(c) ** 2)) for c in cands]
+    full = int(np.argmin(costs))
+    if group > 0 and START_AUDIT is not None:
+        best_head = min(heads[1:], key=lambda i: costs[i]) if len(heads) > 1 else 0
+        seen = heads + list(range(best_head + 1, min(best_head + group, len(cands))))
+        sep = min(seen, key=lambda i: costs[i])
+        START_AUDIT.append({"starts": len(cands), "full": full, "separable": sep,
+                            "cost_ratio": costs[sep] / max(costs[full], 1e-300)})
+    return full
+
+
 def fit(spec: ModelSpec, free: list[FreeParam], obs, *, part: str = "all", sensor_angles=None,
         max_nfev: int = 20, starts: list[dict[str, float]] | None = None,
-        prefit: dict | None = None) -> FitResult:
+        prefit: dict | None = None, start_grid: int = 0) -> FitResult:
     """Fit ``free`` parameters of ``spec`` to ``obs`` (Observations) on ``part`` of the data.
 
     ``starts``: optional list of alternative starting points (name -> value); the best by cost after
-    one evaluation each is used. ``prefit``: {run id: measured mode frequencies}: first fit the
+    one evaluation each is used (``start_grid``: they come in groups of that size, see
+    :func:`_choose_start`). ``prefit``: {run id: measured mode frequencies}: first fit the
     stiffness-like parameters to those (:func:`modal_prefit_residuals`), then the FRFs."""
     sensor_angles = sensor_angles if sensor_angles is not None else obs.sensor_angles
     names = [p.name for p in free]
@@ -432,8 +463,7 @@ def fit(spec: ModelSpec, free: list[FreeParam], obs, *, part: str = "all", senso
         if starts:
             cands = [x0] + [np.clip(np.array([_to_x(p, s.get(p.name, ref[p.name]), ref[p.name]) for p in free]),
                                     lo + 1e-9, hi - 1e-9) for s in starts]
-            costs = [float(np.sum(fun(c) ** 2)) for c in cands]
-            x0 = cands[int(np.argmin(costs))]
+            x0 = cands[_choose_start(cands, fun, start_grid)]
         if free and prefit:
             def fun_m(x):
                 try:
