@@ -381,26 +381,36 @@ SEPARABLE_STARTS = False
 START_AUDIT: list | None = None
 
 
+#: separable start choice: the stiffness variations of this many best group heads are evaluated
+SEPARABLE_TOP = 2
+
+
+def _separable_seen(heads: list[int], cost, group: int, n: int) -> list[int]:
+    """The starts the separable rule evaluates after the group heads: the other members of the
+    SEPARABLE_TOP best groups (by their head's cost)."""
+    best = sorted(heads[1:], key=cost)[:SEPARABLE_TOP]
+    return [i for b in best for i in range(b + 1, min(b + group, n))]
+
+
 def _choose_start(cands: list[np.ndarray], fun, group: int) -> int:
     """Index of the start of least cost. ``group`` > 0: ``cands[1:]`` come in consecutive groups of
     that many (a candidate's own start, then its stiffness variations: engine._grid_starts); with
-    SEPARABLE_STARTS only the first of each group is evaluated, then the rest of the best group's
-    (1 + groups + group - 1 evaluations instead of 1 + groups x group), else all of them."""
+    SEPARABLE_STARTS only the first of each group is evaluated, then the rest of the SEPARABLE_TOP
+    best groups' (1 + groups + 2 (group - 1) evaluations instead of 1 + groups x group: 25 instead
+    of 81 for the 16 starts of slack_hinges), else all of them."""
     heads = [0] + list(range(1, len(cands), group)) if group > 0 else list(range(len(cands)))
     if group > 0 and SEPARABLE_STARTS and START_AUDIT is None:
         cost = {i: float(np.sum(fun(cands[i]) ** 2)) for i in heads}
-        best_head = min(heads[1:], key=lambda i: cost[i]) if len(heads) > 1 else 0
-        for i in range(best_head + 1, min(best_head + group, len(cands))):
+        for i in _separable_seen(heads, cost.__getitem__, group, len(cands)):
             cost[i] = float(np.sum(fun(cands[i]) ** 2))
         return min(cost, key=lambda i: cost[i])
     costs = [float(np.sum(fun(c) ** 2)) for c in cands]
     full = int(np.argmin(costs))
     if group > 0 and START_AUDIT is not None:
-        best_head = min(heads[1:], key=lambda i: costs[i]) if len(heads) > 1 else 0
-        seen = heads + list(range(best_head + 1, min(best_head + group, len(cands))))
+        seen = heads + _separable_seen(heads, costs.__getitem__, group, len(cands))
         sep = min(seen, key=lambda i: costs[i])
         START_AUDIT.append({"starts": len(cands), "full": full, "separable": sep,
-                            "cost_ratio": costs[sep] / max(costs[full], 1e-300)})
+                            "cost_ratio": costs[sep] / max(costs[full], 1e-300), "costs": costs})
     return full
 
 

@@ -183,10 +183,10 @@ def frf_derivative(system, o, freq: np.ndarray, blocks: tuple[list, dict]) -> np
     parts, dense = blocks
     W = np.zeros((parts[0].shape[1], 2 * n, len(s)), dtype=complex)
     for (_idx, cols), Db in zip(md.groups, parts):
-        ub = u[cols]  # (k, 2m, lines)
-        W[:, cols] = np.einsum("tpkij,kjl,tl->pkil", Db, ub, spow, optimize=True)
+        ub = u[cols][None]  # (1, k, 2m, lines)
+        W[:, cols] = Db[0] @ ub + (Db[1] @ ub) * spow[1] + (Db[2] @ ub) * spow[2]
     for i, Dd in dense.items():
-        W[i] += np.einsum("tij,jl,tl->il", Dd, u, spow, optimize=True)
+        W[i] += Dd[0] @ u + (Dd[1] @ u) * spow[1] + (Dd[2] @ u) * spow[2]
     RX = R @ md.V[:n]
     sk = np.stack([s ** k for k in range(3)])[order]  # (channels, lines)
     return -(RX[None] @ (P[None] * W)) * sk[None]
