@@ -159,3 +159,40 @@ def test_tension_only_hit_response_keeps_finite_differences(obs):
     assert not any(JA.analytic_run(model(x), o) for o in obs.frf)
     assert F._jacobian_for(free, ref, lo, hi, model, evaluate, fun, obs, "fit", obs.sensor_angles, spec, x,
                            kept) == "2-point"
+
+
+@pytest.mark.parametrize("name", ["smeared", "hysteretic", "hub_mass", "discrete_hinges", "rotation"])
+def test_modal_prefit_jacobian_matches_central_differences(obs, name):
+    """The modal prefit's Jacobian (each measured frequency's distance to its nearest model mode) from
+    first-order eigenvalue derivatives, against Richardson central differences (same tolerance; the
+    measured frequencies sit between model modes, so the nearest mode does not switch within 2 h)."""
+    spec, free, spinning = _cases()[name]
+    if spinning:
+        obs = dataclasses.replace(obs, frf=[dataclasses.replace(o, condition=dict(o.condition, speed_kmh=40.0))
+                                            for o in obs.frf])
+    ref, lo, hi, model, _evaluate, _fun, _kept = _objective(spec, free, obs)
+    measured = {obs.frf[0].run_id: [37.0, 95.0, 118.0, 141.0, 170.0], obs.frf[1].run_id: [52.0, 160.0]}
+
+    def fun_m(x):
+        return F.modal_prefit_residuals(model(x), obs, measured)
+
+    jac = F._prefit_jacobian_for(free, ref, lo, hi, model, fun_m, obs, measured, obs.sensor_angles, spec)
+    x = np.full(len(free), 0.01)
+    before = JA.BLOCKS["prefit analytic"]
+    Ja = jac(x)
+    assert JA.BLOCKS["prefit analytic"] == before + 1
+
+    def central(h):
+        J = np.empty_like(Ja)
+        for i in range(len(x)):
+            e = np.zeros(len(x))
+            e[i] = h
+            J[:, i] = (fun_m(x + e) - fun_m(x - e)) / (2 * h)
+        return J
+
+    J1, J2 = central(H), central(H / 2)
+    ref_j = (4 * J2 - J1) / 3
+    norm = np.linalg.norm(ref_j, axis=0)
+    moved = norm > 1e-8 * norm.max()  # parameters that move no mode (a damping) give zero columns
+    assert np.max(np.linalg.norm(Ja - ref_j, axis=0)[moved] / norm[moved]) < TOL
+    assert np.all(np.abs(Ja[:, ~moved]) < 1e-6 * norm.max())

@@ -150,17 +150,11 @@ class _Freq:
     kind: str
 
 
-def fast_modes(spec: ModelSpec, condition: dict, f_max: float = 300.0) -> list[_Freq]:
-    """The modes of :func:`mew.diagnose.evaluate.model_modes` (dense eigen-solution, rigid modes
-    dropped, an unstable model refused) with only what the tables and the prefit need: the harmonic
-    n and the hub/ring split are classified for all modes at once (the energy argument of
-    ``mew.modes._label``, vectorised) instead of per mode, the shapes are not normalised. Written
-    here because the per-mode labelling was ~25 % of a modal-table diagnosis (profiled)."""
-    from mew.diagnose.evaluate import per_system
+def _kept_modes(system, s: np.ndarray, V: np.ndarray, f_max: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What :func:`fast_modes` keeps of an eigen-solution (s, positions V): the indices into s, the
+    harmonic n and the hub flag of each (an unstable model refused)."""
     from mew.modes import RIGID_HZ
 
-    system = run_system(spec, condition)
-    s, V = per_system(system, "modes", _dense_eigen)
     scale = max(1.0, float(np.max(np.abs(s))) if s.size else 1.0)
     rigid = np.abs(s) < 2 * np.pi * RIGID_HZ
     hysteretic = np.iscomplexobj(system.K)
@@ -170,20 +164,34 @@ def fast_modes(spec: ModelSpec, condition: dict, f_max: float = 300.0) -> list[_
         sj = s[bad][0]
         raise MewPhysicsError(f"unstable mode: eigenvalue s = {sj:.4g} rad/s (growth rate {sj.real:.3g} 1/s, "
                               f"|s|/2pi = {abs(sj) / (2 * np.pi):.3g} Hz); a time-domain run would diverge")
-    keep = ~rigid & (s.imag > 0) & (s.imag / (2 * np.pi) <= f_max)
-    s, V = s[keep], V[:, keep]
-    if s.size == 0:
-        return []
+    idx = np.flatnonzero(~rigid & (s.imag > 0) & (s.imag / (2 * np.pi) <= f_max))
+    if idx.size == 0:
+        return idx, np.zeros(0, dtype=int), np.zeros(0, dtype=bool)
+    Vk = V[:, idx]
     b = system.basis
     nr = b.n_ring
-    E = np.abs(V) ** 2 * np.real(np.diag(system.M))[:, None]
+    E = np.abs(Vk) ** 2 * np.real(np.diag(system.M))[:, None]
     onehot = np.zeros((b.n_max + 1, nr))
     onehot[b.harmonics, np.arange(nr)] = 1.0
     per_n = onehot @ E[:nr]
-    n = np.argmax(per_n, axis=0)
-    hub = E[nr:].sum(axis=0) > per_n.max(axis=0)
+    return idx, np.argmax(per_n, axis=0), E[nr:].sum(axis=0) > per_n.max(axis=0)
+
+
+def fast_modes(spec: ModelSpec, condition: dict, f_max: float = 300.0) -> list[_Freq]:
+    """The modes of :func:`mew.diagnose.evaluate.model_modes` (dense eigen-solution, rigid modes
+    dropped, an unstable model refused) with only what the tables and the prefit need: the harmonic
+    n and the hub/ring split are classified for all modes at once (the energy argument of
+    ``mew.modes._label``, vectorised) instead of per mode, the shapes are not normalised. Written
+    here because the per-mode labelling was ~25 % of a modal-table diagnosis (profiled)."""
+    from mew.diagnose.evaluate import per_system
+
+    system = run_system(spec, condition)
+    s, V = per_system(system, "modes", _dense_eigen)
+    idx, n, hub = _kept_modes(system, s, V, f_max)
+    if idx.size == 0:
+        return []
     out = [_Freq(float(sj.imag / (2 * np.pi)), float(-sj.real / abs(sj)), int(nj), "hub" if h else "ring")
-           for sj, nj, h in zip(s, n, hub)]
+           for sj, nj, h in zip(s[idx], n, hub)]
     out.sort(key=lambda m: (m.f_hz, m.n))
     return out
 
@@ -414,6 +422,82 @@ def _choose_start(cands: list[np.ndarray], fun, group: int) -> int:
     return full
 
 
+def _prefit_jacobian_for(free, ref, lo, hi, model, fun_m, obs, measured: dict, sensor_angles, spec):
+    """The ``jac`` of the modal prefit (:func:`modal_prefit_residuals`): each measured frequency's
+    distance to its nearest model mode moves with that mode, d f_m = Im(d lam_m) / 2 pi, from the
+    first-order eigenvalue derivative (mew.diagnose.jacobian.eigenvalue_derivatives) with the
+    assembly's matrix derivatives; ``"2-point"`` (as before) when ANALYTIC_JACOBIAN is off, and
+    2-point differences where a run is loaded (its contact constraints move) or anything fails."""
+    from mew.diagnose import jacobian as JA
+    from mew.diagnose.evaluate import per_system
+    from mew.diagnose.modal_cache import block_eig
+
+    if not ANALYTIC_JACOBIAN:
+        return "2-point"
+
+    def fd(x, r0):
+        h = _fd_step(x, lo, hi)
+        J = np.empty((len(r0), len(x)))
+        for i in range(len(x)):
+            xi = np.array(x, dtype=float)
+            xi[i] += h[i]
+            J[:, i] = (fun_m(xi) - r0) / h[i]
+        return J
+
+    def jac(x, *_args):
+        x = np.asarray(x, dtype=float)
+        r0 = fun_m(x)
+        try:
+            spec_x = model(x)
+            vals = {p.name: _from_x(p, xi, ref[p.name]) for p, xi in zip(free, x)}
+            rows = []
+            for o in obs.frf:
+                fs = measured.get(o.run_id) or []
+                if not fs:
+                    continue
+                system = run_system(spec_x, o.condition)
+                if system.contact is not None:
+                    return fd(x, r0)
+                s_, V = per_system(system, "modes_full", lambda sy: block_eig(sy.M, sy.C, sy.K))
+                idx, _n, hub = _kept_modes(system, s_, V[: system.size], max(fs) * 1.3)
+                ring = idx[~hub]
+                if ring.size == 0:
+                    rows.append(np.zeros((len(fs), len(x))))
+                    continue
+                fm = s_[ring].imag / (2 * np.pi)
+                near = [int(np.argmin(np.abs(fm - f))) for f in fs]
+                base = (system.M, system.C, system.K)
+                dm = []
+                for p in free:
+                    v = vals[p.name]
+                    dp_dx = v if p.is_log() else _scale(p, ref[p.name])
+                    d = JA.matrix_derivatives(lambda pv, p=p: with_values(spec, {**vals, p.name: pv}, sensor_angles),
+                                              v, dp_dx, o.condition, "ring", JA.ASSEMBLY_STEP * abs(dp_dx),
+                                              base=base, linear=p.name in JA.LINEAR, raw=True)
+                    if d is None:
+                        return fd(x, r0)
+                    dm.append(d)
+                modes = ring[np.unique(near)]
+                dl = JA.eigenvalue_derivatives(system.M, system.C, system.K, s_, V, modes, dm)
+                if dl is None:
+                    return fd(x, r0)
+                where = {int(m): k for k, m in enumerate(modes)}
+                block = np.empty((len(fs), len(x)))
+                for i, (f, j) in enumerate(zip(fs, near)):
+                    df = dl[:, where[int(ring[j])]].imag / (2 * np.pi)
+                    block[i] = np.sign(fm[j] - f) * df / (0.01 * f)
+                rows.append(block)
+            J = np.vstack(rows) if rows else np.zeros((0, len(x)))
+            if J.shape != (len(r0), len(x)) or not np.all(np.isfinite(J)):
+                return fd(x, r0)
+            JA.BLOCKS["prefit analytic"] += 1
+            return J
+        except (MewInputError, MewPhysicsError, np.linalg.LinAlgError, ValueError):
+            return fd(x, r0)
+
+    return jac
+
+
 def fit(spec: ModelSpec, free: list[FreeParam], obs, *, part: str = "all", sensor_angles=None,
         max_nfev: int = 20, starts: list[dict[str, float]] | None = None,
         prefit: dict | None = None, start_grid: int = 0) -> FitResult:
@@ -482,7 +566,9 @@ def fit(spec: ModelSpec, free: list[FreeParam], obs, *, part: str = "all", senso
                     return np.full(sum(len(v) for v in prefit.values()), 100.0)
             try:
                 c0 = float(np.sum(fun(x0) ** 2))
-                pre = least_squares(fun_m, x0, bounds=(lo, hi), method="trf", max_nfev=30, diff_step=1e-3)
+                jac_m = _prefit_jacobian_for(free, ref, lo, hi, model, fun_m, obs, prefit, sensor_angles, spec)
+                pre = least_squares(fun_m, x0, jac=jac_m, bounds=(lo, hi), method="trf", max_nfev=30,
+                                    diff_step=DIFF_STEP)
                 if float(np.sum(fun(pre.x) ** 2)) < c0:
                     x0 = np.clip(pre.x, lo + 1e-9, hi - 1e-9)
             except ValueError:

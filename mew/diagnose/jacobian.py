@@ -99,20 +99,22 @@ LINEAR = frozenset({"k_r", "k_v", "EI", "c_r", "c_v", "eta", "eta_ring", "eta_hi
 
 
 def matrix_derivatives(spec_at, p_phys: float, dp_dx: float, condition: dict, frame: str, step: float,
-                       base=None, linear: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+                       base=None, linear: bool = False, raw: bool = False
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """dM/dx, dC/dx, dK/dx of the suspended matrices at a condition by differences of the assembly:
     ``spec_at(p)`` is the model with the parameter at physical value p, ``step`` its physical step,
     ``dp_dx`` the fit coordinate's derivative (p for log parameters, the scale for linear ones).
     ``linear`` (the parameter is in :data:`LINEAR`) with ``base`` (the suspended (M, C, K) at p): the
-    one-sided difference, exact up to round-off; else central differences. None when the assembly
-    changes shape or gains contact constraints (then finite differences)."""
+    one-sided difference, exact up to round-off; else central differences. ``raw``: of the assembled
+    matrices themselves (no hub suspension: what the mode list of the modal prefit is taken of).
+    None when the assembly changes shape or gains contact constraints (then finite differences)."""
     points = (p_phys + step,) if linear and base is not None else (p_phys + step, p_phys - step)
     out = []
     for p in points:
         sy = _run_system(spec_at(p), condition, frame)
         if sy.contact is not None:
             return None
-        out.append(suspended_matrices(sy)[:3])
+        out.append((sy.M, sy.C, sy.K) if raw else suspended_matrices(sy)[:3])
     lo, h = (base, step) if len(out) == 1 else (out[1], 2.0 * step)
     if any(a.shape != b.shape for a, b in zip(out[0], lo)):
         return None
@@ -192,6 +194,28 @@ def frf_derivative(system, o, freq: np.ndarray, blocks: tuple[list, dict]) -> np
     return -(RX[None] @ (P[None] * W)) * sk[None]
 
 
+def eigenvalue_derivatives(M: np.ndarray, C: np.ndarray, K: np.ndarray, lam: np.ndarray, V: np.ndarray,
+                           modes: np.ndarray, dmats: list) -> np.ndarray | None:
+    """d lam_m / dx (params, modes) of the first-order eigenvalues ``lam`` (eigenvectors ``V``) of
+    M, C, K at the mode indices ``modes``: d lam_m = -y_m (dK + lam_m dC + lam_m^2 dM) x_m with x_m
+    the positions of V's column m and y_m row m of (V^-1)[:, n:] M^-1 (first-order perturbation of a
+    simple eigenvalue; the left rows normalise it). None when V is singular."""
+    n = M.shape[0]
+    try:
+        E = np.zeros((2 * n, n))
+        E[n:] = np.eye(n)
+        Y = np.linalg.solve(V, E)[modes] @ np.linalg.inv(M)  # (modes, n)
+    except np.linalg.LinAlgError:
+        return None
+    X = V[:n, modes]  # (n, modes)
+    lm = lam[modes]
+    out = np.empty((len(dmats), len(modes)), dtype=complex)
+    for i, (dM, dC, dK) in enumerate(dmats):
+        q = lambda D: np.einsum("mi,ij,jm->m", Y, D, X)  # noqa: E731 - y_m D x_m for every mode
+        out[i] = -(q(dK) + lm * q(dC) + lm ** 2 * q(dM))
+    return out
+
+
 def profiled_derivative(o, Hm: np.ndarray, m: np.ndarray, dH: np.ndarray, fitted=None) -> np.ndarray | None:
     """d(residual)/dx (k, rows) of FrfObs ``o``'s block of :func:`mew.diagnose.fit.residuals`
     ([Re r, Im r, prior rows], nuisance profiled) for model FRF derivatives ``dH`` (k, channels,
@@ -261,5 +285,5 @@ def frf_block_jacobian(spec, o, m: np.ndarray, blocks: list, kept=None) -> np.nd
     return None if J is None else J.T
 
 
-__all__ = ["ASSEMBLY_STEP", "analytic_run", "frf_block_jacobian", "frf_derivative", "matrix_derivatives",
-           "modal_blocks", "profiled_derivative"]
+__all__ = ["ASSEMBLY_STEP", "analytic_run", "eigenvalue_derivatives", "frf_block_jacobian", "frf_derivative",
+           "matrix_derivatives", "modal_blocks", "profiled_derivative"]
