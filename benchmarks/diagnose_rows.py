@@ -148,13 +148,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--audit-starts", action="store_true",
                     help="record what the separable start choice would pick against the full one (full used)")
     ap.add_argument("--separable-starts", action="store_true", help="choose grouped starts separably (fit.py)")
+    ap.add_argument("--full-starts", action="store_true", help="evaluate every grouped start (the choice before)")
     args = ap.parse_args(argv)
     global AUDIT
     AUDIT = args.audit_starts
-    if args.separable_starts:
+    if args.separable_starts or args.full_starts:
         from mew.diagnose import fit as F
 
-        F.SEPARABLE_STARTS = True
+        F.SEPARABLE_STARTS = bool(args.separable_starts)
     if args.compare:
         a, b = (json.loads(p.read_text())["rows"] for p in args.compare)
         res = compare(a, b)

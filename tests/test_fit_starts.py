@@ -36,6 +36,7 @@ def test_separable_choice_finds_the_minimum_of_a_separable_cost_with_fewer_evalu
         return np.array([np.sqrt(a[int(x[0])] + b[int(x[1])])])
 
     cands = _cands(16, 5)
+    monkeypatch.setattr(F, "SEPARABLE_STARTS", False)
     full = F._choose_start(cands, fun, 5)
     n_full = len(calls)
     calls.clear()
@@ -55,7 +56,7 @@ def test_separable_choice_can_miss_and_the_audit_says_so(monkeypatch):
         return np.array([np.sqrt(cost[tuple(x)])])
 
     audit: list = []
-    monkeypatch.setattr(F, "START_AUDIT", audit)
+    monkeypatch.setattr(F, "START_AUDIT", audit)  # the audit evaluates (and uses) the full search
     cands = _cands(3, 5)
     full = F._choose_start(cands, fun, 5)
     assert full == 1 + 2 * 5 + 2

@@ -382,8 +382,9 @@ def _jacobian_for(free, ref, lo, hi, model, evaluate, fun, obs, part, sensor_ang
     return jac
 
 
-#: True: starts given as groups (``start_grid``) are chosen group head first (:func:`_choose_start`)
-SEPARABLE_STARTS = False
+#: True: starts given as groups (``start_grid``) are chosen group head first (:func:`_choose_start`);
+#: False: every start evaluated (the choice before; benchmarks/diagnose_rows.py --audit-starts)
+SEPARABLE_STARTS = True
 #: a list: every grouped start choice appends what the separable rule would choose against the full
 #: search (which is then used): {"starts", "full", "separable", "cost_ratio"} (benchmarks only)
 START_AUDIT: list | None = None
