@@ -7,9 +7,12 @@ table scatter s_f, s_z. Both are divided by sqrt of the noise model's chi^2 infl
 consistent with the noise has chi2/dof = 1.
 
 Parameters: positive ones are fitted in log(p / p0), signed ones (k_v, c_v, hinge_offset_deg) in
-(p - p0) / scale; bounds in the same coordinates. ``scipy.optimize.least_squares`` (trf, 2-point
-Jacobian, few evaluations); the covariance is (J^T J)^-1 chi2/dof at the solution, mapped back to the
-parameters (sigma_p = p sigma_x for log parameters).
+(p - p0) / scale; bounds in the same coordinates. ``scipy.optimize.least_squares`` (trf, few
+evaluations) with the analytic Jacobian of :mod:`mew.diagnose.jacobian` for matrix-based runs (2-point
+differences, the former route, for loaded runs, the tension-only hinges' hit response and tables;
+``ANALYTIC_JACOBIAN = False`` restores them everywhere); the covariance is (J^T J)^-1 chi2/dof at the
+solution, mapped back to the parameters (sigma_p = p sigma_x for log parameters). Starts: the best by
+one evaluation each, grouped starts chosen separably (:func:`_choose_start`).
 """
 
 from __future__ import annotations
