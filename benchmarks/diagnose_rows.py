@@ -63,7 +63,8 @@ def run_cell(cell: str, seed: int) -> dict[str, Any]:
         row.update({"physics": v["physics"], "unexplained": v["unexplained"],
                     "final_parameters": v.get("final_parameters", {}),
                     "findings": [{"physics": f.get("physics"), "parameters": f.get("parameters", {}),
-                                  "uncertainty": f.get("uncertainty", {})} for f in v.get("findings", [])],
+                                  "uncertainty": f.get("uncertainty", {})} for f in doc.get("findings", [])],
+                    "baseline_uncertainty": (doc.get("baseline") or {}).get("uncertainty", {}),
                     "heldout_chi2_per_dof": v.get("heldout_chi2_per_dof"), "timings_s": doc.get("timings_s")})
     except Exception as exc:  # noqa: BLE001 - recorded per row (a refused truth counts apart)
         row.update({"physics": ["error"], "error": f"{type(exc).__name__}: {exc}"})
@@ -101,8 +102,9 @@ AUDIT = False
 
 
 def _sigmas(row: dict[str, Any]) -> dict[str, float]:
+    """Standard errors of the final parameters: the accepted findings' first, then the recalibration's."""
     out: dict[str, float] = {}
-    for f in row.get("findings", []):
+    for f in [*row.get("findings", []), {"uncertainty": row.get("baseline_uncertainty", {})}]:
         for k, s in (f.get("uncertainty") or {}).items():
             if isinstance(s, (int, float)) and s and s > 0:
                 out.setdefault(k, float(s))

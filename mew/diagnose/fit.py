@@ -504,12 +504,13 @@ def _prefit_jacobian_for(free, ref, lo, hi, model, fun_m, obs, measured: dict, s
 
 def fit(spec: ModelSpec, free: list[FreeParam], obs, *, part: str = "all", sensor_angles=None,
         max_nfev: int = 20, starts: list[dict[str, float]] | None = None,
-        prefit: dict | None = None, start_grid: int = 0) -> FitResult:
+        prefit: dict | None = None, start_grid: int = 0, analytic: bool = True) -> FitResult:
     """Fit ``free`` parameters of ``spec`` to ``obs`` (Observations) on ``part`` of the data.
 
     ``starts``: optional list of alternative starting points (name -> value); the best by cost after
     one evaluation each is used (``start_grid``: they come in groups of that size, see
-    :func:`_choose_start`). ``prefit``: {run id: measured mode frequencies}: first fit the
+    :func:`_choose_start`). ``analytic`` False: scipy's 2-point Jacobian throughout (the field search:
+    its stated uncertainties were calibrated on that Jacobian's covariance, DECISIONS 65). ``prefit``: {run id: measured mode frequencies}: first fit the
     stiffness-like parameters to those (:func:`modal_prefit_residuals`), then the FRFs."""
     sensor_angles = sensor_angles if sensor_angles is not None else obs.sensor_angles
     names = [p.name for p in free]
@@ -570,7 +571,8 @@ def fit(spec: ModelSpec, free: list[FreeParam], obs, *, part: str = "all", senso
                     return np.full(sum(len(v) for v in prefit.values()), 100.0)
             try:
                 c0 = float(np.sum(fun(x0) ** 2))
-                jac_m = _prefit_jacobian_for(free, ref, lo, hi, model, fun_m, obs, prefit, sensor_angles, spec)
+                jac_m = (_prefit_jacobian_for(free, ref, lo, hi, model, fun_m, obs, prefit, sensor_angles, spec)
+                         if analytic else "2-point")
                 pre = least_squares(fun_m, x0, jac=jac_m, bounds=(lo, hi), method="trf", max_nfev=30,
                                     diff_step=DIFF_STEP)
                 if float(np.sum(fun(pre.x) ** 2)) < c0:
@@ -578,7 +580,8 @@ def fit(spec: ModelSpec, free: list[FreeParam], obs, *, part: str = "all", senso
             except ValueError:
                 pass
         if free:
-            jac = _jacobian_for(free, ref, lo, hi, model, evaluate, fun, obs, part, sensor_angles, spec, x0, kept)
+            jac = (_jacobian_for(free, ref, lo, hi, model, evaluate, fun, obs, part, sensor_angles, spec, x0, kept)
+                   if analytic else "2-point")
             sol = least_squares(fun, x0, jac=jac, bounds=(lo, hi), method="trf", max_nfev=max_nfev, x_scale=1.0,
                                 diff_step=DIFF_STEP)
             x, J, nfev, ok, msg = sol.x, sol.jac, sol.nfev, sol.success, sol.message
