@@ -209,11 +209,12 @@ def _fit_hyp(spec: ModelSpec, hyp: Hypothesis, obs: Observations, extra_free=(),
         if hyp.basins > 1 and len(hyp.starts) > 1 and obs.frf:
             # several basins (Hypothesis.basins): a fit from each of the best own starts, the lowest kept;
             # FRF data only (measured there; the modal tables' bootstrap was calibrated on one start)
-            fits = [fit(s, free, obs, part="fit", max_nfev=max_nfev, starts=_grid_starts(s, [st]), prefit=prefit)
+            fits = [fit(s, free, obs, part="fit", max_nfev=max_nfev, starts=_grid_starts(s, [st]), prefit=prefit,
+                        start_grid=len(GRID))
                     for st in _ranked_starts(s, hyp.starts, obs)[: hyp.basins]]
             res = min(fits, key=lambda r: r.chi2)
         else:
-            res = fit(s, free, obs, part="fit", max_nfev=max_nfev, starts=starts, prefit=prefit)
+            res = fit(s, free, obs, part="fit", max_nfev=max_nfev, starts=starts, prefit=prefit, start_grid=len(GRID))
         held = score(res.spec, obs, "heldout", correlation=True)
     except (MewPhysicsError, MewInputError, np.linalg.LinAlgError) as exc:
         # the physics refuses this model at these data (e.g. an unstable mode): a candidate that failed
@@ -243,8 +244,11 @@ def _grid_starts(spec: ModelSpec, starts: list[dict]) -> list[dict]:
     moves the peaks leaves local minima of the FRF misfit in the stiffnesses (seen with discrete hinges)."""
     p = spec.params
     base = starts or [{}]
-    grid = ((1.0, 1.0), (0.97, 1.0), (1.03, 1.0), (1.0, 0.97), (1.0, 1.03))
-    return [dict(st, k_r=p.k_r * a, EI=p.EI * b) for st in base for a, b in grid]
+    return [dict(st, k_r=p.k_r * a, EI=p.EI * b) for st in base for a, b in GRID]
+
+
+#: the k_r, EI factors of :func:`_grid_starts` (the unchanged stiffness first: fit's start groups)
+GRID = ((1.0, 1.0), (0.97, 1.0), (1.03, 1.0), (1.0, 0.97), (1.0, 1.03))
 
 
 def _fitted_names(spec: ModelSpec) -> set:

@@ -7,9 +7,12 @@ table scatter s_f, s_z. Both are divided by sqrt of the noise model's chi^2 infl
 consistent with the noise has chi2/dof = 1.
 
 Parameters: positive ones are fitted in log(p / p0), signed ones (k_v, c_v, hinge_offset_deg) in
-(p - p0) / scale; bounds in the same coordinates. ``scipy.optimize.least_squares`` (trf, 2-point
-Jacobian, few evaluations); the covariance is (J^T J)^-1 chi2/dof at the solution, mapped back to the
-parameters (sigma_p = p sigma_x for log parameters).
+(p - p0) / scale; bounds in the same coordinates. ``scipy.optimize.least_squares`` (trf, few
+evaluations) with the analytic Jacobian of :mod:`mew.diagnose.jacobian` for matrix-based runs (2-point
+differences, the former route, for loaded runs, the tension-only hinges' hit response and tables;
+``ANALYTIC_JACOBIAN = False`` restores them everywhere); the covariance is (J^T J)^-1 chi2/dof at the
+solution, mapped back to the parameters (sigma_p = p sigma_x for log parameters). Starts: the best by
+one evaluation each, grouped starts chosen separably (:func:`_choose_start`).
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import least_squares
 
-from mew.diagnose.evaluate import ModelSpec, get_value, pair_rows, predict_frf, with_values
+from mew.diagnose.evaluate import ModelSpec, get_value, pair_rows, predict_frf, run_system, with_values
 from mew.diagnose.nuisance import n_prior_rows, whitened_residual
 from mew.errors import MewInputError, MewPhysicsError
 
@@ -84,15 +87,17 @@ def _select(obs, part: str):
     return obs.heldout if part == "heldout" else ~obs.heldout
 
 
-def residuals(spec: ModelSpec, obs, part: str = "all", runs=None, blocks: list | None = None
-              ) -> tuple[np.ndarray, float, float]:
+def residuals(spec: ModelSpec, obs, part: str = "all", runs=None, blocks: list | None = None,
+              keep: dict | None = None) -> tuple[np.ndarray, float, float]:
     """(whitened residual vector, numerator, denominator of the normalised error) on ``part`` ('all',
     'fit' or 'heldout') of the runs (ids) given (all when None). The error is the FRF one
     (noise.ERROR_MEASURE) when there are FRF runs, else the mean squared relative error of the
     tabulated frequencies and damping ratios (also 0 = perfect, 1 = predicting zero). ``blocks``: a
     list to which every FRF run with >= 2 selected lines appends (r complex (channels, lines), lines
     [Hz], line spacing [Hz]), what :func:`lag_correlation_factor` reads (:func:`score` takes the
-    correlation factor from the same evaluation instead of predicting the FRFs again)."""
+    correlation factor from the same evaluation instead of predicting the FRFs again). ``keep``: a
+    dict that receives, per FRF run id, (model FRF, profiled residual, common gain, prior rows) at the
+    selected lines (what the analytic Jacobian at the same point reads, mew.diagnose.jacobian)."""
     out, num, den = [], 0.0, 0.0
     num_m, den_m = 0.0, 0.0
     for o in obs.frf:
@@ -105,6 +110,8 @@ def residuals(spec: ModelSpec, obs, part: str = "all", runs=None, blocks: list |
         d = o.H[:, m] - Hm
         r, _p, _g, prior = whitened_residual(o, Hm, m)  # nuisance terms profiled out (mew.diagnose.nuisance)
         out += [r.real.ravel(), r.imag.ravel(), prior]
+        if keep is not None:
+            keep[o.run_id] = (Hm, r, _g, prior)
         if blocks is not None and np.sum(m) >= 2:
             blocks.append((r, o.freq[m], float(np.median(np.diff(o.freq))) if len(o.freq) > 1 else 1.0))
         num += float(np.sum(np.abs(d) ** 2))
@@ -146,17 +153,11 @@ class _Freq:
     kind: str
 
 
-def fast_modes(spec: ModelSpec, condition: dict, f_max: float = 300.0) -> list[_Freq]:
-    """The modes of :func:`mew.diagnose.evaluate.model_modes` (dense eigen-solution, rigid modes
-    dropped, an unstable model refused) with only what the tables and the prefit need: the harmonic
-    n and the hub/ring split are classified for all modes at once (the energy argument of
-    ``mew.modes._label``, vectorised) instead of per mode, the shapes are not normalised. Written
-    here because the per-mode labelling was ~25 % of a modal-table diagnosis (profiled)."""
-    from mew.diagnose.evaluate import per_system, run_system
+def _kept_modes(system, s: np.ndarray, V: np.ndarray, f_max: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What :func:`fast_modes` keeps of an eigen-solution (s, positions V): the indices into s, the
+    harmonic n and the hub flag of each (an unstable model refused)."""
     from mew.modes import RIGID_HZ
 
-    system = run_system(spec, condition)
-    s, V = per_system(system, "modes", _dense_eigen)
     scale = max(1.0, float(np.max(np.abs(s))) if s.size else 1.0)
     rigid = np.abs(s) < 2 * np.pi * RIGID_HZ
     hysteretic = np.iscomplexobj(system.K)
@@ -166,20 +167,34 @@ def fast_modes(spec: ModelSpec, condition: dict, f_max: float = 300.0) -> list[_
         sj = s[bad][0]
         raise MewPhysicsError(f"unstable mode: eigenvalue s = {sj:.4g} rad/s (growth rate {sj.real:.3g} 1/s, "
                               f"|s|/2pi = {abs(sj) / (2 * np.pi):.3g} Hz); a time-domain run would diverge")
-    keep = ~rigid & (s.imag > 0) & (s.imag / (2 * np.pi) <= f_max)
-    s, V = s[keep], V[:, keep]
-    if s.size == 0:
-        return []
+    idx = np.flatnonzero(~rigid & (s.imag > 0) & (s.imag / (2 * np.pi) <= f_max))
+    if idx.size == 0:
+        return idx, np.zeros(0, dtype=int), np.zeros(0, dtype=bool)
+    Vk = V[:, idx]
     b = system.basis
     nr = b.n_ring
-    E = np.abs(V) ** 2 * np.real(np.diag(system.M))[:, None]
+    E = np.abs(Vk) ** 2 * np.real(np.diag(system.M))[:, None]
     onehot = np.zeros((b.n_max + 1, nr))
     onehot[b.harmonics, np.arange(nr)] = 1.0
     per_n = onehot @ E[:nr]
-    n = np.argmax(per_n, axis=0)
-    hub = E[nr:].sum(axis=0) > per_n.max(axis=0)
+    return idx, np.argmax(per_n, axis=0), E[nr:].sum(axis=0) > per_n.max(axis=0)
+
+
+def fast_modes(spec: ModelSpec, condition: dict, f_max: float = 300.0) -> list[_Freq]:
+    """The modes of :func:`mew.diagnose.evaluate.model_modes` (dense eigen-solution, rigid modes
+    dropped, an unstable model refused) with only what the tables and the prefit need: the harmonic
+    n and the hub/ring split are classified for all modes at once (the energy argument of
+    ``mew.modes._label``, vectorised) instead of per mode, the shapes are not normalised. Written
+    here because the per-mode labelling was ~25 % of a modal-table diagnosis (profiled)."""
+    from mew.diagnose.evaluate import per_system
+
+    system = run_system(spec, condition)
+    s, V = per_system(system, "modes", _dense_eigen)
+    idx, n, hub = _kept_modes(system, s, V, f_max)
+    if idx.size == 0:
+        return []
     out = [_Freq(float(sj.imag / (2 * np.pi)), float(-sj.real / abs(sj)), int(nj), "hub" if h else "ring")
-           for sj, nj, h in zip(s, n, hub)]
+           for sj, nj, h in zip(s[idx], n, hub)]
     out.sort(key=lambda m: (m.f_hz, m.n))
     return out
 
@@ -250,13 +265,252 @@ def modal_prefit_residuals(spec: ModelSpec, obs, measured: dict) -> np.ndarray:
     return np.concatenate(out) if out else np.zeros(0)
 
 
+#: relative step of the finite-difference Jacobian columns (scipy's 2-point rule), where they remain
+DIFF_STEP = 1e-3
+#: False: every fit takes scipy's 2-point Jacobian (the route before the analytic one; tests, benchmarks)
+ANALYTIC_JACOBIAN = True
+
+
+def _fd_step(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """scipy's 2-point step: DIFF_STEP sign(x) max(1, |x|), reversed where it would leave the bounds."""
+    h = DIFF_STEP * np.where(x >= 0, 1.0, -1.0) * np.maximum(1.0, np.abs(x))
+    out = (x + h < lo) | (x + h > hi)
+    h[out] = -h[out]
+    return (x + h) - x
+
+
+def _run_rows(obs, part: str) -> list[tuple[object, slice, bool]]:
+    """(run, its rows in the vector of :func:`residuals`, whether it is an FRF run) for every run
+    with rows on ``part``."""
+    out, k = [], 0
+    for o in obs.frf:
+        lines = int(np.sum(_select(o, part)))
+        if lines:
+            n = 2 * len(o.channels) * lines + n_prior_rows(len(o.channels), lines)
+            out.append((o, slice(k, k + n), True))
+            k += n
+    for o in obs.modal:
+        n = sum((row.f_hz is not None) + (row.zeta is not None and row.zeta > 0) for row in o.rows
+                if part == "all" or row.heldout == (part == "heldout"))
+        out.append((o, slice(k, k + n), False))
+        k += n
+    return out
+
+
+def _jacobian_for(free, ref, lo, hi, model, evaluate, fun, obs, part, sensor_angles, spec, x0, kept=None):
+    """The ``jac`` of the fit's least squares: a callable assembling the Jacobian run by run, analytic
+    where the run's model is matrix-based (:mod:`mew.diagnose.jacobian`), 2-point finite differences
+    (the same rule as scipy's) elsewhere; ``"2-point"`` itself when no run of the start model is
+    analytic (loaded runs, the tension-only hinges' hit response, tables: nothing changes there)."""
+    from mew.diagnose import jacobian as JA
+    from mew.diagnose import modal_cache as MC
+
+    if not ANALYTIC_JACOBIAN:
+        return "2-point"
+    try:
+        s0 = model(x0)
+        if not any(JA.analytic_run(s0, o) for o in obs.frf if np.any(_select(o, part))):
+            return "2-point"
+    except (MewInputError, MewPhysicsError, np.linalg.LinAlgError, ValueError):
+        return "2-point"
+    rows = _run_rows(obs, part)
+
+    def fd_columns(x, r0, o, sl):
+        h = _fd_step(x, lo, hi)
+        cols = np.empty((sl.stop - sl.start, len(x)))
+        for i in range(len(x)):
+            xi = np.array(x, dtype=float)
+            xi[i] += h[i]
+            try:
+                ri = residuals(model(xi), obs, part, runs={o.run_id})[0]
+            except (MewInputError, MewPhysicsError, np.linalg.LinAlgError, ValueError):
+                ri = fun(xi)[sl]
+            cols[:, i] = (ri - r0[sl]) / h[i]
+        return cols
+
+    def jac(x, *_args):
+        x = np.asarray(x, dtype=float)
+        r0 = fun(x)
+        try:
+            spec_x = model(x)
+            evaluate(x)
+        except (MewInputError, MewPhysicsError, np.linalg.LinAlgError, ValueError):
+            return _fd_all(x, r0)
+        vals = {p.name: _from_x(p, xi, ref[p.name]) for p, xi in zip(free, x)}
+        here = (kept or {}).get(x.tobytes(), {})
+        dmats: dict[tuple, list | None] = {}
+        J = np.empty((len(r0), len(x)))
+        for o, sl, is_frf in rows:
+            block, why = None, "not matrix-based"
+            if is_frf and JA.analytic_run(spec_x, o):
+                why = "derivative couples blocks or assembly changed"
+                frame = o.channels[0].frame if o.channels else "ring"
+                key = (repr(o.condition.get("hinges", spec.params.hinges)), repr(o.condition.get("speed_kmh", 0.0)),
+                       repr(o.condition.get("load_n", 0.0)), repr(o.condition.get("support", "free")), frame)
+                if key not in dmats:
+                    system = run_system(spec_x, o.condition, sensor_frame=frame)
+                    base = MC.suspended_matrices(system)[:3]
+                    dm: list | None = []
+                    for p in free:
+                        v = vals[p.name]
+                        dp_dx = v if p.is_log() else _scale(p, ref[p.name])
+                        d = JA.matrix_derivatives(lambda pv, p=p: with_values(spec, {**vals, p.name: pv}, sensor_angles),
+                                                  v, dp_dx, o.condition, frame, JA.ASSEMBLY_STEP * abs(dp_dx),
+                                                  base=base, linear=p.name in JA.LINEAR)
+                        if d is None:
+                            dm = None
+                            break
+                        dm.append(d)
+                    dmats[key] = None if dm is None else JA.modal_blocks(system, dm)
+                if dmats[key] is not None:
+                    why = "rank-deficient nuisance or non-finite derivative"
+                    block = JA.frf_block_jacobian(spec_x, o, _select(o, part), dmats[key], here.get(o.run_id))
+            if block is not None and block.shape == (sl.stop - sl.start, len(x)):
+                J[sl] = block
+                JA.BLOCKS["analytic"] += 1
+            else:
+                J[sl] = fd_columns(x, r0, o, sl)
+                JA.BLOCKS[f"finite differences: {why}"] += 1
+        return J
+
+    def _fd_all(x, r0):
+        h = _fd_step(x, lo, hi)
+        J = np.empty((len(r0), len(x)))
+        for i in range(len(x)):
+            xi = np.array(x, dtype=float)
+            xi[i] += h[i]
+            J[:, i] = (fun(xi) - r0) / h[i]
+        return J
+
+    return jac
+
+
+#: True: starts given as groups (``start_grid``) are chosen group head first (:func:`_choose_start`);
+#: False: every start evaluated (the choice before; benchmarks/diagnose_rows.py --audit-starts)
+SEPARABLE_STARTS = True
+#: a list: every grouped start choice appends what the separable rule would choose against the full
+#: search (which is then used): {"starts", "full", "separable", "cost_ratio"} (benchmarks only)
+START_AUDIT: list | None = None
+
+
+#: separable start choice: the stiffness variations of this many best group heads are evaluated
+SEPARABLE_TOP = 2
+
+
+def _separable_seen(heads: list[int], cost, group: int, n: int) -> list[int]:
+    """The starts the separable rule evaluates after the group heads: the other members of the
+    SEPARABLE_TOP best groups (by their head's cost)."""
+    best = sorted(heads[1:], key=cost)[:SEPARABLE_TOP]
+    return [i for b in best for i in range(b + 1, min(b + group, n))]
+
+
+def _choose_start(cands: list[np.ndarray], fun, group: int) -> int:
+    """Index of the start of least cost. ``group`` > 0: ``cands[1:]`` come in consecutive groups of
+    that many (a candidate's own start, then its stiffness variations: engine._grid_starts); with
+    SEPARABLE_STARTS only the first of each group is evaluated, then the rest of the SEPARABLE_TOP
+    best groups' (1 + groups + 2 (group - 1) evaluations instead of 1 + groups x group: 25 instead
+    of 81 for the 16 starts of slack_hinges), else all of them."""
+    heads = [0] + list(range(1, len(cands), group)) if group > 0 else list(range(len(cands)))
+    if group > 0 and SEPARABLE_STARTS and START_AUDIT is None:
+        cost = {i: float(np.sum(fun(cands[i]) ** 2)) for i in heads}
+        for i in _separable_seen(heads, cost.__getitem__, group, len(cands)):
+            cost[i] = float(np.sum(fun(cands[i]) ** 2))
+        return min(cost, key=lambda i: cost[i])
+    costs = [float(np.sum(fun(c) ** 2)) for c in cands]
+    full = int(np.argmin(costs))
+    if group > 0 and START_AUDIT is not None:
+        seen = heads + _separable_seen(heads, costs.__getitem__, group, len(cands))
+        sep = min(seen, key=lambda i: costs[i])
+        START_AUDIT.append({"starts": len(cands), "full": full, "separable": sep,
+                            "cost_ratio": costs[sep] / max(costs[full], 1e-300), "costs": costs})
+    return full
+
+
+def _prefit_jacobian_for(free, ref, lo, hi, model, fun_m, obs, measured: dict, sensor_angles, spec):
+    """The ``jac`` of the modal prefit (:func:`modal_prefit_residuals`): each measured frequency's
+    distance to its nearest model mode moves with that mode, d f_m = Im(d lam_m) / 2 pi, from the
+    first-order eigenvalue derivative (mew.diagnose.jacobian.eigenvalue_derivatives) with the
+    assembly's matrix derivatives; ``"2-point"`` (as before) when ANALYTIC_JACOBIAN is off, and
+    2-point differences where a run is loaded (its contact constraints move) or anything fails."""
+    from mew.diagnose import jacobian as JA
+    from mew.diagnose.evaluate import per_system
+    from mew.diagnose.modal_cache import block_eig
+
+    if not ANALYTIC_JACOBIAN:
+        return "2-point"
+
+    def fd(x, r0):
+        h = _fd_step(x, lo, hi)
+        J = np.empty((len(r0), len(x)))
+        for i in range(len(x)):
+            xi = np.array(x, dtype=float)
+            xi[i] += h[i]
+            J[:, i] = (fun_m(xi) - r0) / h[i]
+        return J
+
+    def jac(x, *_args):
+        x = np.asarray(x, dtype=float)
+        r0 = fun_m(x)
+        try:
+            spec_x = model(x)
+            vals = {p.name: _from_x(p, xi, ref[p.name]) for p, xi in zip(free, x)}
+            rows = []
+            for o in obs.frf:
+                fs = measured.get(o.run_id) or []
+                if not fs:
+                    continue
+                system = run_system(spec_x, o.condition)
+                if system.contact is not None:
+                    return fd(x, r0)
+                s_, V = per_system(system, "modes_full", lambda sy: block_eig(sy.M, sy.C, sy.K))
+                idx, _n, hub = _kept_modes(system, s_, V[: system.size], max(fs) * 1.3)
+                ring = idx[~hub]
+                if ring.size == 0:
+                    rows.append(np.zeros((len(fs), len(x))))
+                    continue
+                fm = s_[ring].imag / (2 * np.pi)
+                near = [int(np.argmin(np.abs(fm - f))) for f in fs]
+                base = (system.M, system.C, system.K)
+                dm = []
+                for p in free:
+                    v = vals[p.name]
+                    dp_dx = v if p.is_log() else _scale(p, ref[p.name])
+                    d = JA.matrix_derivatives(lambda pv, p=p: with_values(spec, {**vals, p.name: pv}, sensor_angles),
+                                              v, dp_dx, o.condition, "ring", JA.ASSEMBLY_STEP * abs(dp_dx),
+                                              base=base, linear=p.name in JA.LINEAR, raw=True)
+                    if d is None:
+                        return fd(x, r0)
+                    dm.append(d)
+                modes = ring[np.unique(near)]
+                dl = JA.eigenvalue_derivatives(system.M, system.C, system.K, s_, V, modes, dm)
+                if dl is None:
+                    return fd(x, r0)
+                where = {int(m): k for k, m in enumerate(modes)}
+                block = np.empty((len(fs), len(x)))
+                for i, (f, j) in enumerate(zip(fs, near)):
+                    df = dl[:, where[int(ring[j])]].imag / (2 * np.pi)
+                    block[i] = np.sign(fm[j] - f) * df / (0.01 * f)
+                rows.append(block)
+            J = np.vstack(rows) if rows else np.zeros((0, len(x)))
+            if J.shape != (len(r0), len(x)) or not np.all(np.isfinite(J)):
+                return fd(x, r0)
+            JA.BLOCKS["prefit analytic"] += 1
+            return J
+        except (MewInputError, MewPhysicsError, np.linalg.LinAlgError, ValueError):
+            return fd(x, r0)
+
+    return jac
+
+
 def fit(spec: ModelSpec, free: list[FreeParam], obs, *, part: str = "all", sensor_angles=None,
         max_nfev: int = 20, starts: list[dict[str, float]] | None = None,
-        prefit: dict | None = None) -> FitResult:
+        prefit: dict | None = None, start_grid: int = 0, analytic: bool = True) -> FitResult:
     """Fit ``free`` parameters of ``spec`` to ``obs`` (Observations) on ``part`` of the data.
 
     ``starts``: optional list of alternative starting points (name -> value); the best by cost after
-    one evaluation each is used. ``prefit``: {run id: measured mode frequencies}: first fit the
+    one evaluation each is used (``start_grid``: they come in groups of that size, see
+    :func:`_choose_start`). ``analytic`` False: scipy's 2-point Jacobian throughout (the field search:
+    its stated uncertainties were calibrated on that Jacobian's covariance, DECISIONS 65). ``prefit``: {run id: measured mode frequencies}: first fit the
     stiffness-like parameters to those (:func:`modal_prefit_residuals`), then the FRFs."""
     sensor_angles = sensor_angles if sensor_angles is not None else obs.sensor_angles
     names = [p.name for p in free]
@@ -278,11 +532,15 @@ def fit(spec: ModelSpec, free: list[FreeParam], obs, *, part: str = "all", senso
     def model(x):
         return with_values(spec, {p.name: _from_x(p, xi, ref[p.name]) for p, xi in zip(free, x)}, sensor_angles)
 
+    kept: dict[bytes, dict] = {}  # per point: the runs' model FRFs and nuisance fits (the Jacobian's)
+
     def evaluate(x):
         key = np.asarray(x, dtype=float).tobytes()
         hit = memo.get(key)
         if hit is None:
-            hit = memo[key] = residuals(model(x), obs, part)
+            keep: dict = {}
+            hit = memo[key] = residuals(model(x), obs, part, keep=keep)
+            kept[key] = keep
         return hit
 
     def fun(x):
@@ -304,8 +562,7 @@ def fit(spec: ModelSpec, free: list[FreeParam], obs, *, part: str = "all", senso
         if starts:
             cands = [x0] + [np.clip(np.array([_to_x(p, s.get(p.name, ref[p.name]), ref[p.name]) for p in free]),
                                     lo + 1e-9, hi - 1e-9) for s in starts]
-            costs = [float(np.sum(fun(c) ** 2)) for c in cands]
-            x0 = cands[int(np.argmin(costs))]
+            x0 = cands[_choose_start(cands, fun, start_grid)]
         if free and prefit:
             def fun_m(x):
                 try:
@@ -314,14 +571,19 @@ def fit(spec: ModelSpec, free: list[FreeParam], obs, *, part: str = "all", senso
                     return np.full(sum(len(v) for v in prefit.values()), 100.0)
             try:
                 c0 = float(np.sum(fun(x0) ** 2))
-                pre = least_squares(fun_m, x0, bounds=(lo, hi), method="trf", max_nfev=30, diff_step=1e-3)
+                jac_m = (_prefit_jacobian_for(free, ref, lo, hi, model, fun_m, obs, prefit, sensor_angles, spec)
+                         if analytic else "2-point")
+                pre = least_squares(fun_m, x0, jac=jac_m, bounds=(lo, hi), method="trf", max_nfev=30,
+                                    diff_step=DIFF_STEP)
                 if float(np.sum(fun(pre.x) ** 2)) < c0:
                     x0 = np.clip(pre.x, lo + 1e-9, hi - 1e-9)
             except ValueError:
                 pass
         if free:
-            sol = least_squares(fun, x0, bounds=(lo, hi), method="trf", max_nfev=max_nfev, x_scale=1.0,
-                                diff_step=1e-3)
+            jac = (_jacobian_for(free, ref, lo, hi, model, evaluate, fun, obs, part, sensor_angles, spec, x0, kept)
+                   if analytic else "2-point")
+            sol = least_squares(fun, x0, jac=jac, bounds=(lo, hi), method="trf", max_nfev=max_nfev, x_scale=1.0,
+                                diff_step=DIFF_STEP)
             x, J, nfev, ok, msg = sol.x, sol.jac, sol.nfev, sol.success, sol.message
         else:
             x, J, nfev, ok, msg = x0, np.zeros((0, 0)), 1, True, "no free parameters"
