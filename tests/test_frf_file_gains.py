@@ -64,12 +64,14 @@ def test_fe_null_exported_as_frf_files_is_adequate_with_the_channel_gains(monkey
 
 
 def test_hub_mass_on_frf_files_with_the_channel_gains_on():
-    """The engine test's FRF-file free test (15 kg hub, 8 sensors, 2 % noise, seed 0) with the channel
-    gains profiled: the hub-mass candidate lands within 3 of its stated standard deviations of the
-    truth and within 5 % (measured 14.71 +- 0.22 kg). Fitted from its single best start by one
-    evaluation (``basins=1``, the route before), the same fit falls into the light-hub basin (n = 1
-    pushed above the band; measured 2.30 kg at a fit chi2 2926 against 2354): the basin, not the
-    gains, made the 2.3 kg."""
+    """The engine test's FRF-file free test (15 kg hub, 8 sensors, 2 % noise, noise seed 1) with the
+    channel gains profiled: the hub-mass candidate lands within 3 of its stated standard deviations of
+    the truth and within 5 % (measured 14.88 kg). Fitted from its single best start (``basins=1``)
+    the same fit falls into the light-hub basin (n = 1 pushed above the band; measured 2.96 kg at a
+    fit chi2 2792 against 2226): the basin, not the gains, made the light hub. Seed 1, not 0: since
+    the separable start choice (DECISIONS 73) the single start finds the right basin on seeds 0, 2-5
+    (measured at the merge: 14.6-15.4 kg) and the light basin on seed 1 only, so the three basins
+    are still needed (6 of 6 with them)."""
     import sys
     from pathlib import Path
 
@@ -79,7 +81,7 @@ def test_hub_mass_on_frf_files_with_the_channel_gains_on():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         truth = ModelSpec(replace(truth_params(), hub_mass=15.0), SMEARED + ("hub_mass",), hub_dofs=("x", "z"))
-        rec = make_recording(Path(tempfile.mkdtemp()) / "rec", truth, [("r1", FREE)])
+        rec = make_recording(Path(tempfile.mkdtemp()) / "rec", truth, [("r1", FREE)], seed=1)
         spec0 = _spec_from(None)
         obs = _observations(rec, spec0)
         assert nuisance.channel_gain_prior(obs.frf[0]) == nuisance.CHANNEL_GAIN_PRIOR

@@ -510,7 +510,7 @@ def fit(spec: ModelSpec, free: list[FreeParam], obs, *, part: str = "all", senso
     ``starts``: optional list of alternative starting points (name -> value); the best by cost after
     one evaluation each is used (``start_grid``: they come in groups of that size, see
     :func:`_choose_start`). ``analytic`` False: scipy's 2-point Jacobian throughout (the field search:
-    its stated uncertainties were calibrated on that Jacobian's covariance, DECISIONS 65). ``prefit``: {run id: measured mode frequencies}: first fit the
+    its stated uncertainties were calibrated on that Jacobian's covariance, DECISIONS 73). ``prefit``: {run id: measured mode frequencies}: first fit the
     stiffness-like parameters to those (:func:`modal_prefit_residuals`), then the FRFs."""
     sensor_angles = sensor_angles if sensor_angles is not None else obs.sensor_angles
     names = [p.name for p in free]
