@@ -59,6 +59,7 @@ import sys
 import tempfile
 import time
 import warnings
+import zlib
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import replace
 from pathlib import Path
@@ -177,7 +178,8 @@ def table_modes(task: dict[str, Any]) -> tuple[dict[int, dict[int, list[tuple[fl
                                                   np.random.Generator]:
     """The truth's modes of one table task: hinge count -> n -> [(f [Hz], zeta)], lowest first; the
     effect's size parameter (0 for nulls), the FE effect's calibrated target (bandwidths or damping
-    change; None otherwise) and the task's random stream after the truth's draws (for the scatter)."""
+    change; None otherwise) and the task's random stream after the truth's draws (the scatter is drawn from
+    :func:`scatter_rng`, independent per layout)."""
     from mew.errors import MewInputError
 
     eff, gen = task["effect"], task["generator"]
@@ -225,11 +227,51 @@ def pair_splits(modes: dict[int, dict[int, list[tuple[float, float]]]], sigma_f_
     return {"max_split_sigma": best, "max_split_n": n_best, "split_noncentrality": lam}
 
 
+def scatter_rng(task: dict[str, Any]) -> np.random.Generator:
+    """The random stream of one table's scatter: seeded by the task's seed, generator, layout, effect
+    and size, so that tables of one truth (one seed and generator: the same parameter draws in every
+    layout) carry independent scatter. Before, the scatter continued the truth's stream, so the six
+    layouts of one seed drew the SAME standard normals onto their rows (in order): one 3-sigma draw
+    (FE seed 30013's ninth) was in three of the five flagged FE nulls of results/dtypes_tables_fresh.json,
+    and the 150 nulls per generator were 25 noise vectors, not 150 (docs/DECISIONS.md, the entry on it)."""
+    case = f"{task['layout']}/{task['effect']}/{task.get('size', 'milder')}"
+    return np.random.default_rng([task["seed"], 4243, 0 if task["generator"] == "synth" else 1,
+                                  zlib.crc32(case.encode())])
+
+
+def table_doc(task: dict[str, Any]) -> tuple[dict, dict[str, Any]]:
+    """The recording.json dict of one table task (the truth's modes times 1 + scatter_scale sigma e,
+    e from :func:`scatter_rng`) and what the task records of its truth (effect value and target, the
+    doublet splits)."""
+    from mew.diagnose.data import TABLE_SIGMA_F_REL, TABLE_SIGMA_ZETA_REL
+
+    info: dict[str, Any] = {}
+    modes, value, target, _ = table_modes(task)
+    rng = scatter_rng(task)
+    scale = float(task.get("scatter_scale", 1.0))
+    if target is not None:
+        info["effect_target"] = target
+    info["effect_value"] = value
+    if task["layout"] in PAIRS:
+        info.update(pair_splits(modes, TABLE_SIGMA_F_REL))
+    doc = copy.deepcopy(table_template(task["layout"]))
+    for run in doc["runs"]:
+        ms = modes[run["condition"]["hinges"]]
+        seen: dict[int, int] = {}
+        for row in run["modes"]:
+            j = seen[row["n"]] = seen.get(row["n"], -1) + 1
+            f, z = ms[row["n"]][min(j, len(ms[row["n"]]) - 1)]
+            if row.get("f_hz") is not None:
+                row["f_hz"] = round(f * (1 + scale * TABLE_SIGMA_F_REL * rng.standard_normal()), 4)
+            if row.get("zeta") is not None:
+                row["zeta"] = round(z * (1 + scale * TABLE_SIGMA_ZETA_REL * rng.standard_normal()), 6)
+    return doc, info
+
+
 def table_task(task: dict[str, Any]) -> dict[str, Any]:
     """Simulate one table recording and diagnose it (module doc)."""
     warnings.simplefilter("ignore")
     from mew.diagnose import engine as E
-    from mew.diagnose.data import TABLE_SIGMA_F_REL, TABLE_SIGMA_ZETA_REL
 
     out: dict[str, Any] = {**task}
     tmp = Path(tempfile.mkdtemp(prefix="mewdt_"))
@@ -238,23 +280,8 @@ def table_task(task: dict[str, Any]) -> dict[str, Any]:
     E.library = lambda spec, obs, **kw: [h for h in lib0(spec, obs, **kw)  # noqa: E731 - leave-terms-out
                                          if not set(h.name.split("+")) & removed]
     try:
-        modes, value, target, rng = table_modes(task)
-        if target is not None:
-            out["effect_target"] = target
-        out["effect_value"] = value
-        if task["layout"] in PAIRS:
-            out.update(pair_splits(modes, TABLE_SIGMA_F_REL))
-        doc = copy.deepcopy(table_template(task["layout"]))
-        for run in doc["runs"]:
-            ms = modes[run["condition"]["hinges"]]
-            seen: dict[int, int] = {}
-            for row in run["modes"]:
-                j = seen[row["n"]] = seen.get(row["n"], -1) + 1
-                f, z = ms[row["n"]][min(j, len(ms[row["n"]]) - 1)]
-                if row.get("f_hz") is not None:
-                    row["f_hz"] = round(f * (1 + TABLE_SIGMA_F_REL * rng.standard_normal()), 4)
-                if row.get("zeta") is not None:
-                    row["zeta"] = round(z * (1 + TABLE_SIGMA_ZETA_REL * rng.standard_normal()), 6)
+        doc, info = table_doc(task)
+        out.update(info)
         rec = tmp / "rec"
         rec.mkdir()
         (rec / "recording.json").write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
@@ -273,17 +300,19 @@ def table_task(task: dict[str, Any]) -> dict[str, Any]:
 
 
 def table_tasks(n_null: int, n_eff: int, first_seed: int, sizes: tuple[str, ...] = ("milder",),
-                effect_first_seed: int | None = None) -> list[dict]:
+                effect_first_seed: int | None = None, generators: tuple[str, ...] = ("synth", "fe"),
+                scatter_scale: float = 1.0) -> list[dict]:
     e0 = first_seed + 500 if effect_first_seed is None else effect_first_seed
     cases = []
     for layout in LAYOUTS:
-        for gen in ("synth", "fe"):
+        for gen in generators:
             cases.append([{"part": "tables", "generator": gen, "layout": layout, "effect": None, "removed": [],
-                           "seed": first_seed + i} for i in range(n_null)])
+                           "seed": first_seed + i, **({"scatter_scale": scatter_scale} if scatter_scale != 1 else {})}
+                          for i in range(n_null)])
         for eff, (gens, layouts, removed) in TABLE_EFFECTS.items():
             if layout not in layouts:
                 continue
-            for gen in gens:
+            for gen in (g for g in gens if g in generators):
                 for size in sizes:
                     cases.append([{"part": "tables", "generator": gen, "layout": layout, "effect": eff, "size": size,
                                    "removed": list(removed), "seed": e0 + i} for i in range(n_eff)])
@@ -459,6 +488,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sizes", default="milder", help="table effect sizes (comma list of SIZES' names)")
     ap.add_argument("--null-mode", choices=("fast", "engine"), default="fast",
                     help="FRF-file nulls: the recalibrated baseline only (fast) or the full engine")
+    ap.add_argument("--generators", default="synth,fe", help="table truths (comma list of synth, fe)")
+    ap.add_argument("--scatter-scale", type=float, default=1.0,
+                    help="tables: the drawn scatter times this (0: noise-free tables, the model-form residual alone; "
+                         "the tables still state the usual scatter)")
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--summarise", type=Path, nargs="*", default=None)
     ap.add_argument("--rescore", type=Path, nargs="*", default=None,
@@ -493,7 +526,7 @@ def main(argv: list[str] | None = None) -> int:
             results += d["results"] if isinstance(d, dict) else d
     else:
         tasks = (table_tasks(args.seeds, args.effect_seeds, args.first_seed, tuple(args.sizes.split(",")),
-                             args.effect_first_seed)
+                             args.effect_first_seed, tuple(args.generators.split(",")), args.scatter_scale)
                  if args.part == "tables" else frf_tasks(args.seeds, args.effect_seeds, args.first_seed, args.null_mode))
         fn = table_task if args.part == "tables" else frf_task
         with ProcessPoolExecutor(max_workers=args.workers) as pool:
