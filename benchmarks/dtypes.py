@@ -41,8 +41,9 @@ intervals (and the one-sided 95 % Clopper-Pearson upper bound for nulls).
 
 Usage: ``python benchmarks/dtypes.py --part tables --seeds 32 --effect-seeds 10 --workers 2`` and
 ``--part frf --seeds 60 --effect-seeds 4``; ``--summarise FILE...`` tabulates saved results; ``--rescore FILE...`` re-runs only the saved tables
-where a term was accepted (after a change to the acceptance that can only refuse more: the table
-nonlinear check, results/dtypes_tables_rescored.json) and keeps the rest; ``--add-splits`` records the
+where a term was accepted or the adequacy flag set (after a change that can only refuse more or flag less:
+the table nonlinear check, results/dtypes_tables_rescored.json; the adequacy null widened by nonlinear
+refits) and keeps the rest; ``--add-splits`` records the
 doublet tables' split noncentrality (``pair_splits``) on saved results that lack it. Writes
 benchmarks/results/dtypes_<part>.json (partial results as they come: .partial.json).
 """
@@ -495,8 +496,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--summarise", type=Path, nargs="*", default=None)
     ap.add_argument("--rescore", type=Path, nargs="*", default=None,
-                    help="saved table results: re-run (full engine) only those where a term was accepted, keep "
-                         "the rest (a change to the acceptance that can only refuse more leaves them as they were)")
+                    help="saved table results: re-run (full engine) only those where a term was accepted or the "
+                         "adequacy flag set, keep the rest (a change to the acceptance that can only refuse more, or to "
+                         "the adequacy threshold that can only raise it, leaves them as they were)")
     ap.add_argument("--add-splits", action="store_true",
                     help="with --summarise/--rescore: record pair_splits (the truth's doublet splits, table_modes of "
                          "the same task) on saved doublet-layout effect tables that lack it")
@@ -507,7 +509,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.rescore:
         old = [r for f in args.rescore for r in (lambda d: d["results"] if isinstance(d, dict) else d)(
             json.loads(f.read_text()))]
-        redo = [r for r in old if "error" not in r and r["verdict"] != ["none"]]
+        redo = [r for r in old if "error" not in r and (r["verdict"] != ["none"] or r.get("unexplained"))]
         results = [r for r in old if r not in redo]
         keys = ("part", "generator", "layout", "effect", "size", "removed", "seed")
         tasks = [{k: r[k] for k in keys if k in r} for r in redo]

@@ -73,3 +73,47 @@ def test_scatter_independent_across_layouts_of_one_truth():
     # one task is reproducible (the same stream each time)
     again = _whitened_draws({"generator": "fe", "layout": "free4_f", "effect": None, "seed": SEED})
     assert np.array_equal(a, again)
+
+
+def test_adequacy_threshold_widened_only_upwards_and_only_where_it_would_flag(tmp_path):
+    """TableNull.adequacy_threshold with a refit: a measured held-out chi2 below the linearised 99 %
+    point is judged by it with no refit run; above it, the threshold is s times it, s = RMS ratio of
+    the refitted to the linearised held-out chi2 on the same 19 replicates (a refit giving exactly
+    twice the linearised chi2 on every replicate -> s = 2 to 1e-12), never below 1 (a refit giving
+    half leaves the linearised threshold); the p-value follows the widened null."""
+    from mew.diagnose.calibration import NL_REPLICATES, TableNull, _heldout_chi2, simulate_tables
+    from mew.diagnose.data import load_observations
+    from mew.diagnose.engine import _spec_from
+    from mew.diagnose.fit import residuals
+    from mew.diagnose.hypotheses import baseline_free
+    from mew.io import read_recording
+
+    runs = [{"id": f"free_{N}", "condition": {"hinges": N, "support": "free", "load_n": 0.0, "speed_kmh": 0.0},
+             "modes": [{"n": n, "f_hz": 1.0, "zeta": 0.05} for n in range(1, 7)]} for N in (6, 18)]
+    layout = {"schema": "mew.recording/1", "description": "tables",
+              "sensors": [{"name": "table", "node": 1, "dir": 1, "angle_deg": 0.0, "direction": "radial",
+                           "quantity": "acceleration", "unit": "m/s^2"}], "runs": runs}
+    truth = _spec_from(None)
+    rec = simulate_tables(layout, truth, np.random.default_rng(7), tmp_path / "rec")
+    obs = load_observations(read_recording(rec), (5.0, 250.0))
+    calls = []
+
+    def make(factor):
+        def refit(o):
+            calls.append(1)
+            e, _, _ = residuals(truth, o, "all")
+            return factor * float(_heldout_chi2(np.zeros(len(e)), null.J, e[:, None], null.held)[0][0])
+        return refit
+
+    null = TableNull(truth, baseline_free(truth), obs, n_boot=2000, refit=make(2.0))
+    q = float(np.quantile(null.null_held, 0.99))
+    assert null.adequacy_threshold(0.01, 0.9 * q) == q and not calls
+    wide = null.adequacy_threshold(0.01, 1.5 * q)
+    assert len(calls) == NL_REPLICATES
+    assert abs(null.adequacy_scale - 2.0) < 1e-12 and abs(wide - 2.0 * q) < 1e-9 * q
+    assert null.heldout_pvalue(1.5 * q) > 0.01  # inside the widened null's 99 %
+    narrow = TableNull(truth, baseline_free(truth), obs, n_boot=2000, refit=None)
+    narrow.refit = make(0.5)
+    null = narrow
+    assert null.adequacy_threshold(0.01, 1.5 * q) == float(np.quantile(null.null_held, 0.99))
+    assert null.adequacy_scale == 1.0

@@ -347,6 +347,8 @@ class TableNull:
         rng = np.random.default_rng(seed)
         self.E = _sorted_doublet_noise(spec, obs, rng.standard_normal((len(self.r0), n_boot)))
         self.null_held, _ = _heldout_chi2(np.zeros(len(self.r0)), self.J, self.E, self.held)
+        #: the adequacy null's widening by the nonlinear refits (1: not widened; adequacy_threshold)
+        self.adequacy_scale = 1.0
 
     def drop_pvalue(self, cand_spec, cand_free: list[FreeParam], observed_drop: float) -> dict:
         """Bootstrap p-value of a candidate's measured held-out chi2 drop ``observed_drop``, and the
@@ -462,12 +464,31 @@ class TableNull:
         out["accepted"] = accepted
         return out
 
-    def adequacy_threshold(self, alpha: float) -> float:
-        """(1 - alpha) quantile of the null model's held-out chi2 under its own noise model."""
-        return float(np.quantile(self.null_held, 1.0 - alpha))
+    def adequacy_threshold(self, alpha: float, chi2_held: float | None = None) -> float:
+        """(1 - alpha) quantile of the null model's held-out chi2 under its own noise model (linearised).
+        With ``chi2_held`` (the measured held-out chi2) above it and a ``refit``: the linearised null
+        WIDENED by the nonlinear refits, s q (s = RMS ratio of the refitted and the linearised held-out
+        chi2 on the same ``NL_REPLICATES`` replicate tables, s >= 1; module doc, "Adequacy of tables"):
+        can only raise the threshold, so it is run only where the linearised one would flag."""
+        thr = float(np.quantile(self.null_held, 1.0 - alpha))
+        if chi2_held is None or self.refit is None or not chi2_held > thr:
+            return thr
+        nl, li = [], []
+        for k in range(NL_REPLICATES):
+            rep, held_chi2 = self._replicate(k)
+            e, _, _ = residuals(self.spec, rep, "all")
+            nh, _ = _heldout_chi2(np.zeros(len(e)), self.J, e[:, None], self.held)
+            if np.isfinite(held_chi2):
+                nl.append(held_chi2)
+                li.append(float(nh[0]))
+        if len(nl) >= NL_MIN_PAIRS:
+            self.adequacy_scale = max(1.0, float(np.sqrt(np.mean(np.square(nl)) / max(np.mean(np.square(li)), 1e-300))))
+        return self.adequacy_scale * thr
 
     def heldout_pvalue(self, chi2_held: float) -> float:
-        return (1.0 + float(np.sum(self.null_held >= chi2_held))) / (self.null_held.size + 1.0)
+        """P(null held-out chi2 >= chi2_held), the linearised null times ``adequacy_scale`` (1 unless
+        :meth:`adequacy_threshold` widened it)."""
+        return (1.0 + float(np.sum(self.adequacy_scale * self.null_held >= chi2_held))) / (self.null_held.size + 1.0)
 
 
 

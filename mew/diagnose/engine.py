@@ -57,7 +57,13 @@ import numpy as np
 from scipy.stats import f as f_dist
 
 from mew.diagnose.adequacy import adequacy
-from mew.diagnose.calibration import FRF_RULES, TableNull, data_type, table_blind_to_local_defects
+from mew.diagnose.calibration import (
+    FRF_RULES,
+    NL_REPLICATES,
+    TableNull,
+    data_type,
+    table_blind_to_local_defects,
+)
 from mew.diagnose.channels import Channel
 from mew.diagnose.data import (
     TABLE_SIGMA_F_REL,
@@ -443,13 +449,18 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
         timings["adequacy_s"] = time.perf_counter() - t0
         if dtype == "modal_table":
             # the held-out chi2 against the bootstrap quantile of the final model's own null
-            null_f = TableNull(final_spec, final.free if final else base_free, obs)
-            thr = null_f.adequacy_threshold(1.0 - ADEQUACY_LEVEL)
+            # with the final model's refit: the threshold is widened by nonlinear refits where the
+            # linearised one would flag (calibration module doc, "Adequacy of tables")
+            null_f = (TableNull(final_spec, final.free, obs, refit=final.refit) if final
+                      else rule0["null"])  # the baseline's own null (its replicate refits shared)
+            thr = null_f.adequacy_threshold(1.0 - ADEQUACY_LEVEL, adq["chi2"])
             dof_t = max(adq["n"] - adq["p"], 1)
             adq["band"] = [adq["band"][0], thr / dof_t]
             adq["unexplained"] = bool(not adq["chi2"] <= thr)
             adq["rule"] = (f"bootstrap: held-out chi2 {adq['chi2']:.1f} against the null's 99 % quantile {thr:.1f} "
-                           f"(p = {null_f.heldout_pvalue(adq['chi2']):.2g})")
+                           f"(p = {null_f.heldout_pvalue(adq['chi2']):.2g})"
+                           + (f"; the linearised null widened x{null_f.adequacy_scale:.3g} by "
+                              f"{NL_REPLICATES} nonlinear refits" if null_f.adequacy_scale > 1 else ""))
         lo, hi = adq["band"]
         red_h = adq["chi2_per_dof"]
         unexplained = adq["unexplained"]
