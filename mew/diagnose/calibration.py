@@ -90,7 +90,7 @@ one on the same replicates), s >= 1, threshold s q. Why: on the four-hinge-count
 leave a direction almost free (singular value 0.07 of 5 on a damping-only table) that the bounded
 nonlinear fit moves and the linearisation (ridge or not) does not follow: on synth null 31007, 60 refits
 gave a held-out chi2 of mean 23.0 against the linearised null's 15.5, 6 of 60 above its 99 % point
-(docs/DECISIONS.md 73). It can only raise the threshold, so it runs only where the linearised one flags.
+(docs/DECISIONS.md 74). It can only raise the threshold, so it runs only where the linearised one flags.
 
 Measured on both generators (``benchmarks/dtypes.py --part tables``, full engine, machine shared): 168
 null tables (84 harmonic-model, 84 FE-ring, 14 per layout in six layouts: 4 hinge counts or one, f
@@ -106,7 +106,7 @@ accepted synth 0 of 150 (one-sided 95 % bound 2.0 %), FE 1 of 150 (3.1 %); adequ
 FE 5 of 150 (6.9 %), together 5 of 300 (3.5 %) -- the six layouts of a seed then shared their scatter
 draws (three of the five were one draw of FE seed 30013); with independent scatter and the widened
 adequacy threshold, on 300 further fresh nulls (31000-31024): synth 0 of 150 (2.0 %), FE 3 of 150 (5.1 %),
-together 3 of 300 (2.6 %; DECISIONS 73); effects the library lacks (same seeds as before)
+together 3 of 300 (2.6 %; DECISIONS 74); effects the library lacks (same seeds as before)
 flagged 5 of 42 with one row per harmonic (where a local defect is first-order a uniform change:
 :func:`table_blind_to_local_defects`) and 11 of 18 doublet tables (9 of 9 whose splits have a
 noncentrality >= 72, 2 of 6 at 24-30, 0 of 3 at 9: docs/DECISIONS.md 68).
