@@ -2,7 +2,8 @@
 (mew.diagnose.slack.clipped_forces / predict_slack_frf) against two independent routes.
 
 1. The same equations integrated directly by scipy's DOP853 (rtol 1e-9) in the model's own
-   coordinates: the clipped force's impulse and peak per hit. The pulse is 6 ms long so that the
+   coordinates: the clipped force's impulse and peak per hit, and the largest tangential force of the
+   share of k_v a slack point loses (its share written here from the parameters, not the term's code). The pulse is 6 ms long so that the
    recorded samples (2048 Hz) hold it (both routes take the force band-limited to 0.45 fs).
    Tolerance 3 %: the zero-order hold over 1/16 sample (30 us) is first order in the step against a
    slack episode of ~5 ms (measured 0.8 %), times ~3.
@@ -43,21 +44,27 @@ def test_clipped_force_equals_direct_time_integration():
     kr = L.hinge_constants(system.context())[0]
     T0 = 0.8 * kr * a.max()  # the hinges nearest the hammer go slack for ~5 ms
     system = S.truth_system(replace(p, hinge_pretension=T0), "slack_hinges", harmonics=8)
-    ang, c, dt = L.clipped_forces(system, hits, 0.0, "radial")
+    ang, c, d, dt = L.clipped_forces(system, hits, 0.0, "radial")
     assert ang.size > 0
     up = L.SLACK_SUBSTEPS
     Fu = up * np.fft.irfft(np.where(hits.grid <= 0.45 * fs, hits.spectrum[0], 0.0), n=up * hits.n_fft)[: up * n]
     tf = np.arange(up * n) / (up * fs)
     _, pe = system.basis.shapes(np.deg2rad([0.0]), absolute=False)
     angs, wts, _ = L.clasp_points(system)
-    _, pp = system.basis.shapes(np.deg2rad(angs), absolute=False)
+    pt, pp = system.basis.shapes(np.deg2rad(angs), absolute=False)
     M, C, K = system.M, system.C, np.real(system.K)
     Minv, nq = np.linalg.inv(M), M.shape[0]
+    # a slack point also loses its share of the smeared k_v < 0: the clasp's part of R k_v int v^2 dtheta
+    # (clasp width delta, Gauss weights wts summing to 1 per hinge), derived here from the parameters
+    assert p.k_v < 0
+    sv = p.R * p.k_v * np.deg2rad(system.params.hinge_width_deg) * wts
 
     def rhs(s, x):
         q, v = x[:nq], x[nq:]
-        cc = wts * np.minimum(0.0, T0 + kr * (pp @ q))
-        return np.r_[v, Minv @ (pe[0] * np.interp(s, tf, Fu) + pp.T @ cc - K @ q - C @ v)]
+        T = T0 + kr * (pp @ q)
+        cc = wts * np.minimum(0.0, T)
+        dd = np.where(T < 0, sv * (pt @ q), 0.0)
+        return np.r_[v, Minv @ (pe[0] * np.interp(s, tf, Fu) + pp.T @ cc + pt.T @ dd - K @ q - C @ v)]
 
     tt = tf[tf < 0.06]
     sol = solve_ivp(rhs, (0.0, tt[-1]), np.zeros(2 * nq), method="DOP853", t_eval=tt, rtol=1e-9, atol=1e-15,
@@ -67,6 +74,10 @@ def test_clipped_force_equals_direct_time_integration():
     assert imp_ref < -0.01 * abs(amp) * tau  # the reference goes slack
     assert float(np.sum(c) * dt) == pytest.approx(imp_ref, rel=0.03)
     assert float(c.sum(axis=1).min()) == pytest.approx(float(c_ref.sum(axis=0).min()), rel=0.03)
+    # the tangential force the slack points no longer resist, s_p v_p: its largest size, same tolerance
+    d_ref = np.where(T0 + kr * (pp @ sol.y[:nq]) < 0, sv[:, None] * (pt @ sol.y[:nq]), 0.0)
+    assert np.max(np.abs(d_ref)) > 1e-3 * np.max(np.abs(c_ref))  # the gate does act in this hit
+    assert float(np.max(np.abs(d))) == pytest.approx(float(np.max(np.abs(d_ref))), rel=0.03)
 
 
 @pytest.fixture(scope="module")

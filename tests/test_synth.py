@@ -95,7 +95,7 @@ def test_calibrated_size_equals_target(effect, level, truth_params):
         sysv = S.truth_system(p, effect, harmonics=12)
         f = np.fft.rfftfreq(8192, 1.0 / 2048.0)
         force = np.fft.irfft(S.antialias(f, 2048.0) * hard.spectrum(f) * 2048.0, n=8192)[:1024]
-        _, cl, dt = clipped_forces(sysv, HitForces(force[None, :], 2048.0), 0.0, "radial")
+        _, cl, _, dt = clipped_forces(sysv, HitForces(force[None, :], 2048.0), 0.0, "radial")
         assert float(np.sum(cl) * dt) / float(np.sum(force) / 2048.0) == pytest.approx(share, rel=0.02)
         return
     assert c["achieved"] == pytest.approx(target, rel=0.02)

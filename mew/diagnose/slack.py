@@ -238,27 +238,50 @@ def _marcher(system: System, exc_angle: float, exc_dir: str, dt: float) -> tuple
     kr = hinge_constants(ctx)[0]
     t0 = float(system.params.hinge_pretension)
     nq = system.M.shape[0]
-    _, pw = ctx.basis.shapes(np.deg2rad(ang), absolute=False)  # (points, dofs) radial rows
+    pv, pw = ctx.basis.shapes(np.deg2rad(ang), absolute=False)  # (points, dofs) tangential, radial rows
     ev, ew = ctx.basis.shapes(np.deg2rad([float(exc_angle)]), absolute=False)
     erow = (ew if exc_dir == "radial" else ev)[0]
-    lam, V, inputs = _modal_inputs(system, np.column_stack([pw.T, erow]))
-    Bp, bF = inputs[:, :-1], inputs[:, -1]                      # (2n, points), (2n,): modal inputs per point force, the hammer's
+    sv = tangential_shares(system)
+    P = pw.shape[0]
+    gate = bool(np.any(sv))
+    lam, V, inputs = _modal_inputs(system, np.column_stack([pw.T, *([pv.T] if gate else []), erow]))
+    Bp, bF = inputs[:, :P], inputs[:, -1]                      # (2n, points), (2n,): modal inputs per point force, the hammer's
+    Bv = inputs[:, P:2 * P] if gate else None
     # marched with the taut stretches in blocks (mew.diagnose.slack_march: the same recursion)
-    return ang, Marcher(lam, V[:nq], pw, Bp, bF, wts, t0, kr, dt)
+    return ang, Marcher(lam, V[:nq], pw, Bp, bF, wts, t0, kr, dt, pv=pv if gate else None, Bv=Bv,
+                        sv=sv if gate else None)
+
+
+def tangential_shares(system: System) -> np.ndarray:
+    """The tangential stiffness [N/m] every clasp point (:func:`clasp_points`) carries while its hinge
+    is taut and loses when slack (module doc, 'What a slack hinge loses'): w_p kappa_v for the term's
+    discrete tangential springs (k_v >= 0), and for a negative k_v, which the term keeps smeared
+    (:mod:`mew.terms.hinges`), the smeared integral over the clasp, w_p R k_v delta (delta the clasp
+    width [rad]; a point hinge owns its pitch 2 pi / N)."""
+    ctx = system.context()
+    kv = hinge_constants(ctx)[1]
+    _, wts, _ = clasp_points(system)
+    if kv >= 0:
+        return kv * wts
+    p = ctx.params
+    width = np.deg2rad(p.hinge_width_deg)
+    return p.R * p.k_v * (width if width > 0 else 2 * np.pi / p.hinges) * wts
 
 
 def clipped_forces(system: System, hits: HitForces, exc_angle: float, exc_dir: str, frf_fn=None,
-                   substeps: int = SLACK_SUBSTEPS) -> tuple[np.ndarray, np.ndarray, float]:
+                   substeps: int = SLACK_SUBSTEPS) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """The force [N] that the tension-only clasp points do NOT carry in each recorded hit, solved
-    self-consistently: (point angles [deg] of the points slack in some hit, forces (hits, points,
-    fine samples up to the last slack one: zero after it), fine step [s]) on a grid ``substeps`` times
-    finer than the record's.
+    self-consistently: (point angles [deg] of the points slack in some hit, radial forces (hits,
+    points, fine samples up to the last slack one: zero after it), tangential forces (the same shape),
+    fine step [s]) on a grid ``substeps`` times finer than the record's.
 
     Clasp point p (weight w_p of its hinge, :func:`clasp_points`) is a tension-only spring w_p kappa_r
     with pre-tension w_p T0; the term's all-taut ``system`` carries it as a linear spring, so the
     tension-only wheel is that linear system plus the force c_p(t) = w_p min(0, T0 + kappa_r x_p(t))
     on the ring (radial, negative = inward: the push a slack point cannot give), x_p the radial
-    elongation at p. Marched in the system's complex modes (exact exponential step, the recorded
+    elongation at p; while slack it also loses its tangential share s_p (:func:`tangential_shares`),
+    so the tangential force d_p(t) = s_p v_p(t) (v_p its tangential displacement) is added there.
+    Marched in the system's complex modes (exact exponential step, the recorded
     force (band-limited interpolation onto the fine grid) and c held over each fine step: zero-order
     hold, first order in the step); explicit, since the displacement responds to a force only after
     it. From ``SLACK_LEAD_SAMPLES`` before the hit's force peak until no point has been slack for ``SLACK_QUIET_S`` (none in that time
@@ -290,13 +313,16 @@ def clipped_forces(system: System, hits: HitForces, exc_angle: float, exc_dir: s
     hi = 1 + max((st[-1][0] for st in steps if st), default=-1)
     active = np.zeros(ang.size, dtype=bool)
     for st in steps:
-        for _, ci in st:
+        for _, ci, _ in st:
             active |= ci < 0
     out = np.zeros((n_hits, int(active.sum()), hi))
+    tan = np.zeros_like(out)
     for k, st in enumerate(steps):
-        for i, ci in st:
+        for i, ci, di in st:
             out[k, :, i] = ci[active]
-    return ang[active], out, dt
+            if di is not None:
+                tan[k, :, i] = di[active]
+    return ang[active], out, tan, dt
 
 
 def clipped_correction(system: System, obs, freq: np.ndarray, frf_fn) -> np.ndarray | None:
@@ -311,9 +337,17 @@ def clipped_correction(system: System, obs, freq: np.ndarray, frf_fn) -> np.ndar
     H_cp from the point to the channel by reciprocity (symmetric M, C, K: a free wheel at rest): the
     channel's excitation, the points' displacements, times s^order of the channel's quantity."""
     hits: HitForces = obs.hits
-    ang, c, dt = clipped_forces(system, hits, obs.exc_angle_deg, obs.exc_direction, frf_fn)
+    ang, c_r, c_v, dt = clipped_forces(system, hits, obs.exc_angle_deg, obs.exc_direction, frf_fn)
     if ang.size == 0:
         return None
+    # the radial and (when the tangential share is gated) tangential forces as one set of point forces
+    dirs = ["radial"] * ang.size
+    if np.any(c_v):
+        c = np.concatenate([c_r, c_v], axis=1)
+        dirs += ["tangential"] * ang.size
+        ang = np.r_[ang, ang]
+    else:
+        c = c_r
     fs = hits.fs
     tau = obs.exp_tau_s
     freq = np.asarray(freq, dtype=float)
@@ -322,14 +356,14 @@ def clipped_correction(system: System, obs, freq: np.ndarray, frf_fn) -> np.ndar
     tf = np.arange(c.shape[2]) * dt
     for k in range(c.shape[0]):
         tk = np.argmax(np.abs(hits.force[k])) / fs
-        on = np.flatnonzero(np.any(c[k] < 0, axis=0))
+        on = np.flatnonzero(np.any(c[k] != 0, axis=0))
         if on.size:  # the DFT of the samples (fs) from the fine grid: a Riemann sum times dt fs
             sl = slice(on[0], on[-1] + 1)
             wf = np.exp(-(tf[sl] - tk) / tau) if tau else np.ones(sl.stop - sl.start)
             Cw[k] = (c[k][:, sl] * wf[None, :]) @ fine_dft_rows(hits, k, freq, dt, sl.start, sl.stop) * (dt * fs)
     G = np.conj(Fw) / np.maximum(np.sum(np.abs(Fw) ** 2, axis=0), 1e-300)[None, :]
     Q = np.einsum("kl,kpl->pl", G, Cw)  # (points, lines): the hits' H1-weighted clipped forces per N
-    pts = [Channel(f"p{j}", float(a), "radial", "displacement", "ring") for j, a in enumerate(ang)]
+    pts = [Channel(f"p{j}", float(a), d, "displacement", "ring") for j, (a, d) in enumerate(zip(ang, dirs))]
     s = 2j * np.pi * freq + (1.0 / tau if tau else 0.0)
     order = {"displacement": 0, "velocity": 1, "acceleration": 2}
     out = np.empty((len(obs.channels), len(freq)), dtype=complex)
@@ -366,5 +400,5 @@ def fit_poles(freq: np.ndarray, H: np.ndarray, f0: np.ndarray, zeta0: np.ndarray
     return x[:m], x[m:]
 
 
-__all__ = ["SLACK_WIDTH_SHARE", "clasp_points", "clipped_forces", "clipped_correction", "fit_poles", "describing_gain", "hinge_contributions", "hinge_gain_system",
+__all__ = ["SLACK_WIDTH_SHARE", "clasp_points", "tangential_shares", "clipped_forces", "clipped_correction", "fit_poles", "describing_gain", "hinge_contributions", "hinge_gain_system",
            "pretension_deflection", "HitForces", "peak_deflections", "hit_gains", "predict_slack_frf"]

@@ -2,9 +2,11 @@
 taut stretches in blocks.
 
 The recursion (per fine step i, complex modal state y, lam the first-order eigenvalues):
-x_i = Re(C_p y_i) the clasp points' radial elongations, c_i = w min(0, T0 + kappa_r x_i) the force the
-slack points do not carry, y_(i+1) = E y_i + Gam (b_F F_i + B_p c_i), E = exp(lam dt),
-Gam = (E - 1) / lam. It is explicit, so it has to be stepped where some point is slack. Where every
+x_i = Re(C_p y_i) the clasp points' radial elongations, c_i = w min(0, T0 + kappa_r x_i) the radial
+force the slack points do not carry, d_i = s v_i on the slack points (v_i = Re(C_v y_i) their tangential
+displacements, s their taut tangential share: the tangential spring a slack hinge loses with its
+tension, :mod:`mew.diagnose.slack`), y_(i+1) = E y_i + Gam (b_F F_i + B_p c_i + B_v d_i),
+E = exp(lam dt), Gam = (E - 1) / lam. It is explicit, so it has to be stepped where some point is slack. Where every
 point is taut (c_i = 0, most of the steps: the whole window of a hit that slackens nothing, the ring-
 down after a slack spell) it is a linear recurrence with a known input, and B steps of it are
 y_(i+b) = E^b y_i + sum_(j<b) E^(b-1-j) g F_(i+j) (g = Gam b_F): the dofs of a whole block
@@ -108,9 +110,15 @@ class Marcher:
     [1/s], ``Vq`` (nq, 2n) their displacement rows, ``pw`` (points, nq) the clasp points' radial rows,
     ``Bp`` (2n, points) and ``bF`` (2n,) the modal inputs of a unit point force and of the hammer,
     ``wts`` (points,) the clasp weights, ``t0`` [N] the pre-tension, ``kr`` [N/m] the hinge stiffness,
-    ``dt`` [s] the fine step."""
+    ``dt`` [s] the fine step; ``pv`` (points, nq), ``Bv`` (2n, points), ``sv`` (points,) [N/m]: the
+    points' tangential rows, the modal inputs of a unit tangential point force and the tangential
+    stiffness each point carries while taut (None or all zero: no tangential gate)."""
 
-    def __init__(self, lam, Vq, pw, Bp, bF, wts, t0: float, kr: float, dt: float, block_max: int = BLOCK_MAX) -> None:
+    def __init__(self, lam, Vq, pw, Bp, bF, wts, t0: float, kr: float, dt: float, block_max: int = BLOCK_MAX,
+                 pv=None, Bv=None, sv=None) -> None:
+        self.gate_v = sv is not None and bool(np.any(sv))
+        self.Cv = pv @ Vq if self.gate_v else None
+        self.Bv, self.sv = (Bv, sv) if self.gate_v else (None, None)
         self.E = np.exp(lam * dt)
         self.Gam = np.where(np.abs(lam * dt) > 1e-12, (self.E - 1.0) / np.where(lam == 0, 1.0, lam), dt)
         self.Cp = pw @ Vq
@@ -127,6 +135,13 @@ class Marcher:
         self.h = (Vq @ self.Pg[:, :self.block_max]).real  # (nq, block_max): h_k
         self._nfft = 2 * self.block_max
         self._Hf = None  # rfft of h on 2 block_max points (the FFT route of long blocks), when first needed
+
+    def _tangential(self, y: np.ndarray, ci: np.ndarray) -> np.ndarray | None:
+        """The tangential force [N] the slack points (ci != 0) no longer resist, s_p v_p (None: no gate):
+        the taut model carries -s_p v_p there, the slack hinge nothing."""
+        if not self.gate_v:
+            return None
+        return np.where(ci != 0.0, self.sv * np.real(self.Cv @ y), 0.0)
 
     def _block(self, y: np.ndarray, F: np.ndarray) -> np.ndarray:
         """Elongations (points, len(F)) of the taut steps from state ``y`` under the forces ``F``."""
@@ -154,7 +169,8 @@ class Marcher:
     def march(self, Fu: np.ndarray, start: int, stop: int, ipk: int, quiet: int, m1: int,
               out: list) -> tuple[int, int]:
         """March one hit from ``start`` to ``stop`` (fine steps) under the fine-grid force ``Fu`` [N]:
-        every slack step's (index, clipped forces (points,)) appended to ``out``; stops once no point
+        every slack step's (index, clipped radial forces (points,), tangential forces (points,) or None)
+        appended to ``out``; stops once no point
         has been slack for ``quiet`` steps after the last slack step (or ``ipk``, the force peak); the
         largest |x| up to ``ipk + m1`` sets the runaway scale, a later |x| of 1000 x it raises
         MewPhysicsError (as :func:`march_hit_stepwise`). Returns the range [first, last + 1) of the
@@ -174,8 +190,9 @@ class Marcher:
                 if ci.any():
                     last = i
                     first = i if first < 0 else first
-                    out.append((i, ci))
-                    y = E * y + Gam * (bF * Fu[i] + Bp @ ci)
+                    di = self._tangential(y, ci)
+                    out.append((i, ci, di))
+                    y = E * y + Gam * (bF * Fu[i] + Bp @ ci + (self.Bv @ di if di is not None else 0.0))
                 else:
                     if i - last > quiet:
                         break
@@ -247,8 +264,9 @@ def march_hit_stepwise(m: Marcher, Fu: np.ndarray, start: int, stop: int, ipk: i
         if ci.any():
             last = i
             first = i if first < 0 else first
-            out.append((i, ci))
-            y = E * y + Gam * (bF * Fu[i] + Bp @ ci)
+            di = np.where(ci != 0.0, m.sv * np.real(m.Cv @ y), 0.0) if m.gate_v else None
+            out.append((i, ci, di))
+            y = E * y + Gam * (bF * Fu[i] + Bp @ ci + (m.Bv @ di if di is not None else 0.0))
         else:
             if i - last > quiet:
                 break

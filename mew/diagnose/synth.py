@@ -306,22 +306,27 @@ def slack_extra_response(system: System, force: np.ndarray, fs: float, exc_deg: 
     from mew.diagnose.slack import HitForces, clipped_forces
 
     n = force.size
-    ang, c, dt = clipped_forces(system, HitForces(force[None, :], fs), exc_deg, "radial", _point_frf)
+    ang, c_r, c_v, dt = clipped_forces(system, HitForces(force[None, :], fs), exc_deg, "radial", _point_frf)
     if ang.size == 0:
         return np.zeros((len(angles), n)), 0.0
+    impulse = float(np.sum(c_r) * dt)
+    dirs = ["radial"] * ang.size
+    c = c_r
+    if np.any(c_v):  # the tangential share the slack points lose (mew.diagnose.slack.tangential_shares)
+        c, dirs, ang = np.concatenate([c_r, c_v], axis=1), dirs + ["tangential"] * ang.size, np.r_[ang, ang]
     f = np.fft.rfftfreq(n_fft, 1.0 / fs)
-    on = np.flatnonzero(np.any(c[0] < 0, axis=0))
+    on = np.flatnonzero(np.any(c[0] != 0, axis=0))
     sl = slice(on[0], on[-1] + 1)
     tf = np.arange(sl.start, sl.stop) * dt
     C = (c[0][:, sl] @ np.exp(-2j * np.pi * np.outer(tf, f))) * (dt * fs)  # (points, lines): DFT at fs
-    pts = [Channel(f"p{j}", float(a), "radial", "displacement", "ring") for j, a in enumerate(ang)]
+    pts = [Channel(f"p{j}", float(a), d, "displacement", "ring") for j, (a, d) in enumerate(zip(ang, dirs))]
     ff = np.array(f)
     ff[0] = 1e-3 * ff[1]
     Y = np.empty((len(angles), f.size), dtype=complex)
     for i, a in enumerate(angles):
         Y[i] = np.sum(_point_frf(system, ff, float(a), "radial", pts) * C, axis=0) * (2j * np.pi * ff) ** 2
     y = np.fft.irfft(Y * antialias(f, fs)[None, :], n=n_fft, axis=1)[:, :n]
-    return y, float(np.sum(c) * dt)
+    return y, impulse
 
 
 def slack_system(system: System, hit: HalfSine, fs: float, n_fft: int,

@@ -15,11 +15,23 @@ b f) and each complex mode's response to a half-sine pulse is integrated in clos
     during 0 <= t <= tau:  y = b A [a e^(lam t) - lam sin(a t) - a cos(a t)] / (lam^2 + a^2),  a = pi / tau
     after:                 y = e^(lam (t - tau)) b A a (e^(lam tau) + 1) / (lam^2 + a^2).
 
-Tension-only hinges (``tension_only=True``) are nonlinear: the same modal system plus the correction
-force of every clasp point whose tension T = T0 + kappa_r w_rel has gone negative (min(T, 0) along its
-w_rel row; the tangential spring is lost with it), integrated by scipy's DOP853 (explicit Runge-Kutta
-8(5,3), rtol 1e-8). The linear viscous and loss damping stay on in slack hinges (stated
-simplification).
+Tension-only hinges (:func:`tension_only_response`) are nonlinear: the same modal system plus the
+correction force of every clasp point whose tension T = T0 + kappa_r w_rel has gone negative, integrated
+by scipy's DOP853 (explicit Runge-Kutta 8(5,3), rtol 1e-8). What a slack point loses: a hinge is a
+pin-jointed link from hub to ring, a two-force member that carries only its own axial force T. With the
+ring end moved by (w outward, v tangential) relative to the hub, its length is
+L' = sqrt((L + w)^2 + v^2) = L + w + v^2 / 2L + ..., so T = T0 + kappa_r w (kappa_r its axial
+stiffness) and the force on the ring is -T along the link: radial -(T0 + kappa_r w), tangential
+-T v / L. Taut, it adds the radial stiffness kappa_r and a tangential stiffness that exists only
+through its force (T0 / L for the bare link; the model's identified share of k_v, whatever its sign,
+is what the hinge's force carries tangentially); slack (T <= 0: the link folds at its pin) it carries
+nothing in either direction. So a slack point's correction is min(T, 0) along its w_rel row AND
++s_p v_rel along its v_rel row (s_p its taut tangential share, ``FeSystem.hinge_kv``: the smeared k_v
+over its clasp, R k_v delta w_p, when k_v < 0 stays smeared). The tangential share is held at its
+taut value while taut (not scaled with T: the all-taut wheel stays the identified linear one) and
+gated off while slack: with the smeared k_v < 0 kept under slack hinges the wheel had no static
+equilibrium with one hinge slack (the issue's 150 N case ran away; docs/DECISIONS.md 55). The linear
+viscous and loss damping stay on in slack hinges (stated simplification).
 """
 
 from __future__ import annotations
@@ -208,10 +220,12 @@ def _half_sine_response_plain(mm: ModalModel, t: np.ndarray, amplitude: float, t
 
 def tension_only_response(mm: ModalModel, t: np.ndarray, amplitude: float, tau: float, t0: float,
                           force_row: np.ndarray, out_rows: np.ndarray, pretension: float, kappa_r: float,
-                          kappa_v: float = 0.0, rtol: float = 1e-8, t_switch: float = 0.15
+                          rtol: float = 1e-8, t_switch: float = 0.15, gate_tangential: bool = True
                           ) -> tuple[np.ndarray, np.ndarray]:
     """Response (accelerations (n_out, len(t)) [m/s^2], min tension per hinge [N]) of the wheel with
-    tension-only hinges (module docstring): T0 = pretension [N], kappa_r, kappa_v [N/m] per hinge.
+    tension-only hinges (module docstring): T0 = pretension [N], kappa_r [N/m] per hinge; a slack clasp
+    point loses its radial spring and its tangential share ``fe.hinge_kv`` (``gate_tangential=False``:
+    the tangential share kept under slack points, the truth before; for comparisons only).
 
     Integrated up to ``t_switch`` [s] (doubled until no hinge goes slack afterwards), then continued
     as the exact free response of the linear (all taut) modal model."""
@@ -225,6 +239,8 @@ def tension_only_response(mm: ModalModel, t: np.ndarray, amplitude: float, tau: 
     Vr = np.vstack([vr for _, vr, _ in fe.hinge_points]) @ mm.Phi
     wts = np.concatenate([w for _, _, w in fe.hinge_points])
     owner = np.concatenate([np.full(w.size, j) for j, (_, _, w) in enumerate(fe.hinge_points)])
+    sv = np.concatenate(fe.hinge_kv) if (gate_tangential and fe.hinge_kv) else np.zeros(wts.size)
+    gate_v = bool(np.any(sv))
     pf = mm.Phi.T @ force_row
     Om2 = mm.omega**2
     a = np.pi / tau
@@ -238,10 +254,9 @@ def tension_only_response(mm: ModalModel, t: np.ndarray, amplitude: float, tau: 
         slack = T < 0
         if not slack.any():
             return np.zeros(m)
-        g = wts[slack] * T[slack]
-        out = Wr[slack].T @ g
-        if kappa_v:
-            out += Vr[slack].T @ (wts[slack] * kappa_v * (Vr[slack] @ eta))
+        out = Wr[slack].T @ (wts[slack] * T[slack])
+        if gate_v:  # the tangential share the slack points no longer carry (module docstring)
+            out += Vr[slack].T @ (sv[slack] * (Vr[slack] @ eta))
         return out
 
     def rhs(tt: float, x: np.ndarray) -> np.ndarray:
@@ -252,7 +267,7 @@ def tension_only_response(mm: ModalModel, t: np.ndarray, amplitude: float, tau: 
     # integrate the nonlinear phase, then continue in closed form (free linear response) once every
     # hinge stays taut for the rest of the record; the switch time doubles until that holds
     t = np.asarray(t, dtype=float)
-    # a runaway (too many hinges slack at once leave a negative smeared k_v unopposed) stops the run:
+    # a runaway (too many hinges slack at once: the wheel without them has a negative stiffness) stops the run:
     # 1000 times the static deflection of the peak force is not a hammer response
     limit = 1e3 * abs(amplitude) * float(np.linalg.norm(pf / Om2))
 

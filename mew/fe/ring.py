@@ -118,7 +118,10 @@ class FeSystem:
     """The assembled FE wheel in reduced coordinates z (q = T z): M z'' + (C + G) z' + (K + i Kh) z = f.
 
     Matrices [kg, N s/m, N/m]; ``K_bend`` and ``K_found`` the parts of K (reduced) that the loss
-    factors scale; ``hinge_points``: per hinge, (w_rel rows, v_rel rows, quadrature weights) in z.
+    factors scale; ``hinge_points``: per hinge, (w_rel rows, v_rel rows, quadrature weights) in z;
+    ``hinge_kv``: per hinge, the tangential stiffness [N/m] each of its clasp points carries while taut
+    (its share of k_v: the discrete kappa_v w_p, or, with a smeared negative k_v, the smeared integral
+    over the clasp, R k_v delta w_p; module docstring), which a slack point loses.
     """
 
     model: FeModel
@@ -132,6 +135,7 @@ class FeSystem:
     K_found: np.ndarray
     hinge_angles: np.ndarray
     hinge_points: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=list)
+    hinge_kv: list[np.ndarray] = field(default_factory=list)
     cache: dict = field(default_factory=dict)
 
     @property
@@ -248,17 +252,22 @@ def assemble_fe(model: FeModel) -> FeSystem:
     C = np.zeros((n_tot, n_tot))
     hinge_ang = np.deg2rad(p.hinge_offset_deg) + 2 * np.pi * np.arange(p.hinges) / p.hinges
     hinge_points = []
+    hinge_kv: list[np.ndarray] = []
     if model.foundation == "smeared":
         K_found += R * (_gram(Wrel, wq * p.k_r * kf) + _gram(Vrel, wq * p.k_v * kf))
         C += R * (_gram(Wrel, wq * c_r * kf) + _gram(Vrel, wq * c_v * kf))
     else:
         pitch = 2 * np.pi * R / p.hinges
         kap_r, kap_v, gam_r, gam_v = p.k_r * pitch, p.k_v * pitch, c_r * pitch, c_v * pitch
+        width = np.deg2rad(p.hinge_width_deg)
+        # the tangential stiffness a clasp point carries while its hinge is taut, per unit weight: the
+        # discrete spring kappa_v, or a smeared negative k_v's integral over the clasp (R k_v delta; a
+        # point hinge owns its pitch), which stays in K_found smeared (module docstring)
+        kv_share = kap_v if kap_v >= 0 else R * p.k_v * (width if width > 0 else 2 * np.pi / p.hinges)
         if kap_v < 0:  # stays smeared (module docstring)
             K_found += R * _gram(Vrel, wq * p.k_v * kf)
             C += R * _gram(Vrel, wq * c_v * kf)
             kap_v = gam_v = 0.0
-        width = np.deg2rad(p.hinge_width_deg)
         for tj in hinge_ang:
             if width > 0:
                 x, w = gauss(model.clasp_points)
@@ -274,6 +283,7 @@ def assemble_fe(model: FeModel) -> FeSystem:
             K_found += kap_r * _gram(wr, wts * fac) + kap_v * _gram(vr, wts * fac)
             C += gam_r * _gram(wr, wts * fac) + gam_v * _gram(vr, wts * fac)
             hinge_points.append((wr, vr, wts * fac))
+            hinge_kv.append(kv_share * wts * fac)
 
     # point masses (absolute motion), hub, rotation
     G = np.zeros((n_tot, n_tot))
@@ -301,4 +311,4 @@ def assemble_fe(model: FeModel) -> FeSystem:
     red = lambda X: T.T @ X @ T  # noqa: E731
     hp = [(wr @ T, vr @ T, w) for wr, vr, w in hinge_points]
     return FeSystem(model, T, red(M), red(C), red(G), red(K), red(Kh), red(K_bend), red(K_found),
-                    hinge_ang, hp)
+                    hinge_ang, hp, hinge_kv)
