@@ -24,7 +24,7 @@ import numpy as np
 from mew.diagnose.evaluate import ModelSpec, predict_frf
 from mew.diagnose.fit import _one_blas_thread, _select, lag_correlation_factor, residuals
 from mew.diagnose.noise import chi2_band
-from mew.diagnose.nuisance import whitened_residual
+from mew.diagnose.nuisance import GainTie, whitened_residual
 
 
 def adequacy(spec: ModelSpec, obs, part: str = "heldout", level: float = 0.99, scale: float = 1.0) -> dict:
@@ -39,12 +39,13 @@ def adequacy(spec: ModelSpec, obs, part: str = "heldout", level: float = 0.99, s
     gain: dict[str, float] = {}
     per_run: dict[str, float] = {}
     sources = set()
+    tie = GainTie(obs.frf)  # a hammer's runs share its calibration (mew.diagnose.nuisance)
     with _one_blas_thread():
         for o in obs.frf:
             m = _select(o, part)
             if np.sum(m) < 2:
                 continue
-            r, k, g, prior = whitened_residual(o, predict_frf(spec, o, o.freq[m]), m)
+            r, k, g, prior = whitened_residual(o, predict_frf(spec, o, o.freq[m]), m, tie=tie)
             sources.add("channel noise" if o.sigma_channel is not None else o.noise.source)
             gain[o.run_id] = float(np.sqrt(np.mean(np.abs(g) ** 2)))
             c_run = float(np.sum(np.abs(r) ** 2) + np.sum(prior ** 2))

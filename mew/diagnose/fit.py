@@ -21,7 +21,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from mew.diagnose.evaluate import ModelSpec, get_value, pair_rows, predict_frf, with_values
-from mew.diagnose.nuisance import n_prior_rows, whitened_residual
+from mew.diagnose.nuisance import GainTie, n_prior_rows, whitened_residual
 from mew.errors import MewInputError, MewPhysicsError
 
 SIGNED = ("k_v", "c_v", "hinge_offset_deg")
@@ -95,6 +95,7 @@ def residuals(spec: ModelSpec, obs, part: str = "all", runs=None, blocks: list |
     correlation factor from the same evaluation instead of predicting the FRFs again)."""
     out, num, den = [], 0.0, 0.0
     num_m, den_m = 0.0, 0.0
+    tie = GainTie(obs.frf)  # a hammer's runs share its calibration (mew.diagnose.nuisance)
     for o in obs.frf:
         if runs is not None and o.run_id not in runs:
             continue
@@ -103,7 +104,7 @@ def residuals(spec: ModelSpec, obs, part: str = "all", runs=None, blocks: list |
             continue
         Hm = predict_frf(spec, o, o.freq[m])
         d = o.H[:, m] - Hm
-        r, _p, _g, prior = whitened_residual(o, Hm, m)  # nuisance terms profiled out (mew.diagnose.nuisance)
+        r, _p, _g, prior = whitened_residual(o, Hm, m, tie=tie)  # nuisance terms profiled out (mew.diagnose.nuisance)
         out += [r.real.ravel(), r.imag.ravel(), prior]
         if blocks is not None and np.sum(m) >= 2:
             blocks.append((r, o.freq[m], float(np.median(np.diff(o.freq))) if len(o.freq) > 1 else 1.0))
@@ -361,13 +362,14 @@ def correlation_factor(spec: ModelSpec, obs, part: str, max_lag: int = MAX_LAG) 
     test counts n / c held-out points and divides the chi^2 drop by c. Modal-table rows count as
     independent (c = 1 for tables alone); clipped to [1, 10]."""
     blocks = []
+    tie = GainTie(obs.frf)
     with _one_blas_thread():
         for o in obs.frf:
             m = _select(o, part)
             if np.sum(m) < 2:
                 continue
             f = o.freq[m]
-            r, _p, _g, _prior = whitened_residual(o, predict_frf(spec, o, f), m)
+            r, _p, _g, _prior = whitened_residual(o, predict_frf(spec, o, f), m, tie=tie)
             df = float(np.median(np.diff(o.freq))) if len(o.freq) > 1 else 1.0
             blocks.append((r, f, df))
     return lag_correlation_factor(blocks, max_lag)

@@ -47,6 +47,29 @@ p = all parameters (n - p = residuals - free parameters): the expected chi2 is o
 most 0.75 per channel, under 1e-3 of n - p for a run of 8 channels x 400 lines, against a 99 % band
 half-width of ~2.6 sqrt(2 / (n - p)) ~ 0.05. The upper residuals are free: one dof each.
 
+The common gain tied across the runs of one hammer (:class:`GainTie`): a hammer's calibration (1-3 %,
+real, flat) is the same in every run hit with it, so the common gain of a later run may differ from the
+first run's only by its own force-window noise, and so may each sensor's real gain (the same sensors
+in every run: left per run, the 8 channel gains move together and take up a common level change
+just as well). Runs share a hammer when they are recorded hits
+(``o.hits``) at the same excitation point, direction and frame, under the same condition apart from
+the excitation level and the same sensors (the same test hit softly and hard; the recording format
+names no transducer, so a roving hammer's positions are not tied: docs/DECISIONS.md). The later run's
+gain coefficients x (common and channel gains) then have the prior N(x_1, Sigma_1 + s^2 I) in place
+of ``GAIN_PRIOR`` and ``CHANNEL_GAIN_PRIOR``: x_1, Sigma_1 the first run's posterior (its MAP and the
+inverse information of its own fit, upper residuals profiled), s = ``TIE_PRIOR`` the deviation; the
+tied run is solved densely (the prior couples the channel gains with the common one). Solved run
+by run this is the joint least squares of both runs (gain g_1 and g_2 = g_1 + delta, delta ~ N(0, s^2)):
+the first run's objective is quadratic in g_1 with minimum at g_1 and Hessian Sigma_1^-1, so the joint
+minimum is the first run's minimum plus the second's with that prior (exact for the linear nuisance
+model; the first run's own residual is the untied one). The prior rows are W (x - x_1), W^T W =
+(Sigma_1 + s^2 I)^-1: as many rows as before, so the residual counts do not change. Size of s, from the
+force-window noise (docs/DECISIONS.md 54): the FE hammer's force noise (0.2 % of the peak, coloured)
+over the ~8 samples of the force window against the pulse's area (~1.4 peak samples) is ~0.6 % of the
+force spectrum per hit, ~0.4 % per 2-hit run; two runs' factors are independent, so their difference
+has ~0.57 %; s = 0.5 % per coefficient (the factor decorrelates over ~170 Hz, so each of the cubic's
+coefficients carries about that much).
+
 Whitening: by the CHANNEL noise (``FrfObs.sigma_channel``, the hit-to-hit scatter not common to the
 channels of a hit; the common part is the gain error profiled here), else by the whole scatter or
 the roughness estimate (FRF files), times the square root of the pooled-variance inflation.
@@ -65,6 +88,65 @@ GAIN_PRIOR = (0.05, 0.01, 0.01, 0.01)
 #: FE generator (sensors are calibrated to ~1 %; a looser prior lets a gain take up more physics)
 CHANNEL_GAIN_PRIOR = 0.02
 _ORDER = {"displacement": 0, "velocity": 1, "acceleration": 2}
+#: prior std of each common-gain coefficient of a later run of a hammer about the first run's (module doc)
+TIE_PRIOR = 0.005
+#: whether the diagnosis ties the common gains of a hammer's runs (GainTie); False: every run alone
+GAIN_TIE = True
+
+
+class GainTie:
+    """The common gains of the runs of one hammer tied across them (module doc), for one pass over
+    the runs: create one per pass (per model evaluation) over ``frf_obs`` (the FrfObs list, in the
+    order the pass solves them) and give it to every :func:`whitened_residual` call of the pass. The
+    first run of a group solved is its reference; a later run of the group on the same lines gets its
+    prior from the reference's posterior; a run whose reference was not solved (on those lines) in
+    this pass is solved alone. ``GAIN_TIE`` False: no groups."""
+
+    def __init__(self, frf_obs) -> None:
+        self.group: dict[str, tuple] = {}
+        keys: dict[tuple, list[str]] = {}
+        for o in frf_obs if GAIN_TIE else ():
+            k = hammer_key(o)
+            if k is not None:
+                keys.setdefault(k, []).append(o.run_id)
+        for k, ids in keys.items():
+            if len(ids) > 1:
+                for rid in ids:
+                    self.group[rid] = k
+        self._ref: dict[tuple, tuple] = {}  # (group, lines) -> (reference run, g mean, g covariance)
+
+    def prior(self, o, f: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """(mean, covariance) of the common-gain coefficients' prior of run ``o`` on lines ``f``, or
+        None (no tie: a reference, an untied run, or a reference not solved on these lines)."""
+        k = self.group.get(o.run_id)
+        ref = self._ref.get((k, f.tobytes())) if k is not None else None
+        if ref is None or ref[0] == o.run_id:
+            return None
+        return ref[1], ref[2] + TIE_PRIOR**2 * np.eye(ref[2].shape[0])
+
+    def wants(self, o, f: np.ndarray) -> bool:
+        """Whether run ``o`` on lines ``f`` would be its group's reference (none recorded yet)."""
+        k = self.group.get(o.run_id)
+        return k is not None and (k, f.tobytes()) not in self._ref
+
+    def record(self, o, f: np.ndarray, x: np.ndarray, cov: np.ndarray) -> None:
+        """Keep run ``o``'s gain posterior (MAP ``x`` and covariance of the common and channel gains)
+        as its group's reference on lines ``f`` (if first)."""
+        k = self.group.get(o.run_id)
+        if k is not None:
+            self._ref.setdefault((k, f.tobytes()), (o.run_id, np.array(x), np.array(cov)))
+
+
+def hammer_key(o) -> tuple | None:
+    """What makes runs share a hammer (module doc): recorded hits at the same excitation point,
+    direction and frame under the same condition apart from the excitation level; None for runs
+    without recorded hits (FRF files, tables)."""
+    if getattr(o, "hits", None) is None:
+        return None
+    cond = tuple(sorted((str(k), repr(v)) for k, v in (o.condition or {}).items()
+                        if k not in ("excitation_level", "level")))
+    return (round(float(o.exc_angle_deg), 6), o.exc_direction, o.exc_frame, cond,
+            tuple(c.name for c in o.channels))
 
 
 def noise_sigma(o) -> np.ndarray:
@@ -154,33 +236,66 @@ def _prior_weights(n_channels: int, channel_prior: float = CHANNEL_GAIN_PRIOR) -
     return np.concatenate([common, np.full(n_channels, 1.0 / channel_prior)])
 
 
-def _solve(o, Hm: np.ndarray, m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int] | None:
+def _solve(o, Hm: np.ndarray, m: np.ndarray, tie: GainTie | None = None
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, np.ndarray] | None:
     """MAP fit of the nuisance terms at the lines ``m``: (d whitened raw residual (channels, lines),
     r the profiled residual (channels, lines), beta in the column order of :func:`_columns`, prior
-    weights, rank), or None when the run is too small to profile. Solved by :func:`_solve_blocks`
-    (the per-channel columns eliminated channel by channel); the dense route :func:`_solve_dense` when
-    a channel's own columns are (numerically) dependent."""
+    weights, rank, the prior rows' residuals), or None when the run is too small to profile. Solved by
+    :func:`_solve_blocks` (the per-channel columns eliminated channel by channel); the dense route
+    :func:`_solve_dense` when a channel's own columns are (numerically) dependent. With ``tie`` the
+    common gain's prior rows are the tie's (module doc) when it has one for this run, and the run's
+    posterior is given to it."""
     sig = noise_sigma(o)[:, m] * np.sqrt(o.noise.inflation)
     d = (o.H[:, m] - Hm) / sig
     if not profiles(d.shape[0], d.shape[1]):
         return None
+    f = o.freq[m]
     prior = _prior_weights(d.shape[0], channel_gain_prior(o))
-    sol = _solve_blocks(o, o.freq[m], Hm, sig, d, prior)
+    tp = tie.prior(o, f) if tie is not None else None
+    if tp is not None:  # tied: the prior rows of the gains (common and channel) are W (x - mu), dense
+        mu, cov = tp
+        W = np.linalg.cholesky(np.linalg.inv(cov)).T  # W^T W = cov^-1
+        r, beta, rank = _solve_dense(o, f, Hm, sig, d, prior, W, W @ mu)
+        return d, r, beta, prior, rank, W @ (beta[:prior.size] - mu)
+    sol = _solve_blocks(o, f, Hm, sig, d, prior)
     if sol is None:
-        sol = _solve_dense(o, o.freq[m], Hm, sig, d, prior)
+        sol = _solve_dense(o, f, Hm, sig, d, prior)
     r, beta, rank = sol
-    return d, r, beta, prior, rank
+    if tie is not None and tie.wants(o, f):
+        tie.record(o, f, beta[:prior.size], _gain_covariance(o, f, Hm, sig, prior))
+    return d, r, beta, prior, rank, beta[:prior.size] * prior
 
 
-def _solve_dense(o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray, d: np.ndarray, prior: np.ndarray
+def _gain_covariance(o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray, prior: np.ndarray) -> np.ndarray:
+    """Posterior covariance of the prior'd coefficients (common gain, channel gains) of one run's
+    nuisance fit, the upper residuals profiled: the inverse information of :func:`_columns` and the
+    prior rows, that block."""
+    A = _columns(o, f, Hm, sig)
+    d = np.sqrt(np.einsum("ij,ij->j", A, A))
+    d[~(d > 0.0)] = 1.0
+    As = A / d
+    info = As.T @ As
+    k = prior.size
+    info[np.arange(k), np.arange(k)] += (prior / d[:k]) ** 2
+    return (np.linalg.pinv(info) / np.outer(d, d))[:k, :k]
+
+
+def _solve_dense(o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray, d: np.ndarray, prior: np.ndarray,
+                 W: np.ndarray | None = None, w0: np.ndarray | None = None
                  ) -> tuple[np.ndarray, np.ndarray, int]:
     """The nuisance MAP fit as one dense least squares of :func:`_columns` and the prior rows (the
-    reference route of :func:`_solve_blocks`): (r profiled residual, beta, rank)."""
+    reference route of :func:`_solve_blocks`): (r profiled residual, beta, rank). ``W``, ``w0``:
+    the prior rows W x - w0 of the prior'd coefficients x (common gain, channel gains; default
+    diag(prior), 0)."""
     A = _columns(o, f, Hm, sig)
     P = np.zeros((prior.size, A.shape[1]))
     P[np.arange(prior.size), np.arange(prior.size)] = prior
+    rhs_p = np.zeros(prior.size)
+    if W is not None:
+        P[:, :prior.size] = W
+        rhs_p = w0
     dr = np.concatenate([d.real.ravel(), d.imag.ravel()])
-    beta, rank = _lstsq(np.vstack([A, P]), np.concatenate([dr, np.zeros(prior.size)]))
+    beta, rank = _lstsq(np.vstack([A, P]), np.concatenate([dr, rhs_p]))
     rr = dr - A @ beta
     return (rr[: d.size] + 1j * rr[d.size:]).reshape(d.shape), beta, int(rank)
 
@@ -233,25 +348,26 @@ def _solve_blocks(o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray, d: np.ndarr
     return r, beta, int(rank_g) + 2 * n_ch
 
 
-def whitened_residual(o, Hm: np.ndarray, mask: np.ndarray | None = None, *, profile: bool = True
-                      ) -> tuple[np.ndarray, int, np.ndarray, np.ndarray]:
+def whitened_residual(o, Hm: np.ndarray, mask: np.ndarray | None = None, *, profile: bool = True,
+                      tie: GainTie | None = None) -> tuple[np.ndarray, int, np.ndarray, np.ndarray]:
     """Whitened residual of FrfObs ``o`` against model FRFs ``Hm`` at the lines ``mask`` (all when
     None), with the nuisance terms profiled out (``profile``): a MAP estimate, the gain coefficients
     under the Gaussian prior ``GAIN_PRIOR`` (so that a gain cannot grow to take up a misfit of the
     physics), the channel gains under ``CHANNEL_GAIN_PRIOR``, the upper residuals free. Returns
     (r complex (channels, lines), p = nuisance parameters, g = the fitted common gain error at the
     lines, prior = the prior's residuals coefficient / prior std: part of the objective,
-    ``n_prior_rows`` of them)."""
+    ``n_prior_rows`` of them). ``tie``: the pass's :class:`GainTie` (the common gain of a hammer's
+    later run tied to its first run's; its prior residuals are then W (g - g_1), module doc)."""
     m = np.ones(len(o.freq), dtype=bool) if mask is None else mask
     f = o.freq[m]
-    sol = _solve(o, Hm, m) if profile else None
+    sol = _solve(o, Hm, m, tie) if profile else None
     if sol is None:
         sig = noise_sigma(o)[:, m] * np.sqrt(o.noise.inflation)
         return (o.H[:, m] - Hm) / sig, 0, np.zeros(len(f), dtype=complex), np.zeros(0)
-    d, r, beta, prior, rank = sol
+    d, r, beta, prior, rank, pres = sol
     x = _unit(f)
     g = sum((beta[2 * j] + 1j * beta[2 * j + 1]) * x ** j for j in range(GAIN_DEGREE + 1))
-    return r, rank, np.asarray(g, dtype=complex), beta[: prior.size] * prior
+    return r, rank, np.asarray(g, dtype=complex), pres
 
 
 def channel_gains(o, Hm: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
@@ -265,5 +381,6 @@ def channel_gains(o, Hm: np.ndarray, mask: np.ndarray | None = None) -> np.ndarr
     return np.asarray(sol[2][k: k + len(o.channels)], dtype=float)
 
 
-__all__ = ["CHANNEL_GAIN_PRIOR", "GAIN_DEGREE", "GAIN_PRIOR", "channel_gains", "noise_sigma", "n_prior_rows",
+__all__ = ["CHANNEL_GAIN_PRIOR", "GAIN_DEGREE", "GAIN_PRIOR", "GAIN_TIE", "GainTie", "TIE_PRIOR", "channel_gains",
+           "hammer_key", "noise_sigma", "n_prior_rows",
            "profiles", "whitened_residual"]
