@@ -81,3 +81,28 @@ def test_only_runs_of_one_hammer_point_are_tied():
     assert _chi2(runs, Hm, tied=True) == _chi2(runs, Hm, tied=False)
     runs, _ = _runs()
     assert set(N.GainTie(runs).group) == {"soft", "hard"}
+
+
+def test_tie_carries_the_reference_cubic_to_other_lines():
+    """Runs select their own lines (the engine picks lines near each run's peaks): the reference's
+    cubic in its variable must be the same function of frequency in the later run's variable (an exact
+    re-expansion: 1e-12 of the gain), and a 3 % level change is still not absorbed there."""
+    runs, Hm = _runs(level_change=0.03, seed=1)
+    soft, hard = runs
+    sub = (hard.freq > 30.0) & (hard.freq < 180.0)
+    hard.freq, hard.H, hard.sigma = hard.freq[sub], hard.H[:, sub], hard.sigma[:, sub]
+    tie = N.GainTie(runs)
+    N.whitened_residual(soft, Hm, tie=tie)
+    _, _, x, _ = tie._ref[tie.group["soft"]]
+    mu, _cov = tie.prior(hard, hard.freq)
+    xs, xh = N._unit(soft.freq), N._unit(hard.freq)
+    c_s = x[0:8:2] + 1j * x[1:8:2]
+    c_h = mu[0:8:2] + 1j * mu[1:8:2]
+    g_ref = np.polynomial.polynomial.polyval(np.interp(hard.freq, soft.freq, xs), c_s)
+    assert np.max(np.abs(np.polynomial.polynomial.polyval(xh, c_h) - g_ref)) < 1e-12 * np.max(np.abs(g_ref))
+    free = sum(float(np.sum(np.abs(r) ** 2) + np.sum(p**2)) for r, _, _, p in
+               (N.whitened_residual(o, Hm[:, sub] if o is hard else Hm) for o in runs))
+    tie = N.GainTie(runs)
+    tied = sum(float(np.sum(np.abs(r) ** 2) + np.sum(p**2)) for r, _, _, p in
+               (N.whitened_residual(o, Hm[:, sub] if o is hard else Hm, tie=tie) for o in runs))
+    assert tied - free > 20.0

@@ -77,6 +77,8 @@ the roughness estimate (FRF files), times the square root of the pooled-variance
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 #: degree of the complex polynomial (in frequency) of the common gain error of a run
@@ -98,9 +100,9 @@ class GainTie:
     """The common gains of the runs of one hammer tied across them (module doc), for one pass over
     the runs: create one per pass (per model evaluation) over ``frf_obs`` (the FrfObs list, in the
     order the pass solves them) and give it to every :func:`whitened_residual` call of the pass. The
-    first run of a group solved is its reference; a later run of the group on the same lines gets its
-    prior from the reference's posterior; a run whose reference was not solved (on those lines) in
-    this pass is solved alone. ``GAIN_TIE`` False: no groups."""
+    first run of a group solved is its reference; a later run of the group gets its prior from the
+    reference's posterior (the common gain's cubic carried over to its own lines); a run whose
+    reference was not solved in this pass is solved alone. ``GAIN_TIE`` False: no groups."""
 
     def __init__(self, frf_obs) -> None:
         self.group: dict[str, tuple] = {}
@@ -113,28 +115,46 @@ class GainTie:
             if len(ids) > 1:
                 for rid in ids:
                     self.group[rid] = k
-        self._ref: dict[tuple, tuple] = {}  # (group, lines) -> (reference run, g mean, g covariance)
+        self._ref: dict[tuple, tuple] = {}  # group -> (reference run, its lines' (centre, half), x, covariance)
 
     def prior(self, o, f: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-        """(mean, covariance) of the common-gain coefficients' prior of run ``o`` on lines ``f``, or
-        None (no tie: a reference, an untied run, or a reference not solved on these lines)."""
+        """(mean, covariance) of the prior of run ``o``'s gain coefficients (common gain on its lines
+        ``f``, then the channel gains), or None (no tie: a reference, an untied run, or a group whose
+        reference was not solved in this pass). The reference's cubic, in its own variable x_1 =
+        (f - c_1) / h_1, is the same function in this run's x = (f - c) / h (x_1 = a x + b, a = h / h_1,
+        b = (c - c_1) / h_1): its coefficients map by beta_k = sum_(j >= k) C(j, k) b^(j-k) a^k beta_1,j."""
         k = self.group.get(o.run_id)
-        ref = self._ref.get((k, f.tobytes())) if k is not None else None
+        ref = self._ref.get(k) if k is not None else None
         if ref is None or ref[0] == o.run_id:
             return None
-        return ref[1], ref[2] + TIE_PRIOR**2 * np.eye(ref[2].shape[0])
+        rid, (c1, h1), x, cov = ref
+        c, h = _centre_half(f)
+        a, b = h / h1, (c - c1) / h1
+        D = GAIN_DEGREE + 1
+        T = np.zeros((D, D))
+        for kk in range(D):
+            for j in range(kk, D):
+                T[kk, j] = math.comb(j, kk) * b ** (j - kk) * a ** kk
+        M = np.eye(x.size)
+        M[: 2 * D, : 2 * D] = np.kron(T, np.eye(2))
+        return M @ x, M @ cov @ M.T + TIE_PRIOR**2 * np.eye(x.size)
 
-    def wants(self, o, f: np.ndarray) -> bool:
-        """Whether run ``o`` on lines ``f`` would be its group's reference (none recorded yet)."""
+    def wants(self, o) -> bool:
+        """Whether run ``o`` would be its group's reference (none recorded yet in this pass)."""
         k = self.group.get(o.run_id)
-        return k is not None and (k, f.tobytes()) not in self._ref
+        return k is not None and k not in self._ref
 
     def record(self, o, f: np.ndarray, x: np.ndarray, cov: np.ndarray) -> None:
-        """Keep run ``o``'s gain posterior (MAP ``x`` and covariance of the common and channel gains)
-        as its group's reference on lines ``f`` (if first)."""
+        """Keep run ``o``'s gain posterior (MAP ``x`` and covariance of the common gain on lines ``f``
+        and the channel gains) as its group's reference (if first)."""
         k = self.group.get(o.run_id)
         if k is not None:
-            self._ref.setdefault((k, f.tobytes()), (o.run_id, np.array(x), np.array(cov)))
+            self._ref.setdefault(k, (o.run_id, _centre_half(f), np.array(x), np.array(cov)))
+
+
+def _centre_half(f: np.ndarray) -> tuple[float, float]:
+    """(centre, half-width) [Hz] of the lines: the affine map of :func:`_unit`."""
+    return 0.5 * (float(f.max()) + float(f.min())), max(0.5 * float(np.ptp(f)), 1e-12)
 
 
 def hammer_key(o) -> tuple | None:
@@ -261,7 +281,7 @@ def _solve(o, Hm: np.ndarray, m: np.ndarray, tie: GainTie | None = None
     if sol is None:
         sol = _solve_dense(o, f, Hm, sig, d, prior)
     r, beta, rank = sol
-    if tie is not None and tie.wants(o, f):
+    if tie is not None and tie.wants(o):
         tie.record(o, f, beta[:prior.size], _gain_covariance(o, f, Hm, sig, prior))
     return d, r, beta, prior, rank, beta[:prior.size] * prior
 
