@@ -77,11 +77,19 @@ def test_text_excitation_levels_are_ordinal():
     assert excitation_level({"excitation_level": "hard"}, measured=812.0) == 812.0
 
 
-def test_runaway_slack_truth_is_refused_with_its_reason(tmp_path):
-    """A hit +20 % over the nominal one the pre-tension is sized on can run away in the harmonic truth
-    (n = 1 left to the smeared k_v < 0 once the hinges near the hammer are slack: benchmarks/slack_fe.py
-    --stability): the generator refuses the recording with the hit, its size and the reason (seed 2 at
-    8 sensors, 1 s, 2 hits: the hard run's first hit), writing nothing to diagnose."""
-    with pytest.raises(MewInputError, match=S.NOT_GENERATED + r": hit \d of run 'hard' .* runs away in the truth"):
-        S.make_recording(tmp_path / "rec", "slack_hinges", "milder", 2, n_sensors=8, duration=1.0, hits=2)
+def test_runaway_slack_truth_is_refused_with_its_reason(tmp_path, monkeypatch):
+    """A hit +20 % over the nominal one the pre-tension is sized on ran away in the harmonic truth while
+    slack hinges kept their share of the smeared k_v < 0 (seed 2 at 8 sensors, 1 s, 2 hits: the hard
+    run's first hit); the generator refuses such a recording with the hit, its size and the reason,
+    writing nothing to diagnose. With the tangential gate (a slack hinge carries nothing) the same
+    recording is generated (deliberate change: this test asserted the refusal on the default physics;
+    the refusal is now asserted with the gate switched off, the physics before)."""
+    from mew.diagnose import slack as L
+
+    with monkeypatch.context() as m:
+        m.setattr(L, "tangential_shares", lambda s: np.zeros(L.clasp_points(s)[0].size))
+        with pytest.raises(MewInputError, match=S.NOT_GENERATED + r": hit \d of run 'hard' .* runs away in the truth"):
+            S.make_recording(tmp_path / "rec", "slack_hinges", "milder", 2, n_sensors=8, duration=1.0, hits=2)
     assert not (tmp_path / "rec" / "recording.json").exists()
+    path, truth = S.make_recording(tmp_path / "rec2", "slack_hinges", "milder", 2, n_sensors=8, duration=1.0, hits=2)
+    assert path.exists()

@@ -429,7 +429,7 @@ def _calibrate_slack(params: WheelParams, angles: tuple[float, ...], harmonics: 
     def lost(T0: float) -> float:
         sysT = replace(taut, params=replace(taut.params, hinge_pretension=T0))
         try:
-            _, c, dt = clipped_forces(sysT, hits, HAMMER_DEG, "radial")
+            _, c, _, dt = clipped_forces(sysT, hits, HAMMER_DEG, "radial")
         except MewPhysicsError:  # runaway: more than everything
             return 1.0
         return float(np.sum(c) * dt) / impulse if c.size else 0.0
