@@ -161,8 +161,10 @@ def stability_table(hinges: int = 18, kv_values: tuple[float | None, ...] = (Non
     """Why a hard hit can run away (the issue's 150 N case): the lowest eigenvalue [rad^2/s^2] of
     M^-1 K of the all-taut ``slack_hinges`` model (the baseline parameters, ``hinges`` clasps of 0.999 of
     the pitch, a hinge at the hammer) with the m hinges nearest the hammer slack (their springs and
-    dashpots removed), for the baseline's k_v (None) and the given ones. Negative: the wheel has no
-    static equilibrium while those hinges stay slack, and the response grows as exp(sqrt(-lambda) t)."""
+    dashpots removed), for the baseline's k_v (None) and the given ones, without and with the
+    tangential gate (``gated``: a slack hinge also loses its share of the smeared k_v,
+    :func:`mew.diagnose.slack.tangential_shares`). Negative: the wheel has no static equilibrium while
+    those hinges stay slack, and the response grows as exp(sqrt(-lambda) t)."""
     from mew.diagnose import slack as L
     from mew.diagnose import synth as S
 
@@ -178,13 +180,20 @@ def stability_table(hinges: int = 18, kv_values: tuple[float | None, ...] = (Non
         ang = np.rad2deg(system.context().hinge_angles())
         order = np.argsort(np.abs((ang + 180.0) % 360.0 - 180.0))
         Lc = np.linalg.cholesky(system.M)
-        for m in range(max_slack + 1):
-            g = np.ones(ang.size)
-            g[order[:m]] = 0.0
-            K = np.real(L.hinge_gain_system(system, g, contrib).K)
-            A = np.linalg.solve(Lc, np.linalg.solve(Lc, 0.5 * (K + K.T)).T)
-            out.append({"k_v": float(p.k_v), "k_r": float(p.k_r), "slack_hinges": m,
-                        "lowest_eig_rad2_s2": round(float(np.linalg.eigvalsh(0.5 * (A + A.T))[0]), 1)})
+        pang, _, owner = L.clasp_points(system)
+        pv, _ = system.context().basis.shapes(np.deg2rad(pang), absolute=False)
+        sv = L.tangential_shares(system)
+        for gated in (False, True):
+            for m in range(max_slack + 1):
+                g = np.ones(ang.size)
+                g[order[:m]] = 0.0
+                K = np.real(L.hinge_gain_system(system, g, contrib).K)
+                if gated:
+                    sel = np.isin(owner, order[:m])
+                    K = K - (pv[sel] * sv[sel][:, None]).T @ pv[sel]
+                A = np.linalg.solve(Lc, np.linalg.solve(Lc, 0.5 * (K + K.T)).T)
+                out.append({"k_v": float(p.k_v), "k_r": float(p.k_r), "slack_hinges": m, "gated": gated,
+                            "lowest_eig_rad2_s2": round(float(np.linalg.eigvalsh(0.5 * (A + A.T))[0]), 1)})
     return out
 
 
@@ -302,10 +311,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "slack_fe.json")
     a = ap.parse_args(argv)
     if a.stability:
-        print("| k_v [N/m^2] | hinges slack nearest the hammer | lowest eigenvalue of M^-1 K [rad^2/s^2] |")
-        print("|---|---|---|")
+        print("| k_v [N/m^2] | slack hinges' k_v share gated | hinges slack nearest the hammer | "
+              "lowest eigenvalue of M^-1 K [rad^2/s^2] |")
+        print("|---|---|---|---|")
         for r in stability_table(a.hinges):
-            print(f"| {r['k_v']:.4g} | {r['slack_hinges']} | {r['lowest_eig_rad2_s2']:.4g} |")
+            print(f"| {r['k_v']:.4g} | {r['gated']} | {r['slack_hinges']} | {r['lowest_eig_rad2_s2']:.4g} |")
         return 0
     if a.physics:
         res = []
