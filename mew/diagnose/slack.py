@@ -14,6 +14,14 @@ average (:func:`clipped_correction`, :func:`predict_slack_frf`). Exact for the t
 step (tests/test_slack_fe.py: 0.8 % against DOP853, and the FE truth's level change within 2-4 %).
 A slack point keeps its dashpot (as the FE truth's; a 6 % share of its force at 150 Hz).
 
+What a slack hinge loses: a hinge is a pin-jointed link from hub to ring carrying only its own axial
+force T = T0 + kappa_r x; its tangential stiffness (T / L for a bare link) exists only through that
+force. So a slack point loses its radial spring (c_p above) and its tangential share s_p
+(:func:`tangential_shares`: w_p kappa_v, or for the identified k_v < 0, which the term keeps smeared,
+the smeared integral over the clasp, w_p R k_v delta): the marching adds d_p = s_p v_p along the
+point's tangential row while it is slack. Binary (the taut share is the identified one, not scaled
+with T), so a hit that slackens nothing is the linear model exactly (docs/DECISIONS.md 65).
+
 What it predicts: the hinges near the hammer go slack during and just after a hard hit, for
 milliseconds; the force they cannot carry acts as a second, lagging force near the hammer, so the hard
 run's FRF changes in amplitude and phase (on the FE truth, 25 % of |H| at 250 N pre-tension and 1500 N
