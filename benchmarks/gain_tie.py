@@ -6,7 +6,8 @@ gains alone, the state before) and True. Modes: ``fast`` (the recalibrated basel
 adequacy only, as benchmarks/adequacy.py --mode fast: what a null's verdict rests on) and ``engine``
 (the full diagnosis: candidates, selection, field search). Cases ``generator/effect`` (effect None: a
 null) of the harmonic generator (``synth``) and the FE truth (``fe``); every recording has a soft and a
-hard run of one hammer (rotation: three speeds, not tied). Per recording and state: verdict,
+hard run of one hammer (rotation: three speeds, not tied); ``--after-only``: the tie only (the table's
+before columns then repeat after). Per recording and state: verdict,
 unexplained, held-out chi2/dof and its 99 % band. Prints the paired table and writes ``--out``.
 
     python benchmarks/gain_tie.py --mode fast --cases fe/None,synth/None --seeds 20
@@ -51,7 +52,7 @@ def _task(task: dict[str, Any]) -> dict[str, Any]:
         effect = None if task["effect"] == "None" else task["effect"]
         path, _truth = mk(tmp / "rec", effect, "milder", task["seed"], duration=task["duration"], hits=task["hits"],
                           n_sensors=task["sensors"])
-        for tied in (False, True):
+        for tied in (True,) if task.get("after_only") else (False, True):
             nuisance.GAIN_TIE = tied
             t0 = time.perf_counter()
             key = "after" if tied else "before"
@@ -78,7 +79,8 @@ def table(rows: list[dict[str, Any]]) -> str:
            "chi2/dof after - before (median, range) | in 99 % band after |", "|---|---|---|---|---|---|---|---|"]
     groups: dict[tuple, list] = {}
     for r in rows:
-        if "after" in r and "before" in r:
+        if "after" in r:
+            r.setdefault("before", r["after"])
             groups.setdefault((f"{r['generator']}/{r['effect']}", r["mode"]), []).append(r)
     import numpy as np
 
@@ -102,11 +104,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sensors", type=int, default=8)
     ap.add_argument("--duration", type=float, default=1.0)
     ap.add_argument("--hits", type=int, default=2)
+    ap.add_argument("--after-only", action="store_true", help="diagnose with the tie only (no before)")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "gain_tie.json")
     a = ap.parse_args(argv)
     tasks = [{"generator": c.split("/")[0], "effect": c.split("/")[1], "seed": s, "mode": a.mode,
-              "sensors": a.sensors, "duration": a.duration, "hits": a.hits}
+              "sensors": a.sensors, "duration": a.duration, "hits": a.hits, "after_only": a.after_only}
              for s in range(a.first_seed, a.first_seed + a.seeds) for c in a.cases.split(",")]
     rows = []
     t0 = time.perf_counter()
