@@ -16,6 +16,7 @@ from __future__ import annotations
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 
 from mew.diagnose import nuisance as N
 from mew.diagnose.data import Channel
@@ -93,7 +94,7 @@ def test_tie_carries_the_reference_cubic_to_other_lines():
     hard.freq, hard.H, hard.sigma = hard.freq[sub], hard.H[:, sub], hard.sigma[:, sub]
     tie = N.GainTie(runs)
     N.whitened_residual(soft, Hm, tie=tie)
-    _, _, x, _ = tie._ref[tie.group["soft"]]
+    x = tie._ref[tie.group["soft"]][2]
     mu, _cov = tie.prior(hard, hard.freq)
     xs, xh = N._unit(soft.freq), N._unit(hard.freq)
     c_s = x[0:8:2] + 1j * x[1:8:2]
@@ -106,3 +107,29 @@ def test_tie_carries_the_reference_cubic_to_other_lines():
     tied = sum(float(np.sum(np.abs(r) ** 2) + np.sum(p**2)) for r, _, _, p in
                (N.whitened_residual(o, Hm[:, sub] if o is hard else Hm, tie=tie) for o in runs))
     assert tied - free > 20.0
+
+
+def test_force_window_error_measures_the_force_noise_in_the_window():
+    """White force noise of std sigma: inside the estimate's force window w the spectrum's error has
+    variance sigma^2 sum w^2 at every line, so a hit's relative error is sigma sqrt(sum w^2) / |F(f)|
+    (through the H1 average of 2 hits: sqrt(sum_k P |F_k|^2) / sum_k |F_k|^2). The pre-trigger
+    estimate (~20 window positions over 0.2 s, each line's power a mean of ~80 overlapping segments)
+    within 30 %; without a pre-trigger: None."""
+    from mew.diagnose.slack import HitForces
+    from mew.io.frf import force_window
+
+    fs, n, tau, t0 = 2048.0, 1024, 1.2e-3, 0.2
+    t = np.arange(n) / fs
+    pulse = np.where((t >= t0) & (t <= t0 + tau), -1500.0 * np.sin(np.pi * (t - t0) / tau), 0.0)
+    rng = np.random.default_rng(3)
+    sigma = 3.0  # N: 0.2 % of the peak
+    force = np.stack([pulse + sigma * rng.standard_normal(n), 0.8 * pulse + sigma * rng.standard_normal(n)])
+    f = np.arange(5.0, 230.0, 1.0)
+    o = SimpleNamespace(hits=HitForces(force, fs))
+    E = np.exp(-2j * np.pi * np.outer(t, f))
+    F = np.stack([(fk * force_window(fk, fs)) @ E for fk in force])
+    P = np.array([sigma**2 * np.sum(force_window(fk, fs) ** 2) for fk in force])
+    expected = np.sqrt(np.mean(np.sum(P[:, None] * np.abs(F) ** 2, axis=0) / np.sum(np.abs(F) ** 2, axis=0) ** 2))
+    assert N.force_window_error(o, f) == pytest.approx(expected, rel=0.3)
+    late = np.roll(force, -int(0.195 * fs), axis=1)  # the hit 10 samples after the record starts
+    assert N.force_window_error(SimpleNamespace(hits=HitForces(late, fs)), f) is None

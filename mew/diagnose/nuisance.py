@@ -63,12 +63,14 @@ by run this is the joint least squares of both runs (gain g_1 and g_2 = g_1 + de
 the first run's objective is quadratic in g_1 with minimum at g_1 and Hessian Sigma_1^-1, so the joint
 minimum is the first run's minimum plus the second's with that prior (exact for the linear nuisance
 model; the first run's own residual is the untied one). The prior rows are W (x - x_1), W^T W =
-(Sigma_1 + s^2 I)^-1: as many rows as before, so the residual counts do not change. Size of s, from the
-force-window noise (docs/DECISIONS.md 54): the FE hammer's force noise (0.2 % of the peak, coloured)
-over the ~8 samples of the force window against the pulse's area (~1.4 peak samples) is ~0.6 % of the
-force spectrum per hit, ~0.4 % per 2-hit run; two runs' factors are independent, so their difference
-has ~0.57 %; s = 0.5 % per coefficient (the factor decorrelates over ~170 Hz, so each of the cubic's
-coefficients carries about that much).
+(Sigma_1 + s^2 I)^-1: as many rows as before, so the residual counts do not change. Size of s: the two
+runs' force-window errors measured on their own force records (:func:`force_window_error`: the force
+window slid over the pre-trigger noise, through the H1 average; per run 0.39-0.41 % on a harmonic-
+generator null, 0.68-0.88 % on an FE null, whose coloured hammer noise is coherent over the window),
+s^2 = e_1^2 + e_2^2 + ``TIE_PRIOR``^2, the floor 0.5 % for what that estimate misses (DECISIONS 54's
+white-noise estimate: ~0.4 % per 2-hit run; measured fitted differences 0.7-0.8 % on the harmonic null
+and up to 2.5 % on the FE null, docs/DECISIONS.md 66). Per coefficient: the factor decorrelates over
+~170 Hz, so each of the cubic's coefficients carries about the rms.
 
 Whitening: by the CHANNEL noise (``FrfObs.sigma_channel``, the hit-to-hit scatter not common to the
 channels of a hit; the common part is the gain error profiled here), else by the whole scatter or
@@ -90,7 +92,8 @@ GAIN_PRIOR = (0.05, 0.01, 0.01, 0.01)
 #: FE generator (sensors are calibrated to ~1 %; a looser prior lets a gain take up more physics)
 CHANNEL_GAIN_PRIOR = 0.02
 _ORDER = {"displacement": 0, "velocity": 1, "acceleration": 2}
-#: prior std of each common-gain coefficient of a later run of a hammer about the first run's (module doc)
+#: floor of the prior std of each gain coefficient of a later run of a hammer about the first run's,
+#: added to the two runs' measured force-window errors (module doc, :func:`force_window_error`)
 TIE_PRIOR = 0.005
 #: whether the diagnosis ties the common gains of a hammer's runs (GainTie); False: every run alone
 GAIN_TIE = True
@@ -127,7 +130,9 @@ class GainTie:
         ref = self._ref.get(k) if k is not None else None
         if ref is None or ref[0] == o.run_id:
             return None
-        rid, (c1, h1), x, cov = ref
+        rid, (c1, h1), x, cov, e1 = ref
+        e = force_window_error(o, f)
+        s2 = TIE_PRIOR**2 + (0.0 if (e is None or e1 is None) else e1**2 + e**2)
         c, h = _centre_half(f)
         a, b = h / h1, (c - c1) / h1
         D = GAIN_DEGREE + 1
@@ -137,7 +142,7 @@ class GainTie:
                 T[kk, j] = math.comb(j, kk) * b ** (j - kk) * a ** kk
         M = np.eye(x.size)
         M[: 2 * D, : 2 * D] = np.kron(T, np.eye(2))
-        return M @ x, M @ cov @ M.T + TIE_PRIOR**2 * np.eye(x.size)
+        return M @ x, M @ cov @ M.T + s2 * np.eye(x.size)
 
     def wants(self, o) -> bool:
         """Whether run ``o`` would be its group's reference (none recorded yet in this pass)."""
@@ -149,7 +154,53 @@ class GainTie:
         and the channel gains) as its group's reference (if first)."""
         k = self.group.get(o.run_id)
         if k is not None:
-            self._ref.setdefault(k, (o.run_id, _centre_half(f), np.array(x), np.array(cov)))
+            self._ref.setdefault(k, (o.run_id, _centre_half(f), np.array(x), np.array(cov),
+                                     force_window_error(o, f)))
+
+
+def force_window_error(o, f: np.ndarray) -> float | None:
+    """RMS over the lines ``f`` [Hz] of the relative error [-] that the force channel's noise inside
+    the force window gives run ``o``'s H1 FRF: the deviation of its common gain from another run's
+    (module doc), measured on the run's own force record. Per hit k, the estimate's force window
+    (mew.io.frf.force_window) slid over the pre-trigger (the force before the pulse: noise only) gives
+    the noise's windowed spectrum power P_k(f) (mean over positions of |DFT|^2); through the H1 average
+    the run's relative variance is sum_k P_k |F_k|^2 / (sum_k |F_k|^2)^2 (F_k the windowed hit), as
+    the unequal-hits formula of mew.io.frf. None without recorded hits or a pre-trigger of at least
+    two window lengths. (The FE hammer's coloured force noise is coherent over the window: measured
+    ~1-3 % per run there, above the white-noise estimate of DECISIONS 54.)"""
+    from mew.io.frf import force_window
+
+    hits = getattr(o, "hits", None)
+    if getattr(hits, "force", None) is None:
+        return None
+    cache = getattr(hits, "_lines", None)
+    key = ("force_window_error", f.tobytes())
+    if isinstance(cache, dict) and key in cache:
+        return cache[key]
+    fs = hits.fs
+    num = np.zeros(f.size)
+    den = np.zeros(f.size)
+    out: float | None = None
+    for force in hits.force:
+        w = force_window(force, fs)
+        on = np.flatnonzero(w > 0)
+        seg_w = w[on[0]:on[-1] + 1]
+        L = seg_w.size
+        pre = on[0] - 8
+        if pre < 2 * L:
+            break
+        E = np.exp(-2j * np.pi * np.outer(np.arange(L) / fs, f))  # (L, lines)
+        starts = np.arange(0, pre - L + 1, max(1, L // 4))
+        segs = np.stack([force[j:j + L] for j in starts]) * seg_w[None, :]
+        P = np.mean(np.abs(segs @ E) ** 2, axis=0)
+        F = (force * w) @ np.exp(-2j * np.pi * np.outer(np.arange(force.size) / fs, f))
+        num += P * np.abs(F) ** 2
+        den += np.abs(F) ** 2
+    else:
+        out = float(np.sqrt(np.mean(num / np.maximum(den, 1e-300) ** 2)))
+    if isinstance(cache, dict):
+        cache[key] = out
+    return out
 
 
 def _centre_half(f: np.ndarray) -> tuple[float, float]:
@@ -402,5 +453,5 @@ def channel_gains(o, Hm: np.ndarray, mask: np.ndarray | None = None) -> np.ndarr
 
 
 __all__ = ["CHANNEL_GAIN_PRIOR", "GAIN_DEGREE", "GAIN_PRIOR", "GAIN_TIE", "GainTie", "TIE_PRIOR", "channel_gains",
-           "hammer_key", "noise_sigma", "n_prior_rows",
+           "force_window_error", "hammer_key", "noise_sigma", "n_prior_rows",
            "profiles", "whitened_residual"]
