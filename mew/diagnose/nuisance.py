@@ -47,12 +47,39 @@ p = all parameters (n - p = residuals - free parameters): the expected chi2 is o
 most 0.75 per channel, under 1e-3 of n - p for a run of 8 channels x 400 lines, against a 99 % band
 half-width of ~2.6 sqrt(2 / (n - p)) ~ 0.05. The upper residuals are free: one dof each.
 
+The common gain tied across the runs of one hammer (:class:`GainTie`): a hammer's calibration (1-3 %,
+real, flat) is the same in every run hit with it, so the common gain of a later run may differ from the
+first run's only by its own force-window noise, and so may each sensor's real gain (the same sensors
+in every run: left per run, the 8 channel gains move together and take up a common level change
+just as well). Runs share a hammer when they are recorded hits
+(``o.hits``) at the same excitation point, direction and frame, under the same condition apart from
+the excitation level and the same sensors (the same test hit softly and hard; the recording format
+names no transducer, so a roving hammer's positions are not tied: docs/DECISIONS.md). The later run's
+gain coefficients x (common and channel gains) then have the prior N(x_1, Sigma_1 + s^2 I) in place
+of ``GAIN_PRIOR`` and ``CHANNEL_GAIN_PRIOR``: x_1, Sigma_1 the first run's posterior (its MAP and the
+inverse information of its own fit, upper residuals profiled), s = ``TIE_PRIOR`` the deviation; the
+tied run is solved densely (the prior couples the channel gains with the common one). Solved run
+by run this is the joint least squares of both runs (gain g_1 and g_2 = g_1 + delta, delta ~ N(0, s^2)):
+the first run's objective is quadratic in g_1 with minimum at g_1 and Hessian Sigma_1^-1, so the joint
+minimum is the first run's minimum plus the second's with that prior (exact for the linear nuisance
+model; the first run's own residual is the untied one). The prior rows are W (x - x_1), W^T W =
+(Sigma_1 + s^2 I)^-1: as many rows as before, so the residual counts do not change. Size of s: the two
+runs' force-window errors measured on their own force records (:func:`force_window_error`: the force
+window slid over the pre-trigger noise, through the H1 average; per run 0.39-0.41 % on a harmonic-
+generator null, 0.68-0.88 % on an FE null, whose coloured hammer noise is coherent over the window),
+s^2 = e_1^2 + e_2^2 + ``TIE_PRIOR``^2, the floor 0.5 % for what that estimate misses (DECISIONS 54's
+white-noise estimate: ~0.4 % per 2-hit run; measured fitted differences 0.7-0.8 % on the harmonic null
+and up to 2.5 % on the FE null, docs/DECISIONS.md 66). Per coefficient: the factor decorrelates over
+~170 Hz, so each of the cubic's coefficients carries about the rms.
+
 Whitening: by the CHANNEL noise (``FrfObs.sigma_channel``, the hit-to-hit scatter not common to the
 channels of a hit; the common part is the gain error profiled here), else by the whole scatter or
 the roughness estimate (FRF files), times the square root of the pooled-variance inflation.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -65,6 +92,132 @@ GAIN_PRIOR = (0.05, 0.01, 0.01, 0.01)
 #: FE generator (sensors are calibrated to ~1 %; a looser prior lets a gain take up more physics)
 CHANNEL_GAIN_PRIOR = 0.02
 _ORDER = {"displacement": 0, "velocity": 1, "acceleration": 2}
+#: floor of the prior std of each gain coefficient of a later run of a hammer about the first run's,
+#: added to the two runs' measured force-window errors (module doc, :func:`force_window_error`)
+TIE_PRIOR = 0.005
+#: whether the diagnosis ties the common gains of a hammer's runs (GainTie); False: every run alone
+GAIN_TIE = True
+
+
+class GainTie:
+    """The common gains of the runs of one hammer tied across them (module doc), for one pass over
+    the runs: create one per pass (per model evaluation) over ``frf_obs`` (the FrfObs list, in the
+    order the pass solves them) and give it to every :func:`whitened_residual` call of the pass. The
+    first run of a group solved is its reference; a later run of the group gets its prior from the
+    reference's posterior (the common gain's cubic carried over to its own lines); a run whose
+    reference was not solved in this pass is solved alone. ``GAIN_TIE`` False: no groups."""
+
+    def __init__(self, frf_obs) -> None:
+        self.group: dict[str, tuple] = {}
+        keys: dict[tuple, list[str]] = {}
+        for o in frf_obs if GAIN_TIE else ():
+            k = hammer_key(o)
+            if k is not None:
+                keys.setdefault(k, []).append(o.run_id)
+        for k, ids in keys.items():
+            if len(ids) > 1:
+                for rid in ids:
+                    self.group[rid] = k
+        self._ref: dict[tuple, tuple] = {}  # group -> (reference run, its lines' (centre, half), x, covariance)
+
+    def prior(self, o, f: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """(mean, covariance) of the prior of run ``o``'s gain coefficients (common gain on its lines
+        ``f``, then the channel gains), or None (no tie: a reference, an untied run, or a group whose
+        reference was not solved in this pass). The reference's cubic, in its own variable x_1 =
+        (f - c_1) / h_1, is the same function in this run's x = (f - c) / h (x_1 = a x + b, a = h / h_1,
+        b = (c - c_1) / h_1): its coefficients map by beta_k = sum_(j >= k) C(j, k) b^(j-k) a^k beta_1,j."""
+        k = self.group.get(o.run_id)
+        ref = self._ref.get(k) if k is not None else None
+        if ref is None or ref[0] == o.run_id:
+            return None
+        rid, (c1, h1), x, cov, e1 = ref
+        e = force_window_error(o, f)
+        s2 = TIE_PRIOR**2 + (0.0 if (e is None or e1 is None) else e1**2 + e**2)
+        c, h = _centre_half(f)
+        a, b = h / h1, (c - c1) / h1
+        D = GAIN_DEGREE + 1
+        T = np.zeros((D, D))
+        for kk in range(D):
+            for j in range(kk, D):
+                T[kk, j] = math.comb(j, kk) * b ** (j - kk) * a ** kk
+        M = np.eye(x.size)
+        M[: 2 * D, : 2 * D] = np.kron(T, np.eye(2))
+        return M @ x, M @ cov @ M.T + s2 * np.eye(x.size)
+
+    def wants(self, o) -> bool:
+        """Whether run ``o`` would be its group's reference (none recorded yet in this pass)."""
+        k = self.group.get(o.run_id)
+        return k is not None and k not in self._ref
+
+    def record(self, o, f: np.ndarray, x: np.ndarray, cov: np.ndarray) -> None:
+        """Keep run ``o``'s gain posterior (MAP ``x`` and covariance of the common gain on lines ``f``
+        and the channel gains) as its group's reference (if first)."""
+        k = self.group.get(o.run_id)
+        if k is not None:
+            self._ref.setdefault(k, (o.run_id, _centre_half(f), np.array(x), np.array(cov),
+                                     force_window_error(o, f)))
+
+
+def force_window_error(o, f: np.ndarray) -> float | None:
+    """RMS over the lines ``f`` [Hz] of the relative error [-] that the force channel's noise inside
+    the force window gives run ``o``'s H1 FRF: the deviation of its common gain from another run's
+    (module doc), measured on the run's own force record. Per hit k, the estimate's force window
+    (mew.io.frf.force_window) slid over the pre-trigger (the force before the pulse: noise only) gives
+    the noise's windowed spectrum power P_k(f) (mean over positions of |DFT|^2); through the H1 average
+    the run's relative variance is sum_k P_k |F_k|^2 / (sum_k |F_k|^2)^2 (F_k the windowed hit), as
+    the unequal-hits formula of mew.io.frf. None without recorded hits or a pre-trigger of at least
+    two window lengths. (The FE hammer's coloured force noise is coherent over the window: measured
+    ~1-3 % per run there, above the white-noise estimate of DECISIONS 54.)"""
+    from mew.io.frf import force_window
+
+    hits = getattr(o, "hits", None)
+    if getattr(hits, "force", None) is None:
+        return None
+    cache = getattr(hits, "_lines", None)
+    key = ("force_window_error", f.tobytes())
+    if isinstance(cache, dict) and key in cache:
+        return cache[key]
+    fs = hits.fs
+    num = np.zeros(f.size)
+    den = np.zeros(f.size)
+    out: float | None = None
+    for force in hits.force:
+        w = force_window(force, fs)
+        on = np.flatnonzero(w > 0)
+        seg_w = w[on[0]:on[-1] + 1]
+        L = seg_w.size
+        pre = on[0] - 8
+        if pre < 2 * L:
+            break
+        E = np.exp(-2j * np.pi * np.outer(np.arange(L) / fs, f))  # (L, lines)
+        starts = np.arange(0, pre - L + 1, max(1, L // 4))
+        segs = np.stack([force[j:j + L] for j in starts]) * seg_w[None, :]
+        P = np.mean(np.abs(segs @ E) ** 2, axis=0)
+        F = (force * w) @ np.exp(-2j * np.pi * np.outer(np.arange(force.size) / fs, f))
+        num += P * np.abs(F) ** 2
+        den += np.abs(F) ** 2
+    else:
+        out = float(np.sqrt(np.mean(num / np.maximum(den, 1e-300) ** 2)))
+    if isinstance(cache, dict):
+        cache[key] = out
+    return out
+
+
+def _centre_half(f: np.ndarray) -> tuple[float, float]:
+    """(centre, half-width) [Hz] of the lines: the affine map of :func:`_unit`."""
+    return 0.5 * (float(f.max()) + float(f.min())), max(0.5 * float(np.ptp(f)), 1e-12)
+
+
+def hammer_key(o) -> tuple | None:
+    """What makes runs share a hammer (module doc): recorded hits at the same excitation point,
+    direction and frame under the same condition apart from the excitation level; None for runs
+    without recorded hits (FRF files, tables)."""
+    if getattr(o, "hits", None) is None:
+        return None
+    cond = tuple(sorted((str(k), repr(v)) for k, v in (o.condition or {}).items()
+                        if k not in ("excitation_level", "level")))
+    return (round(float(o.exc_angle_deg), 6), o.exc_direction, o.exc_frame, cond,
+            tuple(c.name for c in o.channels))
 
 
 def noise_sigma(o) -> np.ndarray:
@@ -166,33 +319,66 @@ def _prior_weights(n_channels: int, channel_prior: float = CHANNEL_GAIN_PRIOR) -
     return np.concatenate([common, np.full(n_channels, 1.0 / channel_prior)])
 
 
-def _solve(o, Hm: np.ndarray, m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int] | None:
+def _solve(o, Hm: np.ndarray, m: np.ndarray, tie: GainTie | None = None
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, np.ndarray] | None:
     """MAP fit of the nuisance terms at the lines ``m``: (d whitened raw residual (channels, lines),
     r the profiled residual (channels, lines), beta in the column order of :func:`_columns`, prior
-    weights, rank), or None when the run is too small to profile. Solved by :func:`_solve_blocks`
-    (the per-channel columns eliminated channel by channel); the dense route :func:`_solve_dense` when
-    a channel's own columns are (numerically) dependent."""
+    weights, rank, the prior rows' residuals), or None when the run is too small to profile. Solved by
+    :func:`_solve_blocks` (the per-channel columns eliminated channel by channel); the dense route
+    :func:`_solve_dense` when a channel's own columns are (numerically) dependent. With ``tie`` the
+    common gain's prior rows are the tie's (module doc) when it has one for this run, and the run's
+    posterior is given to it."""
     sig = noise_sigma(o)[:, m] * np.sqrt(o.noise.inflation)
     d = (o.H[:, m] - Hm) / sig
     if not profiles(d.shape[0], d.shape[1]):
         return None
+    f = o.freq[m]
     prior = _prior_weights(d.shape[0], channel_gain_prior(o))
-    sol = _solve_blocks(o, o.freq[m], Hm, sig, d, prior)
+    tp = tie.prior(o, f) if tie is not None else None
+    if tp is not None:  # tied: the prior rows of the gains (common and channel) are W (x - mu), dense
+        mu, cov = tp
+        W = np.linalg.cholesky(np.linalg.inv(cov)).T  # W^T W = cov^-1
+        r, beta, rank = _solve_dense(o, f, Hm, sig, d, prior, W, W @ mu)
+        return d, r, beta, prior, rank, W @ (beta[:prior.size] - mu)
+    sol = _solve_blocks(o, f, Hm, sig, d, prior)
     if sol is None:
-        sol = _solve_dense(o, o.freq[m], Hm, sig, d, prior)
+        sol = _solve_dense(o, f, Hm, sig, d, prior)
     r, beta, rank = sol
-    return d, r, beta, prior, rank
+    if tie is not None and tie.wants(o):
+        tie.record(o, f, beta[:prior.size], _gain_covariance(o, f, Hm, sig, prior))
+    return d, r, beta, prior, rank, beta[:prior.size] * prior
 
 
-def _solve_dense(o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray, d: np.ndarray, prior: np.ndarray
+def _gain_covariance(o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray, prior: np.ndarray) -> np.ndarray:
+    """Posterior covariance of the prior'd coefficients (common gain, channel gains) of one run's
+    nuisance fit, the upper residuals profiled: the inverse information of :func:`_columns` and the
+    prior rows, that block."""
+    A = _columns(o, f, Hm, sig)
+    d = np.sqrt(np.einsum("ij,ij->j", A, A))
+    d[~(d > 0.0)] = 1.0
+    As = A / d
+    info = As.T @ As
+    k = prior.size
+    info[np.arange(k), np.arange(k)] += (prior / d[:k]) ** 2
+    return (np.linalg.pinv(info) / np.outer(d, d))[:k, :k]
+
+
+def _solve_dense(o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray, d: np.ndarray, prior: np.ndarray,
+                 W: np.ndarray | None = None, w0: np.ndarray | None = None
                  ) -> tuple[np.ndarray, np.ndarray, int]:
     """The nuisance MAP fit as one dense least squares of :func:`_columns` and the prior rows (the
-    reference route of :func:`_solve_blocks`): (r profiled residual, beta, rank)."""
+    reference route of :func:`_solve_blocks`): (r profiled residual, beta, rank). ``W``, ``w0``:
+    the prior rows W x - w0 of the prior'd coefficients x (common gain, channel gains; default
+    diag(prior), 0)."""
     A = _columns(o, f, Hm, sig)
     P = np.zeros((prior.size, A.shape[1]))
     P[np.arange(prior.size), np.arange(prior.size)] = prior
+    rhs_p = np.zeros(prior.size)
+    if W is not None:
+        P[:, :prior.size] = W
+        rhs_p = w0
     dr = np.concatenate([d.real.ravel(), d.imag.ravel()])
-    beta, rank = _lstsq(np.vstack([A, P]), np.concatenate([dr, np.zeros(prior.size)]))
+    beta, rank = _lstsq(np.vstack([A, P]), np.concatenate([dr, rhs_p]))
     rr = dr - A @ beta
     return (rr[: d.size] + 1j * rr[d.size:]).reshape(d.shape), beta, int(rank)
 
@@ -245,25 +431,26 @@ def _solve_blocks(o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray, d: np.ndarr
     return r, beta, int(rank_g) + 2 * n_ch
 
 
-def whitened_residual(o, Hm: np.ndarray, mask: np.ndarray | None = None, *, profile: bool = True
-                      ) -> tuple[np.ndarray, int, np.ndarray, np.ndarray]:
+def whitened_residual(o, Hm: np.ndarray, mask: np.ndarray | None = None, *, profile: bool = True,
+                      tie: GainTie | None = None) -> tuple[np.ndarray, int, np.ndarray, np.ndarray]:
     """Whitened residual of FrfObs ``o`` against model FRFs ``Hm`` at the lines ``mask`` (all when
     None), with the nuisance terms profiled out (``profile``): a MAP estimate, the gain coefficients
     under the Gaussian prior ``GAIN_PRIOR`` (so that a gain cannot grow to take up a misfit of the
     physics), the channel gains under ``CHANNEL_GAIN_PRIOR``, the upper residuals free. Returns
     (r complex (channels, lines), p = nuisance parameters, g = the fitted common gain error at the
     lines, prior = the prior's residuals coefficient / prior std: part of the objective,
-    ``n_prior_rows`` of them)."""
+    ``n_prior_rows`` of them). ``tie``: the pass's :class:`GainTie` (the common gain of a hammer's
+    later run tied to its first run's; its prior residuals are then W (g - g_1), module doc)."""
     m = np.ones(len(o.freq), dtype=bool) if mask is None else mask
     f = o.freq[m]
-    sol = _solve(o, Hm, m) if profile else None
+    sol = _solve(o, Hm, m, tie) if profile else None
     if sol is None:
         sig = noise_sigma(o)[:, m] * np.sqrt(o.noise.inflation)
         return (o.H[:, m] - Hm) / sig, 0, np.zeros(len(f), dtype=complex), np.zeros(0)
-    d, r, beta, prior, rank = sol
+    d, r, beta, prior, rank, pres = sol
     x = _unit(f)
     g = sum((beta[2 * j] + 1j * beta[2 * j + 1]) * x ** j for j in range(GAIN_DEGREE + 1))
-    return r, rank, np.asarray(g, dtype=complex), beta[: prior.size] * prior
+    return r, rank, np.asarray(g, dtype=complex), pres
 
 
 def channel_gains(o, Hm: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
@@ -277,5 +464,6 @@ def channel_gains(o, Hm: np.ndarray, mask: np.ndarray | None = None) -> np.ndarr
     return np.asarray(sol[2][k: k + len(o.channels)], dtype=float)
 
 
-__all__ = ["CHANNEL_GAIN_PRIOR", "GAIN_DEGREE", "GAIN_PRIOR", "channel_gains", "noise_sigma", "n_prior_rows",
+__all__ = ["CHANNEL_GAIN_PRIOR", "GAIN_DEGREE", "GAIN_PRIOR", "GAIN_TIE", "GainTie", "TIE_PRIOR", "channel_gains",
+           "force_window_error", "hammer_key", "noise_sigma", "n_prior_rows",
            "profiles", "whitened_residual"]
