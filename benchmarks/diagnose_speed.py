@@ -24,7 +24,7 @@ speed work must not change results: parameters to ``--rtol``, 1e-6 relative);
 ``benchmarks/diagnose_speed_reference.json`` holds the ``--equality`` set from main before the third speed pass
 (297d4d1; the second pass's reference, 9feaab9, no longer matched main itself after the slack and level-noise
 merges: slack offset 0.0393 vs 0.1073 deg, FE null c_v -914.5 vs -914.1). Since the analytic Jacobians
-(DECISIONS 65) the fits' paths move by the finite differences' truncation error, so ``--rtol 1e-3`` is the
+(DECISIONS 73) the fits' paths move by the finite differences' truncation error, so ``--rtol 1e-3`` is the
 check that holds (verdicts exact). Usage:
 ``python benchmarks/diagnose_speed.py [--cases effect null ...] [--out results/diagnose_speed.json]``.
 Prints a table; the machine's load (``os.getloadavg``) is printed with it.

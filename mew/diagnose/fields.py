@@ -546,7 +546,7 @@ def _g(x: float) -> str:
 def _fit_scored(s0: ModelSpec, free: list[FreeParam], obs, max_nfev: int) -> tuple[FitResult, dict]:
     """The engine's fit on the fit blocks and its held-out score (a failed fit scores inf)."""
     try:
-        res = fit(s0, free, obs, part="fit", max_nfev=max_nfev, analytic=False)  # sigma as calibrated (DECISIONS 65)
+        res = fit(s0, free, obs, part="fit", max_nfev=max_nfev, analytic=False)  # sigma as calibrated (DECISIONS 73)
         return res, score(res.spec, obs, "heldout", correlation=True)
     except (MewPhysicsError, MewInputError, np.linalg.LinAlgError) as exc:
         res = FitResult(s0, {}, {}, np.zeros((0, 0)), [], float("inf"), 1, 1, float("nan"), 0, False, str(exc))

@@ -69,7 +69,7 @@ window slid over the pre-trigger noise, through the H1 average; per run 0.39-0.4
 generator null, 0.68-0.88 % on an FE null, whose coloured hammer noise is coherent over the window),
 s^2 = e_1^2 + e_2^2 + ``TIE_PRIOR``^2, the floor 0.5 % for what that estimate misses (DECISIONS 54's
 white-noise estimate: ~0.4 % per 2-hit run; measured fitted differences 0.7-0.8 % on the harmonic null
-and up to 2.5 % on the FE null, docs/DECISIONS.md 66). Per coefficient: the factor decorrelates over
+and up to 2.5 % on the FE null, docs/DECISIONS.md 76). Per coefficient: the factor decorrelates over
 ~170 Hz, so each of the cubic's coefficients carries about the rms.
 
 Whitening: by the CHANNEL noise (``FrfObs.sigma_channel``, the hit-to-hit scatter not common to the

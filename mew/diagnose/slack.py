@@ -20,7 +20,7 @@ force. So a slack point loses its radial spring (c_p above) and its tangential s
 (:func:`tangential_shares`: w_p kappa_v, or for the identified k_v < 0, which the term keeps smeared,
 the smeared integral over the clasp, w_p R k_v delta): the marching adds d_p = s_p v_p along the
 point's tangential row while it is slack. Binary (the taut share is the identified one, not scaled
-with T), so a hit that slackens nothing is the linear model exactly (docs/DECISIONS.md 65).
+with T), so a hit that slackens nothing is the linear model exactly (docs/DECISIONS.md 75).
 
 What it predicts: the hinges near the hammer go slack during and just after a hard hit, for
 milliseconds; the force they cannot carry acts as a second, lagging force near the hammer, so the hard
