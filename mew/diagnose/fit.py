@@ -93,8 +93,9 @@ def residuals(spec: ModelSpec, obs, part: str = "all", runs=None, blocks: list |
     list to which every FRF run with >= 2 selected lines appends (r complex (channels, lines), lines
     [Hz], line spacing [Hz]), what :func:`lag_correlation_factor` reads (:func:`score` takes the
     correlation factor from the same evaluation instead of predicting the FRFs again). ``keep``: a
-    dict that receives, per FRF run id, (model FRF, profiled residual, common gain, prior rows) at the
-    selected lines (what the analytic Jacobian at the same point reads, mew.diagnose.jacobian)."""
+    dict that receives, per FRF run id, (model FRF, profiled residual, common gain, prior rows, the pass's
+    GainTie, lines) at the selected lines (what the analytic Jacobian at the same point reads,
+    mew.diagnose.jacobian)."""
     out, num, den = [], 0.0, 0.0
     num_m, den_m = 0.0, 0.0
     tie = GainTie(obs.frf)  # a hammer's runs share its calibration (mew.diagnose.nuisance)
@@ -109,7 +110,7 @@ def residuals(spec: ModelSpec, obs, part: str = "all", runs=None, blocks: list |
         r, _p, _g, prior = whitened_residual(o, Hm, m, tie=tie)  # nuisance terms profiled out (mew.diagnose.nuisance)
         out += [r.real.ravel(), r.imag.ravel(), prior]
         if keep is not None:
-            keep[o.run_id] = (Hm, r, _g, prior)
+            keep[o.run_id] = (Hm, r, _g, prior, tie, o.freq[m])
         if blocks is not None and np.sum(m) >= 2:
             blocks.append((r, o.freq[m], float(np.median(np.diff(o.freq))) if len(o.freq) > 1 else 1.0))
         num += float(np.sum(np.abs(d) ** 2))
@@ -305,14 +306,16 @@ def _jacobian_for(free, ref, lo, hi, model, evaluate, fun, obs, part, sensor_ang
         return "2-point"
     rows = _run_rows(obs, part)
 
-    def fd_columns(x, r0, o, sl):
+    def fd_columns(x, r0, o, sl, kept_o=None):
         h = _fd_step(x, lo, hi)
         cols = np.empty((sl.stop - sl.start, len(x)))
+        ref_id = JA.tie_reference(o, kept_o)  # a tied run is re-solved after its reference (its rows last)
+        runs = {o.run_id} if ref_id is None else {ref_id, o.run_id}
         for i in range(len(x)):
             xi = np.array(x, dtype=float)
             xi[i] += h[i]
             try:
-                ri = residuals(model(xi), obs, part, runs={o.run_id})[0]
+                ri = residuals(model(xi), obs, part, runs=runs)[0][-(sl.stop - sl.start):]
             except (MewInputError, MewPhysicsError, np.linalg.LinAlgError, ValueError):
                 ri = fun(xi)[sl]
             cols[:, i] = (ri - r0[sl]) / h[i]
@@ -329,6 +332,7 @@ def _jacobian_for(free, ref, lo, hi, model, evaluate, fun, obs, part, sensor_ang
         vals = {p.name: _from_x(p, xi, ref[p.name]) for p, xi in zip(free, x)}
         here = (kept or {}).get(x.tobytes(), {})
         dmats: dict[tuple, list | None] = {}
+        ties: dict = {}  # a gain tie's reference leaves its gains' derivative here for its tied runs
         J = np.empty((len(r0), len(x)))
         for o, sl, is_frf in rows:
             block, why = None, "not matrix-based"
@@ -354,12 +358,13 @@ def _jacobian_for(free, ref, lo, hi, model, evaluate, fun, obs, part, sensor_ang
                     dmats[key] = None if dm is None else JA.modal_blocks(system, dm)
                 if dmats[key] is not None:
                     why = "rank-deficient nuisance or non-finite derivative"
-                    block = JA.frf_block_jacobian(spec_x, o, _select(o, part), dmats[key], here.get(o.run_id))
+                    block = JA.frf_block_jacobian(spec_x, o, _select(o, part), dmats[key], here.get(o.run_id),
+                                                     ties)
             if block is not None and block.shape == (sl.stop - sl.start, len(x)):
                 J[sl] = block
                 JA.BLOCKS["analytic"] += 1
             else:
-                J[sl] = fd_columns(x, r0, o, sl)
+                J[sl] = fd_columns(x, r0, o, sl, here.get(o.run_id))
                 JA.BLOCKS[f"finite differences: {why}"] += 1
         return J
 

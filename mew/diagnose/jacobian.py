@@ -62,6 +62,9 @@ ASSEMBLY_STEP = 1e-4
 _ORDER = {"displacement": 0, "velocity": 1, "acceleration": 2}
 #: False: Kaufman's approximation (the projection's second term dropped; tests show what it costs)
 GOLUB_PEREYRA = True
+#: False: a tied run's prior weight W is held (its derivative through the reference's Sigma_1 dropped:
+#: module doc, "The gain tie"; tests measure what that costs)
+TIE_COVARIANCE = True
 #: Jacobian blocks taken analytically and by finite differences since import (run blocks, per kind)
 BLOCKS: Counter = Counter()
 
@@ -192,36 +195,53 @@ def frf_derivative(system, o, freq: np.ndarray, blocks: tuple[list, dict]) -> np
     return -(RX[None] @ (P[None] * W)) * sk[None]
 
 
-def profiled_derivative(o, Hm: np.ndarray, m: np.ndarray, dH: np.ndarray, fitted=None) -> np.ndarray | None:
+def profiled_derivative(o, Hm: np.ndarray, m: np.ndarray, dH: np.ndarray, fitted=None, tied=None
+                        ) -> np.ndarray | None:
     """d(residual)/dx (k, rows) of FrfObs ``o``'s block of :func:`mew.diagnose.fit.residuals`
     ([Re r, Im r, prior rows], nuisance profiled) for model FRF derivatives ``dH`` (k, channels,
     lines) at the lines ``m``: the variable-projection derivative of Golub & Pereyra (module doc).
     ``fitted``: (profiled residual r, common gain g, prior rows) of the same point as
-    :func:`mew.diagnose.fit.residuals` kept them (else the nuisance is solved again). None when the
-    nuisance design is numerically rank-deficient (then finite differences)."""
+    :func:`mew.diagnose.fit.residuals` kept them (else the nuisance is solved again); ``tied``: the
+    gain tie's prior rows and their derivatives (:func:`_tie_prior`; module doc, "The gain tie"). None
+    when the nuisance design is numerically rank-deficient (then finite differences)."""
+    out = _projection(o, Hm, m, dH, fitted, tied)
+    return None if out is None else out[0]
+
+
+def _projection(o, Hm: np.ndarray, m: np.ndarray, dH: np.ndarray, fitted=None, tied=None):
+    """(d residual (k, rows), d beta (columns, k), (A, its column norms, Q, R of the column-scaled
+    augmented design)) of :func:`profiled_derivative`; (d residual, None, None) for a run too small
+    to profile; None when rank-deficient."""
     sig = noise_sigma(o)[:, m] * np.sqrt(o.noise.inflation)
     n_ch, L = Hm.shape
     dZ = dH / sig[None]  # (k, ch, L) whitened model derivative
     if not profiles(n_ch, L):
-        return -np.concatenate([dZ.real.reshape(len(dH), -1), dZ.imag.reshape(len(dH), -1)], axis=1)
+        return -np.concatenate([dZ.real.reshape(len(dH), -1), dZ.imag.reshape(len(dH), -1)], axis=1), None, None
     f = o.freq[m]
     x = _unit(f)
     ng = 2 * (GAIN_DEGREE + 1)
     weights = _prior_weights(n_ch, channel_gain_prior(o))
+    q = weights.size
     if fitted is not None:
         r, g, prior_rows = fitted
-        a = prior_rows[ng: ng + n_ch] / weights[ng:]
+        if tied is None:
+            a = prior_rows[ng: ng + n_ch] / weights[ng:]
+        else:  # prior rows W (x_2 - mu): the gains x_2 = mu + W^-1 rows
+            x2 = tied[1] + sla.solve_triangular(tied[0], prior_rows, lower=False)
+            a = x2[ng: ng + n_ch]
     else:
         sol = _solve(o, Hm, m)
         if sol is None:
             return None
-        _d, r, beta, _w, _rank = sol
+        _d, r, beta, _w, _rank, prior_rows = sol
         g = sum((beta[2 * j] + 1j * beta[2 * j + 1]) * x ** j for j in range(GAIN_DEGREE + 1))
         a = beta[ng: ng + n_ch]
     A = _columns(o, f, Hm, sig)
-    q = weights.size
     Wp = np.zeros((q, A.shape[1]))
-    Wp[np.arange(q), np.arange(q)] = weights
+    if tied is None:
+        Wp[np.arange(q), np.arange(q)] = weights
+    else:
+        Wp[:, :q] = tied[0]
     Aa = np.vstack([A, Wp])
     dn = np.sqrt(np.einsum("ij,ij->j", Aa, Aa))
     dn[~(dn > 0.0)] = 1.0
@@ -230,36 +250,119 @@ def profiled_derivative(o, Hm: np.ndarray, m: np.ndarray, dH: np.ndarray, fitted
     if not np.all(rd > np.finfo(float).eps * Aa.shape[0] * 1e3 * max(rd.max(), 1e-300)):
         return None
     k = len(dH)
-    # P_perp (db - dA beta): db - dA beta = -(1 + g + a_c) dZ, prior rows 0
+    # db - dA beta: data rows -(1 + g + a_c) dZ; prior rows 0, or, tied, W dmu - dW (x_2 - mu)
     v = -(1.0 + g[None, None, :] + a[None, :, None]) * dZ
-    V = np.concatenate([v.real.reshape(k, -1), v.imag.reshape(k, -1), np.zeros((k, q))], axis=1).T
-    term1 = V - Q @ (Q.T @ V)
-    # (A^+)^T dA^T r: the gain columns' inner products of dZ with the profiled residual r
+    vp = np.zeros((k, q))
+    if tied is not None:
+        W, mu, dmu, dW = tied
+        vp = (W @ dmu).T
+        if dW is not None:
+            vp -= np.einsum("kij,j->ki", dW, sla.solve_triangular(W, prior_rows, lower=False))
+    V = np.concatenate([v.real.reshape(k, -1), v.imag.reshape(k, -1), vp], axis=1).T
+    # dA^T rho: the gain columns' inner products of dZ with the profiled residual r (data rows), and,
+    # tied, dW^T of the prior rows of rho (= -prior rows: the vector carries +W (x_2 - mu))
     w = np.zeros((A.shape[1], k))
     for j in range(GAIN_DEGREE + 1):
         ip = np.einsum("kcl,cl->k", np.conj(dZ * (x ** j)[None, None, :]), r)
         w[2 * j], w[2 * j + 1] = ip.real, ip.imag
     w[ng: ng + n_ch] = np.einsum("kcl,cl->ck", np.conj(dZ), r).real
-    drho = term1  # (rows, k) of rho = [b - A beta; -W beta]
+    if tied is not None and tied[3] is not None:
+        w[:q] -= np.einsum("kji,j->ik", tied[3], prior_rows)
+    # rho = [b - A beta; prior rows of rho]: d rho = V - Q y, d beta = D^-1 R^-1 y with
+    # y = Q^T V + R^-T D^-1 w (Golub-Pereyra; Kaufman: w dropped)
+    y = Q.T @ V
     if GOLUB_PEREYRA:
-        drho = term1 - Q @ sla.solve_triangular(Rq, w / dn[:, None], trans="T")
-    drho[-q:] *= -1.0  # the residual vector carries +W beta (fit.residuals)
-    return drho.T
+        y = y + sla.solve_triangular(Rq, w / dn[:, None], trans="T")
+    drho = V - Q @ y
+    drho[-q:] *= -1.0  # the residual vector carries -(prior rows of rho) (fit.residuals)
+    dbeta = sla.solve_triangular(Rq, y) / dn[:, None]
+    return drho.T, dbeta, (A, dn, Rq)
 
 
-def frf_block_jacobian(spec, o, m: np.ndarray, blocks: list, kept=None) -> np.ndarray | None:
+def _reference_derivative(o, Hm: np.ndarray, m: np.ndarray, dH: np.ndarray, dbeta: np.ndarray, design
+                          ) -> tuple[np.ndarray, np.ndarray | None]:
+    """What a tied run needs of its reference's derivative: (dx_1 (q, k), dSigma_1 (k, q, q) or None
+    without ``TIE_COVARIANCE``). Sigma_1 = [(A^T A)^-1]_qq of the reference's augmented design (prior
+    rows constant), so dSigma_1 = -(X + X^T), X = S_qq G S_:q, G = dA_q^T A, S = (A^T A)^-1 = D^-1 R^-1
+    R^-T D^-1 from the QR the projection already made; dA_q: the gain columns with dH for H."""
+    q = _prior_weights(Hm.shape[0]).size
+    dx = dbeta[:q]
+    if not TIE_COVARIANCE:
+        return dx, None
+    A, dn, Rq = design
+    sig = noise_sigma(o)[:, m] * np.sqrt(o.noise.inflation)
+    f = o.freq[m]
+    Ri = sla.solve_triangular(Rq, np.eye(Rq.shape[0])) / dn[:, None]
+    S = Ri @ Ri.T
+    Ad = np.stack([_columns(o, f, dHi, sig)[:, :q] for dHi in dH])  # (k, rows, q)
+    G = np.einsum("krq,rp->kqp", Ad, A, optimize=True)  # (k, q, p)
+    X = S[:q, :q][None] @ (G @ S[:, :q][None])
+    return dx, -(X + np.transpose(X, (0, 2, 1)))
+
+
+def _tie_prior(tie, o, f: np.ndarray, ref_derivative) -> tuple:
+    """(W, mu, dmu (q, k), dW (k, q, q) or None) of tied run ``o`` on its lines ``f``: W and mu exactly
+    as :func:`mew.diagnose.nuisance._solve` forms them (W = chol((M Sigma_1 M^T + s^2 I)^-1)^T, mu = M x_1),
+    their derivatives from the reference's (dx_1, dSigma_1): dmu = M dx_1; with C the prior covariance,
+    d(C^-1) = -C^-1 M dSigma_1 M^T C^-1 and, C^-1 = L L^T, dL = L Phi(L^-1 d(C^-1) L^-T) (Phi: the lower
+    triangle, diagonal halved), dW = dL^T."""
+    _rid, M, _x, _cov = tie.carried(o, f)
+    mu, cov = tie.prior(o, f)
+    Ci = np.linalg.inv(cov)
+    W = np.linalg.cholesky(Ci).T
+    dx, dS = ref_derivative
+    dmu = M @ dx
+    if dS is None:
+        return W, mu, dmu, None
+    Lw = W.T
+    dCi = -Ci[None] @ (M[None] @ dS @ M.T[None]) @ Ci[None]
+    Li = sla.solve_triangular(Lw, np.eye(Lw.shape[0]), lower=True)
+    Phi = Li[None] @ dCi @ Li.T[None]
+    Phi = np.tril(Phi)
+    idx = np.arange(Phi.shape[1])
+    Phi[:, idx, idx] *= 0.5
+    return W, mu, dmu, np.transpose(Lw[None] @ Phi, (0, 2, 1))
+
+
+def tie_reference(o, kept) -> str | None:
+    """The run id whose gain posterior ties run ``o``'s prior at this point (``kept``: its entry of
+    :func:`mew.diagnose.fit.residuals`' ``keep``), or None: what a finite-difference column of a tied
+    run must re-solve with it (alone, the run would be solved untied)."""
+    if kept is None or len(kept) < 6 or kept[4] is None:
+        return None
+    c = kept[4].carried(o, kept[5])
+    return None if c is None else c[0]
+
+
+def frf_block_jacobian(spec, o, m: np.ndarray, blocks: list, kept=None, ties: dict | None = None
+                       ) -> np.ndarray | None:
     """The analytic Jacobian block (rows, params) of one FRF run from its system's
-    :func:`modal_blocks`; ``kept``: (model FRF, profiled residual, common gain, prior rows) of this
-    point from :func:`mew.diagnose.fit.residuals` (else recomputed). None: take finite differences."""
+    :func:`modal_blocks`; ``kept``: (model FRF, profiled residual, common gain, prior rows, the pass's
+    GainTie, lines [Hz]) of this point from :func:`mew.diagnose.fit.residuals` (else recomputed, untied).
+    ``ties``: one dict per Jacobian, in which a tie's reference leaves its gains' derivative for the
+    runs tied to it (the reference comes first in the pass). None: take finite differences."""
     frame = o.channels[0].frame if o.channels else "ring"
     system = run_system(spec, o.condition, sensor_frame=frame)
     Hm = kept[0] if kept is not None else predict_frf(spec, o, o.freq[m])
     dH = frf_derivative(system, o, o.freq[m], blocks)
     if not np.all(np.isfinite(dH)):
         return None
-    J = profiled_derivative(o, Hm, m, dH, None if kept is None or not profiles(*Hm.shape) else kept[1:])
-    return None if J is None else J.T
+    fitted = None if kept is None or not profiles(*Hm.shape) else kept[1:4]
+    tie = kept[4] if fitted is not None and len(kept) > 4 else None
+    tied = None
+    if tie is not None and tie.carried(o, o.freq[m]) is not None:
+        ref = (ties or {}).get(tie.carried(o, o.freq[m])[0])
+        if ref is None:  # the reference's derivative is not known (it took differences)
+            return None
+        tied = _tie_prior(tie, o, o.freq[m], ref)
+    out = _projection(o, Hm, m, dH, fitted, tied)
+    if out is None:
+        return None
+    J, dbeta, design = out
+    if ties is not None and tie is not None and dbeta is not None and tie.is_reference(o):
+        ties[o.run_id] = _reference_derivative(o, Hm, m, dH, dbeta, design)
+    return J.T
 
 
 __all__ = ["ASSEMBLY_STEP", "analytic_run", "frf_block_jacobian", "frf_derivative", "matrix_derivatives",
-           "modal_blocks", "profiled_derivative"]
+           "modal_blocks", "profiled_derivative", "tie_reference"]

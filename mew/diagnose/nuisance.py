@@ -120,9 +120,20 @@ class GainTie:
     def prior(self, o, f: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
         """(mean, covariance) of the prior of run ``o``'s gain coefficients (common gain on its lines
         ``f``, then the channel gains), or None (no tie: a reference, an untied run, or a group whose
-        reference was not solved in this pass). The reference's cubic, in its own variable x_1 =
-        (f - c_1) / h_1, is the same function in this run's x = (f - c) / h (x_1 = a x + b, a = h / h_1,
-        b = (c - c_1) / h_1): its coefficients map by beta_k = sum_(j >= k) C(j, k) b^(j-k) a^k beta_1,j."""
+        reference was not solved in this pass): N(M x_1, M Sigma_1 M^T + s^2 I), M of :meth:`carried`."""
+        c = self.carried(o, f)
+        if c is None:
+            return None
+        _rid, M, x, cov = c
+        return M @ x, M @ cov @ M.T + TIE_PRIOR**2 * np.eye(x.size)
+
+    def carried(self, o, f: np.ndarray) -> tuple[str, np.ndarray, np.ndarray, np.ndarray] | None:
+        """(reference run id, M, x_1, Sigma_1) of a tied run ``o`` on its lines ``f`` (None: not tied in
+        this pass): the reference's gain posterior and the map M of its coefficients onto this run's
+        (what the analytic Jacobian differentiates, mew.diagnose.jacobian). The reference's cubic, in
+        its own variable x_1 = (f - c_1) / h_1, is the same function in this run's x = (f - c) / h
+        (x_1 = a x + b, a = h / h_1, b = (c - c_1) / h_1): its coefficients map by
+        beta_k = sum_(j >= k) C(j, k) b^(j-k) a^k beta_1,j; the channel gains map to themselves."""
         k = self.group.get(o.run_id)
         ref = self._ref.get(k) if k is not None else None
         if ref is None or ref[0] == o.run_id:
@@ -137,7 +148,12 @@ class GainTie:
                 T[kk, j] = math.comb(j, kk) * b ** (j - kk) * a ** kk
         M = np.eye(x.size)
         M[: 2 * D, : 2 * D] = np.kron(T, np.eye(2))
-        return M @ x, M @ cov @ M.T + TIE_PRIOR**2 * np.eye(x.size)
+        return rid, M, x, cov
+
+    def is_reference(self, o) -> bool:
+        """Whether run ``o`` is its group's reference in this pass (its posterior was recorded)."""
+        k = self.group.get(o.run_id)
+        return k is not None and k in self._ref and self._ref[k][0] == o.run_id
 
     def wants(self, o) -> bool:
         """Whether run ``o`` would be its group's reference (none recorded yet in this pass)."""
