@@ -18,6 +18,13 @@ analytic Jacobian (exact up to its own assembly differences, ~1e-8 for the clasp
 match it well inside 1e-5. The test can fail: Kaufman's approximation (the projection's second
 term dropped) misses by 0.07-0.8 per column on the same points, and any error in the modal double
 sum, the assembly derivative or the gain terms is of order one.
+
+The recording's two runs (one hammer at one point, hit softly and hard) have their gains tied
+(mew.diagnose.nuisance.GainTie): the hard run's gain prior N(M x_1, Sigma_1 + s^2 I) moves with the
+soft run's MAP gains x_1 and their covariance Sigma_1, and the Jacobian follows both (asserted to be
+tied, and again with the hard run on its own, narrower lines, where M is not the identity). Dropping the
+covariance's derivative (the weight W of the prior rows held) misses by 8e-5-1.2e-3 per column here
+(43 and 54 lines x 6 channels: Sigma_1 is not small against s^2), so it is kept and shown to matter.
 """
 
 from __future__ import annotations
@@ -31,6 +38,7 @@ import pytest
 
 from mew.diagnose import fit as F
 from mew.diagnose import jacobian as JA
+from mew.diagnose import nuisance as N
 from mew.diagnose import synth as S
 from mew.diagnose.data import load_observations, read_recording_tolerant
 from mew.diagnose.engine import _band, _spec_from
@@ -50,6 +58,12 @@ def obs(tmp_path_factory):
                                    duration=1.0)
         rec = read_recording_tolerant(path.parent)
         return load_observations(rec, _band(rec, _spec_from(None), None))
+
+
+def _tied(obs):
+    """The recording's hard run tied to its soft run (the pair every case below differentiates)."""
+    tie = N.GainTie(obs.frf)
+    return tie.group and len(set(tie.group.values())) == 1 and set(tie.group) == {o.run_id for o in obs.frf}
 
 
 def _cases():
@@ -101,6 +115,7 @@ def _objective(spec, free, obs):
 
 
 def _jacobians(obs, name):
+    assert _tied(obs)
     spec, free, spinning = _cases()[name]
     if spinning:  # the same measured FRFs, diagnosed as if run at 40 km/h (the model then spins)
         obs = dataclasses.replace(obs, frf=[dataclasses.replace(o, condition=dict(o.condition, speed_kmh=40.0))
@@ -159,3 +174,49 @@ def test_tension_only_hit_response_keeps_finite_differences(obs):
     assert not any(JA.analytic_run(model(x), o) for o in obs.frf)
     assert F._jacobian_for(free, ref, lo, hi, model, evaluate, fun, obs, "fit", obs.sensor_angles, spec, x,
                            kept) == "2-point"
+
+
+def test_tie_covariance_term_is_outside_the_tolerance(obs, monkeypatch):
+    """The prior weight's derivative through Sigma_1 (it multiplies x_2 - mu) matters on this pair:
+    held, the columns are off by more than the tolerance."""
+    monkeypatch.setattr(JA, "TIE_COVARIANCE", False)
+    Ja, J1, J2 = _jacobians(obs, "smeared")
+    ref = (4 * J2 - J1) / 3
+    err = np.linalg.norm(Ja - ref, axis=0) / np.linalg.norm(ref, axis=0)
+    assert np.max(err) > 3 * TOL
+
+
+def test_tied_pair_on_its_own_lines(obs):
+    """The hard run fitted on 13-180 Hz only (lines a run selects differ): the soft run's cubic is
+    carried onto the hard run's variable by a non-identity M; the tied Jacobian still matches."""
+    hard = obs.frf[1]
+    obs2 = dataclasses.replace(obs, frf=[obs.frf[0], dataclasses.replace(hard, heldout=hard.heldout | (hard.freq > 180.0))])
+    tie = N.GainTie(obs2.frf)
+    f1, f2 = (o.freq[~o.heldout] for o in obs2.frf)
+    q = 2 * (N.GAIN_DEGREE + 1) + len(hard.channels)
+    tie.record(obs2.frf[0], f1, np.zeros(q), np.eye(q))
+    _rid, M, _x, _c = tie.carried(obs2.frf[1], f2)
+    assert np.max(np.abs(M - np.eye(q))) > 0.1
+    Ja, J1, J2 = _jacobians(obs2, "smeared")
+    ref = (4 * J2 - J1) / 3
+    norm = np.linalg.norm(ref, axis=0)
+    assert np.max(np.linalg.norm(J1 - J2, axis=0) / norm) < TOL
+    err = np.linalg.norm(Ja - ref, axis=0) / norm
+    assert np.max(err) < TOL, f"column errors {err}"
+
+
+def test_tied_recording_fit_takes_the_analytic_route(obs, monkeypatch):
+    """A fit of the tied pair: every Jacobian block analytic (the BLOCKS counter, none by differences),
+    and the fitted parameters those of the 2-point route within 0.01 of their standard errors (both
+    minimise the same objective; measured ~2e-3 sigma, the 2-point rule's own step error)."""
+    s0 = _spec_from(None)
+    free = baseline_free(s0)
+    before = dict(JA.BLOCKS)
+    fa = F.fit(s0, free, obs, part="fit", max_nfev=20)
+    moved = {k: v - before.get(k, 0) for k, v in JA.BLOCKS.items() if v != before.get(k, 0)}
+    assert set(moved) == {"analytic"} and moved["analytic"] >= 2 * len(obs.frf)
+    monkeypatch.setattr(F, "ANALYTIC_JACOBIAN", False)
+    fd = F.fit(s0, free, obs, part="fit", max_nfev=20)
+    assert fa.success and fd.success
+    for p in free:
+        assert abs(fa.values[p.name] - fd.values[p.name]) < 0.01 * fd.sigma[p.name], p.name
