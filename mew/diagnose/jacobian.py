@@ -294,10 +294,26 @@ def _reference_derivative(o, Hm: np.ndarray, m: np.ndarray, dH: np.ndarray, dbet
     f = o.freq[m]
     Ri = sla.solve_triangular(Rq, np.eye(Rq.shape[0])) / dn[:, None]
     S = Ri @ Ri.T
-    Ad = np.stack([_columns(o, f, dHi, sig)[:, :q] for dHi in dH])  # (k, rows, q)
+    Ad = _gain_columns(dH / sig[None], _unit(f))  # (k, rows, q)
     G = np.einsum("krq,rp->kqp", Ad, A, optimize=True)  # (k, q, p)
     X = S[:q, :q][None] @ (G @ S[:, :q][None])
     return dx, -(X + np.transpose(X, (0, 2, 1)))
+
+
+def _gain_columns(dZ: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """The gain columns (common gain's Re, Im by degree, then the channel gains) of
+    :func:`mew.diagnose.nuisance._columns` for whitened FRFs ``dZ`` (k, channels, lines) at once, in its
+    row order ([Re; Im], channel-major): (k, 2 channels lines, 2 (deg + 1) + channels). Written out
+    here (not k calls of _columns, which also builds the upper residuals): it was 3/4 of the tie's cost."""
+    k, n_ch, L = dZ.shape
+    ng = 2 * (GAIN_DEGREE + 1)
+    C = np.zeros((k, n_ch, L, ng + n_ch), dtype=complex)
+    Zx = dZ[..., None] * np.stack([x ** j for j in range(GAIN_DEGREE + 1)], axis=1)[None, None]
+    C[..., 0:ng:2], C[..., 1:ng:2] = Zx, 1j * Zx
+    idx = np.arange(n_ch)
+    C[:, idx, :, ng + idx] = dZ.transpose(1, 0, 2)
+    C = C.reshape(k, n_ch * L, ng + n_ch)
+    return np.concatenate([C.real, C.imag], axis=1)
 
 
 def _tie_prior(tie, o, f: np.ndarray, ref_derivative) -> tuple:
