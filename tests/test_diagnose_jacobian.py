@@ -220,3 +220,28 @@ def test_tied_recording_fit_takes_the_analytic_route(obs, monkeypatch):
     assert fa.success and fd.success
     for p in free:
         assert abs(fa.values[p.name] - fd.values[p.name]) < 0.01 * fd.sigma[p.name], p.name
+
+
+@pytest.mark.parametrize("differenced", ["soft", "hard"])
+def test_tied_run_by_differences_keeps_its_tie(obs, monkeypatch, differenced):
+    """A run whose block takes finite differences (loaded runs, say) while the other is analytic: the
+    tied run's columns are differences of its TIED residual (re-solved after its reference; alone it
+    would be solved untied, off by 0.1-0.17 per column, what this file's cases missed by before the
+    tie's derivative), and a tied run whose reference took differences takes them too. Its block is
+    then exactly scipy's 2-point rule on the whole vector (the same evaluations: 1e-9 per column,
+    round-off of the differences), which itself is off the central differences by its truncation."""
+    real = JA.analytic_run
+    monkeypatch.setattr(JA, "analytic_run", lambda spec, o: o.run_id != differenced and real(spec, o))
+    spec, free, _ = _cases()["smeared"]
+    ref, lo, hi, model, evaluate, fun, kept = _objective(spec, free, obs)
+    x = np.full(len(free), 0.01)
+    jac = F._jacobian_for(free, ref, lo, hi, model, evaluate, fun, obs, "fit", obs.sensor_angles, spec, x, kept)
+    before = JA.BLOCKS["analytic"]
+    r0 = fun(x)
+    Ja = jac(x)
+    assert JA.BLOCKS["analytic"] - before == (1 if differenced == "hard" else 0)
+    h = F._fd_step(x, lo, hi)
+    J2 = np.stack([(fun(x + hi_ * e) - r0) / hi_ for hi_, e in zip(h, np.eye(len(x)))], axis=1)
+    sl = F._run_rows(obs, "fit")[1][1]  # the tied (hard) run's rows: by differences in both cases
+    err = np.linalg.norm(Ja[sl] - J2[sl], axis=0) / np.linalg.norm(J2[sl], axis=0)
+    assert np.max(err) < 1e-9, f"column errors {err}"
