@@ -31,6 +31,31 @@ and channel gain a_c), and the second term is cheap (dA^T r is the gains' inner 
 the residual), so it is kept: the Jacobian is the exact derivative of what the fit minimises
 (tests/test_diagnose_jacobian.py: against central differences, 1e-5 per column).
 
+The gain tie (mew.diagnose.nuisance.GainTie). A hammer's later run (2) has its gains x_2 (common cubic
+and channel gains, q of them) under the prior N(mu, C), mu = M x_1, C = M Sigma_1 M^T + s^2 I, from its
+reference run's (1) MAP gains x_1 and their covariance Sigma_1 = [(A_1a^T A_1a)^-1]_qq (A_1a: run 1's
+design with its constant prior rows), M the carry of the cubic onto run 2's lines (not p-dependent).
+Its block of the vector is [Re r_2; Im r_2; W (x_2 - mu)] with r_2 = P_perp2 t_2, t_2 = [b_2; W mu],
+design A_2a = [A_2; W E] (E picks the gains; W^T W = C^-1, W = chol(C^-1)^T as the solve forms it).
+Golub-Pereyra with the target and the prior rows moving: d rho_2 = P_perp2 (dt - dA beta) -
+(A_2a^+)^T dA_2a^T rho_2, where the prior rows of dt - dA beta are W dmu - dW (x_2 - mu) and dA_2a^T rho_2
+gains E^T dW^T rho_p (rho_p = -W (x_2 - mu), the prior rows of rho). dmu = M dx_1, dx_1 from run 1's own
+projection: dbeta_1 = A_1a^+ (db_1 - dA_1 beta_1) + (A_1a^T A_1a)^-1 dA_1^T r_1 = D^-1 R^-1 y, the same
+y = Q^T V + R^-T D^-1 w whose Q y the residual's derivative subtracts (no extra solve). dW from
+dSigma_1 = -(X + X^T), X = S_qq (dA_1q^T A_1) S_:q (S = (A_1a^T A_1a)^-1 from that QR), then
+d(C^-1) = -C^-1 M dSigma_1 M^T C^-1 and the Cholesky factor's derivative dL = L Phi(L^-1 d(C^-1) L^-T)
+(Phi: lower triangle, diagonal halved), dW = dL^T. Size of the dW term: it multiplies x_2 - mu, so
+|dW (x_2 - mu)| <= |dW W^-1| |W (x_2 - mu)| with |dW W^-1| ~ (1/2) lambda / (lambda + s^2) |d ln Sigma_1|
+(lambda: Sigma_1's share of C; a gain's information goes as |H|^2 / sigma^2, so d ln Sigma_1 ~ -2 d ln H
+weighted to the peaks, as the column itself): relative to a column ~ lambda / (lambda + s^2) x |prior
+rows| / |H / sigma|, 1e-5-1e-2 for the channel gains and the cubic's upper coefficients of 40-80
+lines, where lambda ~ s^2. Measured (benchmarks/tie_jacobian.py, tests/test_diagnose_jacobian.py)
+2.4e-5 to 5.7e-3 per column: above the 1e-5 tolerance, so the term is included (``TIE_COVARIANCE``
+False drops it). The reference's block is the untied one (its vector does not see run 2); the sum of
+squares of the runs is the joint least squares (nuisance module doc), but the Jacobian is that of the
+vector [run 1; run 2] the fit uses. A tied run whose reference took finite differences takes them too
+(re-solved with its reference: alone it would be solved untied, mew.diagnose.fit).
+
 Not matrix-based, hence finite differences (scipy's 2-point rule, the fit's ``diff_step``): a loaded
 run (its static contact and constraint basis move with the stiffness), a free run of the tension-only
 hinges under recorded hits (their time-stepped response, mew.diagnose.slack) and modal-table rows. A
