@@ -188,7 +188,10 @@ def test_tie_covariance_term_is_outside_the_tolerance(obs, monkeypatch):
 
 def test_tied_pair_on_its_own_lines(obs):
     """The hard run fitted on 13-180 Hz only (lines a run selects differ): the soft run's cubic is
-    carried onto the hard run's variable by a non-identity M; the tied Jacobian still matches."""
+    carried onto the hard run's variable by a non-identity M; the tied Jacobian still matches. Tolerance
+    1e-5 as above: Richardson's reference is good to ~1e-8 (its h vs h/2 spread, the h^2 truncation it
+    removes, is 2e-7 here); measured 2e-11 to 3e-9 per column, while an error in the tie's terms (dmu,
+    dW, the carried M) is 1e-4 or more (the covariance term alone: 8e-5 to 1.2e-3)."""
     hard = obs.frf[1]
     obs2 = dataclasses.replace(obs, frf=[obs.frf[0], dataclasses.replace(hard, heldout=hard.heldout | (hard.freq > 180.0))])
     tie = N.GainTie(obs2.frf)
