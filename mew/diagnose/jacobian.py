@@ -31,6 +31,31 @@ and channel gain a_c), and the second term is cheap (dA^T r is the gains' inner 
 the residual), so it is kept: the Jacobian is the exact derivative of what the fit minimises
 (tests/test_diagnose_jacobian.py: against central differences, 1e-5 per column).
 
+The gain tie (mew.diagnose.nuisance.GainTie). A hammer's later run (2) has its gains x_2 (common cubic
+and channel gains, q of them) under the prior N(mu, C), mu = M x_1, C = M Sigma_1 M^T + s^2 I, from its
+reference run's (1) MAP gains x_1 and their covariance Sigma_1 = [(A_1a^T A_1a)^-1]_qq (A_1a: run 1's
+design with its constant prior rows), M the carry of the cubic onto run 2's lines (not p-dependent).
+Its block of the vector is [Re r_2; Im r_2; W (x_2 - mu)] with r_2 = P_perp2 t_2, t_2 = [b_2; W mu],
+design A_2a = [A_2; W E] (E picks the gains; W^T W = C^-1, W = chol(C^-1)^T as the solve forms it).
+Golub-Pereyra with the target and the prior rows moving: d rho_2 = P_perp2 (dt - dA beta) -
+(A_2a^+)^T dA_2a^T rho_2, where the prior rows of dt - dA beta are W dmu - dW (x_2 - mu) and dA_2a^T rho_2
+gains E^T dW^T rho_p (rho_p = -W (x_2 - mu), the prior rows of rho). dmu = M dx_1, dx_1 from run 1's own
+projection: dbeta_1 = A_1a^+ (db_1 - dA_1 beta_1) + (A_1a^T A_1a)^-1 dA_1^T r_1 = D^-1 R^-1 y, the same
+y = Q^T V + R^-T D^-1 w whose Q y the residual's derivative subtracts (no extra solve). dW from
+dSigma_1 = -(X + X^T), X = S_qq (dA_1q^T A_1) S_:q (S = (A_1a^T A_1a)^-1 from that QR), then
+d(C^-1) = -C^-1 M dSigma_1 M^T C^-1 and the Cholesky factor's derivative dL = L Phi(L^-1 d(C^-1) L^-T)
+(Phi: lower triangle, diagonal halved), dW = dL^T. Size of the dW term: it multiplies x_2 - mu, so
+|dW (x_2 - mu)| <= |dW W^-1| |W (x_2 - mu)| with |dW W^-1| ~ (1/2) lambda / (lambda + s^2) |d ln Sigma_1|
+(lambda: Sigma_1's share of C; a gain's information goes as |H|^2 / sigma^2, so d ln Sigma_1 ~ -2 d ln H
+weighted to the peaks, as the column itself): relative to a column ~ lambda / (lambda + s^2) x |prior
+rows| / |H / sigma|, 1e-5-1e-2 for the channel gains and the cubic's upper coefficients of 40-80
+lines, where lambda ~ s^2. Measured (benchmarks/tie_jacobian.py, tests/test_diagnose_jacobian.py)
+2.4e-5 to 5.7e-3 per column: above the 1e-5 tolerance, so the term is included (``TIE_COVARIANCE``
+False drops it). The reference's block is the untied one (its vector does not see run 2); the sum of
+squares of the runs is the joint least squares (nuisance module doc), but the Jacobian is that of the
+vector [run 1; run 2] the fit uses. A tied run whose reference took finite differences takes them too
+(re-solved with its reference: alone it would be solved untied, mew.diagnose.fit).
+
 Not matrix-based, hence finite differences (scipy's 2-point rule, the fit's ``diff_step``): a loaded
 run (its static contact and constraint basis move with the stiffness), a free run of the tension-only
 hinges under recorded hits (their time-stepped response, mew.diagnose.slack) and modal-table rows. A
@@ -62,6 +87,9 @@ ASSEMBLY_STEP = 1e-4
 _ORDER = {"displacement": 0, "velocity": 1, "acceleration": 2}
 #: False: Kaufman's approximation (the projection's second term dropped; tests show what it costs)
 GOLUB_PEREYRA = True
+#: False: a tied run's prior weight W is held (its derivative through the reference's Sigma_1 dropped:
+#: module doc, "The gain tie"; tests measure what that costs)
+TIE_COVARIANCE = True
 #: Jacobian blocks taken analytically and by finite differences since import (run blocks, per kind)
 BLOCKS: Counter = Counter()
 
@@ -216,36 +244,53 @@ def eigenvalue_derivatives(M: np.ndarray, C: np.ndarray, K: np.ndarray, lam: np.
     return out
 
 
-def profiled_derivative(o, Hm: np.ndarray, m: np.ndarray, dH: np.ndarray, fitted=None) -> np.ndarray | None:
+def profiled_derivative(o, Hm: np.ndarray, m: np.ndarray, dH: np.ndarray, fitted=None, tied=None
+                        ) -> np.ndarray | None:
     """d(residual)/dx (k, rows) of FrfObs ``o``'s block of :func:`mew.diagnose.fit.residuals`
     ([Re r, Im r, prior rows], nuisance profiled) for model FRF derivatives ``dH`` (k, channels,
     lines) at the lines ``m``: the variable-projection derivative of Golub & Pereyra (module doc).
     ``fitted``: (profiled residual r, common gain g, prior rows) of the same point as
-    :func:`mew.diagnose.fit.residuals` kept them (else the nuisance is solved again). None when the
-    nuisance design is numerically rank-deficient (then finite differences)."""
+    :func:`mew.diagnose.fit.residuals` kept them (else the nuisance is solved again); ``tied``: the
+    gain tie's prior rows and their derivatives (:func:`_tie_prior`; module doc, "The gain tie"). None
+    when the nuisance design is numerically rank-deficient (then finite differences)."""
+    out = _projection(o, Hm, m, dH, fitted, tied)
+    return None if out is None else out[0]
+
+
+def _projection(o, Hm: np.ndarray, m: np.ndarray, dH: np.ndarray, fitted=None, tied=None):
+    """(d residual (k, rows), d beta (columns, k), (A, its column norms, Q, R of the column-scaled
+    augmented design)) of :func:`profiled_derivative`; (d residual, None, None) for a run too small
+    to profile; None when rank-deficient."""
     sig = noise_sigma(o)[:, m] * np.sqrt(o.noise.inflation)
     n_ch, L = Hm.shape
     dZ = dH / sig[None]  # (k, ch, L) whitened model derivative
     if not profiles(n_ch, L):
-        return -np.concatenate([dZ.real.reshape(len(dH), -1), dZ.imag.reshape(len(dH), -1)], axis=1)
+        return -np.concatenate([dZ.real.reshape(len(dH), -1), dZ.imag.reshape(len(dH), -1)], axis=1), None, None
     f = o.freq[m]
     x = _unit(f)
     ng = 2 * (GAIN_DEGREE + 1)
     weights = _prior_weights(n_ch, channel_gain_prior(o))
+    q = weights.size
     if fitted is not None:
         r, g, prior_rows = fitted
-        a = prior_rows[ng: ng + n_ch] / weights[ng:]
+        if tied is None:
+            a = prior_rows[ng: ng + n_ch] / weights[ng:]
+        else:  # prior rows W (x_2 - mu): the gains x_2 = mu + W^-1 rows
+            x2 = tied[1] + sla.solve_triangular(tied[0], prior_rows, lower=False)
+            a = x2[ng: ng + n_ch]
     else:
         sol = _solve(o, Hm, m)
         if sol is None:
             return None
-        _d, r, beta, _w, _rank = sol
+        _d, r, beta, _w, _rank, prior_rows = sol
         g = sum((beta[2 * j] + 1j * beta[2 * j + 1]) * x ** j for j in range(GAIN_DEGREE + 1))
         a = beta[ng: ng + n_ch]
     A = _columns(o, f, Hm, sig)
-    q = weights.size
     Wp = np.zeros((q, A.shape[1]))
-    Wp[np.arange(q), np.arange(q)] = weights
+    if tied is None:
+        Wp[np.arange(q), np.arange(q)] = weights
+    else:
+        Wp[:, :q] = tied[0]
     Aa = np.vstack([A, Wp])
     dn = np.sqrt(np.einsum("ij,ij->j", Aa, Aa))
     dn[~(dn > 0.0)] = 1.0
@@ -254,36 +299,135 @@ def profiled_derivative(o, Hm: np.ndarray, m: np.ndarray, dH: np.ndarray, fitted
     if not np.all(rd > np.finfo(float).eps * Aa.shape[0] * 1e3 * max(rd.max(), 1e-300)):
         return None
     k = len(dH)
-    # P_perp (db - dA beta): db - dA beta = -(1 + g + a_c) dZ, prior rows 0
+    # db - dA beta: data rows -(1 + g + a_c) dZ; prior rows 0, or, tied, W dmu - dW (x_2 - mu)
     v = -(1.0 + g[None, None, :] + a[None, :, None]) * dZ
-    V = np.concatenate([v.real.reshape(k, -1), v.imag.reshape(k, -1), np.zeros((k, q))], axis=1).T
-    term1 = V - Q @ (Q.T @ V)
-    # (A^+)^T dA^T r: the gain columns' inner products of dZ with the profiled residual r
+    vp = np.zeros((k, q))
+    if tied is not None:
+        W, mu, dmu, dW = tied
+        vp = (W @ dmu).T
+        if dW is not None:
+            vp -= np.einsum("kij,j->ki", dW, sla.solve_triangular(W, prior_rows, lower=False))
+    V = np.concatenate([v.real.reshape(k, -1), v.imag.reshape(k, -1), vp], axis=1).T
+    # dA^T rho: the gain columns' inner products of dZ with the profiled residual r (data rows), and,
+    # tied, dW^T of the prior rows of rho (= -prior rows: the vector carries +W (x_2 - mu))
     w = np.zeros((A.shape[1], k))
     for j in range(GAIN_DEGREE + 1):
         ip = np.einsum("kcl,cl->k", np.conj(dZ * (x ** j)[None, None, :]), r)
         w[2 * j], w[2 * j + 1] = ip.real, ip.imag
     w[ng: ng + n_ch] = np.einsum("kcl,cl->ck", np.conj(dZ), r).real
-    drho = term1  # (rows, k) of rho = [b - A beta; -W beta]
+    if tied is not None and tied[3] is not None:
+        w[:q] -= np.einsum("kji,j->ik", tied[3], prior_rows)
+    # rho = [b - A beta; prior rows of rho]: d rho = V - Q y, d beta = D^-1 R^-1 y with
+    # y = Q^T V + R^-T D^-1 w (Golub-Pereyra; Kaufman: w dropped)
+    y = Q.T @ V
     if GOLUB_PEREYRA:
-        drho = term1 - Q @ sla.solve_triangular(Rq, w / dn[:, None], trans="T")
-    drho[-q:] *= -1.0  # the residual vector carries +W beta (fit.residuals)
-    return drho.T
+        y = y + sla.solve_triangular(Rq, w / dn[:, None], trans="T")
+    drho = V - Q @ y
+    drho[-q:] *= -1.0  # the residual vector carries -(prior rows of rho) (fit.residuals)
+    dbeta = sla.solve_triangular(Rq, y) / dn[:, None]
+    return drho.T, dbeta, (A, dn, Rq)
 
 
-def frf_block_jacobian(spec, o, m: np.ndarray, blocks: list, kept=None) -> np.ndarray | None:
+def _reference_derivative(o, Hm: np.ndarray, m: np.ndarray, dH: np.ndarray, dbeta: np.ndarray, design
+                          ) -> tuple[np.ndarray, np.ndarray | None]:
+    """What a tied run needs of its reference's derivative: (dx_1 (q, k), dSigma_1 (k, q, q) or None
+    without ``TIE_COVARIANCE``). Sigma_1 = [(A^T A)^-1]_qq of the reference's augmented design (prior
+    rows constant), so dSigma_1 = -(X + X^T), X = S_qq G S_:q, G = dA_q^T A, S = (A^T A)^-1 = D^-1 R^-1
+    R^-T D^-1 from the QR the projection already made; dA_q: the gain columns with dH for H."""
+    q = _prior_weights(Hm.shape[0]).size
+    dx = dbeta[:q]
+    if not TIE_COVARIANCE:
+        return dx, None
+    A, dn, Rq = design
+    sig = noise_sigma(o)[:, m] * np.sqrt(o.noise.inflation)
+    f = o.freq[m]
+    Ri = sla.solve_triangular(Rq, np.eye(Rq.shape[0])) / dn[:, None]
+    S = Ri @ Ri.T
+    Ad = _gain_columns(dH / sig[None], _unit(f))  # (k, rows, q)
+    G = np.einsum("krq,rp->kqp", Ad, A, optimize=True)  # (k, q, p)
+    X = S[:q, :q][None] @ (G @ S[:, :q][None])
+    return dx, -(X + np.transpose(X, (0, 2, 1)))
+
+
+def _gain_columns(dZ: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """The gain columns (common gain's Re, Im by degree, then the channel gains) of
+    :func:`mew.diagnose.nuisance._columns` for whitened FRFs ``dZ`` (k, channels, lines) at once, in its
+    row order ([Re; Im], channel-major): (k, 2 channels lines, 2 (deg + 1) + channels). Written out
+    here (not k calls of _columns, which also builds the upper residuals): it was 3/4 of the tie's cost."""
+    k, n_ch, L = dZ.shape
+    ng = 2 * (GAIN_DEGREE + 1)
+    C = np.zeros((k, n_ch, L, ng + n_ch), dtype=complex)
+    Zx = dZ[..., None] * np.stack([x ** j for j in range(GAIN_DEGREE + 1)], axis=1)[None, None]
+    C[..., 0:ng:2], C[..., 1:ng:2] = Zx, 1j * Zx
+    idx = np.arange(n_ch)
+    C[:, idx, :, ng + idx] = dZ.transpose(1, 0, 2)
+    C = C.reshape(k, n_ch * L, ng + n_ch)
+    return np.concatenate([C.real, C.imag], axis=1)
+
+
+def _tie_prior(tie, o, f: np.ndarray, ref_derivative) -> tuple:
+    """(W, mu, dmu (q, k), dW (k, q, q) or None) of tied run ``o`` on its lines ``f``: W and mu exactly
+    as :func:`mew.diagnose.nuisance._solve` forms them (W = chol((M Sigma_1 M^T + s^2 I)^-1)^T, mu = M x_1),
+    their derivatives from the reference's (dx_1, dSigma_1): dmu = M dx_1; with C the prior covariance,
+    d(C^-1) = -C^-1 M dSigma_1 M^T C^-1 and, C^-1 = L L^T, dL = L Phi(L^-1 d(C^-1) L^-T) (Phi: the lower
+    triangle, diagonal halved), dW = dL^T."""
+    _rid, M, _x, _cov = tie.carried(o, f)
+    mu, cov = tie.prior(o, f)
+    Ci = np.linalg.inv(cov)
+    W = np.linalg.cholesky(Ci).T
+    dx, dS = ref_derivative
+    dmu = M @ dx
+    if dS is None:
+        return W, mu, dmu, None
+    Lw = W.T
+    dCi = -Ci[None] @ (M[None] @ dS @ M.T[None]) @ Ci[None]
+    Li = sla.solve_triangular(Lw, np.eye(Lw.shape[0]), lower=True)
+    Phi = Li[None] @ dCi @ Li.T[None]
+    Phi = np.tril(Phi)
+    idx = np.arange(Phi.shape[1])
+    Phi[:, idx, idx] *= 0.5
+    return W, mu, dmu, np.transpose(Lw[None] @ Phi, (0, 2, 1))
+
+
+def tie_reference(o, kept) -> str | None:
+    """The run id whose gain posterior ties run ``o``'s prior at this point (``kept``: its entry of
+    :func:`mew.diagnose.fit.residuals`' ``keep``), or None: what a finite-difference column of a tied
+    run must re-solve with it (alone, the run would be solved untied)."""
+    if kept is None or len(kept) < 6 or kept[4] is None:
+        return None
+    c = kept[4].carried(o, kept[5])
+    return None if c is None else c[0]
+
+
+def frf_block_jacobian(spec, o, m: np.ndarray, blocks: list, kept=None, ties: dict | None = None
+                       ) -> np.ndarray | None:
     """The analytic Jacobian block (rows, params) of one FRF run from its system's
-    :func:`modal_blocks`; ``kept``: (model FRF, profiled residual, common gain, prior rows) of this
-    point from :func:`mew.diagnose.fit.residuals` (else recomputed). None: take finite differences."""
+    :func:`modal_blocks`; ``kept``: (model FRF, profiled residual, common gain, prior rows, the pass's
+    GainTie, lines [Hz]) of this point from :func:`mew.diagnose.fit.residuals` (else recomputed, untied).
+    ``ties``: one dict per Jacobian, in which a tie's reference leaves its gains' derivative for the
+    runs tied to it (the reference comes first in the pass). None: take finite differences."""
     frame = o.channels[0].frame if o.channels else "ring"
     system = run_system(spec, o.condition, sensor_frame=frame)
     Hm = kept[0] if kept is not None else predict_frf(spec, o, o.freq[m])
     dH = frf_derivative(system, o, o.freq[m], blocks)
     if not np.all(np.isfinite(dH)):
         return None
-    J = profiled_derivative(o, Hm, m, dH, None if kept is None or not profiles(*Hm.shape) else kept[1:])
-    return None if J is None else J.T
+    fitted = None if kept is None or not profiles(*Hm.shape) else kept[1:4]
+    tie = kept[4] if fitted is not None and len(kept) > 4 else None
+    tied = None
+    if tie is not None and tie.carried(o, o.freq[m]) is not None:
+        ref = (ties or {}).get(tie.carried(o, o.freq[m])[0])
+        if ref is None:  # the reference's derivative is not known (it took differences)
+            return None
+        tied = _tie_prior(tie, o, o.freq[m], ref)
+    out = _projection(o, Hm, m, dH, fitted, tied)
+    if out is None:
+        return None
+    J, dbeta, design = out
+    if ties is not None and tie is not None and dbeta is not None and tie.is_reference(o):
+        ties[o.run_id] = _reference_derivative(o, Hm, m, dH, dbeta, design)
+    return J.T
 
 
 __all__ = ["ASSEMBLY_STEP", "analytic_run", "eigenvalue_derivatives", "frf_block_jacobian", "frf_derivative",
-           "matrix_derivatives", "modal_blocks", "profiled_derivative"]
+           "matrix_derivatives", "modal_blocks", "profiled_derivative", "tie_reference"]
