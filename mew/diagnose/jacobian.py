@@ -319,10 +319,15 @@ def _projection(o, Hm: np.ndarray, m: np.ndarray, dH: np.ndarray, fitted=None, t
         w[:q] -= np.einsum("kji,j->ik", tied[3], prior_rows)
     # rho = [b - A beta; prior rows of rho]: d rho = V - Q y, d beta = D^-1 R^-1 y with
     # y = Q^T V + R^-T D^-1 w (Golub-Pereyra; Kaufman: w dropped)
+    # evaluated in the order of the untied derivative before the tie (first V - Q Q^T V, then the second
+    # term): the same numbers to the last bit on untied runs (the located signatures of
+    # tests/test_diagnose_engine.py::test_discrete_hinges_found_via_split_peak flip on round-off of the fit path)
     y = Q.T @ V
-    if GOLUB_PEREYRA:
-        y = y + sla.solve_triangular(Rq, w / dn[:, None], trans="T")
     drho = V - Q @ y
+    if GOLUB_PEREYRA:
+        y2 = sla.solve_triangular(Rq, w / dn[:, None], trans="T")
+        drho = drho - Q @ y2
+        y = y + y2
     drho[-q:] *= -1.0  # the residual vector carries -(prior rows of rho) (fit.residuals)
     dbeta = sla.solve_triangular(Rq, y) / dn[:, None]
     return drho.T, dbeta, (A, dn, Rq)
