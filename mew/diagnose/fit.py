@@ -281,6 +281,18 @@ def _fd_step(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return (x + h) - x
 
 
+def _forward_differences(fun, x: np.ndarray, r0: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """The whole Jacobian (rows, params) of ``fun`` at ``x`` (``r0 = fun(x)``) by scipy's 2-point rule
+    with :func:`_fd_step`: what a fit falls back to when its analytic route cannot be taken."""
+    h = _fd_step(x, lo, hi)
+    J = np.empty((len(r0), len(x)))
+    for i in range(len(x)):
+        xi = np.array(x, dtype=float)
+        xi[i] += h[i]
+        J[:, i] = (fun(xi) - r0) / h[i]
+    return J
+
+
 def _run_rows(obs, part: str) -> list[tuple[object, slice, bool]]:
     """(run, its rows in the vector of :func:`residuals`, whether it is an FRF run) for every run
     with rows on ``part``."""
@@ -339,7 +351,7 @@ def _jacobian_for(free, ref, lo, hi, model, evaluate, fun, obs, part, sensor_ang
             spec_x = model(x)
             evaluate(x)
         except (MewInputError, MewPhysicsError, np.linalg.LinAlgError, ValueError):
-            return _fd_all(x, r0)
+            return _forward_differences(fun, x, r0, lo, hi)
         vals = {p.name: _from_x(p, xi, ref[p.name]) for p, xi in zip(free, x)}
         here = (kept or {}).get(x.tobytes(), {})
         dmats: dict[tuple, list | None] = {}
@@ -377,15 +389,6 @@ def _jacobian_for(free, ref, lo, hi, model, evaluate, fun, obs, part, sensor_ang
             else:
                 J[sl] = fd_columns(x, r0, o, sl, here.get(o.run_id))
                 JA.BLOCKS[f"finite differences: {why}"] += 1
-        return J
-
-    def _fd_all(x, r0):
-        h = _fd_step(x, lo, hi)
-        J = np.empty((len(r0), len(x)))
-        for i in range(len(x)):
-            xi = np.array(x, dtype=float)
-            xi[i] += h[i]
-            J[:, i] = (fun(xi) - r0) / h[i]
         return J
 
     return jac
@@ -446,13 +449,7 @@ def _prefit_jacobian_for(free, ref, lo, hi, model, fun_m, obs, measured: dict, s
         return "2-point"
 
     def fd(x, r0):
-        h = _fd_step(x, lo, hi)
-        J = np.empty((len(r0), len(x)))
-        for i in range(len(x)):
-            xi = np.array(x, dtype=float)
-            xi[i] += h[i]
-            J[:, i] = (fun_m(xi) - r0) / h[i]
-        return J
+        return _forward_differences(fun_m, x, r0, lo, hi)
 
     def jac(x, *_args):
         x = np.asarray(x, dtype=float)
