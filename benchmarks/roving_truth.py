@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import sys
 import tempfile
 import warnings
@@ -44,13 +45,17 @@ def _observations(seed: int, positions: int, level: str, **kw):
     from mew.diagnose.evaluate import model_modes
 
     spec0 = _spec_from(None)
-    path, _ = FS.make_fe_recording(Path(tempfile.mkdtemp(prefix="mewrt_")) / "rec", None, level, seed, duration=1.5,
-                                   hits=3, n_sensors=positions, test_kind="roving_hammer", **kw)
-    rec = read_recording_tolerant(path.parent)
-    band = _band(rec, spec0, None)
-    peaks = lambda run: [(m.f_hz, max(m.zeta, 0.01) * m.f_hz)  # noqa: E731 - as the engine's line selection
-                         for m in model_modes(spec0, run.condition, f_max=band[1] * 1.1) if m.kind != "hub"]
-    return load_observations(rec, band, peaks, model_frf_for=baseline_frf(rec, spec0))
+    tmp = Path(tempfile.mkdtemp(prefix="mewrt_"))
+    try:  # the recording is scratch: read into memory, then removed
+        path, _ = FS.make_fe_recording(tmp / "rec", None, level, seed, duration=1.5,
+                                       hits=3, n_sensors=positions, test_kind="roving_hammer", **kw)
+        rec = read_recording_tolerant(path.parent)
+        band = _band(rec, spec0, None)
+        peaks = lambda run: [(m.f_hz, max(m.zeta, 0.01) * m.f_hz)  # noqa: E731 - as the engine's line selection
+                             for m in model_modes(spec0, run.condition, f_max=band[1] * 1.1) if m.kind != "hub"]
+        return load_observations(rec, band, peaks, model_frf_for=baseline_frf(rec, spec0))
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
 
 
 def one(seed: int, variant: str, positions: int = 6, level: str = "concealed") -> dict:

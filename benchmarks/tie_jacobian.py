@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import sys
 import tempfile
 import time
@@ -57,14 +58,17 @@ def load(cell: str, seed: int):
     gen, eff, level = cell.split(":")
     effect = None if eff == "none" else eff
     tmp = Path(tempfile.mkdtemp(prefix="mewtiejac_"))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        if gen == "fe":
-            path, _ = FS.make_fe_recording(tmp / "rec", effect, level, seed, duration=1.5, hits=3)
-        else:
-            path, _ = S.make_recording(tmp / "rec", effect, level, seed, duration=1.5, hits=3)
-        rec = read_recording_tolerant(path.parent)
-        return load_observations(rec, _band(rec, _spec_from(None), None)), effect
+    try:  # the recording is scratch: read into memory, then removed
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            if gen == "fe":
+                path, _ = FS.make_fe_recording(tmp / "rec", effect, level, seed, duration=1.5, hits=3)
+            else:
+                path, _ = S.make_recording(tmp / "rec", effect, level, seed, duration=1.5, hits=3)
+            rec = read_recording_tolerant(path.parent)
+            return load_observations(rec, _band(rec, _spec_from(None), None)), effect
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
 
 
 def models(effect: str | None):
