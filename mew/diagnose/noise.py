@@ -44,9 +44,10 @@ zero response).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from math import comb
 
 import numpy as np
-from scipy.ndimage import median_filter, uniform_filter1d
+from scipy.ndimage import binary_dilation, median_filter, uniform_filter1d
 
 from mew.io.types import FrfData
 
@@ -127,6 +128,58 @@ def roughness_variance(H: np.ndarray, window: int = 41) -> np.ndarray:
     med = median_filter(d2, size=(1, min(window, H.shape[1]) | 1), mode="nearest")
     return med / np.log(2.0) / 12.0
 
+
+
+#: line-noise estimate of an FRF file (:func:`difference_variance`): order of the difference, half-width
+#: of the pool [lines], clipping threshold on one line's |Delta^m H|^2 / (2 C(2m, m)) over the pooled
+#: variance (the exponential tail above it has probability 1e-3), clip-and-pool passes
+DIFF_ORDER = 4
+DIFF_HALF = 20
+DIFF_CLIP = float(np.log(1000.0))
+DIFF_PASSES = 5
+
+
+def difference_dof(order: int = DIFF_ORDER, half: int = DIFF_HALF) -> float:
+    """Degrees of freedom of the pooled variance of :func:`difference_variance` for white line noise:
+    2 M_eff, M_eff = M^2 / sum_ij rho_|i-j|^2 the independent terms among the pool's M = 2 half + 1
+    neighbouring m-th differences (their correlation at lag l is rho_l = (-1)^l C(2m, m + l) / C(2m, m),
+    and |.|^2 of complex Gaussians covary as |rho|^2)."""
+    m, n_pool = int(order), 2 * int(half) + 1
+    rho2 = np.array([(comb(2 * m, m + abs(lag)) / comb(2 * m, m)) ** 2 if abs(lag) <= m else 0.0
+                     for lag in range(-(n_pool - 1), n_pool)])
+    lags = np.arange(-(n_pool - 1), n_pool)
+    return float(2.0 * n_pool * n_pool / np.sum((n_pool - np.abs(lags)) * rho2))
+
+
+def difference_variance(H: np.ndarray, order: int = DIFF_ORDER, half: int = DIFF_HALF,
+                        clip: float = DIFF_CLIP, passes: int = DIFF_PASSES) -> np.ndarray:
+    """Per-line variance of each of Re and Im of an FRF's line noise from its m-th difference across
+    lines (module doc, source 3). For white line noise of variance sigma^2 per component,
+    E|Delta^m H|^2 = 2 C(2m, m) sigma^2, so d_j = |Delta^m H|_j^2 / (2 C(2m, m)) estimates sigma^2 at
+    every line; where H itself is rough (a resonance a few lines wide) d_j is far above it. The
+    variance is the mean of d over +-``half`` lines, lines with d above ``clip`` times the current
+    estimate left out together with the m lines either side that share their difference (the
+    estimate corrected by the exponential's truncated mean), from a running median / ln 2 start,
+    ``passes`` times. The line noise of an FRF (the response channels' noise over the force
+    spectrum) has no resonance in it, so pooling over a resonance's lines is pooling over lines of
+    one variance; what a resonance adds to d is cut by the order (a pole at distance k lines adds
+    ~ m! / k^(m+1) of its residue, against the noise's sqrt(C(2m, m))) and by the clip."""
+    H = np.atleast_2d(np.asarray(H, dtype=complex))
+    m = int(order)
+    if H.shape[1] < m + 2:
+        raise ValueError(f"an FRF of {H.shape[1]} lines is too short for a difference of order {m}")
+    d = np.abs(np.diff(H, n=m, axis=1)) ** 2 / (2.0 * comb(2 * m, m))
+    d = np.pad(d, ((0, 0), (m // 2, m - m // 2)), mode="edge")  # difference j covers lines j..j+m
+    size = 2 * int(half) + 1
+    var = median_filter(d, size=(1, min(size, d.shape[1]) | 1), mode="nearest") / np.log(2.0)
+    trunc = 1.0 - clip * np.exp(-clip) / (1.0 - np.exp(-clip))  # E[x | x < clip] for x ~ Exp(1)
+    for _ in range(int(passes)):
+        bad = binary_dilation(d > clip * var, structure=np.ones((1, 2 * m + 1), dtype=bool))
+        good = (~bad).astype(float)
+        num = uniform_filter1d(d * good, size, axis=1, mode="nearest")
+        den = uniform_filter1d(good, size, axis=1, mode="nearest")
+        var = np.where(den > 0.25, num / np.maximum(den, 1e-12) / trunc, var)
+    return var
 
 def noise_model(frf: FrfData, k: int = POOL_LINES, *, window: int = 41) -> NoiseModel:
     """Noise model of an FRF set (module doc): pooled per-line sigma, its dof and its source."""
