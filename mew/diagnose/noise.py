@@ -133,7 +133,7 @@ def roughness_variance(H: np.ndarray, window: int = 41) -> np.ndarray:
 #: line-noise estimate of an FRF file (:func:`difference_variance`): order of the difference, half-width
 #: of the pool [lines], clipping threshold on one line's |Delta^m H|^2 / (2 C(2m, m)) over the pooled
 #: variance (the exponential tail above it has probability 1e-3), clip-and-pool passes
-DIFF_ORDER = 4
+DIFF_ORDER = 6
 DIFF_HALF = 20
 DIFF_CLIP = float(np.log(1000.0))
 DIFF_PASSES = 5
@@ -201,9 +201,9 @@ def noise_model(frf: FrfData, k: int = POOL_LINES, *, window: int = 41) -> Noise
         var = pool(frf.noise_var_coherence * n / (n - 1), k)
         nu, src = 2.0 * (n - 1) * m_eff, f"coherence ({n} hits)"
     else:
-        var = roughness_variance(frf.H, window)
-        # the median over `window` lines of |Delta2|^2 (2 dof each, neighbours correlated): ~window/3 independent
-        nu, src = 2.0 * window / 3.0, "line-to-line roughness (no hit scatter or coherence in the data)"
+        # FRF files: the line noise from H's 4th differences, pooled and clipped (difference_variance)
+        var, nu = difference_variance(frf.H), difference_dof()
+        src = "line-to-line roughness (no hit scatter or coherence in the data)"
     var = np.asarray(var, dtype=float)
     floor = FLOOR_REL * np.median(var, axis=1, keepdims=True)
     var = np.maximum(var, np.maximum(floor, 1e-300))
