@@ -31,13 +31,15 @@ def _observations(rec_dir, spec0):
 def test_fe_null_exported_as_frf_files_is_adequate_with_the_channel_gains(monkeypatch):
     """FE null seed 9133 (8 sensors, 1 s, 3 hits, milder level, 1 % sensor gain errors) exported as an
     analyser's H1 + coherence UFF 58 files: with the channel gains profiled, the recalibrated
-    baseline's held-out chi2/dof is inside the PLAIN 99 % band (measured 0.44 of its edge; without
-    the gains this null sat at 1.44, the worst of 60 in benchmarks/results/dtypes_frf.json). The
+    baseline's held-out chi2/dof is inside the PLAIN 99 % band (0.95 of its edge through
+    benchmarks/dtypes.py's fast route with the FRF-file noise estimate of docs/DECISIONS.md 78, 0.44 with the former roughness estimate; without
+    the gains this null sat at 1.44 then, the worst of 60 in benchmarks/results/dtypes_frf.json). The
     fitted gains follow the generator's own, relative to their mean (the common part is the run's
     gain g(f)), to 0.4 % (measured 0.10 and 0.16 % on the two runs, of gains drawn at up to 3 %; the
-    roughness noise estimate, ~2.5 times the true noise, and the recalibrated harmonic model's
+    noise estimate and the recalibrated harmonic model's
     mode-shape misfit of the FE truth set the accuracy). With the gains held at zero the same model
-    is flagged (measured 1.44 of the band edge): the assertion can fail."""
+    is flagged (measured 1.44 of the band edge with the former noise estimate; not re-measured):
+    the assertion can fail."""
     from benchmarks.dtypes import export_frf_files
     from mew.diagnose import fe_synth as FS
     from mew.diagnose.adequacy import adequacy

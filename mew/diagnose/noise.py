@@ -7,11 +7,18 @@ averaged estimate (so E|H_est - H|^2 = 2 sigma^2). Sources, best first:
    line);
 2. ``FrfData.noise_var_coherence`` scaled by n/(n - 1) (the coherence form is biased low by (n-1)/n,
    see :mod:`mew.io.frf`);
-3. for FRFs given without either (UFF FRF files carry no noise slot), the local roughness of H: the
-   second difference across lines, Delta2 H = H[k-1] - 2 H[k] + H[k+1], has E|Delta2|^2 = 12 sigma^2
-   for white noise and nearly no contribution from the FRF itself wherever a mode spans many lines;
-   the median over a window (robust to the few lines at sharp peaks) divided by ln 2 (median of an
-   exponential variable) gives the variance.
+3. for FRFs given without either (UFF FRF files carry no noise slot), the line noise from H itself,
+   :func:`difference_variance`: the m-th difference across lines (m = ``DIFF_ORDER`` = 6) has
+   E|Delta^m H|^2 = 2 C(2m, m) sigma^2 for white line noise, pooled over +-``DIFF_HALF`` lines with
+   the lines a resonance makes rough clipped out. What it estimates is the line-to-line
+   (independent) part of the error: the response channels' noise over the force spectrum, white
+   across the lines of a rectangular record, and with no resonance in it, so pooling across a
+   resonance's lines pools lines of one variance. The force channel's noise through the force
+   window is smooth in frequency and common to a run's channels: no line noise; the nuisance gain
+   takes it (:mod:`mew.diagnose.nuisance`). The former estimate, the median of |Delta^2 H|^2 over 41
+   lines / ln 2 (:func:`roughness_variance`), took H's own curvature for noise wherever a mode is a
+   few lines wide: on analyser-exported nulls of both generators (1 s, 1 % noise) 2.5-4 times the
+   true line noise near the modes (``benchmarks/frf_noise.py``; docs/DECISIONS.md 78).
 
 Few-hits inflation: a variance estimated with nu degrees of freedom makes the whitened chi^2 of a
 perfect model come out inflated by nu / (nu - 2) (the mean of 1/chi2_nu). With 3 hits nu = 4 per line,
@@ -120,7 +127,9 @@ def pool(var: np.ndarray, k: int = POOL_LINES) -> np.ndarray:
 
 
 def roughness_variance(H: np.ndarray, window: int = 41) -> np.ndarray:
-    """Per-line variance of each of Re and Im from the second difference of H (module doc, source 3)."""
+    """Per-line variance of each of Re and Im from the median over ``window`` lines of the second
+    difference of H, / ln 2 / 12: the FRF-file estimate before :func:`difference_variance` (module
+    doc, source 3; kept for comparison: biased high wherever a mode spans few lines)."""
     H = np.atleast_2d(H)
     d2 = np.zeros(H.shape)
     d2[:, 1:-1] = np.abs(H[:, :-2] - 2 * H[:, 1:-1] + H[:, 2:]) ** 2
@@ -165,9 +174,11 @@ def difference_variance(H: np.ndarray, order: int = DIFF_ORDER, half: int = DIFF
     one variance; what a resonance adds to d is cut by the order (a pole at distance k lines adds
     ~ m! / k^(m+1) of its residue, against the noise's sqrt(C(2m, m))) and by the clip."""
     H = np.atleast_2d(np.asarray(H, dtype=complex))
-    m = int(order)
-    if H.shape[1] < m + 2:
-        raise ValueError(f"an FRF of {H.shape[1]} lines is too short for a difference of order {m}")
+    # an FRF too short for the order takes a lower one (the diagnosis refuses under 10 lines anyway)
+    m = min(int(order), H.shape[1] - 2)
+    if m < 1:
+        return np.broadcast_to(np.mean(np.abs(H - H.mean(axis=1, keepdims=True)) ** 2, axis=1, keepdims=True)
+                               / 2.0 + 1e-300, H.shape).copy()
     d = np.abs(np.diff(H, n=m, axis=1)) ** 2 / (2.0 * comb(2 * m, m))
     d = np.pad(d, ((0, 0), (m // 2, m - m // 2)), mode="edge")  # difference j covers lines j..j+m
     size = 2 * int(half) + 1
@@ -181,7 +192,7 @@ def difference_variance(H: np.ndarray, order: int = DIFF_ORDER, half: int = DIFF
         var = np.where(den > 0.25, num / np.maximum(den, 1e-12) / trunc, var)
     return var
 
-def noise_model(frf: FrfData, k: int = POOL_LINES, *, window: int = 41) -> NoiseModel:
+def noise_model(frf: FrfData, k: int = POOL_LINES) -> NoiseModel:
     """Noise model of an FRF set (module doc): pooled per-line sigma, its dof and its source."""
     n = max(int(frf.n_hits), 1)
     df = float(np.median(np.diff(frf.freq))) if len(frf.freq) > 1 else 0.0
@@ -203,7 +214,7 @@ def noise_model(frf: FrfData, k: int = POOL_LINES, *, window: int = 41) -> Noise
     else:
         # FRF files: the line noise from H's 4th differences, pooled and clipped (difference_variance)
         var, nu = difference_variance(frf.H), difference_dof()
-        src = "line-to-line roughness (no hit scatter or coherence in the data)"
+        src = "line-to-line roughness: 6th differences across lines (no hit scatter or coherence in the data)"
     var = np.asarray(var, dtype=float)
     floor = FLOOR_REL * np.median(var, axis=1, keepdims=True)
     var = np.maximum(var, np.maximum(floor, 1e-300))
