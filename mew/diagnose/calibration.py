@@ -199,19 +199,22 @@ class FrfRule:
 #: of 6 (from 2 seeds) hid missing effects below that. Acceptance floors unchanged (BIC drop 40,
 #: held-out drop 5 %): the best candidate's BIC drop on 16 engine nulls at most 9.4 (fe), -2.6
 #: (synth), no false alarm (0/16, 95 % interval 0-21 %). FRF files ("frf"): the plain band too, since the
-#: sensor gains are profiled on FRF files (benchmarks/dtypes.py --part frf, 8 sensors, 1 s, 3 hits,
-#: milder level, results/dtypes_frf_gains*.json): 0 of 60 nulls of either generator above it (Wilson
-#: 95 % 0-6 %; FE ratios 0.37-0.47 of the band edge, synth 0.32-0.38), so each generator's nulls set
-#: an allowance of 1 for the other; effects the library lacks 25 of 25 flagged (87-100 %; ratios
-#: 1.27-287). Before (gains off on FRF files) the FE nulls set 1.09 (6 of 60 above the plain band).
+#: sensor gains are profiled on FRF files and their line noise is estimated by
+#: mew.diagnose.noise.difference_variance (docs/DECISIONS.md 78; benchmarks/dtypes.py --part frf,
+#: 8 sensors, 1 s, 3 hits, milder level, fresh seeds 43000-43139, results/dtypes_frf_diffnoise*.json):
+#: 0 of 140 nulls of either generator above it (Wilson 95 % 0-2.7 %; FE ratios 0.82-0.97 of the band
+#: edge, synth 0.83-0.99), so each generator's nulls set an allowance of 1 for the other; effects
+#: the library lacks flagged (ratios 5.4-1420; the removed damping, the closest, 5.4-5.9). With the
+#: former roughness estimate (3-4 times the line noise near the modes) the nulls sat at 0.32-0.47
+#: and the removed damping at 1.27-1.52. Before the gains (off on FRF files) the FE nulls set 1.09.
 #: Shaker runs fall under "frf" too; their gains are not profiled yet (mew.diagnose.nuisance).
 FRF_RULES: dict[str, FrfRule] = {
     "time_history": FrfRule(40.0, 0.05, 1.0, "floors: no null of either generator near them; adequacy: the plain "
                             "99 % band, <= 5 % of the nulls of each generator above it (benchmarks/adequacy.py)"),
     "frf": FrfRule(40.0, 0.05, 1.0, "floors as time_history; adequacy: the plain 99 % band, the allowance the "
-                   "nulls of each generator exported as analyser FRF files (H1 + coherence, sensor gains profiled) "
-                   "set for the other (0 of 60 FE, 0 of 60 synth above it; 25 of 25 effects the library lacks "
-                   "flagged): benchmarks/dtypes.py --part frf"),
+                   "nulls of each generator exported as analyser FRF files (H1 + coherence, sensor gains profiled, "
+                   "line noise from 6th differences) set for the other (0 of 140 FE, 0 of 140 synth above it; "
+                   "the effects the library lacks flagged): benchmarks/dtypes.py --part frf"),
 }
 
 

@@ -17,7 +17,7 @@ averaged estimate (so E|H_est - H|^2 = 2 sigma^2). Sources, best first:
    window is smooth in frequency and common to a run's channels: no line noise; the nuisance gain
    takes it (:mod:`mew.diagnose.nuisance`). The former estimate, the median of |Delta^2 H|^2 over 41
    lines / ln 2 (:func:`roughness_variance`), took H's own curvature for noise wherever a mode is a
-   few lines wide: on analyser-exported nulls of both generators (1 s, 1 % noise) 2.5-4 times the
+   few lines wide: on analyser-exported nulls of both generators (1 s, 1 % noise) 3-4 times the
    true line noise near the modes (``benchmarks/frf_noise.py``; docs/DECISIONS.md 78).
 
 Few-hits inflation: a variance estimated with nu degrees of freedom makes the whitened chi^2 of a
