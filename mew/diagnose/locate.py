@@ -54,6 +54,17 @@ def _mac_subspace(phi: np.ndarray, Psi: np.ndarray) -> float:
     return float(np.real(np.vdot(p, p)) / np.real(np.vdot(phi, phi)))
 
 
+def _exciter_oriented(U: np.ndarray, M: np.ndarray, R: np.ndarray, e: np.ndarray) -> np.ndarray:
+    """The sensor shape R U G^-1 U^H e^T (G = U^H M U) in which a degenerate pair (coordinate shapes,
+    columns of U) responds to a point force with rows e: the pair's modal sum with an M-orthonormal
+    basis. It does not depend on which basis of the pair the eigen-solver returned (any U A, A
+    invertible, gives the same), whereas the plain sum over the returned shapes did: the solver's
+    basis of an exactly degenerate pair is set by round-off, and the orientation MAC moved from 0.97
+    to 0.80 under a 1e-3 sigma change of the baseline's parameters (docs/DECISIONS.md)."""
+    G = U.conj().T @ (M @ U)
+    return R @ (U @ np.linalg.solve(G, U.conj().T @ e))
+
+
 def mode_table(spec: ModelSpec, o, meas: list[dict], f_hi: float) -> list[dict]:
     """Model modes of the run (grouped into degenerate pairs) with the measured modes paired to them."""
     system = run_system(spec, o.condition, sensor_frame=o.channels[0].frame)
@@ -96,8 +107,7 @@ def mode_table(spec: ModelSpec, o, meas: list[dict], f_hi: float) -> list[dict]:
             # a measured shape in the pair's subspace but turned away from it has an orientation of
             # its own: the pair is split (by hinges, masses, ...) even if one member is unseen
             e = _rows(system, o.exc_angle_deg, o.exc_direction)
-            pe = np.array([e @ m.shape[: R.shape[1]] for m in g])
-            psi_e = Psi @ pe
+            psi_e = _exciter_oriented(np.array([m.shape[: R.shape[1]] for m in g]).T, system.M, R, e)
             phi = np.asarray(meas[paired[0][0]]["shape"])
             mac_e = abs(np.vdot(psi_e, phi)) ** 2 / max(np.real(np.vdot(psi_e, psi_e) * np.vdot(phi, phi)), 1e-300)
             oriented = float(mac_e)

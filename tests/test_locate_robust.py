@@ -1,0 +1,80 @@
+"""The located signatures (mew.diagnose.locate) do not hang on round-off (issue 11; docs/DECISIONS.md).
+
+The exciter-oriented shape of a degenerate pair is the pair's modal sum in an M-orthonormal basis: the
+same whatever basis of the pair the eigen-solver returns (to 1e-12), and the shape in which the model
+responds at the pair's resonance (MAC >= 0.99 against Im H there, where the pair's term is imaginary
+and the other modes' mostly real; measured 0.995, the rest is their damping), whereas the plain sum
+over the returned shapes gave MAC 0.02-0.62 in mixed bases. The recordings' located (mode, signature)
+lists are invariant under 5 random moves of the recalibrated baseline by 1e-3 standard errors (the
+old sum flipped 3 of 6 such moves on the discrete-hinge recording), and the discrete hinges' n = 6
+split peak is found at 3 noise seeds.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from benchmarks.locate_robustness import (
+    memoised_measured_modes,
+    perturbed,
+    recalibrated,
+    signature_set,
+    write_case,
+)
+from mew.diagnose import locate as LOC
+from mew.diagnose.data import Channel
+from mew.diagnose.evaluate import ModelSpec, _rows, run_system, system_frf
+from mew.modes import modes
+from tests.test_diagnose_engine import ANGLES, FREE, SMEARED, truth_params
+
+
+def _mac(a: np.ndarray, b: np.ndarray) -> float:
+    return float(abs(np.vdot(a, b)) ** 2 / np.real(np.vdot(a, a) * np.vdot(b, b)))
+
+
+@pytest.mark.parametrize("n", [2, 4])
+def test_exciter_oriented_shape_is_the_pairs_response_in_any_basis(n):
+    system = run_system(ModelSpec(truth_params(), SMEARED), FREE)
+    ch = [Channel(f"a{i}", a, "radial", "acceleration", "ring") for i, a in enumerate(ANGLES)]
+    R = np.array([_rows(system, c.angle_deg, c.direction) for c in ch])
+    e = _rows(system, 10.0, "radial")
+    pair = [m for m in modes(system, method="dense", include_rigid=False) if m.n == n and m.kind != "hub"]
+    assert len(pair) == 2 and abs(pair[0].f_hz - pair[1].f_hz) < 1e-9 * pair[0].f_hz
+    U = np.array([m.shape for m in pair]).T
+    psi = LOC._exciter_oriented(U, system.M, R, e)
+    H = system_frf(system, np.array([pair[0].f_hz]), 10.0, "radial", ch)[:, 0]
+    assert _mac(psi, H.imag) >= 0.99
+    rng = np.random.default_rng(n)
+    old = []
+    for _ in range(4):
+        A = rng.standard_normal((2, 2)) + 1j * rng.standard_normal((2, 2))
+        assert np.allclose(LOC._exciter_oriented(U @ A, system.M, R, e), psi, rtol=0, atol=1e-12 * np.abs(psi).max())
+        V = U @ A
+        old.append(_mac(R @ V @ (V.T @ e), H.imag))
+    assert min(old) < 0.9  # the basis-dependent sum it replaces (so this test can tell them apart)
+
+
+@pytest.mark.parametrize("case", ["hinges", "hub", "null", "fe_foundation"])
+def test_signatures_invariant_under_round_off_sized_baseline_moves(case, tmp_path):
+    warnings.simplefilter("ignore")
+    rec, f_max = write_case(case, 0, tmp_path / "rec")
+    obs, base, band = recalibrated(rec, f_max)
+    rng = np.random.default_rng(7)
+    with memoised_measured_modes():
+        ref = signature_set(LOC.locate(base.spec, obs, f_hi=band[1])[0])
+        for _ in range(5):
+            moved = perturbed(base, obs, rng.standard_normal(len(base.names)), 1e-3)
+            assert signature_set(LOC.locate(moved, obs, f_hi=band[1])[0]) == ref
+    if case == "null":
+        assert ref == ()
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_discrete_hinges_split_peak_at_every_noise_seed(seed, tmp_path):
+    warnings.simplefilter("ignore")
+    rec, f_max = write_case("hinges", seed, tmp_path / "rec")
+    obs, base, band = recalibrated(rec, f_max)
+    assert ("n=6", "split peak") in signature_set(LOC.locate(base.spec, obs, f_hi=band[1])[0])
