@@ -114,9 +114,42 @@ def mode_table(spec: ModelSpec, o, meas: list[dict], f_hi: float) -> list[dict]:
         rows.append({"n": int(g[0].n), "kind": g[0].kind, "pair": len(g) == 2, "f_model": f0,
                      "mac_to_exciter_orientation": oriented,
                      "zeta_model": float(np.mean([m.zeta for m in g])),
-                     "measured": [{"f_hz": meas[j]["f_hz"], "zeta": meas[j]["zeta"], "mac": mac}
-                                  for j, mac in sorted(paired, key=lambda t: meas[t[0]]["f_hz"])]})
+                     "measured": [{"f_hz": meas[j]["f_hz"], "zeta": meas[j]["zeta"], "mac": mac,
+                                   **peak_noise(o, meas[j]["f_hz"], meas[j]["zeta"])}
+                                  for j, mac in sorted(paired, key=lambda t: (meas[t[0]]["f_hz"], t[0]))]})
     return rows
+
+
+def peak_noise(o, f_hz: float, zeta: float) -> dict[str, float]:
+    """How well the data pin a measured mode down, from the noise at its peak line (FRF run ``o``):
+    ``sd_f_hz`` [Hz], the frequency's standard deviation, and ``noise_mac``, the 1 - MAC that the noise
+    alone gives a shape that is in fact the model's.
+
+    Near an isolated resonance H = A / (w_r^2 - w^2 + 2 i zeta w_r w), so dH / H = i (dw_r / w_r) / zeta
+    on every sensor; the half-power band holds N = 2 zeta f / df lines at |H| >= |H_peak| / sqrt 2, so
+    the Fisher information for the relative frequency is about N / 2 x sum_k |H_k|^2 / (zeta^2 sigma_k^2)
+    (sigma_k the std of Re and of Im of sensor k's line) and sd_f = zeta f / sqrt(that) (the Cramer-Rao
+    order for an LSCF/LSFD pole of an isolated mode; a close neighbour or a wrong model order makes it
+    larger). A measured shape phi + delta with delta the peak line's noise has E[1 - MAC] against the
+    true direction = (m - 1) / m x sum_k 2 sigma_k^2 / sum_k |H_k|^2 (m sensors): taken from one line,
+    not averaged over the band as the residue fit is, so it overstates the shape noise (a conservative
+    margin). NaN when the run has no noise estimate at that line."""
+    freq = np.asarray(o.full.freq, float)
+    sig = np.asarray(o.full_sigma, float)
+    if freq.size == 0 or sig.shape != np.shape(o.full.H):
+        return {"sd_f_hz": float("nan"), "noise_mac": float("nan")}
+    k = int(np.argmin(np.abs(freq - f_hz)))
+    Hk = np.abs(np.asarray(o.full.H)[:, k]) ** 2
+    s2 = sig[:, k] ** 2
+    if not np.all(np.isfinite(s2)) or not np.any(Hk > 0) or not np.all(s2 > 0):
+        return {"sd_f_hz": float("nan"), "noise_mac": float("nan")}
+    df = float(np.median(np.diff(freq))) if freq.size > 1 else 1.0
+    z = max(float(zeta), 1e-4)
+    n_hp = max(2.0 * z * f_hz / df, 1.0)
+    info = 0.5 * n_hp * float(np.sum(Hk / s2)) / z ** 2
+    m = len(Hk)
+    return {"sd_f_hz": float(f_hz / np.sqrt(info)),
+            "noise_mac": float((m - 1) / m * np.sum(2 * s2) / np.sum(Hk))}
 
 
 def _excess(spec: ModelSpec, o) -> np.ndarray:
@@ -184,17 +217,22 @@ def locate(spec: ModelSpec, obs, *, f_hi: float = 250.0, tables: dict | None = N
             g["runs"][o.run_id] = g["runs"].get(o.run_id, 0.0) + e
             g["f"].append(float(row.f_hz if row.f_hz is not None else mm.f_hz))
     total = sum(max(g["excess"], 0.0) for g in groups.values())
-    sig = _signatures(obs, tables, groups)
+    ev: dict = {}
+    sig = _signatures(obs, tables, groups, ev)
+    near = ev.pop("_near")
     for key, g in groups.items():
         if key not in sig and ("table_f" in g or "table_z" in g):
             sig[key] = _table_signature(g)
+            ev[key] = (f"modal-table rows: frequency excess chi2 {sum(max(x[0], 0.0) for x in g.get('table_f', [])):.1f}, "
+                       f"damping {sum(max(x[0], 0.0) for x in g.get('table_z', [])):.1f} (the larger is named)")
     out = []
     for key, g in groups.items():
-        if g["excess"] <= 4 * np.sqrt(2 * max(g["dof"], 1)) or total <= 0:
+        sd = g["excess"] / np.sqrt(2 * max(g["dof"], 1))
+        if sd <= SIGNIFICANT_SD or total <= 0:
             continue
         share = max(g["excess"], 0.0) / total
         specific = sig.get(key, "amplitude/shape mismatch") != "amplitude/shape mismatch"
-        if share < 0.05 and not (specific and share >= 0.01):  # a named signature is worth a small share
+        if share < SHARE and not (specific and share >= SHARE_NAMED):  # a named signature is worth a small share
             continue
         rmax = max(g["runs"].values())
         runs = [r for r, v in sorted(g["runs"].items(), key=lambda t: -t[1]) if v >= 0.3 * rmax]
@@ -206,11 +244,21 @@ def locate(spec: ModelSpec, obs, *, f_hi: float = 250.0, tables: dict | None = N
                 break
             chosen.append(s)
             acc += v
+        why = ev.get(key, "no signature rule met")
+        if key in near:
+            why += f"; closest other rule ({100 * near[key][0]:.0f} % from its threshold): {near[key][1]}"
         out.append({"band_hz": [round(min(g["f"]), 2), round(max(g["f"]), 2)], "mode": key, "runs": runs,
                     "sensors": chosen, "share": round(share, 4), "signature": sig.get(key, "amplitude/shape mismatch"),
-                    "excess_chi2": round(g["excess"], 1), "dof": int(g["dof"])})
-    out.sort(key=lambda m: -m["share"])
+                    "excess_chi2": round(g["excess"], 1), "dof": int(g["dof"]),
+                    "significance_sd": round(float(sd), 1), "evidence": why})
+    out.sort(key=lambda m: (-m["share"], m["mode"]))
     return out, tables
+
+
+#: a group is a mismatch when its excess chi^2 exceeds SIGNIFICANT_SD standard deviations of chi^2 with
+#: its dof and carries SHARE of the total excess (SHARE_NAMED when a signature other than
+#: 'amplitude/shape mismatch' names it)
+SIGNIFICANT_SD, SHARE, SHARE_NAMED = 4.0, 0.05, 0.01
 
 
 def _table_signature(g: dict) -> str:
@@ -252,6 +300,18 @@ def _level_change(obs, g: dict | None) -> bool:
     return tot > 0 and sum(v for r, v in pos.items() if lv[r] >= mid) >= LEVEL_EXCESS_SHARE * tot
 
 
+def _hard_share(obs, g: dict | None) -> float:
+    """The share of the group's positive excess chi^2 in the free runs hit at or above the geometric
+    mean of the softest and hardest levels (the statistic of :func:`_level_change`); NaN without levels."""
+    lv = {o.run_id: o.level for o in obs.frf if o.level and o.condition.get("support", "free") == "free"}
+    if not g or len(lv) < 2:
+        return float("nan")
+    mid = float(np.sqrt(max(lv.values()) * min(lv.values())))
+    pos = {r: max(v, 0.0) for r, v in g["runs"].items() if r in lv}
+    tot = sum(pos.values())
+    return sum(v for r, v in pos.items() if lv[r] >= mid) / tot if tot > 0 else float("nan")
+
+
 def _hard_runs_only(obs, runs: set, all_runs: set) -> bool:
     """Every run in ``runs`` is hit at or above the geometric mean of the softest and hardest levels
     and some run of ``all_runs`` below it (levels >= 1.5 apart)."""
@@ -281,8 +341,35 @@ def _scatter_over_noise(obs, g: dict) -> tuple[float, str] | None:
     return best
 
 
-def _signatures(obs, tables: dict, groups: dict) -> dict[str, str]:
-    """Signature per group key from the paired measured modes and the run conditions."""
+#: signature rules (module doc). A two-member split must exceed SPLIT_MIN_REL of the model frequency
+#: (the model-form floor) and SPLIT_SD standard deviations of the difference of the two measured
+#: frequencies (:func:`peak_noise`); a one-member split needs MAC >= TURNED_MAC_PAIR to the pair's
+#: subspace, MAC < TURNED_MAC_EXCITER to the exciter-oriented shape, and 1 - MAC above TURNED_NOISE
+#: times what the noise alone gives (``noise_mac``)
+SPLIT_MIN_REL, SPLIT_SD = 0.004, 3.0
+TURNED_MAC_PAIR, TURNED_MAC_EXCITER, TURNED_NOISE = 0.9, 0.8, 3.0
+#: a shift 'growing with' a run condition: |correlation| > TREND_CORR and a range > TREND_PTP
+TREND_CORR, TREND_PTP = 0.8, 0.003
+#: 'higher-n stiffening': correlation of the shift with n > STIFFEN_CORR, the last n's > STIFFEN_LAST
+STIFFEN_CORR, STIFFEN_LAST = 0.8, 0.005
+#: damping: median |measured / model - 1| > DAMP_REL; 'trend against frequency' when |corr| > DAMP_CORR
+DAMP_REL, DAMP_CORR = 0.1, 0.6
+#: 'n = 1 only': n = 1 holds more than this share of the excess
+N1_SHARE = 0.6
+
+
+def _near(near: dict, key: str, margin: float, text: str) -> None:
+    """Remember a rule ``key`` missed by ``margin`` (relative to its threshold): the closest is reported."""
+    if np.isfinite(margin) and (key not in near or margin < near[key][0]):
+        near[key] = (float(margin), text)
+
+
+def _signatures(obs, tables: dict, groups: dict, ev: dict | None = None) -> dict[str, str]:
+    """Signature per group key from the paired measured modes and the run conditions; with ``ev`` a
+    dict, ``ev[key]`` is set to the evidence of each signature (its numbers against its rules) and
+    ``ev['_near'][key]`` to the closest rule a key missed (relative margin, text)."""
+    ev = {} if ev is None else ev
+    near: dict = ev.setdefault("_near", {})
     sig: dict[str, str] = {}
     per_n: dict[int, list] = {}
     conds = {o.run_id: o for o in obs.frf}
@@ -295,20 +382,55 @@ def _signatures(obs, tables: dict, groups: dict) -> dict[str, str]:
     dz = []
     for n, lst in per_n.items():
         key = f"n={n}"
-        split = [(rid, r) for rid, r in lst if r["pair"] and len(r["measured"]) == 2
-                 and abs(r["measured"][1]["f_hz"] - r["measured"][0]["f_hz"]) > 0.004 * r["f_model"]]
+        split = []
+        for rid, r in lst:
+            if not (r["pair"] and len(r["measured"]) == 2):
+                continue
+            a, b = r["measured"]
+            sep = abs(b["f_hz"] - a["f_hz"])
+            sd = float(np.hypot(a.get("sd_f_hz", 0.0), b.get("sd_f_hz", 0.0)))
+            sd = sd if np.isfinite(sd) else 0.0
+            if sep > SPLIT_MIN_REL * r["f_model"] and sep > SPLIT_SD * sd:
+                split.append((rid, r, sep, sd))
+            else:
+                _near(near, key, min(abs(sep / (SPLIT_MIN_REL * r["f_model"]) - 1), abs(sep / max(SPLIT_SD * sd, 1e-300) - 1)),
+                      f"two measured modes {sep / r['f_model']:.2%} apart in run {rid!r} (split rule > "
+                      f"{SPLIT_MIN_REL:.1%} and > {SPLIT_SD:g} sd = {SPLIT_SD * sd / r['f_model']:.2%})")
         if split:
-            rid, r = split[0]
+            rid, r, sep, sd = split[0]
             pct = 100 * (r["measured"][1]["f_hz"] - r["measured"][0]["f_hz"]) / r["f_model"]
             sig[key] = f"split peak ({pct:.1f} %)"
-            if _hard_runs_only(obs, {x for x, _ in split}, {x for x, _ in lst}) and _level_change(obs, groups.get(key)):
+            ev[key] = (f"run {rid!r}: measured {r['measured'][0]['f_hz']:.2f} and {r['measured'][1]['f_hz']:.2f} Hz where "
+                       f"the model has one pair at {r['f_model']:.2f} Hz, {pct:.2f} % apart (rule > {100 * SPLIT_MIN_REL:.1f} %)"
+                       f" = {sep / max(sd, 1e-300):.3g} sd of their frequencies (rule > {SPLIT_SD:g}); MAC to the pair "
+                       f"{r['measured'][0]['mac']:.2f}, {r['measured'][1]['mac']:.2f}"
+                       + (f"; {len(split)} of {len(lst)} runs split" if len(lst) > 1 else ""))
+            if _hard_runs_only(obs, {x for x, *_ in split}, {x for x, _ in lst}) and _level_change(obs, groups.get(key)):
                 sig[key] = f"response change growing with excitation level (split peak {pct:.1f} % in the hard-hit runs only)"
+                ev[key] += f"; split in the hard-hit runs only and {_hard_share(obs, groups.get(key)):.0%} of the excess there (rule >= {LEVEL_EXCESS_SHARE:.0%})"
             continue
-        turned = [r for _, r in lst if r["pair"] and len(r["measured"]) == 1 and r["measured"][0]["mac"] >= 0.9
-                  and r.get("mac_to_exciter_orientation") is not None and r["mac_to_exciter_orientation"] < 0.8]
+        turned = []
+        for rid, r in lst:
+            me = r.get("mac_to_exciter_orientation")
+            if not (r["pair"] and len(r["measured"]) == 1) or me is None:
+                continue
+            mac, nm = r["measured"][0]["mac"], r["measured"][0].get("noise_mac", 0.0)
+            nm = nm if np.isfinite(nm) else 0.0
+            if mac >= TURNED_MAC_PAIR and me < TURNED_MAC_EXCITER and 1 - me > TURNED_NOISE * nm:
+                turned.append((rid, r, me, mac, nm))
+            else:
+                _near(near, key, min(abs(mac / TURNED_MAC_PAIR - 1) if mac < TURNED_MAC_PAIR else np.inf,
+                                     abs(me / TURNED_MAC_EXCITER - 1)),
+                      f"one measured mode in run {rid!r}: MAC to the pair {mac:.3f} (turned rule >= {TURNED_MAC_PAIR:g}), "
+                      f"to the exciter-oriented shape {me:.3f} (rule < {TURNED_MAC_EXCITER:g})")
         if turned:
+            rid, r, me, mac, nm = turned[0]
             sig[key] = ("split peak (one member seen: its shape is turned away from the exciter, "
-                        f"MAC to the exciter-oriented shape {turned[0]['mac_to_exciter_orientation']:.2f})")
+                        f"MAC to the exciter-oriented shape {me:.2f})")
+            ev[key] = (f"run {rid!r}: one measured mode at {r['measured'][0]['f_hz']:.2f} Hz (model pair {r['f_model']:.2f} Hz), "
+                       f"MAC to the pair {mac:.3f} (rule >= {TURNED_MAC_PAIR:g}), to the exciter-oriented shape {me:.3f} "
+                       f"(rule < {TURNED_MAC_EXCITER:g}; 1 - MAC = {(1 - me) / max(nm, 1e-300):.3g} x the noise's {nm:.2g}, "
+                       f"rule > {TURNED_NOISE:g})")
             continue
         xs, ys = {"speed_kmh": [], "load_n": [], "level": []}, []
         for rid, r in lst:
@@ -325,36 +447,67 @@ def _signatures(obs, tables: dict, groups: dict) -> dict[str, str]:
             shifts_by_n[n] = float(np.mean(ys))
         for cname, label in (("speed_kmh", "speed"), ("load_n", "load"), ("level", "excitation level")):
             x = xs[cname]
-            if len(set(x)) > 1 and abs(_corr(x, ys)) > 0.8 and np.ptp(ys) > 0.003:
-                sig[key] = f"shift growing with {label}"
+            if len(set(x)) <= 1:
+                continue
+            c, ptp = _corr(x, ys), float(np.ptp(ys))
+            text = (f"measured/model frequency - 1 from {min(ys):+.2%} to {max(ys):+.2%} over {label} "
+                    f"{min(x):g}..{max(x):g} ({len(ys)} runs): correlation {c:+.2f} (rule |r| > {TREND_CORR:g}), "
+                    f"range {ptp:.2%} (rule > {TREND_PTP:.1%})")
+            if abs(c) > TREND_CORR and ptp > TREND_PTP:
+                sig[key], ev[key] = f"shift growing with {label}", text
                 break
+            _near(near, key, min(abs(abs(c) / TREND_CORR - 1), abs(ptp / TREND_PTP - 1)), text)
         if key not in sig and _level_change(obs, groups.get(key)):
             sig[key] = "response change growing with excitation level"
+            ev[key] = f"{_hard_share(obs, groups.get(key)):.0%} of the mode's excess in the hard-hit runs (rule >= {LEVEL_EXCESS_SHARE:.0%})"
     for key, g in groups.items():  # off-resonance and modes without measured rows
         if key not in sig and _level_change(obs, g):
             sig[key] = "response change growing with excitation level"
+            ev[key] = f"{_hard_share(obs, g):.0%} of the group's excess in the hard-hit runs (rule >= {LEVEL_EXCESS_SHARE:.0%})"
+    from mew.diagnose.level_noise import LEVEL_SCATTER_RATIO
+
     for key, g in groups.items():
         so = _scatter_over_noise(obs, g)
         if key not in sig and so is not None:
             sig[key] = f"hit-to-hit scatter above the noise grows with excitation level ({so[0]:.3g} x in run {so[1]!r})"
+            ev[key] = (f"run {so[1]!r}: median hit-to-hit scatter {so[0]:.3g} x the level-independent noise at the "
+                       f"mode's lines (rule > {LEVEL_SCATTER_RATIO:g})")
     # global patterns
     sig_groups = {k: g for k, g in groups.items() if g["excess"] > 4 * np.sqrt(2 * max(g["dof"], 1))}
     tot = sum(max(g["excess"], 0) for g in groups.values()) or 1.0
-    if "n=1" in sig_groups and groups["n=1"]["excess"] / tot > 0.6 and "n=1" not in sig:
-        sig["n=1"] = "n = 1 only"
+    if "n=1" in sig_groups and "n=1" not in sig:
+        sh = groups["n=1"]["excess"] / tot
+        if sh > N1_SHARE:
+            sig["n=1"], ev["n=1"] = "n = 1 only", f"n = 1 holds {sh:.0%} of the excess (rule > {N1_SHARE:.0%})"
+        else:
+            _near(near, "n=1", abs(sh / N1_SHARE - 1), f"n = 1 holds {sh:.0%} of the excess ('n = 1 only' rule > {N1_SHARE:.0%})")
     ns = sorted(n for n in shifts_by_n if n >= 2)
     if len(ns) >= 3:
         s = [shifts_by_n[n] for n in ns]
-        if s[-1] > 0.005 and _corr(ns, s) > 0.8:
+        c = _corr(ns, s)
+        text = (f"measured/model frequency - 1 from {s[0]:+.2%} at n = {ns[0]} to {s[-1]:+.2%} at n = {ns[-1]} "
+                f"(rule > {STIFFEN_LAST:+.1%}), correlation with n {c:+.2f} over {len(ns)} modes (rule > {STIFFEN_CORR:g})")
+        if s[-1] > STIFFEN_LAST and c > STIFFEN_CORR:
             for n in ns:
-                sig.setdefault(f"n={n}", "higher-n stiffening")
+                if f"n={n}" not in sig:
+                    sig[f"n={n}"], ev[f"n={n}"] = "higher-n stiffening", text
+        else:
+            for n in ns:
+                _near(near, f"n={n}", min(abs(s[-1] / STIFFEN_LAST - 1), abs(c / STIFFEN_CORR - 1)), text)
     if len(dz) >= 3:
         f = np.array([d[0] for d in dz])
         rel = np.array([d[1] / max(d[2], 1e-6) for d in dz])
-        if np.median(np.abs(rel)) > 0.1 and abs(_corr(f, rel)) > 0.6:
-            for k in list(sig_groups):
-                sig.setdefault(k, "damping trend against frequency")
-        elif np.median(np.abs(rel)) > 0.1:
-            for k in list(sig_groups):
-                sig.setdefault(k, "damping mismatch")
+        med, c = float(np.median(np.abs(rel))), _corr(f, rel)
+        text = (f"median |measured/model damping - 1| {med:.0%} over {len(dz)} measured modes (rule > {DAMP_REL:.0%}), "
+                f"correlation with frequency {c:+.2f} (trend rule |r| > {DAMP_CORR:g})")
+        label = None
+        if med > DAMP_REL:
+            label = "damping trend against frequency" if abs(c) > DAMP_CORR else "damping mismatch"
+        for k in list(sig_groups):
+            if k in sig:
+                continue
+            if label is not None:  # the text shows both numbers against their rules
+                sig[k], ev[k] = label, text
+            else:
+                _near(near, k, abs(med / DAMP_REL - 1), text)
     return sig

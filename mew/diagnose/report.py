@@ -70,6 +70,10 @@ def report_md(doc: dict, figs: list[str]) -> str:
         for m in doc["mismatch"]:
             L.append(f"| {m['band_hz'][0]:g}-{m['band_hz'][1]:g} | {m['mode']} | {', '.join(m['runs'])} | "
                      f"{', '.join(m['sensors'][:6])} | {100 * m['share']:.0f} % | {m['signature']} |")
+        L += ["", "Evidence of each signature (its numbers against the rules; how close it was):", ""]
+        L += [f"- {m['mode']}: excess chi2 {m.get('excess_chi2', float('nan')):g} on {m.get('dof', 0)} dof "
+              f"({_num(m.get('significance_sd'))} sd, rule > 4; share {100 * m['share']:.1f} %). "
+              f"{m.get('evidence', '-')}" for m in doc["mismatch"]]
     else:
         L.append("Nowhere significantly: the residual is within the noise.")
     L += ["", "## Candidates (best first)", "",
