@@ -10,6 +10,7 @@ the baseline's located (mode: signature) list and how many draws changed it; wit
 evidence of every signature.
 
     python benchmarks/locate_robustness.py [--seeds 0 1 2] [--draws 6] [--scale 1e-3] [--cases hinges null]
+    python benchmarks/locate_robustness.py --peak-noise-mc [--draws 12]   # locate.peak_noise against Monte Carlo
 """
 
 from __future__ import annotations
@@ -115,6 +116,45 @@ def signature_set(mismatch: list[dict]) -> tuple:
     return tuple(sorted((m["mode"], m["signature"].split(" (")[0]) for m in mismatch))
 
 
+def peak_noise_mc(draws: int = 12, rels: tuple[float, ...] = (0.02, 0.1), seed: int = 0) -> None:
+    """Monte Carlo check of :func:`mew.diagnose.locate.peak_noise`: the n = 2 pair of the test wheel's
+    8-sensor FRF (0.5-260 Hz) with complex Gaussian noise of ``rel`` x each channel's median |H|,
+    extracted as locate does; the scatter of the measured frequency and the mean 1 - MAC of the shape
+    against the mean shape beside the estimates."""
+    from types import SimpleNamespace
+
+    from mew.diagnose.data import Channel
+    from mew.diagnose.evaluate import run_system, system_frf
+    from mew.io import FrfData
+    from mew.io.modal import extract_modes
+    from mew.modes import modes
+    from tests.test_diagnose_engine import ANGLES, FREE, SMEARED, truth_params
+
+    system = run_system(ModelSpec(truth_params(), SMEARED), FREE)
+    ch = [Channel(f"a{i}", a, "radial", "acceleration", "ring") for i, a in enumerate(ANGLES)]
+    freq = np.arange(1, 521) * 0.5
+    H = system_frf(system, freq, 10.0, "radial", ch)
+    f2 = next(m.f_hz for m in modes(system, method="dense", include_rigid=False) if m.n == 2)
+    rng = np.random.default_rng(seed)
+    print("| noise / median abs H | std of f [Hz] (MC) | sd_f_hz (median) | mean 1 - MAC (MC) | noise_mac (median) |")
+    print("|---|---|---|---|---|")
+    for rel in rels:
+        sig = rel * np.median(np.abs(H), axis=1, keepdims=True) * np.ones(H.shape)
+        fs, shapes, sds, nms = [], [], [], []
+        for _ in range(draws):
+            d = FrfData(freq=freq, H=H + sig * (rng.standard_normal(H.shape) + 1j * rng.standard_normal(H.shape)),
+                        sensors=tuple(c.name for c in ch), quantities=("acceleration",) * len(ch))
+            m = min(extract_modes(d, 2.0, 250.0, max_order=40), key=lambda m: abs(m.f_hz - f2))
+            pn = LOC.peak_noise(SimpleNamespace(full=d, full_sigma=sig), m.f_hz, m.zeta)
+            fs.append(m.f_hz)
+            shapes.append(m.shape * np.exp(-1j * np.angle(m.shape[0])))
+            sds.append(pn["sd_f_hz"])
+            nms.append(pn["noise_mac"])
+        ref = np.mean(shapes, axis=0)
+        mac = [abs(np.vdot(ref, a)) ** 2 / np.real(np.vdot(ref, ref) * np.vdot(a, a)) for a in shapes]
+        print(f"| {rel:g} | {np.std(fs, ddof=1):.3g} | {np.median(sds):.3g} | {1 - np.mean(mac):.3g} | {np.median(nms):.3g} |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--cases", nargs="*", default=list(CASES))
@@ -122,8 +162,12 @@ def main() -> None:
     ap.add_argument("--draws", type=int, default=6)
     ap.add_argument("--scale", type=float, default=1e-3)
     ap.add_argument("--verbose", action="store_true")
+    ap.add_argument("--peak-noise-mc", action="store_true", help="only the Monte Carlo check of peak_noise")
     a = ap.parse_args()
     warnings.simplefilter("ignore")
+    if a.peak_noise_mc:
+        peak_noise_mc(a.draws)
+        return
     tmp = Path(tempfile.mkdtemp(prefix="mew_locate_rob_"))
     try:
         print(f"| recording | seed | located (mode: signature) | draws changed ({a.draws} at {a.scale:g} sigma) | s |")

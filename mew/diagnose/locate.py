@@ -342,11 +342,13 @@ def _scatter_over_noise(obs, g: dict) -> tuple[float, str] | None:
 
 
 #: signature rules (module doc). A two-member split must exceed SPLIT_MIN_REL of the model frequency
-#: (the model-form floor) and SPLIT_SD standard deviations of the difference of the two measured
-#: frequencies (:func:`peak_noise`); a one-member split needs MAC >= TURNED_MAC_PAIR to the pair's
+#: (the model-form floor) and SPLIT_SD estimated standard deviations of the difference of the two
+#: measured frequencies (:func:`peak_noise`'s Cramer-Rao order, which the LSCF scatter exceeded by
+#: 1.5x at 2 % and 3.5x at 10 % noise in ``benchmarks/locate_robustness.py --peak-noise-mc``: 10 such
+#: sd are ~3 actual ones or more); a one-member split needs MAC >= TURNED_MAC_PAIR to the pair's
 #: subspace, MAC < TURNED_MAC_EXCITER to the exciter-oriented shape, and 1 - MAC above TURNED_NOISE
 #: times what the noise alone gives (``noise_mac``)
-SPLIT_MIN_REL, SPLIT_SD = 0.004, 3.0
+SPLIT_MIN_REL, SPLIT_SD = 0.004, 10.0
 TURNED_MAC_PAIR, TURNED_MAC_EXCITER, TURNED_NOISE = 0.9, 0.8, 3.0
 #: a shift 'growing with' a run condition: |correlation| > TREND_CORR and a range > TREND_PTP
 TREND_CORR, TREND_PTP = 0.8, 0.003
