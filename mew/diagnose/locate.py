@@ -15,6 +15,13 @@ hard-hit runs only), 'hit-to-hit scatter above the noise grows with excitation l
 hits differ by more than its level-independent noise at the mode's lines, :mod:`mew.diagnose.level_noise`),
 'damping trend against frequency', 'n = 1 only', 'higher-n stiffening', else
 'amplitude/shape mismatch'. Modal-table runs are located by row (n) in the same way.
+
+Robustness (docs/DECISIONS.md): every statistic a signature is decided on is a smooth function of the
+baseline and the data (the exciter-oriented shape of a degenerate pair no longer depends on the
+basis the eigen-solver returned, :func:`_exciter_oriented`); the split rules carry margins in the
+data's own noise (:func:`peak_noise`); ties are broken by frequency and index; and every mismatch
+carries its ``evidence``: the deciding numbers against their rules and the closest rule missed with
+its relative distance, so a reader sees how close a call was.
 """
 
 from __future__ import annotations
