@@ -436,7 +436,9 @@ def _signatures(obs, tables: dict, groups: dict, ev: dict | None = None) -> dict
             rid, r, me, mac, nm = turned[0]
             sig[key] = ("split peak (one member seen: its shape is turned away from the exciter, "
                         f"MAC to the exciter-oriented shape {me:.2f})")
-            ev[key] = (f"run {rid!r}: one measured mode at {r['measured'][0]['f_hz']:.2f} Hz (model pair {r['f_model']:.2f} Hz), "
+            dfr = r["measured"][0]["f_hz"] / r["f_model"] - 1
+            ev[key] = (f"run {rid!r}: one measured mode at {r['measured'][0]['f_hz']:.2f} Hz (model pair {r['f_model']:.2f} Hz, "
+                       f"{100 * dfr:+.1f} %: pairing window +-30 % with MAC >= 0.8, else +-12 %), "
                        f"MAC to the pair {mac:.3f} (rule >= {TURNED_MAC_PAIR:g}), to the exciter-oriented shape {me:.3f} "
                        f"(rule < {TURNED_MAC_EXCITER:g}; 1 - MAC = {(1 - me) / max(nm, 1e-300):.3g} x the noise's {nm:.2g}, "
                        f"rule > {TURNED_NOISE:g})")
