@@ -7,7 +7,8 @@ and the other modes' mostly real; measured 0.995, the rest is their damping), wh
 over the returned shapes gave MAC 0.02-0.62 in mixed bases. The recordings' located (mode, signature)
 lists are invariant under 5 random moves of the recalibrated baseline by 1e-3 standard errors (the
 old sum changed 2 of 6 such moves on the discrete-hinge recording, 33 of 144 over the benchmark's
-recordings: benchmarks/locate_robustness.py), and the split peaks of discrete hinges (n = 6) and of
+recordings: benchmarks/locate_robustness.py), and so are the mode tables' pairings and each row's
+kind (a degenerate pair's members came in round-off order: 'cos' and 'sin' swapped), and the split peaks of discrete hinges (n = 6) and of
 a softer stretch of foundation (n = 2) are found at 3 noise seeds each, with their evidence.
 """
 
@@ -64,11 +65,18 @@ def test_signatures_invariant_under_round_off_sized_baseline_moves(case, tmp_pat
     rec, f_max = write_case(case, 0, tmp_path / "rec")
     obs, base, band = recalibrated(rec, f_max)
     rng = np.random.default_rng(7)
+    def pairing(tables):  # which measured modes each model mode (pair) took, and the row's kind
+        return [(rid, r["n"], r["kind"], [round(m["f_hz"], 6) for m in r["measured"]])
+                for rid, rows in sorted(tables.items()) for r in rows]
+
     with memoised_measured_modes():
-        ref = signature_set(LOC.locate(base.spec, obs, f_hi=band[1])[0])
+        mm, tables = LOC.locate(base.spec, obs, f_hi=band[1], tables={})
+        ref, ref_pairs = signature_set(mm), pairing(tables)
         for _ in range(5):
             moved = perturbed(base, obs, rng.standard_normal(len(base.names)), 1e-3)
-            assert signature_set(LOC.locate(moved, obs, f_hi=band[1])[0]) == ref
+            mm, tables = LOC.locate(moved, obs, f_hi=band[1], tables={})
+            assert signature_set(mm) == ref
+            assert pairing(tables) == ref_pairs
     if case == "null":
         assert ref == ()
 

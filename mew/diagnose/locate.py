@@ -85,6 +85,9 @@ def mode_table(spec: ModelSpec, o, meas: list[dict], f_hi: float) -> list[dict]:
             groups[-1].append(m)
         else:
             groups.append([m])
+    # the members of an exactly degenerate pair come in the order of round-off in their frequencies:
+    # ordered by kind, the row's 'kind' (and Psi's column order) no longer follows it
+    groups = [sorted(g, key=lambda m: m.kind) for g in groups]
     rows = []
     used = set()
     for g in groups:
