@@ -69,7 +69,8 @@ def _exciter_oriented(U: np.ndarray, M: np.ndarray, R: np.ndarray, e: np.ndarray
     basis of an exactly degenerate pair is set by round-off, and the orientation MAC moved from 0.97
     to 0.80 under a 1e-3 sigma change of the baseline's parameters (docs/DECISIONS.md)."""
     G = U.conj().T @ (M @ U)
-    return R @ (U @ np.linalg.solve(G, U.conj().T @ e))
+    # pinv: the same as solve for the pair's independent shapes, and no LinAlgError if ever they are not
+    return R @ (U @ (np.linalg.pinv(G, rcond=1e-12, hermitian=True) @ (U.conj().T @ e)))
 
 
 def mode_table(spec: ModelSpec, o, meas: list[dict], f_hi: float) -> list[dict]:
