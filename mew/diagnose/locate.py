@@ -300,15 +300,10 @@ def _level_change(obs, g: dict | None) -> bool:
     is whitened by a noise that scales with the level, so it spreads over soft and hard runs alike;
     tension-only hinges change the hard runs' response (mostly its amplitude and phase near the
     modes, little its frequencies: :mod:`mew.diagnose.slack`)."""
-    if not g:
+    lv = [o.level for o in obs.frf if o.level and o.condition.get("support", "free") == "free"]
+    if not g or len(lv) < 2 or max(lv) < 1.5 * min(lv):
         return False
-    lv = {o.run_id: o.level for o in obs.frf if o.level and o.condition.get("support", "free") == "free"}
-    if len(lv) < 2 or max(lv.values()) < 1.5 * min(lv.values()):
-        return False
-    mid = float(np.sqrt(max(lv.values()) * min(lv.values())))
-    pos = {r: max(v, 0.0) for r, v in g["runs"].items() if r in lv}
-    tot = sum(pos.values())
-    return tot > 0 and sum(v for r, v in pos.items() if lv[r] >= mid) >= LEVEL_EXCESS_SHARE * tot
+    return bool(_hard_share(obs, g) >= LEVEL_EXCESS_SHARE)  # NaN (no positive excess) is False
 
 
 def _hard_share(obs, g: dict | None) -> float:
