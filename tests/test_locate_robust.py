@@ -28,7 +28,10 @@ from benchmarks.locate_robustness import (
 )
 from mew.diagnose import locate as LOC
 from mew.diagnose.data import Channel
+from mew.diagnose.engine import _grid_starts, _spec_from
 from mew.diagnose.evaluate import ModelSpec, _rows, run_system, system_frf
+from mew.diagnose.fit import fit
+from mew.diagnose.hypotheses import baseline_free
 from mew.modes import modes
 from tests.test_diagnose_engine import ANGLES, FREE, SMEARED, truth_params
 
@@ -95,3 +98,18 @@ def test_split_peak_at_every_noise_seed(case, seed, mode, tmp_path):
     assert (mode, "split peak") in signature_set(mm)
     m = next(m for m in mm if m["mode"] == mode)
     assert m["significance_sd"] > 4 and "MAC to the pair" in m["evidence"]
+
+
+def test_signatures_do_not_depend_on_where_the_recalibration_stopped(tmp_path):
+    """The merge's failure mode directly: the discrete-hinge recording's baseline fit stopped after 18 to
+    22 evaluations (chi2 equal to 6 digits from 20 on) gives one located list (the old orientation sum
+    gave n = 5 'split peak' at 18 and 21 and 'higher-n stiffening' at the others)."""
+    warnings.simplefilter("ignore")
+    rec, f_max = write_case("hinges", 0, tmp_path / "rec")
+    obs, _, band = recalibrated(rec, f_max)
+    spec0 = _spec_from(None)
+    with memoised_measured_modes():
+        got = {signature_set(LOC.locate(fit(spec0, baseline_free(spec0), obs, part="fit", max_nfev=k,
+                                            starts=_grid_starts(spec0, [])).spec, obs, f_hi=band[1])[0])
+               for k in (18, 19, 20, 21, 22)}
+    assert len(got) == 1 and ("n=6", "split peak") in next(iter(got))
