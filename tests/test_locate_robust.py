@@ -8,7 +8,8 @@ over the returned shapes gave MAC 0.02-0.62 in mixed bases. The recordings' loca
 lists are invariant under 5 random moves of the recalibrated baseline by 1e-3 standard errors (the
 old sum changed 2 of 6 such moves on the discrete-hinge recording, 33 of 144 over the benchmark's
 recordings: benchmarks/locate_robustness.py), and so are the mode tables' pairings and each row's
-kind (a degenerate pair's members came in round-off order: 'cos' and 'sin' swapped), and the split peaks of discrete hinges (n = 6) and of
+kind (a degenerate pair's row took its first member's label, which is the solver's basis's: 'cos' or
+'sin'; now 'cos+sin'), and the split peaks of discrete hinges (n = 6) and of
 a softer stretch of foundation (n = 2) are found at 3 noise seeds each, with their evidence.
 """
 

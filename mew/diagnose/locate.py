@@ -86,8 +86,9 @@ def mode_table(spec: ModelSpec, o, meas: list[dict], f_hi: float) -> list[dict]:
             groups[-1].append(m)
         else:
             groups.append([m])
-    # the members of an exactly degenerate pair come in the order of round-off in their frequencies:
-    # ordered by kind, the row's 'kind' (and Psi's column order) no longer follows it
+    # the members of an exactly degenerate pair come in the order of round-off in their frequencies
+    # and their cos/sin labels are those of the basis the solver chose (both can read 'sin'): ordered
+    # by kind, and a cos/sin pair's row is of kind 'cos+sin', nothing in the row follows the basis
     groups = [sorted(g, key=lambda m: m.kind) for g in groups]
     rows = []
     used = set()
@@ -122,7 +123,8 @@ def mode_table(spec: ModelSpec, o, meas: list[dict], f_hi: float) -> list[dict]:
             phi = np.asarray(meas[paired[0][0]]["shape"])
             mac_e = abs(np.vdot(psi_e, phi)) ** 2 / max(np.real(np.vdot(psi_e, psi_e) * np.vdot(phi, phi)), 1e-300)
             oriented = float(mac_e)
-        rows.append({"n": int(g[0].n), "kind": g[0].kind, "pair": len(g) == 2, "f_model": f0,
+        kind = "cos+sin" if pair and all(m.kind in ("cos", "sin") for m in g) else g[0].kind
+        rows.append({"n": int(g[0].n), "kind": kind, "pair": len(g) == 2, "f_model": f0,
                      "mac_to_exciter_orientation": oriented,
                      "zeta_model": float(np.mean([m.zeta for m in g])),
                      "measured": [{"f_hz": meas[j]["f_hz"], "zeta": meas[j]["zeta"], "mac": mac,
