@@ -325,11 +325,12 @@ def clipped_forces(system: System, hits: HitForces, exc_angle: float, exc_dir: s
             active |= ci < 0
     out = np.zeros((n_hits, int(active.sum()), hi))
     tan = np.zeros_like(out)
-    for k, st in enumerate(steps):
-        for i, ci, di in st:
-            out[k, :, i] = ci[active]
-            if di is not None:
-                tan[k, :, i] = di[active]
+    for k, st in enumerate(steps):  # the slack steps' forces placed at once (the same numbers)
+        if st:
+            idx = np.fromiter((i for i, _, _ in st), dtype=np.intp, count=len(st))
+            out[k][:, idx] = np.array([ci for _, ci, _ in st])[:, active].T
+            if st[0][2] is not None:
+                tan[k][:, idx] = np.array([di for _, _, di in st])[:, active].T
     return ang[active], out, tan, dt
 
 
@@ -368,7 +369,10 @@ def clipped_correction(system: System, obs, freq: np.ndarray, frf_fn) -> np.ndar
         if on.size:  # the DFT of the samples (fs) from the fine grid: a Riemann sum times dt fs
             sl = slice(on[0], on[-1] + 1)
             wf = np.exp(-(tf[sl] - tk) / tau) if tau else np.ones(sl.stop - sl.start)
-            Cw[k] = (c[k][:, sl] * wf[None, :]) @ fine_dft_rows(hits, k, freq, dt, sl.start, sl.stop) * (dt * fs)
+            # the real forces times the complex rows as one real product on the rows' (re, im) pairs: the
+            # same terms as the complex product, a quarter of its multiplications
+            rows = np.ascontiguousarray(fine_dft_rows(hits, k, freq, dt, sl.start, sl.stop))
+            Cw[k] = ((c[k][:, sl] * wf[None, :]) @ rows.view(np.float64)).view(np.complex128) * (dt * fs)
     G = np.conj(Fw) / np.maximum(np.sum(np.abs(Fw) ** 2, axis=0), 1e-300)[None, :]
     Q = np.einsum("kl,kpl->pl", G, Cw)  # (points, lines): the hits' H1-weighted clipped forces per N
     pts = [Channel(f"p{j}", float(a), d, "displacement", "ring") for j, (a, d) in enumerate(zip(ang, dirs))]

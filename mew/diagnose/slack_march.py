@@ -105,6 +105,48 @@ def fine_dft_rows(hits, k: int, freq: np.ndarray, dt: float, lo: int, hi: int) -
     return rows[lo - a:hi - a]
 
 
+#: relative tolerance of the conjugate pairing (:func:`conjugate_half`): far above the inputs' round-off
+#: (measured 1e-15 on a diagnosis's systems), far below any physical asymmetry
+PAIR_TOL = 1e-10
+
+
+def conjugate_half(lam: np.ndarray, Vq: np.ndarray, *inputs: np.ndarray, tol: float = PAIR_TOL):
+    """The modes the marching needs of a real system: (indices, weights) of the upper members
+    (Im lam > 0, weight 2) of its conjugate pairs and of its real modes (weight 1), or None when the
+    modes do not pair (a complex stiffness: hysteretic damping).
+
+    Why it is exact: for real M, C, K the first-order modes come in pairs lam, conj(lam) whose
+    displacement rows ``Vq`` (nq, 2n) and modal inputs (``inputs``: (2n, ...) arrays, mode first) are
+    conjugate, and every force the recursion applies (hammer, clipped radial and tangential) is real,
+    so from rest the pair's states stay conjugate, y_conj = conj(y), and their share of a displacement
+    Re(V y) + Re(conj(V) conj(y)) = Re(2 V y): the pair is marched as its upper member with its row
+    doubled, at half the cost of every product. A real mode is kept as it is. Checked, not assumed:
+    each upper mode's partner (the next mode, as LAPACK orders them, else the lower mode of the same
+    eigenvalue with the conjugate row) must have the conjugate eigenvalue, rows and inputs to ``tol``
+    relative (the modal inputs from an LU solve differ by ~1e-15: round-off)."""
+    up, lo = np.flatnonzero(lam.imag > 0), np.flatnonzero(lam.imag < 0)
+    if up.size != lo.size or up.size == 0:
+        return None
+    # LAPACK returns a real matrix's pairs next to each other (upper first); a wheel's cos / sin modes
+    # share their eigenvalue, so otherwise the partner is the lower mode of that eigenvalue whose row
+    # is the conjugate
+    partner = up + 1
+    if partner[-1] >= lam.size or np.any(lam.imag[np.minimum(partner, lam.size - 1)] >= 0):
+        dl = np.abs(lam[lo][None, :] - np.conj(lam[up])[:, None]) <= tol * np.abs(lam[up])[:, None]
+        dv = np.linalg.norm(Vq[:, lo][:, None, :] - np.conj(Vq[:, up])[:, :, None], axis=0)
+        partner = lo[np.argmin(np.where(dl, dv, np.inf), axis=1)]
+    if np.unique(partner).size != partner.size:
+        return None
+    if np.max(np.abs(lam[partner] - np.conj(lam[up])) / np.abs(lam[up])) > tol:
+        return None
+    for A in (Vq.T, *inputs):
+        A = np.asarray(A)
+        if np.max(np.abs(A[up] - np.conj(A[partner]))) > tol * max(float(np.max(np.abs(A))), 1e-300):
+            return None
+    real = np.flatnonzero(lam.imag == 0)
+    return np.r_[up, real], np.r_[np.full(up.size, 2.0), np.ones(real.size)]
+
+
 class Marcher:
     """The hit-independent tables of one system's marching: ``lam`` (2n,) first-order eigenvalues
     [1/s], ``Vq`` (nq, 2n) their displacement rows, ``pw`` (points, nq) the clasp points' radial rows,
@@ -112,11 +154,19 @@ class Marcher:
     ``wts`` (points,) the clasp weights, ``t0`` [N] the pre-tension, ``kr`` [N/m] the hinge stiffness,
     ``dt`` [s] the fine step; ``pv`` (points, nq), ``Bv`` (2n, points), ``sv`` (points,) [N/m]: the
     points' tangential rows, the modal inputs of a unit tangential point force and the tangential
-    stiffness each point carries while taut (None or all zero: no tangential gate)."""
+    stiffness each point carries while taut (None or all zero: no tangential gate); ``halve``: march
+    a real system's conjugate pairs as one mode each (:func:`conjugate_half`, exact up to round-off;
+    False: every mode, the reference of tests/test_slack_march.py)."""
 
     def __init__(self, lam, Vq, pw, Bp, bF, wts, t0: float, kr: float, dt: float, block_max: int = BLOCK_MAX,
-                 pv=None, Bv=None, sv=None) -> None:
+                 pv=None, Bv=None, sv=None, halve: bool = True) -> None:
         self.gate_v = sv is not None and bool(np.any(sv))
+        half = conjugate_half(lam, Vq, Bp, bF, *([Bv] if self.gate_v else [])) if halve else None
+        if half is not None:  # the upper members of the conjugate pairs only, their displacement rows doubled
+            keep, w = half
+            lam, Vq, Bp, bF = lam[keep], Vq[:, keep] * w[None, :], Bp[keep], bF[keep]
+            Bv = Bv[keep] if self.gate_v else Bv
+        self.halved = half is not None
         self.Cv = pv @ Vq if self.gate_v else None
         self.Bv, self.sv = (Bv, sv) if self.gate_v else (None, None)
         self.E = np.exp(lam * dt)
@@ -135,6 +185,16 @@ class Marcher:
         self.h = (Vq @ self.Pg[:, :self.block_max]).real  # (nq, block_max): h_k
         self._nfft = 2 * self.block_max
         self._Hf = None  # rfft of h on 2 block_max points (the FFT route of long blocks), when first needed
+        # the slack steps' products in real arithmetic on the state's (re, im) pairs (y.view(float)):
+        # Re(C y) = [Re C, -Im C] (re, im) and [Re B; Im B] f for a real f, the radial and tangential
+        # rows (and inputs) stacked, so that a step is two real matrix-vector products (the same terms)
+        rows = np.vstack([self.Cp, self.Cv]) if self.gate_v else self.Cp
+        self._Cx = np.empty((rows.shape[0], 2 * lam.size))
+        self._Cx[:, 0::2], self._Cx[:, 1::2] = rows.real, -rows.imag
+        ins = np.hstack([Bp, self.Bv]) if self.gate_v else Bp
+        self._Bx = np.empty((2 * lam.size, ins.shape[1]))
+        self._Bx[0::2], self._Bx[1::2] = ins.real, ins.imag
+        self._np = pw.shape[0]
 
     def _tangential(self, y: np.ndarray, ci: np.ndarray) -> np.ndarray | None:
         """The tangential force [N] the slack points (ci != 0) no longer resist, s_p v_p (None: no gate):
@@ -175,13 +235,15 @@ class Marcher:
         largest |x| up to ``ipk + m1`` sets the runaway scale, a later |x| of 1000 x it raises
         MewPhysicsError (as :func:`march_hit_stepwise`). Returns the range [first, last + 1) of the
         slack steps ((0, 0): none)."""
-        E, Gam, bF, Bp, Cp, wts, t0, kr = self.E, self.Gam, self.bF, self.Bp, self.Cp, self.wts, self.t0, self.kr
+        E, Gam, bF, wts, t0, kr = self.E, self.Gam, self.bF, self.wts, self.t0, self.kr
+        Cx, Bx, npt, gate, sv = self._Cx, self._Bx, self._np, self.gate_v, self.sv
         y = np.zeros(E.size, dtype=complex)
         last, scale, first = ipk, 0.0, -1
         i, B, stepping = start, self.block_max, False
         while i < stop:
-            if stepping:  # one step as the reference loop
-                x = np.real(Cp @ y)
+            if stepping:  # one step as the reference loop (its products in real arithmetic: _Cx, _Bx)
+                xv = Cx @ y.view(np.float64)
+                x = xv[:npt]
                 if i <= ipk + m1:
                     scale = max(scale, float(np.max(np.abs(x))))
                 elif not np.all(np.abs(x) < 1e3 * scale):
@@ -190,9 +252,13 @@ class Marcher:
                 if ci.any():
                     last = i
                     first = i if first < 0 else first
-                    di = self._tangential(y, ci)
+                    if gate:
+                        di = np.where(ci != 0.0, sv * xv[npt:], 0.0)
+                        f = Bx @ np.concatenate([ci, di])
+                    else:
+                        di, f = None, Bx @ ci
                     out.append((i, ci, di))
-                    y = E * y + Gam * (bF * Fu[i] + Bp @ ci + (self.Bv @ di if di is not None else 0.0))
+                    y = E * y + Gam * (bF * Fu[i] + f.view(np.complex128))
                 else:
                     if i - last > quiet:
                         break
@@ -274,5 +340,5 @@ def march_hit_stepwise(m: Marcher, Fu: np.ndarray, start: int, stop: int, ipk: i
     return (first, last + 1) if first >= 0 else (0, 0)
 
 
-__all__ = ["BLOCK_MAX", "BLOCK_MIN", "Marcher", "fine_dft_rows", "fine_forces", "march_hit_stepwise",
+__all__ = ["BLOCK_MAX", "BLOCK_MIN", "Marcher", "conjugate_half", "fine_dft_rows", "fine_forces", "march_hit_stepwise",
            "windowed_force_dft"]

@@ -1,0 +1,107 @@
+"""The slack candidate's faster arithmetic is the same arithmetic (issue 11 point 7, DECISIONS 78).
+
+- The conjugate-pair marching (mew.diagnose.slack_march.conjugate_half: a real system's mode pairs
+  marched as their upper member with the row doubled) gives the full marching's clipped forces:
+  the same slack steps and points, forces to 1e-10 of the largest (the tolerance of
+  test_slack_march.py, for the same reason: the same terms summed in another order, measured ~1e-15
+  on this mild case; a dropped mode, an undoubled row or a wrong partner changes the force by its own
+  size). Long slack spells amplify round-off (measured 1e-11 .. 2e-6 relative after 4000-5500 slack
+  steps of a null's low-pre-tension starts, for the block marching against the stepwise loop as
+  well), so the strict comparison is made on the short spell.
+- The pairing is checked, not assumed: a complex matrix (hysteretic damping) or inputs that are not
+  conjugate give None (every mode marched).
+- The correction's windowed DFT as a real product on the rows' (re, im) pairs equals the complex
+  product it replaced to 1e-12 relative (the same products; only the summation blocking differs).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from functools import partial
+
+import numpy as np
+
+from mew.diagnose import slack as L
+from mew.diagnose import slack_march as SM
+from mew.diagnose import synth as S
+from mew.diagnose.evaluate import system_frf
+
+
+def _case(share: float, amp: float = -3000.0):
+    p = S._effect_params(S.baseline_params(12), "slack_hinges", 1.0, (), 0.0)
+    system = S.truth_system(p, "slack_hinges", harmonics=8)
+    fs, n, tau, t0 = 2048.0, 768, 1.2e-3, 0.02
+    t = np.arange(n) / fs
+    force = np.where((t >= t0) & (t <= t0 + tau), amp * np.sin(np.pi * (t - t0) / tau), 0.0)
+    hits = L.HitForces(np.stack([force, 0.5 * np.roll(force, 100)]), fs)
+    a = L.peak_deflections(system, hits, 0.0, "radial", system_frf)[0]
+    kr = L.hinge_constants(system.context())[0]
+    return S.truth_system(replace(p, hinge_pretension=share * kr * a.max()), "slack_hinges", harmonics=8), hits
+
+
+def test_conjugate_pair_marching_equals_every_mode(monkeypatch):
+    made: list = []
+
+    def recorded(*a, **k):
+        made.append(SM.Marcher(*a, **k))
+        return made[-1]
+
+    system, hits = _case(0.7)
+    with monkeypatch.context() as mp:
+        mp.setattr(L, "Marcher", recorded)
+        ang, c, d, dt = L.clipped_forces(system, hits, 0.0, "radial")
+    system, hits = _case(0.7)  # a fresh system: the marching tables are cached per system
+    with monkeypatch.context() as mp:
+        mp.setattr(L, "Marcher", partial(SM.Marcher, halve=False))
+        ang_r, c_r, d_r, dt_r = L.clipped_forces(system, hits, 0.0, "radial")
+    assert made and all(m.halved for m in made)  # the case is paired (a real system)
+    np.testing.assert_array_equal(ang, ang_r)
+    assert ang.size > 0 and np.min(c_r) < 0.0
+    np.testing.assert_array_equal(c < 0, c_r < 0)
+    assert np.max(np.abs(c - c_r)) <= 1e-10 * np.max(np.abs(c_r))
+    assert np.any(d_r != 0.0)
+    assert np.max(np.abs(d - d_r)) <= 1e-10 * np.max(np.abs(d_r))
+
+
+def _first_order(A: np.ndarray, b: np.ndarray):
+    lam, V = np.linalg.eig(A)
+    return lam, V[: A.shape[0] // 2], np.linalg.solve(V, b)
+
+
+def test_pairing_is_checked():
+    rng = np.random.default_rng(3)
+    n = 4
+    K = rng.normal(size=(n, n))
+    K = K @ K.T + n * np.eye(n)
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-K, -0.1 * np.eye(n)]])
+    b = rng.normal(size=(2 * n, 3))
+    lam, Vq, inp = _first_order(A, b)
+    keep, w = SM.conjugate_half(lam, Vq, inp)
+    assert keep.size == n and np.all(w == 2.0)  # underdamped: n pairs, each marched once
+    # the doubled upper rows give the full real response of a real input
+    y = inp[:, 0] * np.exp(lam * 0.3)
+    full = np.real(Vq @ y)
+    half = np.real((Vq[:, keep] * w) @ y[keep])
+    assert np.max(np.abs(half - full)) <= 1e-12 * np.max(np.abs(full))
+    # modes in another order (the partner found by eigenvalue and conjugate row): the same response
+    perm = rng.permutation(2 * n)
+    keep_p, w_p = SM.conjugate_half(lam[perm], Vq[:, perm], inp[perm])
+    half_p = np.real((Vq[:, perm][:, keep_p] * w_p) @ y[perm][keep_p])
+    assert np.max(np.abs(half_p - full)) <= 1e-12 * np.max(np.abs(full))
+    # a complex stiffness (hysteretic damping): the modes do not pair
+    Ac = A.astype(complex)
+    Ac[n:, :n] = -K * (1 + 0.02j)
+    assert SM.conjugate_half(*_first_order(Ac, b)) is None
+    # inputs that are not conjugate (a complex force) are refused too
+    assert SM.conjugate_half(lam, Vq, inp * (1 + 1e-6j)) is None
+
+
+def test_windowed_dft_as_real_product():
+    system, hits = _case(0.7)
+    ang, c_r, c_v, dt = L.clipped_forces(system, hits, 0.0, "radial")
+    freq = np.linspace(5.0, 400.0, 60)
+    rows = SM.fine_dft_rows(hits, 0, freq, dt, 0, c_r.shape[2])
+    ref = c_r[0] @ rows  # the complex product the correction took before
+    got = (c_r[0] @ np.ascontiguousarray(rows).view(np.float64)).view(np.complex128)
+    assert np.max(np.abs(got - ref)) <= 1e-12 * np.max(np.abs(ref))
+    assert np.max(np.abs(ref)) > 0.0
