@@ -10,6 +10,8 @@
   well), so the strict comparison is made on the short spell.
 - The pairing is checked, not assumed: a complex matrix (hysteretic damping) or inputs that are not
   conjugate give None (every mode marched).
+- A run's hits marched together (Marcher.march_many: their slack steps taken as one product over
+  the hits) give the step-by-step loop's forces hit by hit.
 - The correction's windowed DFT as a real product on the rows' (re, im) pairs equals the complex
   product it replaced to 1e-12 relative (the same products; only the summation blocking differs).
 """
@@ -20,6 +22,7 @@ from dataclasses import replace
 from functools import partial
 
 import numpy as np
+import pytest
 
 from mew.diagnose import slack as L
 from mew.diagnose import slack_march as SM
@@ -105,3 +108,27 @@ def test_windowed_dft_as_real_product():
     got = (c_r[0] @ np.ascontiguousarray(rows).view(np.float64)).view(np.complex128)
     assert np.max(np.abs(got - ref)) <= 1e-12 * np.max(np.abs(ref))
     assert np.max(np.abs(ref)) > 0.0
+
+
+@pytest.mark.parametrize("share, tol", [(0.6, 1e-10), (0.4, 1e-5)])
+def test_hits_stepped_together_equal_each_alone(share, tol, monkeypatch):
+    # two hits slack over the same steps (lockstep, Marcher.march_many) and a third that slackens
+    # nothing, against the step-by-step reference loop hit by hit. 0.6: spells of 290 and 141 slack
+    # steps, tolerance as above (measured 1e-13). 0.4: spells of 2401 and 3286 steps, where the
+    # switching amplifies round-off: main's own block marching differs from the stepwise loop by
+    # 6.5e-8 of the largest force there (measured), this route by the same; 1e-5 still fails a wrong
+    # term (its own size, >= 1e-3)
+    system, hits = _case(share)
+    f = hits.force[0]
+    hits = L.HitForces(np.stack([f, 0.9 * np.roll(f, 3), 0.01 * f]), hits.fs)
+    ang, c, d, dt = L.clipped_forces(system, hits, 0.0, "radial")
+    system, _ = _case(share)
+    with monkeypatch.context() as mp:
+        mp.setattr(SM.Marcher, "march", lambda self, *a: SM.march_hit_stepwise(self, *a))
+        ang_r, c_r, d_r, _ = L.clipped_forces(system, hits, 0.0, "radial")
+    np.testing.assert_array_equal(ang, ang_r)
+    slack_steps = (c_r < 0).any(axis=1).sum(axis=1)
+    assert slack_steps[0] > 100 and slack_steps[1] > 100 and slack_steps[2] == 0
+    np.testing.assert_array_equal(c < 0, c_r < 0)
+    assert np.max(np.abs(c - c_r)) <= tol * np.max(np.abs(c_r))
+    assert np.max(np.abs(d - d_r)) <= tol * np.max(np.abs(d_r))

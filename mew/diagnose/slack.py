@@ -308,14 +308,13 @@ def clipped_forces(system: System, hits: HitForces, exc_angle: float, exc_dir: s
                               lambda s: _marcher(s, exc_angle, exc_dir, dt))
     quiet = int(round(SLACK_QUIET_S / dt))
     fine = fine_forces(hits, up)  # band-limited force on the fine grid (cached per record)
-    steps: list[list] = []
+    steps: list[list] = [[] for _ in range(n_hits)]
+    specs = []
     for k in range(n_hits):
-        Fu = fine[k]
-        ipk = int(np.argmax(np.abs(Fu)))
+        ipk = int(np.argmax(np.abs(fine[k])))
         start = max(0, ipk - SLACK_LEAD_SAMPLES * up)
-        stop = min(nf, start + int(round(SLACK_MARCH_MAX_S / dt)))
-        steps.append([])
-        marcher.march(Fu, start, stop, ipk, quiet, int(1e-3 / dt), steps[-1])
+        specs.append((start, min(nf, start + int(round(SLACK_MARCH_MAX_S / dt))), ipk, quiet, int(1e-3 / dt)))
+    marcher.march_many(fine, specs, steps)  # the hits' slack spells stepped together (the same recursions)
     # only the slack steps hold forces: the array ends at the last one (a full-length array of zeros
     # cost more than the marching, in page faults)
     hi = 1 + max((st[-1][0] for st in steps if st), default=-1)

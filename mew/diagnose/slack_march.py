@@ -37,6 +37,11 @@ BLOCK_MIN = 32
 BLOCK_MAX = 1024
 #: blocks up to this length take the convolution as a Toeplitz product, longer ones by FFT
 DIRECT_MAX = 128
+#: a hit in a slack spell keeps stepping (:meth:`Marcher.march_many`) through up to this many taut
+#: steps before it goes back to blocks: the spells of a hard hit on low pre-tension are slack steps
+#: with short taut gaps, where a block per gap cost more than the steps it saved (measured); a
+#: stepped taut step is the reference loop's own
+STEP_STAY = 16
 
 _RUNAWAY = "slack hinges: the hit response runs away (too many hinges slack at once)"
 
@@ -235,82 +240,155 @@ class Marcher:
         largest |x| up to ``ipk + m1`` sets the runaway scale, a later |x| of 1000 x it raises
         MewPhysicsError (as :func:`march_hit_stepwise`). Returns the range [first, last + 1) of the
         slack steps ((0, 0): none)."""
+        return self._lockstep([_Hit(Fu, start, stop, ipk, quiet, m1, out, self.E.size, self.block_max)])[0]
+
+    def march_many(self, Fu: np.ndarray, specs: list[tuple[int, int, int, int, int]],
+                   outs: list[list]) -> list[tuple[int, int]]:
+        """:meth:`march` for every hit k of a run at once (``Fu[k]``, ``specs[k]`` = (start, stop, ipk,
+        quiet, m1), ``outs[k]``): each hit's taut stretches in its own blocks, and the slack steps of
+        the hits that are in a slack spell at the same time taken together, one step of each as one
+        product over the hits (the per-step cost is mostly the fixed cost of a product, not its size:
+        measured ~30 us a step for one hit of a null's candidate). Each hit's recursion is its own,
+        so the forces are :meth:`march`'s up to the products' summation order. A per-hit ``march``
+        replaced on the class (tests/test_slack_march.py's stepwise reference) is called hit by hit."""
+        if type(self).march is not _MARCH_ONE:
+            return [self.march(Fu[k], *specs[k], outs[k]) for k in range(len(specs))]
+        return self._lockstep([_Hit(Fu[k], *specs[k], outs[k], self.E.size, self.block_max)
+                               for k in range(len(specs))])
+
+    def _lockstep(self, hits: list) -> list[tuple[int, int]]:
+        """Every hit's taut blocks (:meth:`_blocks`), then one step of all the hits that step
+        (:meth:`_steps`), until each is done."""
+        while True:
+            for h in hits:
+                if not h.done and not h.stepping:
+                    self._blocks(h)
+            act = [h for h in hits if not h.done and h.stepping]
+            if not act:
+                return [(h.first, h.last + 1) if h.first >= 0 else (0, 0) for h in hits]
+            self._steps(act)
+
+    def _steps(self, hs: list) -> None:
+        """Step the hits ``hs`` together, as the reference loop steps each, until one of them has taken
+        ``STEP_STAY`` taut steps since its last slack one (back to its blocks) or is done; the products in real arithmetic on the states'
+        (re, im) pairs (_Cx, _Bx), one row per hit."""
         E, Gam, bF, wts, t0, kr = self.E, self.Gam, self.bF, self.wts, self.t0, self.kr
-        Cx, Bx, npt, gate, sv = self._Cx, self._Bx, self._np, self.gate_v, self.sv
-        y = np.zeros(E.size, dtype=complex)
-        last, scale, first = ipk, 0.0, -1
-        i, B, stepping = start, self.block_max, False
-        while i < stop:
-            if stepping:  # one step as the reference loop (its products in real arithmetic: _Cx, _Bx)
-                xv = Cx @ y.view(np.float64)
-                x = xv[:npt]
-                if i <= ipk + m1:
-                    scale = max(scale, float(np.max(np.abs(x))))
-                elif not np.all(np.abs(x) < 1e3 * scale):
+        CxT, BxT, npt, gate, sv = self._Cx.T, self._Bx.T, self._np, self.gate_v, self.sv
+        Y = np.array([h.y for h in hs])  # (hits, modes)
+        idx = np.array([h.i for h in hs])
+        early_to = np.array([h.ipk + h.m1 for h in hs])
+        scale = np.array([h.scale for h in hs])
+        try:
+            while True:
+                xv = Y.view(np.float64) @ CxT
+                x = xv[:, :npt]
+                ax = np.max(np.abs(x), axis=1)
+                early = idx <= early_to
+                scale = np.where(early, np.maximum(scale, ax), scale)
+                if not np.all(early | (ax < 1e3 * scale)):
                     raise MewPhysicsError(_RUNAWAY)
                 ci = wts * np.minimum(0.0, t0 + kr * x)
-                if ci.any():
-                    last = i
-                    first = i if first < 0 else first
+                slack = ci.any(axis=1)
+                F = np.array([h.Fu[i] for h, i in zip(hs, idx)])
+                if slack.any():
                     if gate:
-                        di = np.where(ci != 0.0, sv * xv[npt:], 0.0)
-                        f = Bx @ np.concatenate([ci, di])
+                        di = np.where(ci != 0.0, sv * xv[:, npt:], 0.0)
+                        f = np.concatenate([ci, di], axis=1) @ BxT
                     else:
-                        di, f = None, Bx @ ci
-                    out.append((i, ci, di))
-                    y = E * y + Gam * (bF * Fu[i] + f.view(np.complex128))
+                        di, f = None, ci @ BxT
+                    Y = E * Y + Gam * (bF * F[:, None] + f.view(np.complex128))
                 else:
-                    if i - last > quiet:
-                        break
-                    y = E * y + Gam * (bF * Fu[i])
-                    stepping = False
-                i += 1
-                continue
-            n = min(B, stop - i, self.block_max, max(last + quiet + 2 - i, 1))  # no step past the quiet limit
-            q = self._dofs(y, Fu[i:i + n])
-            xmin = xmax = None
-            ne = min(max(ipk + m1 - i + 1, 0), n)  # the block's steps that set the runaway scale
-            if kr > 0 and n > ne:
-                # |x_p| <= sum_d max_p |pw_pd| |q_d| (with a margin far above round-off): where that is
-                # below the slack elongation T0 / kr and below the runaway limit, no point is slack
-                # and none runs away, and the points' elongations need not be formed
-                xe = self.pw @ q[:, :ne]
-                sc = max(scale, float(np.max(np.abs(xe)))) if ne else scale
-                bound = (self.a @ np.abs(q[:, ne:])) * (1.0 + 1e-9)
-                if np.all(kr * bound < t0) and np.all(bound < 1e3 * sc):
-                    xmin = np.concatenate([xe.min(axis=0), np.full(n - ne, np.inf)])
-                    xmax = np.concatenate([xe.max(axis=0), np.zeros(n - ne)])
-            if xmin is None:
-                x = self.pw @ q
-                xmin, xmax = x.min(axis=0), x.max(axis=0)
-            # some point slack at a step: t0 + kr x < 0 at the smallest x (rounding is monotone; kr > 0)
-            slack = np.flatnonzero(t0 + kr * xmin < 0.0) if kr > 0 else \
-                np.flatnonzero(np.any(wts[:, None] * np.minimum(0.0, t0 + kr * x) != 0.0, axis=0))
-            b_s = int(slack[0]) if slack.size else n  # first slack step of the block (n: none)
-            b_q = max(last + quiet + 1 - i, 0)  # the quiet limit: the loop ends at this taut step
-            end = min(b_s, n)
-            quit_here = b_q < end
-            checked = b_q + 1 if quit_here else end  # steps whose elongations the loop looks at
-            if checked:
-                ax = np.maximum(xmax[:checked], -xmin[:checked])  # max |x| per step
-                steps = i + np.arange(checked)
-                early = steps <= ipk + m1
-                if np.any(early):
-                    scale = max(scale, float(np.max(ax[early])))
-                if not np.all(ax[~early] < 1e3 * scale):
-                    raise MewPhysicsError(_RUNAWAY)
-            if quit_here:
-                break
-            if end == 0:  # slack at once: step it
-                stepping = True
-                continue
-            y = self._advance(y, Fu[i:i + end])
-            i += end
-            if b_s < n:
-                stepping, B = True, BLOCK_MIN
-            else:
+                    Y = E * Y + Gam * (bF * F[:, None])
+                leave = False
+                for k, h in enumerate(hs):
+                    i = int(idx[k])
+                    if slack[k]:
+                        h.last = i
+                        h.first = i if h.first < 0 else h.first
+                        h.out.append((i, ci[k], di[k] if di is not None else None))
+                    elif i - h.last > h.quiet:
+                        h.done = leave = True
+                    elif i - h.last >= STEP_STAY:
+                        h.stepping, leave = False, True
+                    if i + 1 >= h.stop:
+                        h.done = leave = True
+                idx = idx + 1
+                if leave:
+                    return
+        finally:
+            for k, h in enumerate(hs):
+                h.y, h.i, h.scale = Y[k], int(idx[k]), float(scale[k])
+
+    def _blocks(self, h) -> None:
+        """March hit ``h`` through taut blocks until its next slack step (``h.stepping``) or its end
+        (``h.done``)."""
+        t0, kr, wts = self.t0, self.kr, self.wts
+        Fu, stop, ipk, quiet, m1 = h.Fu, h.stop, h.ipk, h.quiet, h.m1
+        y, i, B, last, scale = h.y, h.i, h.B, h.last, h.scale
+        try:
+            while i < stop:
+                n = min(B, stop - i, self.block_max, max(last + quiet + 2 - i, 1))  # no step past the quiet limit
+                q = self._dofs(y, Fu[i:i + n])
+                xmin = xmax = None
+                ne = min(max(ipk + m1 - i + 1, 0), n)  # the block's steps that set the runaway scale
+                if kr > 0 and n > ne:
+                    # |x_p| <= sum_d max_p |pw_pd| |q_d| (with a margin far above round-off): where that is
+                    # below the slack elongation T0 / kr and below the runaway limit, no point is slack
+                    # and none runs away, and the points' elongations need not be formed
+                    xe = self.pw @ q[:, :ne]
+                    sc = max(scale, float(np.max(np.abs(xe)))) if ne else scale
+                    bound = (self.a @ np.abs(q[:, ne:])) * (1.0 + 1e-9)
+                    if np.all(kr * bound < t0) and np.all(bound < 1e3 * sc):
+                        xmin = np.concatenate([xe.min(axis=0), np.full(n - ne, np.inf)])
+                        xmax = np.concatenate([xe.max(axis=0), np.zeros(n - ne)])
+                if xmin is None:
+                    x = self.pw @ q
+                    xmin, xmax = x.min(axis=0), x.max(axis=0)
+                # some point slack at a step: t0 + kr x < 0 at the smallest x (rounding is monotone; kr > 0)
+                slack = np.flatnonzero(t0 + kr * xmin < 0.0) if kr > 0 else \
+                    np.flatnonzero(np.any(wts[:, None] * np.minimum(0.0, t0 + kr * x) != 0.0, axis=0))
+                b_s = int(slack[0]) if slack.size else n  # first slack step of the block (n: none)
+                b_q = max(last + quiet + 1 - i, 0)  # the quiet limit: the loop ends at this taut step
+                end = min(b_s, n)
+                quit_here = b_q < end
+                checked = b_q + 1 if quit_here else end  # steps whose elongations the loop looks at
+                if checked:
+                    ax = np.maximum(xmax[:checked], -xmin[:checked])  # max |x| per step
+                    steps = i + np.arange(checked)
+                    early = steps <= ipk + m1
+                    if np.any(early):
+                        scale = max(scale, float(np.max(ax[early])))
+                    if not np.all(ax[~early] < 1e3 * scale):
+                        raise MewPhysicsError(_RUNAWAY)
+                if quit_here:
+                    break
+                if end == 0:  # slack at once: step it
+                    h.stepping = True
+                    return
+                y = self._advance(y, Fu[i:i + end])
+                i += end
+                if b_s < n:
+                    h.stepping, B = True, BLOCK_MIN
+                    return
                 B = min(2 * B, self.block_max)
-        return (first, last + 1) if first >= 0 else (0, 0)
+            h.done = True
+        finally:
+            h.y, h.i, h.B, h.scale = y, i, B, scale
+
+
+_MARCH_ONE = Marcher.march
+
+
+class _Hit:
+    """One hit's marching state (:meth:`Marcher.march_many`): its force, range and limits, the state
+    ``y`` at step ``i``, block length ``B``, the last / first slack step, the runaway scale."""
+
+    def __init__(self, Fu, start, stop, ipk, quiet, m1, out, modes: int, block: int) -> None:
+        self.Fu, self.stop, self.ipk, self.quiet, self.m1, self.out = Fu, int(stop), int(ipk), int(quiet), int(m1), out
+        self.y = np.zeros(modes, dtype=complex)
+        self.i, self.B, self.last, self.first, self.scale = int(start), int(block), int(ipk), -1, 0.0
+        self.stepping = False
+        self.done = self.i >= self.stop
 
 
 def march_hit_stepwise(m: Marcher, Fu: np.ndarray, start: int, stop: int, ipk: int, quiet: int, m1: int,
