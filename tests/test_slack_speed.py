@@ -12,8 +12,10 @@
   conjugate give None (every mode marched).
 - A run's hits marched together (Marcher.march_many: their slack steps taken as one product over
   the hits) give the step-by-step loop's forces hit by hit.
-- The correction's windowed DFT as a real product on the rows' (re, im) pairs equals the complex
-  product it replaced to 1e-12 relative (the same products; only the summation blocking differs).
+- The correction's windowed DFT (slack_march.fine_dft: one table of exponentials, shifted per chunk
+  by a phase, as a real product on its (re, im) pairs) equals the rows computed afresh to 1e-12
+  relative (2 ulp per exponential, the same products in another blocking; a wrong phase or chunk
+  offset is an O(1) error).
 """
 
 from __future__ import annotations
@@ -99,15 +101,20 @@ def test_pairing_is_checked():
     assert SM.conjugate_half(lam, Vq, inp * (1 + 1e-6j)) is None
 
 
-def test_windowed_dft_as_real_product():
+@pytest.mark.parametrize("lo, n", [(0, 900), (1234, 2 * SM.DFT_ROWS_MAX + 77)])
+def test_windowed_dft_as_real_product(lo, n):
+    # a spell inside the table and one three tables long, from a late start
     system, hits = _case(0.7)
-    ang, c_r, c_v, dt = L.clipped_forces(system, hits, 0.0, "radial")
+    rng = np.random.default_rng(1)
+    X = rng.normal(size=(5, n))
+    dt = 1.0 / (16 * hits.fs)
     freq = np.linspace(5.0, 400.0, 60)
-    rows = SM.fine_dft_rows(hits, 0, freq, dt, 0, c_r.shape[2])
-    ref = c_r[0] @ rows  # the complex product the correction took before
-    got = (c_r[0] @ np.ascontiguousarray(rows).view(np.float64)).view(np.complex128)
+    ref = X @ np.exp(-2j * np.pi * np.outer((lo + np.arange(n)) * dt, freq))  # the rows computed afresh
+    got = SM.fine_dft(hits, X, freq, dt, lo)
     assert np.max(np.abs(got - ref)) <= 1e-12 * np.max(np.abs(ref))
-    assert np.max(np.abs(ref)) > 0.0
+    short = SM.fine_dft_rows(hits, 0, freq, dt, lo, lo + min(n, 900))
+    np.testing.assert_allclose(SM.fine_dft(hits, X[:, :min(n, 900)], freq, dt, lo), X[:, :min(n, 900)] @ short,
+                               rtol=0, atol=1e-12 * np.max(np.abs(ref)))
 
 
 @pytest.mark.parametrize("share, tol", [(0.6, 1e-10), (0.4, 1e-5)])

@@ -43,7 +43,7 @@ from dataclasses import replace
 import numpy as np
 
 from mew.diagnose.channels import Channel
-from mew.diagnose.slack_march import Marcher, fine_dft_rows, fine_forces, windowed_force_dft
+from mew.diagnose.slack_march import Marcher, fine_dft, fine_forces, windowed_force_dft
 from mew.linear import first_order_matrix
 from mew.system import System
 from mew.terms.base import gauss_points
@@ -368,10 +368,7 @@ def clipped_correction(system: System, obs, freq: np.ndarray, frf_fn) -> np.ndar
         if on.size:  # the DFT of the samples (fs) from the fine grid: a Riemann sum times dt fs
             sl = slice(on[0], on[-1] + 1)
             wf = np.exp(-(tf[sl] - tk) / tau) if tau else np.ones(sl.stop - sl.start)
-            # the real forces times the complex rows as one real product on the rows' (re, im) pairs: the
-            # same terms as the complex product, a quarter of its multiplications
-            rows = np.ascontiguousarray(fine_dft_rows(hits, k, freq, dt, sl.start, sl.stop))
-            Cw[k] = ((c[k][:, sl] * wf[None, :]) @ rows.view(np.float64)).view(np.complex128) * (dt * fs)
+            Cw[k] = fine_dft(hits, c[k][:, sl] * wf[None, :], freq, dt, sl.start) * (dt * fs)
     G = np.conj(Fw) / np.maximum(np.sum(np.abs(Fw) ** 2, axis=0), 1e-300)[None, :]
     Q = np.einsum("kl,kpl->pl", G, Cw)  # (points, lines): the hits' H1-weighted clipped forces per N
     pts = [Channel(f"p{j}", float(a), d, "displacement", "ring") for j, (a, d) in enumerate(zip(ang, dirs))]

@@ -92,7 +92,8 @@ DFT_ROWS_MAX = 4096
 
 
 def fine_dft_rows(hits, k: int, freq: np.ndarray, dt: float, lo: int, hi: int) -> np.ndarray:
-    """exp(-2 pi i t f) (hi - lo, lines) at the fine steps t = i dt, i in [lo, hi), for hit ``k``:
+    """exp(-2 pi i t f) (hi - lo, lines) at the fine steps t = i dt, i in [lo, hi), for hit ``k`` (the
+    correction now takes :func:`fine_dft`; these rows are its test's reference):
     elementwise the same numbers as computed afresh, kept per HitForces object, hit and lines over
     the union of the spans asked for (the slack spells of a fit's evaluations overlap) up to
     ``DFT_ROWS_MAX`` rows."""
@@ -150,6 +151,27 @@ def conjugate_half(lam: np.ndarray, Vq: np.ndarray, *inputs: np.ndarray, tol: fl
             return None
     real = np.flatnonzero(lam.imag == 0)
     return np.r_[up, real], np.r_[np.full(up.size, 2.0), np.ones(real.size)]
+
+
+def fine_dft(hits, X: np.ndarray, freq: np.ndarray, dt: float, lo: int) -> np.ndarray:
+    """sum_i X[:, i] exp(-2 pi i f (lo + i) dt) (rows of X, lines ``freq`` [Hz]) for real ``X`` (rows,
+    steps) at the fine steps lo, lo + 1, ... of step ``dt`` [s]: the DFT rows of :func:`fine_dft_rows`
+    as exp(-2 pi i f a dt) exp(-2 pi i f r dt) for chunks of ``DFT_ROWS_MAX`` steps from a (one table
+    of exp(-2 pi i f r dt), r < DFT_ROWS_MAX, kept per HitForces object and lines; 2 ulp against the
+    rows computed afresh, which a spell longer than the table recomputed at every evaluation), and
+    the real X times the complex table as one real product on its (re, im) pairs (the same terms as
+    the complex product, half its multiplications)."""
+    key = ("table", freq.tobytes(), dt)
+    per = _per_hits(hits)
+    T = per.get(key)
+    if T is None:
+        T = per[key] = np.exp(-2j * np.pi * np.outer(np.arange(DFT_ROWS_MAX) * dt, freq))
+    out = np.zeros((X.shape[0], freq.size), dtype=complex)
+    for a in range(0, X.shape[1], DFT_ROWS_MAX):
+        n = min(DFT_ROWS_MAX, X.shape[1] - a)
+        part = (X[:, a:a + n] @ T[:n].view(np.float64)).view(np.complex128)
+        out += part * np.exp(-2j * np.pi * freq * ((lo + a) * dt))[None, :]
+    return out
 
 
 class Marcher:
@@ -418,5 +440,5 @@ def march_hit_stepwise(m: Marcher, Fu: np.ndarray, start: int, stop: int, ipk: i
     return (first, last + 1) if first >= 0 else (0, 0)
 
 
-__all__ = ["BLOCK_MAX", "BLOCK_MIN", "Marcher", "conjugate_half", "fine_dft_rows", "fine_forces", "march_hit_stepwise",
+__all__ = ["BLOCK_MAX", "BLOCK_MIN", "Marcher", "conjugate_half", "fine_dft", "fine_dft_rows", "fine_forces", "march_hit_stepwise",
            "windowed_force_dft"]
