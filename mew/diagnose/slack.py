@@ -318,16 +318,18 @@ def clipped_forces(system: System, hits: HitForces, exc_angle: float, exc_dir: s
     # only the slack steps hold forces: the array ends at the last one (a full-length array of zeros
     # cost more than the marching, in page faults)
     hi = 1 + max((st[-1][0] for st in steps if st), default=-1)
+    # every hit's slack steps stacked once (steps, points), then placed at once (the same numbers)
+    cs = [np.array([ci for _, ci, _ in st]) if st else None for st in steps]
     active = np.zeros(ang.size, dtype=bool)
-    for st in steps:
-        for _, ci, _ in st:
-            active |= ci < 0
+    for C in cs:
+        if C is not None:
+            active |= np.any(C < 0, axis=0)
     out = np.zeros((n_hits, int(active.sum()), hi))
     tan = np.zeros_like(out)
-    for k, st in enumerate(steps):  # the slack steps' forces placed at once (the same numbers)
+    for k, st in enumerate(steps):
         if st:
             idx = np.fromiter((i for i, _, _ in st), dtype=np.intp, count=len(st))
-            out[k][:, idx] = np.array([ci for _, ci, _ in st])[:, active].T
+            out[k][:, idx] = cs[k][:, active].T
             if st[0][2] is not None:
                 tan[k][:, idx] = np.array([di for _, _, di in st])[:, active].T
     return ang[active], out, tan, dt
