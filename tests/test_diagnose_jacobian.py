@@ -81,11 +81,21 @@ def _cases():
         "discrete_hinges": (hinges, [*base, FreeParam("hinge_offset_deg", -0.01, 30.01, x0=7.0, log=False, scale=2.0),
                                      FreeParam("hinge_width_deg", 0.0, 27.0, x0=4.0, log=False, scale=2.0)], False),
         "rotation": (s0.with_physics(add=("rotation",)), base, True),
+        # tension-only hinges whose recorded hits slacken nothing (pull <= 7 % of the 1000 N pre-tension):
+        # the run is its all-taut linear model, analytic (mew.diagnose.slack.linear_run; the pre-tension
+        # itself moves nothing there: its column is zero both ways, not a column to compare)
+        "slack_taut": (_slack_spec(1000.0), base, False),
         # the clasp offset at a quarter pitch: the model's blocks decouple there, the offset's derivative
         # does not (applied densely); evaluated with the offset exactly at 7.5 deg
         "hinges_symmetric": (hinges, [*base, FreeParam("hinge_offset_deg", -0.01, 30.01, x0=7.5, log=False,
                                                        scale=2.0)], False),
     }
+
+
+def _slack_spec(t0: float):
+    s0 = _spec_from(None)
+    return replace(s0.with_physics(add=("slack_hinges",), remove=("smeared_foundation",)),
+                   params=replace(s0.params, hinge_width_deg=29.0, hinge_offset_deg=0.0, hinge_pretension=t0))
 
 
 def _objective(spec, free, obs):
@@ -163,17 +173,25 @@ def test_kaufman_approximation_is_outside_the_tolerance(obs, monkeypatch):
     assert np.min(err) > 100 * TOL
 
 
-def test_tension_only_hit_response_keeps_finite_differences(obs):
-    """slack_hinges' time-stepped response of recorded hits is not matrix-based: scipy's 2-point rule."""
+def test_tension_only_hit_response_keeps_finite_differences_where_it_slackens(obs):
+    """slack_hinges' time-stepped response of recorded hits is not matrix-based where a hit slackens a
+    hinge: that run takes 2-point differences; the soft run, whose hits pull no clasp point beyond 25 %
+    of the 300 N pre-tension, is its linear model and analytic (changed with DECISIONS 78: before,
+    every run of the term took differences)."""
     s0 = _spec_from(None)
-    spec = replace(s0.with_physics(add=("slack_hinges",), remove=("smeared_foundation",)),
-                   params=replace(s0.params, hinge_width_deg=29.0, hinge_offset_deg=0.0, hinge_pretension=300.0))
     free = [*baseline_free(s0), FreeParam("hinge_pretension", 1.0, 1e4, x0=300.0)]
-    ref, lo, hi, model, evaluate, fun, kept = _objective(spec, free, obs)
+    ref, lo, hi, model, evaluate, fun, kept = _objective(_slack_spec(300.0), free, obs)
     x = np.zeros(len(free))
-    assert not any(JA.analytic_run(model(x), o) for o in obs.frf)
-    assert F._jacobian_for(free, ref, lo, hi, model, evaluate, fun, obs, "fit", obs.sensor_angles, spec, x,
-                           kept) == "2-point"
+    route = {o.run_id: JA.analytic_run(model(x), o) for o in obs.frf}
+    assert route == {"soft": True, "hard": False}
+    jac = F._jacobian_for(free, ref, lo, hi, model, evaluate, fun, obs, "fit", obs.sensor_angles, _slack_spec(300.0),
+                          x, kept)
+    assert callable(jac)
+    before = dict(JA.BLOCKS)
+    fun(x)
+    jac(x)
+    assert JA.BLOCKS["analytic"] - before.get("analytic", 0) == 1
+    assert JA.BLOCKS["finite differences: not matrix-based"] - before.get("finite differences: not matrix-based", 0) == 1
 
 
 @pytest.mark.parametrize("name", ["smeared", "hysteretic", "hub_mass", "discrete_hinges", "rotation"])

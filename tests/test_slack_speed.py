@@ -139,3 +139,36 @@ def test_hits_stepped_together_equal_each_alone(share, tol, monkeypatch):
     np.testing.assert_array_equal(c < 0, c_r < 0)
     assert np.max(np.abs(c - c_r)) <= tol * np.max(np.abs(c_r))
     assert np.max(np.abs(d - d_r)) <= tol * np.max(np.abs(d_r))
+
+
+def test_pull_bounds_the_elongations_of_a_taut_run():
+    # the largest pull -kr x / T0 the marching reports (mew.diagnose.slack.linear_run's measure) is an
+    # upper bound of the step-by-step loop's own elongations, below 1 where nothing slackens, and
+    # infinite once a point was slack
+    for share, taut in ((1.5, True), (0.7, False)):
+        system, hits = _case(share)
+        ang, c, d, dt = L.clipped_forces(system, hits, 0.0, "radial")
+        m = L._marcher(system, 0.0, "radial", dt)[1]
+        if not taut:
+            assert ang.size > 0 and not L.linear_run(system, _Run(hits))
+            continue
+        fine = SM.fine_forces(hits, L.SLACK_SUBSTEPS)
+        true = 0.0
+        for k in range(fine.shape[0]):
+            Fu = fine[k]
+            ipk = int(np.argmax(np.abs(Fu)))
+            start = max(0, ipk - L.SLACK_LEAD_SAMPLES * L.SLACK_SUBSTEPS)
+            y = np.zeros(m.E.size, dtype=complex)
+            for i in range(start, min(Fu.size, start + int(round(L.SLACK_QUIET_S / dt)) + ipk - start + 2)):
+                true = max(true, float(np.max(-m.kr * np.real(m.Cp @ y))) / m.t0)
+                y = m.E * y + m.Gam * (m.bF * Fu[i])
+        got = L._pulls(system)[(id(hits), 0.0, "radial", dt)][1]
+        assert ang.size == 0 and 0.3 < true <= got * (1 + 1e-12) and got < 1.0
+        assert L.linear_run(system, _Run(hits)) == (got <= L.LINEAR_PULL)
+
+
+class _Run:
+    """The parts of a run linear_run reads."""
+
+    def __init__(self, hits) -> None:
+        self.hits, self.exc_angle_deg, self.exc_direction = hits, 0.0, "radial"

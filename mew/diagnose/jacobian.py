@@ -96,14 +96,18 @@ BLOCKS: Counter = Counter()
 
 def analytic_run(spec, o) -> bool:
     """Whether FrfObs ``o`` of model ``spec`` takes the analytic route (module doc): a matrix-based
-    system (no contact constraints, not the tension-only hit response) with a usable modal solution."""
+    system (no contact constraints; the tension-only hit response only where its hits slacken
+    nothing, :func:`mew.diagnose.slack.linear_run`) with a usable modal solution."""
     frame = o.channels[0].frame if o.channels else "ring"
     system = run_system(spec, o.condition, sensor_frame=frame)
     if system.contact is not None:
         return False
     if ("slack_hinges" in system.physics and not system.basis.hub_dofs
             and getattr(o, "hits", None) is not None):
-        return False
+        from mew.diagnose.slack import linear_run  # a run whose hits slacken nothing is its linear model
+
+        if not linear_run(system, o):
+            return False
     return _modal(system).lu is not None
 
 

@@ -315,6 +315,7 @@ def clipped_forces(system: System, hits: HitForces, exc_angle: float, exc_dir: s
         start = max(0, ipk - SLACK_LEAD_SAMPLES * up)
         specs.append((start, min(nf, start + int(round(SLACK_MARCH_MAX_S / dt))), ipk, quiet, int(1e-3 / dt)))
     marcher.march_many(fine, specs, steps)  # the hits' slack spells stepped together (the same recursions)
+    _pulls(system)[(id(hits), float(exc_angle), exc_dir, dt)] = (hits, marcher.last_pull)
     # only the slack steps hold forces: the array ends at the last one (a full-length array of zeros
     # cost more than the marching, in page faults)
     hi = 1 + max((st[-1][0] for st in steps if st), default=-1)
@@ -333,6 +334,36 @@ def clipped_forces(system: System, hits: HitForces, exc_angle: float, exc_dir: s
             if st[0][2] is not None:
                 tan[k][:, idx] = np.array([di for _, _, di in st])[:, active].T
     return ang[active], out, tan, dt
+
+
+#: a run whose hits pull no clasp point beyond this share of its pre-tension (-kappa_r x / T0) is
+#: linear near the model: its Jacobian is the all-taut model's (:func:`linear_run`)
+LINEAR_PULL = 0.9
+
+
+def _pulls(system: System) -> dict:
+    """The largest pull of every run marched on ``system`` (:func:`clipped_forces`), kept with it."""
+    from mew.diagnose.modal_cache import per_system
+
+    return per_system(system, "slack_pulls", lambda s: {})
+
+
+def linear_run(system: System, obs) -> bool:
+    """Whether the run ``obs`` (recorded hits) on the slack-hinge ``system`` is its all-taut linear model
+    around these parameters: no clasp point of any hit pulled beyond ``LINEAR_PULL`` of the
+    pre-tension at any marched step. Then nothing is slack, the prediction is the linear FRF exactly
+    (:func:`predict_slack_frf`: no correction) and stays it under any parameter change that moves
+    the elongations and T0 by less than the 10 % margin (a fit's difference step moves them by
+    ~0.1 %), so its derivative is the linear model's (the analytic Jacobian's,
+    :func:`mew.diagnose.jacobian.analytic_run`); the finite differences it replaces measured the same
+    slope with their truncation error. Looked up from the run's last marching on ``system``, else
+    marched."""
+    key = (id(obs.hits), float(obs.exc_angle_deg), obs.exc_direction, 1.0 / (obs.hits.fs * SLACK_SUBSTEPS))
+    got = _pulls(system).get(key)
+    if got is None or got[0] is not obs.hits:
+        clipped_forces(system, obs.hits, obs.exc_angle_deg, obs.exc_direction)
+        got = _pulls(system)[key]
+    return bool(got[1] <= LINEAR_PULL)
 
 
 def clipped_correction(system: System, obs, freq: np.ndarray, frf_fn) -> np.ndarray | None:
@@ -410,5 +441,5 @@ def fit_poles(freq: np.ndarray, H: np.ndarray, f0: np.ndarray, zeta0: np.ndarray
     return x[:m], x[m:]
 
 
-__all__ = ["SLACK_WIDTH_SHARE", "clasp_points", "tangential_shares", "clipped_forces", "clipped_correction", "fit_poles", "describing_gain", "hinge_contributions", "hinge_gain_system",
+__all__ = ["SLACK_WIDTH_SHARE", "LINEAR_PULL", "linear_run", "clasp_points", "tangential_shares", "clipped_forces", "clipped_correction", "fit_poles", "describing_gain", "hinge_contributions", "hinge_gain_system",
            "pretension_deflection", "HitForces", "peak_deflections", "hit_gains", "predict_slack_frf"]

@@ -194,6 +194,7 @@ class Marcher:
             lam, Vq, Bp, bF = lam[keep], Vq[:, keep] * w[None, :], Bp[keep], bF[keep]
             Bv = Bv[keep] if self.gate_v else Bv
         self.halved = half is not None
+        self.last_pull = np.inf  # set by every marching (_lockstep)
         self.Cv = pv @ Vq if self.gate_v else None
         self.Bv, self.sv = (Bv, sv) if self.gate_v else (None, None)
         self.E = np.exp(lam * dt)
@@ -274,19 +275,24 @@ class Marcher:
         so the forces are :meth:`march`'s up to the products' summation order. A per-hit ``march``
         replaced on the class (tests/test_slack_march.py's stepwise reference) is called hit by hit."""
         if type(self).march is not _MARCH_ONE:
+            self.last_pull = np.inf  # not measured: never taken for linear
             return [self.march(Fu[k], *specs[k], outs[k]) for k in range(len(specs))]
         return self._lockstep([_Hit(Fu[k], *specs[k], outs[k], self.E.size, self.block_max)
                                for k in range(len(specs))])
 
     def _lockstep(self, hits: list) -> list[tuple[int, int]]:
         """Every hit's taut blocks (:meth:`_blocks`), then one step of all the hits that step
-        (:meth:`_steps`), until each is done."""
+        (:meth:`_steps`), until each is done. Leaves ``last_pull``: the largest -kappa_r x / T0 of any
+        clasp point at any marched step of these hits (an upper bound where a block's bound stood in
+        for the elongations; inf once a point was slack): below 1 no point came near slack."""
         while True:
             for h in hits:
                 if not h.done and not h.stepping:
                     self._blocks(h)
             act = [h for h in hits if not h.done and h.stepping]
             if not act:
+                self.last_pull = max(h.pull if h.first < 0 and self.kr > 0 and self.t0 > 0 else np.inf
+                                     for h in hits)
                 return [(h.first, h.last + 1) if h.first >= 0 else (0, 0) for h in hits]
             self._steps(act)
 
@@ -352,6 +358,7 @@ class Marcher:
                 n = min(B, stop - i, self.block_max, max(last + quiet + 2 - i, 1))  # no step past the quiet limit
                 q = self._dofs(y, Fu[i:i + n])
                 xmin = xmax = None
+                bounded = False
                 ne = min(max(ipk + m1 - i + 1, 0), n)  # the block's steps that set the runaway scale
                 if kr > 0 and n > ne:
                     # |x_p| <= sum_d max_p |pw_pd| |q_d| (with a margin far above round-off): where that is
@@ -361,6 +368,7 @@ class Marcher:
                     sc = max(scale, float(np.max(np.abs(xe)))) if ne else scale
                     bound = (self.a @ np.abs(q[:, ne:])) * (1.0 + 1e-9)
                     if np.all(kr * bound < t0) and np.all(bound < 1e3 * sc):
+                        bounded = True
                         xmin = np.concatenate([xe.min(axis=0), np.full(n - ne, np.inf)])
                         xmax = np.concatenate([xe.max(axis=0), np.zeros(n - ne)])
                 if xmin is None:
@@ -374,6 +382,14 @@ class Marcher:
                 end = min(b_s, n)
                 quit_here = b_q < end
                 checked = b_q + 1 if quit_here else end  # steps whose elongations the loop looks at
+                if checked and h.first < 0 and kr > 0:  # the largest pull -kr x / T0 so far
+                    if bounded:  # formed for the first ne steps, bounded by |x| <= bound after them
+                        k = min(checked, ne)
+                        pull = max(-kr * float(np.min(xmin[:k])) if k else 0.0,
+                                   kr * float(np.max(bound[:checked - ne])) if checked > ne else 0.0)
+                    else:
+                        pull = -kr * float(np.min(xmin[:checked]))
+                    h.pull = max(h.pull, pull / t0)
                 if checked:
                     ax = np.maximum(xmax[:checked], -xmin[:checked])  # max |x| per step
                     steps = i + np.arange(checked)
@@ -411,6 +427,7 @@ class _Hit:
         self.i, self.B, self.last, self.first, self.scale = int(start), int(block), int(ipk), -1, 0.0
         self.stepping = False
         self.done = self.i >= self.stop
+        self.pull = 0.0  # the largest -kr x / T0 of any point while none has been slack (bounded above)
 
 
 def march_hit_stepwise(m: Marcher, Fu: np.ndarray, start: int, stop: int, ipk: int, quiet: int, m1: int,
