@@ -21,6 +21,13 @@ the reference of tests/test_slack_march.py); in floating point the elongations d
 (measured up to 1e-13 of the largest clipped force) through the other order of the sums. Written here because no library steps a
 piecewise-linear (clipped) modal recursion; the per-step loop was ~70 % of a diagnosis (profiled:
 a null recording's slack candidate marches ~1100 taut fine steps per hit and evaluation).
+
+Where the marching must step (docs/DECISIONS.md 78: with the tangential gate a null's low
+pre-tension starts complete slack spells of ~5000 steps instead of running away), the steps are made
+cheap without changing the recursion: a real system's conjugate mode pairs are marched once
+(:func:`conjugate_half`), a step's products are real products on the state's (re, im) pairs, and a
+run's hits are marched together (:meth:`Marcher.march_many`: the steps of the hits in a spell as one
+product over the hits). :func:`fine_dft` is the correction's DFT of the clipped forces.
 """
 
 from __future__ import annotations
@@ -37,6 +44,11 @@ BLOCK_MIN = 32
 BLOCK_MAX = 1024
 #: blocks up to this length take the convolution as a Toeplitz product, longer ones by FFT
 DIRECT_MAX = 128
+#: a hit in a slack spell keeps stepping (:meth:`Marcher.march_many`) through up to this many taut
+#: steps before it goes back to blocks: the spells of a hard hit on low pre-tension are slack steps
+#: with short taut gaps, where a block per gap cost more than the steps it saved (measured); a
+#: stepped taut step is the reference loop's own
+STEP_STAY = 16
 
 _RUNAWAY = "slack hinges: the hit response runs away (too many hinges slack at once)"
 
@@ -87,7 +99,8 @@ DFT_ROWS_MAX = 4096
 
 
 def fine_dft_rows(hits, k: int, freq: np.ndarray, dt: float, lo: int, hi: int) -> np.ndarray:
-    """exp(-2 pi i t f) (hi - lo, lines) at the fine steps t = i dt, i in [lo, hi), for hit ``k``:
+    """exp(-2 pi i t f) (hi - lo, lines) at the fine steps t = i dt, i in [lo, hi), for hit ``k`` (the
+    correction now takes :func:`fine_dft`; these rows are its test's reference):
     elementwise the same numbers as computed afresh, kept per HitForces object, hit and lines over
     the union of the spans asked for (the slack spells of a fit's evaluations overlap) up to
     ``DFT_ROWS_MAX`` rows."""
@@ -105,6 +118,69 @@ def fine_dft_rows(hits, k: int, freq: np.ndarray, dt: float, lo: int, hi: int) -
     return rows[lo - a:hi - a]
 
 
+#: relative tolerance of the conjugate pairing (:func:`conjugate_half`): far above the inputs' round-off
+#: (measured 1e-15 on a diagnosis's systems), far below any physical asymmetry
+PAIR_TOL = 1e-10
+
+
+def conjugate_half(lam: np.ndarray, Vq: np.ndarray, *inputs: np.ndarray, tol: float = PAIR_TOL):
+    """The modes the marching needs of a real system: (indices, weights) of the upper members
+    (Im lam > 0, weight 2) of its conjugate pairs and of its real modes (weight 1), or None when the
+    modes do not pair (a complex stiffness: hysteretic damping).
+
+    Why it is exact: for real M, C, K the first-order modes come in pairs lam, conj(lam) whose
+    displacement rows ``Vq`` (nq, 2n) and modal inputs (``inputs``: (2n, ...) arrays, mode first) are
+    conjugate, and every force the recursion applies (hammer, clipped radial and tangential) is real,
+    so from rest the pair's states stay conjugate, y_conj = conj(y), and their share of a displacement
+    Re(V y) + Re(conj(V) conj(y)) = Re(2 V y): the pair is marched as its upper member with its row
+    doubled, at half the cost of every product. A real mode is kept as it is. Checked, not assumed:
+    each upper mode's partner (the next mode, as LAPACK orders them, else the lower mode of the same
+    eigenvalue with the conjugate row) must have the conjugate eigenvalue, rows and inputs to ``tol``
+    relative (the modal inputs from an LU solve differ by ~1e-15: round-off)."""
+    up, lo = np.flatnonzero(lam.imag > 0), np.flatnonzero(lam.imag < 0)
+    if up.size != lo.size or up.size == 0:
+        return None
+    # LAPACK returns a real matrix's pairs next to each other (upper first); a wheel's cos / sin modes
+    # share their eigenvalue, so otherwise the partner is the lower mode of that eigenvalue whose row
+    # is the conjugate
+    partner = up + 1
+    if partner[-1] >= lam.size or np.any(lam.imag[np.minimum(partner, lam.size - 1)] >= 0):
+        dl = np.abs(lam[lo][None, :] - np.conj(lam[up])[:, None]) <= tol * np.abs(lam[up])[:, None]
+        dv = np.linalg.norm(Vq[:, lo][:, None, :] - np.conj(Vq[:, up])[:, :, None], axis=0)
+        partner = lo[np.argmin(np.where(dl, dv, np.inf), axis=1)]
+    if np.unique(partner).size != partner.size:
+        return None
+    if np.max(np.abs(lam[partner] - np.conj(lam[up])) / np.abs(lam[up])) > tol:
+        return None
+    for A in (Vq.T, *inputs):
+        A = np.asarray(A)
+        if np.max(np.abs(A[up] - np.conj(A[partner]))) > tol * max(float(np.max(np.abs(A))), 1e-300):
+            return None
+    real = np.flatnonzero(lam.imag == 0)
+    return np.r_[up, real], np.r_[np.full(up.size, 2.0), np.ones(real.size)]
+
+
+def fine_dft(hits, X: np.ndarray, freq: np.ndarray, dt: float, lo: int) -> np.ndarray:
+    """sum_i X[:, i] exp(-2 pi i f (lo + i) dt) (rows of X, lines ``freq`` [Hz]) for real ``X`` (rows,
+    steps) at the fine steps lo, lo + 1, ... of step ``dt`` [s]: the DFT rows of :func:`fine_dft_rows`
+    as exp(-2 pi i f a dt) exp(-2 pi i f r dt) for chunks of ``DFT_ROWS_MAX`` steps from a (one table
+    of exp(-2 pi i f r dt), r < DFT_ROWS_MAX, kept per HitForces object and lines; 2 ulp against the
+    rows computed afresh, which a spell longer than the table recomputed at every evaluation), and
+    the real X times the complex table as one real product on its (re, im) pairs (the same terms as
+    the complex product, half its multiplications)."""
+    key = ("table", freq.tobytes(), dt)
+    per = _per_hits(hits)
+    T = per.get(key)
+    if T is None:
+        T = per[key] = np.exp(-2j * np.pi * np.outer(np.arange(DFT_ROWS_MAX) * dt, freq))
+    out = np.zeros((X.shape[0], freq.size), dtype=complex)
+    for a in range(0, X.shape[1], DFT_ROWS_MAX):
+        n = min(DFT_ROWS_MAX, X.shape[1] - a)
+        part = (X[:, a:a + n] @ T[:n].view(np.float64)).view(np.complex128)
+        out += part * np.exp(-2j * np.pi * freq * ((lo + a) * dt))[None, :]
+    return out
+
+
 class Marcher:
     """The hit-independent tables of one system's marching: ``lam`` (2n,) first-order eigenvalues
     [1/s], ``Vq`` (nq, 2n) their displacement rows, ``pw`` (points, nq) the clasp points' radial rows,
@@ -112,11 +188,20 @@ class Marcher:
     ``wts`` (points,) the clasp weights, ``t0`` [N] the pre-tension, ``kr`` [N/m] the hinge stiffness,
     ``dt`` [s] the fine step; ``pv`` (points, nq), ``Bv`` (2n, points), ``sv`` (points,) [N/m]: the
     points' tangential rows, the modal inputs of a unit tangential point force and the tangential
-    stiffness each point carries while taut (None or all zero: no tangential gate)."""
+    stiffness each point carries while taut (None or all zero: no tangential gate); ``halve``: march
+    a real system's conjugate pairs as one mode each (:func:`conjugate_half`, exact up to round-off;
+    False: every mode, the reference of tests/test_slack_march.py)."""
 
     def __init__(self, lam, Vq, pw, Bp, bF, wts, t0: float, kr: float, dt: float, block_max: int = BLOCK_MAX,
-                 pv=None, Bv=None, sv=None) -> None:
+                 pv=None, Bv=None, sv=None, halve: bool = True) -> None:
         self.gate_v = sv is not None and bool(np.any(sv))
+        half = conjugate_half(lam, Vq, Bp, bF, *([Bv] if self.gate_v else [])) if halve else None
+        if half is not None:  # the upper members of the conjugate pairs only, their displacement rows doubled
+            keep, w = half
+            lam, Vq, Bp, bF = lam[keep], Vq[:, keep] * w[None, :], Bp[keep], bF[keep]
+            Bv = Bv[keep] if self.gate_v else Bv
+        self.halved = half is not None
+        self.last_pull = np.inf  # set by every marching (_lockstep)
         self.Cv = pv @ Vq if self.gate_v else None
         self.Bv, self.sv = (Bv, sv) if self.gate_v else (None, None)
         self.E = np.exp(lam * dt)
@@ -135,6 +220,16 @@ class Marcher:
         self.h = (Vq @ self.Pg[:, :self.block_max]).real  # (nq, block_max): h_k
         self._nfft = 2 * self.block_max
         self._Hf = None  # rfft of h on 2 block_max points (the FFT route of long blocks), when first needed
+        # the slack steps' products in real arithmetic on the state's (re, im) pairs (y.view(float)):
+        # Re(C y) = [Re C, -Im C] (re, im) and [Re B; Im B] f for a real f, the radial and tangential
+        # rows (and inputs) stacked, so that a step is two real matrix-vector products (the same terms)
+        rows = np.vstack([self.Cp, self.Cv]) if self.gate_v else self.Cp
+        self._Cx = np.empty((rows.shape[0], 2 * lam.size))
+        self._Cx[:, 0::2], self._Cx[:, 1::2] = rows.real, -rows.imag
+        ins = np.hstack([Bp, self.Bv]) if self.gate_v else Bp
+        self._Bx = np.empty((2 * lam.size, ins.shape[1]))
+        self._Bx[0::2], self._Bx[1::2] = ins.real, ins.imag
+        self._np = pw.shape[0]
 
     def _tangential(self, y: np.ndarray, ci: np.ndarray) -> np.ndarray | None:
         """The tangential force [N] the slack points (ci != 0) no longer resist, s_p v_p (None: no gate):
@@ -175,76 +270,171 @@ class Marcher:
         largest |x| up to ``ipk + m1`` sets the runaway scale, a later |x| of 1000 x it raises
         MewPhysicsError (as :func:`march_hit_stepwise`). Returns the range [first, last + 1) of the
         slack steps ((0, 0): none)."""
-        E, Gam, bF, Bp, Cp, wts, t0, kr = self.E, self.Gam, self.bF, self.Bp, self.Cp, self.wts, self.t0, self.kr
-        y = np.zeros(E.size, dtype=complex)
-        last, scale, first = ipk, 0.0, -1
-        i, B, stepping = start, self.block_max, False
-        while i < stop:
-            if stepping:  # one step as the reference loop
-                x = np.real(Cp @ y)
-                if i <= ipk + m1:
-                    scale = max(scale, float(np.max(np.abs(x))))
-                elif not np.all(np.abs(x) < 1e3 * scale):
+        return self._lockstep([_Hit(Fu, start, stop, ipk, quiet, m1, out, self.E.size, self.block_max)])[0]
+
+    def march_many(self, Fu: np.ndarray, specs: list[tuple[int, int, int, int, int]],
+                   outs: list[list]) -> list[tuple[int, int]]:
+        """:meth:`march` for every hit k of a run at once (``Fu[k]``, ``specs[k]`` = (start, stop, ipk,
+        quiet, m1), ``outs[k]``): each hit's taut stretches in its own blocks, and the slack steps of
+        the hits that are in a slack spell at the same time taken together, one step of each as one
+        product over the hits (the per-step cost is mostly the fixed cost of a product, not its size:
+        measured ~30 us a step for one hit of a null's candidate). Each hit's recursion is its own,
+        so the forces are :meth:`march`'s up to the products' summation order. A per-hit ``march``
+        replaced on the class (tests/test_slack_march.py's stepwise reference) is called hit by hit."""
+        if type(self).march is not _MARCH_ONE:
+            self.last_pull = np.inf  # not measured: never taken for linear
+            return [self.march(Fu[k], *specs[k], outs[k]) for k in range(len(specs))]
+        return self._lockstep([_Hit(Fu[k], *specs[k], outs[k], self.E.size, self.block_max)
+                               for k in range(len(specs))])
+
+    def _lockstep(self, hits: list) -> list[tuple[int, int]]:
+        """Every hit's taut blocks (:meth:`_blocks`), then one step of all the hits that step
+        (:meth:`_steps`), until each is done. Leaves ``last_pull``: the largest -kappa_r x / T0 of any
+        clasp point at any marched step of these hits (an upper bound where a block's bound stood in
+        for the elongations; inf once a point was slack): below 1 no point came near slack."""
+        while True:
+            for h in hits:
+                if not h.done and not h.stepping:
+                    self._blocks(h)
+            act = [h for h in hits if not h.done and h.stepping]
+            if not act:
+                self.last_pull = max(h.pull if h.first < 0 and self.kr > 0 and self.t0 > 0 else np.inf
+                                     for h in hits)
+                return [(h.first, h.last + 1) if h.first >= 0 else (0, 0) for h in hits]
+            self._steps(act)
+
+    def _steps(self, hs: list) -> None:
+        """Step the hits ``hs`` together, as the reference loop steps each, until one of them has taken
+        ``STEP_STAY`` taut steps since its last slack one (back to its blocks) or is done; the products in real arithmetic on the states'
+        (re, im) pairs (_Cx, _Bx), one row per hit."""
+        E, Gam, bF, wts, t0, kr = self.E, self.Gam, self.bF, self.wts, self.t0, self.kr
+        CxT, BxT, npt, gate, sv = self._Cx.T, self._Bx.T, self._np, self.gate_v, self.sv
+        Y = np.array([h.y for h in hs])  # (hits, modes)
+        idx = np.array([h.i for h in hs])
+        early_to = np.array([h.ipk + h.m1 for h in hs])
+        scale = np.array([h.scale for h in hs])
+        try:
+            while True:
+                xv = Y.view(np.float64) @ CxT
+                x = xv[:, :npt]
+                ax = np.max(np.abs(x), axis=1)
+                early = idx <= early_to
+                scale = np.where(early, np.maximum(scale, ax), scale)
+                if not np.all(early | (ax < 1e3 * scale)):
                     raise MewPhysicsError(_RUNAWAY)
                 ci = wts * np.minimum(0.0, t0 + kr * x)
-                if ci.any():
-                    last = i
-                    first = i if first < 0 else first
-                    di = self._tangential(y, ci)
-                    out.append((i, ci, di))
-                    y = E * y + Gam * (bF * Fu[i] + Bp @ ci + (self.Bv @ di if di is not None else 0.0))
+                slack = ci.any(axis=1)
+                F = np.array([h.Fu[i] for h, i in zip(hs, idx)])
+                if slack.any():
+                    if gate:
+                        di = np.where(ci != 0.0, sv * xv[:, npt:], 0.0)
+                        f = np.concatenate([ci, di], axis=1) @ BxT
+                    else:
+                        di, f = None, ci @ BxT
+                    Y = E * Y + Gam * (bF * F[:, None] + f.view(np.complex128))
                 else:
-                    if i - last > quiet:
-                        break
-                    y = E * y + Gam * (bF * Fu[i])
-                    stepping = False
-                i += 1
-                continue
-            n = min(B, stop - i, self.block_max, max(last + quiet + 2 - i, 1))  # no step past the quiet limit
-            q = self._dofs(y, Fu[i:i + n])
-            xmin = xmax = None
-            ne = min(max(ipk + m1 - i + 1, 0), n)  # the block's steps that set the runaway scale
-            if kr > 0 and n > ne:
-                # |x_p| <= sum_d max_p |pw_pd| |q_d| (with a margin far above round-off): where that is
-                # below the slack elongation T0 / kr and below the runaway limit, no point is slack
-                # and none runs away, and the points' elongations need not be formed
-                xe = self.pw @ q[:, :ne]
-                sc = max(scale, float(np.max(np.abs(xe)))) if ne else scale
-                bound = (self.a @ np.abs(q[:, ne:])) * (1.0 + 1e-9)
-                if np.all(kr * bound < t0) and np.all(bound < 1e3 * sc):
-                    xmin = np.concatenate([xe.min(axis=0), np.full(n - ne, np.inf)])
-                    xmax = np.concatenate([xe.max(axis=0), np.zeros(n - ne)])
-            if xmin is None:
-                x = self.pw @ q
-                xmin, xmax = x.min(axis=0), x.max(axis=0)
-            # some point slack at a step: t0 + kr x < 0 at the smallest x (rounding is monotone; kr > 0)
-            slack = np.flatnonzero(t0 + kr * xmin < 0.0) if kr > 0 else \
-                np.flatnonzero(np.any(wts[:, None] * np.minimum(0.0, t0 + kr * x) != 0.0, axis=0))
-            b_s = int(slack[0]) if slack.size else n  # first slack step of the block (n: none)
-            b_q = max(last + quiet + 1 - i, 0)  # the quiet limit: the loop ends at this taut step
-            end = min(b_s, n)
-            quit_here = b_q < end
-            checked = b_q + 1 if quit_here else end  # steps whose elongations the loop looks at
-            if checked:
-                ax = np.maximum(xmax[:checked], -xmin[:checked])  # max |x| per step
-                steps = i + np.arange(checked)
-                early = steps <= ipk + m1
-                if np.any(early):
-                    scale = max(scale, float(np.max(ax[early])))
-                if not np.all(ax[~early] < 1e3 * scale):
-                    raise MewPhysicsError(_RUNAWAY)
-            if quit_here:
-                break
-            if end == 0:  # slack at once: step it
-                stepping = True
-                continue
-            y = self._advance(y, Fu[i:i + end])
-            i += end
-            if b_s < n:
-                stepping, B = True, BLOCK_MIN
-            else:
+                    Y = E * Y + Gam * (bF * F[:, None])
+                leave = False
+                for k, h in enumerate(hs):
+                    i = int(idx[k])
+                    if slack[k]:
+                        h.last = i
+                        h.first = i if h.first < 0 else h.first
+                        h.out.append((i, ci[k], di[k] if di is not None else None))
+                    elif i - h.last > h.quiet:
+                        h.done = leave = True
+                    elif i - h.last >= STEP_STAY:
+                        h.stepping, leave = False, True
+                    if i + 1 >= h.stop:
+                        h.done = leave = True
+                idx = idx + 1
+                if leave:
+                    return
+        finally:
+            for k, h in enumerate(hs):
+                h.y, h.i, h.scale = Y[k], int(idx[k]), float(scale[k])
+
+    def _blocks(self, h) -> None:
+        """March hit ``h`` through taut blocks until its next slack step (``h.stepping``) or its end
+        (``h.done``)."""
+        t0, kr, wts = self.t0, self.kr, self.wts
+        Fu, stop, ipk, quiet, m1 = h.Fu, h.stop, h.ipk, h.quiet, h.m1
+        y, i, B, last, scale = h.y, h.i, h.B, h.last, h.scale
+        try:
+            while i < stop:
+                n = min(B, stop - i, self.block_max, max(last + quiet + 2 - i, 1))  # no step past the quiet limit
+                q = self._dofs(y, Fu[i:i + n])
+                xmin = xmax = None
+                bounded = False
+                ne = min(max(ipk + m1 - i + 1, 0), n)  # the block's steps that set the runaway scale
+                if kr > 0 and n > ne:
+                    # |x_p| <= sum_d max_p |pw_pd| |q_d| (with a margin far above round-off): where that is
+                    # below the slack elongation T0 / kr and below the runaway limit, no point is slack
+                    # and none runs away, and the points' elongations need not be formed
+                    xe = self.pw @ q[:, :ne]
+                    sc = max(scale, float(np.max(np.abs(xe)))) if ne else scale
+                    bound = (self.a @ np.abs(q[:, ne:])) * (1.0 + 1e-9)
+                    if np.all(kr * bound < t0) and np.all(bound < 1e3 * sc):
+                        bounded = True
+                        xmin = np.concatenate([xe.min(axis=0), np.full(n - ne, np.inf)])
+                        xmax = np.concatenate([xe.max(axis=0), np.zeros(n - ne)])
+                if xmin is None:
+                    x = self.pw @ q
+                    xmin, xmax = x.min(axis=0), x.max(axis=0)
+                # some point slack at a step: t0 + kr x < 0 at the smallest x (rounding is monotone; kr > 0)
+                slack = np.flatnonzero(t0 + kr * xmin < 0.0) if kr > 0 else \
+                    np.flatnonzero(np.any(wts[:, None] * np.minimum(0.0, t0 + kr * x) != 0.0, axis=0))
+                b_s = int(slack[0]) if slack.size else n  # first slack step of the block (n: none)
+                b_q = max(last + quiet + 1 - i, 0)  # the quiet limit: the loop ends at this taut step
+                end = min(b_s, n)
+                quit_here = b_q < end
+                checked = b_q + 1 if quit_here else end  # steps whose elongations the loop looks at
+                if checked and h.first < 0 and kr > 0:  # the largest pull -kr x / T0 so far
+                    if bounded:  # formed for the first ne steps, bounded by |x| <= bound after them
+                        k = min(checked, ne)
+                        pull = max(-kr * float(np.min(xmin[:k])) if k else 0.0,
+                                   kr * float(np.max(bound[:checked - ne])) if checked > ne else 0.0)
+                    else:
+                        pull = -kr * float(np.min(xmin[:checked]))
+                    h.pull = max(h.pull, pull / t0)
+                if checked:
+                    ax = np.maximum(xmax[:checked], -xmin[:checked])  # max |x| per step
+                    steps = i + np.arange(checked)
+                    early = steps <= ipk + m1
+                    if np.any(early):
+                        scale = max(scale, float(np.max(ax[early])))
+                    if not np.all(ax[~early] < 1e3 * scale):
+                        raise MewPhysicsError(_RUNAWAY)
+                if quit_here:
+                    break
+                if end == 0:  # slack at once: step it
+                    h.stepping = True
+                    return
+                y = self._advance(y, Fu[i:i + end])
+                i += end
+                if b_s < n:
+                    h.stepping, B = True, BLOCK_MIN
+                    return
                 B = min(2 * B, self.block_max)
-        return (first, last + 1) if first >= 0 else (0, 0)
+            h.done = True
+        finally:
+            h.y, h.i, h.B, h.scale = y, i, B, scale
+
+
+_MARCH_ONE = Marcher.march
+
+
+class _Hit:
+    """One hit's marching state (:meth:`Marcher.march_many`): its force, range and limits, the state
+    ``y`` at step ``i``, block length ``B``, the last / first slack step, the runaway scale."""
+
+    def __init__(self, Fu, start, stop, ipk, quiet, m1, out, modes: int, block: int) -> None:
+        self.Fu, self.stop, self.ipk, self.quiet, self.m1, self.out = Fu, int(stop), int(ipk), int(quiet), int(m1), out
+        self.y = np.zeros(modes, dtype=complex)
+        self.i, self.B, self.last, self.first, self.scale = int(start), int(block), int(ipk), -1, 0.0
+        self.stepping = False
+        self.done = self.i >= self.stop
+        self.pull = 0.0  # the largest -kr x / T0 of any point while none has been slack (bounded above)
 
 
 def march_hit_stepwise(m: Marcher, Fu: np.ndarray, start: int, stop: int, ipk: int, quiet: int, m1: int,
@@ -274,5 +464,5 @@ def march_hit_stepwise(m: Marcher, Fu: np.ndarray, start: int, stop: int, ipk: i
     return (first, last + 1) if first >= 0 else (0, 0)
 
 
-__all__ = ["BLOCK_MAX", "BLOCK_MIN", "Marcher", "fine_dft_rows", "fine_forces", "march_hit_stepwise",
+__all__ = ["BLOCK_MAX", "BLOCK_MIN", "Marcher", "conjugate_half", "fine_dft", "fine_dft_rows", "fine_forces", "march_hit_stepwise",
            "windowed_force_dft"]
