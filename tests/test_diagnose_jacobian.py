@@ -176,7 +176,7 @@ def test_kaufman_approximation_is_outside_the_tolerance(obs, monkeypatch):
 def test_tension_only_hit_response_keeps_finite_differences_where_it_slackens(obs):
     """slack_hinges' time-stepped response of recorded hits is not matrix-based where a hit slackens a
     hinge: that run takes 2-point differences; the soft run, whose hits pull no clasp point beyond 25 %
-    of the 300 N pre-tension, is its linear model and analytic (changed with DECISIONS 78: before,
+    of the 300 N pre-tension, is its linear model and analytic (changed with DECISIONS 80: before,
     every run of the term took differences)."""
     s0 = _spec_from(None)
     free = [*baseline_free(s0), FreeParam("hinge_pretension", 1.0, 1e4, x0=300.0)]

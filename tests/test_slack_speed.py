@@ -1,4 +1,4 @@
-"""The slack candidate's faster arithmetic is the same arithmetic (issue 11 point 7, DECISIONS 78).
+"""The slack candidate's faster arithmetic is the same arithmetic (issue 11 point 7, DECISIONS 80).
 
 - The conjugate-pair marching (mew.diagnose.slack_march.conjugate_half: a real system's mode pairs
   marched as their upper member with the row doubled) gives the full marching's clipped forces:

@@ -22,7 +22,7 @@ the reference of tests/test_slack_march.py); in floating point the elongations d
 piecewise-linear (clipped) modal recursion; the per-step loop was ~70 % of a diagnosis (profiled:
 a null recording's slack candidate marches ~1100 taut fine steps per hit and evaluation).
 
-Where the marching must step (docs/DECISIONS.md 78: with the tangential gate a null's low
+Where the marching must step (docs/DECISIONS.md 80: with the tangential gate a null's low
 pre-tension starts complete slack spells of ~5000 steps instead of running away), the steps are made
 cheap without changing the recursion: a real system's conjugate mode pairs are marched once
 (:func:`conjugate_half`), a step's products are real products on the state's (re, im) pairs, and a
