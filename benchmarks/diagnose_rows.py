@@ -75,6 +75,11 @@ def run_cell(cell: str, seed: int) -> dict[str, Any]:
     if audit is not None:
         row["start_audit"] = list(audit)
         audit.clear()
+    if ROUND_LOG:
+        from mew.diagnose import engine as EN
+
+        row["round_log"] = list(EN.ROUND_LOG or [])
+        EN.ROUND_LOG = []
     try:
         from mew.diagnose import jacobian as JA
 
@@ -99,6 +104,8 @@ def _audit_on() -> list | None:
 
 
 AUDIT = False
+#: --round-log: every selection round's candidate tests and every multi-basin fit's basins per row
+ROUND_LOG = False
 
 
 def _sigmas(row: dict[str, Any]) -> dict[str, float]:
@@ -151,9 +158,16 @@ def main(argv: list[str] | None = None) -> int:
                     help="record what the separable start choice would pick against the full one (full used)")
     ap.add_argument("--separable-starts", action="store_true", help="choose grouped starts separably (fit.py)")
     ap.add_argument("--full-starts", action="store_true", help="evaluate every grouped start (the choice before)")
+    ap.add_argument("--round-log", action="store_true",
+                    help="keep every selection round's candidate tests and the multi-basin fits' basins per row")
     args = ap.parse_args(argv)
-    global AUDIT
+    global AUDIT, ROUND_LOG
     AUDIT = args.audit_starts
+    ROUND_LOG = args.round_log
+    if ROUND_LOG:
+        from mew.diagnose import engine as EN
+
+        EN.ROUND_LOG = []
     if args.separable_starts or args.full_starts:
         from mew.diagnose import fit as F
 

@@ -98,6 +98,9 @@ MIN_REL_DROP = FRF_RULES["time_history"].min_rel_drop
 MAX_TERMS = 3
 #: adequacy: the final model's held-out misfit is flagged above this quantile of its null
 ADEQUACY_LEVEL = 0.99
+#: a list: every selection round appends each candidate's test ({"round", "candidate", **test}) and
+#: every multi-basin fit its basins' chi2 (benchmarks/diagnose_rows.py --round-log; None: nothing kept)
+ROUND_LOG: list | None = None
 
 
 def _spec_from(model) -> ModelSpec:
@@ -197,6 +200,27 @@ def _test(base_held: dict, base_fit: FitResult, cand: _Candidate, n_cands: int, 
             "accepted": bool(accept)}
 
 
+#: the selection screen (DECISIONS 78): after a term is accepted, a remaining candidate is refitted on
+#: top of it only if its test of that round (against the model before the term) reached at least this
+#: share of BOTH floors (held-out relative drop ``min_rel_drop`` and BIC drop ``bic_min`` of the data
+#: type's FRF rule); modal tables (bootstrap rule) are never screened. 0 turns the screen off.
+SCREEN_SHARE = 0.2
+
+
+def _hopeless(t: dict | None, frf_rule) -> bool:
+    """Whether a candidate's test ``t`` of the round just decided (:func:`_test`) lies so far below the
+    FRF floors that refitting it on top of the accepted term is not tried: its held-out chi2 drop below
+    SCREEN_SHARE x the relative-drop floor and its BIC drop below SCREEN_SHARE x the BIC floor. A failed
+    fit, a bootstrap-ruled (modal-table) test or a missing number is never hopeless (``frf_rule``: the
+    data type's :class:`mew.diagnose.calibration.FrfRule` the test was judged by)."""
+    if not SCREEN_SHARE or t is None or t.get("rule") != "floors" or t.get("failed"):
+        return False
+    rel, bic = t.get("relative_drop"), t.get("bic_drop")
+    if rel is None or bic is None:
+        return False
+    return rel < SCREEN_SHARE * frf_rule.min_rel_drop and bic < SCREEN_SHARE * frf_rule.bic_min
+
+
 def _fit_hyp(spec: ModelSpec, hyp: Hypothesis, obs: Observations, extra_free=(), max_nfev: int = 12,
              start_from: ModelSpec | None = None, prefit: dict | None = None) -> _Candidate:
     """Add ``hyp`` to ``spec`` and fit it with the baseline's parameters (and ``extra_free``), starting
@@ -219,6 +243,9 @@ def _fit_hyp(spec: ModelSpec, hyp: Hypothesis, obs: Observations, extra_free=(),
                         start_grid=len(GRID))
                     for st in _ranked_starts(s, hyp.starts, obs)[: hyp.basins]]
             res = min(fits, key=lambda r: r.chi2)
+            if ROUND_LOG is not None:
+                ROUND_LOG.append({"basins": hyp.name, "chi2": [r.chi2 for r in fits],
+                                  "values": [{k: float(v) for k, v in r.values.items()} for r in fits]})
         else:
             res = fit(s, free, obs, part="fit", max_nfev=max_nfev, starts=starts, prefit=prefit, start_grid=len(GRID))
         held = score(res.spec, obs, "heldout", correlation=True)
@@ -405,8 +432,11 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
         current_fit, current_held, _current_spec = base, base_held, base.spec
         pool = list(cands)
         rounds: list[dict] = []
+        not_refitted: list[dict] = []  # the selection screen's (_hopeless) per accepted term
         while pool and len(accepted) < MAX_TERMS:
             trial = {c.hyp.name: _test(current_held, current_fit, c, n_cands, rule) for c in pool}
+            if ROUND_LOG is not None:
+                ROUND_LOG.extend({"round": len(accepted), "candidate": k, **t} for k, t in trial.items())
             # the passing candidates in order of held-out chi2; on tables the nonlinear bootstrap is run
             # on them in that order until one passes it (the same choice as checking all, fewer fits)
             best = None
@@ -434,11 +464,15 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
             if not pool or len(accepted) >= MAX_TERMS:
                 break
             combo = combine(*[a.hyp for a in accepted])
-            # the remaining candidates on top of what is accepted
+            # the remaining candidates on top of what is accepted, but those whose test of this round
+            # was far below every floor (_hopeless: not refitted, DECISIONS 78)
             acc_free = [p for a in accepted for p in a.hyp.free]
+            pool = [c for c in pool if not (set(c.hyp.replaces) & set(combo.replaces))]
+            screened = [c.hyp.name for c in pool if _hopeless(trial.get(c.hyp.name), rule["frf"])]
+            if screened:
+                not_refitted.append({"after": best.hyp.name, "candidates": [n.split("+")[-1] for n in screened]})
             pool = [_fit_hyp(spec0, _Named(c.hyp, combo), obs, extra_free=acc_free, max_nfev=max_nfev,
-                             start_from=best.res.spec) for c in pool
-                    if not (set(c.hyp.replaces) & set(combo.replaces))]
+                             start_from=best.res.spec) for c in pool if c.hyp.name not in screened]
         if rule0.get("null") is not None:
             tests = {c.hyp.name: _test(base_held, base, c, n_cands, rule0) for c in cands}
         final = accepted[-1] if accepted else None
@@ -588,6 +622,9 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
                                  "common_gain_error_rms": {k: _fmt(v) for k, v in adq["gain_error"].items()}},
                     "residual_after": residual_after,
                     "field_competition": {"winner": field_winner, "why": field_why, "replaced_terms": replaced},
+                    "not_refitted": [dict(e, why=f"their test of that round was below {SCREEN_SHARE:g} of both floors "
+                                              "(held-out drop and BIC drop): not refitted on top of it")
+                                     for e in not_refitted],
                     "final_parameters": {k: _fmt(v) for k, v in final_fit.values.items()},
                     "rests_on": obs.rests_on()},
         "quality": obs.quality,

@@ -28,7 +28,17 @@ from mew.diagnose.nuisance import whitened_residual
 
 
 def measured_modes(o, f_hi: float):
-    """Measured modes of an FrfObs (window damping removed), [] when extraction fails."""
+    """Measured modes of an FrfObs (window damping removed), [] when extraction fails. They depend on
+    the run's data alone, so they are extracted once per run and band (kept on ``o``: the located
+    residual of the final model reads the same modes as the baseline's; copies are returned)."""
+    cache = o.__dict__.setdefault("_measured_modes", {})
+    key = float(f_hi)
+    if key not in cache:
+        cache[key] = _extract(o, key)
+    return [dict(m) for m in cache[key]]
+
+
+def _extract(o, f_hi: float) -> list[dict]:
     from mew.io.frf import remove_window_damping
     from mew.io.modal import extract_modes
 
