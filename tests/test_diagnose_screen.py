@@ -1,9 +1,9 @@
 """The selection screen and the located modes' cache change what is computed, not what is found.
 
 * ``engine._hopeless``: a candidate is left out of the next round only when its test of the round
-  just decided lies below SCREEN_SHARE of BOTH floors of the data type's rule (relative held-out drop
-  and BIC drop); one floor reached, a failed fit, a bootstrap-ruled (modal-table) test or a missing
-  number keeps it, and SCREEN_SHARE = 0 turns the screen off;
+  just decided lies below SCREEN_SHARE of a floor of the data type's rule (relative held-out drop or
+  BIC drop; acceptance needs both); both shares reached, a failed fit, a bootstrap-ruled (modal-table)
+  test or a missing number keeps it, and SCREEN_SHARE = 0 turns the screen off;
 * end to end on a small two-level recording with an effect (synth pretension, 6 sensors, 1 s, the
   tension-only candidate left out to keep the test short): the screened diagnosis lists what it did
   not refit, every one of them below the shares of the floors in the round's own tests, and its
@@ -34,13 +34,15 @@ def _t(rel, bic, rule="floors", **kw):
     return {"relative_drop": rel, "bic_drop": bic, "rule": rule, **kw}
 
 
-def test_hopeless_needs_both_floors_far_below(monkeypatch):
+def test_hopeless_is_far_below_one_floor(monkeypatch):
     monkeypatch.setattr(EN, "SCREEN_SHARE", 0.2)
     lo_rel, lo_bic = 0.2 * RULE.min_rel_drop, 0.2 * RULE.bic_min
     assert EN._hopeless(_t(0.5 * lo_rel, 0.5 * lo_bic), RULE)
     assert EN._hopeless(_t(-0.3, -50.0), RULE)  # worse than the current model on both counts
-    assert not EN._hopeless(_t(1.01 * lo_rel, 0.5 * lo_bic), RULE)  # one floor's share reached
-    assert not EN._hopeless(_t(0.5 * lo_rel, 1.01 * lo_bic), RULE)
+    assert EN._hopeless(_t(1.01 * lo_rel, 0.99 * lo_bic), RULE)  # the BIC floor's share not reached
+    assert EN._hopeless(_t(0.99 * lo_rel, 1.01 * lo_bic), RULE)  # the held-out floor's not reached
+    assert not EN._hopeless(_t(1.01 * lo_rel, 1.01 * lo_bic), RULE)  # both reached
+    assert not EN._hopeless(_t(0.9, 5000.0), RULE)
     assert not EN._hopeless(_t(0.0, 0.0, rule="bootstrap"), RULE)  # modal tables: never screened
     assert not EN._hopeless(_t(None, None, failed="unstable mode"), RULE)
     assert not EN._hopeless(_t(None, 0.0), RULE)
@@ -86,7 +88,7 @@ def test_screen_keeps_the_verdict_and_lists_what_it_left_out(two_diagnoses):
     round0 = {e["candidate"]: e for e in log if e.get("round") == 0}
     assert round0, "the round log holds the first round's tests"
     below = {n for n, t in round0.items() if n != "pretension" and t["rule"] == "floors"
-             and t["relative_drop"] < 0.2 * RULE.min_rel_drop and t["bic_drop"] < 0.2 * RULE.bic_min}
+             and (t["relative_drop"] < 0.2 * RULE.min_rel_drop or t["bic_drop"] < 0.2 * RULE.bic_min)}
     assert below, "this recording has candidates far below the floors (else the test shows nothing)"
     assert left == below
     later = {e["candidate"].split("+")[-1] for e in log if e.get("round", 0) >= 1}

@@ -202,15 +202,16 @@ def _test(base_held: dict, base_fit: FitResult, cand: _Candidate, n_cands: int, 
 
 #: the selection screen (DECISIONS 78): after a term is accepted, a remaining candidate is refitted on
 #: top of it only if its test of that round (against the model before the term) reached at least this
-#: share of BOTH floors (held-out relative drop ``min_rel_drop`` and BIC drop ``bic_min`` of the data
-#: type's FRF rule); modal tables (bootstrap rule) are never screened. 0 turns the screen off.
+#: share of EACH floor (held-out relative drop ``min_rel_drop`` and BIC drop ``bic_min`` of the data
+#: type's FRF rule: acceptance needs all of them); modal tables (bootstrap rule) are never screened.
+#: 0 turns the screen off.
 SCREEN_SHARE = 0.2
 
 
 def _hopeless(t: dict | None, frf_rule) -> bool:
-    """Whether a candidate's test ``t`` of the round just decided (:func:`_test`) lies so far below the
-    FRF floors that refitting it on top of the accepted term is not tried: its held-out chi2 drop below
-    SCREEN_SHARE x the relative-drop floor and its BIC drop below SCREEN_SHARE x the BIC floor. A failed
+    """Whether a candidate's test ``t`` of the round just decided (:func:`_test`) lies so far below an
+    FRF floor that refitting it on top of the accepted term is not tried: its held-out chi2 drop below
+    SCREEN_SHARE x the relative-drop floor or its BIC drop below SCREEN_SHARE x the BIC floor. A failed
     fit, a bootstrap-ruled (modal-table) test or a missing number is never hopeless (``frf_rule``: the
     data type's :class:`mew.diagnose.calibration.FrfRule` the test was judged by)."""
     if not SCREEN_SHARE or t is None or t.get("rule") != "floors" or t.get("failed"):
@@ -218,7 +219,7 @@ def _hopeless(t: dict | None, frf_rule) -> bool:
     rel, bic = t.get("relative_drop"), t.get("bic_drop")
     if rel is None or bic is None:
         return False
-    return rel < SCREEN_SHARE * frf_rule.min_rel_drop and bic < SCREEN_SHARE * frf_rule.bic_min
+    return rel < SCREEN_SHARE * frf_rule.min_rel_drop or bic < SCREEN_SHARE * frf_rule.bic_min
 
 
 def _fit_hyp(spec: ModelSpec, hyp: Hypothesis, obs: Observations, extra_free=(), max_nfev: int = 12,
@@ -622,8 +623,8 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
                                  "common_gain_error_rms": {k: _fmt(v) for k, v in adq["gain_error"].items()}},
                     "residual_after": residual_after,
                     "field_competition": {"winner": field_winner, "why": field_why, "replaced_terms": replaced},
-                    "not_refitted": [dict(e, why=f"their test of that round was below {SCREEN_SHARE:g} of both floors "
-                                              "(held-out drop and BIC drop): not refitted on top of it")
+                    "not_refitted": [dict(e, why=f"their test of that round was below {SCREEN_SHARE:g} of a floor "
+                                              "(held-out drop or BIC drop): not refitted on top of it")
                                      for e in not_refitted],
                     "final_parameters": {k: _fmt(v) for k, v in final_fit.values.items()},
                     "rests_on": obs.rests_on()},
