@@ -29,7 +29,8 @@ Steps (DESIGN.md section 8):
    scatter, linearised refits): the held-out drop must beat the null's with p < 1 % / candidates, and
    then a small nonlinear bootstrap (19 replicate tables refitted as here: ``TableNull.nonlinear_check``).
    Greedy forward selection: the best accepted
-   term is added and the remaining candidates are tried again on top of it (pairs, triples);
+   term is added and the remaining candidates are tried again on top of it (pairs, triples), except
+   those whose test of that round was below ``SCREEN_SHARE`` of a floor (``verdict.not_refitted``);
 5. adequacy (:mod:`mew.diagnose.adequacy`): chi2/dof of the best model on the held-out data,
    whitened by the channel noise, against its 99 % sampling band (times the data type's calibrated
    allowance, ``FRF_RULES``; modal tables: against the 99 % quantile of the final model's bootstrap
@@ -466,7 +467,7 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
                 break
             combo = combine(*[a.hyp for a in accepted])
             # the remaining candidates on top of what is accepted, but those whose test of this round
-            # was far below every floor (_hopeless: not refitted, DECISIONS 78)
+            # was far below a floor (_hopeless: not refitted, DECISIONS 78)
             acc_free = [p for a in accepted for p in a.hyp.free]
             pool = [c for c in pool if not (set(c.hyp.replaces) & set(combo.replaces))]
             screened = [c.hyp.name for c in pool if _hopeless(trial.get(c.hyp.name), rule["frf"])]
