@@ -30,7 +30,8 @@ Steps (DESIGN.md section 8):
    then a small nonlinear bootstrap (19 replicate tables refitted as here: ``TableNull.nonlinear_check``).
    Greedy forward selection: the best accepted
    term is added and the remaining candidates are tried again on top of it (pairs, triples), except
-   those whose test of that round was below ``SCREEN_SHARE`` of a floor (``verdict.not_refitted``);
+   those whose test of that round was below ``SCREEN_SHARE`` of a floor when the model with the term is
+   already adequate (``verdict.not_refitted``);
 5. adequacy (:mod:`mew.diagnose.adequacy`): chi2/dof of the best model on the held-out data,
    whitened by the channel noise, against its 99 % sampling band (times the data type's calibrated
    allowance, ``FRF_RULES``; modal tables: against the 99 % quantile of the final model's bootstrap
@@ -201,11 +202,12 @@ def _test(base_held: dict, base_fit: FitResult, cand: _Candidate, n_cands: int, 
             "accepted": bool(accept)}
 
 
-#: the selection screen (DECISIONS 78): after a term is accepted, a remaining candidate is refitted on
-#: top of it only if its test of that round (against the model before the term) reached at least this
-#: share of EACH floor (held-out relative drop ``min_rel_drop`` and BIC drop ``bic_min`` of the data
-#: type's FRF rule: acceptance needs all of them); modal tables (bootstrap rule) are never screened.
-#: 0 turns the screen off.
+#: the selection screen (DECISIONS 78): after a term is accepted and the model with it is adequate
+#: (its held-out chi2 within the noise band, :func:`mew.diagnose.adequacy.adequacy`), a remaining
+#: candidate is refitted on top of it only if its test of that round (against the model before the
+#: term) reached at least this share of EACH floor (held-out relative drop ``min_rel_drop`` and BIC
+#: drop ``bic_min`` of the data type's FRF rule: acceptance needs all of them); an unexplained model
+#: refits every candidate, modal tables (bootstrap rule) are never screened. 0 turns the screen off.
 SCREEN_SHARE = 0.2
 
 
@@ -470,7 +472,13 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
             # was far below a floor (_hopeless: not refitted, DECISIONS 78)
             acc_free = [p for a in accepted for p in a.hyp.free]
             pool = [c for c in pool if not (set(c.hyp.replaces) & set(combo.replaces))]
-            screened = [c.hyp.name for c in pool if _hopeless(trial.get(c.hyp.name), rule["frf"])]
+            # screened only when the accepted model already holds out within the noise: where it does not
+            # (a defect the library lacks, taken up term by term) a weak candidate can grow on top of it
+            adequate = bool(SCREEN_SHARE and obs.frf and not adequacy(best.res.spec, obs, "heldout",
+                                                                   scale=rule["frf"].adequacy_scale)["unexplained"])
+            screened = [c.hyp.name for c in pool if _hopeless(trial.get(c.hyp.name), rule["frf"])] if adequate else []
+            if ROUND_LOG is not None:
+                ROUND_LOG.append({"after": best.hyp.name, "adequate": adequate, "not_refitted": screened})
             if screened:
                 not_refitted.append({"after": best.hyp.name, "candidates": [n.split("+")[-1] for n in screened]})
             pool = [_fit_hyp(spec0, _Named(c.hyp, combo), obs, extra_free=acc_free, max_nfev=max_nfev,
@@ -624,8 +632,9 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
                                  "common_gain_error_rms": {k: _fmt(v) for k, v in adq["gain_error"].items()}},
                     "residual_after": residual_after,
                     "field_competition": {"winner": field_winner, "why": field_why, "replaced_terms": replaced},
-                    "not_refitted": [dict(e, why=f"their test of that round was below {SCREEN_SHARE:g} of a floor "
-                                              "(held-out drop or BIC drop): not refitted on top of it")
+                    "not_refitted": [dict(e, why=f"the model with it holds out within the noise and their test of that "
+                                              f"round was below {SCREEN_SHARE:g} of a floor (held-out drop or BIC "
+                                              "drop): not refitted on top of it")
                                      for e in not_refitted],
                     "final_parameters": {k: _fmt(v) for k, v in final_fit.values.items()},
                     "rests_on": obs.rests_on()},
