@@ -5,8 +5,9 @@
   BIC drop; acceptance needs both); both shares reached, a failed fit, a bootstrap-ruled (modal-table)
   test or a missing number keeps it, and SCREEN_SHARE = 0 turns the screen off;
 * end to end on a small two-level recording with an effect (synth pretension, 6 sensors, 1 s, the
-  tension-only candidate left out to keep the test short): the screened diagnosis lists what it did
-  not refit, every one of them below the shares of the floors in the round's own tests, and its
+  tension-only candidate left out to keep the test short), whose model with the accepted term is
+  adequate (the screen's gate): the screened diagnosis lists what it did not refit, exactly the
+  candidates below a share of a floor in the round's own tests, and its
   verdict (physics, accepted terms, ``unexplained``) and final parameters are those of the diagnosis
   without the screen to 1e-12 relative (a screened candidate's fit has no side effect: the caches
   are exact, so the rest of the computation is the same arithmetic);
@@ -83,6 +84,9 @@ def test_screen_keeps_the_verdict_and_lists_what_it_left_out(two_diagnoses):
     for k, x in w["final_parameters"].items():
         assert v["final_parameters"][k] == pytest.approx(x, rel=1e-12, abs=1e-300), k
     assert w["not_refitted"] == []
+    gate = [e for e in log if "adequate" in e]
+    assert [e["after"] for e in gate] == ["pretension"] and gate[0]["adequate"], \
+        "the model with the accepted term is adequate here (else nothing is screened and the test shows nothing)"
     assert [e["after"] for e in v["not_refitted"]] == ["pretension"]
     left = set(v["not_refitted"][0]["candidates"])
     round0 = {e["candidate"]: e for e in log if e.get("round") == 0}
