@@ -6,7 +6,9 @@ the verdict's physics, ``unexplained`` flag, final parameters and every finding'
 uncertainties, so that two code versions can be compared by verdict and by parameter moves against
 their standard errors (``--compare A.json B.json``). Usage:
 ``python benchmarks/diagnose_rows.py --cells synth:none:concealed fe:crack:milder ... --seed 1000 --out X.json``
-(``--cells all``: every generator x effect at ``--level``).
+(``--cells all``: every generator x effect at ``--level``). ``--round-log``: each row also keeps every
+selection round's candidate tests, the selection screen's decisions and the multi-basin fits' basins
+(mew.diagnose.engine.ROUND_LOG), the evidence of DECISIONS 78.
 """
 
 from __future__ import annotations
