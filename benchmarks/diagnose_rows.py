@@ -6,7 +6,9 @@ the verdict's physics, ``unexplained`` flag, final parameters and every finding'
 uncertainties, so that two code versions can be compared by verdict and by parameter moves against
 their standard errors (``--compare A.json B.json``). Usage:
 ``python benchmarks/diagnose_rows.py --cells synth:none:concealed fe:crack:milder ... --seed 1000 --out X.json``
-(``--cells all``: every generator x effect at ``--level``).
+(``--cells all``: every generator x effect at ``--level``). ``--round-log``: each row also keeps every
+selection round's candidate tests, the selection screen's decisions and the multi-basin fits' basins
+(mew.diagnose.engine.ROUND_LOG), the evidence of DECISIONS 78.
 """
 
 from __future__ import annotations
@@ -75,6 +77,11 @@ def run_cell(cell: str, seed: int) -> dict[str, Any]:
     if audit is not None:
         row["start_audit"] = list(audit)
         audit.clear()
+    if ROUND_LOG:
+        from mew.diagnose import engine as EN
+
+        row["round_log"] = list(EN.ROUND_LOG or [])
+        EN.ROUND_LOG = []
     try:
         from mew.diagnose import jacobian as JA
 
@@ -99,6 +106,8 @@ def _audit_on() -> list | None:
 
 
 AUDIT = False
+#: --round-log: every selection round's candidate tests and every multi-basin fit's basins per row
+ROUND_LOG = False
 
 
 def _sigmas(row: dict[str, Any]) -> dict[str, float]:
@@ -151,9 +160,16 @@ def main(argv: list[str] | None = None) -> int:
                     help="record what the separable start choice would pick against the full one (full used)")
     ap.add_argument("--separable-starts", action="store_true", help="choose grouped starts separably (fit.py)")
     ap.add_argument("--full-starts", action="store_true", help="evaluate every grouped start (the choice before)")
+    ap.add_argument("--round-log", action="store_true",
+                    help="keep every selection round's candidate tests and the multi-basin fits' basins per row")
     args = ap.parse_args(argv)
-    global AUDIT
+    global AUDIT, ROUND_LOG
     AUDIT = args.audit_starts
+    ROUND_LOG = args.round_log
+    if ROUND_LOG:
+        from mew.diagnose import engine as EN
+
+        EN.ROUND_LOG = []
     if args.separable_starts or args.full_starts:
         from mew.diagnose import fit as F
 
