@@ -8,7 +8,7 @@ their standard errors (``--compare A.json B.json``). Usage:
 ``python benchmarks/diagnose_rows.py --cells synth:none:concealed fe:crack:milder ... --seed 1000 --out X.json``
 (``--cells all``: every generator x effect at ``--level``). ``--round-log``: each row also keeps every
 selection round's candidate tests, the selection screen's decisions and the multi-basin fits' basins
-(mew.diagnose.engine.ROUND_LOG), the evidence of DECISIONS 78.
+(mew.diagnose.engine.ROUND_LOG), the evidence of DECISIONS 81.
 """
 
 from __future__ import annotations

@@ -202,7 +202,7 @@ def _test(base_held: dict, base_fit: FitResult, cand: _Candidate, n_cands: int, 
             "accepted": bool(accept)}
 
 
-#: the selection screen (DECISIONS 78): after a term is accepted and the model with it is adequate
+#: the selection screen (DECISIONS 81): after a term is accepted and the model with it is adequate
 #: (its held-out chi2 within the noise band, :func:`mew.diagnose.adequacy.adequacy`), a remaining
 #: candidate is refitted on top of it only if its test of that round (against the model before the
 #: term) reached at least this share of EACH floor (held-out relative drop ``min_rel_drop`` and BIC
@@ -469,7 +469,7 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
                 break
             combo = combine(*[a.hyp for a in accepted])
             # the remaining candidates on top of what is accepted, but those whose test of this round
-            # was far below a floor (_hopeless: not refitted, DECISIONS 78)
+            # was far below a floor (_hopeless: not refitted, DECISIONS 81)
             acc_free = [p for a in accepted for p in a.hyp.free]
             pool = [c for c in pool if not (set(c.hyp.replaces) & set(combo.replaces))]
             # screened only when the accepted model already holds out within the noise: where it does not
