@@ -280,8 +280,9 @@ def clipped_forces(system: System, hits: HitForces, exc_angle: float, exc_dir: s
                    substeps: int = SLACK_SUBSTEPS) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """The force [N] that the tension-only clasp points do NOT carry in each recorded hit, solved
     self-consistently: (point angles [deg] of the points slack in some hit, radial forces (hits,
-    points, fine samples up to the last slack one: zero after it), tangential forces (the same shape),
-    fine step [s]) on a grid ``substeps`` times finer than the record's.
+    points, fine steps up to the last slack one: zero after it; step i's force acts over
+    [i dt, (i + 1) dt], evaluated at its midpoint), tangential forces (the same shape), fine step
+    dt [s]) on a grid ``substeps`` times finer than the record's.
 
     Clasp point p (weight w_p of its hinge, :func:`clasp_points`) is a tension-only spring w_p kappa_r
     with pre-tension w_p T0; the term's all-taut ``system`` carries it as a linear spring, so the
@@ -289,10 +290,12 @@ def clipped_forces(system: System, hits: HitForces, exc_angle: float, exc_dir: s
     on the ring (radial, negative = inward: the push a slack point cannot give), x_p the radial
     elongation at p; while slack it also loses its tangential share s_p (:func:`tangential_shares`),
     so the tangential force d_p(t) = s_p v_p(t) (v_p its tangential displacement) is added there.
-    Marched in the system's complex modes (exact exponential step, the recorded
-    force (band-limited interpolation onto the fine grid) and c held over each fine step: zero-order
-    hold, first order in the step); explicit, since the displacement responds to a force only after
-    it. From ``SLACK_LEAD_SAMPLES`` before the hit's force peak until no point has been slack for ``SLACK_QUIET_S`` (none in that time
+    Marched in the system's complex modes (exact exponential step; the recorded force, band-limited
+    and interpolated onto the fine steps' midpoints, and the clipped forces at the midpoint state
+    predicted by a half step held over each fine step: the exponential midpoint rule, second order in
+    the step, :meth:`mew.diagnose.slack_march.Marcher.slack_step`; the forces held at the step's start,
+    first order, lost 5 % of the clipped impulse against the FE truth at 150 N, docs/DECISIONS.md 78);
+    explicit, since the displacement responds to a force only after it. From ``SLACK_LEAD_SAMPLES`` before the hit's force peak until no point has been slack for ``SLACK_QUIET_S`` (none in that time
     after the peak: the hit is linear) or ``SLACK_MARCH_MAX_S``; a response 1000 x its peak up to
     1 ms after the force peak is a runaway
     (MewPhysicsError). ``frf_fn`` is unused (kept for the callers' uniform signature)."""
@@ -307,7 +310,7 @@ def clipped_forces(system: System, hits: HitForces, exc_angle: float, exc_dir: s
     ang, marcher = per_system(system, ("slack_marcher", float(exc_angle), exc_dir, dt),
                               lambda s: _marcher(s, exc_angle, exc_dir, dt))
     quiet = int(round(SLACK_QUIET_S / dt))
-    fine = fine_forces(hits, up)  # band-limited force on the fine grid (cached per record)
+    fine = fine_forces(hits, up, half_step=True)  # band-limited, at the fine steps' midpoints (cached per record)
     steps: list[list] = []
     for k in range(n_hits):
         Fu = fine[k]
@@ -361,14 +364,15 @@ def clipped_correction(system: System, obs, freq: np.ndarray, frf_fn) -> np.ndar
     freq = np.asarray(freq, dtype=float)
     Fw = windowed_force_dft(hits, freq, tau)  # (hits, lines), cached per record (model-independent)
     Cw = np.zeros((c.shape[0], c.shape[1], len(freq)), dtype=complex)
-    tf = np.arange(c.shape[2]) * dt
+    tf = (np.arange(c.shape[2]) + 0.5) * dt  # step i's forces act at its midpoint (clipped_forces)
+    half = np.exp(-1j * np.pi * freq * dt)  # the DFT rows at i dt moved to (i + 1/2) dt
     for k in range(c.shape[0]):
         tk = np.argmax(np.abs(hits.force[k])) / fs
         on = np.flatnonzero(np.any(c[k] != 0, axis=0))
-        if on.size:  # the DFT of the samples (fs) from the fine grid: a Riemann sum times dt fs
+        if on.size:  # the DFT of the samples (fs) from the fine grid: a midpoint sum times dt fs
             sl = slice(on[0], on[-1] + 1)
             wf = np.exp(-(tf[sl] - tk) / tau) if tau else np.ones(sl.stop - sl.start)
-            Cw[k] = (c[k][:, sl] * wf[None, :]) @ fine_dft_rows(hits, k, freq, dt, sl.start, sl.stop) * (dt * fs)
+            Cw[k] = (c[k][:, sl] * wf[None, :]) @ fine_dft_rows(hits, k, freq, dt, sl.start, sl.stop) * (dt * fs * half)
     G = np.conj(Fw) / np.maximum(np.sum(np.abs(Fw) ** 2, axis=0), 1e-300)[None, :]
     Q = np.einsum("kl,kpl->pl", G, Cw)  # (points, lines): the hits' H1-weighted clipped forces per N
     pts = [Channel(f"p{j}", float(a), d, "displacement", "ring") for j, (a, d) in enumerate(zip(ang, dirs))]

@@ -5,8 +5,10 @@ The recursion (per fine step i, complex modal state y, lam the first-order eigen
 x_i = Re(C_p y_i) the clasp points' radial elongations, c_i = w min(0, T0 + kappa_r x_i) the radial
 force the slack points do not carry, d_i = s v_i on the slack points (v_i = Re(C_v y_i) their tangential
 displacements, s their taut tangential share: the tangential spring a slack hinge loses with its
-tension, :mod:`mew.diagnose.slack`), y_(i+1) = E y_i + Gam (b_F F_i + B_p c_i + B_v d_i),
-E = exp(lam dt), Gam = (E - 1) / lam. It is explicit, so it has to be stepped where some point is slack. Where every
+tension, :mod:`mew.diagnose.slack`), y_(i+1) = E y_i + Gam (b_F F_i + B_p c + B_v d),
+E = exp(lam dt), Gam = (E - 1) / lam, F_i the hammer force at the step's midpoint and (c, d) the
+clipped forces at the midpoint state predicted by a half step (:meth:`Marcher.slack_step`: the
+exponential midpoint rule, second order). It is explicit, so it has to be stepped where some point is slack. Where every
 point is taut (c_i = 0, most of the steps: the whole window of a hit that slackens nothing, the ring-
 down after a slack spell) it is a linear recurrence with a known input, and B steps of it are
 y_(i+b) = E^b y_i + sum_(j<b) E^(b-1-j) g F_(i+j) (g = Gam b_F): the dofs of a whole block
@@ -44,16 +46,20 @@ _RUNAWAY = "slack hinges: the hit response runs away (too many hinges slack at o
 _FINE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-def fine_forces(hits, up: int) -> np.ndarray:
+def fine_forces(hits, up: int, half_step: bool = False) -> np.ndarray:
     """Every hit's force [N] band-limited to 0.45 fs and interpolated onto the grid ``up`` times finer
-    (hits, up x samples), as :func:`mew.diagnose.slack.clipped_forces` marches it; cached per
-    HitForces object (it depends on the record only, and every evaluation of a fit marches it)."""
+    (hits, up x samples); ``half_step``: at the fine steps' midpoints (i + 1/2) dt, dt = 1 / (up fs),
+    the force :func:`mew.diagnose.slack.clipped_forces` marches (the exponential midpoint rule,
+    :meth:`Marcher.slack_step`); cached per HitForces object (it depends on the record only, and every
+    evaluation of a fit marches it)."""
     per = _per_hits(hits)
-    F = per.get(up)
+    F = per.get((up, half_step))
     if F is None:
         nf = up * hits.force.shape[1]
         spec = np.where((hits.grid <= 0.45 * hits.fs)[None, :], hits.spectrum, 0.0)
-        F = per[up] = up * np.fft.irfft(spec, n=up * hits.n_fft, axis=1)[:, :nf]
+        if half_step:  # f(t + dt/2) <-> F e^(i w dt / 2)
+            spec = spec * np.exp(1j * np.pi * hits.grid / (up * hits.fs))[None, :]
+        F = per[(up, half_step)] = up * np.fft.irfft(spec, n=up * hits.n_fft, axis=1)[:, :nf]
     return F
 
 
@@ -121,6 +127,8 @@ class Marcher:
         self.Bv, self.sv = (Bv, sv) if self.gate_v else (None, None)
         self.E = np.exp(lam * dt)
         self.Gam = np.where(np.abs(lam * dt) > 1e-12, (self.E - 1.0) / np.where(lam == 0, 1.0, lam), dt)
+        self.Eh = np.exp(0.5 * lam * dt)  # the half step of slack_step's predictor
+        self.Gh = np.where(np.abs(lam * dt) > 2e-12, (self.Eh - 1.0) / np.where(lam == 0, 1.0, lam), 0.5 * dt)
         self.Cp = pw @ Vq
         self.a = np.max(np.abs(pw), axis=0)  # (nq,): the largest |radial row| of every dof over the points
         self.Vq, self.pw, self.Bp, self.bF, self.wts = Vq, pw, Bp, bF, wts
@@ -142,6 +150,24 @@ class Marcher:
         if not self.gate_v:
             return None
         return np.where(ci != 0.0, self.sv * np.real(self.Cv @ y), 0.0)
+
+    def slack_step(self, y: np.ndarray, ci: np.ndarray, F: float) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """One step from state ``y`` with some point slack (``ci``: the start's clipped forces), F [N] the
+        hammer force at the step's midpoint: the exponential MIDPOINT rule (second order in dt).
+        Predictor: the half step y_h = E_h y + Gam_h (b_F F + B_p c_i + B_v d_i) with the start's
+        forces; the clipped forces c_h, d_h at y_h (the midpoint's elongations); corrector
+        y_(i+1) = E y + Gam (b_F F + B_p c_h + B_v d_h). Returns (y_(i+1), c_h, d_h): the forces
+        that act over the step, i.e. at its midpoint (i + 1/2) dt. The forces held at the step's start
+        (zero-order hold of the start's elongations, first order) lagged the feedback of the lost
+        springs by half a step: against the FE truth at 150 N (18 hinges, 1437 N hit) that took 5 % off
+        the clipped impulse at 16 substeps (docs/DECISIONS.md 78)."""
+        di = self._tangential(y, ci)
+        u = self.bF * F + self.Bp @ ci + (self.Bv @ di if di is not None else 0.0)
+        yh = self.Eh * y + self.Gh * u
+        ch = self.wts * np.minimum(0.0, self.t0 + self.kr * np.real(self.Cp @ yh))
+        dh = self._tangential(yh, ch)
+        y1 = self.E * y + self.Gam * (self.bF * F + self.Bp @ ch + (self.Bv @ dh if dh is not None else 0.0))
+        return y1, ch, dh
 
     def _block(self, y: np.ndarray, F: np.ndarray) -> np.ndarray:
         """Elongations (points, len(F)) of the taut steps from state ``y`` under the forces ``F``."""
@@ -175,7 +201,7 @@ class Marcher:
         largest |x| up to ``ipk + m1`` sets the runaway scale, a later |x| of 1000 x it raises
         MewPhysicsError (as :func:`march_hit_stepwise`). Returns the range [first, last + 1) of the
         slack steps ((0, 0): none)."""
-        E, Gam, bF, Bp, Cp, wts, t0, kr = self.E, self.Gam, self.bF, self.Bp, self.Cp, self.wts, self.t0, self.kr
+        E, Gam, bF, Cp, wts, t0, kr = self.E, self.Gam, self.bF, self.Cp, self.wts, self.t0, self.kr
         y = np.zeros(E.size, dtype=complex)
         last, scale, first = ipk, 0.0, -1
         i, B, stepping = start, self.block_max, False
@@ -190,9 +216,8 @@ class Marcher:
                 if ci.any():
                     last = i
                     first = i if first < 0 else first
-                    di = self._tangential(y, ci)
-                    out.append((i, ci, di))
-                    y = E * y + Gam * (bF * Fu[i] + Bp @ ci + (self.Bv @ di if di is not None else 0.0))
+                    y, ch, dh = self.slack_step(y, ci, Fu[i])
+                    out.append((i, ch, dh))
                 else:
                     if i - last > quiet:
                         break
@@ -251,7 +276,7 @@ def march_hit_stepwise(m: Marcher, Fu: np.ndarray, start: int, stop: int, ipk: i
                        out: list) -> tuple[int, int]:
     """The step-by-step loop :meth:`Marcher.march` replaces (the reference of its test); returns
     the same span."""
-    E, Gam, bF, Bp, Cp, wts, t0, kr = m.E, m.Gam, m.bF, m.Bp, m.Cp, m.wts, m.t0, m.kr
+    E, Gam, bF, Cp, wts, t0, kr = m.E, m.Gam, m.bF, m.Cp, m.wts, m.t0, m.kr
     y = np.zeros(E.size, dtype=complex)
     last, scale, first = ipk, 0.0, -1
     for i in range(start, stop):
@@ -264,9 +289,8 @@ def march_hit_stepwise(m: Marcher, Fu: np.ndarray, start: int, stop: int, ipk: i
         if ci.any():
             last = i
             first = i if first < 0 else first
-            di = np.where(ci != 0.0, m.sv * np.real(m.Cv @ y), 0.0) if m.gate_v else None
-            out.append((i, ci, di))
-            y = E * y + Gam * (bF * Fu[i] + Bp @ ci + (m.Bv @ di if di is not None else 0.0))
+            y, ch, dh = m.slack_step(y, ci, Fu[i])
+            out.append((i, ch, dh))
         else:
             if i - last > quiet:
                 break
