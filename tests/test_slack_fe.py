@@ -5,8 +5,11 @@
    coordinates: the clipped force's impulse and peak per hit, and the largest tangential force of the
    share of k_v a slack point loses (its share written here from the parameters, not the term's code). The pulse is 6 ms long so that the
    recorded samples (2048 Hz) hold it (both routes take the force band-limited to 0.45 fs).
-   Tolerance 3 %: the zero-order hold over 1/16 sample (30 us) is first order in the step against a
-   slack episode of ~5 ms (measured 0.8 %), times ~3.
+   The marching is the exponential midpoint rule (second order: forces at the midpoint state of each
+   1/16-sample step, 30 us, against a slack episode of ~5 ms): impulse and peak within 0.3 % (measured
+   0.02 % and 0.005 %; the start-held forces of the first-order scheme before missed by 0.72 % and
+   0.43 %, so the test fails on them), and the force history's misfit falls by more than 3 from 8 to
+   16 substeps (measured 4.1; a first-order scheme halves it). The tangential force, 3 %.
 2. The FE truth (curved-beam elements, tension-only clasp points integrated by DOP853, a small mesh):
    noise-free soft (200 N) and hard (1500 N) hits, 18 hinges, 250 N pre-tension. Per mode, the
    soft-to-hard frequency shift (one common-pole estimator for both) and the size of the FRF change.
@@ -72,8 +75,17 @@ def test_clipped_force_equals_direct_time_integration():
     c_ref = wts[:, None] * np.minimum(0.0, T0 + kr * (pp @ sol.y[:nq]))
     imp_ref = float(np.sum(c_ref) * dt)
     assert imp_ref < -0.01 * abs(amp) * tau  # the reference goes slack
-    assert float(np.sum(c) * dt) == pytest.approx(imp_ref, rel=0.03)
-    assert float(c.sum(axis=1).min()) == pytest.approx(float(c_ref.sum(axis=0).min()), rel=0.03)
+    assert float(np.sum(c) * dt) == pytest.approx(imp_ref, rel=3e-3)
+    assert float(c.sum(axis=1).min()) == pytest.approx(float(c_ref.sum(axis=0).min()), rel=3e-3)
+
+    def misfit(substeps: int) -> float:  # the total clipped force's history (step i's force at (i + 1/2) dt)
+        _, ck, _, dk = L.clipped_forces(system, hits, 0.0, "radial", substeps=substeps)
+        tot = ck[0].sum(axis=0)
+        ref = c_ref.sum(axis=0)
+        return float(np.linalg.norm(np.interp(tt, (np.arange(tot.size) + 0.5) * dk, tot, left=0.0, right=0.0) - ref)
+                     / np.linalg.norm(ref))
+
+    assert misfit(8) > 3.0 * misfit(16)  # second order in the step
     # the tangential force the slack points no longer resist, s_p v_p: its largest size, same tolerance
     d_ref = np.where(T0 + kr * (pp @ sol.y[:nq]) < 0, sv[:, None] * (pt @ sol.y[:nq]), 0.0)
     assert np.max(np.abs(d_ref)) > 1e-3 * np.max(np.abs(c_ref))  # the gate does act in this hit

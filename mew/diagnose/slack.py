@@ -11,7 +11,8 @@ point cannot carry, c_p = w_p min(0, T0 + kappa_r x_p) (:func:`clipped_forces`: 
 recorded hammer force, stepping the model's complex modes at fs / 16). The run's H1 FRF is then the
 linear one plus the clipped forces' response through the estimate's own exponential window and hit
 average (:func:`clipped_correction`, :func:`predict_slack_frf`). Exact for the term's hinges up to the
-step (tests/test_slack_fe.py: 0.8 % against DOP853, and the FE truth's level change within 2-4 %).
+step (tests/test_slack_fe.py: the clipped impulse within 0.02 % of DOP853 by the exponential midpoint
+rule, and the FE truth's level change within 2-4 %).
 A slack point keeps its dashpot (as the FE truth's; a 6 % share of its force at 150 Hz).
 
 What a slack hinge loses: a hinge is a pin-jointed link from hub to ring carrying only its own axial
