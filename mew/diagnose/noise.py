@@ -7,11 +7,18 @@ averaged estimate (so E|H_est - H|^2 = 2 sigma^2). Sources, best first:
    line);
 2. ``FrfData.noise_var_coherence`` scaled by n/(n - 1) (the coherence form is biased low by (n-1)/n,
    see :mod:`mew.io.frf`);
-3. for FRFs given without either (UFF FRF files carry no noise slot), the local roughness of H: the
-   second difference across lines, Delta2 H = H[k-1] - 2 H[k] + H[k+1], has E|Delta2|^2 = 12 sigma^2
-   for white noise and nearly no contribution from the FRF itself wherever a mode spans many lines;
-   the median over a window (robust to the few lines at sharp peaks) divided by ln 2 (median of an
-   exponential variable) gives the variance.
+3. for FRFs given without either (UFF FRF files carry no noise slot), the line noise from H itself,
+   :func:`difference_variance`: the m-th difference across lines (m = ``DIFF_ORDER`` = 6) has
+   E|Delta^m H|^2 = 2 C(2m, m) sigma^2 for white line noise, pooled over +-``DIFF_HALF`` lines with
+   the lines a resonance makes rough clipped out. What it estimates is the line-to-line
+   (independent) part of the error: the response channels' noise over the force spectrum, white
+   across the lines of a rectangular record, and with no resonance in it, so pooling across a
+   resonance's lines pools lines of one variance. The force channel's noise through the force
+   window is smooth in frequency and common to a run's channels: no line noise; the nuisance gain
+   takes it (:mod:`mew.diagnose.nuisance`). The former estimate, the median of |Delta^2 H|^2 over 41
+   lines / ln 2 (:func:`roughness_variance`), took H's own curvature for noise wherever a mode is a
+   few lines wide: on analyser-exported nulls of both generators (1 s, 1 % noise) 3-4 times the
+   true line noise near the modes (``benchmarks/frf_noise.py``; docs/DECISIONS.md 78).
 
 Few-hits inflation: a variance estimated with nu degrees of freedom makes the whitened chi^2 of a
 perfect model come out inflated by nu / (nu - 2) (the mean of 1/chi2_nu). With 3 hits nu = 4 per line,
@@ -44,9 +51,10 @@ zero response).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from math import comb
 
 import numpy as np
-from scipy.ndimage import median_filter, uniform_filter1d
+from scipy.ndimage import binary_dilation, median_filter, uniform_filter1d
 
 from mew.io.types import FrfData
 
@@ -119,7 +127,9 @@ def pool(var: np.ndarray, k: int = POOL_LINES) -> np.ndarray:
 
 
 def roughness_variance(H: np.ndarray, window: int = 41) -> np.ndarray:
-    """Per-line variance of each of Re and Im from the second difference of H (module doc, source 3)."""
+    """Per-line variance of each of Re and Im from the median over ``window`` lines of the second
+    difference of H, / ln 2 / 12: the FRF-file estimate before :func:`difference_variance` (module
+    doc, source 3; kept for comparison: biased high wherever a mode spans few lines)."""
     H = np.atleast_2d(H)
     d2 = np.zeros(H.shape)
     d2[:, 1:-1] = np.abs(H[:, :-2] - 2 * H[:, 1:-1] + H[:, 2:]) ** 2
@@ -128,7 +138,61 @@ def roughness_variance(H: np.ndarray, window: int = 41) -> np.ndarray:
     return med / np.log(2.0) / 12.0
 
 
-def noise_model(frf: FrfData, k: int = POOL_LINES, *, window: int = 41) -> NoiseModel:
+
+#: line-noise estimate of an FRF file (:func:`difference_variance`): order of the difference, half-width
+#: of the pool [lines], clipping threshold on one line's |Delta^m H|^2 / (2 C(2m, m)) over the pooled
+#: variance (the exponential tail above it has probability 1e-3), clip-and-pool passes
+DIFF_ORDER = 6
+DIFF_HALF = 20
+DIFF_CLIP = float(np.log(1000.0))
+DIFF_PASSES = 5
+
+
+def difference_dof(order: int = DIFF_ORDER, half: int = DIFF_HALF) -> float:
+    """Degrees of freedom of the pooled variance of :func:`difference_variance` for white line noise:
+    2 M_eff, M_eff = M^2 / sum_ij rho_|i-j|^2 the independent terms among the pool's M = 2 half + 1
+    neighbouring m-th differences (their correlation at lag l is rho_l = (-1)^l C(2m, m + l) / C(2m, m),
+    and |.|^2 of complex Gaussians covary as |rho|^2)."""
+    m, n_pool = int(order), 2 * int(half) + 1
+    rho2 = np.array([(comb(2 * m, m + abs(lag)) / comb(2 * m, m)) ** 2 if abs(lag) <= m else 0.0
+                     for lag in range(-(n_pool - 1), n_pool)])
+    lags = np.arange(-(n_pool - 1), n_pool)
+    return float(2.0 * n_pool * n_pool / np.sum((n_pool - np.abs(lags)) * rho2))
+
+
+def difference_variance(H: np.ndarray, order: int = DIFF_ORDER, half: int = DIFF_HALF,
+                        clip: float = DIFF_CLIP, passes: int = DIFF_PASSES) -> np.ndarray:
+    """Per-line variance of each of Re and Im of an FRF's line noise from its m-th difference across
+    lines (module doc, source 3). For white line noise of variance sigma^2 per component,
+    E|Delta^m H|^2 = 2 C(2m, m) sigma^2, so d_j = |Delta^m H|_j^2 / (2 C(2m, m)) estimates sigma^2 at
+    every line; where H itself is rough (a resonance a few lines wide) d_j is far above it. The
+    variance is the mean of d over +-``half`` lines, lines with d above ``clip`` times the current
+    estimate left out together with the m lines either side that share their difference (the
+    estimate corrected by the exponential's truncated mean), from a running median / ln 2 start,
+    ``passes`` times. The line noise of an FRF (the response channels' noise over the force
+    spectrum) has no resonance in it, so pooling over a resonance's lines is pooling over lines of
+    one variance; what a resonance adds to d is cut by the order (a pole at distance k lines adds
+    ~ m! / k^(m+1) of its residue, against the noise's sqrt(C(2m, m))) and by the clip."""
+    H = np.atleast_2d(np.asarray(H, dtype=complex))
+    # an FRF too short for the order takes a lower one (the diagnosis refuses under 10 lines anyway)
+    m = min(int(order), H.shape[1] - 2)
+    if m < 1:
+        return np.broadcast_to(np.mean(np.abs(H - H.mean(axis=1, keepdims=True)) ** 2, axis=1, keepdims=True)
+                               / 2.0 + 1e-300, H.shape).copy()
+    d = np.abs(np.diff(H, n=m, axis=1)) ** 2 / (2.0 * comb(2 * m, m))
+    d = np.pad(d, ((0, 0), (m // 2, m - m // 2)), mode="edge")  # difference j covers lines j..j+m
+    size = 2 * int(half) + 1
+    var = median_filter(d, size=(1, min(size, d.shape[1]) | 1), mode="nearest") / np.log(2.0)
+    trunc = 1.0 - clip * np.exp(-clip) / (1.0 - np.exp(-clip))  # E[x | x < clip] for x ~ Exp(1)
+    for _ in range(int(passes)):
+        bad = binary_dilation(d > clip * var, structure=np.ones((1, 2 * m + 1), dtype=bool))
+        good = (~bad).astype(float)
+        num = uniform_filter1d(d * good, size, axis=1, mode="nearest")
+        den = uniform_filter1d(good, size, axis=1, mode="nearest")
+        var = np.where(den > 0.25, num / np.maximum(den, 1e-12) / trunc, var)
+    return var
+
+def noise_model(frf: FrfData, k: int = POOL_LINES) -> NoiseModel:
     """Noise model of an FRF set (module doc): pooled per-line sigma, its dof and its source."""
     n = max(int(frf.n_hits), 1)
     df = float(np.median(np.diff(frf.freq))) if len(frf.freq) > 1 else 0.0
@@ -148,9 +212,9 @@ def noise_model(frf: FrfData, k: int = POOL_LINES, *, window: int = 41) -> Noise
         var = pool(frf.noise_var_coherence * n / (n - 1), k)
         nu, src = 2.0 * (n - 1) * m_eff, f"coherence ({n} hits)"
     else:
-        var = roughness_variance(frf.H, window)
-        # the median over `window` lines of |Delta2|^2 (2 dof each, neighbours correlated): ~window/3 independent
-        nu, src = 2.0 * window / 3.0, "line-to-line roughness (no hit scatter or coherence in the data)"
+        # FRF files: the line noise from H's 4th differences, pooled and clipped (difference_variance)
+        var, nu = difference_variance(frf.H), difference_dof()
+        src = "line-to-line roughness: 6th differences across lines (no hit scatter or coherence in the data)"
     var = np.asarray(var, dtype=float)
     floor = FLOOR_REL * np.median(var, axis=1, keepdims=True)
     var = np.maximum(var, np.maximum(floor, 1e-300))

@@ -44,7 +44,7 @@ from dataclasses import replace
 import numpy as np
 
 from mew.diagnose.channels import Channel
-from mew.diagnose.slack_march import Marcher, fine_dft_rows, fine_forces, windowed_force_dft
+from mew.diagnose.slack_march import Marcher, fine_dft, fine_forces, windowed_force_dft
 from mew.linear import first_order_matrix
 from mew.system import System
 from mew.terms.base import gauss_points
@@ -281,9 +281,8 @@ def clipped_forces(system: System, hits: HitForces, exc_angle: float, exc_dir: s
                    substeps: int = SLACK_SUBSTEPS) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """The force [N] that the tension-only clasp points do NOT carry in each recorded hit, solved
     self-consistently: (point angles [deg] of the points slack in some hit, radial forces (hits,
-    points, fine steps up to the last slack one: zero after it; step i's force acts over
-    [i dt, (i + 1) dt], evaluated at its midpoint), tangential forces (the same shape), fine step
-    dt [s]) on a grid ``substeps`` times finer than the record's.
+    points, fine samples up to the last slack one: zero after it), tangential forces (the same shape),
+    fine step [s]) on a grid ``substeps`` times finer than the record's.
 
     Clasp point p (weight w_p of its hinge, :func:`clasp_points`) is a tension-only spring w_p kappa_r
     with pre-tension w_p T0; the term's all-taut ``system`` carries it as a linear spring, so the
@@ -294,9 +293,9 @@ def clipped_forces(system: System, hits: HitForces, exc_angle: float, exc_dir: s
     Marched in the system's complex modes (exact exponential step; the recorded force, band-limited
     and interpolated onto the fine steps' midpoints, and the clipped forces at the midpoint state
     predicted by a half step held over each fine step: the exponential midpoint rule, second order in
-    the step, :meth:`mew.diagnose.slack_march.Marcher.slack_step`; the forces held at the step's start,
-    first order, lost 5 % of the clipped impulse against the FE truth at 150 N, docs/DECISIONS.md 78);
-    explicit, since the displacement responds to a force only after it. From ``SLACK_LEAD_SAMPLES`` before the hit's force peak until no point has been slack for ``SLACK_QUIET_S`` (none in that time
+    the step, :meth:`mew.diagnose.slack_march.Marcher.slack_step`; the forces held from the step's
+    start, first order, lost 5 % of the clipped impulse against the FE truth at 150 N,
+    docs/DECISIONS.md 81); explicit, since the displacement responds to a force only after it. From ``SLACK_LEAD_SAMPLES`` before the hit's force peak until no point has been slack for ``SLACK_QUIET_S`` (none in that time
     after the peak: the hit is linear) or ``SLACK_MARCH_MAX_S``; a response 1000 x its peak up to
     1 ms after the force peak is a runaway
     (MewPhysicsError). ``frf_fn`` is unused (kept for the callers' uniform signature)."""
@@ -312,29 +311,62 @@ def clipped_forces(system: System, hits: HitForces, exc_angle: float, exc_dir: s
                               lambda s: _marcher(s, exc_angle, exc_dir, dt))
     quiet = int(round(SLACK_QUIET_S / dt))
     fine = fine_forces(hits, up, half_step=True)  # band-limited, at the fine steps' midpoints (cached per record)
-    steps: list[list] = []
+    steps: list[list] = [[] for _ in range(n_hits)]
+    specs = []
     for k in range(n_hits):
-        Fu = fine[k]
-        ipk = int(np.argmax(np.abs(Fu)))
+        ipk = int(np.argmax(np.abs(fine[k])))
         start = max(0, ipk - SLACK_LEAD_SAMPLES * up)
-        stop = min(nf, start + int(round(SLACK_MARCH_MAX_S / dt)))
-        steps.append([])
-        marcher.march(Fu, start, stop, ipk, quiet, int(1e-3 / dt), steps[-1])
+        specs.append((start, min(nf, start + int(round(SLACK_MARCH_MAX_S / dt))), ipk, quiet, int(1e-3 / dt)))
+    marcher.march_many(fine, specs, steps)  # the hits' slack spells stepped together (the same recursions)
+    _pulls(system)[(id(hits), float(exc_angle), exc_dir, dt)] = (hits, marcher.last_pull)
     # only the slack steps hold forces: the array ends at the last one (a full-length array of zeros
     # cost more than the marching, in page faults)
     hi = 1 + max((st[-1][0] for st in steps if st), default=-1)
+    # every hit's slack steps stacked once (steps, points), then placed at once (the same numbers)
+    cs = [np.array([ci for _, ci, _ in st]) if st else None for st in steps]
     active = np.zeros(ang.size, dtype=bool)
-    for st in steps:
-        for _, ci, _ in st:
-            active |= ci < 0
+    for C in cs:
+        if C is not None:
+            active |= np.any(C < 0, axis=0)
     out = np.zeros((n_hits, int(active.sum()), hi))
     tan = np.zeros_like(out)
     for k, st in enumerate(steps):
-        for i, ci, di in st:
-            out[k, :, i] = ci[active]
-            if di is not None:
-                tan[k, :, i] = di[active]
+        if st:
+            idx = np.fromiter((i for i, _, _ in st), dtype=np.intp, count=len(st))
+            out[k][:, idx] = cs[k][:, active].T
+            if st[0][2] is not None:
+                tan[k][:, idx] = np.array([di for _, _, di in st])[:, active].T
     return ang[active], out, tan, dt
+
+
+#: a run whose hits pull no clasp point beyond this share of its pre-tension (-kappa_r x / T0) is
+#: linear near the model: its Jacobian is the all-taut model's (:func:`linear_run`)
+LINEAR_PULL = 0.9
+
+
+def _pulls(system: System) -> dict:
+    """The largest pull of every run marched on ``system`` (:func:`clipped_forces`), kept with it."""
+    from mew.diagnose.modal_cache import per_system
+
+    return per_system(system, "slack_pulls", lambda s: {})
+
+
+def linear_run(system: System, obs) -> bool:
+    """Whether the run ``obs`` (recorded hits) on the slack-hinge ``system`` is its all-taut linear model
+    around these parameters: no clasp point of any hit pulled beyond ``LINEAR_PULL`` of the
+    pre-tension at any marched step. Then nothing is slack, the prediction is the linear FRF exactly
+    (:func:`predict_slack_frf`: no correction) and stays it under any parameter change that moves
+    the elongations and T0 by less than the 10 % margin (a fit's difference step moves them by
+    ~0.1 %), so its derivative is the linear model's (the analytic Jacobian's,
+    :func:`mew.diagnose.jacobian.analytic_run`); the finite differences it replaces measured the same
+    slope with their truncation error. Looked up from the run's last marching on ``system``, else
+    marched."""
+    key = (id(obs.hits), float(obs.exc_angle_deg), obs.exc_direction, 1.0 / (obs.hits.fs * SLACK_SUBSTEPS))
+    got = _pulls(system).get(key)
+    if got is None or got[0] is not obs.hits:
+        clipped_forces(system, obs.hits, obs.exc_angle_deg, obs.exc_direction)
+        got = _pulls(system)[key]
+    return bool(got[1] <= LINEAR_PULL)
 
 
 def clipped_correction(system: System, obs, freq: np.ndarray, frf_fn) -> np.ndarray | None:
@@ -366,14 +398,14 @@ def clipped_correction(system: System, obs, freq: np.ndarray, frf_fn) -> np.ndar
     Fw = windowed_force_dft(hits, freq, tau)  # (hits, lines), cached per record (model-independent)
     Cw = np.zeros((c.shape[0], c.shape[1], len(freq)), dtype=complex)
     tf = (np.arange(c.shape[2]) + 0.5) * dt  # step i's forces act at its midpoint (clipped_forces)
-    half = np.exp(-1j * np.pi * freq * dt)  # the DFT rows at i dt moved to (i + 1/2) dt
+    half = np.exp(-1j * np.pi * freq * dt)  # the DFT at i dt moved to (i + 1/2) dt
     for k in range(c.shape[0]):
         tk = np.argmax(np.abs(hits.force[k])) / fs
         on = np.flatnonzero(np.any(c[k] != 0, axis=0))
         if on.size:  # the DFT of the samples (fs) from the fine grid: a midpoint sum times dt fs
             sl = slice(on[0], on[-1] + 1)
             wf = np.exp(-(tf[sl] - tk) / tau) if tau else np.ones(sl.stop - sl.start)
-            Cw[k] = (c[k][:, sl] * wf[None, :]) @ fine_dft_rows(hits, k, freq, dt, sl.start, sl.stop) * (dt * fs * half)
+            Cw[k] = fine_dft(hits, c[k][:, sl] * wf[None, :], freq, dt, sl.start) * (dt * fs * half)
     G = np.conj(Fw) / np.maximum(np.sum(np.abs(Fw) ** 2, axis=0), 1e-300)[None, :]
     Q = np.einsum("kl,kpl->pl", G, Cw)  # (points, lines): the hits' H1-weighted clipped forces per N
     pts = [Channel(f"p{j}", float(a), d, "displacement", "ring") for j, (a, d) in enumerate(zip(ang, dirs))]
@@ -413,5 +445,5 @@ def fit_poles(freq: np.ndarray, H: np.ndarray, f0: np.ndarray, zeta0: np.ndarray
     return x[:m], x[m:]
 
 
-__all__ = ["SLACK_WIDTH_SHARE", "clasp_points", "tangential_shares", "clipped_forces", "clipped_correction", "fit_poles", "describing_gain", "hinge_contributions", "hinge_gain_system",
+__all__ = ["SLACK_WIDTH_SHARE", "LINEAR_PULL", "linear_run", "clasp_points", "tangential_shares", "clipped_forces", "clipped_correction", "fit_poles", "describing_gain", "hinge_contributions", "hinge_gain_system",
            "pretension_deflection", "HitForces", "peak_deflections", "hit_gains", "predict_slack_frf"]
