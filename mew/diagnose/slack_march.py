@@ -56,16 +56,20 @@ _RUNAWAY = "slack hinges: the hit response runs away (too many hinges slack at o
 _FINE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-def fine_forces(hits, up: int) -> np.ndarray:
+def fine_forces(hits, up: int, half_step: bool = False) -> np.ndarray:
     """Every hit's force [N] band-limited to 0.45 fs and interpolated onto the grid ``up`` times finer
-    (hits, up x samples), as :func:`mew.diagnose.slack.clipped_forces` marches it; cached per
-    HitForces object (it depends on the record only, and every evaluation of a fit marches it)."""
+    (hits, up x samples); ``half_step``: at the fine steps' midpoints (i + 1/2) dt, dt = 1 / (up fs),
+    the force :func:`mew.diagnose.slack.clipped_forces` marches (the exponential midpoint rule,
+    :meth:`Marcher.slack_step`); cached per HitForces object (it depends on the record only, and every
+    evaluation of a fit marches it)."""
     per = _per_hits(hits)
-    F = per.get(up)
+    F = per.get((up, half_step))
     if F is None:
         nf = up * hits.force.shape[1]
         spec = np.where((hits.grid <= 0.45 * hits.fs)[None, :], hits.spectrum, 0.0)
-        F = per[up] = up * np.fft.irfft(spec, n=up * hits.n_fft, axis=1)[:, :nf]
+        if half_step:  # f(t + dt/2) <-> F e^(i w dt / 2)
+            spec = spec * np.exp(1j * np.pi * hits.grid / (up * hits.fs))[None, :]
+        F = per[(up, half_step)] = up * np.fft.irfft(spec, n=up * hits.n_fft, axis=1)[:, :nf]
     return F
 
 
@@ -206,6 +210,8 @@ class Marcher:
         self.Bv, self.sv = (Bv, sv) if self.gate_v else (None, None)
         self.E = np.exp(lam * dt)
         self.Gam = np.where(np.abs(lam * dt) > 1e-12, (self.E - 1.0) / np.where(lam == 0, 1.0, lam), dt)
+        self.Eh = np.exp(0.5 * lam * dt)  # the half step of slack_step's predictor
+        self.Gh = np.where(np.abs(lam * dt) > 2e-12, (self.Eh - 1.0) / np.where(lam == 0, 1.0, lam), 0.5 * dt)
         self.Cp = pw @ Vq
         self.a = np.max(np.abs(pw), axis=0)  # (nq,): the largest |radial row| of every dof over the points
         self.Vq, self.pw, self.Bp, self.bF, self.wts = Vq, pw, Bp, bF, wts
@@ -230,6 +236,24 @@ class Marcher:
         self._Bx = np.empty((2 * lam.size, ins.shape[1]))
         self._Bx[0::2], self._Bx[1::2] = ins.real, ins.imag
         self._np = pw.shape[0]
+
+    def slack_step(self, y: np.ndarray, ci: np.ndarray, F: float) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """One step from state ``y`` with some point slack (``ci``: the start's clipped forces), F [N] the
+        hammer force at the step's midpoint: the exponential MIDPOINT rule (second order in dt).
+        Predictor: the half step y_h = E_h y + Gam_h (b_F F + B_p c_i + B_v d_i) with the start's
+        forces; the clipped forces c_h, d_h at y_h (the midpoint's elongations); corrector
+        y_(i+1) = E y + Gam (b_F F + B_p c_h + B_v d_h). Returns (y_(i+1), c_h, d_h): the forces that
+        act over the step, i.e. at its midpoint (i + 1/2) dt. The forces held from the step's start
+        (first order) lagged the lost springs' feedback by half a step: against the FE truth at 150 N
+        (18 hinges, 1437 N hit) that took 5 % off the clipped impulse at 16 substeps (docs/DECISIONS.md
+        81). :meth:`_steps` does the same per row of its hits."""
+        di = self._tangential(y, ci)
+        u = self.bF * F + self.Bp @ ci + (self.Bv @ di if di is not None else 0.0)
+        yh = self.Eh * y + self.Gh * u
+        ch = self.wts * np.minimum(0.0, self.t0 + self.kr * np.real(self.Cp @ yh))
+        dh = self._tangential(yh, ch)
+        y1 = self.E * y + self.Gam * (self.bF * F + self.Bp @ ch + (self.Bv @ dh if dh is not None else 0.0))
+        return y1, ch, dh
 
     def _tangential(self, y: np.ndarray, ci: np.ndarray) -> np.ndarray | None:
         """The tangential force [N] the slack points (ci != 0) no longer resist, s_p v_p (None: no gate):
@@ -325,13 +349,23 @@ class Marcher:
                 ci = wts * np.minimum(0.0, t0 + kr * x)
                 slack = ci.any(axis=1)
                 F = np.array([h.Fu[i] for h, i in zip(hs, idx)])
-                if slack.any():
+                if slack.any():  # the exponential midpoint rule (slack_step), per row
                     if gate:
                         di = np.where(ci != 0.0, sv * xv[:, npt:], 0.0)
                         f = np.concatenate([ci, di], axis=1) @ BxT
                     else:
                         di, f = None, ci @ BxT
-                    Y = E * Y + Gam * (bF * F[:, None] + f.view(np.complex128))
+                    Yh = self.Eh * Y + self.Gh * (bF * F[:, None] + f.view(np.complex128))
+                    xh = Yh.view(np.float64) @ CxT
+                    ch = wts * np.minimum(0.0, t0 + kr * xh[:, :npt])
+                    if gate:
+                        dh = np.where(ch != 0.0, sv * xh[:, npt:], 0.0)
+                        fh = np.concatenate([ch, dh], axis=1) @ BxT
+                    else:
+                        dh, fh = None, ch @ BxT
+                    Ys = E * Y + Gam * (bF * F[:, None] + fh.view(np.complex128))
+                    Y = np.where(slack[:, None], Ys, E * Y + Gam * (bF * F[:, None]))
+                    ci, di = ch, dh
                 else:
                     Y = E * Y + Gam * (bF * F[:, None])
                 leave = False
@@ -441,7 +475,7 @@ def march_hit_stepwise(m: Marcher, Fu: np.ndarray, start: int, stop: int, ipk: i
                        out: list) -> tuple[int, int]:
     """The step-by-step loop :meth:`Marcher.march` replaces (the reference of its test); returns
     the same span."""
-    E, Gam, bF, Bp, Cp, wts, t0, kr = m.E, m.Gam, m.bF, m.Bp, m.Cp, m.wts, m.t0, m.kr
+    E, Gam, bF, Cp, wts, t0, kr = m.E, m.Gam, m.bF, m.Cp, m.wts, m.t0, m.kr
     y = np.zeros(E.size, dtype=complex)
     last, scale, first = ipk, 0.0, -1
     for i in range(start, stop):
@@ -454,9 +488,8 @@ def march_hit_stepwise(m: Marcher, Fu: np.ndarray, start: int, stop: int, ipk: i
         if ci.any():
             last = i
             first = i if first < 0 else first
-            di = np.where(ci != 0.0, m.sv * np.real(m.Cv @ y), 0.0) if m.gate_v else None
-            out.append((i, ci, di))
-            y = E * y + Gam * (bF * Fu[i] + Bp @ ci + (m.Bv @ di if di is not None else 0.0))
+            y, ch, dh = m.slack_step(y, ci, Fu[i])
+            out.append((i, ch, dh))
         else:
             if i - last > quiet:
                 break
