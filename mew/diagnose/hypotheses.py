@@ -310,7 +310,7 @@ def _free_slack(spec: ModelSpec, obs, pitch: float) -> Hypothesis | None:
                    for f in (0.15, 0.4, 0.7, 0.9) for o in (0.0, 0.25, 0.5, 0.75))
     # a ladder in T0 between them (offset 0): deep slackening makes the misfit a narrow well in T0
     # (FE, 150 N: below the linear model's misfit only within 0.93-1.17 of the best T0, while the
-    # factors above step by 1.3-2.7 and all missed it; docs/DECISIONS.md 81)
+    # factors above step by 1.3-2.7 and all missed it; docs/DECISIONS.md 82)
     starts += tuple({"hinge_pretension": t_star * f, "hinge_offset_deg": 0.0} for f in SLACK_T0_LADDER)
     return Hypothesis(
         "slack_hinges", ("slack_hinges",), replaces=("smeared_foundation",),

@@ -295,7 +295,7 @@ def clipped_forces(system: System, hits: HitForces, exc_angle: float, exc_dir: s
     predicted by a half step held over each fine step: the exponential midpoint rule, second order in
     the step, :meth:`mew.diagnose.slack_march.Marcher.slack_step`; the forces held from the step's
     start, first order, lost 5 % of the clipped impulse against the FE truth at 150 N,
-    docs/DECISIONS.md 81); explicit, since the displacement responds to a force only after it. From ``SLACK_LEAD_SAMPLES`` before the hit's force peak until no point has been slack for ``SLACK_QUIET_S`` (none in that time
+    docs/DECISIONS.md 82); explicit, since the displacement responds to a force only after it. From ``SLACK_LEAD_SAMPLES`` before the hit's force peak until no point has been slack for ``SLACK_QUIET_S`` (none in that time
     after the peak: the hit is linear) or ``SLACK_MARCH_MAX_S``; a response 1000 x its peak up to
     1 ms after the force peak is a runaway
     (MewPhysicsError). ``frf_fn`` is unused (kept for the callers' uniform signature)."""

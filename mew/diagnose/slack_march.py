@@ -246,7 +246,7 @@ class Marcher:
         act over the step, i.e. at its midpoint (i + 1/2) dt. The forces held from the step's start
         (first order) lagged the lost springs' feedback by half a step: against the FE truth at 150 N
         (18 hinges, 1437 N hit) that took 5 % off the clipped impulse at 16 substeps (docs/DECISIONS.md
-        81). :meth:`_steps` does the same per row of its hits."""
+        82). :meth:`_steps` does the same per row of its hits."""
         di = self._tangential(y, ci)
         u = self.bF * F + self.Bp @ ci + (self.Bv @ di if di is not None else 0.0)
         yh = self.Eh * y + self.Gh * u
