@@ -11,28 +11,13 @@ the tangential share kept under slack points, since with the gate the same hit n
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 import pytest
 
 from mew.diagnose import slack as L
 from mew.diagnose import slack_march as SM
-from mew.diagnose import synth as S
-from mew.diagnose.evaluate import system_frf
 from mew.errors import MewPhysicsError
-
-
-def _case(share: float, amp: float = -3000.0):
-    p = S._effect_params(S.baseline_params(12), "slack_hinges", 1.0, (), 0.0)
-    system = S.truth_system(p, "slack_hinges", harmonics=8)
-    fs, n, tau, t0 = 2048.0, 768, 1.2e-3, 0.02
-    t = np.arange(n) / fs
-    force = np.where((t >= t0) & (t <= t0 + tau), amp * np.sin(np.pi * (t - t0) / tau), 0.0)
-    hits = L.HitForces(np.stack([force, 0.5 * np.roll(force, 100)]), fs)
-    a = L.peak_deflections(system, hits, 0.0, "radial", system_frf)[0]
-    kr = L.hinge_constants(system.context())[0]
-    return S.truth_system(replace(p, hinge_pretension=share * kr * a.max()), "slack_hinges", harmonics=8), hits
+from tests.slack_helpers import slack_case
 
 
 def _both(system, hits, monkeypatch):
@@ -45,7 +30,7 @@ def _both(system, hits, monkeypatch):
 
 @pytest.mark.parametrize("share", [1.5, 0.7])
 def test_block_marching_equals_stepwise(share, monkeypatch):
-    system, hits = _case(share)
+    system, hits = slack_case(share)
     (ang, c, d, dt), (ang_r, c_r, d_r, dt_r) = _both(system, hits, monkeypatch)
     assert dt == dt_r
     np.testing.assert_array_equal(ang, ang_r)
@@ -63,15 +48,15 @@ def test_block_marching_equals_stepwise(share, monkeypatch):
 def test_runaway_raises_on_both_routes(monkeypatch):
     # with the smeared k_v < 0 kept under slack points (the term before the tangential gate) this hit
     # runs away; with the gate (a slack hinge carries no tangential share either) it does not
-    system, hits = _case(0.05, amp=-3e5)
+    system, hits = slack_case(0.05, amp=-3e5)
     ang, c, d, dt = L.clipped_forces(system, hits, 0.0, "radial")
     assert ang.size > 0 and np.all(np.isfinite(c)) and np.any(d != 0.0)
-    system, hits = _case(0.05, amp=-3e5)  # a fresh system: the marching tables are cached per system
+    system, hits = slack_case(0.05, amp=-3e5)  # a fresh system: the marching tables are cached per system
     with monkeypatch.context() as m:
         m.setattr(L, "tangential_shares", lambda s: np.zeros(L.clasp_points(s)[0].size))
         with pytest.raises(MewPhysicsError, match="runs away"):
             L.clipped_forces(system, hits, 0.0, "radial")
         m.setattr(SM.Marcher, "march", lambda self, *a: SM.march_hit_stepwise(self, *a))
-        system, hits = _case(0.05, amp=-3e5)
+        system, hits = slack_case(0.05, amp=-3e5)
         with pytest.raises(MewPhysicsError, match="runs away"):
             L.clipped_forces(system, hits, 0.0, "radial")

@@ -20,7 +20,6 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
 from functools import partial
 
 import numpy as np
@@ -28,20 +27,7 @@ import pytest
 
 from mew.diagnose import slack as L
 from mew.diagnose import slack_march as SM
-from mew.diagnose import synth as S
-from mew.diagnose.evaluate import system_frf
-
-
-def _case(share: float, amp: float = -3000.0):
-    p = S._effect_params(S.baseline_params(12), "slack_hinges", 1.0, (), 0.0)
-    system = S.truth_system(p, "slack_hinges", harmonics=8)
-    fs, n, tau, t0 = 2048.0, 768, 1.2e-3, 0.02
-    t = np.arange(n) / fs
-    force = np.where((t >= t0) & (t <= t0 + tau), amp * np.sin(np.pi * (t - t0) / tau), 0.0)
-    hits = L.HitForces(np.stack([force, 0.5 * np.roll(force, 100)]), fs)
-    a = L.peak_deflections(system, hits, 0.0, "radial", system_frf)[0]
-    kr = L.hinge_constants(system.context())[0]
-    return S.truth_system(replace(p, hinge_pretension=share * kr * a.max()), "slack_hinges", harmonics=8), hits
+from tests.slack_helpers import slack_case
 
 
 def test_conjugate_pair_marching_equals_every_mode(monkeypatch):
@@ -51,11 +37,11 @@ def test_conjugate_pair_marching_equals_every_mode(monkeypatch):
         made.append(SM.Marcher(*a, **k))
         return made[-1]
 
-    system, hits = _case(0.7)
+    system, hits = slack_case(0.7)
     with monkeypatch.context() as mp:
         mp.setattr(L, "Marcher", recorded)
         ang, c, d, dt = L.clipped_forces(system, hits, 0.0, "radial")
-    system, hits = _case(0.7)  # a fresh system: the marching tables are cached per system
+    system, hits = slack_case(0.7)  # a fresh system: the marching tables are cached per system
     with monkeypatch.context() as mp:
         mp.setattr(L, "Marcher", partial(SM.Marcher, halve=False))
         ang_r, c_r, d_r, dt_r = L.clipped_forces(system, hits, 0.0, "radial")
@@ -104,7 +90,7 @@ def test_pairing_is_checked():
 @pytest.mark.parametrize("lo, n", [(0, 900), (1234, 2 * SM.DFT_ROWS_MAX + 77)])
 def test_windowed_dft_as_real_product(lo, n):
     # a spell inside the table and one three tables long, from a late start
-    system, hits = _case(0.7)
+    system, hits = slack_case(0.7)
     rng = np.random.default_rng(1)
     X = rng.normal(size=(5, n))
     dt = 1.0 / (16 * hits.fs)
@@ -125,11 +111,11 @@ def test_hits_stepped_together_equal_each_alone(share, tol, monkeypatch):
     # switching amplifies round-off: main's own block marching differs from the stepwise loop by
     # 6.5e-8 of the largest force there (measured), this route by the same; 1e-5 still fails a wrong
     # term (its own size, >= 1e-3)
-    system, hits = _case(share)
+    system, hits = slack_case(share)
     f = hits.force[0]
     hits = L.HitForces(np.stack([f, 0.9 * np.roll(f, 3), 0.01 * f]), hits.fs)
     ang, c, d, dt = L.clipped_forces(system, hits, 0.0, "radial")
-    system, _ = _case(share)
+    system, _ = slack_case(share)
     with monkeypatch.context() as mp:
         mp.setattr(SM.Marcher, "march", lambda self, *a: SM.march_hit_stepwise(self, *a))
         ang_r, c_r, d_r, _ = L.clipped_forces(system, hits, 0.0, "radial")
@@ -146,7 +132,7 @@ def test_pull_bounds_the_elongations_of_a_taut_run():
     # upper bound of the step-by-step loop's own elongations, below 1 where nothing slackens, and
     # infinite once a point was slack
     for share, taut in ((1.5, True), (0.7, False)):
-        system, hits = _case(share)
+        system, hits = slack_case(share)
         ang, c, d, dt = L.clipped_forces(system, hits, 0.0, "radial")
         m = L._marcher(system, 0.0, "radial", dt)[1]
         if not taut:
