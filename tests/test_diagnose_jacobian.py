@@ -124,6 +124,16 @@ def _objective(spec, free, obs):
     return ref, lo, hi, model, evaluate, fun, kept
 
 
+def _central(fun, x: np.ndarray, h: float) -> np.ndarray:
+    """Central differences of ``fun`` at ``x``, step ``h`` in every (scaled) parameter."""
+    cols = []
+    for i in range(len(x)):
+        e = np.zeros(len(x))
+        e[i] = h
+        cols.append((fun(x + e) - fun(x - e)) / (2 * h))
+    return np.stack(cols, axis=1)
+
+
 def _jacobians(obs, name):
     assert _tied(obs)
     spec, free, spinning = _cases()[name]
@@ -141,16 +151,7 @@ def _jacobians(obs, name):
     Ja = jac(x)
     assert JA.BLOCKS["analytic"] - before == len(obs.frf)  # every run analytic, none by differences
 
-    def central(h):
-        J = np.empty_like(Ja)
-        for i in range(len(x)):
-            e = np.zeros(len(x))
-            e[i] = h
-            J[:, i] = (fun(x + e) - fun(x - e)) / (2 * h)
-        return J
-
-    J1, J2 = central(H), central(H / 2)
-    return Ja, J1, J2
+    return Ja, _central(fun, x, H), _central(fun, x, H / 2)
 
 
 @pytest.mark.parametrize("name", list(_cases()))
@@ -215,15 +216,7 @@ def test_modal_prefit_jacobian_matches_central_differences(obs, name):
     Ja = jac(x)
     assert JA.BLOCKS["prefit analytic"] == before + 1
 
-    def central(h):
-        J = np.empty_like(Ja)
-        for i in range(len(x)):
-            e = np.zeros(len(x))
-            e[i] = h
-            J[:, i] = (fun_m(x + e) - fun_m(x - e)) / (2 * h)
-        return J
-
-    J1, J2 = central(H), central(H / 2)
+    J1, J2 = _central(fun_m, x, H), _central(fun_m, x, H / 2)
     ref_j = (4 * J2 - J1) / 3
     norm = np.linalg.norm(ref_j, axis=0)
     moved = norm > 1e-8 * norm.max()  # parameters that move no mode (a damping) give zero columns
