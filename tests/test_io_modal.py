@@ -94,3 +94,46 @@ def test_bad_band_is_refused():
     frf, _ = _frf(0.0)
     with pytest.raises(MewInputError, match="band"):
         extract_modes(frf, 30.0, 900.0)
+
+
+@pytest.mark.parametrize("quantity", ["displacement", "acceleration"])
+def test_refinement_jacobian_is_the_variable_projection_derivative(quantity):
+    """The refinement's analytic Jacobian (residues and residual terms projected out, the full Golub-
+    Pereyra derivative) against central differences of its own residual, away from the optimum (where
+    Kaufman's approximation, which drops a term growing with the residual, would be off): 1e-6 per
+    column; the differences' own truncation (steps 2e-6 and 1e-6) is ~1e-9 relative here."""
+    from mew.io.modal import _fit_residues, _poles, _VarPro
+
+    frf, _ = _frf(0.01, seed=5, quantity=quantity)
+    m = (frf.freq >= 30.0) & (frf.freq <= 230.0)
+    freq, H = frf.freq[m], frf.H[:, m]
+    W = np.ones(H.shape) / np.sqrt(np.mean(np.abs(H) ** 2))
+    k = {"displacement": 0, "acceleration": 2}[quantity]
+    f0 = F_HZ * (1 + 0.004 * np.array([1, -1, 1, -1, 1, -1]))
+    vp = _VarPro(freq, H, W, k, f0)
+    n = len(f0)
+    x = np.concatenate([np.full(n, 1e-3), np.log(ZETA * 1.3)])
+    # the same residual vector as the residue fit it replaces (lstsq per row)
+    ref_r = _fit_residues(freq, H, W, _poles(f0 * (1 + x[:n]), np.exp(x[n:])), k)[1]
+    np.testing.assert_allclose(vp.residual(x.copy()), ref_r, atol=1e-9 * np.max(np.abs(ref_r)))
+    J = vp.jacobian(x.copy())
+    for j in range(2 * n):
+        e = np.zeros(2 * n)
+        e[j] = 1e-6
+        col = (vp.residual(x + e) - vp.residual(x - e)) / 2e-6
+        assert np.linalg.norm(J[:, j] - col) <= 1e-6 * np.linalg.norm(col), j
+
+
+def test_refinement_same_modes_either_jacobian():
+    """The analytic Jacobian changes the solver's path, not its optimum: the modes of the 2-point rule
+    (the former one) within 1e-6 relative in frequency and 1e-4 in damping, shapes MAC > 0.99999."""
+    frf, _ = _frf(0.01, seed=3)
+    new = extract_modes(frf, 30.0, 230.0, max_order=25)
+    old = extract_modes(frf, 30.0, 230.0, max_order=25, jacobian="2-point")
+    assert len(new) == len(old) == 6
+    for a, b in zip(new, old):
+        assert a.f_hz == pytest.approx(b.f_hz, rel=1e-6)
+        assert a.zeta == pytest.approx(b.zeta, rel=1e-4)
+        assert _mac(a.shape, b.shape) > 0.99999
+    with pytest.raises(MewInputError, match="jacobian"):
+        extract_modes(frf, 30.0, 230.0, max_order=25, jacobian="3-point")

@@ -230,11 +230,80 @@ def _one_blas_thread():
     return threadpool_limits(limits=1, user_api="blas")
 
 
-def refine_modes(frf: FrfData, f_lower: float, f_upper: float, f_hz: np.ndarray, zeta: np.ndarray
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+class _VarPro:
+    """The refinement's weighted residual and its exact Jacobian over the poles' parameters, residues
+    and residual terms eliminated (variable projection; Golub & Pereyra 1973, the full derivative, not
+    Kaufman's approximation). All rows at once: the design matrix is shared and only the rows'
+    weights differ, so one stacked QR per evaluation. Written here (not scipy's or sdypy's) because
+    neither has a variable-projection Jacobian; the 2-point differences it replaces cost one
+    residual evaluation per parameter (2 per mode) at every iteration (DECISIONS, speed fifth pass).
+
+    Parameters x = [relative frequency changes (n), log damping ratios (n)] about ``f0`` [Hz]."""
+
+    def __init__(self, freq: np.ndarray, H: np.ndarray, W: np.ndarray, k: int, f0: np.ndarray) -> None:
+        self.freq, self.k, self.f0 = freq, k, f0
+        self.w = np.concatenate([W, W], axis=1)  # (rows, 2 L): Re and Im parts share a line's weight
+        self.yw = np.concatenate([H.real, H.imag], axis=1) * self.w
+        self._x: np.ndarray | None = None
+
+    def _solve(self, x: np.ndarray) -> None:
+        if self._x is not None and np.array_equal(x, self._x):
+            return
+        n = len(self.f0)
+        f, z = self.f0 * (1 + x[:n]), np.exp(x[n:])
+        s = _poles(f, z)
+        P = _basis(self.freq, s, self.k)
+        Pw = self.w[:, :, None] * P[None]
+        Q, R = np.linalg.qr(Pw)
+        qy = np.einsum("rlp,rl->rp", Q, self.yw)
+        self._x, self._s, self._f, self._z = np.array(x, copy=True), s, f, z
+        self._Q, self._R = Q, R
+        self._c = np.linalg.solve(R, qy[:, :, None])[:, :, 0]  # (rows, 2 m + 4)
+        self._r = self.yw - np.einsum("rlp,rp->rl", Q, qy)
+
+    def residual(self, x: np.ndarray) -> np.ndarray:
+        """Weighted residuals [Re; Im] of every row, concatenated (the :func:`_fit_residues` vector)."""
+        self._solve(x)
+        return self._r.ravel()
+
+    def jacobian(self, x: np.ndarray) -> np.ndarray:
+        """d residual / d x (rows x 2 L, 2 n): -(P_perp dP c + P^+^T dP^T r) per row."""
+        self._solve(x)
+        n = len(self.f0)
+        s, f, z = self._s, self._f, self._z
+        w = 2 * np.pi * f
+        # d s / d x: the frequency's relative change (s scales with w) and the log damping
+        ds = np.concatenate([s / w * 2 * np.pi * self.f0, (-w - 1j * w * z / np.sqrt(1 - z ** 2)) * z])
+        mode = np.concatenate([np.arange(n), np.arange(n)])
+        iw = 2j * np.pi * self.freq[:, None]
+        g = iw ** self.k
+        q1 = g / (iw - s[None, :]) ** 2
+        q2 = g / (iw - np.conj(s)[None, :]) ** 2
+        qa, qb = q1[:, mode], q2[:, mode]
+        da = ds[None, :] * qa + np.conj(ds)[None, :] * qb  # (L, 2 n): the 'a' column of each parameter's mode
+        db = 1j * ds[None, :] * qa - 1j * np.conj(ds)[None, :] * qb
+        Da = np.concatenate([da.real, da.imag], axis=0)  # (2 L, 2 n)
+        Db = np.concatenate([db.real, db.imag], axis=0)
+        c, r, Q, R = self._c, self._r, self._Q, self._R
+        wa, wb = self.w[:, :, None] * Da[None], self.w[:, :, None] * Db[None]  # (rows, 2 L, 2 n)
+        D = wa * c[:, None, mode] + wb * c[:, None, n + mode]
+        E = np.zeros((len(c), R.shape[1], 2 * n))
+        cols = np.arange(2 * n)
+        E[:, mode, cols] = np.einsum("rlj,rl->rj", wa, r)
+        E[:, n + mode, cols] = np.einsum("rlj,rl->rj", wb, r)
+        J = D - Q @ (np.swapaxes(Q, 1, 2) @ D) + Q @ np.linalg.solve(np.swapaxes(R, 1, 2), E)
+        return -J.reshape(-1, 2 * n)
+
+
+def refine_modes(frf: FrfData, f_lower: float, f_upper: float, f_hz: np.ndarray, zeta: np.ndarray, *,
+                 jacobian: str = "analytic") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Nonlinear least-squares polish of poles (f_hz [Hz], zeta [-]) on [f_lower, f_upper] Hz, all
     rows at once, residues by variable projection; weights 1/sqrt(noise_var) if the FRFs have it.
-    Returns (f_hz, zeta, residues (rows, modes))."""
+    ``jacobian``: "analytic" (the variable-projection derivative, :class:`_VarPro`) or "2-point"
+    (scipy's differences, step 1e-7: the former rule, kept to compare against). Returns (f_hz, zeta,
+    residues (rows, modes))."""
+    if jacobian not in ("analytic", "2-point"):
+        raise MewInputError(f"jacobian must be 'analytic' or '2-point', got {jacobian!r}", where="jacobian")
     m = (frf.freq >= f_lower) & (frf.freq <= f_upper)
     freq = np.asarray(frf.freq[m], dtype=float)
     H = np.asarray(frf.H[:, m], dtype=complex)
@@ -261,8 +330,13 @@ def refine_modes(frf: FrfData, f_lower: float, f_upper: float, f_hz: np.ndarray,
     lo = np.concatenate([np.full(n, -0.05), np.full(n, np.log(1e-5))])
     hi = np.concatenate([np.full(n, 0.05), np.full(n, np.log(0.5))])
     with _one_blas_thread():
-        sol = least_squares(fun, np.clip(x0, lo, hi), bounds=(lo, hi), method="trf", x_scale=1.0,
-                            diff_step=1e-7, xtol=1e-10, ftol=1e-12, gtol=1e-12)
+        if jacobian == "analytic":
+            vp = _VarPro(freq, H, W, k, f0)
+            sol = least_squares(vp.residual, np.clip(x0, lo, hi), jac=vp.jacobian, bounds=(lo, hi), method="trf",
+                                x_scale=1.0, xtol=1e-10, ftol=1e-12, gtol=1e-12)
+        else:
+            sol = least_squares(fun, np.clip(x0, lo, hi), bounds=(lo, hi), method="trf", x_scale=1.0,
+                                diff_step=1e-7, xtol=1e-10, ftol=1e-12, gtol=1e-12)
     f, z = unpack(sol.x)
     A, _ = _fit_residues(freq, H, W, _poles(f, z), k)
     return f, z, A
@@ -270,13 +344,15 @@ def refine_modes(frf: FrfData, f_lower: float, f_upper: float, f_hz: np.ndarray,
 
 def extract_modes(frf: FrfData, f_lower: float, f_upper: float, max_order: int = 30, *, df_rel: float = 0.01,
                   dzeta_rel: float = 0.05, n_stable: int = 5, cluster_rel: float = 0.003, refine: bool = True,
-                  return_diagram: bool = False) -> list[Mode] | tuple[list[Mode], StabilisationDiagram]:
+                  return_diagram: bool = False, jacobian: str = "analytic"
+                  ) -> list[Mode] | tuple[list[Mode], StabilisationDiagram]:
     """Modes in [f_lower, f_upper] Hz: LSCF poles, automatic stable-pole selection (see
     select_stable_poles), LSFD residues as shapes (one complex value per FRF row, the receptance
     residue in response-displacement unit per N times rad/s whatever the FRF quantity).
 
     The damping returned is that of the FRFs as given: if they were estimated with an exponential
-    window, correct it with mew.io.frf.remove_window_damping(f, zeta, frf.exp_tau_s)."""
+    window, correct it with mew.io.frf.remove_window_damping(f, zeta, frf.exp_tau_s). ``jacobian``: the
+    refinement's (:func:`refine_modes`)."""
     model = _model(frf, f_lower, f_upper, max_order)
     diag = _diagram(model, f_lower, f_upper, df_rel, dzeta_rel)
     sel = select_stable_poles(diag, n_stable=n_stable, cluster_rel=cluster_rel)
@@ -285,7 +361,7 @@ def extract_modes(frf: FrfData, f_lower: float, f_upper: float, max_order: int =
         f = np.array([s[0] for s in sel])
         z = np.array([s[1] for s in sel])
         if refine:
-            f, z, A = refine_modes(frf, f_lower, f_upper, f, z)
+            f, z, A = refine_modes(frf, f_lower, f_upper, f, z, jacobian=jacobian)
         else:
             _, A = model.get_constants(method="lsfd", whose_poles=_Poles(_poles(f, z)), f_lower=f_lower,
                                        f_upper=f_upper, upper_r=True, lower_r=True)
