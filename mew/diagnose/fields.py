@@ -351,12 +351,44 @@ def _spec_with(spec: ModelSpec, kind: FieldKind, values: dict, angles: dict) -> 
 
 
 def _resid(spec: ModelSpec, obs) -> np.ndarray | None:
+    """The whitened residual on the fit blocks, None when the model cannot be evaluated. The caller
+    limits BLAS to one thread (entering threadpoolctl's limit costs ~1-4 ms, as much as a third of an
+    evaluation here: once for the whole grid, not once per angle)."""
     try:
-        with _one_blas_thread():
-            r, _, _ = residuals(spec, obs, "fit")
+        r, _, _ = residuals(spec, obs, "fit")
     except (MewPhysicsError, MewInputError, np.linalg.LinAlgError, ValueError):
         return None
     return r
+
+
+def _grid_search(spec: ModelSpec, obs, kinds: tuple[FieldKind, ...]):
+    """Step 1 of the search (module docstring): (chi2 of ``spec`` on the fit blocks, the grid's local
+    minima below it as (predicted chi2, kind, centre [deg], profiled depth) best first, the profile
+    [(centre, predicted chi2)] per kind), or None when ``spec`` cannot be evaluated."""
+    angles = obs.sensor_angles
+    r0 = _resid(spec, obs)
+    if r0 is None:
+        return None
+    chi0 = float(r0 @ r0)
+    grid = np.arange(0.0, 360.0, GRID_STEP_DEG)
+    starts: list[tuple[float, FieldKind, float, float]] = []  # (chi2, kind, centre, depth)
+    profiles: dict[str, list[tuple[float, float]]] = {}
+    for kind in kinds:
+        prof = []
+        for c in grid:
+            base = {kind.center: float(c), kind.depth: kind.trial}
+            if kind.width is not None:
+                base[kind.width] = WIDTHS[kind.name][0]
+            r1 = _resid(_spec_with(spec, kind, base, angles), obs)
+            d_best, c_best = _profile_depth(r0, r1, kind.trial, kind.depth_bounds)
+            prof.append((float(c), c_best, d_best))
+        profiles[kind.name] = [(a, c) for a, c, _ in prof]
+        for i in _local_minima([(a, c) for a, c, _ in prof]):
+            a, c, d = prof[i]
+            if c < chi0:
+                starts.append((c, kind, a, d))
+    starts.sort(key=lambda t: t[0])
+    return chi0, starts, profiles
 
 
 def _profile_depth(r0: np.ndarray, r1: np.ndarray | None, d1: float, bounds) -> tuple[float, float]:
@@ -400,30 +432,12 @@ def search_fields(spec: ModelSpec, obs, *, max_nfev: int = 8, kinds: tuple[Field
     first by held-out chi2 (module docstring). Empty when the recording has no FRF run."""
     if not obs.frf:
         return []
-    angles = obs.sensor_angles
     t0 = time.perf_counter()
-    r0 = _resid(spec, obs)
-    if r0 is None:
+    with _one_blas_thread():
+        grid_out = _grid_search(spec, obs, kinds)
+    if grid_out is None:
         return []
-    chi0 = float(r0 @ r0)
-    grid = np.arange(0.0, 360.0, GRID_STEP_DEG)
-    starts: list[tuple[float, FieldKind, float, float]] = []  # (chi2, kind, centre, depth)
-    profiles: dict[str, list[tuple[float, float]]] = {}
-    for kind in kinds:
-        prof = []
-        for c in grid:
-            base = {kind.center: float(c), kind.depth: kind.trial}
-            if kind.width is not None:
-                base[kind.width] = WIDTHS[kind.name][0]
-            r1 = _resid(_spec_with(spec, kind, base, angles), obs)
-            d_best, c_best = _profile_depth(r0, r1, kind.trial, kind.depth_bounds)
-            prof.append((float(c), c_best, d_best))
-        profiles[kind.name] = [(a, c) for a, c, _ in prof]
-        for i in _local_minima([(a, c) for a, c, _ in prof]):
-            a, c, d = prof[i]
-            if c < chi0:
-                starts.append((c, kind, a, d))
-    starts.sort(key=lambda t: t[0])
+    chi0, starts, profiles = grid_out
     t_grid = time.perf_counter() - t0
     # stage A: the best start of every kind, and the best alias of the best kind, field parameters only
     chosen: list[tuple[float, FieldKind, float, float]] = []
