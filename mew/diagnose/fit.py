@@ -435,6 +435,63 @@ def _choose_start(cands: list[np.ndarray], fun, group: int) -> int:
     return full
 
 
+#: True: the starts of a model with tension-only hinges (``slack_hinges``) are ranked by a coarse
+#: marching (:func:`mew.diagnose.slack.coarse_marching`) and only the RANKED_KEEP best group heads
+#: are evaluated exactly (:func:`_ranked_choice`); False: every head exactly (the choice before)
+RANKED_STARTS = True
+#: how many group heads, best by the coarse misfit, :func:`_ranked_choice` evaluates exactly
+RANKED_KEEP = 3
+#: a list: every ranked choice also evaluates every head exactly and appends {"full", "ranked",
+#: "coarse", "exact"} (the indices chosen both ways and both costs per head; benchmarks only)
+RANK_AUDIT: list | None = None
+
+
+def _start_index(spec: ModelSpec, obs, part: str, model, cands: list[np.ndarray], fun, group: int) -> int:
+    """The start the fit takes: :func:`_ranked_choice` for grouped starts of a model with
+    tension-only hinges (RANKED_STARTS; not while START_AUDIT audits the separable rule), else
+    :func:`_choose_start`."""
+    if not (RANKED_STARTS and group > 0 and SEPARABLE_STARTS and START_AUDIT is None
+            and "slack_hinges" in spec.physics and len(cands) > 1 + RANKED_KEEP * group):
+        return _choose_start(cands, fun, group)
+    from mew.diagnose.slack import coarse_marching
+
+    def coarse(x: np.ndarray) -> float:
+        try:
+            with coarse_marching():
+                return float(np.sum(residuals(model(x), obs, part)[0] ** 2))
+        except (MewInputError, MewPhysicsError, np.linalg.LinAlgError, ValueError):
+            return float("inf")
+
+    return _ranked_choice(cands, fun, coarse, group)
+
+
+def _ranked_choice(cands: list[np.ndarray], fun, coarse, group: int) -> int:
+    """:func:`_choose_start`'s separable rule with its group heads ranked first by ``coarse`` (a cost
+    from a cheaper evaluation, x -> float) and only the RANKED_KEEP best of them evaluated by ``fun``
+    (then the stiffness variations of the SEPARABLE_TOP best of those, as there). It chooses what the
+    separable rule chooses whenever its SEPARABLE_TOP best heads are among the RANKED_KEEP best by
+    ``coarse``: the coarse cost need only keep the order of the best few heads, not their values.
+    Why a few and not one: near a narrow well the coarse and exact misfits differ most (the
+    well's depth moves with the clipped impulse), and the hub-mass candidate's precedent (3 best
+    starts, docs/DECISIONS.md 70) showed one evaluation's ranking of near-equal starts flips."""
+    heads = [0] + list(range(1, len(cands), group))
+    rough = {i: coarse(cands[i]) for i in heads}
+    keep = sorted(heads, key=lambda i: rough[i])[:RANKED_KEEP]
+    cost = {i: float(np.sum(fun(cands[i]) ** 2)) for i in keep}
+    for i in _separable_seen([0] + [i for i in keep if i != 0], cost.__getitem__, group, len(cands)):
+        cost[i] = float(np.sum(fun(cands[i]) ** 2))
+    chosen = min(cost, key=lambda i: cost[i])
+    if RANK_AUDIT is not None:
+        exact = {i: cost[i] if i in cost else float(np.sum(fun(cands[i]) ** 2)) for i in heads}
+        for i in _separable_seen(heads, exact.__getitem__, group, len(cands)):
+            exact.setdefault(i, cost.get(i, float(np.sum(fun(cands[i]) ** 2))))
+        full = min(exact, key=lambda i: exact[i])
+        RANK_AUDIT.append({"full": full, "ranked": chosen, "coarse": [rough[i] for i in heads],
+                           "exact": [exact[i] for i in heads], "heads": heads,
+                           "full_cost": exact[full], "ranked_cost": cost[chosen]})
+    return chosen
+
+
 def _prefit_jacobian_for(free, ref, lo, hi, model, fun_m, obs, measured: dict, sensor_angles, spec):
     """The ``jac`` of the modal prefit (:func:`modal_prefit_residuals`): each measured frequency's
     distance to its nearest model mode moves with that mode, d f_m = Im(d lam_m) / 2 pi, from the
@@ -565,7 +622,7 @@ def fit(spec: ModelSpec, free: list[FreeParam], obs, *, part: str = "all", senso
         if starts:
             cands = [x0] + [np.clip(np.array([_to_x(p, s.get(p.name, ref[p.name]), ref[p.name]) for p in free]),
                                     lo + 1e-9, hi - 1e-9) for s in starts]
-            x0 = cands[_choose_start(cands, fun, start_grid)]
+            x0 = cands[_start_index(spec, obs, part, model, cands, fun, start_grid)]
         if free and prefit:
             def fun_m(x):
                 try:

@@ -39,6 +39,8 @@ comparison and :func:`mew.diagnose.synth.slack_system`.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import replace
 
 import numpy as np
@@ -207,6 +209,24 @@ SLACK_QUIET_S = 0.03
 SLACK_MARCH_MAX_S = 0.3
 #: the marching starts this many record samples before the hit's force peak
 SLACK_LEAD_SAMPLES = 8
+#: substeps of the coarse marching that ranks a fit's starts (:func:`coarse_marching`)
+RANK_SUBSTEPS = 4
+_SUBSTEPS = [SLACK_SUBSTEPS]  # the substeps every marching takes now (coarse_marching switches it)
+
+
+@contextmanager
+def coarse_marching(substeps: int = RANK_SUBSTEPS) -> Iterator[None]:
+    """Every marching inside takes ``substeps`` fine steps per record sample instead of
+    ``SLACK_SUBSTEPS`` (the same recursion on a coarser grid; its caches are keyed by the step, so
+    nothing marched inside is reused outside). For ranking a fit's starts only: the exponential midpoint
+    rule is second order, so 4 substeps misstate the clipped impulse by ~16 x the 16-substep error
+    (measured 0.02 % there, docs/DECISIONS.md 82), far below the misfit differences that rank starts."""
+    before = _SUBSTEPS[0]
+    _SUBSTEPS[0] = int(substeps)
+    try:
+        yield
+    finally:
+        _SUBSTEPS[0] = before
 
 
 def _first_order_modes(system: System) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -278,7 +298,7 @@ def tangential_shares(system: System) -> np.ndarray:
 
 
 def clipped_forces(system: System, hits: HitForces, exc_angle: float, exc_dir: str, frf_fn=None,
-                   substeps: int = SLACK_SUBSTEPS) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+                   substeps: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """The force [N] that the tension-only clasp points do NOT carry in each recorded hit, solved
     self-consistently: (point angles [deg] of the points slack in some hit, radial forces (hits,
     points, fine samples up to the last slack one: zero after it), tangential forces (the same shape),
@@ -298,11 +318,12 @@ def clipped_forces(system: System, hits: HitForces, exc_angle: float, exc_dir: s
     docs/DECISIONS.md 82); explicit, since the displacement responds to a force only after it. From ``SLACK_LEAD_SAMPLES`` before the hit's force peak until no point has been slack for ``SLACK_QUIET_S`` (none in that time
     after the peak: the hit is linear) or ``SLACK_MARCH_MAX_S``; a response 1000 x its peak up to
     1 ms after the force peak is a runaway
-    (MewPhysicsError). ``frf_fn`` is unused (kept for the callers' uniform signature)."""
+    (MewPhysicsError). ``frf_fn`` is unused (kept for the callers' uniform signature); ``substeps``
+    None: ``SLACK_SUBSTEPS`` (or :func:`coarse_marching`'s)."""
     from mew.diagnose.modal_cache import per_system
 
     n = hits.force.shape[1]
-    up = int(substeps)
+    up = int(substeps or _SUBSTEPS[0])
     dt = 1.0 / (hits.fs * up)
     nf = up * n
     n_hits = hits.force.shape[0]
@@ -361,7 +382,7 @@ def linear_run(system: System, obs) -> bool:
     :func:`mew.diagnose.jacobian.analytic_run`); the finite differences it replaces measured the same
     slope with their truncation error. Looked up from the run's last marching on ``system``, else
     marched."""
-    key = (id(obs.hits), float(obs.exc_angle_deg), obs.exc_direction, 1.0 / (obs.hits.fs * SLACK_SUBSTEPS))
+    key = (id(obs.hits), float(obs.exc_angle_deg), obs.exc_direction, 1.0 / (obs.hits.fs * _SUBSTEPS[0]))
     got = _pulls(system).get(key)
     if got is None or got[0] is not obs.hits:
         clipped_forces(system, obs.hits, obs.exc_angle_deg, obs.exc_direction)
