@@ -265,6 +265,9 @@ def run_pitch_deg(spec: ModelSpec, obs) -> float:
     return 360.0 / max([*counts, int(spec.params.hinges)])
 
 
+#: the T0 starts of the free-run slack_hinges at each of four hinge offsets, as fractions of the hardest
+#: hit's all-taut peak hinge load
+SLACK_T0_COARSE = (0.15, 0.4, 0.7, 0.9)
 #: extra T0 starts of the free-run slack_hinges, as fractions of the hardest hit's all-taut peak hinge load
 #: (geometric, ratio 1.1: finer than the well of the misfit in T0 at deep slackening, +-7 % at its narrowest)
 SLACK_T0_LADDER = tuple(float(x) for x in 0.15 * 1.1 ** np.arange(1, 20) if x < 0.9 and abs(x - 0.4) > 0.02
@@ -307,10 +310,11 @@ def _free_slack(spec: ModelSpec, obs, pitch: float) -> Hypothesis | None:
     if not t_star > 0:
         return None
     starts = tuple({"hinge_pretension": t_star * f, "hinge_offset_deg": o * pitch}
-                   for f in (0.15, 0.4, 0.7, 0.9) for o in (0.0, 0.25, 0.5, 0.75))
+                   for f in SLACK_T0_COARSE for o in (0.0, 0.25, 0.5, 0.75))
     # a ladder in T0 between them (offset 0): deep slackening makes the misfit a narrow well in T0
     # (FE, 150 N: below the linear model's misfit only within 0.93-1.17 of the best T0, while the
-    # factors above step by 1.3-2.7 and all missed it; docs/DECISIONS.md 82)
+    # factors above step by 1.3-2.7 and all missed it; docs/DECISIONS.md 82); the fit ranks all of
+    # them by a coarse marching and evaluates only the best few exactly (mew.diagnose.fit._ranked_choice)
     starts += tuple({"hinge_pretension": t_star * f, "hinge_offset_deg": 0.0} for f in SLACK_T0_LADDER)
     return Hypothesis(
         "slack_hinges", ("slack_hinges",), replaces=("smeared_foundation",),
