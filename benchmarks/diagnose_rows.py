@@ -160,6 +160,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="record what the separable start choice would pick against the full one (full used)")
     ap.add_argument("--separable-starts", action="store_true", help="choose grouped starts separably (fit.py)")
     ap.add_argument("--full-starts", action="store_true", help="evaluate every grouped start (the choice before)")
+    ap.add_argument("--unranked-starts", action="store_true",
+                    help="slack_hinges starts all evaluated exactly, not ranked by a coarse marching first (fit.py)")
     ap.add_argument("--round-log", action="store_true",
                     help="keep every selection round's candidate tests and the multi-basin fits' basins per row")
     args = ap.parse_args(argv)
@@ -170,6 +172,10 @@ def main(argv: list[str] | None = None) -> int:
         from mew.diagnose import engine as EN
 
         EN.ROUND_LOG = []
+    if args.unranked_starts:
+        from mew.diagnose import fit as F
+
+        F.RANKED_STARTS = False
     if args.separable_starts or args.full_starts:
         from mew.diagnose import fit as F
 
