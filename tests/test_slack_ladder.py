@@ -7,8 +7,8 @@ misfit in T0 alone (the other parameters exact) is scanned at the hypothesis's s
 narrow well: the clipped forces are piecewise linear in the state with an active set that moves with
 T0, so away from the truth's T0 the correction has the right size but the wrong timing, and fits worse
 than none at all (measured: 1.05 x the linear model's misfit at 0.7 x t*, 2.6 x the truth's T0), with
-local minima below it (0.46 at 0.15 x t*, where a fit stays). Below 0.05 of the linear model's misfit
-only within ~+-10 % of the truth (measured 0.009 at 0.984 x the truth, 0.044 at 1.08): the coarse
+local minima below it (0.52 at 0.15 x t*, where a fit stays). Below 0.05 of the linear model's misfit
+only within ~+-10 % of the truth (measured 0.012 at 0.984 x the truth, 0.033 at 1.08): the coarse
 starts (ratios 1.3-2.7) miss it, the ladder (ratio 1.1) does not.
 """
 
@@ -66,16 +66,17 @@ def test_coarse_starts_miss_the_narrow_well_and_the_ranked_ladder_finds_it():
 
     coarse4 = [np.array([np.log(f)]) for f in SLACK_T0_COARSE]
     c4 = [float(np.sum(exact(x) ** 2)) / linear for x in coarse4]
-    # every coarse start fits at least 0.3 of the linear model's misfit (measured 0.46-1.05) ...
+    # every coarse start fits at least 0.3 of the linear model's misfit (measured 0.52-1.05) ...
     assert min(c4) > 0.3
-    # ... and a local fit from the best of them stays out of the well (measured: it stays at 0.46)
+    # ... and a local fit from the best of them stays out of the well (a 15-evaluation fit of a 5-channel
+    # variant did not move from that start: the misfit there is a local minimum)
     sol = least_squares(res, coarse4[int(np.argmin(c4))], bounds=([np.log(1e-3)], [np.log(1.5)]), max_nfev=4)
     assert 2 * sol.cost / linear > 0.3
     # the ladder's starts ranked by the coarse marching (3 of them then evaluated exactly): the start
     # chosen lies in the well, within one ladder ratio (1.1) of the truth, and is the exact search's own
     cands = [np.array([np.log(f)]) for f in SLACK_T0_COARSE + SLACK_T0_LADDER]
     i = FT._ranked_choice(cands, exact, coarse, 1)
-    assert ex[float(cands[i][0])] < 0.05  # measured 0.009
+    assert ex[float(cands[i][0])] < 0.05  # measured 0.012
     assert abs(np.exp(cands[i][0]) / SHARE - 1.0) < 0.1  # measured 0.984
     for x in cands:
         if float(x[0]) not in ex:
@@ -87,7 +88,7 @@ def test_coarse_starts_miss_the_narrow_well_and_the_ranked_ladder_finds_it():
     # where the choice needs it: its 3 best contain the 2 best exact ones (_ranked_choice's
     # SEPARABLE_TOP = 2), and away from the well's bottom (where the misfit is the small difference of
     # near-equal responses) it agrees with the exact misfit to 0.2 of the linear model's (measured
-    # <= 0.03 except the start at 0.2 x t*, 0.08: the step error grows with the slackening)
+    # <= 0.03 from 0.22 x t* up, 0.11 at 0.165 x t*: the step error grows with the slackening)
     assert set(np.argsort(e)[:2]) <= set(np.argsort(c)[:3])
     assert np.all(np.abs(c - e)[e > 0.1] < 0.2)
     assert L._SUBSTEPS[0] == L.SLACK_SUBSTEPS  # the context restored the marching's own step
