@@ -1,4 +1,4 @@
-"""The slack candidate's ranked start choice against the full search (docs/DECISIONS.md 83).
+"""The slack candidate's ranked start choice against the full search (docs/DECISIONS.md 84).
 
 For each recording the diagnosis runs up to its first ranked start choice (``fit._ranked_choice``:
 the slack_hinges fit of round 1), where every group head is also evaluated exactly

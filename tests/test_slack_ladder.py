@@ -1,4 +1,4 @@
-"""The T0 ladder of the free-run slack_hinges and its ranked start choice (docs/DECISIONS.md 82, 83).
+"""The T0 ladder of the free-run slack_hinges and its ranked start choice (docs/DECISIONS.md 82, 84).
 
 A small tension-only case (12 hinges, 8 harmonics, two half-sine hits: tests/slack_helpers.slack_case)
 at deep slackening (pre-tension 0.27 x the hardest hit's all-taut peak hinge load, so the hammer's
