@@ -195,8 +195,8 @@ def force_window_error(o, f: np.ndarray) -> float | None:
     hits = getattr(o, "hits", None)
     if getattr(hits, "force", None) is None:
         return None
-    cache = getattr(hits, "_lines", None)
-    key = ("force_window_error", f.tobytes())
+    cache = getattr(hits, "_window_errors", None)  # HitForces' own dict for it (model-independent)
+    key = f.tobytes()
     if isinstance(cache, dict) and key in cache:
         return cache[key]
     fs = hits.fs
@@ -215,7 +215,8 @@ def force_window_error(o, f: np.ndarray) -> float | None:
         starts = np.arange(0, pre - L + 1, max(1, L // 4))
         segs = np.stack([force[j:j + L] for j in starts]) * seg_w[None, :]
         P = np.mean(np.abs(segs @ E) ** 2, axis=0)
-        F = (force * w) @ np.exp(-2j * np.pi * np.outer(np.arange(force.size) / fs, f))
+        # the windowed hit's DFT over the window's support only (w is 0 outside it: those terms are 0)
+        F = (force[on[0]:on[-1] + 1] * seg_w) @ np.exp(-2j * np.pi * np.outer(np.arange(on[0], on[-1] + 1) / fs, f))
         num += P * np.abs(F) ** 2
         den += np.abs(F) ** 2
     else:

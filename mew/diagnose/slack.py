@@ -126,6 +126,9 @@ class HitForces:
         self.grid = np.fft.rfftfreq(self.n_fft, 1.0 / self.fs)
         self.spectrum = np.fft.rfft(self.force, n=self.n_fft, axis=1)  # DFT of the samples
         self._lines: dict = {}
+        #: mew.diagnose.nuisance.force_window_error per line set (a handful per run: fit, held-out, all);
+        #: its own dict, never cleared: it shared ``_lines``, which :meth:`at` clears above 16 entries
+        self._window_errors: dict = {}
 
     @property
     def peak_n(self) -> np.ndarray:
@@ -138,8 +141,8 @@ class HitForces:
         if F is None:
             t = np.arange(self.force.shape[1]) / self.fs
             F = self.force @ np.exp(-2j * np.pi * np.outer(t, freq))
-            if len(self._lines) > 16:
-                self._lines.clear()
+            if len(self._lines) > 16:  # the oldest line set out (not all of them)
+                self._lines.pop(next(iter(self._lines)))
             self._lines[key] = F
         return F
 
