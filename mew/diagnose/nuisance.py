@@ -58,7 +58,8 @@ names no transducer, so a roving hammer's positions are not tied: docs/DECISIONS
 gain coefficients x (common and channel gains) then have the prior N(x_1, Sigma_1 + s^2 I) in place
 of ``GAIN_PRIOR`` and ``CHANNEL_GAIN_PRIOR``: x_1, Sigma_1 the first run's posterior (its MAP and the
 inverse information of its own fit, upper residuals profiled), s = ``TIE_PRIOR`` the deviation; the
-tied run is solved densely (the prior couples the channel gains with the common one). Solved run
+tied run is solved through its channels' triangular factors (:func:`_solve_stacked`; the prior couples
+the channel gains with the common one, so they cannot be eliminated channel by channel). Solved run
 by run this is the joint least squares of both runs (gain g_1 and g_2 = g_1 + delta, delta ~ N(0, s^2)):
 the first run's objective is quadratic in g_1 with minimum at g_1 and Hessian Sigma_1^-1, so the joint
 minimum is the first run's minimum plus the second's with that prior (exact for the linear nuisance
@@ -349,8 +350,10 @@ def _solve(o, Hm: np.ndarray, m: np.ndarray, tie: GainTie | None = None
     weights, rank, the prior rows' residuals), or None when the run is too small to profile. Solved by
     :func:`_solve_blocks` (the per-channel columns eliminated channel by channel); the dense route
     :func:`_solve_dense` when a channel's own columns are (numerically) dependent. With ``tie`` the
-    common gain's prior rows are the tie's (module doc) when it has one for this run, and the run's
-    posterior is given to it."""
+    common gain's prior rows are the tie's (module doc) when it has one for this run (solved by
+    :func:`_solve_stacked`: the dense prior rows couple the channel gains with the common gain, so the
+    channels cannot be eliminated one by one as :func:`_solve_blocks` does), and the run's posterior is
+    given to it (its covariance by :func:`_gain_covariance_blocks`)."""
     sig = noise_sigma(o)[:, m] * np.sqrt(o.noise.inflation)
     d = (o.H[:, m] - Hm) / sig
     if not profiles(d.shape[0], d.shape[1]):
@@ -361,21 +364,21 @@ def _solve(o, Hm: np.ndarray, m: np.ndarray, tie: GainTie | None = None
     if tp is not None:  # tied: the prior rows of the gains (common and channel) are W (x - mu), dense
         mu, cov = tp
         W = np.linalg.cholesky(np.linalg.inv(cov)).T  # W^T W = cov^-1
-        r, beta, rank = _solve_dense(o, f, Hm, sig, d, prior, W, W @ mu)
+        r, beta, rank = _solve_stacked(o, f, Hm, sig, d, prior, W, W @ mu)
         return d, r, beta, prior, rank, W @ (beta[:prior.size] - mu)
     sol = _solve_blocks(o, f, Hm, sig, d, prior)
     if sol is None:
         sol = _solve_dense(o, f, Hm, sig, d, prior)
     r, beta, rank = sol
     if tie is not None and tie.wants(o):
-        tie.record(o, f, beta[:prior.size], _gain_covariance(o, f, Hm, sig, prior))
+        tie.record(o, f, beta[:prior.size], _gain_covariance_blocks(o, f, Hm, sig, prior))
     return d, r, beta, prior, rank, beta[:prior.size] * prior
 
 
 def _gain_covariance(o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray, prior: np.ndarray) -> np.ndarray:
     """Posterior covariance of the prior'd coefficients (common gain, channel gains) of one run's
     nuisance fit, the upper residuals profiled: the inverse information of :func:`_columns` and the
-    prior rows, that block."""
+    prior rows, that block. The dense reference of :func:`_gain_covariance_blocks` (which the tie uses)."""
     A = _columns(o, f, Hm, sig)
     d = np.sqrt(np.einsum("ij,ij->j", A, A))
     d[~(d > 0.0)] = 1.0
@@ -452,6 +455,119 @@ def _solve_blocks(o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray, d: np.ndarr
     beta = np.concatenate([g, loc[:, 0], loc[:, 1]])
     r = res[:, :L] + 1j * res[:, L:2 * L]
     return r, beta, int(rank_g) + 2 * n_ch
+
+
+def _design_blocks(o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The whitened design of :func:`_columns` in complex per-channel form: (Zx (channels, lines,
+    deg + 1) the gain polynomial's columns Z x^j (its i Z x^j columns are i times them), Z = Hm / sig
+    (channels, lines) the channel gains' columns, U (channels, lines) the upper residuals' columns)."""
+    x = _unit(f)
+    Z = Hm / sig
+    Zx = Z[:, :, None] * (x[:, None] ** np.arange(GAIN_DEGREE + 1)[None, :])[None]
+    s_ = 2j * np.pi * f + (1.0 / o.exp_tau_s if o.exp_tau_s else 0.0)
+    U = np.stack([s_ ** _ORDER.get(c.quantity, 2) for c in o.channels]) / sig
+    return Zx, Z, U
+
+
+def _solve_stacked(o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray, d: np.ndarray, prior: np.ndarray,
+                   W: np.ndarray | None = None, w0: np.ndarray | None = None
+                   ) -> tuple[np.ndarray, np.ndarray, int]:
+    """:func:`_solve_dense` (the same column-scaled least squares, arguments and returns) solved through
+    the design's structure (written here: no library solves a block-angular least squares with dense
+    prior rows). Every data row of channel c touches only the common gain's 2 (deg + 1) columns, that
+    channel's gain a_c and its upper residual u_c, so each channel's 2 lines rows [G_c z_c U_c | b_c]
+    (column-scaled by the FULL augmented matrix's column norms, as :func:`_lstsq` scales) are reduced
+    to their triangular factor R_c (batched QR: an orthogonal map of the channel's rows, which leaves
+    every solution and the singular values of the whole design unchanged); the channels' R_c rows and
+    the prior rows (diagonal, or the tie's dense W on the prior'd coefficients) are stacked into a
+    (channels (2 (deg + 1) + 2) + prior rows) x p least squares, solved as :func:`_lstsq` does (QR of
+    the stacked matrix with its right-hand side, SVD of the small R, numpy's rank rule with the FULL
+    row count). The profiled residual is then formed in complex arithmetic, d_c - Z_c (g(x) + a_c) -
+    u_c U_c. In exact arithmetic this is the dense solution; the QR touches (2 lines) x (2 deg + 5)
+    per channel instead of (2 channels lines) x p once (tested to 1e-10: tests/test_diagnose_nuisance.py)."""
+    n_ch, L = d.shape
+    D = GAIN_DEGREE + 1
+    ng = 2 * D
+    q = prior.size
+    p = ng + 2 * n_ch
+    Zx, Z, U = _design_blocks(o, f, Hm, sig)
+    # column norms of the augmented matrix [A; P] (data rows: |Z x^j| for both the Re and Im columns)
+    n2 = np.empty(p)
+    n2[0:ng:2] = n2[1:ng:2] = np.einsum("clj,clj->j", Zx.real, Zx.real) + np.einsum("clj,clj->j", Zx.imag, Zx.imag)
+    n2[ng:ng + n_ch] = np.einsum("cl,cl->c", Z.real, Z.real) + np.einsum("cl,cl->c", Z.imag, Z.imag)
+    n2[ng + n_ch:] = np.einsum("cl,cl->c", U.real, U.real) + np.einsum("cl,cl->c", U.imag, U.imag)
+    Pm = np.diag(prior) if W is None else W  # prior rows on the prior'd coefficients (q, q)
+    n2[:q] += np.einsum("ij,ij->j", Pm, Pm)
+    dn = np.sqrt(n2)
+    dn[~(dn > 0.0)] = 1.0
+    # each channel's rows [Re; Im] x [g (Re, Im by degree), a_c, u_c, b_c], scaled
+    B = np.empty((n_ch, 2 * L, ng + 3))
+    Zg, Zi = Zx / dn[0:ng:2], Zx / dn[1:ng:2]  # a column pair's norms differ by its prior rows (tied)
+    B[:, :L, 0:ng:2], B[:, L:, 0:ng:2] = Zg.real, Zg.imag
+    B[:, :L, 1:ng:2], B[:, L:, 1:ng:2] = -Zi.imag, Zi.real
+    Za = Z / dn[ng:ng + n_ch, None]
+    Uu = U / dn[ng + n_ch:, None]
+    B[:, :L, ng], B[:, L:, ng] = Za.real, Za.imag
+    B[:, :L, ng + 1], B[:, L:, ng + 1] = Uu.real, Uu.imag
+    B[:, :L, ng + 2], B[:, L:, ng + 2] = d.real, d.imag
+    Rc = np.linalg.qr(B, mode="r")[:, : ng + 2, :]  # (channels, ng + 2, ng + 3): the rows that carry the fit
+    k = ng + 2
+    S = np.zeros((n_ch * k + q, p + 1))
+    idx = np.arange(n_ch)
+    Sv = S[: n_ch * k].reshape(n_ch, k, p + 1)
+    Sv[:, :, :ng] = Rc[:, :, :ng]
+    Sv[idx, :, ng + idx] = Rc[:, :, ng]
+    Sv[idx, :, ng + n_ch + idx] = Rc[:, :, ng + 1]
+    Sv[:, :, p] = Rc[:, :, ng + 2]
+    S[n_ch * k:, :q] = Pm / dn[None, :q]
+    S[n_ch * k:, p] = 0.0 if w0 is None else w0
+    Rb = np.linalg.qr(S, mode="r")
+    R, c = Rb[:p, :p], Rb[:p, p]
+    Us, sv, Vt = np.linalg.svd(R)
+    m_full = 2 * n_ch * L + q
+    rank = int(np.sum(sv > np.finfo(float).eps * max(m_full, p) * (sv[0] if sv.size else 0.0)))
+    beta = (Vt[:rank].T @ ((Us[:, :rank].T @ c) / sv[:rank])) / dn
+    g = (_unit(f)[:, None] ** np.arange(D)[None, :]) @ (beta[0:ng:2] + 1j * beta[1:ng:2])
+    r = d - Z * (g[None, :] + beta[ng:ng + n_ch, None]) - beta[ng + n_ch:, None] * U
+    return r, beta, rank
+
+
+def _gain_covariance_blocks(o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray, prior: np.ndarray) -> np.ndarray:
+    """:func:`_gain_covariance` (the same normal-equation matrix of the column-scaled design, its pinv)
+    with A^T A formed from the per-channel complex design (:func:`_design_blocks`) instead of the dense
+    (2 channels lines) x p matrix: the real inner product of the stacked [Re; Im] columns of complex
+    vectors u, v is Re(u^H v), so the common gain's block is Re / Im of sum_c (Z_c x^j)^H (Z_c x^k), the
+    channel columns' entries touch their own channel only."""
+    n_ch = Hm.shape[0]
+    D = GAIN_DEGREE + 1
+    ng = 2 * D
+    p = ng + 2 * n_ch
+    Zx, Z, U = _design_blocks(o, f, Hm, sig)
+    info = np.zeros((p, p))
+    Gc = np.einsum("clj,clk->jk", Zx.conj(), Zx)  # sum over channels and lines of conj(Z x^j) Z x^k
+    # columns (2j, 2j + 1) = (Z x^j, i Z x^j): <a, b> = Re(a^H b)
+    info[0:ng:2, 0:ng:2] = Gc.real
+    info[1:ng:2, 1:ng:2] = Gc.real
+    info[0:ng:2, 1:ng:2] = -Gc.imag
+    info[1:ng:2, 0:ng:2] = Gc.imag
+    ga = np.einsum("clj,cl->jc", Zx.conj(), Z)  # (deg + 1, channels)
+    gu = np.einsum("clj,cl->jc", Zx.conj(), U)
+    ia, iu = ng + np.arange(n_ch), ng + n_ch + np.arange(n_ch)
+    for blk, cols in ((ga, ia), (gu, iu)):
+        info[0:ng:2, cols] = blk.real
+        info[1:ng:2, cols] = blk.imag  # Re(-i u^H v) = Im(u^H v)
+        info[cols, 0:ng:2] = blk.real.T
+        info[cols, 1:ng:2] = blk.imag.T
+    info[ia, ia] = np.einsum("cl,cl->c", Z.conj(), Z).real
+    info[iu, iu] = np.einsum("cl,cl->c", U.conj(), U).real
+    au = np.einsum("cl,cl->c", Z.conj(), U).real
+    info[ia, iu] = info[iu, ia] = au
+    d = np.sqrt(np.diag(info).copy())
+    d[~(d > 0.0)] = 1.0
+    info = info / np.outer(d, d)
+    k = prior.size
+    info[np.arange(k), np.arange(k)] += (prior / d[:k]) ** 2
+    return (np.linalg.pinv(info) / np.outer(d, d))[:k, :k]
 
 
 def whitened_residual(o, Hm: np.ndarray, mask: np.ndarray | None = None, *, profile: bool = True,

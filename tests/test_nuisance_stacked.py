@@ -1,0 +1,79 @@
+"""The tied run's structured nuisance solve (mew.diagnose.nuisance._solve_stacked: per-channel
+triangular factors stacked with the tie's dense prior rows) and the structured gain covariance
+(_gain_covariance_blocks) equal their dense references (_solve_dense, _gain_covariance) to round-off."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from mew.diagnose import nuisance as N
+from mew.diagnose.data import Channel
+from mew.diagnose.noise import NoiseModel
+
+F_HZ = np.array([40.0, 95.0, 160.0, 210.0])
+
+
+def _case(rng, n_ch: int, quantities, tau):
+    freq = np.sort(rng.uniform(5.0, 230.0, 150))
+    s = 2j * np.pi * freq + (1.0 / tau if tau else 0.0)
+    phi = rng.normal(size=(n_ch, len(F_HZ)))
+    Hm = np.zeros((n_ch, len(freq)), dtype=complex)
+    for k, fm in enumerate(F_HZ):
+        w = 2 * np.pi * fm
+        Hm += phi[:, k:k + 1] * (s ** 2 / (w ** 2 + 0.04 * w * s + s ** 2))[None, :]
+    sigma = 0.01 * np.sqrt(np.mean(np.abs(Hm) ** 2, axis=1, keepdims=True)) * np.ones_like(freq)[None, :]
+    H = (1.01 + 0.004j) * Hm * (1 + 0.01 * rng.normal(size=(n_ch, 1))) + sigma * (
+        rng.normal(size=Hm.shape) + 1j * rng.normal(size=Hm.shape))
+    ch = [Channel(f"a{i}", 30.0 * i, "radial", q, "ring") for i, q in enumerate(quantities)]
+    o = SimpleNamespace(freq=freq, H=H, sigma=sigma, sigma_channel=None, channels=ch, exp_tau_s=tau, hits=3,
+                        noise=NoiseModel(sigma, np.inf, "known"))
+    return o, freq, Hm, sigma, (H - Hm) / sigma
+
+
+@pytest.mark.parametrize("n_ch, quantities, tau", [(10, ["acceleration"] * 10, None),
+                                                   (6, ["displacement", "velocity", "acceleration"] * 2, 0.4)])
+def test_stacked_tied_solve_equals_the_dense_one(n_ch, quantities, tau):
+    """A random tied problem: the prior rows W (x - mu) with W the upper Cholesky factor of a random
+    SPD precision (couples every gain with every other, as the tie's does) of the size of the tie's
+    (cov ~ (0.3-1 %)^2). Residual to 1e-10 relative, coefficients to 1e-9 of the largest, same rank:
+    both are column-scaled QR least squares of a cond ~1e1-1e3 problem (round-off ~1e-14..1e-12), a
+    misplaced column, a wrong scaling or a dropped prior row is wrong at 1e-4..1 (it was, while written:
+    the Im columns scaled by the Re columns' norms gave 5e-4). The tie must matter (the untied solution
+    differs by far more than the tolerance), else the test could not see a dropped prior."""
+    rng = np.random.default_rng(11)
+    o, freq, Hm, sigma, d = _case(rng, n_ch, quantities, tau)
+    prior = N._prior_weights(n_ch, N.channel_gain_prior(o))
+    q = prior.size
+    A = rng.normal(size=(q, q))
+    cov = 2e-5 * (A @ A.T) / q + 1e-5 * np.eye(q)
+    W = np.linalg.cholesky(np.linalg.inv(cov)).T
+    mu = 0.01 * rng.normal(size=q)
+    r1, b1, k1 = N._solve_dense(o, freq, Hm, sigma, d, prior, W, W @ mu)
+    r2, b2, k2 = N._solve_stacked(o, freq, Hm, sigma, d, prior, W, W @ mu)
+    assert k1 == k2 == 2 * (N.GAIN_DEGREE + 1) + 2 * n_ch
+    assert np.linalg.norm(r2 - r1) < 1e-10 * np.linalg.norm(r1)
+    assert np.max(np.abs(b2 - b1)) < 1e-9 * np.max(np.abs(b1))
+    r0, b0, _ = N._solve_dense(o, freq, Hm, sigma, d, prior)
+    assert np.max(np.abs(b0 - b1)) > 1e-4 * np.max(np.abs(b1))
+    # untied (diagonal prior rows) the stacked route is the dense one too
+    r3, b3, _ = N._solve_stacked(o, freq, Hm, sigma, d, prior)
+    assert np.linalg.norm(r3 - r0) < 1e-10 * np.linalg.norm(r0)
+    assert np.max(np.abs(b3 - b0)) < 1e-9 * np.max(np.abs(b0))
+
+
+def test_structured_gain_covariance_equals_the_dense_one():
+    """The reference run's gain covariance from the per-channel complex inner products equals the
+    dense normal-equation route to 1e-10 of its largest entry (both pinv of the same scaled matrix of
+    cond ~1e2-1e6; round-off ~1e-13); diagonal entries positive (a covariance)."""
+    rng = np.random.default_rng(12)
+    for n_ch, quantities, tau in ((10, ["acceleration"] * 10, None), (6, ["velocity", "displacement"] * 3, 0.4)):
+        o, freq, Hm, sigma, _d = _case(rng, n_ch, quantities, tau)
+        prior = N._prior_weights(n_ch, N.channel_gain_prior(o))
+        c1 = N._gain_covariance(o, freq, Hm, sigma, prior)
+        c2 = N._gain_covariance_blocks(o, freq, Hm, sigma, prior)
+        assert c2.shape == c1.shape == (prior.size, prior.size)
+        assert np.max(np.abs(c2 - c1)) < 1e-10 * np.max(np.abs(c1))
+        assert np.all(np.diag(c2) > 0)
