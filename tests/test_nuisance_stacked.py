@@ -77,3 +77,30 @@ def test_structured_gain_covariance_equals_the_dense_one():
         assert c2.shape == c1.shape == (prior.size, prior.size)
         assert np.max(np.abs(c2 - c1)) < 1e-10 * np.max(np.abs(c1))
         assert np.all(np.diag(c2) > 0)
+
+
+def test_factored_qr_projects_as_the_dense_qr():
+    """StackedQR (the analytic Jacobian's factored thin QR of the column-scaled augmented design) gives
+    the dense QR's projection Q Q^T V, its R^-1 Q^T V and R^T R to 1e-10 relative (round-off of two
+    orthogonal factorisations of a cond ~1e1-1e3 matrix; a row-order or transposition error is O(1)),
+    with the tie's dense prior rows."""
+    rng = np.random.default_rng(13)
+    o, freq, Hm, sigma, _d = _case(rng, 6, ["acceleration", "velocity"] * 3, 0.4)
+    prior = N._prior_weights(6, N.channel_gain_prior(o))
+    q = prior.size
+    A = rng.normal(size=(q, q))
+    W = np.linalg.cholesky(np.linalg.inv(2e-5 * (A @ A.T) / q + 1e-5 * np.eye(q))).T
+    F = N.StackedQR(o, freq, Hm, sigma, W)
+    Ad = N._columns(o, freq, Hm, sigma)
+    P = np.zeros((q, Ad.shape[1]))
+    P[:, :q] = W
+    Aa = np.vstack([Ad, P])
+    dn = np.linalg.norm(Aa, axis=0)
+    assert np.allclose(F.dn, dn, rtol=1e-13, atol=0)
+    Q, R = np.linalg.qr(Aa / dn)
+    V = rng.normal(size=(Aa.shape[0], 4))
+    proj, proj_f = Q @ (Q.T @ V), F.qm(F.qt(V))
+    assert np.linalg.norm(proj_f - proj) < 1e-10 * np.linalg.norm(proj)
+    sol, sol_f = np.linalg.solve(R, Q.T @ V), np.linalg.solve(F.R, F.qt(V))
+    assert np.linalg.norm(sol_f - sol) < 1e-10 * np.linalg.norm(sol)
+    assert np.linalg.norm(F.R.T @ F.R - R.T @ R) < 1e-10 * np.linalg.norm(R.T @ R)

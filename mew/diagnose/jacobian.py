@@ -73,7 +73,8 @@ from mew.diagnose.evaluate import _rows, _run_system, predict_frf, run_system
 from mew.diagnose.modal_cache import _modal, _pole_factors, suspended_matrices
 from mew.diagnose.nuisance import (
     GAIN_DEGREE,
-    _columns,
+    StackedQR,
+    _gram,
     _prior_weights,
     _solve,
     _unit,
@@ -289,18 +290,12 @@ def _projection(o, Hm: np.ndarray, m: np.ndarray, dH: np.ndarray, fitted=None, t
         _d, r, beta, _w, _rank, prior_rows = sol
         g = sum((beta[2 * j] + 1j * beta[2 * j + 1]) * x ** j for j in range(GAIN_DEGREE + 1))
         a = beta[ng: ng + n_ch]
-    A = _columns(o, f, Hm, sig)
-    Wp = np.zeros((q, A.shape[1]))
-    if tied is None:
-        Wp[np.arange(q), np.arange(q)] = weights
-    else:
-        Wp[:, :q] = tied[0]
-    Aa = np.vstack([A, Wp])
-    dn = np.sqrt(np.einsum("ij,ij->j", Aa, Aa))
-    dn[~(dn > 0.0)] = 1.0
-    Q, Rq = np.linalg.qr(Aa / dn)
+    # the thin QR of the column-scaled augmented design [A; W E] / dn in factored form (per channel,
+    # then stacked: mew.diagnose.nuisance.StackedQR; the same projections as the dense QR)
+    F = StackedQR(o, f, Hm, sig, np.diag(weights) if tied is None else tied[0])
+    Rq, dn = F.R, F.dn
     rd = np.abs(np.diag(Rq))
-    if not np.all(rd > np.finfo(float).eps * Aa.shape[0] * 1e3 * max(rd.max(), 1e-300)):
+    if not np.all(rd > np.finfo(float).eps * F.rows * 1e3 * max(rd.max(), 1e-300)):
         return None
     k = len(dH)
     # db - dA beta: data rows -(1 + g + a_c) dZ; prior rows 0, or, tied, W dmu - dW (x_2 - mu)
@@ -314,7 +309,7 @@ def _projection(o, Hm: np.ndarray, m: np.ndarray, dH: np.ndarray, fitted=None, t
     V = np.concatenate([v.real.reshape(k, -1), v.imag.reshape(k, -1), vp], axis=1).T
     # dA^T rho: the gain columns' inner products of dZ with the profiled residual r (data rows), and,
     # tied, dW^T of the prior rows of rho (= -prior rows: the vector carries +W (x_2 - mu))
-    w = np.zeros((A.shape[1], k))
+    w = np.zeros((Rq.shape[1], k))
     for j in range(GAIN_DEGREE + 1):
         ip = np.einsum("kcl,cl->k", np.conj(dZ * (x ** j)[None, None, :]), r)
         w[2 * j], w[2 * j + 1] = ip.real, ip.imag
@@ -326,15 +321,15 @@ def _projection(o, Hm: np.ndarray, m: np.ndarray, dH: np.ndarray, fitted=None, t
     # evaluated in the order of the untied derivative before the tie (first V - Q Q^T V, then the second
     # term): the same numbers to the last bit on untied runs (the located signatures of
     # tests/test_diagnose_engine.py::test_discrete_hinges_found_via_split_peak flip on round-off of the fit path)
-    y = Q.T @ V
-    drho = V - Q @ y
+    y = F.qt(V)
+    drho = V - F.qm(y)
     if GOLUB_PEREYRA:
         y2 = sla.solve_triangular(Rq, w / dn[:, None], trans="T")
-        drho = drho - Q @ y2
+        drho = drho - F.qm(y2)
         y = y + y2
     drho[-q:] *= -1.0  # the residual vector carries -(prior rows of rho) (fit.residuals)
     dbeta = sla.solve_triangular(Rq, y) / dn[:, None]
-    return drho.T, dbeta, (A, dn, Rq)
+    return drho.T, dbeta, (F.blocks, dn, Rq)
 
 
 def _reference_derivative(o, Hm: np.ndarray, m: np.ndarray, dH: np.ndarray, dbeta: np.ndarray, design
@@ -342,36 +337,22 @@ def _reference_derivative(o, Hm: np.ndarray, m: np.ndarray, dH: np.ndarray, dbet
     """What a tied run needs of its reference's derivative: (dx_1 (q, k), dSigma_1 (k, q, q) or None
     without ``TIE_COVARIANCE``). Sigma_1 = [(A^T A)^-1]_qq of the reference's augmented design (prior
     rows constant), so dSigma_1 = -(X + X^T), X = S_qq G S_:q, G = dA_q^T A, S = (A^T A)^-1 = D^-1 R^-1
-    R^-T D^-1 from the QR the projection already made; dA_q: the gain columns with dH for H."""
+    R^-T D^-1 from the QR the projection already made; dA_q: the gain columns with dH for H, G formed
+    from the designs' complex blocks (mew.diagnose.nuisance._gram) instead of the dense columns."""
     q = _prior_weights(Hm.shape[0]).size
     dx = dbeta[:q]
     if not TIE_COVARIANCE:
         return dx, None
-    A, dn, Rq = design
+    X, dn, Rq = design
     sig = noise_sigma(o)[:, m] * np.sqrt(o.noise.inflation)
     f = o.freq[m]
     Ri = sla.solve_triangular(Rq, np.eye(Rq.shape[0])) / dn[:, None]
     S = Ri @ Ri.T
-    Ad = _gain_columns(dH / sig[None], _unit(f))  # (k, rows, q)
-    G = np.einsum("krq,rp->kqp", Ad, A, optimize=True)  # (k, q, p)
+    dZ = dH / sig[None]  # the gain columns with dH for H: (d(Z x^j), dZ, no upper residual) per parameter
+    dZx = dZ[..., None] * (_unit(f)[:, None] ** np.arange(GAIN_DEGREE + 1)[None, :])[None, None]
+    G = _gram((dZx, dZ, None), X)[:, :q, :]  # (k, q, p): dA_q^T A, from the complex blocks
     X = S[:q, :q][None] @ (G @ S[:, :q][None])
     return dx, -(X + np.transpose(X, (0, 2, 1)))
-
-
-def _gain_columns(dZ: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """The gain columns (common gain's Re, Im by degree, then the channel gains) of
-    :func:`mew.diagnose.nuisance._columns` for whitened FRFs ``dZ`` (k, channels, lines) at once, in its
-    row order ([Re; Im], channel-major): (k, 2 channels lines, 2 (deg + 1) + channels). Written out
-    here (not k calls of _columns, which also builds the upper residuals): it was 3/4 of the tie's cost."""
-    k, n_ch, L = dZ.shape
-    ng = 2 * (GAIN_DEGREE + 1)
-    C = np.zeros((k, n_ch, L, ng + n_ch), dtype=complex)
-    Zx = dZ[..., None] * np.stack([x ** j for j in range(GAIN_DEGREE + 1)], axis=1)[None, None]
-    C[..., 0:ng:2], C[..., 1:ng:2] = Zx, 1j * Zx
-    idx = np.arange(n_ch)
-    C[:, idx, :, ng + idx] = dZ.transpose(1, 0, 2)
-    C = C.reshape(k, n_ch * L, ng + n_ch)
-    return np.concatenate([C.real, C.imag], axis=1)
 
 
 def _tie_prior(tie, o, f: np.ndarray, ref_derivative) -> tuple:

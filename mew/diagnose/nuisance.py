@@ -469,6 +469,60 @@ def _design_blocks(o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray) -> tuple[n
     return Zx, Z, U
 
 
+def _column_norms(Zx: np.ndarray, Z: np.ndarray, U: np.ndarray, Pm: np.ndarray) -> np.ndarray:
+    """2-norms of the columns of the augmented design [A; P] (:func:`_columns` and the prior rows ``Pm``
+    (q, q) on the prior'd coefficients) from its complex blocks (:func:`_design_blocks`), a zero
+    column's set to 1: what :func:`_lstsq` scales by (a gain pair's Re and Im columns share the data
+    rows' norm |Z x^j|; their prior rows may differ)."""
+    ng, n_ch = 2 * Zx.shape[2], Z.shape[0]
+    p = ng + 2 * n_ch
+    n2 = np.empty(p)
+    n2[0:ng:2] = n2[1:ng:2] = np.einsum("clj,clj->j", Zx.real, Zx.real) + np.einsum("clj,clj->j", Zx.imag, Zx.imag)
+    n2[ng:ng + n_ch] = np.einsum("cl,cl->c", Z.real, Z.real) + np.einsum("cl,cl->c", Z.imag, Z.imag)
+    n2[ng + n_ch:] = np.einsum("cl,cl->c", U.real, U.real) + np.einsum("cl,cl->c", U.imag, U.imag)
+    n2[:Pm.shape[1]] += np.einsum("ij,ij->j", Pm, Pm)
+    dn = np.sqrt(n2)
+    dn[~(dn > 0.0)] = 1.0
+    return dn
+
+
+def _channel_blocks(Zx: np.ndarray, Z: np.ndarray, U: np.ndarray, dn: np.ndarray, extra: int = 0) -> np.ndarray:
+    """Each channel's data rows of the column-scaled design, (channels, 2 lines, 2 (deg + 1) + 2 + extra):
+    rows [Re; Im] of its lines, columns the common gain (Re, Im by degree), its own gain a_c and upper
+    residual u_c, then ``extra`` columns left for the caller (a right-hand side)."""
+    n_ch, L, D = Zx.shape
+    ng = 2 * D
+    B = np.empty((n_ch, 2 * L, ng + 2 + extra))
+    Zg, Zi = Zx / dn[0:ng:2], Zx / dn[1:ng:2]  # a column pair's norms differ by its prior rows (tied)
+    B[:, :L, 0:ng:2], B[:, L:, 0:ng:2] = Zg.real, Zg.imag
+    B[:, :L, 1:ng:2], B[:, L:, 1:ng:2] = -Zi.imag, Zi.real
+    Za = Z / dn[ng:ng + n_ch, None]
+    Uu = U / dn[ng + n_ch:, None]
+    B[:, :L, ng], B[:, L:, ng] = Za.real, Za.imag
+    B[:, :L, ng + 1], B[:, L:, ng + 1] = Uu.real, Uu.imag
+    return B
+
+
+def _stack(Rc: np.ndarray, Pm_scaled: np.ndarray, extra: int = 0) -> np.ndarray:
+    """The reduced least squares of :func:`_solve_stacked`: the channels' triangular factors ``Rc``
+    (channels, k, 2 (deg + 1) + 2 + extra), k = 2 (deg + 1) + 2, each placed on the common gain's
+    columns and its channel's two columns, then the scaled prior rows (q, q) on the prior'd
+    coefficients: (channels k + q, p + extra)."""
+    n_ch, k = Rc.shape[0], Rc.shape[1]
+    ng = k - 2
+    p = ng + 2 * n_ch
+    q = Pm_scaled.shape[0]
+    S = np.zeros((n_ch * k + q, p + extra))
+    Sv = S[: n_ch * k].reshape(n_ch, k, p + extra)
+    idx = np.arange(n_ch)
+    Sv[:, :, :ng] = Rc[:, :, :ng]
+    Sv[idx, :, ng + idx] = Rc[:, :, ng]
+    Sv[idx, :, ng + n_ch + idx] = Rc[:, :, ng + 1]
+    Sv[:, :, p:] = Rc[:, :, ng + 2:]
+    S[n_ch * k:, :q] = Pm_scaled
+    return S
+
+
 def _solve_stacked(o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray, d: np.ndarray, prior: np.ndarray,
                    W: np.ndarray | None = None, w0: np.ndarray | None = None
                    ) -> tuple[np.ndarray, np.ndarray, int]:
@@ -484,43 +538,20 @@ def _solve_stacked(o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray, d: np.ndar
     the stacked matrix with its right-hand side, SVD of the small R, numpy's rank rule with the FULL
     row count). The profiled residual is then formed in complex arithmetic, d_c - Z_c (g(x) + a_c) -
     u_c U_c. In exact arithmetic this is the dense solution; the QR touches (2 lines) x (2 deg + 5)
-    per channel instead of (2 channels lines) x p once (tested to 1e-10: tests/test_diagnose_nuisance.py)."""
+    per channel instead of (2 channels lines) x p once (tested to 1e-10: tests/test_nuisance_stacked.py)."""
     n_ch, L = d.shape
     D = GAIN_DEGREE + 1
     ng = 2 * D
     q = prior.size
     p = ng + 2 * n_ch
     Zx, Z, U = _design_blocks(o, f, Hm, sig)
-    # column norms of the augmented matrix [A; P] (data rows: |Z x^j| for both the Re and Im columns)
-    n2 = np.empty(p)
-    n2[0:ng:2] = n2[1:ng:2] = np.einsum("clj,clj->j", Zx.real, Zx.real) + np.einsum("clj,clj->j", Zx.imag, Zx.imag)
-    n2[ng:ng + n_ch] = np.einsum("cl,cl->c", Z.real, Z.real) + np.einsum("cl,cl->c", Z.imag, Z.imag)
-    n2[ng + n_ch:] = np.einsum("cl,cl->c", U.real, U.real) + np.einsum("cl,cl->c", U.imag, U.imag)
     Pm = np.diag(prior) if W is None else W  # prior rows on the prior'd coefficients (q, q)
-    n2[:q] += np.einsum("ij,ij->j", Pm, Pm)
-    dn = np.sqrt(n2)
-    dn[~(dn > 0.0)] = 1.0
-    # each channel's rows [Re; Im] x [g (Re, Im by degree), a_c, u_c, b_c], scaled
-    B = np.empty((n_ch, 2 * L, ng + 3))
-    Zg, Zi = Zx / dn[0:ng:2], Zx / dn[1:ng:2]  # a column pair's norms differ by its prior rows (tied)
-    B[:, :L, 0:ng:2], B[:, L:, 0:ng:2] = Zg.real, Zg.imag
-    B[:, :L, 1:ng:2], B[:, L:, 1:ng:2] = -Zi.imag, Zi.real
-    Za = Z / dn[ng:ng + n_ch, None]
-    Uu = U / dn[ng + n_ch:, None]
-    B[:, :L, ng], B[:, L:, ng] = Za.real, Za.imag
-    B[:, :L, ng + 1], B[:, L:, ng + 1] = Uu.real, Uu.imag
-    B[:, :L, ng + 2], B[:, L:, ng + 2] = d.real, d.imag
+    dn = _column_norms(Zx, Z, U, Pm)
+    B = _channel_blocks(Zx, Z, U, dn, extra=1)
+    B[:, :L, -1], B[:, L:, -1] = d.real, d.imag
     Rc = np.linalg.qr(B, mode="r")[:, : ng + 2, :]  # (channels, ng + 2, ng + 3): the rows that carry the fit
-    k = ng + 2
-    S = np.zeros((n_ch * k + q, p + 1))
-    idx = np.arange(n_ch)
-    Sv = S[: n_ch * k].reshape(n_ch, k, p + 1)
-    Sv[:, :, :ng] = Rc[:, :, :ng]
-    Sv[idx, :, ng + idx] = Rc[:, :, ng]
-    Sv[idx, :, ng + n_ch + idx] = Rc[:, :, ng + 1]
-    Sv[:, :, p] = Rc[:, :, ng + 2]
-    S[n_ch * k:, :q] = Pm / dn[None, :q]
-    S[n_ch * k:, p] = 0.0 if w0 is None else w0
+    S = _stack(Rc, Pm / dn[None, :q], extra=1)
+    S[n_ch * (ng + 2):, p] = 0.0 if w0 is None else w0
     Rb = np.linalg.qr(S, mode="r")
     R, c = Rb[:p, :p], Rb[:p, p]
     Us, sv, Vt = np.linalg.svd(R)
@@ -532,36 +563,93 @@ def _solve_stacked(o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray, d: np.ndar
     return r, beta, rank
 
 
+class StackedQR:
+    """The thin QR of the column-scaled augmented design [A; P] / dn of one run (:func:`_columns` and
+    the prior rows ``Pm`` on the prior'd coefficients) in factored form, Q = diag(Q_c, I) Q_s (the
+    channels' thin factors of :func:`_channel_blocks`, then the stacked reduced matrix's), R = R_s: the
+    same Q Q^T, R^T R and R^-1 Q^T as the dense ``numpy.linalg.qr`` of that matrix (up to the signs of
+    R's rows, which every product used cancels). Vectors are in the dense row order of the residual
+    ([Re; Im] of the channel-major lines, then the prior rows). For the analytic Jacobian's projection
+    (mew.diagnose.jacobian), which applied the dense Q of a (2 channels lines) x p matrix."""
+
+    def __init__(self, o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray, Pm: np.ndarray) -> None:
+        self.blocks = _design_blocks(o, f, Hm, sig)
+        Zx, Z, U = self.blocks
+        self.n_ch, self.L = Z.shape
+        self.q = Pm.shape[0]
+        self.dn = _column_norms(Zx, Z, U, Pm)
+        self.Qc, Rc = np.linalg.qr(_channel_blocks(Zx, Z, U, self.dn))  # (ch, 2L, k), (ch, k, k)
+        self.Qs, self.R = np.linalg.qr(_stack(Rc, Pm / self.dn[None, : self.q]))
+        self.rows = 2 * self.n_ch * self.L + self.q
+
+    def _split(self, V: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Dense-order rows (rows, k) as per-channel blocks (ch, 2L, k) and the prior rows (q, k)."""
+        n, L = self.n_ch, self.L
+        k = V.shape[1]
+        data = V[: 2 * n * L].reshape(2, n, L, k).transpose(1, 0, 2, 3).reshape(n, 2 * L, k)
+        return data, V[2 * n * L:]
+
+    def qt(self, V: np.ndarray) -> np.ndarray:
+        """Q^T V (p, k) for V (rows, k) in the dense row order."""
+        data, prior = self._split(V)
+        t = np.concatenate([np.einsum("cij,cik->cjk", self.Qc, data).reshape(-1, V.shape[1]), prior])
+        return self.Qs.T @ t
+
+    def qm(self, y: np.ndarray) -> np.ndarray:
+        """Q y (rows, k) in the dense row order for y (p, k)."""
+        n, L = self.n_ch, self.L
+        t = self.Qs @ y
+        kc = self.Qc.shape[2]
+        data = self.Qc @ t[: n * kc].reshape(n, kc, y.shape[1])  # (ch, 2L, k)
+        data = data.reshape(n, 2, L, y.shape[1]).transpose(1, 0, 2, 3).reshape(2 * n * L, y.shape[1])
+        return np.concatenate([data, t[n * kc:]])
+
+
+def _gram(Xa: tuple, Xb: tuple) -> np.ndarray:
+    """Real inner products of the design columns (:func:`_columns` order: common gain Re, Im by degree,
+    channel gains, upper residuals) of two whitened designs in complex block form (:func:`_design_blocks`;
+    ``Xa`` may carry a leading batch axis, its U None for designs without upper-residual columns, whose
+    rows are then zero): (..., p, p). The stacked [Re; Im] rows' inner product of complex vectors u, v is
+    Re(u^H v): for the pair (Z x^j, i Z x^j) against (Z' x^k, i Z' x^k), with G = sum conj(Z x^j) Z' x^k,
+    [[Re G, -Im G], [Im G, Re G]]; the channel columns touch their own channel's rows only."""
+    Zxa, Za, Ua = Xa
+    Zxb, Zb, Ub = Xb
+    D = Zxb.shape[2]
+    ng, n_ch = 2 * D, Zb.shape[0]
+    p = ng + 2 * n_ch
+    lead = Za.shape[:-2]
+    out = np.zeros((*lead, p, p))
+    ia, iu = ng + np.arange(n_ch), ng + n_ch + np.arange(n_ch)
+
+    def pair(rows_re, rows_im, cols_re, cols_im, G):  # the real 2 x 2 pattern of a complex inner product
+        out[..., rows_re, cols_re] = G.real
+        out[..., rows_im, cols_im] = G.real
+        out[..., rows_re, cols_im] = -G.imag
+        out[..., rows_im, cols_re] = G.imag
+
+    Gc = np.einsum("...clj,clk->...jk", Zxa.conj(), Zxb)
+    pair(slice(0, ng, 2), slice(1, ng, 2), slice(0, ng, 2), slice(1, ng, 2), Gc)
+    for Yb, cols in ((Zb, ia), (Ub, iu)):  # common rows (a) x channel columns (b)
+        blk = np.einsum("...clj,cl->...jc", Zxa.conj(), Yb)
+        out[..., 0:ng:2, cols] = blk.real
+        out[..., 1:ng:2, cols] = blk.imag  # Re(-i u^H v) = Im(u^H v)
+    for Ya, rows in ((Za, ia), (Ua, iu)):  # channel rows (a) x common columns (b)
+        if Ya is None:
+            continue
+        blk = np.einsum("...cl,clk->...ck", Ya.conj(), Zxb)
+        out[..., rows, 0:ng:2] = blk.real
+        out[..., rows, 1:ng:2] = -blk.imag  # Re(i u^H v) = -Im(u^H v)
+        for Yb, cols in ((Zb, ia), (Ub, iu)):
+            out[..., rows, cols] = np.einsum("...cl,cl->...c", Ya.conj(), Yb).real
+    return out
+
+
 def _gain_covariance_blocks(o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray, prior: np.ndarray) -> np.ndarray:
     """:func:`_gain_covariance` (the same normal-equation matrix of the column-scaled design, its pinv)
-    with A^T A formed from the per-channel complex design (:func:`_design_blocks`) instead of the dense
-    (2 channels lines) x p matrix: the real inner product of the stacked [Re; Im] columns of complex
-    vectors u, v is Re(u^H v), so the common gain's block is Re / Im of sum_c (Z_c x^j)^H (Z_c x^k), the
-    channel columns' entries touch their own channel only."""
-    n_ch = Hm.shape[0]
-    D = GAIN_DEGREE + 1
-    ng = 2 * D
-    p = ng + 2 * n_ch
-    Zx, Z, U = _design_blocks(o, f, Hm, sig)
-    info = np.zeros((p, p))
-    Gc = np.einsum("clj,clk->jk", Zx.conj(), Zx)  # sum over channels and lines of conj(Z x^j) Z x^k
-    # columns (2j, 2j + 1) = (Z x^j, i Z x^j): <a, b> = Re(a^H b)
-    info[0:ng:2, 0:ng:2] = Gc.real
-    info[1:ng:2, 1:ng:2] = Gc.real
-    info[0:ng:2, 1:ng:2] = -Gc.imag
-    info[1:ng:2, 0:ng:2] = Gc.imag
-    ga = np.einsum("clj,cl->jc", Zx.conj(), Z)  # (deg + 1, channels)
-    gu = np.einsum("clj,cl->jc", Zx.conj(), U)
-    ia, iu = ng + np.arange(n_ch), ng + n_ch + np.arange(n_ch)
-    for blk, cols in ((ga, ia), (gu, iu)):
-        info[0:ng:2, cols] = blk.real
-        info[1:ng:2, cols] = blk.imag  # Re(-i u^H v) = Im(u^H v)
-        info[cols, 0:ng:2] = blk.real.T
-        info[cols, 1:ng:2] = blk.imag.T
-    info[ia, ia] = np.einsum("cl,cl->c", Z.conj(), Z).real
-    info[iu, iu] = np.einsum("cl,cl->c", U.conj(), U).real
-    au = np.einsum("cl,cl->c", Z.conj(), U).real
-    info[ia, iu] = info[iu, ia] = au
+    with A^T A formed from the per-channel complex design (:func:`_design_blocks`, :func:`_gram`)
+    instead of the dense (2 channels lines) x p matrix."""
+    X = _design_blocks(o, f, Hm, sig)
+    info = _gram(X, X)
     d = np.sqrt(np.diag(info).copy())
     d[~(d > 0.0)] = 1.0
     info = info / np.outer(d, d)
