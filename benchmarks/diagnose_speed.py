@@ -17,6 +17,9 @@ Stages (from the ``timings_s`` of ``mew.diagnosis/1``, differences of its cumula
 select (greedy pairs and polishing), adequacy, fields (only when the final model is unexplained),
 the rest (indistinguishable effects, the document).
 
+``--evaluation [CELL ...]`` times one residual evaluation (new model and cached, per stage: assembly,
+eigen-solution, modal FRF, nuisance solve) and one baseline fit on benchmark cells (default EVAL_CELLS),
+process time, min over repetitions (results in ``<out>_evaluation.json``).
 ``--bitwise`` diagnoses each case cold, after another diagnosis (warm caches) and with the caches off,
 and compares the verdicts' floats at full precision (results in ``<out>_bitwise.json``).
 ``--check REF.json`` compares verdicts and final parameters with a previous run's ``--out`` (the
@@ -244,6 +247,106 @@ def bitwise(case: str, seed: int, shaker_s: float | None) -> dict[str, Any]:
             "verdicts": out}
 
 
+#: the benchmark recordings of ``--evaluation`` (benchmarks/diagnose_rows.py cells: 10 sensors, 2 tied runs)
+EVAL_CELLS = ("synth:none:concealed", "fe:crack:concealed", "synth:pretension:concealed")
+#: the stages timed inside one residual evaluation (module, function) -> label
+EVAL_STAGES = {("evaluate", "_run_system"): "assembly", ("modal_cache", "_modal_solution"): "eigen-solution",
+               ("evaluate", "system_frf"): "modal FRF", ("nuisance", "_solve"): "nuisance solve"}
+
+
+def _cell_observations(cell: str, seed: int):
+    """(baseline spec, Observations) of a benchmark cell ``GEN:EFFECT:LEVEL`` as the engine loads it."""
+    from mew.diagnose import engine as EN
+    from mew.diagnose.data import load_observations
+
+    gen, eff, level = cell.split(":")
+    effect = None if eff == "none" else eff
+    tmp = Path(tempfile.mkdtemp(prefix="meweval_"))
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            make = FS.make_fe_recording if gen == "fe" else S.make_recording
+            path, _ = make(tmp / "rec", effect, level, seed, duration=1.5, hits=3)
+            rec = EN.read_recording_tolerant(path.parent)
+            spec0 = EN._spec_from(None)
+            band = EN._band(rec, spec0, None)
+
+            def peaks_for(run):
+                ms = EN.model_modes(spec0, run.condition, f_max=band[1] * 1.1)
+                return [(m.f_hz, max(m.zeta, 0.01) * m.f_hz) for m in ms if m.kind != "hub"]
+
+            obs = load_observations(rec, band, peaks_for, model_frf_for=EN.baseline_frf(rec, spec0))
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return spec0, obs
+
+
+def evaluation_profile(cell: str, seed: int, reps: int = 4, n: int = 20) -> dict[str, Any]:
+    """CPU milliseconds (process time, min over ``reps`` of ``n`` evaluations: the machine is shared) of
+    one residual evaluation (mew.diagnose.fit.residuals on the fit lines) of a new model (a system not
+    in the cache: the baseline's k_r moved by 1e-7 relative each time) and of a cached one, for the
+    smeared baseline and a discrete-hinge model, per stage (EVAL_STAGES, inclusive), and of the
+    baseline recalibration (one fit, caches cleared)."""
+    from mew.diagnose import engine as EN
+    from mew.diagnose import evaluate as EV
+    from mew.diagnose import fit as F
+    from mew.diagnose import modal_cache as MC
+    from mew.diagnose import nuisance as NU
+    from mew.diagnose.hypotheses import baseline_free
+
+    mods = {"evaluate": EV, "modal_cache": MC, "nuisance": NU}
+    clock: dict[str, float] = {}
+    saved = {}
+    for (mod, name), label in EVAL_STAGES.items():
+        f0 = saved[(mod, name)] = getattr(mods[mod], name)
+
+        def timed(*a, _f=f0, _label=label, **k):
+            t = time.process_time()
+            try:
+                return _f(*a, **k)
+            finally:
+                clock[_label] = clock.get(_label, 0.0) + time.process_time() - t
+
+        setattr(mods[mod], name, timed)
+    try:
+        spec0, obs = _cell_observations(cell, seed)
+        row: dict[str, Any] = {"cell": cell, "seed": seed,
+                               "runs": [[o.run_id, len(o.channels), int((~o.heldout).sum())] for o in obs.frf]}
+        models = {"smeared": spec0,
+                  "discrete_hinges": spec0.with_physics(add=("discrete_hinges",), remove=("smeared_foundation",))}
+        for label, sp0 in models.items():
+            best: dict[str, Any] = {"new_ms": math.inf, "cached_ms": math.inf}
+            for rep in range(reps):
+                clock.clear()
+                t0 = time.process_time()
+                for i in range(n):
+                    sp = EV.with_values(sp0, {"k_r": sp0.params.k_r * (1 + 1e-7 * (1 + i + n * rep))},
+                                        obs.sensor_angles)
+                    F.residuals(sp, obs, "fit")
+                new = (time.process_time() - t0) / n * 1e3
+                stages_ms = {k: v / n * 1e3 for k, v in clock.items()}
+                t1 = time.process_time()
+                for _ in range(n):
+                    F.residuals(sp, obs, "fit")
+                cached = (time.process_time() - t1) / n * 1e3
+                if new < best["new_ms"]:
+                    best.update(new_ms=new, stages_ms=stages_ms)
+                best["cached_ms"] = min(best["cached_ms"], cached)
+            row[label] = best
+        fit_s = math.inf
+        for _ in range(reps):
+            MC._SYSTEMS.clear()
+            MC._MODAL.clear()
+            t0 = time.process_time()
+            res = F.fit(spec0, baseline_free(spec0), obs, part="fit", max_nfev=24, starts=EN._grid_starts(spec0, []))
+            fit_s = min(fit_s, time.process_time() - t0)
+        row["fit"] = {"cpu_s": fit_s, "nfev": int(res.nfev), "chi2": float(res.chi2)}
+    finally:
+        for (mod, name), f0 in saved.items():
+            setattr(mods[mod], name, f0)
+    return row
+
+
 def table(rows: list[dict]) -> str:
     head = ["case", "runs", "CPU s", "wall s", *[k[:-2] for k in STAGES], "rest", "verdict", "load"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -272,7 +375,25 @@ def main(argv: list[str] | None = None) -> int:
                     help="with --check: compare these --out files' rows instead of running anything")
     ap.add_argument("--bitwise", action="store_true",
                     help="diagnose every case cold, with warm caches and with the caches off; compare bitwise")
+    ap.add_argument("--evaluation", nargs="*", default=None, metavar="CELL",
+                    help="instead: CPU ms of one residual evaluation per stage and of one fit on benchmark cells "
+                         f"(default {' '.join(EVAL_CELLS)}); rows to <out>_evaluation.json")
     args = ap.parse_args(argv)
+    if args.evaluation is not None:
+        res = []
+        for cell in args.evaluation or EVAL_CELLS:
+            r = evaluation_profile(cell, args.seed)
+            res.append(r)
+            for label in ("smeared", "discrete_hinges"):
+                st = ", ".join(f"{k} {v:.2f}" for k, v in r[label]["stages_ms"].items())
+                print(f"{cell} {label}: {r[label]['new_ms']:.2f} ms per evaluation of a new model ({st}), "
+                      f"{r[label]['cached_ms']:.2f} ms cached", flush=True)
+            print(f"{cell} baseline fit: {r['fit']['cpu_s']:.3f} s CPU, {r['fit']['nfev']} evaluations, "
+                  f"chi2 {r['fit']['chi2']:.9g}", flush=True)
+        out = args.out.with_name(args.out.stem + "_evaluation.json")
+        out.write_text(json.dumps({"schema": "mew.benchmark.diagnose_evaluation/1", "load_avg": os.getloadavg()[0],
+                                   "rows": res}, indent=1) + "\n", encoding="utf-8")
+        return 0
     if args.bitwise:
         cases = [f"eq:{g}:{e or 'none'}" for g, e in EQUALITY] if args.equality else args.cases
         res = []
