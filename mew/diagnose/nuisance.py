@@ -58,7 +58,8 @@ names no transducer, so a roving hammer's positions are not tied: docs/DECISIONS
 gain coefficients x (common and channel gains) then have the prior N(x_1, Sigma_1 + s^2 I) in place
 of ``GAIN_PRIOR`` and ``CHANNEL_GAIN_PRIOR``: x_1, Sigma_1 the first run's posterior (its MAP and the
 inverse information of its own fit, upper residuals profiled), s = ``TIE_PRIOR`` the deviation; the
-tied run is solved densely (the prior couples the channel gains with the common one). Solved run
+tied run is solved through its channels' triangular factors (:func:`_solve_stacked`; the prior couples
+the channel gains with the common one, so they cannot be eliminated channel by channel). Solved run
 by run this is the joint least squares of both runs (gain g_1 and g_2 = g_1 + delta, delta ~ N(0, s^2)):
 the first run's objective is quadratic in g_1 with minimum at g_1 and Hessian Sigma_1^-1, so the joint
 minimum is the first run's minimum plus the second's with that prior (exact for the linear nuisance
@@ -195,8 +196,8 @@ def force_window_error(o, f: np.ndarray) -> float | None:
     hits = getattr(o, "hits", None)
     if getattr(hits, "force", None) is None:
         return None
-    cache = getattr(hits, "_lines", None)
-    key = ("force_window_error", f.tobytes())
+    cache = getattr(hits, "_window_errors", None)  # HitForces' own dict for it (model-independent)
+    key = f.tobytes()
     if isinstance(cache, dict) and key in cache:
         return cache[key]
     fs = hits.fs
@@ -215,7 +216,8 @@ def force_window_error(o, f: np.ndarray) -> float | None:
         starts = np.arange(0, pre - L + 1, max(1, L // 4))
         segs = np.stack([force[j:j + L] for j in starts]) * seg_w[None, :]
         P = np.mean(np.abs(segs @ E) ** 2, axis=0)
-        F = (force * w) @ np.exp(-2j * np.pi * np.outer(np.arange(force.size) / fs, f))
+        # the windowed hit's DFT over the window's support only (w is 0 outside it: those terms are 0)
+        F = (force[on[0]:on[-1] + 1] * seg_w) @ np.exp(-2j * np.pi * np.outer(np.arange(on[0], on[-1] + 1) / fs, f))
         num += P * np.abs(F) ** 2
         den += np.abs(F) ** 2
     else:
@@ -348,8 +350,10 @@ def _solve(o, Hm: np.ndarray, m: np.ndarray, tie: GainTie | None = None
     weights, rank, the prior rows' residuals), or None when the run is too small to profile. Solved by
     :func:`_solve_blocks` (the per-channel columns eliminated channel by channel); the dense route
     :func:`_solve_dense` when a channel's own columns are (numerically) dependent. With ``tie`` the
-    common gain's prior rows are the tie's (module doc) when it has one for this run, and the run's
-    posterior is given to it."""
+    common gain's prior rows are the tie's (module doc) when it has one for this run (solved by
+    :func:`_solve_stacked`: the dense prior rows couple the channel gains with the common gain, so the
+    channels cannot be eliminated one by one as :func:`_solve_blocks` does), and the run's posterior is
+    given to it (its covariance by :func:`_gain_covariance_blocks`)."""
     sig = noise_sigma(o)[:, m] * np.sqrt(o.noise.inflation)
     d = (o.H[:, m] - Hm) / sig
     if not profiles(d.shape[0], d.shape[1]):
@@ -360,21 +364,21 @@ def _solve(o, Hm: np.ndarray, m: np.ndarray, tie: GainTie | None = None
     if tp is not None:  # tied: the prior rows of the gains (common and channel) are W (x - mu), dense
         mu, cov = tp
         W = np.linalg.cholesky(np.linalg.inv(cov)).T  # W^T W = cov^-1
-        r, beta, rank = _solve_dense(o, f, Hm, sig, d, prior, W, W @ mu)
+        r, beta, rank = _solve_stacked(o, f, Hm, sig, d, prior, W, W @ mu)
         return d, r, beta, prior, rank, W @ (beta[:prior.size] - mu)
     sol = _solve_blocks(o, f, Hm, sig, d, prior)
     if sol is None:
         sol = _solve_dense(o, f, Hm, sig, d, prior)
     r, beta, rank = sol
     if tie is not None and tie.wants(o):
-        tie.record(o, f, beta[:prior.size], _gain_covariance(o, f, Hm, sig, prior))
+        tie.record(o, f, beta[:prior.size], _gain_covariance_blocks(o, f, Hm, sig, prior))
     return d, r, beta, prior, rank, beta[:prior.size] * prior
 
 
 def _gain_covariance(o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray, prior: np.ndarray) -> np.ndarray:
     """Posterior covariance of the prior'd coefficients (common gain, channel gains) of one run's
     nuisance fit, the upper residuals profiled: the inverse information of :func:`_columns` and the
-    prior rows, that block."""
+    prior rows, that block. The dense reference of :func:`_gain_covariance_blocks` (which the tie uses)."""
     A = _columns(o, f, Hm, sig)
     d = np.sqrt(np.einsum("ij,ij->j", A, A))
     d[~(d > 0.0)] = 1.0
@@ -451,6 +455,207 @@ def _solve_blocks(o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray, d: np.ndarr
     beta = np.concatenate([g, loc[:, 0], loc[:, 1]])
     r = res[:, :L] + 1j * res[:, L:2 * L]
     return r, beta, int(rank_g) + 2 * n_ch
+
+
+def _design_blocks(o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The whitened design of :func:`_columns` in complex per-channel form: (Zx (channels, lines,
+    deg + 1) the gain polynomial's columns Z x^j (its i Z x^j columns are i times them), Z = Hm / sig
+    (channels, lines) the channel gains' columns, U (channels, lines) the upper residuals' columns)."""
+    x = _unit(f)
+    Z = Hm / sig
+    Zx = Z[:, :, None] * (x[:, None] ** np.arange(GAIN_DEGREE + 1)[None, :])[None]
+    s_ = 2j * np.pi * f + (1.0 / o.exp_tau_s if o.exp_tau_s else 0.0)
+    U = np.stack([s_ ** _ORDER.get(c.quantity, 2) for c in o.channels]) / sig
+    return Zx, Z, U
+
+
+def _column_norms(Zx: np.ndarray, Z: np.ndarray, U: np.ndarray, Pm: np.ndarray) -> np.ndarray:
+    """2-norms of the columns of the augmented design [A; P] (:func:`_columns` and the prior rows ``Pm``
+    (q, q) on the prior'd coefficients) from its complex blocks (:func:`_design_blocks`), a zero
+    column's set to 1: what :func:`_lstsq` scales by (a gain pair's Re and Im columns share the data
+    rows' norm |Z x^j|; their prior rows may differ)."""
+    ng, n_ch = 2 * Zx.shape[2], Z.shape[0]
+    p = ng + 2 * n_ch
+    n2 = np.empty(p)
+    n2[0:ng:2] = n2[1:ng:2] = np.einsum("clj,clj->j", Zx.real, Zx.real) + np.einsum("clj,clj->j", Zx.imag, Zx.imag)
+    n2[ng:ng + n_ch] = np.einsum("cl,cl->c", Z.real, Z.real) + np.einsum("cl,cl->c", Z.imag, Z.imag)
+    n2[ng + n_ch:] = np.einsum("cl,cl->c", U.real, U.real) + np.einsum("cl,cl->c", U.imag, U.imag)
+    n2[:Pm.shape[1]] += np.einsum("ij,ij->j", Pm, Pm)
+    dn = np.sqrt(n2)
+    dn[~(dn > 0.0)] = 1.0
+    return dn
+
+
+def _channel_blocks(Zx: np.ndarray, Z: np.ndarray, U: np.ndarray, dn: np.ndarray, extra: int = 0) -> np.ndarray:
+    """Each channel's data rows of the column-scaled design, (channels, 2 lines, 2 (deg + 1) + 2 + extra):
+    rows [Re; Im] of its lines, columns the common gain (Re, Im by degree), its own gain a_c and upper
+    residual u_c, then ``extra`` columns left for the caller (a right-hand side)."""
+    n_ch, L, D = Zx.shape
+    ng = 2 * D
+    B = np.empty((n_ch, 2 * L, ng + 2 + extra))
+    Zg, Zi = Zx / dn[0:ng:2], Zx / dn[1:ng:2]  # a column pair's norms differ by its prior rows (tied)
+    B[:, :L, 0:ng:2], B[:, L:, 0:ng:2] = Zg.real, Zg.imag
+    B[:, :L, 1:ng:2], B[:, L:, 1:ng:2] = -Zi.imag, Zi.real
+    Za = Z / dn[ng:ng + n_ch, None]
+    Uu = U / dn[ng + n_ch:, None]
+    B[:, :L, ng], B[:, L:, ng] = Za.real, Za.imag
+    B[:, :L, ng + 1], B[:, L:, ng + 1] = Uu.real, Uu.imag
+    return B
+
+
+def _stack(Rc: np.ndarray, Pm_scaled: np.ndarray, extra: int = 0) -> np.ndarray:
+    """The reduced least squares of :func:`_solve_stacked`: the channels' triangular factors ``Rc``
+    (channels, k, 2 (deg + 1) + 2 + extra), k = 2 (deg + 1) + 2, each placed on the common gain's
+    columns and its channel's two columns, then the scaled prior rows (q, q) on the prior'd
+    coefficients: (channels k + q, p + extra)."""
+    n_ch, k = Rc.shape[0], Rc.shape[1]
+    ng = k - 2
+    p = ng + 2 * n_ch
+    q = Pm_scaled.shape[0]
+    S = np.zeros((n_ch * k + q, p + extra))
+    Sv = S[: n_ch * k].reshape(n_ch, k, p + extra)
+    idx = np.arange(n_ch)
+    Sv[:, :, :ng] = Rc[:, :, :ng]
+    Sv[idx, :, ng + idx] = Rc[:, :, ng]
+    Sv[idx, :, ng + n_ch + idx] = Rc[:, :, ng + 1]
+    Sv[:, :, p:] = Rc[:, :, ng + 2:]
+    S[n_ch * k:, :q] = Pm_scaled
+    return S
+
+
+def _solve_stacked(o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray, d: np.ndarray, prior: np.ndarray,
+                   W: np.ndarray | None = None, w0: np.ndarray | None = None
+                   ) -> tuple[np.ndarray, np.ndarray, int]:
+    """:func:`_solve_dense` (the same column-scaled least squares, arguments and returns) solved through
+    the design's structure (written here: no library solves a block-angular least squares with dense
+    prior rows). Every data row of channel c touches only the common gain's 2 (deg + 1) columns, that
+    channel's gain a_c and its upper residual u_c, so each channel's 2 lines rows [G_c z_c U_c | b_c]
+    (column-scaled by the FULL augmented matrix's column norms, as :func:`_lstsq` scales) are reduced
+    to their triangular factor R_c (batched QR: an orthogonal map of the channel's rows, which leaves
+    every solution and the singular values of the whole design unchanged); the channels' R_c rows and
+    the prior rows (diagonal, or the tie's dense W on the prior'd coefficients) are stacked into a
+    (channels (2 (deg + 1) + 2) + prior rows) x p least squares, solved as :func:`_lstsq` does (QR of
+    the stacked matrix with its right-hand side, SVD of the small R, numpy's rank rule with the FULL
+    row count). The profiled residual is then formed in complex arithmetic, d_c - Z_c (g(x) + a_c) -
+    u_c U_c. In exact arithmetic this is the dense solution; the QR touches (2 lines) x (2 deg + 5)
+    per channel instead of (2 channels lines) x p once (tested to 1e-10: tests/test_nuisance_stacked.py)."""
+    n_ch, L = d.shape
+    D = GAIN_DEGREE + 1
+    ng = 2 * D
+    q = prior.size
+    p = ng + 2 * n_ch
+    Zx, Z, U = _design_blocks(o, f, Hm, sig)
+    Pm = np.diag(prior) if W is None else W  # prior rows on the prior'd coefficients (q, q)
+    dn = _column_norms(Zx, Z, U, Pm)
+    B = _channel_blocks(Zx, Z, U, dn, extra=1)
+    B[:, :L, -1], B[:, L:, -1] = d.real, d.imag
+    Rc = np.linalg.qr(B, mode="r")[:, : ng + 2, :]  # (channels, ng + 2, ng + 3): the rows that carry the fit
+    S = _stack(Rc, Pm / dn[None, :q], extra=1)
+    S[n_ch * (ng + 2):, p] = 0.0 if w0 is None else w0
+    Rb = np.linalg.qr(S, mode="r")
+    R, c = Rb[:p, :p], Rb[:p, p]
+    Us, sv, Vt = np.linalg.svd(R)
+    m_full = 2 * n_ch * L + q
+    rank = int(np.sum(sv > np.finfo(float).eps * max(m_full, p) * (sv[0] if sv.size else 0.0)))
+    beta = (Vt[:rank].T @ ((Us[:, :rank].T @ c) / sv[:rank])) / dn
+    g = (_unit(f)[:, None] ** np.arange(D)[None, :]) @ (beta[0:ng:2] + 1j * beta[1:ng:2])
+    r = d - Z * (g[None, :] + beta[ng:ng + n_ch, None]) - beta[ng + n_ch:, None] * U
+    return r, beta, rank
+
+
+class StackedQR:
+    """The thin QR of the column-scaled augmented design [A; P] / dn of one run (:func:`_columns` and
+    the prior rows ``Pm`` on the prior'd coefficients) in factored form, Q = diag(Q_c, I) Q_s (the
+    channels' thin factors of :func:`_channel_blocks`, then the stacked reduced matrix's), R = R_s: the
+    same Q Q^T, R^T R and R^-1 Q^T as the dense ``numpy.linalg.qr`` of that matrix (up to the signs of
+    R's rows, which every product used cancels). Vectors are in the dense row order of the residual
+    ([Re; Im] of the channel-major lines, then the prior rows). For the analytic Jacobian's projection
+    (mew.diagnose.jacobian), which applied the dense Q of a (2 channels lines) x p matrix."""
+
+    def __init__(self, o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray, Pm: np.ndarray) -> None:
+        self.blocks = _design_blocks(o, f, Hm, sig)
+        Zx, Z, U = self.blocks
+        self.n_ch, self.L = Z.shape
+        self.q = Pm.shape[0]
+        self.dn = _column_norms(Zx, Z, U, Pm)
+        self.Qc, Rc = np.linalg.qr(_channel_blocks(Zx, Z, U, self.dn))  # (ch, 2L, k), (ch, k, k)
+        self.Qs, self.R = np.linalg.qr(_stack(Rc, Pm / self.dn[None, : self.q]))
+        self.rows = 2 * self.n_ch * self.L + self.q
+
+    def _split(self, V: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Dense-order rows (rows, k) as per-channel blocks (ch, 2L, k) and the prior rows (q, k)."""
+        n, L = self.n_ch, self.L
+        k = V.shape[1]
+        data = V[: 2 * n * L].reshape(2, n, L, k).transpose(1, 0, 2, 3).reshape(n, 2 * L, k)
+        return data, V[2 * n * L:]
+
+    def qt(self, V: np.ndarray) -> np.ndarray:
+        """Q^T V (p, k) for V (rows, k) in the dense row order."""
+        data, prior = self._split(V)
+        t = np.concatenate([np.einsum("cij,cik->cjk", self.Qc, data).reshape(-1, V.shape[1]), prior])
+        return self.Qs.T @ t
+
+    def qm(self, y: np.ndarray) -> np.ndarray:
+        """Q y (rows, k) in the dense row order for y (p, k)."""
+        n, L = self.n_ch, self.L
+        t = self.Qs @ y
+        kc = self.Qc.shape[2]
+        data = self.Qc @ t[: n * kc].reshape(n, kc, y.shape[1])  # (ch, 2L, k)
+        data = data.reshape(n, 2, L, y.shape[1]).transpose(1, 0, 2, 3).reshape(2 * n * L, y.shape[1])
+        return np.concatenate([data, t[n * kc:]])
+
+
+def _gram(Xa: tuple, Xb: tuple) -> np.ndarray:
+    """Real inner products of the design columns (:func:`_columns` order: common gain Re, Im by degree,
+    channel gains, upper residuals) of two whitened designs in complex block form (:func:`_design_blocks`;
+    ``Xa`` may carry a leading batch axis, its U None for designs without upper-residual columns, whose
+    rows are then zero): (..., p, p). The stacked [Re; Im] rows' inner product of complex vectors u, v is
+    Re(u^H v): for the pair (Z x^j, i Z x^j) against (Z' x^k, i Z' x^k), with G = sum conj(Z x^j) Z' x^k,
+    [[Re G, -Im G], [Im G, Re G]]; the channel columns touch their own channel's rows only."""
+    Zxa, Za, Ua = Xa
+    Zxb, Zb, Ub = Xb
+    D = Zxb.shape[2]
+    ng, n_ch = 2 * D, Zb.shape[0]
+    p = ng + 2 * n_ch
+    lead = Za.shape[:-2]
+    out = np.zeros((*lead, p, p))
+    ia, iu = ng + np.arange(n_ch), ng + n_ch + np.arange(n_ch)
+
+    def pair(rows_re, rows_im, cols_re, cols_im, G):  # the real 2 x 2 pattern of a complex inner product
+        out[..., rows_re, cols_re] = G.real
+        out[..., rows_im, cols_im] = G.real
+        out[..., rows_re, cols_im] = -G.imag
+        out[..., rows_im, cols_re] = G.imag
+
+    Gc = np.einsum("...clj,clk->...jk", Zxa.conj(), Zxb)
+    pair(slice(0, ng, 2), slice(1, ng, 2), slice(0, ng, 2), slice(1, ng, 2), Gc)
+    for Yb, cols in ((Zb, ia), (Ub, iu)):  # common rows (a) x channel columns (b)
+        blk = np.einsum("...clj,cl->...jc", Zxa.conj(), Yb)
+        out[..., 0:ng:2, cols] = blk.real
+        out[..., 1:ng:2, cols] = blk.imag  # Re(-i u^H v) = Im(u^H v)
+    for Ya, rows in ((Za, ia), (Ua, iu)):  # channel rows (a) x common columns (b)
+        if Ya is None:
+            continue
+        blk = np.einsum("...cl,clk->...ck", Ya.conj(), Zxb)
+        out[..., rows, 0:ng:2] = blk.real
+        out[..., rows, 1:ng:2] = -blk.imag  # Re(i u^H v) = -Im(u^H v)
+        for Yb, cols in ((Zb, ia), (Ub, iu)):
+            out[..., rows, cols] = np.einsum("...cl,cl->...c", Ya.conj(), Yb).real
+    return out
+
+
+def _gain_covariance_blocks(o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray, prior: np.ndarray) -> np.ndarray:
+    """:func:`_gain_covariance` (the same normal-equation matrix of the column-scaled design, its pinv)
+    with A^T A formed from the per-channel complex design (:func:`_design_blocks`, :func:`_gram`)
+    instead of the dense (2 channels lines) x p matrix."""
+    X = _design_blocks(o, f, Hm, sig)
+    info = _gram(X, X)
+    d = np.sqrt(np.diag(info).copy())
+    d[~(d > 0.0)] = 1.0
+    info = info / np.outer(d, d)
+    k = prior.size
+    info[np.arange(k), np.arange(k)] += (prior / d[:k]) ** 2
+    return (np.linalg.pinv(info) / np.outer(d, d))[:k, :k]
 
 
 def whitened_residual(o, Hm: np.ndarray, mask: np.ndarray | None = None, *, profile: bool = True,
