@@ -67,7 +67,8 @@ def run_cell(cell: str, seed: int) -> dict[str, Any]:
                     "findings": [{"physics": f.get("physics"), "parameters": f.get("parameters", {}),
                                   "uncertainty": f.get("uncertainty", {})} for f in doc.get("findings", [])],
                     "baseline_uncertainty": (doc.get("baseline") or {}).get("uncertainty", {}),
-                    "heldout_chi2_per_dof": v.get("heldout_chi2_per_dof"), "timings_s": doc.get("timings_s")})
+                    "heldout_chi2_per_dof": v.get("heldout_chi2_per_dof"), "timings_s": doc.get("timings_s"),
+                    "level_screen": v.get("level_screen")})
     except Exception as exc:  # noqa: BLE001 - recorded per row (a refused truth counts apart)
         row.update({"physics": ["error"], "error": f"{type(exc).__name__}: {exc}"})
     finally:
@@ -160,6 +161,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="record what the separable start choice would pick against the full one (full used)")
     ap.add_argument("--separable-starts", action="store_true", help="choose grouped starts separably (fit.py)")
     ap.add_argument("--full-starts", action="store_true", help="evaluate every grouped start (the choice before)")
+    ap.add_argument("--no-level-screen", action="store_true",
+                    help="fit the free-run slack candidate on every recording (the code before the level screen)")
     ap.add_argument("--round-log", action="store_true",
                     help="keep every selection round's candidate tests and the multi-basin fits' basins per row")
     args = ap.parse_args(argv)
@@ -170,6 +173,10 @@ def main(argv: list[str] | None = None) -> int:
         from mew.diagnose import engine as EN
 
         EN.ROUND_LOG = []
+    if args.no_level_screen:
+        from mew.diagnose import level_screen as LS
+
+        LS.SCREEN_REL = float("-inf")
     if args.separable_starts or args.full_starts:
         from mew.diagnose import fit as F
 

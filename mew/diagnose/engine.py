@@ -263,6 +263,23 @@ def _fit_hyp(spec: ModelSpec, hyp: Hypothesis, obs: Observations, extra_free=(),
     return cand
 
 
+def _level_screened(hyps: list[Hypothesis], obs: Observations) -> tuple[list[Hypothesis], Any]:
+    """The level screen (:mod:`mew.diagnose.level_screen`): the free-run ``slack_hinges`` candidate
+    (tension-only hinges in free runs hit at two levels; not the loaded runs' one, which adds
+    ground_contact) is dropped from ``hyps`` when the soft and hard runs differ by no more than the
+    noise and the tied gain allow. Returns (the candidates to fit, the screen's LevelScreen or None
+    when no free slack candidate was offered or no run pair could be compared)."""
+    from mew.diagnose.level_screen import level_screen
+
+    free_slack = [h for h in hyps if h.name == "slack_hinges" and "ground_contact" not in h.terms]
+    if not free_slack:
+        return hyps, None
+    scr = level_screen(obs.frf)
+    if scr is None or not scr.screened:
+        return hyps, scr
+    return [h for h in hyps if h not in free_slack], scr
+
+
 def _ranked_starts(spec: ModelSpec, starts, obs: Observations) -> list[dict]:
     """``starts`` (name -> value) ordered by the misfit on the fit part of ``spec`` at each (one
     evaluation each; a start the physics refuses last)."""
@@ -415,7 +432,8 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
 
         # 4. candidates, greedy forward selection
         hyps = library(spec0, obs)
-        n_cands = max(len(hyps), 1)
+        n_cands = max(len(hyps), 1)  # a screened candidate still counts in the Bonferroni correction
+        hyps, lscreen = _level_screened(hyps, obs)
         prefit = {k: [f for f in v if band[0] <= f <= band[1]] for k, v in measured.items()}
         prefit = {k: v for k, v in prefit.items() if v} or None
         cands = [_fit_hyp(spec0, h, obs, max_nfev=max_nfev, prefit=prefit,
@@ -636,6 +654,7 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
                                               f"round was below {SCREEN_SHARE:g} of a floor (held-out drop or BIC "
                                               "drop): not refitted on top of it")
                                      for e in not_refitted],
+                    "level_screen": None if lscreen is None else lscreen.to_dict(),
                     "final_parameters": {k: _fmt(v) for k, v in final_fit.values.items()},
                     "rests_on": obs.rests_on()},
         "quality": obs.quality,

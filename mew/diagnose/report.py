@@ -85,6 +85,9 @@ def report_md(doc: dict, figs: list[str]) -> str:
         L.append(f"| {f['physics']} | {'yes' if f['accepted'] else 'no'} | {pars} | "
                  f"{_num(f.get('heldout_error_before'))} -> {_num(f.get('heldout_error_after'))} | "
                  f"{_num(s.get('heldout_chi2_drop'))} | {_num(s.get('p_value'), '.2g')} | {_num(s.get('bic_drop'))} |")
+    ls = v.get("level_screen")
+    if ls and ls.get("screened"):
+        L += ["", f"Not fitted: {ls['candidate']} (the level screen, mew.diagnose.level_screen): {ls['why']}."]
     L += _fields_section(doc)
     L += ["", "## Adequacy", "",
           f"Held-out chi2/dof of the final model {_num(v['heldout_chi2_per_dof'])}; 99 % band for a model "
