@@ -63,8 +63,10 @@ from mew.diagnose.level_noise import LEVEL_RATIO_MIN, _eligible, _group_key
 from mew.diagnose.nuisance import GAIN_DEGREE, TIE_PRIOR, _unit, force_window_error
 
 #: the free-run slack candidate is not fitted when the held-out relative drop its level dependence can
-#: bring (``rel_bound``, module doc) is below this (the floor is 5 %; calibrated: docs/DECISIONS.md)
-SCREEN_REL = 0.01
+#: bring (``rel_bound``, module doc) is below this: half the time-history floor (5 %), so a level term
+#: cannot come within 2x of it on level evidence; set on both generators' nulls, effects and slack
+#: recordings (docs/DECISIONS.md, the level screen)
+SCREEN_REL = 0.025
 #: parameters of the free-run slack candidate (T0, hinge offset): k of the BIC bound
 SLACK_K = 2
 #: lags of the whitened difference's autocorrelation summed for the correlation factor c
@@ -185,11 +187,17 @@ def level_difference(soft, hard) -> LevelDifference | None:
     coef, *_ = np.linalg.lstsq(Aa, ya, rcond=None)
     r = ya - Aa @ coef
     D = float(r @ r)
-    # E0: 2 components per value, each inflated by nu_eff / (nu_eff - 2) (Welch-Satterthwaite)
+    # E0: 2 components per value, each inflated by nu_eff / (nu_eff - 2) (Welch-Satterthwaite with each
+    # channel's median variance share: the shares of two estimated variances scatter line by line, and
+    # Welch on the estimates themselves would understate nu_eff; the share is systematic, set by the
+    # two runs' force levels)
     nus, nuh = float(soft.noise.nu), float(hard.noise.nu)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        nu_eff = var ** 2 / (np.where(np.isfinite(nus), vs ** 2 / nus, 0.0) + np.where(np.isfinite(nuh), vh ** 2 / nuh, 0.0))
-    infl = np.where(np.isfinite(nu_eff) & (nu_eff > 2.0), nu_eff / np.maximum(nu_eff - 2.0, 1e-12), 1.0)
+    w_s = np.median(vs / var, axis=1, keepdims=True)
+    inv = (w_s ** 2 / nus if np.isfinite(nus) else 0.0) + ((1.0 - w_s) ** 2 / nuh if np.isfinite(nuh) else 0.0)
+    with np.errstate(divide="ignore"):
+        nu_eff = np.where(inv > 0, 1.0 / np.maximum(inv, 1e-300), np.inf)
+    infl = np.where(nu_eff > 2.0, 1.0 + 2.0 / np.maximum(nu_eff - 2.0, 1e-12), 10.0)  # as noise.expected_chi2_...
+    infl = np.broadcast_to(infl, var.shape)
     E0 = float(2.0 * np.sum(infl))  # the gain's p coefficients and its p prior rows cancel
     nb = y.size // 2
     z = (r[:nb] + 1j * r[nb:2 * nb]).reshape(b.shape)
