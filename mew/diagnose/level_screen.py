@@ -21,7 +21,8 @@ out-of-band modes of a linear wheel) are the same in both runs and cancel in the
 
 over the lines either run selected (fit and held-out blocks alike). Under a linear wheel each
 component of the difference is N(0, sigma_h^2 + sigma_s^2) whitened by an estimated variance with
-nu_eff dof (Welch-Satterthwaite of the two runs' pooled dof), so E[D] = E0 = sum 2 nu_eff / (nu_eff - 2)
+nu_eff dof (Welch-Satterthwaite of the two runs' pooled dof, with each channel's median variance
+share), so E[D] = E0 = sum 2 nu_eff / (nu_eff - 2)
 over the (complex) values, less the 8 real gain coefficients and plus their 8 prior rows (which cancel).
 ``ratio`` r = D / E0 is ~1 on a linear wheel (its sampling spread ~sqrt(2 c / (2 N)) for N complex
 values and a line-correlation factor c ~ 3-5 of the exponential window; calibrated on both generators'
