@@ -125,7 +125,8 @@ def test_synth_null_is_screened(tmp_path):
 def test_synth_slack_cell_passes(tmp_path):
     scr = _screen_of(tmp_path, "slack_hinges", "concealed", 1000)
     assert scr is not None and not scr.screened
-    # the candidate reached a held-out drop of ~90 % there: the bound is far above the screen
+    # the candidate is accepted there (benchmarks/results/diagnose_rows_stop18.json): the bound (93 %) is far
+    # above the screen
     assert scr.statistic > 20 * LS.SCREEN_REL
 
 
