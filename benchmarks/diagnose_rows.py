@@ -8,7 +8,8 @@ their standard errors (``--compare A.json B.json``). Usage:
 ``python benchmarks/diagnose_rows.py --cells synth:none:concealed fe:crack:milder ... --seed 1000 --out X.json``
 (``--cells all``: every generator x effect at ``--level``). ``--round-log``: each row also keeps every
 selection round's candidate tests, the selection screen's decisions and the multi-basin fits' basins
-(mew.diagnose.engine.ROUND_LOG), the evidence of DECISIONS 81.
+(mew.diagnose.engine.ROUND_LOG), the evidence of DECISIONS 81, and every nested candidate's linearised
+round-1 test and every candidate fit's CPU and residual evaluations (``--no-round-screen``: all fitted).
 """
 
 from __future__ import annotations
@@ -67,7 +68,9 @@ def run_cell(cell: str, seed: int) -> dict[str, Any]:
                     "findings": [{"physics": f.get("physics"), "parameters": f.get("parameters", {}),
                                   "uncertainty": f.get("uncertainty", {})} for f in doc.get("findings", [])],
                     "baseline_uncertainty": (doc.get("baseline") or {}).get("uncertainty", {}),
-                    "heldout_chi2_per_dof": v.get("heldout_chi2_per_dof"), "timings_s": doc.get("timings_s")})
+                    "heldout_chi2_per_dof": v.get("heldout_chi2_per_dof"), "timings_s": doc.get("timings_s"),
+                    "not_refitted": v.get("not_refitted", []), "not_fitted": v.get("not_fitted", []),
+                    "field_kind": (v.get("field_competition") or {}).get("winner")})
     except Exception as exc:  # noqa: BLE001 - recorded per row (a refused truth counts apart)
         row.update({"physics": ["error"], "error": f"{type(exc).__name__}: {exc}"})
     finally:
@@ -162,7 +165,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--full-starts", action="store_true", help="evaluate every grouped start (the choice before)")
     ap.add_argument("--round-log", action="store_true",
                     help="keep every selection round's candidate tests and the multi-basin fits' basins per row")
+    ap.add_argument("--no-round-screen", action="store_true",
+                    help="fit every round-1 candidate (score_screen.ROUND1_SHARE = 0; with --round-log the "
+                         "nested candidates' linearised tests are still logged)")
     args = ap.parse_args(argv)
+    if args.no_round_screen:
+        from mew.diagnose import score_screen as SS
+
+        SS.ROUND1_SHARE = 0.0
     global AUDIT, ROUND_LOG
     AUDIT = args.audit_starts
     ROUND_LOG = args.round_log

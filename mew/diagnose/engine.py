@@ -263,6 +263,71 @@ def _fit_hyp(spec: ModelSpec, hyp: Hypothesis, obs: Observations, extra_free=(),
     return cand
 
 
+def _fitted(hyp: Hypothesis, round_index: int, fit_it) -> _Candidate:
+    """``fit_it()`` (a candidate's fit), its CPU seconds and residual evaluations appended to ROUND_LOG
+    (``{"cost": name, "round_index", "cpu_s", "evaluations"}``) when a log is kept."""
+    if ROUND_LOG is None:
+        return fit_it()
+    from mew.diagnose import fit as F
+
+    c0, n0 = time.process_time(), F.EVALUATIONS
+    cand = fit_it()
+    ROUND_LOG.append({"cost": hyp.name, "round_index": round_index, "cpu_s": time.process_time() - c0,
+                      "evaluations": F.EVALUATIONS - n0})
+    return cand
+
+
+def _round_one(spec0: ModelSpec, base: FitResult, base_held: dict, hyps: list[Hypothesis], obs: Observations,
+               frf_rule, max_nfev: int, prefit: dict | None) -> tuple[list[_Candidate], list[dict]]:
+    """Round 1's candidates fitted from the baseline, except the nested one-parameter terms whose
+    linearised test from the recalibrated baseline (:func:`mew.diagnose.score_screen.linearised_test`)
+    is below ``ROUND1_SHARE`` of a floor of ``frf_rule`` (the round-1 screen; FRF data only, never with
+    modal tables: their bootstrap rule has no floors). Returns (fitted candidates, the others as
+    {"hyp", "linearised"}). With ROUND_LOG kept, every nested candidate's linearised test is logged
+    (``{"linearised": name, "cpu_s", "evaluations", ...}``), also when the screen is off."""
+    from mew.diagnose import fit as F
+    from mew.diagnose import score_screen as SS
+
+    on = bool(SS.ROUND1_SHARE) and bool(obs.frf) and not obs.modal
+    cands, unfitted = [], []
+    for h in hyps:
+        lin = None
+        if (on or ROUND_LOG is not None) and SS.nested(h):
+            c0, n0 = time.process_time(), F.EVALUATIONS
+            lin = SS.linearised_test(spec0, base, base_held, h, obs)
+            if ROUND_LOG is not None:
+                ROUND_LOG.append({"linearised": h.name, "cpu_s": time.process_time() - c0,
+                                  "evaluations": F.EVALUATIONS - n0, **(lin or {"failed": True})})
+        if on and SS.below_share(lin, frf_rule):
+            unfitted.append({"hyp": h, "linearised": lin})
+            continue
+        cands.append(_fitted(h, 0, lambda h=h: _fit_hyp(spec0, h, obs, max_nfev=max_nfev, prefit=prefit,
+                                                        start_from=base.spec if h.from_recalibrated else None)))
+    return cands, unfitted
+
+
+def _unfitted_later(unfitted: list[dict], combo: Hypothesis, adequate: bool, after: str) -> list[Hypothesis]:
+    """The round-1 screen's candidates for the round after ``after`` was accepted (``combo``: all
+    accepted so far): none when the model with it is adequate (each entry marked ``left_after``), else
+    every one whose foundation ``combo`` keeps (marked ``refitted_after``: fitted from now on, as a pool
+    candidate; one whose foundation is replaced is marked ``dropped_after``)."""
+    keep = []
+    for u in _pending(unfitted):
+        if set(u["hyp"].replaces) & set(combo.replaces):
+            u["dropped_after"] = after  # as the pool's: its foundation is replaced by an accepted term
+        elif adequate:
+            u["left_after"] = after
+        else:
+            u["refitted_after"] = after
+            keep.append(u["hyp"])
+    return keep
+
+
+def _pending(unfitted: list[dict]) -> list[dict]:
+    """The round-1 screen's candidates not yet decided for a later round (:func:`_unfitted_later`)."""
+    return [u for u in unfitted if not {"left_after", "refitted_after", "dropped_after"} & set(u)]
+
+
 def _ranked_starts(spec: ModelSpec, starts, obs: Observations) -> list[dict]:
     """``starts`` (name -> value) ordered by the misfit on the fit part of ``spec`` at each (one
     evaluation each; a start the physics refuses last)."""
@@ -418,11 +483,11 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
         n_cands = max(len(hyps), 1)
         prefit = {k: [f for f in v if band[0] <= f <= band[1]] for k, v in measured.items()}
         prefit = {k: v for k, v in prefit.items() if v} or None
-        cands = [_fit_hyp(spec0, h, obs, max_nfev=max_nfev, prefit=prefit,
-                          start_from=base.spec if h.from_recalibrated else None) for h in hyps]
-        timings["candidates_s"] = time.perf_counter() - t0
         dtype = data_type(obs)
         rule: dict = {"frf": FRF_RULES.get(dtype, FRF_RULES["frf"])}
+        cands, unfitted = _round_one(spec0, base, base_held, hyps, obs, rule["frf"], max_nfev, prefit)
+        order = {h.name: i for i, h in enumerate(hyps)}
+        timings["candidates_s"] = time.perf_counter() - t0
         if dtype == "modal_table":
             def _refit_base(o: Observations) -> float:  # the recalibration above, on a replicate table
                 r = fit(spec0, base_free, o, part="fit", max_nfev=max_nfev * 2, starts=_grid_starts(spec0, []))
@@ -465,7 +530,7 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
             if dtype == "modal_table":  # the null of the next round: the model accepted so far
                 rule["null"] = TableNull(best.res.spec, best.free, obs, refit=best.refit)
             pool = [c for c in pool if c is not best and c.hyp.name != best.hyp.name]
-            if not pool or len(accepted) >= MAX_TERMS:
+            if not (pool or _pending(unfitted)) or len(accepted) >= MAX_TERMS:
                 break
             combo = combine(*[a.hyp for a in accepted])
             # the remaining candidates on top of what is accepted, but those whose test of this round
@@ -481,8 +546,14 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
                 ROUND_LOG.append({"after": best.hyp.name, "adequate": adequate, "not_refitted": screened})
             if screened:
                 not_refitted.append({"after": best.hyp.name, "candidates": [n.split("+")[-1] for n in screened]})
-            pool = [_fit_hyp(spec0, _Named(c.hyp, combo), obs, extra_free=acc_free, max_nfev=max_nfev,
-                             start_from=best.res.spec) for c in pool if c.hyp.name not in screened]
+            # the round-1 screen's candidates (never fitted) join like the others: refitted on top of an
+            # unexplained model, left out of an adequate one (their linearised test is their round's)
+            later = [c.hyp for c in pool if c.hyp.name not in screened]
+            later += _unfitted_later(unfitted, combo, adequate, best.hyp.name)
+            later.sort(key=lambda h: order[h.name])  # the library's order, as without the screen
+            named = [_Named(h, combo) for h in later]
+            pool = [_fitted(h, len(accepted), lambda h=h, af=acc_free, st=best.res.spec: _fit_hyp(
+                spec0, h, obs, extra_free=af, max_nfev=max_nfev, start_from=st)) for h in named]
         if rule0.get("null") is not None:
             tests = {c.hyp.name: _test(base_held, base, c, n_cands, rule0) for c in cands}
         final = accepted[-1] if accepted else None
@@ -579,7 +650,7 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
                 "accepted": any(a.hyp.name == c.hyp.name for a in accepted[:1]) or t["accepted"] and False,
                 "relevant_runs": list(c.hyp.relevant), "evidence": ev}
 
-    findings = [findings_entry(c) for c in cands]
+    findings = [findings_entry(c) for c in cands] + [_unfitted_entry(u) for u in unfitted]
     acc_names = [a.hyp.name for a in accepted]
     for f in findings:
         f["accepted"] = f["physics"] in acc_names
@@ -636,6 +707,7 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
                                               f"round was below {SCREEN_SHARE:g} of a floor (held-out drop or BIC "
                                               "drop): not refitted on top of it")
                                      for e in not_refitted],
+                    "not_fitted": [_not_fitted_entry(u) for u in unfitted],
                     "final_parameters": {k: _fmt(v) for k, v in final_fit.values.items()},
                     "rests_on": obs.rests_on()},
         "quality": obs.quality,
@@ -677,6 +749,36 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
 SECONDS_PER_DATA_RUN = 15.0
 SECONDS_PER_MODAL_RUN = 2.0
 MAX_MODE_ROWS = 5000
+
+
+def _lin_numbers(u: dict) -> dict:
+    lin = u["linearised"]
+    return {"linearised_heldout_chi2_drop": _fmt(lin["heldout_chi2_drop"]),
+            "linearised_relative_drop": _fmt(lin["relative_drop"]), "linearised_bic_drop": _fmt(lin["bic_drop"])}
+
+
+def _not_fitted_entry(u: dict) -> dict:
+    """``verdict.not_fitted``: a candidate the round-1 screen did not fit, with its linearised test."""
+    from mew.diagnose.score_screen import ROUND1_SHARE
+
+    later = ("refitted on top of " + u["refitted_after"] + " (that model is unexplained)" if "refitted_after" in u
+             else "not refitted on top of " + u["left_after"] + " (that model holds out within the noise)"
+             if "left_after" in u else "no term was accepted" if "dropped_after" not in u
+             else "its foundation was replaced by " + u["dropped_after"])
+    return {"candidate": u["hyp"].name, **_lin_numbers(u), "share": ROUND1_SHARE, "later_rounds": later,
+            "why": f"its linearised test from the recalibrated baseline (one Gauss-Newton step) was below "
+                   f"{ROUND1_SHARE:g} of a floor (held-out drop or BIC drop): not fitted in round 1"}
+
+
+def _unfitted_entry(u: dict) -> dict:
+    """The finding of a candidate the round-1 screen did not fit (no parameters, its linearised test)."""
+    return {"physics": u["hyp"].name, "parameters": {}, "uncertainty": {}, "accepted": False,
+            "score": {"heldout_chi2_drop": None, "F": None, "p_value": None, "bic_drop": None,
+                      "relative_drop": None, "k": u["hyp"].k, "rule": "round-1 screen", "accepted": False,
+                      **_lin_numbers(u)},
+            "relevant_runs": list(u["hyp"].relevant),
+            "evidence": "not fitted: its linearised test from the recalibrated baseline was below the round-1 "
+                        "screen's share of a floor (verdict.not_fitted)"}
 
 
 def _check_budget(rec: Recording) -> None:

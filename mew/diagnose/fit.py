@@ -87,6 +87,10 @@ def _select(obs, part: str):
     return obs.heldout if part == "heldout" else ~obs.heldout
 
 
+#: residual evaluations so far (every call of :func:`residuals`; the round logs' cost counts)
+EVALUATIONS = 0
+
+
 def residuals(spec: ModelSpec, obs, part: str = "all", runs=None, blocks: list | None = None,
               keep: dict | None = None) -> tuple[np.ndarray, float, float]:
     """(whitened residual vector, numerator, denominator of the normalised error) on ``part`` ('all',
@@ -99,6 +103,8 @@ def residuals(spec: ModelSpec, obs, part: str = "all", runs=None, blocks: list |
     dict that receives, per FRF run id, (model FRF, profiled residual, common gain, prior rows, the pass's
     GainTie, lines) at the selected lines (what the analytic Jacobian at the same point reads,
     mew.diagnose.jacobian)."""
+    global EVALUATIONS
+    EVALUATIONS += 1
     out, num, den = [], 0.0, 0.0
     num_m, den_m = 0.0, 0.0
     tie = GainTie(obs.frf)  # a hammer's runs share its calibration (mew.diagnose.nuisance)
@@ -505,18 +511,10 @@ def _prefit_jacobian_for(free, ref, lo, hi, model, fun_m, obs, measured: dict, s
     return jac
 
 
-def fit(spec: ModelSpec, free: list[FreeParam], obs, *, part: str = "all", sensor_angles=None,
-        max_nfev: int = 20, starts: list[dict[str, float]] | None = None,
-        prefit: dict | None = None, start_grid: int = 0, analytic: bool = True) -> FitResult:
-    """Fit ``free`` parameters of ``spec`` to ``obs`` (Observations) on ``part`` of the data.
-
-    ``starts``: optional list of alternative starting points (name -> value); the best by cost after
-    one evaluation each is used (``start_grid``: they come in groups of that size, see
-    :func:`_choose_start`). ``analytic`` False: scipy's 2-point Jacobian throughout (the field search:
-    its stated uncertainties were calibrated on that Jacobian's covariance, DECISIONS 73). ``prefit``: {run id: measured mode frequencies}: first fit the
-    stiffness-like parameters to those (:func:`modal_prefit_residuals`), then the FRFs."""
-    sensor_angles = sensor_angles if sensor_angles is not None else obs.sensor_angles
-    names = [p.name for p in free]
+def _problem(spec: ModelSpec, free: list[FreeParam], obs, part: str, sensor_angles):
+    """The least-squares problem of :func:`fit` in its coordinates x (0 at the reference values):
+    (ref, lo, hi, model, evaluate, fun, kept); ``evaluate`` memoises the residuals per x, ``kept``
+    holds per x what the analytic Jacobian reads (:func:`_jacobian_for`)."""
     ref = {}
     for p in free:
         v = get_value(spec, p.name) if p.x0 is None else p.x0
@@ -559,6 +557,23 @@ def fit(spec: ModelSpec, free: list[FreeParam], obs, *, part: str = "all", senso
 
     def _n_resid():
         return count_residuals(obs, part)
+
+    return ref, lo, hi, model, evaluate, fun, kept
+
+
+def fit(spec: ModelSpec, free: list[FreeParam], obs, *, part: str = "all", sensor_angles=None,
+        max_nfev: int = 20, starts: list[dict[str, float]] | None = None,
+        prefit: dict | None = None, start_grid: int = 0, analytic: bool = True) -> FitResult:
+    """Fit ``free`` parameters of ``spec`` to ``obs`` (Observations) on ``part`` of the data.
+
+    ``starts``: optional list of alternative starting points (name -> value); the best by cost after
+    one evaluation each is used (``start_grid``: they come in groups of that size, see
+    :func:`_choose_start`). ``analytic`` False: scipy's 2-point Jacobian throughout (the field search:
+    its stated uncertainties were calibrated on that Jacobian's covariance, DECISIONS 73). ``prefit``: {run id: measured mode frequencies}: first fit the
+    stiffness-like parameters to those (:func:`modal_prefit_residuals`), then the FRFs."""
+    sensor_angles = sensor_angles if sensor_angles is not None else obs.sensor_angles
+    names = [p.name for p in free]
+    ref, lo, hi, model, evaluate, fun, kept = _problem(spec, free, obs, part, sensor_angles)
 
     x0 = np.clip(np.zeros(len(free)), lo + 1e-9, hi - 1e-9) if free else np.zeros(0)
     with _one_blas_thread():
@@ -609,6 +624,23 @@ def fit(spec: ModelSpec, free: list[FreeParam], obs, *, part: str = "all", senso
     err = num / den if den > 0 else float("nan")
     return FitResult(final, vals, sig, cov_x, names, chi2, n, dof, err, int(nfev), bool(ok), str(msg))
 
+
+
+def residual_jacobian(spec: ModelSpec, free: list[FreeParam], obs, part: str, sensor_angles=None
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """(r, J) at the reference values of ``free`` in ``spec``: the whitened residual on ``part`` (as
+    :func:`residuals`, nuisance profiled) and its Jacobian in the fit's coordinates x (d r / d x; a
+    log parameter's column per unit of ln p, a linear one's per ``scale``), analytic where the run's
+    model is matrix-based, else 2-point differences: what :func:`fit`'s first Gauss-Newton step sees.
+    A model the physics refuses raises (MewPhysicsError, MewInputError, LinAlgError, ValueError)."""
+    sensor_angles = sensor_angles if sensor_angles is not None else obs.sensor_angles
+    ref, lo, hi, model, evaluate, fun, kept = _problem(spec, free, obs, part, sensor_angles)
+    x0 = np.zeros(len(free))
+    with _one_blas_thread():
+        r = evaluate(x0)[0].copy()
+        jac = _jacobian_for(free, ref, lo, hi, model, evaluate, fun, obs, part, sensor_angles, spec, x0, kept)
+        J = jac(x0) if callable(jac) else _forward_differences(fun, x0, r, lo, hi)
+    return r, np.asarray(J, dtype=float)
 
 #: largest lag [lines] of the residual autocorrelation (correlation factor, :func:`correlation_factor`)
 MAX_LAG = 8
