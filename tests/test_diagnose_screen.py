@@ -25,6 +25,7 @@ import pytest
 from mew.diagnose import engine as EN
 from mew.diagnose import hypotheses as HY
 from mew.diagnose import locate as LO
+from mew.diagnose import score_screen as SS
 from mew.diagnose import synth as S
 from mew.diagnose.calibration import FRF_RULES
 
@@ -57,6 +58,7 @@ def two_diagnoses(tmp_path_factory):
     """(screened doc, its round log, unscreened doc) of one small effect recording."""
     mp = pytest.MonkeyPatch()
     mp.setattr(HY, "_free_slack", lambda *a, **k: None)
+    mp.setattr(SS, "ROUND1_SHARE", 0.0)  # every round-1 candidate fitted: this tests the later rounds' screen
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
