@@ -14,6 +14,13 @@ not fitted, and that changes what is computed, not what is found.
 * On a small effect recording (synth hysteretic damping, milder) the effect's candidate is not
   screened (its linearised relative drop is far above the share of the floor) and is accepted.
 * ``_step``: the term's step is kept on its side of the domain (a loss factor cannot go negative).
+* ``fit.residual_jacobian`` at the off values the screen linearises about (a loss factor, a sensor
+  mass, a pre-stress of 0; the hub at its 1e5 kg bound), the whitened residual of the fit part of that
+  recording: every column against Richardson-extrapolated forward differences (2 D(h/2) - D(h),
+  h = 2e-5 and 1e-5 in the fit coordinates; one-sided because the off value is the domain's bound: a
+  negative loss factor makes the model unstable, its residual 3e6 times larger) to 1e-5 relative
+  (2-norm); the reference's own spread between the step pairs (4e-5, 2e-5) and (2e-5, 1e-5) is
+  asserted below 1e-6. test_diagnose_jacobian checks the same terms away from their off values.
 """
 
 from __future__ import annotations
@@ -24,10 +31,13 @@ import numpy as np
 import pytest
 
 from mew.diagnose import engine as EN
+from mew.diagnose import fit as F
 from mew.diagnose import hypotheses as HY
 from mew.diagnose import score_screen as SS
 from mew.diagnose import synth as S
 from mew.diagnose.calibration import FRF_RULES
+from mew.diagnose.data import load_observations, read_recording_tolerant
+from mew.diagnose.hypotheses import baseline_free, library
 
 RULE = FRF_RULES["time_history"]
 
@@ -55,9 +65,21 @@ def _recording(tmp_path_factory, effect):
 
 
 @pytest.fixture(scope="module")
-def null_pair(tmp_path_factory):
-    path = _recording(tmp_path_factory, None)
-    return _diagnose(path, 0.2), _diagnose(path, 0.0)
+def null_path(tmp_path_factory):
+    return _recording(tmp_path_factory, None)
+
+
+@pytest.fixture(scope="module")
+def null_obs(null_path):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rec = read_recording_tolerant(null_path.parent)
+        return load_observations(rec, EN._band(rec, EN._spec_from(None), None))
+
+
+@pytest.fixture(scope="module")
+def null_pair(null_path):
+    return _diagnose(null_path, 0.2), _diagnose(null_path, 0.0)
 
 
 def test_null_screens_its_nested_candidates_and_keeps_the_verdict(null_pair):
@@ -107,3 +129,36 @@ def test_step_stays_on_the_term_side():
     np.testing.assert_allclose(d[:-1], np.linalg.lstsq(J[:, :-1], -r, rcond=None)[0], rtol=1e-12)
     np.testing.assert_allclose(SS._step(r, J, 0), [0.3, -0.2, -0.5], rtol=1e-10)
     np.testing.assert_allclose(SS._step(r, J, -1), [0.3, -0.2, -0.5], rtol=1e-10)
+
+
+@pytest.mark.parametrize("name", ["hysteretic_damping", "hinge_loss", "sensor_mass", "pretension", "hub_mass"])
+def test_residual_jacobian_at_the_off_value(null_obs, name):
+    obs = null_obs
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        s0 = EN._spec_from(None)
+        hyp = next(h for h in library(s0, obs) if h.name == name)
+        pname, off, _side = SS.NESTED[name]
+        s = F.with_values(hyp.apply(s0), {pname: off}, obs.sensor_angles)
+        free = [*baseline_free(s0), SS._term_param(hyp)]
+        r, J = F.residual_jacobian(s, free, obs, "fit")
+        _ref, _lo, _hi, _model, _evaluate, fun, _kept = F._problem(s, free, obs, "fit", obs.sensor_angles)
+
+        r0 = fun(np.zeros(len(free)))
+
+        def forward(h):  # one-sided: the off value is on the domain's boundary (a negative loss is unstable)
+            cols = []
+            for i in range(len(free)):
+                e = np.zeros(len(free))
+                e[i] = h
+                cols.append((fun(e) - r0) / h)
+            return np.stack(cols, axis=1)
+
+        D1, D2, D4 = forward(4e-5), forward(2e-5), forward(1e-5)
+    np.testing.assert_array_equal(r, r0)
+    ref, ref2 = 2 * D4 - D2, 2 * D2 - D1  # Richardson: the O(h) truncation removed, O(h^2) left
+    norm = np.linalg.norm(ref, axis=0)
+    assert np.all(norm > 0), "every parameter moves the residual"
+    assert np.max(np.linalg.norm(ref - ref2, axis=0) / norm) < 1e-6  # the reference itself is converged
+    err = np.linalg.norm(J - ref, axis=0) / norm
+    assert np.max(err) < 1e-5, f"{name}: column errors {err}"
