@@ -40,6 +40,7 @@ def entries(rows: list[dict[str, Any]], rel_floor: float, bic_floor: float) -> l
         log = row.get("round_log") or []
         lin = {e["linearised"]: e for e in log if "linearised" in e}
         cost = {(e["cost"], e["round_index"]): e for e in log if "cost" in e}
+        base_un = next((e["baseline_unexplained"] for e in log if "baseline_unexplained" in e), None)
         for e in log:
             if "round" not in e or "candidate" not in e:
                 continue
@@ -56,7 +57,7 @@ def entries(rows: list[dict[str, Any]], rel_floor: float, bic_floor: float) -> l
                         "f_nl": floor_units(e.get("relative_drop"), e.get("bic_drop"), rel_floor, bic_floor),
                         "f_lin": (floor_units(li["relative_drop"], li["bic_drop"], rel_floor, bic_floor)
                                   if li is not None and not li.get("failed") else float("nan")),
-                        "unexplained_baseline": row.get("unexplained_baseline")})
+                        "unexplained_baseline": base_un})
     return out
 
 
@@ -73,13 +74,14 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     rows = [r for p in args.rows for r in json.loads(p.read_text())["rows"]]
     es = entries(rows, args.rel_floor, args.bic_floor)
-    print("| recording | candidate | round | evaluations | CPU s | rel drop | BIC drop | lin rel | lin BIC | "
-          "lin CPU s | f nl | f lin |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("| recording | baseline unexplained | candidate | round | evaluations | CPU s | rel drop | BIC drop | "
+          "lin rel | lin BIC | lin CPU s | f nl | f lin |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for e in es:
         if not args.fits and not (e["round"] == 0 and e["candidate"] in NESTED):
             continue
-        print(f"| {e['cell'].split(':concealed')[0]} {e['seed']} | {e['candidate']} | {e['round'] + 1} | "
+        print(f"| {e['cell'].split(':concealed')[0]} {e['seed']} | {_g(e['unexplained_baseline'], '')} | "
+              f"{e['candidate']} | {e['round'] + 1} | "
               f"{_g(e['evaluations'], 'd')} | {_g(e['cpu_s'], '.2f')} | {_g(e['rel'], '.4f')} | {_g(e['bic'], '.1f')} | "
               f"{_g(e['lin_rel'], '.4f')} | {_g(e['lin_bic'], '.1f')} | {_g(e['lin_cpu_s'], '.3f')} | "
               f"{_g(e['f_nl'], '.3f')} | {_g(e['f_lin'], '.3f')} |")
@@ -87,18 +89,24 @@ def main(argv: list[str] | None = None) -> int:
     print()
     for gen in ("synth", "fe"):
         g = [e for e in nested if e["cell"].startswith(gen + ":")]
-        pos = [e for e in g if e["f_lin"] > 0 and not math.isnan(e["f_nl"])]
+        pos = [e for e in g if e["f_lin"] > 0.05 and not math.isnan(e["f_nl"])]
+        diff = max(((e["f_nl"] - e["f_lin"], e["cell"], e["candidate"]) for e in g if not math.isnan(e["f_nl"])),
+                   default=None)
+        if diff:
+            print(f"{gen}: largest f_nl - f_lin {diff[0]:.3g} ({diff[1]} {diff[2]})")
         ratios = sorted((e["f_nl"] / e["f_lin"], e["cell"], e["candidate"]) for e in pos)
-        print(f"{gen}: {len(g)} nested round-1 fits; ratio f_nl / f_lin over the {len(pos)} with f_lin > 0: "
+        print(f"{gen}: {len(g)} nested round-1 fits; ratio f_nl / f_lin over the {len(pos)} with f_lin > 0.05: "
               + (f"max {ratios[-1][0]:.3g} ({ratios[-1][1]} {ratios[-1][2]}), median "
                  f"{ratios[len(ratios) // 2][0]:.3g}" if ratios else "none"))
         for rel_or_bic in ("rel", "bic"):
+            fl = args.rel_floor if rel_or_bic == "rel" else args.bic_floor
             pr = [(e[rel_or_bic] / e["lin_" + rel_or_bic], e["cell"], e["candidate"]) for e in g
-                  if e["lin_" + rel_or_bic] is not None and e["lin_" + rel_or_bic] > 0 and e[rel_or_bic] is not None]
+                  if e["lin_" + rel_or_bic] is not None and e["lin_" + rel_or_bic] > 0.05 * fl
+                  and e[rel_or_bic] is not None]
             if pr:
                 top = max(pr)
                 print(f"  {rel_or_bic}: nonlinear / linearised over {len(pr)} with a positive linearised value: "
-                      f"max {top[0]:.3g} ({top[1]} {top[2]})")
+                      f"max {top[0]:.3g} ({top[1]} {top[2]}; linearised values above 0.05 of the floor)")
     print("\n| share | generator | fits skipped | their CPU s | largest f_nl of a skipped fit | accepted among them |")
     print("|---|---|---|---|---|---|")
     for share in (0.05, 0.1, 0.2, 0.3, 0.5):

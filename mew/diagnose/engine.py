@@ -290,6 +290,9 @@ def _round_one(spec0: ModelSpec, base: FitResult, base_held: dict, hyps: list[Hy
 
     on = bool(SS.ROUND1_SHARE) and bool(obs.frf) and not obs.modal
     cands, unfitted = [], []
+    if ROUND_LOG is not None and obs.frf:  # the evidence's: was the baseline itself adequate?
+        ROUND_LOG.append({"baseline_unexplained": bool(adequacy(base.spec, obs, "heldout",
+                                                                 scale=frf_rule.adequacy_scale)["unexplained"])})
     for h in hyps:
         lin = None
         if (on or ROUND_LOG is not None) and SS.nested(h):
