@@ -553,7 +553,7 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
             # unexplained model, left out of an adequate one (their linearised test is their round's)
             later = [c.hyp for c in pool if c.hyp.name not in screened]
             later += _unfitted_later(unfitted, combo, adequate, best.hyp.name)
-            later.sort(key=lambda h: order[h.name])  # the library's order, as without the screen
+            later.sort(key=lambda h: order[h.name.split("+")[-1]])  # the library's order, as without the screen
             named = [_Named(h, combo) for h in later]
             pool = [_fitted(h, len(accepted), lambda h=h, af=acc_free, st=best.res.spec: _fit_hyp(
                 spec0, h, obs, extra_free=af, max_nfev=max_nfev, start_from=st)) for h in named]
