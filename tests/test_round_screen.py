@@ -3,7 +3,7 @@ whose linearised (Gauss-Newton) test from the recalibrated baseline is below ROU
 not fitted, and that changes what is computed, not what is found.
 
 * On a small null (synth, 6 sensors, 1 s, 2 hits; the tension-only candidate left out to keep the
-  test short) the nested candidates (loss factors, sensor mass, pre-tension, hub mass) are screened:
+  test short) the nested candidates (loss factors, sensor mass, pre-tension; not the hub mass) are screened:
   listed in ``verdict.not_fitted`` with linearised numbers below the share, absent from the first
   round's fitted tests. The same recording diagnosed with the screen off gives the same verdict and
   final parameters to 1e-12 relative (the screened fits have no side effect), and there every
