@@ -43,12 +43,20 @@ def all_cells(level: str) -> list[str]:
             + [f"fe:{e or 'none'}:{level}" for e in (None, *FS.FE_EFFECTS)])
 
 
+def make_cell_recording(cell: str, seed: int, dest: Path) -> Path:
+    """Synthesise the benchmark recording ``GEN:EFFECT:LEVEL`` of ``seed`` into the new directory ``dest``
+    (10 sensors, 1.5 s, 3 hits per run, as the benchmark); returns its recording directory."""
+    gen, eff, level = cell.split(":")
+    effect = None if eff == "none" else eff
+    make = FS.make_fe_recording if gen == "fe" else S.make_recording
+    path, _ = make(dest, effect, level, seed, duration=1.5, hits=3)
+    return path.parent
+
+
 def run_cell(cell: str, seed: int) -> dict[str, Any]:
     """Synthesise and diagnose one benchmark recording ``GEN:EFFECT:LEVEL``; CPU seconds of both."""
     from mew.diagnose.engine import diagnose
 
-    gen, eff, level = cell.split(":")
-    effect = None if eff == "none" else eff
     tmp = Path(tempfile.mkdtemp(prefix="mewrows_"))
     audit = _audit_on()
     c0 = time.process_time()
@@ -56,12 +64,9 @@ def run_cell(cell: str, seed: int) -> dict[str, Any]:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            if gen == "fe":
-                path, _ = FS.make_fe_recording(tmp / "rec", effect, level, seed, duration=1.5, hits=3)
-            else:
-                path, _ = S.make_recording(tmp / "rec", effect, level, seed, duration=1.5, hits=3)
+            rec_dir = make_cell_recording(cell, seed, tmp / "rec")
             row["synth_cpu_s"] = time.process_time() - c0
-            doc = diagnose(path.parent, plots=False)
+            doc = diagnose(rec_dir, plots=False)
         v = doc["verdict"]
         row.update({"physics": v["physics"], "unexplained": v["unexplained"],
                     "final_parameters": v.get("final_parameters", {}),

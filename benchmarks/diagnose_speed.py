@@ -256,26 +256,16 @@ EVAL_STAGES = {("evaluate", "_run_system"): "assembly", ("modal_cache", "_modal_
 
 def _cell_observations(cell: str, seed: int):
     """(baseline spec, Observations) of a benchmark cell ``GEN:EFFECT:LEVEL`` as the engine loads it."""
+    from benchmarks.diagnose_rows import make_cell_recording
     from mew.diagnose import engine as EN
-    from mew.diagnose.data import load_observations
 
-    gen, eff, level = cell.split(":")
-    effect = None if eff == "none" else eff
     tmp = Path(tempfile.mkdtemp(prefix="meweval_"))
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            make = FS.make_fe_recording if gen == "fe" else S.make_recording
-            path, _ = make(tmp / "rec", effect, level, seed, duration=1.5, hits=3)
-            rec = EN.read_recording_tolerant(path.parent)
+            rec = EN.read_recording_tolerant(make_cell_recording(cell, seed, tmp / "rec"))
             spec0 = EN._spec_from(None)
-            band = EN._band(rec, spec0, None)
-
-            def peaks_for(run):
-                ms = EN.model_modes(spec0, run.condition, f_max=band[1] * 1.1)
-                return [(m.f_hz, max(m.zeta, 0.01) * m.f_hz) for m in ms if m.kind != "hub"]
-
-            obs = load_observations(rec, band, peaks_for, model_frf_for=EN.baseline_frf(rec, spec0))
+            obs = EN.observations_for_fit(rec, spec0, EN._band(rec, spec0, None))
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return spec0, obs

@@ -36,20 +36,16 @@ import numpy as np  # noqa: E402
 
 def screened_runs(cell: str, seed: int) -> list[tuple]:
     """(run id, full-band FrfData, f_hi [Hz]) of each FRF run of the benchmark recording ``cell``."""
-    from mew.diagnose import fe_synth as FS
-    from mew.diagnose import synth as S
+    from benchmarks.diagnose_rows import make_cell_recording
     from mew.diagnose.engine import _band, _spec_from, read_recording_tolerant, screen_recording
 
-    gen, eff, level = cell.split(":")
-    effect = None if eff == "none" else eff
     tmp = Path(tempfile.mkdtemp(prefix="mewextract_"))
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            make = FS.make_fe_recording if gen == "fe" else S.make_recording
-            path, _ = make(tmp / "rec", effect, level, seed, duration=1.5, hits=3)
-            obs = screen_recording(path.parent)
-            band = _band(read_recording_tolerant(path.parent), _spec_from(None), None)
+            rec_dir = make_cell_recording(cell, seed, tmp / "rec")
+            obs = screen_recording(rec_dir)
+            band = _band(read_recording_tolerant(rec_dir), _spec_from(None), None)
         return [(o.run_id, o.full, float(band[1])) for o in obs.frf]
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -37,20 +37,11 @@ if str(ROOT) not in sys.path:
 def load_as_engine(path: Path):
     """The Observations the engine starts from (mew.diagnose.engine.diagnose, steps 1: the same load)."""
     from mew.diagnose import engine as EN
-    from mew.diagnose.data import load_observations, read_recording_tolerant
+    from mew.diagnose.data import read_recording_tolerant
 
     rec = read_recording_tolerant(path)
     spec0 = EN._spec_from(None)
-    band = EN._band(rec, spec0, None)
-
-    def peaks_for(run):
-        try:
-            ms = EN.model_modes(spec0, run.condition, f_max=band[1] * 1.1)
-        except Exception:  # noqa: BLE001 - as the engine: peaks only guide the line selection
-            return []
-        return [(m.f_hz, max(m.zeta, 0.01) * m.f_hz) for m in ms if m.kind != "hub"]
-
-    return load_observations(rec, band, peaks_for, model_frf_for=EN.baseline_frf(rec, spec0))
+    return EN.observations_for_fit(rec, spec0, EN._band(rec, spec0, None))
 
 
 def row_for(path: Path, **meta) -> dict:

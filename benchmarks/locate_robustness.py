@@ -27,7 +27,7 @@ import numpy as np
 
 from mew.diagnose import engine as E
 from mew.diagnose import locate as LOC
-from mew.diagnose.data import load_observations, read_recording_tolerant
+from mew.diagnose.data import read_recording_tolerant
 from mew.diagnose.evaluate import ModelSpec, with_values
 from mew.diagnose.fit import fit
 from mew.diagnose.hypotheses import baseline_free
@@ -73,12 +73,7 @@ def recalibrated(rec_dir: Path, f_max: float | None):
     rec = read_recording_tolerant(rec_dir)
     spec0 = E._spec_from(None)
     band = E._band(rec, spec0, f_max)
-
-    def peaks_for(run):
-        ms = E.model_modes(spec0, run.condition, f_max=band[1] * 1.1)
-        return [(m.f_hz, max(m.zeta, 0.01) * m.f_hz) for m in ms if m.kind != "hub"]
-
-    obs = load_observations(rec, band, peaks_for, model_frf_for=E.baseline_frf(rec, spec0))
+    obs = E.observations_for_fit(rec, spec0, band)
     base = fit(spec0, baseline_free(spec0), obs, part="fit", max_nfev=24, starts=E._grid_starts(spec0, []))
     return obs, base, band
 

@@ -426,6 +426,21 @@ def baseline_frf(rec: Recording, spec0: ModelSpec):
     return model_frf_for
 
 
+def observations_for_fit(rec: Recording, spec0: ModelSpec, band: tuple[float, float]) -> Observations:
+    """The Observations the diagnosis fits (its step 1): ``rec`` on ``band`` [Hz], the lines chosen
+    around the peaks of ``spec0``'s modes at each run's condition (hub modes left out, a half-power width
+    of at least 1 % damping), the baseline's FRF for the data-quality screen."""
+
+    def peaks_for(run):
+        try:
+            ms = model_modes(spec0, run.condition, f_max=band[1] * 1.1)
+        except Exception:  # noqa: BLE001 - peaks only guide the line selection
+            return []
+        return [(m.f_hz, max(m.zeta, 0.01) * m.f_hz) for m in ms if m.kind != "hub"]
+
+    return load_observations(rec, band, peaks_for, model_frf_for=baseline_frf(rec, spec0))
+
+
 def screen_recording(recording, model=None, *, f_max: float | None = None) -> Observations:
     """Read a recording and run the data-quality screen only (no fit): the Observations the diagnosis
     would start from, with ``obs.quality`` and ``obs.rests_on()``. Raises MewInputError as diagnose does."""
@@ -463,15 +478,7 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
         _check_budget(rec)
         _check_stable_at_runs(rec, spec0, str(model) if isinstance(model, (str, Path)) else "the model")
         band = _band(rec, spec0, f_max)
-
-        def peaks_for(run):
-            try:
-                ms = model_modes(spec0, run.condition, f_max=band[1] * 1.1)
-            except Exception:  # noqa: BLE001 - peaks only guide the line selection
-                return []
-            return [(m.f_hz, max(m.zeta, 0.01) * m.f_hz) for m in ms if m.kind != "hub"]
-
-        obs = load_observations(rec, band, peaks_for, model_frf_for=baseline_frf(rec, spec0))
+        obs = observations_for_fit(rec, spec0, band)
         timings["load_s"] = time.perf_counter() - t0
         if not obs.frf and not obs.modal:
             raise MewInputError("no usable run", where=str(getattr(rec, "path", "recording")))
