@@ -52,15 +52,19 @@ NULL_PRETENSION = 1e7  # N: hinges that never go slack (the null)
 
 
 def fe_recording(out: Path, seed: int, pretension: float, *, level: str = "milder", noise: float | None = None,
-                 exact: bool = False, n_elements: int = 36, duration: float = 1.0, hits: int = 2,
+                 exact: bool = False, twin: bool = False, n_elements: int = 36, duration: float = 1.0, hits: int = 2,
                  soft_n: float = 200.0, hard_n: float = 1500.0, hinges: int = 18, n_sensors: int = 8,
                  hit_spread: float = 0.2):
     """One FE recording with tension-only hinges at ``pretension`` [N]; ``exact``: no noise, gain or
-    parameter errors. Returns (recording.json path, truth)."""
+    parameter errors; ``twin``: no response or force noise, the same seed's gain and parameter errors and
+    hits (the generator draws the noise either way, so the random stream and the wheel are the noisy
+    recording's). Returns (recording.json path, truth)."""
     from mew.diagnose.fe_synth import make_fe_recording
 
     kw: dict[str, Any] = dict(noise=0.0, gain_error=0.0, param_error=0.0, force_noise=0.0) if exact else {}
-    if noise is not None and not exact:
+    if twin and not exact:
+        kw.update(noise=0.0, force_noise=0.0)
+    elif noise is not None and not exact:
         kw["noise"] = noise
     return make_fe_recording(out, "slack_hinges", level, seed, n_sensors=n_sensors, duration=duration, hits=hits,
                              hinges=hinges, soft_n=soft_n, hard_n=hard_n, n_elements=n_elements,
@@ -213,7 +217,13 @@ def diagnose_task(task: dict[str, Any]) -> dict[str, Any]:
             row.update(status="not generated", error=str(exc)[:200])
             return row
         row["min_tension_n"] = [round(h["min_hinge_tension_n"], 1) for r in truth["runs"] for h in r["hits"]]
+        row["hard_hits"] = hit_slack(truth)
         row["scatter_over_noise"] = scatter_ratio(path)
+        twin = None
+        if task.get("twin", True):
+            twin, _ = fe_recording(Path(tmp) / "twin", task["seed"], task["pretension"], level=task["level"],
+                                   twin=True, hit_spread=task.get("hit_spread", 0.2), hinges=task.get("hinges", 18))
+        row["observability"] = observability(path, twin)
         if task.get("scatter_only"):
             row["status"] = "scatter only"
             return row
@@ -255,6 +265,63 @@ def scatter_ratio(path: Path) -> float | None:
         obs = load_observations(read_recording_tolerant(path.parent), (5.0, 250.0))
     ls = [o.level_scatter for o in obs.frf if o.level_scatter is not None]
     return round(float(ls[0].ratio), 3) if ls else None
+
+
+def load_as_engine(path: Path, f_max: float = 250.0):
+    """The Observations the diagnosis starts from (``engine.observations_for_fit`` on its band)."""
+    from mew.diagnose import engine as EN
+    from mew.diagnose.data import read_recording_tolerant
+
+    rec = read_recording_tolerant(path.parent)
+    spec0 = EN._spec_from(None)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return EN.observations_for_fit(rec, spec0, EN._band(rec, spec0, f_max))
+
+
+def observability(path: Path, twin_path: Path | None) -> dict[str, Any]:
+    """Is the level dependence observable in this recording? The level screen's model-free statistic
+    (:mod:`mew.diagnose.level_screen`) on the recording as the diagnosis loads it: r = D / E0 (~1 on a
+    linear wheel, sampling sd sqrt(c / N)), the held-out and BIC drop bounds, screened or not; and,
+    from the noise-free ``twin`` (the same wheel, gains and hits), the level dependence itself: the
+    twin's soft/hard difference whitened by the NOISY recording's noise, with the tied gain profiled,
+    over E0 (``effect_over_noise``: the r a noisy recording has on average is ~1 + this; the screen
+    needs r >= (1 + SCREEN_REL) / (1 - SCREEN_REL) = 1.051). Pairs: the largest bound's."""
+    from mew.diagnose.level_screen import SCREEN_REL, level_difference, level_screen
+
+    obs = load_as_engine(path)
+    scr = level_screen(obs.frf)
+    if scr is None:
+        return {"level_screen": None}
+    p = max(scr.pairs, key=lambda q: q.rel_bound)
+    out: dict[str, Any] = {"ratio": round(p.ratio, 4), "ratio_sd": round(float(np.sqrt(p.c / p.values)), 4),
+                           "heldout_drop_bound": round(p.rel_bound, 5), "bic_drop_bound": round(p.bic_bound, 1),
+                           "screened": scr.screened, "threshold": SCREEN_REL}
+    if twin_path is not None:
+        tw = {o.run_id: o for o in load_as_engine(twin_path).frf}
+        by = {o.run_id: o for o in obs.frf}
+        s, h = by[p.soft], by[p.hard]
+        if p.soft in tw and p.hard in tw and tw[p.hard].full.H.shape == h.full.H.shape:
+            d = level_difference(replace(s, full=replace(s.full, H=tw[p.soft].full.H)),
+                                 replace(h, full=replace(h.full, H=tw[p.hard].full.H)))
+            if d is not None:
+                out["effect_over_noise"] = round(d.D / p.expected, 4)
+    return out
+
+
+def hit_slack(truth: dict[str, Any]) -> list[dict[str, Any]]:
+    """Per hard hit, from the FE's own time history (``make_fe_recording``'s truth): peak force [N], the
+    least hinge tension [N], how many hinges slacken, the longest and the summed slack time [ms]."""
+    out = []
+    for r in truth["runs"]:
+        if r["id"] != "hard":
+            continue
+        for h in r["hits"]:
+            ms = h.get("slack_ms") or []
+            out.append({"peak_n": round(h["peak_n"], 1), "min_tension_n": round(h["min_hinge_tension_n"], 1),
+                        "slack_hinges": h.get("slack_hinges"), "longest_ms": round(max(ms, default=0.0), 2),
+                        "sum_ms": round(float(sum(ms)), 2)})
+    return out
 
 
 def wilson(k: int, n: int) -> tuple[float, float]:

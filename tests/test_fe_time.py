@@ -107,3 +107,31 @@ def test_half_sine_response_equals_its_plain_evaluation():
             ref = _half_sine_response_plain(mm, t, AMP, TAU, t0, frow, out, quantity)
             assert np.max(np.abs(ref)) > 0
             np.testing.assert_allclose(y, ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)))
+
+
+def test_tension_only_slack_time_per_hinge():
+    """``slack_time``: each hinge's time slack [s] from the FE's own tension history. The response is
+    the one without the flag (bit for bit: the same integration); a hinge has slack time exactly where
+    its least tension is below zero; the time counted on the record grid agrees with the one on a 4x
+    finer grid within 2 steps of the coarse grid (a sampled interval's count is off by < 1 step at each
+    end), and a slack spell of a hit lasts a fraction of a ring period, far below the record."""
+    p = replace(P, hinge_width_deg=0.9 * 30.0)
+    fe = assemble_fe(FeModel(p, 18, "hinges"))
+    mm = modal_model(fe, f_modes=1500.0)
+    frow = fe.rows(0.0, "radial")
+    out = np.array([fe.rows(a, "radial") for a in (0.0, 118.0)])
+    kr = p.k_r * 2 * np.pi * p.R / p.hinges
+    t = np.linspace(0.0, 0.06, 1201)
+    args = (mm, t, 2 * AMP, TAU, T0, frow, out)
+    y0, tm0 = tension_only_response(*args, pretension=250.0, kappa_r=kr)
+    y, tm, ts = tension_only_response(*args, pretension=250.0, kappa_r=kr, slack_time=True)
+    np.testing.assert_array_equal(y, y0)
+    np.testing.assert_array_equal(tm, tm0)
+    assert ts.shape == tm.shape and tm.min() < 0  # it did go slack
+    np.testing.assert_array_equal(ts > 0, tm < 0)
+    tf = np.linspace(0.0, 0.06, 4801)
+    _, tmf, tsf = tension_only_response(mm, tf, 2 * AMP, TAU, T0, frow, out, pretension=250.0, kappa_r=kr,
+                                        slack_time=True)
+    dt = t[1] - t[0]
+    np.testing.assert_allclose(ts, tsf, rtol=0, atol=2 * dt)
+    assert 0 < ts.max() < 0.1 * t[-1]

@@ -291,12 +291,15 @@ def make_fe_recording(out_dir: str | Path, effect: str | None, level: str = "mil
                 t0 = pretrig + rng.uniform(0.0, 1.0 / fs)
                 if effect == "slack_hinges":
                     kr = model.params.k_r * 2 * np.pi * model.params.R / hinges
-                    y, tmin = tension_only_response(mm, t_i, amp, tau, t0, frow, orow,
-                                                    pretension=model.params.hinge_pretension, kappa_r=kr)
+                    y, tmin, t_slack = tension_only_response(mm, t_i, amp, tau, t0, frow, orow,
+                                                             pretension=model.params.hinge_pretension, kappa_r=kr,
+                                                             slack_time=True)
                     if plan_id == "soft" and tmin.min() < 0:
                         raise MewInputError("a soft hit slackened a hinge: lower soft_n")
                     info.append({"peak_n": -amp, "pulse_s": tau, "t0_s": t0,
-                                 "min_hinge_tension_n": float(tmin.min())})
+                                 "min_hinge_tension_n": float(tmin.min()),
+                                 "slack_hinges": int(np.count_nonzero(tmin < 0)),
+                                 "slack_ms": [round(1e3 * float(x), 3) for x in t_slack]})
                 else:
                     y = half_sine_response(mm, t_i, amp, tau, t0, frow, orow)
                     info.append({"peak_n": -amp, "pulse_s": tau, "t0_s": t0})

@@ -220,12 +220,15 @@ def _half_sine_response_plain(mm: ModalModel, t: np.ndarray, amplitude: float, t
 
 def tension_only_response(mm: ModalModel, t: np.ndarray, amplitude: float, tau: float, t0: float,
                           force_row: np.ndarray, out_rows: np.ndarray, pretension: float, kappa_r: float,
-                          rtol: float = 1e-8, t_switch: float = 0.15, gate_tangential: bool = True
-                          ) -> tuple[np.ndarray, np.ndarray]:
+                          rtol: float = 1e-8, t_switch: float = 0.15, gate_tangential: bool = True,
+                          slack_time: bool = False
+                          ) -> tuple[np.ndarray, ...]:
     """Response (accelerations (n_out, len(t)) [m/s^2], min tension per hinge [N]) of the wheel with
     tension-only hinges (module docstring): T0 = pretension [N], kappa_r [N/m] per hinge; a slack clasp
     point loses its radial spring and its tangential share ``fe.hinge_kv`` (``gate_tangential=False``:
     the tangential share kept under slack points, the truth before; for comparisons only).
+    ``slack_time``: also return each hinge's time slack [s] (samples of ``t`` at which any of its
+    clasp points carries T < 0, times the sample step; the FE's own time history).
 
     Integrated up to ``t_switch`` [s] (doubled until no hinge goes slack afterwards), then continued
     as the exact free response of the linear (all taut) modal model."""
@@ -304,4 +307,8 @@ def tension_only_response(mm: ModalModel, t: np.ndarray, amplitude: float, tau: 
     acc = -Om2[:, None] * eta - mm.D @ etad + pf[:, None] * f[None, :] + np.array([corr(e) for e in eta.T]).T
     T = pretension + kappa_r * (Wr @ eta)
     tmin = np.array([T[owner == j].min() for j in range(len(fe.hinge_points))])
+    if slack_time:
+        dt = float(np.mean(np.diff(t))) if t.size > 1 else 0.0
+        t_slack = np.array([dt * np.count_nonzero((T[owner == j] < 0).any(axis=0)) for j in range(len(fe.hinge_points))])
+        return out_rows @ mm.Phi @ acc, tmin, t_slack
     return out_rows @ mm.Phi @ acc, tmin
