@@ -286,7 +286,9 @@ def observability(path: Path, twin_path: Path | None) -> dict[str, Any]:
     from the noise-free ``twin`` (the same wheel, gains and hits), the level dependence itself: the
     twin's soft/hard difference whitened by the NOISY recording's noise, with the tied gain profiled,
     over E0 (``effect_over_noise``: the r a noisy recording has on average is ~1 + this; the screen
-    needs r >= (1 + SCREEN_REL) / (1 - SCREEN_REL) = 1.051). Pairs: the largest bound's."""
+    needs r >= (1 + SCREEN_REL) / (1 - SCREEN_REL) = 1.051), and the same without the tied gain
+    (``effect_over_noise_no_gain``: what of the level change a hammer gain change would take). Pairs:
+    the largest bound's."""
     from mew.diagnose.level_screen import SCREEN_REL, level_difference, level_screen
 
     obs = load_as_engine(path)
@@ -304,8 +306,11 @@ def observability(path: Path, twin_path: Path | None) -> dict[str, Any]:
         if p.soft in tw and p.hard in tw and tw[p.hard].full.H.shape == h.full.H.shape:
             d = level_difference(replace(s, full=replace(s.full, H=tw[p.soft].full.H)),
                                  replace(h, full=replace(h.full, H=tw[p.hard].full.H)))
-            if d is not None:
+            d0 = level_difference(replace(s, full=replace(s.full, H=tw[p.soft].full.H)),
+                                  replace(h, full=replace(h.full, H=tw[p.hard].full.H)), profile_gain=False)
+            if d is not None and d0 is not None:
                 out["effect_over_noise"] = round(d.D / p.expected, 4)
+                out["effect_over_noise_no_gain"] = round(d0.D / p.expected, 4)
     return out
 
 

@@ -151,9 +151,12 @@ def _correlation(z: np.ndarray) -> float:
     return max(1.0, 1.0 + 2.0 * sum(max(r, 0.0) for r in rho))
 
 
-def level_difference(soft, hard) -> LevelDifference | None:
+def level_difference(soft, hard, *, profile_gain: bool = True) -> LevelDifference | None:
     """The whitened difference of two FrfObs runs of the same sensors and frequency grid (module doc),
-    on the lines either selected; None when they cannot be compared (other grids, too few lines)."""
+    on the lines either selected; None when they cannot be compared (other grids, too few lines).
+    ``profile_gain=False``: D without the tied gain ratio (c = 0; E0 then counts the gain's 8 real
+    coefficients too, a 0.1 % share: kept the same for comparison), to measure how much of a level
+    change the tied gain takes (benchmarks/slack_fe.py)."""
     if not np.array_equal(soft.full.freq, hard.full.freq) or soft.full.H.shape != hard.full.H.shape:
         return None
     f_all = hard.full.freq
@@ -185,7 +188,7 @@ def level_difference(soft, hard) -> LevelDifference | None:
     # ridge least squares: the tied gain's prior rows c_j / s (nuisance.GainTie)
     Aa = np.vstack([A, np.eye(p) / math.sqrt(s2)])
     ya = np.concatenate([y, np.zeros(p)])
-    coef, *_ = np.linalg.lstsq(Aa, ya, rcond=None)
+    coef = np.linalg.lstsq(Aa, ya, rcond=None)[0] if profile_gain else np.zeros(p)
     r = ya - Aa @ coef
     D = float(r @ r)
     # E0: 2 components per value, each inflated by nu_eff / (nu_eff - 2) (Welch-Satterthwaite with each
