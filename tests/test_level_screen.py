@@ -104,6 +104,30 @@ def test_level_dependence_raises_the_ratio():
     assert g.rel_bound > LS.SCREEN_REL
 
 
+def test_tied_gain_takes_a_common_scale_inside_its_prior():
+    """``profile_gain=False`` (the benchmark's diagnostic of what the tied gain takes): a 1 % common
+    scale of the hard run (2 x the 0.5 % prior, no force records), 0.5 % noise. Without the gain the
+    difference's excess over E0 is sum delta^2 |H|^2 / (2 sd^2) (the cross terms have zero mean; their
+    sd and the noise's are ~2.5 % of it here: 10 % asserted); profiled, the ridge leaves
+    ~delta^2 / s^2 = 4 of that ~3200 excess, so r is at the null (sampling sd ~0.025; < 1.1 asserted)."""
+    rng = np.random.default_rng(14)
+    f = np.linspace(10.0, 220.0, 200)
+    H = _frf(f, 8)
+    sd = 0.005 * np.sqrt(np.mean(np.abs(H) ** 2, axis=1, keepdims=True)) * np.ones_like(f)[None, :]
+
+    def meas(Ht):
+        return Ht + sd * (rng.standard_normal(Ht.shape) + 1j * rng.standard_normal(Ht.shape))
+
+    delta = 0.01
+    soft = _run("soft", f, meas(H), sd, np.inf, 200.0)
+    hard = _run("hard", f, meas((1.0 + delta) * H), sd, np.inf, 1500.0)
+    raw = LS.level_difference(soft, hard, profile_gain=False)
+    tied = LS.level_difference(soft, hard)
+    excess = float(np.sum(delta**2 * np.abs(H) ** 2 / (2 * sd**2)))
+    assert raw.D - raw.expected == pytest.approx(excess, rel=0.1)
+    assert raw.ratio > 1.8 and tied.ratio < 1.1
+
+
 def _screen_of(tmp_path, effect, level, seed):
     from benchmarks.level_screen import load_as_engine
     from mew.diagnose import synth as S
