@@ -15,7 +15,10 @@ Default (diagnosis): FE recordings (``make_fe_recording``: 8 sensors, 1 s, 2 hit
 the same FE wheel, linear), ``--seeds`` each; every recording diagnosed by the full engine (f_max 250
 Hz). Scored: ``slack_hinges`` in the verdict (identified), a mismatch signature 'growing with
 excitation level' and on which modes, and on the nulls ``slack_hinges`` in the verdict (false alarm).
-Rates with 95 % Wilson intervals (scipy's binomtest). Results to ``--out`` (JSON), table to stdout.
+Rates with exact (Clopper-Pearson) 95 % intervals (scipy's binomtest). Per recording
+(``observability``, :func:`observability_table`): the hard hits' slackening from the FE's own time history
+(hinges slack, longest spell), the level screen's statistic and bound, and the noise-free twin's level
+change over the noise. ``--table A.json [B.json ...]``: the tables of earlier runs' rows, merged. Results to ``--out`` (JSON), table to stdout.
 ``--reuse PREVIOUS.json``: a recording whose hard run's hit-to-hit scatter is not above its
 level-independent noise (:mod:`mew.diagnose.level_noise`) has the observations of the code before
 that module, so its verdict is taken from PREVIOUS (marked ``reused``) instead of a new diagnosis.
@@ -329,13 +332,26 @@ def hit_slack(truth: dict[str, Any]) -> list[dict[str, Any]]:
     return out
 
 
-def wilson(k: int, n: int) -> tuple[float, float]:
+def clopper_pearson(k: int, n: int) -> tuple[float, float]:
+    """The exact (Clopper-Pearson) 95 % interval of a rate k / n (scipy's binomtest)."""
     from scipy.stats import binomtest
 
     if n == 0:
         return float("nan"), float("nan")
-    ci = binomtest(k, n).proportion_ci(0.95, method="wilson")
+    ci = binomtest(k, n).proportion_ci(0.95, method="exact")
     return float(ci.low), float(ci.high)
+
+
+def _group_name(r: dict[str, Any]) -> str:
+    name = "null (hinges never slack)" if r["pretension"] >= NULL_PRETENSION else f"T0 = {r['pretension']:.0f} N"
+    return f"{name}, {r['level']}, {r.get('hinges', 18)} hinges"
+
+
+def _span(xs: list[float], fmt: str) -> str:
+    xs = [x for x in xs if x is not None]
+    if not xs:
+        return "-"
+    return f"{fmt.format(min(xs))} .. {fmt.format(max(xs))}" if len(xs) > 1 else fmt.format(xs[0])
 
 
 def summary_table(rows: list[dict[str, Any]]) -> str:
@@ -346,12 +362,11 @@ def summary_table(rows: list[dict[str, Any]]) -> str:
 
     groups: dict[str, list[dict[str, Any]]] = {}
     for r in rows:
-        name = "null (hinges never slack)" if r["pretension"] >= NULL_PRETENSION else f"T0 = {r['pretension']:.0f} N"
-        groups.setdefault(f"{name}, {r['level']}, {r.get('hinges', 18)} hinges", []).append(r)
+        groups.setdefault(_group_name(r), []).append(r)
     for name, g in groups.items():
         ok = [r for r in g if r["status"] == "ok"]
         k = sum("slack_hinges" in r["physics"] for r in ok)
-        lo, hi = wilson(k, len(ok))
+        lo, hi = clopper_pearson(k, len(ok))
         sig = sum(bool(r["level_modes"]) for r in ok)
         ratio = [r["t0_found_n"] / r["pretension"] for r in ok if r.get("t0_found_n") and "slack_hinges" in r["physics"]]
         med = f"{np.median(ratio):.2f}" if ratio and not name.startswith("null") else "-"
@@ -359,6 +374,35 @@ def summary_table(rows: list[dict[str, Any]]) -> str:
         scat = sum((r.get("scatter_over_noise") or 0.0) > LEVEL_SCATTER_RATIO for r in ok)
         out.append(f"| {name} | {len(ok)} of {len(g)} | {slack} of {len(ok)} | {k} of {len(ok)} | "
                    f"{100 * lo:.0f}-{100 * hi:.0f} % | {sig} of {len(ok)} | {scat} of {len(ok)} | {med} |")
+    return "\n".join(out)
+
+
+def _per_hit(hh: list[dict[str, Any]], key: str, fmt: str) -> str:
+    return " / ".join(fmt.format(h[key]) for h in hh)
+
+
+def observability_table(rows: list[dict[str, Any]]) -> str:
+    """Per recording: the hard hits' slackening (FE time history), the level screen's r and held-out
+    bound, the noise-free twin's level change over the noise (tied gain profiled / not), the verdict."""
+    out = ["| recording | seed | hard hits [N] | least tension [N] | hinges slack | longest slack [ms] | "
+           "r = D / E0 (sd) | held-out bound | screened | twin's level change / noise (no gain) | verdict |",
+           "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in sorted(rows, key=lambda r: (r["pretension"], r["seed"])):
+        name = "null" if r["pretension"] >= NULL_PRETENSION else f"{r['pretension']:.0f} N"
+        if r["status"] not in ("ok", "scatter only"):
+            out.append(f"| {name} | {r['seed']} | {r['status']}: {r.get('error', '')[:60]} |||||||||")
+            continue
+        hh = r.get("hard_hits") or []
+        ob = r.get("observability") or {}
+        verdict = ", ".join(r.get("physics") or ["none"]) + (" (unexplained)" if r.get("unexplained") else "") \
+            if r["status"] == "ok" else "-"
+        out.append(
+            f"| {name} | {r['seed']} | {_per_hit(hh, 'peak_n', '{:.0f}')} | {_per_hit(hh, 'min_tension_n', '{:.0f}')} | "
+            f"{_per_hit(hh, 'slack_hinges', '{}')} | {_per_hit(hh, 'longest_ms', '{:.2f}')} | "
+            f"{ob.get('ratio', float('nan')):.3f} ({ob.get('ratio_sd', float('nan')):.3f}) | "
+            f"{100 * ob.get('heldout_drop_bound', float('nan')):.2f} % | {ob.get('screened', '-')} | "
+            f"{ob.get('effect_over_noise', float('nan')):.4g} ({ob.get('effect_over_noise_no_gain', float('nan')):.4g}) | "
+            f"{verdict} |")
     return "\n".join(out)
 
 
@@ -381,7 +425,17 @@ def main(argv: list[str] | None = None) -> int:
                          "level-independent noise <= LEVEL_SCATTER_RATIO) take its verdict instead of a diagnosis")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "slack_fe.json")
+    ap.add_argument("--table", type=Path, nargs="+", default=None,
+                    help="print the tables of these results JSONs (rows merged; with --out: written there too)")
     a = ap.parse_args(argv)
+    if a.table:
+        rows = [r for p in a.table for r in json.loads(p.read_text())["rows"]]
+        print(summary_table(rows))
+        print()
+        print(observability_table(rows))
+        if "--out" in (argv if argv is not None else sys.argv):
+            a.out.write_text(json.dumps({"rows": rows}, indent=1))
+        return 0
     if a.stability:
         print("| k_v [N/m^2] | slack hinges' k_v share gated | hinges slack nearest the hammer | "
               "lowest eigenvalue of M^-1 K [rad^2/s^2] |")
@@ -417,6 +471,7 @@ def main(argv: list[str] | None = None) -> int:
             a.out.parent.mkdir(parents=True, exist_ok=True)
             a.out.write_text(json.dumps({"rows": rows}, indent=1))
     print(summary_table(rows))
+    print(observability_table(rows))
     print(f"({time.perf_counter() - t0:.0f} s wall, {a.workers} worker(s))")
     return 0
 
