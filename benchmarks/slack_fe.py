@@ -282,6 +282,14 @@ def load_as_engine(path: Path, f_max: float = 250.0):
         return EN.observations_for_fit(rec, spec0, EN._band(rec, spec0, f_max))
 
 
+def _channels(o, names: list[str]):
+    """FrfObs ``o`` restricted to the channels ``names`` (their rows of H and of the noise)."""
+    idx = [i for i, c in enumerate(o.channels) if c.name in names]
+    nz = o.noise
+    noise = replace(nz, sigma=nz.sigma[idx], sigma_channel=None if nz.sigma_channel is None else nz.sigma_channel[idx])
+    return replace(o, channels=[o.channels[i] for i in idx], full=replace(o.full, H=o.full.H[idx]), noise=noise)
+
+
 def observability(path: Path, twin_path: Path | None) -> dict[str, Any]:
     """Is the level dependence observable in this recording? The level screen's model-free statistic
     (:mod:`mew.diagnose.level_screen`) on the recording as the diagnosis loads it: r = D / E0 (~1 on a
@@ -291,20 +299,36 @@ def observability(path: Path, twin_path: Path | None) -> dict[str, Any]:
     over E0 (``effect_over_noise``: the r a noisy recording has on average is ~1 + this; the screen
     needs r >= (1 + SCREEN_REL) / (1 - SCREEN_REL) = 1.051), and the same without the tied gain
     (``effect_over_noise_no_gain``: what of the level change a hammer gain change would take). Pairs:
-    the largest bound's."""
-    from mew.diagnose.level_screen import SCREEN_REL, level_difference, level_screen
+    the largest bound's; where the engine compares none (channels excluded in one run only) the soft
+    and hard run on their common channels (``common_channels``; ``screened`` None: the engine fits)."""
+    from mew.diagnose.level_screen import SCREEN_REL, LevelScreen, level_difference, level_screen
 
     obs = load_as_engine(path)
     scr = level_screen(obs.frf)
+    by = {o.run_id: o for o in obs.frf}
+    common = None
+    if scr is None and {"soft", "hard"} <= set(by):
+        # no pair the engine compares: the data-quality screen excluded channels in one run only (e.g.
+        # hard hits that slacken very differently read as 'noise only'); compared on the common ones
+        names = [c.name for c in by["hard"].channels if c.name in {c.name for c in by["soft"].channels}]
+        by = {k: _channels(o, names) for k, o in by.items() if k in ("soft", "hard")}
+        d = level_difference(by["soft"], by["hard"])
+        if d is None:
+            return {"level_screen": None}
+        scr = LevelScreen([d], SCREEN_REL)
+        common = names
     if scr is None:
         return {"level_screen": None}
     p = max(scr.pairs, key=lambda q: q.rel_bound)
     out: dict[str, Any] = {"ratio": round(p.ratio, 4), "ratio_sd": round(float(np.sqrt(p.c / p.values)), 4),
                            "heldout_drop_bound": round(p.rel_bound, 5), "bic_drop_bound": round(p.bic_bound, 1),
-                           "screened": scr.screened, "threshold": SCREEN_REL}
+                           "screened": scr.screened if common is None else None, "threshold": SCREEN_REL}
+    if common is not None:
+        out["common_channels"] = common
     if twin_path is not None:
         tw = {o.run_id: o for o in load_as_engine(twin_path).frf}
-        by = {o.run_id: o for o in obs.frf}
+        if common is not None:
+            tw = {k: _channels(o, common) for k, o in tw.items() if k in ("soft", "hard")}
         s, h = by[p.soft], by[p.hard]
         if p.soft in tw and p.hard in tw and tw[p.hard].full.H.shape == h.full.H.shape:
             d = level_difference(replace(s, full=replace(s.full, H=tw[p.soft].full.H)),
