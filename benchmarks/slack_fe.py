@@ -338,6 +338,11 @@ def observability(path: Path, twin_path: Path | None) -> dict[str, Any]:
             if d is not None and d0 is not None:
                 out["effect_over_noise"] = round(d.D / p.expected, 4)
                 out["effect_over_noise_no_gain"] = round(d0.D / p.expected, 4)
+                # the level change as the hard run's gain: |c(f)| rms over the compared lines, and the
+                # tie's prior sd per coefficient (what the data allow a hammer's runs to differ by)
+                f = h.full.freq[np.isin(h.full.freq, h.freq) | np.isin(h.full.freq, s.freq)]
+                out["gain_equivalent_rms"] = round(d.gain_rms(f), 5)
+                out["gain_prior_sd"] = round(float(d.gain_prior_sd), 5)
     return out
 
 

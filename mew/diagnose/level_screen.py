@@ -88,6 +88,19 @@ class LevelDifference:
     expected: float
     values: int
     c: float
+    #: the tied gain ratio's profiled coefficients (real, imaginary per power of the unit frequency,
+    #: ``nuisance._unit``) and its prior sd s per coefficient; for diagnostics (benchmarks/slack_fe.py)
+    gain_coef: np.ndarray | None = None
+    gain_prior_sd: float | None = None
+
+    def gain_rms(self, freq: np.ndarray) -> float:
+        """RMS over ``freq`` [Hz] of |c(f)|, the profiled hard/soft gain change (relative)."""
+        if self.gain_coef is None:
+            return float("nan")
+        x = _unit(np.asarray(freq, dtype=float))
+        c = sum((self.gain_coef[2 * j] + 1j * self.gain_coef[2 * j + 1]) * x ** j
+                for j in range(self.gain_coef.size // 2))
+        return float(np.sqrt(np.mean(np.abs(c) ** 2)))
 
     @property
     def ratio(self) -> float:
@@ -206,7 +219,8 @@ def level_difference(soft, hard, *, profile_gain: bool = True) -> LevelDifferenc
     nb = y.size // 2
     z = (r[:nb] + 1j * r[nb:2 * nb]).reshape(b.shape)
     lvl = (hard.level or 0.0) / max(soft.level or 0.0, 1e-300)
-    return LevelDifference(soft.run_id, hard.run_id, float(lvl), D, E0, int(b.size), _correlation(z))
+    return LevelDifference(soft.run_id, hard.run_id, float(lvl), D, E0, int(b.size), _correlation(z),
+                           gain_coef=coef, gain_prior_sd=math.sqrt(s2))
 
 
 def level_screen(frf_obs: list, threshold: float | None = None) -> LevelScreen | None:
