@@ -52,6 +52,9 @@ if str(ROOT) not in sys.path:
 import numpy as np  # noqa: E402
 
 NULL_PRETENSION = 1e7  # N: hinges that never go slack (the null)
+#: a what-if prior sd of the tied gain ratio per coefficient: the FE hammer's force noise (0.2 % of the
+#: peak per sample, make_fe_recording's force_noise) instead of the runs' measured force-window noise
+TIGHT_PRIOR = 0.002
 
 
 def fe_recording(out: Path, seed: int, pretension: float, *, level: str = "milder", noise: float | None = None,
@@ -343,6 +346,11 @@ def observability(path: Path, twin_path: Path | None) -> dict[str, Any]:
                 f = h.full.freq[np.isin(h.full.freq, h.freq) | np.isin(h.full.freq, s.freq)]
                 out["gain_equivalent_rms"] = round(d.gain_rms(f), 5)
                 out["gain_prior_sd"] = round(float(d.gain_prior_sd), 5)
+                # what if the hammer's gain ratio were known to TIGHT_PRIOR (its force noise alone)
+                dt = level_difference(replace(s, full=replace(s.full, H=tw[p.soft].full.H)),
+                                      replace(h, full=replace(h.full, H=tw[p.hard].full.H)), gain_prior_sd=TIGHT_PRIOR)
+                if dt is not None:
+                    out["effect_over_noise_tight_prior"] = round(dt.D / p.expected, 4)
     return out
 
 

@@ -164,12 +164,14 @@ def _correlation(z: np.ndarray) -> float:
     return max(1.0, 1.0 + 2.0 * sum(max(r, 0.0) for r in rho))
 
 
-def level_difference(soft, hard, *, profile_gain: bool = True) -> LevelDifference | None:
+def level_difference(soft, hard, *, profile_gain: bool = True,
+                     gain_prior_sd: float | None = None) -> LevelDifference | None:
     """The whitened difference of two FrfObs runs of the same sensors and frequency grid (module doc),
     on the lines either selected; None when they cannot be compared (other grids, too few lines).
     ``profile_gain=False``: D without the tied gain ratio (c = 0; E0 then counts the gain's 8 real
     coefficients too, a 0.1 % share: kept the same for comparison), to measure how much of a level
-    change the tied gain takes (benchmarks/slack_fe.py)."""
+    change the tied gain takes (benchmarks/slack_fe.py); ``gain_prior_sd``: the tie's prior sd s per
+    coefficient instead of the runs' force-window noise (a what-if of a better-known hammer gain)."""
     if not np.array_equal(soft.full.freq, hard.full.freq) or soft.full.H.shape != hard.full.H.shape:
         return None
     f_all = hard.full.freq
@@ -197,6 +199,8 @@ def level_difference(soft, hard, *, profile_gain: bool = True) -> LevelDifferenc
     y = np.concatenate([b.ravel().real, b.ravel().imag])
     es, eh = force_window_error(soft, f), force_window_error(hard, f)
     s2 = TIE_PRIOR ** 2 + (0.0 if es is None or eh is None else es ** 2 + eh ** 2)
+    if gain_prior_sd is not None:
+        s2 = float(gain_prior_sd) ** 2
     p = A.shape[1]
     # ridge least squares: the tied gain's prior rows c_j / s (nuisance.GainTie)
     Aa = np.vstack([A, np.eye(p) / math.sqrt(s2)])
