@@ -126,6 +126,10 @@ def test_tied_gain_takes_a_common_scale_inside_its_prior():
     excess = float(np.sum(delta**2 * np.abs(H) ** 2 / (2 * sd**2)))
     assert raw.D - raw.expected == pytest.approx(excess, rel=0.1)
     assert raw.ratio > 1.8 and tied.ratio < 1.1
+    # the gain it took is the scale itself: the ridge shrinks it by 1 / (1 + 1 / (s^2 I)) with the data's
+    # information I ~ 3e7 per coefficient against 1 / s^2 = 4e4 (~0.1 %), its noise ~1e-4 (5 % asserted)
+    assert tied.gain_change_rms == pytest.approx(delta, rel=0.05)
+    assert "beyond the tie's prior" in LS.LevelScreen([tied]).to_dict()["why"]
 
 
 def _screen_of(tmp_path, effect, level, seed):

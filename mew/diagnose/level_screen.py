@@ -92,6 +92,15 @@ class LevelDifference:
     #: ``nuisance._unit``) and its prior sd s per coefficient; for diagnostics (benchmarks/slack_fe.py)
     gain_coef: np.ndarray | None = None
     gain_prior_sd: float | None = None
+    #: the compared lines [Hz]
+    freq: np.ndarray | None = None
+
+    @property
+    def gain_change_rms(self) -> float:
+        """RMS over the compared lines of |c(f)|: how far the hard run's common gain moved from the
+        soft run's (relative); a tension-only hinge near the hammer shows as such a change (its clipped
+        force acts nearly at the hammer, a short pulse: H_hard ~ H (1 + dF / F), docs/DECISIONS.md)."""
+        return float("nan") if self.freq is None else self.gain_rms(self.freq)
 
     def gain_rms(self, freq: np.ndarray) -> float:
         """RMS over ``freq`` [Hz] of |c(f)|, the profiled hard/soft gain change (relative)."""
@@ -121,7 +130,9 @@ class LevelDifference:
         return {"soft_run": self.soft, "hard_run": self.hard, "level_ratio": round(self.level_ratio, 3),
                 "whitened_difference": round(self.D, 2), "expected_if_linear": round(self.expected, 2),
                 "ratio": round(self.ratio, 4), "values": int(self.values), "correlation_factor": round(self.c, 3),
-                "heldout_drop_bound": round(self.rel_bound, 5), "bic_drop_bound": round(self.bic_bound, 2)}
+                "heldout_drop_bound": round(self.rel_bound, 5), "bic_drop_bound": round(self.bic_bound, 2),
+                "gain_change_rms": round(self.gain_change_rms, 5),
+                "gain_prior_sd": None if self.gain_prior_sd is None else round(self.gain_prior_sd, 5)}
 
 
 @dataclass
@@ -141,9 +152,17 @@ class LevelScreen:
         return bool(self.pairs) and self.statistic < self.threshold
 
     def to_dict(self) -> dict:
+        top = max(self.pairs, key=lambda p: p.rel_bound, default=None)
+        g = ""
+        if top is not None and math.isfinite(top.gain_change_rms) and top.gain_prior_sd is not None:
+            big = top.gain_change_rms > top.gain_prior_sd
+            g = (f" (the hard run's common gain moved by {100 * top.gain_change_rms:.2g} % rms, "
+                 f"{'beyond' if big else 'within'} the tie's prior of {100 * top.gain_prior_sd:.2g} % per "
+                 f"coefficient" + ("; a level change of that form, e.g. a slack hinge near the hammer, is not "
+                                   "told from the hammer's calibration)" if big else ")"))
         return {"candidate": "slack_hinges", "statistic": "heldout_drop_bound", "value": round(self.statistic, 5),
                 "threshold": self.threshold, "screened": self.screened,
-                "why": (f"the soft and hard runs' FRFs differ by no more than noise and the tied gain allow: any "
+                "why": (f"the soft and hard runs' FRFs differ by no more than noise and the tied gain allow{g}: any "
                         f"level-dependent term can bring at most {100 * self.statistic:.2g} % held-out drop from "
                         f"the level dependence (floor 5 %, screen below {100 * self.threshold:g} %): not fitted"
                         if self.screened else
@@ -224,7 +243,7 @@ def level_difference(soft, hard, *, profile_gain: bool = True,
     z = (r[:nb] + 1j * r[nb:2 * nb]).reshape(b.shape)
     lvl = (hard.level or 0.0) / max(soft.level or 0.0, 1e-300)
     return LevelDifference(soft.run_id, hard.run_id, float(lvl), D, E0, int(b.size), _correlation(z),
-                           gain_coef=coef, gain_prior_sd=math.sqrt(s2))
+                           gain_coef=coef, gain_prior_sd=math.sqrt(s2), freq=f)
 
 
 def level_screen(frf_obs: list, threshold: float | None = None) -> LevelScreen | None:
