@@ -392,9 +392,11 @@ def _span(xs: list[float], fmt: str) -> str:
 
 
 def summary_table(rows: list[dict[str, Any]]) -> str:
-    out = ["| recordings | generated and diagnosed | hinges slack in a hit | slack_hinges named | 95 % interval | "
-           "level signature | hit-to-hit scatter above the noise | T0 found / truth when named (median) |",
-           "|---|---|---|---|---|---|---|---|"]
+    out = ["| recordings | generated and diagnosed | hinges slack in a hit | slack_hinges named | 95 % interval "
+           "(Clopper-Pearson) | level signature | hit-to-hit scatter above the noise | T0 found / truth when named "
+           "(median) | hinges slack, harder hit | longest slack [ms] | screened (level screen) | twin's level change / "
+           "E0: beyond the tied gain | as a gain change [% rms] | without the gain / E0 |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     from mew.diagnose.level_noise import LEVEL_SCATTER_RATIO
 
     groups: dict[str, list[dict[str, Any]]] = {}
@@ -409,8 +411,16 @@ def summary_table(rows: list[dict[str, Any]]) -> str:
         med = f"{np.median(ratio):.2f}" if ratio and not name.startswith("null") else "-"
         slack = sum(min(r.get("min_tension_n") or [1.0]) < 0 for r in ok)
         scat = sum((r.get("scatter_over_noise") or 0.0) > LEVEL_SCATTER_RATIO for r in ok)
+        hard = [max(r.get("hard_hits") or [{}], key=lambda h: h.get("peak_n", 0.0)) for r in ok]
+        obs = [r.get("observability") or {} for r in ok]
+        scr = sum(o.get("screened") is True for o in obs)
+        gain = [100 * o["gain_equivalent_rms"] for o in obs if o.get("gain_equivalent_rms") is not None]
         out.append(f"| {name} | {len(ok)} of {len(g)} | {slack} of {len(ok)} | {k} of {len(ok)} | "
-                   f"{100 * lo:.0f}-{100 * hi:.0f} % | {sig} of {len(ok)} | {scat} of {len(ok)} | {med} |")
+                   f"{100 * lo:.0f}-{100 * hi:.0f} % | {sig} of {len(ok)} | {scat} of {len(ok)} | {med} | "
+                   f"{_span([h.get('slack_hinges') for h in hard], '{}')} | "
+                   f"{_span([h.get('longest_ms') for h in hard], '{:.2f}')} | {scr} of {len(ok)} | "
+                   f"{_span([o.get('effect_over_noise') for o in obs], '{:.3g}')} | {_span(gain, '{:.2g}')} | "
+                   f"{_span([o.get('effect_over_noise_no_gain') for o in obs], '{:.3g}')} |")
     return "\n".join(out)
 
 
