@@ -54,7 +54,7 @@ import numpy as np  # noqa: E402
 NULL_PRETENSION = 1e7  # N: hinges that never go slack (the null)
 #: a what-if prior sd of the tied gain ratio per coefficient: a hammer whose force spectrum is known to
 #: 0.2 % (the FE hammer's noise is 0.2 % of the peak per sample, but coloured, so coherent over the force
-#: window: nuisance.force_window_error measures 0.8-1.2 % per run on these recordings, and that is the tie)
+#: window: nuisance.force_window_error measures 0.7-1.2 % per run on these recordings, and that is the tie)
 TIGHT_PRIOR = 0.002
 
 
