@@ -241,6 +241,11 @@ def diagnose_task(task: dict[str, Any]) -> dict[str, Any]:
             row.update({k: v for k, v in prev.items() if k not in ("min_tension_n", "scatter_over_noise")},
                        reused=True)
             return row
+        if task.get("no_level_screen"):  # a what-if: the free-run slack candidate fitted on every recording
+            from mew.diagnose import level_screen as LS
+
+            LS.SCREEN_REL = float("-inf")
+            row["level_screen_off"] = True
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             try:
@@ -471,6 +476,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--reuse", type=Path, default=None,
                     help="a previous results JSON: recordings whose hard run is not re-whitened (scatter over the "
                          "level-independent noise <= LEVEL_SCATTER_RATIO) take its verdict instead of a diagnosis")
+    ap.add_argument("--no-level-screen", action="store_true",
+                    help="fit the free-run slack candidate whatever the level screen says (a what-if)")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "slack_fe.json")
     ap.add_argument("--table", type=Path, nargs="+", default=None,
@@ -501,7 +508,7 @@ def main(argv: list[str] | None = None) -> int:
             res.append(t)
         return 0
     tasks = [{"seed": s, "pretension": T0, "level": lev, "hit_spread": a.hit_spread, "hinges": a.hinges,
-              "scatter_only": a.scatter_only} for lev in a.level
+              "scatter_only": a.scatter_only, "no_level_screen": a.no_level_screen} for lev in a.level
              for s in range(a.first_seed, a.first_seed + a.seeds)
              for T0 in [*a.pretension, *([] if a.no_nulls else [NULL_PRETENSION])]]  # seed-major: a partial run covers every group
     if a.reuse is not None:
