@@ -430,6 +430,29 @@ def summary_table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(out)
 
 
+def merge_rows(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Rows of several runs, one per recording (seed, pre-tension, level, hinges; the recordings are
+    deterministic in these): a later diagnosis replaces an earlier one; a 'scatter only' row adds its
+    observability (and the hard hits' slackening) to a diagnosed row, field by field, without its
+    verdict; the observability fields a row lacks are kept from the earlier one."""
+    out: dict[tuple, dict[str, Any]] = {}
+    for r in rows:
+        key = (r["seed"], r["pretension"], r["level"], r.get("hinges", 18))
+        old = out.get(key)
+        if old is None:
+            out[key] = dict(r)
+            continue
+        if r["status"] == "scatter only" and old["status"] != "scatter only":
+            new = dict(old)
+            new["hard_hits"] = r.get("hard_hits") or old.get("hard_hits")
+        else:
+            new = dict(r)
+        new["observability"] = {**(old.get("observability") or {}), **{
+            k: v for k, v in (r.get("observability") or {}).items() if v is not None}}
+        out[key] = new
+    return list(out.values())
+
+
 def _per_hit(hh: list[dict[str, Any]], key: str, fmt: str) -> str:
     return " / ".join(fmt.format(h[key]) for h in hh)
 
@@ -484,7 +507,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="print the tables of these results JSONs (rows merged; with --out: written there too)")
     a = ap.parse_args(argv)
     if a.table:
-        rows = [r for p in a.table for r in json.loads(p.read_text())["rows"]]
+        rows = merge_rows([r for p in a.table for r in json.loads(p.read_text())["rows"]])
         print(summary_table(rows))
         print()
         print(observability_table(rows))
