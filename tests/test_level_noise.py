@@ -101,3 +101,35 @@ def test_slack_recording_scatter_above_prediction(tmp_path):
     assert ls is not None and ls.applied and ls.ratio > 10.0
     assert "level-independent" in runs["hard"].noise.source
     assert runs["soft"].level_scatter is None  # the reference keeps its own scatter
+
+
+def test_noise_weight_by_fft_equals_the_dft_at_the_lines():
+    """noise_weight's force spectra by numpy's FFT (lines on the record's grid k fs / n, as estimate_frf
+    returns them) against the explicit DFT sum_t x_t exp(-2 pi i f t / fs) at the same lines (the route
+    it keeps for lines off the grid): equal to 1e-9 relative (both are the same sum; the DFT's own
+    round-off in exp of arguments up to 2 pi n is ~1e-11). Off the grid (half a line) the DFT route is
+    taken and the weight differs from the on-grid one by far more, so the comparison can fail."""
+    from types import SimpleNamespace
+
+    from mew.diagnose import level_noise as LN
+
+    rng = np.random.default_rng(7)
+    fs, n = 2048.0, 3072
+    force = 0.01 * rng.standard_normal((3, n))
+    for k in range(3):
+        force[k, 200 + 9 * k: 211 + 9 * k] += np.hanning(11) * (100.0 + 60.0 * k)
+    hits = SimpleNamespace(force=force, fs=fs, pre_var=np.array([1.0, 2.0, 1.5]))
+    freq = np.fft.rfftfreq(n, 1 / fs)[1:700]
+    assert LN._fft_lines(freq, n, fs) is not None and LN._fft_lines(freq + 0.5 * fs / n, n, fs) is None
+    t = np.arange(n) / fs
+    E = np.exp(-2j * np.pi * np.outer(t, freq))
+    F2 = []
+    for f in force:
+        w = LN.force_window(f, fs) * LN.exponential_window(n, fs, 0.375, int(np.argmax(np.abs(f))) / fs)
+        F2.append(np.abs((f * w) @ E) ** 2)
+    F2 = np.array(F2)
+    dft = np.sum(hits.pre_var[:, None] * F2, axis=0) / np.sum(F2, axis=0) ** 2
+    fft = LN.noise_weight(hits, freq, 0.375)
+    assert np.max(np.abs(fft / dft - 1)) < 1e-9
+    off = LN.noise_weight(hits, freq + 0.5 * fs / n, 0.375)
+    assert np.max(np.abs(off / dft - 1)) > 1e-3

@@ -126,3 +126,35 @@ def test_mid_record_step_on_fe_recording_failed(fe_recs, tmp_path):
     p, check = dm.mutate(fe_recs[("concealed", 1000)], tmp_path / "m", "step")
     obs = screen_recording(p)
     assert [f["channel"] for f in obs.quality if f["check"] == check] == ["a03"]
+
+
+def test_profiled_flicker_fit_is_the_two_parameter_optimum():
+    """fit_flicker profiles the white level out and searches ln(B / A) in one variable; against the direct
+    two-parameter Whittle minimisation in (ln A, ln B) (Nelder-Mead from three starts, tight tolerances:
+    the former route, an independent one) on white, white + flicker and flicker-dominated records: its
+    negative log-likelihood is never above the direct one's by more than 1e-6 (both are the same
+    optimum), B within 1e-5 relative where the flicker term is kept, and the white / flicker decision
+    (the likelihood-ratio test) the same on every record."""
+    from scipy.optimize import minimize
+
+    rng = np.random.default_rng(11)
+    n, pre, tail = 3072, 100, 768
+    for a, b in ((1.0, 0.0), (0.5, 0.05), (0.5, 0.005), (0.05, 0.5)):
+        for x in _white_flicker(rng, 6, n, a, b):
+            segs = [x[:pre], x[n - tail:]]
+            nu, pw = FL._lines(segs)
+
+            def nll(p, nu=nu, pw=pw):
+                s = np.exp(p[0]) + np.exp(p[1]) / nu
+                return float(np.sum(np.log(s) + pw / s))
+
+            a0 = float(np.mean(pw))
+            direct = min((minimize(nll, np.log([a0 * (1 - sh), a0 * sh * 0.1]), method="Nelder-Mead",
+                                   options={"xatol": 1e-9, "fatol": 1e-12, "maxiter": 20000})
+                          for sh in (1e-6, 1e-2, 0.3)), key=lambda r: r.fun)
+            white = 2 * (nll(np.array([np.log(a0), -745.0])) - direct.fun) <= FL.FLICKER_LR
+            A, B = FL.fit_flicker(segs)
+            assert (B == 0.0) == white, (a, b)
+            if not white:
+                assert nll(np.log([max(A, 1e-300), B])) <= direct.fun + 1e-6
+                assert B == pytest.approx(float(np.exp(direct.x[1])), rel=1e-5)

@@ -23,7 +23,15 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import least_squares
 
-from mew.diagnose.evaluate import ModelSpec, get_value, pair_rows, predict_frf, run_system, with_values
+from mew.diagnose.evaluate import (
+    ModelSpec,
+    _spec_key,
+    get_value,
+    pair_rows,
+    predict_frf,
+    run_system,
+    with_values,
+)
 from mew.diagnose.nuisance import GainTie, n_prior_rows, whitened_residual
 from mew.errors import MewInputError, MewPhysicsError
 
@@ -521,6 +529,7 @@ def _prefit_jacobian_for(free, ref, lo, hi, model, fun_m, obs, measured: dict, s
             spec_x = model(x)
             vals = {p.name: _from_x(p, xi, ref[p.name]) for p, xi in zip(free, x)}
             rows = []
+            dmats: dict[tuple, list | None] = {}  # per condition key: the runs of one condition share them
             for o in obs.frf:
                 fs = measured.get(o.run_id) or []
                 if not fs:
@@ -536,17 +545,9 @@ def _prefit_jacobian_for(free, ref, lo, hi, model, fun_m, obs, measured: dict, s
                     continue
                 fm = s_[ring].imag / (2 * np.pi)
                 near = [int(np.argmin(np.abs(fm - f))) for f in fs]
-                base = (system.M, system.C, system.K)
-                dm = []
-                for p in free:
-                    v = vals[p.name]
-                    dp_dx = v if p.is_log() else _scale(p, ref[p.name])
-                    d = JA.matrix_derivatives(lambda pv, p=p: with_values(spec, {**vals, p.name: pv}, sensor_angles),
-                                              v, dp_dx, o.condition, "ring", JA.ASSEMBLY_STEP * abs(dp_dx),
-                                              base=base, linear=p.name in JA.LINEAR, raw=True)
-                    if d is None:
-                        return fd(x, r0)
-                    dm.append(d)
+                dm = _raw_matrix_derivatives(dmats, free, vals, ref, spec, sensor_angles, o.condition, system)
+                if dm is None:
+                    return fd(x, r0)
                 modes = ring[np.unique(near)]
                 dl = JA.eigenvalue_derivatives(system.M, system.C, system.K, s_, V, modes, dm)
                 if dl is None:
@@ -566,6 +567,35 @@ def _prefit_jacobian_for(free, ref, lo, hi, model, fun_m, obs, measured: dict, s
             return fd(x, r0)
 
     return jac
+
+
+def _raw_matrix_derivatives(cache: dict, free, vals: dict, ref: dict, spec: ModelSpec, sensor_angles,
+                            condition: dict, system) -> list | None:
+    """(dM, dC, dK) per free parameter of the assembled (raw: no hub suspension) matrices of ``system``
+    (``spec`` at ``vals``, at ``condition``), what the modal prefit's Jacobian perturbs the eigenvalues
+    by; kept in ``cache`` under the condition's key of :func:`mew.diagnose.evaluate.run_system` (the
+    hinges, speed, load and support it assembles from): the soft and hard runs of a hammer test share
+    one set, the same numbers (it was computed per run, half of the prefit's Jacobian). None when a
+    derivative cannot be taken from the assembly (then 2-point differences)."""
+    from mew.diagnose import jacobian as JA
+
+    key = _spec_key(spec, condition, "ring")[-2]
+    if key in cache:
+        return cache[key]
+    base = (system.M, system.C, system.K)
+    dm: list | None = []
+    for p in free:
+        v = vals[p.name]
+        dp_dx = v if p.is_log() else _scale(p, ref[p.name])
+        d = JA.matrix_derivatives(lambda pv, p=p: with_values(spec, {**vals, p.name: pv}, sensor_angles),
+                                  v, dp_dx, condition, "ring", JA.ASSEMBLY_STEP * abs(dp_dx),
+                                  base=base, linear=p.name in JA.LINEAR, raw=True)
+        if d is None:
+            dm = None
+            break
+        dm.append(d)
+    cache[key] = dm
+    return dm
 
 
 def _problem(spec: ModelSpec, free: list[FreeParam], obs, part: str, sensor_angles):

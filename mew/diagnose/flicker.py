@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.optimize import minimize
+from scipy.optimize import minimize_scalar
 from scipy.signal import fftconvolve
 from scipy.special import sici
 
@@ -57,27 +57,45 @@ def _lines(segments: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
 
 def fit_flicker(segments: list[np.ndarray]) -> tuple[float, float]:
     """(A, B) of ``s(nu) = A + B / nu`` [signal units^2 per unit normalised frequency] fitted by Whittle
-    likelihood on the noise-only ``segments`` (module doc). (0, 0) when no line is available."""
+    likelihood on the noise-only ``segments`` (module doc). (0, 0) when no line is available.
+
+    The likelihood is profiled in the white level: with r = B / A and g_k = 1 + r / nu_k, the A that
+    minimises sum_k log(A g_k) + I_k / (A g_k) is mean_k(I_k / g_k) in closed form, which leaves
+    L(r) = m log A(r) + sum_k log g_k + m in one variable, ln r. That is searched on a grid over the
+    whole range where it can matter (``R_GRID``: from r far below the first line, white, to far above
+    the last, flicker only), then refined by a bounded scalar minimisation in the best cell. The same
+    optimum as the former Nelder-Mead in (ln A, ln B) from three starts (xatol 1e-6), more cheaply
+    (that was 60 % of the data-quality screen, profiled) and without its risk of a local minimum
+    between the starts."""
     nu, pw = _lines(segments)
     if len(pw) < 3 or not np.any(pw > 0):
         return 0.0, 0.0
-    a0 = float(np.mean(pw))
+    m = len(pw)
+    a_white = float(np.mean(pw))  # the white-only fit's closed form (r = 0)
+    nu_lo, nu_hi = float(np.min(nu)), float(np.max(nu))
+    t = np.linspace(math.log(R_GRID[0] * nu_lo), math.log(R_GRID[1] * nu_hi), R_STEPS)
+    g = 1.0 + np.exp(t)[:, None] / nu[None, :]
+    L = m * np.log(np.maximum(np.mean(pw / g, axis=1), 1e-300)) + np.sum(np.log(g), axis=1) + m
+    j = int(np.argmin(L))
 
-    def nll(p: np.ndarray) -> float:
-        s = np.exp(p[0]) + np.exp(p[1]) / nu
-        return float(np.sum(np.log(s) + pw / s))
+    def prof(tt: float) -> float:
+        gg = 1.0 + math.exp(tt) / nu
+        return float(m * math.log(max(float(np.mean(pw / gg)), 1e-300)) + np.sum(np.log(gg)) + m)
 
-    a_white = float(np.mean(pw))  # the white-only fit's closed form
-    best = None
-    for b_share in (1e-6, 1e-2, 0.3):  # from near-white to flicker-dominated starts (the likelihood is not convex)
-        r = minimize(nll, np.log([a0 * (1 - b_share), a0 * b_share * 0.1]), method="Nelder-Mead",
-                     options={"xatol": 1e-6, "fatol": 1e-9, "maxiter": 2000})
-        if best is None or r.fun < best.fun:
-            best = r
-    # the flicker term only when the data ask for it (likelihood ratio, module doc)
-    if 2 * (nll(np.array([math.log(a_white), -745.0])) - best.fun) <= FLICKER_LR:
+    lo, hi = t[max(j - 1, 0)], t[min(j + 1, len(t) - 1)]
+    r = minimize_scalar(prof, bounds=(lo, hi), method="bounded", options={"xatol": 1e-10})
+    t_best, l_best = (float(r.x), float(r.fun)) if r.fun < L[j] else (float(t[j]), float(L[j]))
+    # the flicker term only when the data ask for it (likelihood ratio, module doc); L(0) = m log a_white + m
+    if 2 * (m * math.log(a_white) + m - l_best) <= FLICKER_LR:
         return a_white, 0.0
-    return float(np.exp(best.x[0])), float(np.exp(best.x[1]))
+    a = float(np.mean(pw / (1.0 + math.exp(t_best) / nu)))
+    return a, a * math.exp(t_best)
+
+
+#: the ratio r = B / A searched by :func:`fit_flicker`, as multiples of the lowest and highest line's nu:
+#: from white (r far below every line) to flicker alone (far above); the grid's steps in ln r
+R_GRID = (1e-6, 1e14)
+R_STEPS = 201
 
 
 def variogram(h: np.ndarray, a: float, b: float) -> np.ndarray:

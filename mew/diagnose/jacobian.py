@@ -243,8 +243,11 @@ def eigenvalue_derivatives(M: np.ndarray, C: np.ndarray, K: np.ndarray, lam: np.
     X = V[:n, modes]  # (n, modes)
     lm = lam[modes]
     out = np.empty((len(dmats), len(modes)), dtype=complex)
+    Xt = X.T
     for i, (dM, dC, dK) in enumerate(dmats):
-        q = lambda D: np.einsum("mi,ij,jm->m", Y, D, X)  # noqa: E731 - y_m D x_m for every mode
+        # y_m D x_m for every mode: the product Y D by BLAS, then the row-wise dot with x_m (the three-operand
+        # einsum looped over every (m, i, j) unoptimised: 2 % of a diagnosis, profiled)
+        q = lambda D: np.sum((Y @ D) * Xt, axis=1)  # noqa: E731
         out[i] = -(q(dK) + lm * q(dC) + lm ** 2 * q(dM))
     return out
 

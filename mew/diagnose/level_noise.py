@@ -94,18 +94,39 @@ def pretrigger_variance(force: np.ndarray, resp: np.ndarray) -> np.ndarray | Non
     return out
 
 
+#: a line is on the FFT grid k fs / n when k is within this of an integer
+GRID_TOL = 1e-9
+
+
+def _fft_lines(freq: np.ndarray, n: int, fs: float) -> np.ndarray | None:
+    """The indices k of ``freq`` [Hz] on the ``n``-sample record's FFT grid k fs / n (what
+    :func:`mew.io.estimate_frf` returns without zero padding), or None when a line is off it. There
+    sum_t x_t exp(-2 pi i f t / fs) is the FFT's line k: ``numpy.fft.rfft`` gives it for every line in
+    O(n log n), the same numbers to round-off (the explicit DFT matrix (n, lines) was 5 % of a
+    diagnosis with two hammer levels, profiled)."""
+    k = freq * n / fs
+    ki = np.rint(k)
+    if k.size == 0 or np.any(np.abs(k - ki) > GRID_TOL * np.maximum(1.0, np.abs(k))) or ki.min() < 0 \
+            or ki.max() > n // 2:
+        return None
+    return ki.astype(int)
+
+
 def noise_weight(hits, freq: np.ndarray, tau_s: float | None) -> np.ndarray:
     """A(f) = sum_k V_k |F_k|^2 / (sum_k |F_k|^2)^2 at ``freq`` [Hz] (module doc), F_k the hit's force
     through the estimate's force window and exponential window (:func:`mew.io.estimate_frf`'s)."""
     n = hits.force.shape[1]
-    t = np.arange(n) / hits.fs
-    E = np.exp(-2j * np.pi * np.outer(t, np.asarray(freq, dtype=float)))
+    freq = np.asarray(freq, dtype=float)
+    lines = _fft_lines(freq, n, hits.fs)
+    E = None
+    if lines is None:  # lines off the record's FFT grid: the DFT at them
+        E = np.exp(-2j * np.pi * np.outer(np.arange(n) / hits.fs, freq))
     F2 = np.empty((hits.force.shape[0], len(freq)))
     for k, f in enumerate(hits.force):
         w = force_window(f, hits.fs)
         if tau_s:
             w = w * exponential_window(n, hits.fs, tau_s, int(np.argmax(np.abs(f))) / hits.fs)
-        F2[k] = np.abs((f * w) @ E) ** 2
+        F2[k] = np.abs(np.fft.rfft(f * w)[lines] if E is None else (f * w) @ E) ** 2
     S = np.maximum(np.sum(F2, axis=0), 1e-300)
     return np.sum(hits.pre_var[:, None] * F2, axis=0) / S**2
 
