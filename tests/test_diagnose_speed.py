@@ -172,3 +172,28 @@ def test_nuisance_lstsq_does_not_depend_on_the_columns_units():
     assert np.allclose(x1 * scales, x0, rtol=1e-10, atol=0)
     # what the scaling prevents: numpy's unscaled rank test drops the small columns
     assert np.linalg.lstsq(B * scales, b, rcond=None)[2] < 20
+
+
+@pytest.mark.parametrize("case", range(5))
+def test_mode_list_shares_the_prefit_eigen_solution_bitwise(case):
+    """fit._dense_eigen (the mode list of tables and the modal prefit) of a run without contact takes the
+    prefit Jacobian's full eigen-solution (N = I: N^T X N = X and N V = V exactly) and must equal the
+    constrained route N^T M N, N^T C N, N^T K N bit for bit; with contact (the loaded case) it keeps the
+    null-space reduction, whose eigenvalues are those of one dense eig of the reduced matrices (1e-10)."""
+    from mew.diagnose import fit as F
+    from mew.modes import null_basis
+
+    spec, cond = _specs()[case]
+    system = E.run_system(spec, cond)
+    N = null_basis(system)
+    M, C, K = (N.T @ X @ N for X in (system.M, system.C, system.K))
+    lam, V = MC.block_eig(M, C, K)
+    s, Vs = F._dense_eigen(system)
+    if system.contact is None:
+        assert np.array_equal(s, lam) and np.array_equal(Vs, N @ V[: N.shape[1]])
+        # solved once: the prefit Jacobian's lookup finds this very solution (a second solve would fail here)
+        shared = MC.per_system(system, "modes_full", lambda sy: pytest.fail("the eigen-solution was not shared"))
+        assert shared[0] is s
+    else:
+        ref = _sorted(_dense_eigenvalues(M, C, K))
+        assert np.max(np.abs(_sorted(s) - ref) / np.abs(ref)) < 1e-10

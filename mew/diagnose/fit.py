@@ -218,13 +218,26 @@ def fast_modes(spec: ModelSpec, condition: dict, f_max: float = 300.0) -> list[_
 def _dense_eigen(system) -> tuple[np.ndarray, np.ndarray]:
     """:func:`mew.modes.eigenvalues` (``dense``: the constraints eliminated, q = N z) with the
     eigen-solution block by block (:func:`mew.diagnose.evaluate.block_eig`)."""
-    from mew.diagnose.evaluate import block_eig
+    from mew.diagnose.evaluate import block_eig, per_system
     from mew.modes import null_basis
 
+    if system.contact is None:
+        # no constraints: N = I, so N^T X N = X and N V = V exactly; the modal prefit's Jacobian takes the
+        # same eigen-solution of the same system (its full eigenvectors): solved once for both
+        s, V = per_system(system, "modes_full", _full_eigen)
+        return s, V[: system.size]
     N = null_basis(system)
     M, C, K = (N.T @ X @ N for X in (system.M, system.C, system.K))
     s, V = block_eig(M, C, K)
     return s, N @ V[: N.shape[1]]
+
+
+def _full_eigen(system) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues and full first-order eigenvectors (2n, 2n) of the assembled M, C, K (no hub suspension,
+    no constraints): what the modal prefit's Jacobian perturbs (``per_system`` tag ``"modes_full"``)."""
+    from mew.diagnose.modal_cache import block_eig
+
+    return block_eig(system.M, system.C, system.K)
 
 
 def _predict_modal(spec: ModelSpec, o) -> list:
@@ -514,7 +527,6 @@ def _prefit_jacobian_for(free, ref, lo, hi, model, fun_m, obs, measured: dict, s
     2-point differences where a run is loaded (its contact constraints move) or anything fails."""
     from mew.diagnose import jacobian as JA
     from mew.diagnose.evaluate import per_system
-    from mew.diagnose.modal_cache import block_eig
 
     if not ANALYTIC_JACOBIAN:
         return "2-point"
@@ -537,7 +549,7 @@ def _prefit_jacobian_for(free, ref, lo, hi, model, fun_m, obs, measured: dict, s
                 system = run_system(spec_x, o.condition)
                 if system.contact is not None:
                     return fd(x, r0)
-                s_, V = per_system(system, "modes_full", lambda sy: block_eig(sy.M, sy.C, sy.K))
+                s_, V = per_system(system, "modes_full", _full_eigen)
                 idx, _n, hub = _kept_modes(system, s_, V[: system.size], max(fs) * 1.3)
                 ring = idx[~hub]
                 if ring.size == 0:
