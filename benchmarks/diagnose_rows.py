@@ -178,7 +178,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-round-screen", action="store_true",
                     help="fit every round-1 candidate (score_screen.ROUND1_SHARE = 0; with --round-log the "
                          "nested candidates' linearised tests are still logged)")
+    ap.add_argument("--full-prefit", action="store_true",
+                    help="the modal prefit runs its 30 evaluations, not stopped once close (fit.PREFIT_CLOSE = 0)")
     args = ap.parse_args(argv)
+    if args.full_prefit:
+        from mew.diagnose import fit as F
+
+        F.PREFIT_CLOSE = 0.0
     if args.no_round_screen:
         from mew.diagnose import score_screen as SS
 

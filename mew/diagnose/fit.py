@@ -660,6 +660,27 @@ def _problem(spec: ModelSpec, free: list[FreeParam], obs, part: str, sensor_angl
     return ref, lo, hi, model, evaluate, fun, kept
 
 
+#: the modal prefit stops once every measured frequency is within this many of its units (1 % of f) of its
+#: nearest model mode, i.e. 0.25 % of f: a quarter of the half-power half-width of a mode at the 1 %
+#: damping the line selection assumes at least (data.py), so nearer does not change which FRF basin the
+#: fit starts in. It reached that in 2-5 evaluations on the benchmark recordings and then spent the rest
+#: of its 30 on refining the frequencies to 0.02-0.27 % (the model-form floor), after which its point
+#: was taken (a lower FRF cost than the start) in 1 of 11 fits (docs/DECISIONS.md 88). 0: the full 30.
+PREFIT_CLOSE = 0.25
+
+
+def _prefit_close(r: np.ndarray) -> bool:
+    """Whether the modal prefit's residual ``r`` (measured frequencies' distances to the nearest model mode,
+    in 1 % of f) is within :data:`PREFIT_CLOSE` everywhere."""
+    return bool(PREFIT_CLOSE > 0 and r.size and np.all(np.isfinite(r)) and np.max(np.abs(r)) < PREFIT_CLOSE)
+
+
+def _prefit_stop(intermediate_result) -> None:
+    """``least_squares``' callback of the modal prefit: stop (StopIteration) once :func:`_prefit_close`."""
+    if _prefit_close(np.asarray(intermediate_result.fun)):
+        raise StopIteration
+
+
 def fit(spec: ModelSpec, free: list[FreeParam], obs, *, part: str = "all", sensor_angles=None,
         max_nfev: int = 20, starts: list[dict[str, float]] | None = None,
         prefit: dict | None = None, start_grid: int = 0, analytic: bool = True) -> FitResult:
@@ -688,12 +709,13 @@ def fit(spec: ModelSpec, free: list[FreeParam], obs, *, part: str = "all", senso
                     return np.full(sum(len(v) for v in prefit.values()), 100.0)
             try:
                 c0 = float(np.sum(fun(x0) ** 2))
-                jac_m = (_prefit_jacobian_for(free, ref, lo, hi, model, fun_m, obs, prefit, sensor_angles, spec)
-                         if analytic else "2-point")
-                pre = least_squares(fun_m, x0, jac=jac_m, bounds=(lo, hi), method="trf", max_nfev=30,
-                                    diff_step=DIFF_STEP)
-                if float(np.sum(fun(pre.x) ** 2)) < c0:
-                    x0 = np.clip(pre.x, lo + 1e-9, hi - 1e-9)
+                if not _prefit_close(fun_m(x0)):
+                    jac_m = (_prefit_jacobian_for(free, ref, lo, hi, model, fun_m, obs, prefit, sensor_angles, spec)
+                             if analytic else "2-point")
+                    pre = least_squares(fun_m, x0, jac=jac_m, bounds=(lo, hi), method="trf", max_nfev=30,
+                                        diff_step=DIFF_STEP, callback=_prefit_stop)
+                    if float(np.sum(fun(pre.x) ** 2)) < c0:
+                        x0 = np.clip(pre.x, lo + 1e-9, hi - 1e-9)
             except ValueError:
                 pass
         if free:

@@ -1,0 +1,160 @@
+"""Where a diagnosis spends its CPU: per stage and per candidate fit (process-time counters, no cProfile).
+
+For each benchmark recording (``GEN:EFFECT:LEVEL`` as benchmarks/diagnose_rows.py makes it: 10 sensors,
+2 runs, 3 hits, 1.5 s) the diagnosis runs once with counters wrapped round its stages (load, the
+recalibration, locate, round 1's candidates, later rounds, the field competition) and round every
+candidate fit (:func:`mew.diagnose.engine._fit_hyp`): its starts (the hypothesis's own times the 5
+stiffness variations, and its basins), residual evaluations (:data:`mew.diagnose.fit.EVALUATIONS`),
+the Jacobian blocks taken analytically or by finite differences (:data:`mew.diagnose.jacobian.BLOCKS`),
+the share of its CPU spent in the nuisance solve (:func:`mew.diagnose.nuisance._solve`) and its CPU
+seconds. One process, one BLAS thread; the first recording of a process also pays the imports
+(run a warm-up cell first with ``--warm``). Usage:
+``python benchmarks/diagnose_profile.py --cells synth:none:concealed fe:pretension:concealed --warm``
+(``--json X``: the rows as JSON).
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import json
+import os
+import sys
+import tempfile
+import time
+import warnings
+from pathlib import Path
+from typing import Any
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+ROOT = Path(__file__).resolve().parents[1]
+for _p in (ROOT, ROOT / "benchmarks"):
+    if str(_p) not in sys.path:
+        sys.path.insert(0, str(_p))
+
+from diagnose_rows import make_cell_recording  # noqa: E402
+
+from mew.diagnose import engine as EN  # noqa: E402
+from mew.diagnose import fit as F  # noqa: E402
+from mew.diagnose import jacobian as JA  # noqa: E402
+from mew.diagnose import nuisance as NU  # noqa: E402
+
+#: CPU seconds per stage of the recording being diagnosed, and the nuisance solve's running total
+STAGE: dict[str, float] = {}
+NUIS = [0.0]
+FITS: list[dict[str, Any]] = []
+
+
+def _timed(mod, name: str, key: str) -> None:
+    """Wrap ``mod.name`` so that its CPU seconds add to STAGE[key]."""
+    f = getattr(mod, name)
+
+    @functools.wraps(f)
+    def g(*a, **k):
+        c0 = time.process_time()
+        try:
+            return f(*a, **k)
+        finally:
+            STAGE[key] = STAGE.get(key, 0.0) + time.process_time() - c0
+
+    setattr(mod, name, g)
+
+
+def _install() -> None:
+    _timed(EN, "observations_for_fit", "load")
+    _timed(EN, "_locate_or_note", "locate")
+    _timed(EN, "_round_one", "round 1")
+    _timed(EN, "_field_competition", "fields")
+    solve = NU._solve
+
+    @functools.wraps(solve)
+    def nuis(*a, **k):
+        c0 = time.process_time()
+        try:
+            return solve(*a, **k)
+        finally:
+            NUIS[0] += time.process_time() - c0
+
+    NU._solve = nuis
+    fit_hyp = EN._fit_hyp
+
+    @functools.wraps(fit_hyp)
+    def counted(spec, hyp, obs, *a, **k):
+        c0, e0, n0, b0 = time.process_time(), F.EVALUATIONS, NUIS[0], dict(JA.BLOCKS)
+        out = fit_hyp(spec, hyp, obs, *a, **k)
+        blocks = {key: JA.BLOCKS[key] - b0.get(key, 0) for key in JA.BLOCKS if JA.BLOCKS[key] != b0.get(key, 0)}
+        cpu = time.process_time() - c0
+        FITS.append({"candidate": hyp.name, "starts": max(len(hyp.starts), 1) * len(EN.GRID),
+                     "basins": hyp.basins if len(hyp.starts) > 1 and obs.frf else 1,
+                     "evaluations": F.EVALUATIONS - e0,
+                     "jacobian_analytic": sum(v for key, v in blocks.items() if key == "analytic"),
+                     "jacobian_prefit": blocks.get("prefit analytic", 0),
+                     "jacobian_fd": sum(v for key, v in blocks.items() if key.startswith("finite")),
+                     "nuisance_share": (NUIS[0] - n0) / cpu if cpu > 0 else 0.0, "cpu_s": cpu})
+        return out
+
+    EN._fit_hyp = counted
+
+
+def profile_cell(cell: str, seed: int) -> dict[str, Any]:
+    """Synthesise and diagnose one cell with the counters on; its stages and candidate fits."""
+    STAGE.clear()
+    FITS.clear()
+    NUIS[0] = 0.0
+    with tempfile.TemporaryDirectory(prefix="mewprof_") as tmp, warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        c0 = time.process_time()
+        rec = make_cell_recording(cell, seed, Path(tmp) / "rec")
+        c1 = time.process_time()
+        doc = EN.diagnose(rec, plots=False)
+        c2 = time.process_time()
+    total = c2 - c1
+    named = sum(STAGE.values())
+    v = doc["verdict"]
+    return {"cell": cell, "seed": seed, "synth_cpu_s": c1 - c0, "diagnosis_cpu_s": total,
+            "stages_cpu_s": {**STAGE, "recalibrate and the rest": total - named},
+            "nuisance_share": NUIS[0] / total if total > 0 else 0.0, "fits": list(FITS),
+            "physics": v["physics"], "unexplained": v["unexplained"]}
+
+
+def table(row: dict[str, Any]) -> str:
+    """The row as markdown: the stages, then every candidate fit."""
+    st = row["stages_cpu_s"]
+    lines = [f"### {row['cell']} seed {row['seed']}: {row['physics']}"
+             + (" unexplained" if row["unexplained"] else "")
+             + f" — synthesis {row['synth_cpu_s']:.2f} s, diagnosis {row['diagnosis_cpu_s']:.2f} s CPU, "
+               f"nuisance {100 * row['nuisance_share']:.0f} %",
+             "", "| stage | CPU s |", "|---|---|"]
+    lines += [f"| {k} | {v:.2f} |" for k, v in st.items()]
+    lines += ["", "| candidate fit | starts x basins | evaluations | Jacobian analytic / prefit / FD | nuisance | CPU s |",
+              "|---|---|---|---|---|---|"]
+    lines += [f"| {f['candidate']} | {f['starts']} x {f['basins']} | {f['evaluations']} | {f['jacobian_analytic']} / "
+              f"{f['jacobian_prefit']} / {f['jacobian_fd']} | {100 * f['nuisance_share']:.0f} % | {f['cpu_s']:.2f} |"
+              for f in row["fits"]]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--cells", nargs="+", required=True)
+    ap.add_argument("--seed", type=int, default=1000)
+    ap.add_argument("--warm", action="store_true", help="diagnose synth:none:concealed first, unreported (imports)")
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args(argv)
+    _install()
+    if args.warm:
+        profile_cell("synth:none:concealed", args.seed)
+    rows = []
+    for cell in args.cells:
+        rows.append(profile_cell(cell, args.seed))
+        print(table(rows[-1]) + "\n", flush=True)
+        if args.json:
+            args.json.write_text(json.dumps({"schema": "mew.benchmark.diagnose_profile/1", "rows": rows}, indent=1,
+                                            default=float) + "\n", encoding="utf-8")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
