@@ -15,7 +15,9 @@
   to 1e-9 relative and the same numerical rank, also on a rank-deficient matrix, and (its columns
   scaled by their norms) does not depend on the columns' units;
 * the one-call harmonic diagonal of :func:`mew.terms.base.harmonic_diag` is bitwise the per-n one,
-  and falls back to per n for a function that branches on n.
+  and falls back to per n for a function that branches on n;
+* the mode list of a run without contact (:func:`mew.diagnose.fit._dense_eigen`) is bitwise the
+  constrained route's and shares the modal prefit Jacobian's eigen-solution (solved once).
 
 The end-to-end check (verdicts and final parameters of 10 recordings identical to the code before the
 speed work, to 1e-6) is ``benchmarks/diagnose_speed.py --equality --check`` (minutes, not a test).
