@@ -147,6 +147,28 @@ def _exp_grid(lam: np.ndarray, s: np.ndarray, block: int = 64) -> np.ndarray:
     return out * np.exp(lam * s[0])[:, None]
 
 
+#: columns per chunk of the evaluated record (even: OpenBLAS's zgemm takes an odd chunk's last column
+#: by another kernel, so only even chunks reproduce the whole-record product bit for bit)
+CHUNK = 2048
+
+
+def _exp_factors(lam: np.ndarray, s: np.ndarray, block: int = 64
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(hi, lo, e0) with exp(lam s_k) = hi[:, k // block] lo[:, k % block] e0 on a uniform grid
+    s_k = s_0 + k ds (as :func:`_exp_grid` forms it), or None where :func:`_exp_grid` takes the direct
+    exponential (short or uneven grids)."""
+    n = s.size
+    if n < 4 * block:
+        return None
+    ds = (s[-1] - s[0]) / (n - 1)
+    k = np.arange(n)
+    if not np.allclose(s, s[0] + k * ds, rtol=0.0, atol=1e-9 * abs(ds)):
+        return None
+    hi = np.exp(np.outer(lam, ds * block * np.arange((n + block - 1) // block)))
+    lo = np.exp(np.outer(lam, ds * np.arange(block)))
+    return hi, lo, np.exp(lam * s[0])[:, None]
+
+
 def half_sine_response(mm: ModalModel, t: np.ndarray, amplitude: float, tau: float, t0: float,
                        force_row: np.ndarray, out_rows: np.ndarray, quantity: str = "acceleration") -> np.ndarray:
     """Exact response (n_out, len(t)) of the modal model to a half-sine force A sin(pi (t - t0) / tau)
@@ -155,10 +177,69 @@ def half_sine_response(mm: ModalModel, t: np.ndarray, amplitude: float, tau: flo
 
     Per complex mode (lam, input b): during the pulse (a e^(lam s) - lam sin(a s) - a cos(a s)) /
     (lam^2 + a^2), after it e^(lam (s - tau)) a (e^(lam tau) + 1) / (lam^2 + a^2), s = t - t0,
-    a = pi / tau; each evaluated only on its own samples, and the outputs taken as one
-    (outputs x 2 modes) product with the modal samples (the output rows folded into the modal
-    matrices first): the numbers of :func:`_half_sine_response_plain` to round-off, ~5x cheaper
-    (profiled: this was most of an FE recording's synthesis at 16 x fs)."""
+    a = pi / tau; on a uniform grid the free response's e^(lam s_k) is the exact discrete-time
+    propagation z^k (z = e^(lam ds)) formed as e^(lam s_0) e^(lam ds 64 i) e^(lam ds j), k = 64 i + j.
+    The outputs are one (outputs x 2 modes) product with the modal samples (the output rows folded
+    into the modal matrices first), taken over chunks of :data:`CHUNK` samples so that no (modes x
+    record) array is formed: every element is computed by the same operations in the same order as
+    :func:`_half_sine_response_whole` (the route before, which formed the whole record's modal samples,
+    ~80 MB per hit at 16 x fs, and spent most of its time in memory traffic), so the numbers are its
+    numbers bit for bit on this machine's OpenBLAS (tests/test_fe_time.py), ~5x cheaper."""
+    m = mm.omega.size
+    if quantity not in ("displacement", "velocity", "acceleration"):
+        raise MewInputError(f"quantity must be displacement, velocity or acceleration, got {quantity!r}")
+    pf = mm.Phi.T @ force_row
+    b = mm.Xinv @ np.r_[np.zeros(m), pf]
+    a = np.pi / tau
+    lam = mm.lam[:, None]
+    tt = (t - t0)[None, :]
+    n_t = tt.shape[1]
+    den = lam**2 + a * a
+    on = (tt[0] >= 0) & (tt[0] <= tau)
+    after = tt[0] > tau
+    s_on = tt[:, on]
+    y_on = (a * np.exp(lam * s_on) - lam * np.sin(a * s_on) - a * np.cos(a * s_on)) / den
+    i_on, i_after = np.flatnonzero(on), np.flatnonzero(after)
+    s_after = tt[0, after] - tau
+    fac = _exp_factors(lam[:, 0], s_after) if i_after.size else None
+    e_direct = np.exp(np.outer(lam[:, 0], s_after)) if fac is None else None
+    coef = a * (np.exp(lam * tau) + 1.0) / den
+    ba = b[:, None] * amplitude
+    W = out_rows @ mm.Phi  # (outputs, m)
+    if quantity == "displacement":
+        G = W @ mm.X[:m]
+    elif quantity == "velocity":
+        G = W @ mm.X[m:]
+    else:  # q = -omega^2 eta - D eta' + Phi^T f(t)
+        G = W @ (-(mm.omega**2)[:, None] * mm.X[:m] - mm.D @ mm.X[m:])
+    out = np.zeros((W.shape[0], n_t))
+    first = min(i_on[0] if i_on.size else n_t, i_after[0] if i_after.size else n_t)
+    for c0 in range(first - first % CHUNK, n_t, CHUNK):  # chunk edges at multiples of CHUNK
+        c1 = min(c0 + CHUNK, n_t)
+        y = np.zeros((lam.size, c1 - c0), dtype=complex)
+        j_on = i_on[(i_on >= c0) & (i_on < c1)]
+        if j_on.size:
+            y[:, j_on - c0] = y_on[:, j_on - i_on[0]]
+        j_af = i_after[(i_after >= c0) & (i_after < c1)]
+        if j_af.size:
+            k = j_af - i_after[0]  # index on the free response's own grid
+            if fac is None:
+                e = e_direct[:, k]
+            else:
+                hi, lo, e0 = fac
+                e = hi[:, k // 64] * lo[:, k % 64] * e0
+            y[:, j_af - c0] = e * coef
+        y *= ba
+        out[:, c0:c1] = np.real(G @ y)
+    if quantity == "acceleration":
+        out[:, on] += np.real(W @ pf)[:, None] * (amplitude * np.sin(a * s_on[0]))[None, :]
+    return out
+
+
+def _half_sine_response_whole(mm: ModalModel, t: np.ndarray, amplitude: float, tau: float, t0: float,
+                       force_row: np.ndarray, out_rows: np.ndarray, quantity: str = "acceleration") -> np.ndarray:
+    """:func:`half_sine_response` as it was before its chunked evaluation (the whole record's modal
+    samples formed at once): the reference of its bit-for-bit test."""
     m = mm.omega.size
     if quantity not in ("displacement", "velocity", "acceleration"):
         raise MewInputError(f"quantity must be displacement, velocity or acceleration, got {quantity!r}")
@@ -228,7 +309,138 @@ def tension_only_response(mm: ModalModel, t: np.ndarray, amplitude: float, tau: 
     the tangential share kept under slack points, the truth before; for comparisons only).
 
     Integrated up to ``t_switch`` [s] (doubled until no hinge goes slack afterwards), then continued
-    as the exact free response of the linear (all taut) modal model."""
+    as the exact free response of the linear (all taut) modal model.
+
+    The same integrator, equations and arithmetic as :func:`_tension_only_response_plain` (the
+    numbers are its numbers bit for bit, tests/test_fe_time.py), with less work around them: the
+    right-hand side builds no index-trick arrays and allocates no zero correction while every hinge
+    is taut; the continuation's slack check runs through BLAS and falls back to the exact expression
+    only where a tension lies within round-off of zero (so it decides as before); the clasp correction
+    of the recorded samples is evaluated only at the samples where a clasp point is slack or within
+    round-off of it (elsewhere it is exactly zero), and the force only on the pulse's samples."""
+    from scipy.integrate import solve_ivp
+
+    fe = mm.fe
+    if not fe.hinge_points:
+        raise MewInputError("tension-only hinges need the FE model with foundation='hinges'")
+    m = mm.omega.size
+    Wr = np.vstack([wr for wr, _, _ in fe.hinge_points]) @ mm.Phi        # (P, m)
+    Vr = np.vstack([vr for _, vr, _ in fe.hinge_points]) @ mm.Phi
+    wts = np.concatenate([w for _, _, w in fe.hinge_points])
+    owner = np.concatenate([np.full(w.size, j) for j, (_, _, w) in enumerate(fe.hinge_points)])
+    sv = np.concatenate(fe.hinge_kv) if (gate_tangential and fe.hinge_kv) else np.zeros(wts.size)
+    gate_v = bool(np.any(sv))
+    pf = mm.Phi.T @ force_row
+    Om2 = mm.omega**2
+    D = mm.D
+    a = np.pi / tau
+    zero = np.zeros(m)  # the correction while every point is taut (read only)
+
+    def force(tt: float) -> float:
+        return amplitude * np.sin(a * (tt - t0)) if t0 <= tt <= t0 + tau else 0.0
+
+    def corr(eta: np.ndarray) -> np.ndarray:
+        wr = Wr @ eta
+        T = pretension + kappa_r * wr
+        slack = T < 0
+        if not slack.any():
+            return zero
+        out = Wr[slack].T @ (wts[slack] * T[slack])
+        if gate_v:  # the tangential share the slack points no longer carry (module docstring)
+            out += Vr[slack].T @ (sv[slack] * (Vr[slack] @ eta))
+        return out
+
+    def rhs(tt: float, x: np.ndarray) -> np.ndarray:
+        eta, etad = x[:m], x[m:]
+        acc = -Om2 * eta - D @ etad + pf * force(tt) + corr(eta)
+        return np.concatenate((etad, acc))
+
+    t = np.asarray(t, dtype=float)
+    limit = 1e3 * abs(amplitude) * float(np.linalg.norm(pf / Om2))
+
+    def runaway(tt: float, x: np.ndarray) -> float:
+        return limit - float(np.linalg.norm(x[:m]))
+
+    runaway.terminal = True  # type: ignore[attr-defined]
+    max_step = min(tau / 4, 1.0 / (4 * mm.omega.max() / (2 * np.pi)))
+    t_sw = min(float(t[-1]), max(t0 + tau, t_switch))
+    while True:
+        ins = t <= t_sw
+        sol = solve_ivp(rhs, (float(t[0]), t_sw), np.zeros(2 * m), method="DOP853",
+                        t_eval=np.r_[t[ins], t_sw] if t[ins][-1] < t_sw else t[ins], rtol=rtol, atol=1e-14,
+                        max_step=max_step, events=runaway)
+        if sol.status == 1:
+            raise MewPhysicsError(f"tension-only hinges: the response runs away at t = {sol.t[-1]:.3g} s "
+                                  "(too many hinges slack at once; lower the hit or raise the pre-tension)")
+        if not sol.success:
+            raise MewPhysicsError(f"tension-only integration failed: {sol.message}")
+        n_ins = int(ins.sum())
+        rest = t[~ins]
+        if rest.size:
+            y0 = mm.Xinv @ sol.y[:, -1]
+            x = np.empty((2 * m, t.size))
+            x[:, :n_ins] = sol.y[:, :n_ins]
+            slack_later = False
+            # the free continuation in chunks of the rest's columns (its own grid: the whole-record
+            # product's per-column arithmetic, see CHUNK)
+            for c0 in range(0, rest.size, CHUNK):
+                c1 = min(c0 + CHUNK, rest.size)
+                xl = np.real(mm.X @ (np.exp(mm.lam[:, None] * (rest[c0:c1] - t_sw)[None, :]) * y0[:, None]))
+                x[:, n_ins + c0: n_ins + c1] = xl
+                if t_sw < t[-1] and not slack_later:
+                    slack_later = _goes_slack(Wr, xl[:m], pretension, kappa_r)
+            if slack_later and t_sw < t[-1]:
+                t_sw = min(2 * t_sw, float(t[-1]))
+                continue
+        else:
+            x = sol.y[:, :n_ins]
+        break
+    pulse = np.flatnonzero((t >= t0) & (t <= t0 + tau))
+    f = np.zeros(t.size)
+    f[pulse] = [force(tt) for tt in t[pulse]]
+    G = out_rows @ mm.Phi
+    out = np.empty((G.shape[0], t.size))
+    tmin = np.full(len(fe.hinge_points), np.inf)
+    starts = np.r_[0, np.flatnonzero(np.diff(owner)) + 1]
+    for c0 in range(0, t.size, CHUNK):  # chunks of the record (no (points x record) array)
+        c1 = min(c0 + CHUNK, t.size)
+        eta, etad = x[:m, c0:c1], x[m:, c0:c1]
+        T = pretension + kappa_r * (Wr @ eta)
+        tmin = np.minimum(tmin, np.minimum.reduceat(T.min(axis=1), starts))
+        C = np.zeros((m, c1 - c0))
+        # corr at the samples where a point is slack or within round-off of it (T here is a matrix
+        # product, corr's a vector one: they may differ in the last bits); elsewhere it is exactly 0
+        near = T.min(axis=0) < _MARGIN * (abs(pretension) + float(np.abs(T - pretension).max()))
+        for j in np.flatnonzero(near):
+            C[:, j] = corr(x[:m, c0 + j])
+        acc = -Om2[:, None] * eta - D @ etad + pf[:, None] * f[None, c0:c1] + C
+        out[:, c0:c1] = G @ acc
+    return out, tmin
+
+
+#: relative to the tensions' scale, a band around zero far wider than two evaluation orders' round-off
+#: (~ m eps = 1e-14 of the terms' sum) in which the exact expression decides
+_MARGIN = 1e-9
+
+
+def _goes_slack(Wr: np.ndarray, eta: np.ndarray, pretension: float, kappa_r: float) -> bool:
+    """Whether min(pretension + kappa_r Wr eta) < 0 as the plain route evaluates it (numpy's loop over a
+    strided operand): decided by BLAS on a contiguous copy unless the minimum lies within
+    :data:`_MARGIN` of the tensions' scale of zero, then by the plain expression itself."""
+    T = pretension + kappa_r * (Wr @ np.ascontiguousarray(eta))
+    low = float(T.min())
+    if abs(low) > _MARGIN * (abs(pretension) + float(np.abs(T - pretension).max())):
+        return low < 0
+    return bool(np.min(pretension + kappa_r * (Wr @ eta)) < 0)
+
+
+def _tension_only_response_plain(mm: ModalModel, t: np.ndarray, amplitude: float, tau: float, t0: float,
+                          force_row: np.ndarray, out_rows: np.ndarray, pretension: float, kappa_r: float,
+                          rtol: float = 1e-8, t_switch: float = 0.15, gate_tangential: bool = True
+                          ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`tension_only_response` as first written (the clasp correction evaluated at every sample,
+    the switch's check and the free continuation as whole-record arrays): the reference of its
+    bit-for-bit test."""
     from scipy.integrate import solve_ivp
 
     fe = mm.fe
