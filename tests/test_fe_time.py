@@ -107,3 +107,41 @@ def test_half_sine_response_equals_its_plain_evaluation():
             ref = _half_sine_response_plain(mm, t, AMP, TAU, t0, frow, out, quantity)
             assert np.max(np.abs(ref)) > 0
             np.testing.assert_allclose(y, ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)))
+
+
+def test_chunked_routes_equal_the_whole_record_routes(monkeypatch):
+    """The FE synthesis' cheaper routes (mew.fe.dynamics: the half-sine response and the tension-only
+    continuation evaluated in chunks of samples, the slack check through BLAS, the clasp correction
+    only near slack) against the routes they replaced (the whole record at once), with small chunks so
+    that the pulse, the switch and the record's end fall inside and across chunk edges, on an odd and
+    an even record length, a hit that slackens the hinge under the hammer and a switch time that has
+    to double. Both compute every element by the same operations in the same order; only BLAS may
+    accumulate a column of a chunk in another order than the whole record's (on this machine's
+    OpenBLAS they are bit-identical: benchmarks/fe_synth_cost.py --compare). Asserted to 1e-12 of the
+    peak (~2m eps = 2e-14 of a modal sum, x 50 for its cancellation); a sample put in the wrong chunk
+    or branch, or a correction dropped where a point is slack, is off by >= 1e-3."""
+    from mew.fe import dynamics as DY
+
+    monkeypatch.setattr(DY, "CHUNK", 96)
+    p = replace(P, hinge_width_deg=0.9 * 30.0)
+    fe = assemble_fe(FeModel(p, 18, "hinges"))
+    mm = modal_model(fe, f_modes=1500.0)
+    frow = fe.rows(0.0, "radial")
+    out = np.array([fe.rows(a, "radial") for a in (0.0, 118.0, 240.0)])
+    kr = p.k_r * 2 * np.pi * p.R / p.hinges
+    calls: list[bool] = []
+    check = DY._goes_slack
+    monkeypatch.setattr(DY, "_goes_slack", lambda *a: calls.append(check(*a)) or calls[-1])
+    for n in (961, 960):
+        t = np.arange(n) / 8000.0
+        for t0 in (T0, T0 + 0.37 / 8000.0):
+            y = half_sine_response(mm, t, AMP, TAU, t0, frow, out)
+            ref = DY._half_sine_response_whole(mm, t, AMP, TAU, t0, frow, out)
+            np.testing.assert_allclose(y, ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)))
+        calls.clear()
+        args = (mm, t, 2 * AMP, TAU, T0, frow, out)
+        y, tmin = tension_only_response(*args, pretension=250.0, kappa_r=kr, t_switch=0.004)
+        ref, tref = DY._tension_only_response_plain(*args, pretension=250.0, kappa_r=kr, t_switch=0.004)
+        assert tref.min() < 0 and True in calls  # it went slack, and the switch time doubled
+        np.testing.assert_allclose(y, ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)))
+        np.testing.assert_allclose(tmin, tref, rtol=0, atol=1e-12 * np.max(np.abs(tref)))

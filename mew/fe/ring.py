@@ -157,12 +157,6 @@ def _n_ring(model: FeModel) -> int:
     return DOF_PER_NODE * model.n_elements
 
 
-def _element_dofs(model: FeModel, e: int) -> np.ndarray:
-    ne = model.n_elements
-    i, j = e, (e + 1) % ne
-    return np.r_[DOF_PER_NODE * i + np.arange(3), DOF_PER_NODE * j + np.arange(3)]
-
-
 def _v_rows(model: FeModel, theta: np.ndarray, deriv: int) -> np.ndarray:
     """(len(theta), n_total) rows of the deriv-th theta-derivative of v (ring dofs only)."""
     ne = model.n_elements
@@ -172,8 +166,11 @@ def _v_rows(model: FeModel, theta: np.ndarray, deriv: int) -> np.ndarray:
     xi = th / h - e
     n_tot = _n_ring(model) + len(model.hub_dofs)
     out = np.zeros((th.size, n_tot))
-    for k in range(th.size):
-        out[k, _element_dofs(model, int(e[k]))] = shape_rows(xi[k : k + 1], h, deriv)[0]
+    # every point's six element dofs at once (the rows are elementwise in xi: the numbers of the
+    # point-by-point loop this replaced, ~20x cheaper; assembly was ~1/5 of an FE recording's synthesis)
+    loc = np.arange(3)
+    dofs = np.hstack([DOF_PER_NODE * e[:, None] + loc, DOF_PER_NODE * ((e + 1) % ne)[:, None] + loc])
+    out[np.arange(th.size)[:, None], dofs] = shape_rows(xi, h, deriv)
     return out
 
 
