@@ -350,10 +350,18 @@ def tension_only_response(mm: ModalModel, t: np.ndarray, amplitude: float, tau: 
             out += Vr[slack].T @ (sv[slack] * (Vr[slack] @ eta))
         return out
 
+    neg_om2 = -Om2
+
     def rhs(tt: float, x: np.ndarray) -> np.ndarray:
-        eta, etad = x[:m], x[m:]
-        acc = -Om2 * eta - D @ etad + pf * force(tt) + corr(eta)
-        return np.concatenate((etad, acc))
+        # -Om2 eta - D eta' + pf f(t) + corr(eta), left to right, in place in one output array
+        out = np.empty(2 * m)
+        out[:m] = x[m:]
+        acc = out[m:]
+        np.multiply(neg_om2, x[:m], out=acc)
+        acc -= D @ x[m:]
+        acc += pf * force(tt)
+        acc += corr(x[:m])
+        return out
 
     t = np.asarray(t, dtype=float)
     limit = 1e3 * abs(amplitude) * float(np.linalg.norm(pf / Om2))
