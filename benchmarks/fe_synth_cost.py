@@ -6,7 +6,8 @@ and the null at both levels, seed ``--seed``, as ``benchmarks/diagnose.py`` make
 time: a stage called inside another counts only once): FE assembly, eigen-solutions (the calibration's
 complex modes, the modal reduction), the linear closed-form response, the tension-only integration
 (its DOP853 part apart from the rest of it), the anti-alias filter, the noise, writing the recording,
-and the rest. Prints a table of CPU seconds and shares per cell and in total.
+and the rest (one recording is synthesised and discarded first: a process's first BLAS calls and
+imports cost ~0.5-1 s once). Prints a table of CPU seconds and shares per cell and in total.
 
 ``--save DIR``: also store every recording's time histories as read back from its files (npz per cell),
 ``--compare DIR_A DIR_B``: the largest difference per cell between two such stores, absolute and over
@@ -116,9 +117,14 @@ def _digest(rec_dir: Path) -> str:
     return h.hexdigest()
 
 
-def profile(cells: list[str], seed: int, save: Path | None) -> list[dict[str, Any]]:
+def profile(cells: list[str], seed: int, save: Path | None, warmup: bool = True) -> list[dict[str, Any]]:
     timers = _Timers()
     _patch(timers)
+    if warmup:  # a process's first BLAS products and imports cost ~0.5-1 s once: not the first cell's
+        with tempfile.TemporaryDirectory(prefix="mewfecost_") as tmp, warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            FS.make_fe_recording(Path(tmp) / "rec", None, "milder", seed + 7, duration=1.5, hits=3)
+        timers.cpu = dict.fromkeys(STAGES, 0.0)
     rows = []
     for cell in cells:
         _, eff, level = cell.split(":")
@@ -189,10 +195,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--save", type=Path, default=None)
     ap.add_argument("--out", type=Path, default=None, help="write the rows as JSON here")
     ap.add_argument("--compare", type=Path, nargs=2, default=None)
+    ap.add_argument("--no-warmup", action="store_true", help="do not synthesise (and discard) one recording first")
     args = ap.parse_args(argv)
     if args.compare:
         return compare(*args.compare)
-    rows = profile(args.cells or fe_cells(args.levels), args.seed, args.save)
+    rows = profile(args.cells or fe_cells(args.levels), args.seed, args.save, not args.no_warmup)
     print(table(rows))
     if args.out:
         args.out.write_text(json.dumps({"schema": "mew.benchmark.fe_synth_cost/1", "rows": rows}, indent=1) + "\n")
