@@ -217,18 +217,22 @@ def half_sine_response(mm: ModalModel, t: np.ndarray, amplitude: float, tau: flo
     for c0 in range(first - first % CHUNK, n_t, CHUNK):  # chunk edges at multiples of CHUNK
         c1 = min(c0 + CHUNK, n_t)
         y = np.zeros((lam.size, c1 - c0), dtype=complex)
-        j_on = i_on[(i_on >= c0) & (i_on < c1)]
-        if j_on.size:
-            y[:, j_on - c0] = y_on[:, j_on - i_on[0]]
-        j_af = i_after[(i_after >= c0) & (i_after < c1)]
-        if j_af.size:
-            k = j_af - i_after[0]  # index on the free response's own grid
-            if fac is None:
-                e = e_direct[:, k]
-            else:
-                hi, lo, e0 = fac
-                e = hi[:, k // 64] * lo[:, k % 64] * e0
-            y[:, j_af - c0] = e * coef
+        if i_on.size:  # the pulse's samples in this chunk (contiguous: slices)
+            j0, j1 = max(i_on[0], c0), min(i_on[-1] + 1, c1)
+            if j0 < j1:
+                y[:, j0 - c0: j1 - c0] = y_on[:, j0 - i_on[0]: j1 - i_on[0]]
+        if i_after.size:
+            j0, j1 = max(i_after[0], c0), c1
+            if j0 < j1:
+                k0, k1 = j0 - i_after[0], j1 - i_after[0]  # on the free response's own grid
+                if fac is None:
+                    e = e_direct[:, k0:k1]
+                else:  # whole 64-blocks of hi x lo, trimmed: the products _exp_grid forms
+                    hi, lo, e0 = fac
+                    b0 = k0 // 64
+                    blk = (hi[:, b0: -(-k1 // 64), None] * lo[:, None, :]).reshape(lam.size, -1)
+                    e = blk[:, k0 - 64 * b0: k1 - 64 * b0] * e0
+                y[:, j0 - c0: j1 - c0] = e * coef
         y *= ba
         out[:, c0:c1] = np.real(G @ y)
     if quantity == "acceleration":
