@@ -160,7 +160,14 @@ def calibrate_fe(params: WheelParams, effect: str, target: float, *, n_elements:
         "foundation_defect": (1e-4, 0.999, True), "crack": (1e-4, 0.999, True), "lumped_mass": (1e-5, 50.0, False),
     }[effect]
 
+    seen: dict[float, float] = {}  # sizes already evaluated (brentq's first two are the bracket's)
+
     def size(v: float) -> float:
+        if v not in seen:
+            seen[v] = _size(v)
+        return seen[v]
+
+    def _size(v: float) -> float:
         kw = {"speed_kmh": v} if effect == "rotation" else {}
         val = 1.0 - v if inverse else v  # defects: v = the share of stiffness lost
         fe = assemble_fe(fe_model(params, effect, val, n_elements=n_elements, angle=angle, offset=offset,
@@ -171,7 +178,8 @@ def calibrate_fe(params: WheelParams, effect: str, target: float, *, n_elements:
             return 1e3
 
     a, b = math.log(lo), math.log(hi)
-    ga, gb = size(lo), size(hi)
+    # the bracket checked where brentq starts (exp(log(lo)) is lo to an ulp): both evaluations reused
+    ga, gb = size(math.exp(a)), size(math.exp(b))
     if ga * gb > 0:
         raise MewInputError(f"cannot calibrate {effect} to {target} on the FE truth ({ga + target:.3g} .. {gb + target:.3g})")
     v = math.exp(brentq(lambda x: size(math.exp(x)), a, b, xtol=1e-8, rtol=1e-8))
