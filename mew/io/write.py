@@ -77,7 +77,12 @@ def _write_sets(path: Path, sets: list[dict]) -> None:
 
     if path.exists():
         path.unlink()
-    pyuff.UFF(str(path)).write_sets(sets, mode="add")
+    uff = pyuff.UFF(str(path))
+    # pyuff re-reads and re-scans the whole file after every set it appends (UFF.refresh, its in-memory
+    # index of sets: quadratic in the sets, ~half of writing a 66-set recording); the bytes it writes
+    # do not depend on it (tests/test_io_write_fast.py), and nothing here reads that index
+    uff.refresh = lambda: True
+    uff.write_sets(sets, mode="add")
 
 
 def _coords_set(coords: dict[int, tuple[float, float, float]]) -> dict:
