@@ -94,7 +94,7 @@ def test_half_sine_response_equals_its_plain_evaluation():
     output quantities: to 1e-12 of the peak (both are the same closed form summed in another order:
     round-off ~1e-15; a pulse sample put in the wrong branch or a dropped force term is off by ~1e-3
     and more), on a grid that samples the pulse (16 samples in it), and a hit between samples."""
-    from mew.fe.dynamics import _half_sine_response_plain
+    from mew.fe.reference import _half_sine_response_plain
 
     fe = assemble_fe(FeModel(P, 12, "hinges", hub_dofs=("x", "z")))
     mm = modal_model(fe, f_modes=3000.0)
@@ -121,6 +121,7 @@ def test_chunked_routes_equal_the_whole_record_routes(monkeypatch):
     peak (~2m eps = 2e-14 of a modal sum, x 50 for its cancellation); a sample put in the wrong chunk
     or branch, or a correction dropped where a point is slack, is off by >= 1e-3."""
     from mew.fe import dynamics as DY
+    from mew.fe import reference as RF
 
     monkeypatch.setattr(DY, "CHUNK", 96)
     p = replace(P, hinge_width_deg=0.9 * 30.0)
@@ -136,12 +137,12 @@ def test_chunked_routes_equal_the_whole_record_routes(monkeypatch):
         t = np.arange(n) / 8000.0
         for t0 in (T0, T0 + 0.37 / 8000.0):
             y = half_sine_response(mm, t, AMP, TAU, t0, frow, out)
-            ref = DY._half_sine_response_whole(mm, t, AMP, TAU, t0, frow, out)
+            ref = RF._half_sine_response_whole(mm, t, AMP, TAU, t0, frow, out)
             np.testing.assert_allclose(y, ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)))
         calls.clear()
         args = (mm, t, 2 * AMP, TAU, T0, frow, out)
         y, tmin = tension_only_response(*args, pretension=250.0, kappa_r=kr, t_switch=0.004)
-        ref, tref = DY._tension_only_response_plain(*args, pretension=250.0, kappa_r=kr, t_switch=0.004)
+        ref, tref = RF._tension_only_response_plain(*args, pretension=250.0, kappa_r=kr, t_switch=0.004)
         assert tref.min() < 0 and True in calls  # it went slack, and the switch time doubled
         np.testing.assert_allclose(y, ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)))
         np.testing.assert_allclose(tmin, tref, rtol=0, atol=1e-12 * np.max(np.abs(tref)))

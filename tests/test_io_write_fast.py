@@ -42,8 +42,8 @@ def test_uff_writer_without_refresh_writes_pyuffs_bytes(tmp_path, monkeypatch):
 def test_recording_written_without_refresh_reads_back(tmp_path):
     td, sensors, exc = _data()
     path = W.write_recording(tmp_path / "rec", "write test", sensors,
-                             [(Run(id="r1", condition={"hinges": 12, "support": "free", "load_n": 0.0, "speed_kmh": 0.0}, excitation=exc,
-                                  file="r1.uff"), td)])
+                             [(Run(id="r1", condition={"hinges": 12, "support": "free", "load_n": 0.0,
+                                             "speed_kmh": 0.0}, excitation=exc, file="r1.uff"), td)])
     rec = read_recording(path.parent)
     back = load_run(rec, rec.runs[0])
     np.testing.assert_allclose(back.force, td.force, rtol=1e-11, atol=1e-11)
