@@ -142,7 +142,7 @@ def profile(cells: list[str], seed: int, save: Path | None, warmup: bool = True)
                 np.savez(save / f"{cell.replace(':', '_')}_{seed}.npz", **data)
                 (save / f"{cell.replace(':', '_')}_{seed}.json").write_text(json.dumps(
                     {"sha256": _digest(path.parent), "noise": truth["noise"], "value": truth["value"]}))
-        row = {"cell": cell, "seed": seed, "cpu_s": total,
+        row = {"cell": cell, "seed": seed, "cpu_s": total, "load_avg": os.getloadavg()[0],
                **{k: timers.cpu[k] - before[k] for k in STAGES}}
         rows.append(row)
         print(f"{cell}: {total:.2f} s CPU " + " ".join(f"{k} {row[k]:.2f}" for k in STAGES), flush=True)
