@@ -237,8 +237,9 @@ def tension_only_response(mm: ModalModel, t: np.ndarray, amplitude: float, tau: 
 
     The same integrator, equations and arithmetic as
     :func:`mew.fe.reference._tension_only_response_plain` (the numbers are its numbers bit for bit,
-    tests/test_fe_time.py), with less work around them: the right-hand side builds no index-trick arrays and allocates no zero correction while every hinge
-    is taut; the continuation's slack check runs through BLAS and falls back to the exact expression
+    tests/test_fe_time.py), with less work around them: the right-hand side builds no index-trick arrays, allocates no zero correction while every hinge
+    is taut and is zero at once while the wheel is at rest before the hit (the same values: only a
+    zero's sign may differ, which no later sum or the written record keeps); the continuation's slack check runs through BLAS and falls back to the exact expression
     only where a tension lies within round-off of zero (so it decides as before); the clasp correction
     of the recorded samples is evaluated only at the samples where a clasp point is slack or within
     round-off of it (elsewhere it is exactly zero), and the force only on the pulse's samples."""
@@ -277,6 +278,8 @@ def tension_only_response(mm: ModalModel, t: np.ndarray, amplitude: float, tau: 
     neg_om2 = -Om2
 
     def rhs(tt: float, x: np.ndarray) -> np.ndarray:
+        if tt < t0 and not x.any():  # at rest before the hit: the derivative is zero (to its sign)
+            return np.zeros(2 * m)
         # -Om2 eta - D eta' + pf f(t) + corr(eta), left to right, in place in one output array
         out = np.empty(2 * m)
         out[:m] = x[m:]
