@@ -117,7 +117,8 @@ def _digest(rec_dir: Path) -> str:
     return h.hexdigest()
 
 
-def profile(cells: list[str], seed: int, save: Path | None, warmup: bool = True) -> list[dict[str, Any]]:
+def profile(cells: list[str], seed: int, save: Path | None, warmup: bool = True,
+            test_kind: str = "impact") -> list[dict[str, Any]]:
     timers = _Timers()
     _patch(timers)
     if warmup:  # a process's first BLAS products and imports cost ~0.5-1 s once: not the first cell's
@@ -134,7 +135,8 @@ def profile(cells: list[str], seed: int, save: Path | None, warmup: bool = True)
         with tempfile.TemporaryDirectory(prefix="mewfecost_") as tmp, warnings.catch_warnings():
             warnings.simplefilter("ignore")
             wrapped = timers.wrap(FS.make_fe_recording, "other")
-            path, truth = wrapped(Path(tmp) / "rec", effect, level, seed, duration=1.5, hits=3)
+            path, truth = wrapped(Path(tmp) / "rec", effect, level, seed, duration=1.5, hits=3,
+                                  test_kind=test_kind)
             total = time.process_time() - c0
             if save is not None:
                 save.mkdir(parents=True, exist_ok=True)
@@ -195,11 +197,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--save", type=Path, default=None)
     ap.add_argument("--out", type=Path, default=None, help="write the rows as JSON here")
     ap.add_argument("--compare", type=Path, nargs=2, default=None)
+    ap.add_argument("--test-kind", default="impact", choices=FS.FE_TEST_KINDS)
     ap.add_argument("--no-warmup", action="store_true", help="do not synthesise (and discard) one recording first")
     args = ap.parse_args(argv)
     if args.compare:
         return compare(*args.compare)
-    rows = profile(args.cells or fe_cells(args.levels), args.seed, args.save, not args.no_warmup)
+    rows = profile(args.cells or fe_cells(args.levels), args.seed, args.save, not args.no_warmup, args.test_kind)
     print(table(rows))
     if args.out:
         args.out.write_text(json.dumps({"schema": "mew.benchmark.fe_synth_cost/1", "rows": rows}, indent=1) + "\n")
