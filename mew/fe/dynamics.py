@@ -237,11 +237,13 @@ def tension_only_response(mm: ModalModel, t: np.ndarray, amplitude: float, tau: 
 
     The same integrator, equations and arithmetic as
     :func:`mew.fe.reference._tension_only_response_plain` (the numbers are its numbers bit for bit,
-    tests/test_fe_time.py), with less work around them: the right-hand side builds no index-trick arrays, allocates no zero correction while every hinge
-    is taut and is zero at once while the wheel is at rest before the hit (the same values: only a
-    zero's sign may differ, which no later sum or the written record keeps); the continuation's slack check runs through BLAS and falls back to the exact expression
-    only where a tension lies within round-off of zero (so it decides as before); the clasp correction
-    of the recorded samples is evaluated only at the samples where a clasp point is slack or within
+    tests/test_fe_time.py), with less work around them: the right-hand side builds no index-trick
+    arrays, allocates no zero correction while every hinge is taut and is zero at once while the wheel
+    is at rest before the hit (the same values: only a zero's sign may differ, which no later sum and
+    no written value keeps); the free continuation, the tensions and the outputs run over chunks of
+    :data:`CHUNK` samples; the continuation's slack check runs through BLAS and falls back to the exact
+    expression only where a tension lies within round-off of zero (so it decides as before); the clasp
+    correction of the recorded samples is evaluated only where a clasp point is slack or within
     round-off of it (elsewhere it is exactly zero), and the force only on the pulse's samples."""
     from scipy.integrate import solve_ivp
 
@@ -290,7 +292,11 @@ def tension_only_response(mm: ModalModel, t: np.ndarray, amplitude: float, tau: 
         acc += corr(x[:m])
         return out
 
+    # integrate the nonlinear phase, then continue in closed form (free linear response) once every
+    # hinge stays taut for the rest of the record; the switch time doubles until that holds
     t = np.asarray(t, dtype=float)
+    # a runaway (too many hinges slack at once: the wheel without them has a negative stiffness) stops the run:
+    # 1000 times the static deflection of the peak force is not a hammer response
     limit = 1e3 * abs(amplitude) * float(np.linalg.norm(pf / Om2))
 
     def runaway(tt: float, x: np.ndarray) -> float:
@@ -322,9 +328,10 @@ def tension_only_response(mm: ModalModel, t: np.ndarray, amplitude: float, tau: 
                 c1 = min(c0 + CHUNK, rest.size)
                 xl = np.real(mm.X @ (np.exp(mm.lam[:, None] * (rest[c0:c1] - t_sw)[None, :]) * y0[:, None]))
                 x[:, n_ins + c0: n_ins + c1] = xl
-                if t_sw < t[-1] and not slack_later:
-                    slack_later = _goes_slack(Wr, xl[:m], pretension, kappa_r)
-            if slack_later and t_sw < t[-1]:
+                if t_sw < t[-1] and _goes_slack(Wr, xl[:m], pretension, kappa_r):
+                    slack_later = True
+                    break
+            if slack_later:
                 t_sw = min(2 * t_sw, float(t[-1]))
                 continue
         else:
