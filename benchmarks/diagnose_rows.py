@@ -76,6 +76,8 @@ def run_cell(cell: str, seed: int) -> dict[str, Any]:
                     "heldout_chi2_per_dof": v.get("heldout_chi2_per_dof"), "timings_s": doc.get("timings_s"),
                     "not_refitted": v.get("not_refitted", []), "not_fitted": v.get("not_fitted", []),
                     "field_kind": (v.get("field_competition") or {}).get("winner"),
+                    "field_competition": v.get("field_competition"),
+                    "field_search_s": _field_search_s(doc),
                     "level_screen": v.get("level_screen")})
     except Exception as exc:  # noqa: BLE001 - recorded per row (a refused truth counts apart)
         row.update({"physics": ["error"], "error": f"{type(exc).__name__}: {exc}"})
@@ -99,6 +101,15 @@ def run_cell(cell: str, seed: int) -> dict[str, Any]:
     except ImportError:  # the code before the analytic Jacobian
         pass
     return row
+
+
+def _field_search_s(doc: dict) -> dict | None:
+    """The field search's wall seconds by stage (grid, stage_a, stage_b) of the search on the baseline, as
+    its findings carry them (None when no field was refined)."""
+    for f in doc.get("findings", []):
+        if (f.get("field") or {}).get("search_timings_s") and not f.get("on_top_of"):
+            return f["field"]["search_timings_s"]
+    return None
 
 
 def _audit_on() -> list | None:
@@ -173,12 +184,19 @@ def main(argv: list[str] | None = None) -> int:
                     help="slack_hinges starts all evaluated exactly, not ranked by a coarse marching first (fit.py)")
     ap.add_argument("--no-level-screen", action="store_true",
                     help="fit the free-run slack candidate on every recording (the code before the level screen)")
+    ap.add_argument("--field-screen", type=float, default=None,
+                    help="the field screen's threshold (mew.diagnose.field_screen.SCREEN_Q; 0: off, the numbers "
+                         "still logged)")
     ap.add_argument("--round-log", action="store_true",
                     help="keep every selection round's candidate tests and the multi-basin fits' basins per row")
     ap.add_argument("--no-round-screen", action="store_true",
                     help="fit every round-1 candidate (score_screen.ROUND1_SHARE = 0; with --round-log the "
                          "nested candidates' linearised tests are still logged)")
     args = ap.parse_args(argv)
+    if args.field_screen is not None:
+        from mew.diagnose import field_screen as FSC
+
+        FSC.SCREEN_Q = args.field_screen
     if args.no_round_screen:
         from mew.diagnose import score_screen as SS
 

@@ -618,10 +618,12 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
         field_findings: list[dict] = []
         replaced: list[str] = []
         field_winner, field_why = "library", "not searched (the library's model is adequate and accepted no term)"
+        field_screen_rec = None
         if (unexplained or accepted) and obs.frf:
             comp = _field_competition(base, base_held, final, obs, max_nfev, {"frf": rule["frf"]}, unexplained)
             field_findings = comp["findings"]
             field_winner, field_why = comp["winner"], comp["why"]
+            field_screen_rec = None if comp.get("screen") is None else comp["screen"].to_dict()
             timings["fields_s"] = time.perf_counter() - t0
             if comp["winner"] != "library":
                 fsel = comp["selected"]
@@ -731,7 +733,9 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
                                  "noise": adq["noise"], "chi2_per_dof_by_run": {k: _fmt(v) for k, v in adq["per_run"].items()},
                                  "common_gain_error_rms": {k: _fmt(v) for k, v in adq["gain_error"].items()}},
                     "residual_after": residual_after,
-                    "field_competition": {"winner": field_winner, "why": field_why, "replaced_terms": replaced},
+                    "field_competition": {"winner": field_winner, "why": field_why, "replaced_terms": replaced,
+                                          "screened": bool(field_screen_rec and field_screen_rec["screened"]),
+                                          "screen": field_screen_rec},
                     "not_refitted": [dict(e, why=f"the model with it holds out within the noise and their test of that "
                                               f"round was below {SCREEN_SHARE:g} of a floor (held-out drop or BIC "
                                               "drop): not refitted on top of it")
@@ -875,13 +879,14 @@ def _locate_or_note(spec: ModelSpec, obs: Observations, f_hi: float, tables: dic
 
 
 def _field_step(spec: ModelSpec, fit_res: FitResult, held: dict, obs: Observations, max_nfev: int,
-                rule: dict | None = None) -> tuple[list[dict], Any]:
+                rule: dict | None = None, grid: Any = None) -> tuple[list[dict], Any]:
     """Step 5b (:mod:`mew.diagnose.fields`): the refined spatial fields on top of the final model, each
     scored by this engine's acceptance test with the field's parameter count (Bonferroni over the
-    fields refined); returns (their findings, the accepted one or None)."""
+    fields refined); returns (their findings, the accepted one or None). ``grid``: the search's grid
+    on ``spec`` when computed already (:func:`mew.diagnose.fields.field_grid`)."""
     from mew.diagnose.fields import search_fields
 
-    cands = search_fields(spec, obs, max_nfev=max_nfev)
+    cands = search_fields(spec, obs, max_nfev=max_nfev, grid=grid)
     out, best = [], None
     for c in cands:
         # the test's BIC counts the parameters beyond the current model's: the field's own
@@ -906,8 +911,41 @@ def _field_step(spec: ModelSpec, fit_res: FitResult, held: dict, obs: Observatio
     return out, best
 
 
+def _field_screened(base: FitResult, final: _Candidate, obs: Observations) -> tuple[Any, Any]:
+    """The field search's grid on the recalibrated baseline and the field screen against the adequate
+    accepted terms ``final`` (:mod:`mew.diagnose.field_screen`): (grid or None, screen or None)."""
+    from mew.diagnose.field_screen import field_screen
+    from mew.diagnose.fields import field_grid
+
+    grid = field_grid(base.spec, obs)
+    if grid is None:
+        return None, None
+    return grid, field_screen(base.spec, obs, grid, float(final.held["chi2"]), final.hyp.name)
+
+
 def _field_competition(base: FitResult, base_held: dict, final: _Candidate | None, obs: Observations,
                        max_nfev: int, rule: dict | None = None, unexplained: bool = True) -> dict:
+    """Step 5b, screened: where the accepted terms' model is adequate, the grid's linearised held-out
+    prediction first (:func:`_field_screened`); when it shows that no field can hold out better than
+    the terms, the fields are not refined and the library wins (``screen`` in the result: the numbers,
+    also when the search ran). Never screened when the model is unexplained. Otherwise
+    :func:`_field_contest`."""
+    grid, screen = (None, None) if final is None or unexplained else _field_screened(base, final, obs)
+    if screen is not None and screen.screened:
+        return {"winner": "library", "selected": None, "findings": [], "screen": screen,
+                "why": f"the library's {final.hyp.name} is adequate; {screen.why}"}
+    out = _field_contest(base, base_held, final, obs, max_nfev, rule, unexplained, grid)
+    if screen is not None:
+        base_finds = [f for f in out["findings"] if not f.get("on_top_of")]
+        if base_finds:
+            best = min(base_finds, key=lambda f: f["score"]["chi2_heldout"])
+            screen.field_heldout, screen.field_kind = float(best["score"]["chi2_heldout"]), best["physics"]
+    out["screen"] = screen
+    return out
+
+
+def _field_contest(base: FitResult, base_held: dict, final: _Candidate | None, obs: Observations,
+                   max_nfev: int, rule: dict | None = None, unexplained: bool = True, grid: Any = None) -> dict:
     """Step 5b: the spatial fields as competitors of the library's accepted terms (not a last resort).
 
     Three models against each other, all on the held-out blocks (DECISIONS.md, fields as competitors):
@@ -924,8 +962,9 @@ def _field_competition(base: FitResult, base_held: dict, final: _Candidate | Non
     searched when T is adequate (``unexplained`` false) and F does not beat it: nothing is left for a
     field on top of T to explain (as before fields competed), and it saves a search per recording.
     Returns {"winner": "library" | "field" | "terms+field", "selected": the field candidate or None,
-    "findings": every field finding (accepted flags as decided), "why": one line}."""
-    f_find, f_best = _field_step(base.spec, base, base_held, obs, max_nfev, rule)
+    "findings": every field finding (accepted flags as decided), "why": one line}. ``grid``: the search's
+    grid on the baseline when computed already."""
+    f_find, f_best = _field_step(base.spec, base, base_held, obs, max_nfev, rule, grid)
     for f in f_find:
         f["on_top_of"] = []
     if final is None:

@@ -426,28 +426,61 @@ def _free_params(kind: FieldKind, depth0: float, centre0: float) -> tuple[FreePa
     return tuple(out)
 
 
-def search_fields(spec: ModelSpec, obs, *, max_nfev: int = 8, kinds: tuple[FieldKind, ...] = KINDS
-                  ) -> list[FieldCandidate]:
-    """Refined field candidates on top of ``spec`` (the final model of the library's selection), best
-    first by held-out chi2 (module docstring). Empty when the recording has no FRF run."""
+@dataclass
+class FieldGrid:
+    """Step 1 of the search on one model (:func:`field_grid`): its chi2 on the fit blocks, the grid's
+    local minima below it as (predicted chi2, kind, centre [deg], profiled depth) best first, the
+    profile [(centre [deg], predicted chi2)] per kind, and the grid's wall seconds."""
+
+    chi0: float
+    starts: list
+    profiles: dict
+    seconds: float
+
+    def chosen(self) -> list[tuple[float, FieldKind, float, float]]:
+        """The starts stage A refines: the best of every kind, and the best alias (more than
+        ``ALIAS_SEP_DEG`` away) of the best kind."""
+        out: list[tuple[float, FieldKind, float, float]] = []
+        for st in self.starts:
+            if all(st[1].name != o[1].name for o in out):
+                out.append(st)
+        if out:
+            top = out[0]
+            alias = [st for st in self.starts if st[1].name == top[1].name and _sep(st[2], top[2]) > ALIAS_SEP_DEG]
+            out += alias[:1]
+        return out
+
+
+def field_grid(spec: ModelSpec, obs, kinds: tuple[FieldKind, ...] = KINDS) -> FieldGrid | None:
+    """The grid over the centre angle on top of ``spec`` (step 1, module docstring), None when the
+    recording has no FRF run or ``spec`` cannot be evaluated."""
     if not obs.frf:
-        return []
+        return None
     t0 = time.perf_counter()
     with _one_blas_thread():
         grid_out = _grid_search(spec, obs, kinds)
     if grid_out is None:
-        return []
+        return None
     chi0, starts, profiles = grid_out
-    t_grid = time.perf_counter() - t0
+    return FieldGrid(chi0, starts, profiles, time.perf_counter() - t0)
+
+
+def search_fields(spec: ModelSpec, obs, *, max_nfev: int = 8, kinds: tuple[FieldKind, ...] = KINDS,
+                  grid: FieldGrid | None = None) -> list[FieldCandidate]:
+    """Refined field candidates on top of ``spec`` (the final model of the library's selection), best
+    first by held-out chi2 (module docstring). Empty when the recording has no FRF run. ``grid``: the
+    grid of :func:`field_grid` on the same ``spec`` and ``kinds`` when the caller has it already."""
+    if not obs.frf:
+        return []
+    if grid is None:
+        grid = field_grid(spec, obs, kinds)
+        if grid is None:
+            return []
+    t0 = time.perf_counter() - grid.seconds  # the stages' timings count from the grid's start
+    chi0, profiles = grid.chi0, grid.profiles
+    t_grid = grid.seconds
     # stage A: the best start of every kind, and the best alias of the best kind, field parameters only
-    chosen: list[tuple[float, FieldKind, float, float]] = []
-    for st in starts:
-        if all(st[1].name != o[1].name for o in chosen):
-            chosen.append(st)
-    if chosen:
-        top = chosen[0]
-        alias = [st for st in starts if st[1].name == top[1].name and _sep(st[2], top[2]) > ALIAS_SEP_DEG]
-        chosen += alias[:1]
+    chosen = grid.chosen()
     out = []
     for chi_grid, kind, centre, depth in chosen:
         free = _free_params(kind, depth, centre)
@@ -571,6 +604,7 @@ def _sep(a: float, b: float) -> float:
     return abs((a - b + 180.0) % 360.0 - 180.0)
 
 
-__all__ = ["KINDS", "MODEL_FORM", "MODEL_FORM_UNITS", "FieldKind", "FieldCandidate", "model_form_sigma",
+__all__ = ["KINDS", "MODEL_FORM", "MODEL_FORM_UNITS", "FieldCandidate", "FieldGrid", "FieldKind", "field_grid",
+           "model_form_sigma",
            "model_form_unit", "quantity_sigmas",
            "quantity_values", "resolution_deg", "search_fields", "total_sigma"]

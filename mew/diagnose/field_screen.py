@@ -1,0 +1,127 @@
+"""The field screen: is the field search's refinement worth running where the library's term is adequate?
+
+Step 5b of the engine lets the best spatial field F on the recalibrated baseline compete with the
+library's accepted terms T. When T's model is adequate (held-out chi2 within the noise), F replaces T
+only if F holds out better: chi2_h(F) < chi2_h(T) (the engine's :func:`_field_competition`). F is the
+grid's best starts refined by nonlinear fits with 2-point Jacobians (:mod:`mew.diagnose.fields`:
+stage A over the field's 2-3 parameters, stage B with the baseline's k_r, k_v, EI, c_r, c_v), about
+2/3 of the search's cost. Before those fits this module predicts what they can reach, from the grid
+the search has computed anyway:
+
+* whitened held-out residual r0 of the baseline and, at each start the fits would refine (the best grid
+  minimum of every kind and the best alias, :meth:`mew.diagnose.fields.FieldGrid.chosen`), r1 at the
+  grid's trial depth; the start's Gauss-Newton prediction of the held-out residual at the depth the
+  FIT blocks profiled (the grid's d: the fit would choose it from the fit blocks, not the held-out
+  ones) is r0 + (r1 - r0) d / d_trial, so its held-out chi2 is |r0 + g d|^2 (as the round-1 screen
+  predicts a nested term's held-out chi2, :mod:`mew.diagnose.score_screen`);
+* the linearised field drop L = chi2_h(baseline) - min over the starts of that prediction, against
+  T's measured drop D = chi2_h(baseline) - chi2_h(T): the ratio ``q = L / D``.
+
+F can win only if its refined drop exceeds D, i.e. only if the refinement gains more than 1 / q over
+the linearisation. The fits do gain over it (the centre and width move, the depth leaves the linear
+regime, the baseline's stiffnesses refit), so the screen skips the refinement only when ``q`` is below
+:data:`SCREEN_Q`, a margin below 1 set from the gain measured on both generators (docs/DECISIONS.md,
+the field screen). It is never applied when the model is unexplained (there a field on top of T may be
+needed, and the search is the only way to name a defect no term names).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from mew.diagnose.fields import WIDTHS, FieldGrid, _spec_with
+from mew.diagnose.fit import _one_blas_thread, residuals
+from mew.errors import MewInputError, MewPhysicsError
+
+#: the refinement is skipped when the grid's linearised held-out drop is below SCREEN_Q x the accepted
+#: term's held-out drop (both from the recalibrated baseline); 0 turns the screen off (the numbers are
+#: still computed and reported)
+SCREEN_Q = 0.0
+
+
+@dataclass
+class FieldScreen:
+    """The screen's numbers (held-out chi2 of the whitened residuals): the baseline's, the accepted
+    terms', the grid's best linearised prediction (its kind and centre [deg]), q = linearised field
+    drop / the terms' drop, the threshold, and the decision with its reason."""
+
+    base_heldout: float
+    terms_heldout: float
+    linearised_heldout: float
+    linearised_kind: str | None
+    linearised_center_deg: float | None
+    q: float
+    threshold: float
+    screened: bool
+    why: str
+    #: filled after a search that ran: the best refined field's held-out chi2 and kind (the evidence the
+    #: threshold is set from)
+    field_heldout: float | None = None
+    field_kind: str | None = None
+
+    def to_dict(self) -> dict:
+        """The screen as data (the verdict's ``field_competition.screen``)."""
+        return {k: (round(v, 6) if isinstance(v, float) and math.isfinite(v) else v) for k, v in asdict(self).items()}
+
+
+def _heldout_resid(spec, obs) -> np.ndarray | None:
+    try:
+        r, _, _ = residuals(spec, obs, "heldout")
+    except (MewPhysicsError, MewInputError, np.linalg.LinAlgError, ValueError):
+        return None
+    return r
+
+
+def linearised_heldout(spec, obs, grid: FieldGrid) -> tuple[float, list[tuple[float, str, float]]]:
+    """(held-out chi2 of ``spec``, [(predicted held-out chi2, kind, centre [deg])] per start the search
+    would refine), the prediction one Gauss-Newton step in the depth from ``spec`` at the depth the
+    grid profiled on the fit blocks (module docstring). A start whose trial model cannot be evaluated
+    predicts no drop."""
+    angles = obs.sensor_angles
+    with _one_blas_thread():
+        r0 = _heldout_resid(spec, obs)
+        if r0 is None:
+            return float("nan"), []
+        chi0 = float(r0 @ r0)
+        out = []
+        for _chi, kind, centre, depth in grid.chosen():
+            trial = {kind.center: float(centre), kind.depth: kind.trial}
+            if kind.width is not None:
+                trial[kind.width] = WIDTHS[kind.name][0]
+            r1 = _heldout_resid(_spec_with(spec, kind, trial, angles), obs)
+            if r1 is None or r1.shape != r0.shape:
+                out.append((chi0, kind.name, float(centre)))
+                continue
+            r = r0 + (r1 - r0) * (depth / kind.trial)
+            out.append((float(r @ r), kind.name, float(centre)))
+    return chi0, sorted(out)
+
+
+def field_screen(spec, obs, grid: FieldGrid, terms_heldout: float, terms: str,
+                 threshold: float | None = None) -> FieldScreen:
+    """The screen of the field refinement on the baseline ``spec`` (the grid ``grid`` computed on it)
+    against the accepted terms ``terms`` whose model holds out at ``terms_heldout`` (held-out chi2;
+    the caller applies it only where that model is adequate). ``threshold``: :data:`SCREEN_Q` by
+    default."""
+    thr = SCREEN_Q if threshold is None else float(threshold)
+    chi0, preds = linearised_heldout(spec, obs, grid)
+    lin, kind, centre = preds[0] if preds else (chi0, None, None)
+    drop_t = chi0 - float(terms_heldout)
+    ok = math.isfinite(chi0) and math.isfinite(drop_t) and drop_t > 0
+    q = (chi0 - lin) / drop_t if ok else float("nan")
+    screened = bool(ok and thr > 0 and q < thr)
+    if not ok:
+        why = "not screened: the terms' held-out drop from the baseline is not positive or not defined"
+    elif screened:
+        why = (f"screened: the grid's best linearised field ({kind or 'none'}) drops the held-out chi2 by "
+               f"{chi0 - lin:.0f}, {q:.2g} of {terms}'s {drop_t:.0f} (below {thr:g}): no field can hold out "
+               f"better than {terms}, the fields were not refined")
+    else:
+        why = f"searched: q = {q:.2g}" + (f" (threshold {thr:g})" if thr > 0 else " (screen off)")
+    return FieldScreen(chi0, float(terms_heldout), lin, kind, centre, q, thr, screened, why)
+
+
+__all__ = ["SCREEN_Q", "FieldScreen", "field_screen", "linearised_heldout"]
