@@ -61,6 +61,11 @@ class FieldScreen:
     #: threshold is set from)
     field_heldout: float | None = None
     field_kind: str | None = None
+    #: the same prediction with the baseline's :data:`mew.diagnose.fields.REFIT` parameters in the
+    #: Gauss-Newton step (stage B's freedom, :func:`linearised_heldout_refit`), its kind and q
+    refit_heldout: float | None = None
+    refit_kind: str | None = None
+    q_refit: float | None = None
 
     def to_dict(self) -> dict:
         """The screen as data (the verdict's ``field_competition.screen``)."""
@@ -100,6 +105,50 @@ def linearised_heldout(spec, obs, grid: FieldGrid) -> tuple[float, list[tuple[fl
     return chi0, sorted(out)
 
 
+def linearised_heldout_refit(spec, obs, grid: FieldGrid) -> tuple[float, list[tuple[float, str, float]]]:
+    """As :func:`linearised_heldout`, with the baseline's :data:`mew.diagnose.fields.REFIT` parameters
+    in the step: at each start the Gauss-Newton step of [J_b, g] on the FIT blocks (J_b the baseline
+    parameters' Jacobian at ``spec``, :func:`mew.diagnose.fit.residual_jacobian`; g the field's depth
+    column from the trial depth), the held-out residual predicted with the held-out [J_b, g] at that
+    step (the round-1 screen's prediction, :mod:`mew.diagnose.score_screen`). A depth step below the
+    kind's lower bound keeps the depth at the start's (no field)."""
+    from mew.diagnose.fields import REFIT, _resid
+    from mew.diagnose.fit import residual_jacobian
+    from mew.diagnose.hypotheses import baseline_free
+
+    angles = obs.sensor_angles
+    free = [p for p in baseline_free(spec) if p.name in REFIT]
+    try:
+        r0f, Jf = residual_jacobian(spec, free, obs, "fit")
+        r0h, Jh = residual_jacobian(spec, free, obs, "heldout")
+    except (MewPhysicsError, MewInputError, np.linalg.LinAlgError, ValueError):
+        return float("nan"), []
+    if not (np.all(np.isfinite(Jf)) and np.all(np.isfinite(Jh))):
+        return float("nan"), []
+    chi0 = float(r0h @ r0h)
+    out = []
+    with _one_blas_thread():
+        for _chi, kind, centre, _depth in grid.chosen():
+            trial = {kind.center: float(centre), kind.depth: kind.trial}
+            if kind.width is not None:
+                trial[kind.width] = WIDTHS[kind.name][0]
+            s1 = _spec_with(spec, kind, trial, angles)
+            r1f, r1h = _resid(s1, obs), _heldout_resid(s1, obs)
+            if r1f is None or r1h is None or r1f.shape != r0f.shape or r1h.shape != r0h.shape:
+                out.append((chi0, kind.name, float(centre)))
+                continue
+            Af = np.column_stack([Jf, (r1f - r0f) / kind.trial])
+            Ah = np.column_stack([Jh, (r1h - r0h) / kind.trial])
+            d = np.linalg.lstsq(Af, -r0f, rcond=None)[0]
+            lo, hi = kind.depth_bounds
+            if not lo <= d[-1] <= hi:  # the depth on its bound, the baseline's step re-solved with it
+                dd = float(np.clip(d[-1], max(lo, 0.0), hi))
+                d = np.append(np.linalg.lstsq(Jf, -(r0f + Af[:, -1] * dd), rcond=None)[0], dd)
+            r = r0h + Ah @ d
+            out.append((float(r @ r), kind.name, float(centre)))
+    return chi0, sorted(out)
+
+
 def field_screen(spec, obs, grid: FieldGrid, terms_heldout: float, terms: str,
                  threshold: float | None = None) -> FieldScreen:
     """The screen of the field refinement on the baseline ``spec`` (the grid ``grid`` computed on it)
@@ -121,7 +170,12 @@ def field_screen(spec, obs, grid: FieldGrid, terms_heldout: float, terms: str,
                f"better than {terms}, the fields were not refined")
     else:
         why = f"searched: q = {q:.2g}" + (f" (threshold {thr:g})" if thr > 0 else " (screen off)")
-    return FieldScreen(chi0, float(terms_heldout), lin, kind, centre, q, thr, screened, why)
+    out = FieldScreen(chi0, float(terms_heldout), lin, kind, centre, q, thr, screened, why)
+    chi0b, preds_b = linearised_heldout_refit(spec, obs, grid)
+    if preds_b and ok:
+        out.refit_heldout, out.refit_kind = preds_b[0][0], preds_b[0][1]
+        out.q_refit = (chi0b - preds_b[0][0]) / drop_t
+    return out
 
 
 __all__ = ["SCREEN_Q", "FieldScreen", "field_screen", "linearised_heldout"]
