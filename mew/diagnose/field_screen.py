@@ -39,7 +39,7 @@ from mew.errors import MewInputError, MewPhysicsError
 #: the refinement is skipped when the grid's linearised held-out drop is below SCREEN_Q x the accepted
 #: term's held-out drop (both from the recalibrated baseline); 0 turns the screen off (the numbers are
 #: still computed and reported)
-SCREEN_Q = 0.0
+SCREEN_Q = 0.4
 
 
 @dataclass
@@ -153,29 +153,35 @@ def field_screen(spec, obs, grid: FieldGrid, terms_heldout: float, terms: str,
                  threshold: float | None = None) -> FieldScreen:
     """The screen of the field refinement on the baseline ``spec`` (the grid ``grid`` computed on it)
     against the accepted terms ``terms`` whose model holds out at ``terms_heldout`` (held-out chi2;
-    the caller applies it only where that model is adequate). ``threshold``: :data:`SCREEN_Q` by
-    default."""
+    the caller applies it only where that model is adequate). Decided on ``q_refit`` (the prediction
+    with the baseline's parameters in the step, :func:`linearised_heldout_refit`); ``q`` (the depth
+    alone, :func:`linearised_heldout`) is reported beside it. ``threshold``: :data:`SCREEN_Q` by
+    default. Not screened when either prediction cannot be had."""
     thr = SCREEN_Q if threshold is None else float(threshold)
     chi0, preds = linearised_heldout(spec, obs, grid)
     lin, kind, centre = preds[0] if preds else (chi0, None, None)
     drop_t = chi0 - float(terms_heldout)
     ok = math.isfinite(chi0) and math.isfinite(drop_t) and drop_t > 0
     q = (chi0 - lin) / drop_t if ok else float("nan")
-    screened = bool(ok and thr > 0 and q < thr)
+    chi0b, preds_b = linearised_heldout_refit(spec, obs, grid) if ok else (float("nan"), [])
+    lin_b, kind_b = (preds_b[0][0], preds_b[0][1]) if preds_b else (float("nan"), None)
+    q_b = (chi0b - lin_b) / drop_t if ok and preds_b else float("nan")
+    # no start at all (no grid minimum below the baseline): no field to refine, q_b = 0
+    if ok and not grid.chosen():
+        q_b = 0.0
+    screened = bool(ok and thr > 0 and math.isfinite(q_b) and q_b < thr)
     if not ok:
         why = "not screened: the terms' held-out drop from the baseline is not positive or not defined"
     elif screened:
-        why = (f"screened: the grid's best linearised field ({kind or 'none'}) drops the held-out chi2 by "
-               f"{chi0 - lin:.0f}, {q:.2g} of {terms}'s {drop_t:.0f} (below {thr:g}): no field can hold out "
-               f"better than {terms}, the fields were not refined")
+        why = (f"screened: the grid's best linearised field ({kind_b or 'none'}, the baseline's stiffnesses and "
+               f"damping refitted with it) drops the held-out chi2 by {max(chi0b - lin_b, 0.0) if preds_b else 0.0:.0f}, "
+               f"{q_b:.2g} of {terms}'s {drop_t:.0f} (below {thr:g}): no field is expected to hold out better "
+               f"than {terms}, the fields were not refined")
     else:
-        why = f"searched: q = {q:.2g}" + (f" (threshold {thr:g})" if thr > 0 else " (screen off)")
-    out = FieldScreen(chi0, float(terms_heldout), lin, kind, centre, q, thr, screened, why)
-    chi0b, preds_b = linearised_heldout_refit(spec, obs, grid)
-    if preds_b and ok:
-        out.refit_heldout, out.refit_kind = preds_b[0][0], preds_b[0][1]
-        out.q_refit = (chi0b - preds_b[0][0]) / drop_t
-    return out
+        why = f"searched: q = {q_b:.2g}" + (f" (threshold {thr:g})" if thr > 0 else " (screen off)")
+    return FieldScreen(chi0, float(terms_heldout), lin, kind, centre, q, thr, screened, why,
+                       refit_heldout=lin_b if preds_b else None, refit_kind=kind_b,
+                       q_refit=q_b if math.isfinite(q_b) else None)
 
 
 __all__ = ["SCREEN_Q", "FieldScreen", "field_screen", "linearised_heldout"]

@@ -88,6 +88,9 @@ def report_md(doc: dict, figs: list[str]) -> str:
     ls = v.get("level_screen")
     if ls and ls.get("screened"):
         L += ["", f"Not fitted: {ls['candidate']} (the level screen, mew.diagnose.level_screen): {ls['why']}."]
+    fc = v.get("field_competition") or {}
+    if fc.get("screened"):
+        L += ["", f"Spatial fields not refined (the field screen, mew.diagnose.field_screen): {fc['why']}."]
     L += _fields_section(doc)
     L += ["", "## Adequacy", "",
           f"Held-out chi2/dof of the final model {_num(v['heldout_chi2_per_dof'])}; 99 % band for a model "
