@@ -39,7 +39,7 @@ from mew.errors import MewInputError, MewPhysicsError
 #: the refinement is skipped when the grid's linearised held-out drop is below SCREEN_Q x the accepted
 #: term's held-out drop (both from the recalibrated baseline); 0 turns the screen off (the numbers are
 #: still computed and reported)
-SCREEN_Q = 0.4
+SCREEN_Q = 0.3
 
 
 @dataclass
