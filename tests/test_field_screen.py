@@ -6,13 +6,13 @@ Small FE-truth recordings as in tests/test_diagnose_field_competition.py (8 sens
 
 * structural damping in the FE ring (loss factor 0.02) and the RIGHT term, ``hysteretic_damping``,
   fitted on the recalibrated baseline, its model taken as adequate: the grid's linearised field drop
-  is a small share of the term's held-out drop (measured q = 0.18), so the fields are not refined
+  is a small share of the term's held-out drop (measured q_refit = 0.14 with the baseline's parameters
+  in the step, q = 0.18 with the depth alone; threshold 0.3), so the fields are not refined
   (``screened``). That this is the right decision is checked by running the refinement anyway (screen
-  off): the best refined field holds out worse than the term (measured: drop 0.20 of the term's);
+  off): the best refined field holds out worse than the term (measured: its drop 0.20 of the term's);
 * a lumped 2 kg mass and a WRONG term, ``sensor_mass``, taken as adequate: the field must still
-  compete and win (measured q = 2.0 with the depth alone, 3.0 with the baseline's parameters in the
-  step: a field the grid sees is never screened), and with the model unexplained the screen is not
-  even computed (never screened there).
+  compete and win (measured q_refit = 3.0, q = 2.0: 10x the threshold), and with the model
+  unexplained the screen is not even computed (never screened there).
 """
 
 from __future__ import annotations

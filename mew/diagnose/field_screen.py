@@ -14,15 +14,24 @@ the search has computed anyway:
   FIT blocks profiled (the grid's d: the fit would choose it from the fit blocks, not the held-out
   ones) is r0 + (r1 - r0) d / d_trial, so its held-out chi2 is |r0 + g d|^2 (as the round-1 screen
   predicts a nested term's held-out chi2, :mod:`mew.diagnose.score_screen`);
+* the same with the baseline's :data:`mew.diagnose.fields.REFIT` parameters (k_r, k_v, EI, c_r, c_v:
+  stage B's freedom) in the step: the Gauss-Newton step of [J_b, g] on the fit blocks (J_b analytic,
+  :func:`mew.diagnose.fit.residual_jacobian`, once per recording), the held-out residual predicted
+  with the held-out [J_b, g] (:func:`linearised_heldout_refit`);
 * the linearised field drop L = chi2_h(baseline) - min over the starts of that prediction, against
-  T's measured drop D = chi2_h(baseline) - chi2_h(T): the ratio ``q = L / D``.
+  T's measured drop D = chi2_h(baseline) - chi2_h(T): ``q_refit = L / D`` (``q`` the same with the
+  depth alone, reported beside it).
 
-F can win only if its refined drop exceeds D, i.e. only if the refinement gains more than 1 / q over
-the linearisation. The fits do gain over it (the centre and width move, the depth leaves the linear
-regime, the baseline's stiffnesses refit), so the screen skips the refinement only when ``q`` is below
-:data:`SCREEN_Q`, a margin below 1 set from the gain measured on both generators (docs/DECISIONS.md,
-the field screen). It is never applied when the model is unexplained (there a field on top of T may be
-needed, and the search is the only way to name a defect no term names).
+F can win only if its refined drop exceeds D, i.e. only if the refinement gains more than
+1 / q_refit over the linearisation. The fits do gain over it (the centre and width move, the depth
+leaves the linear regime), so the screen skips the refinement only when ``q_refit`` is below
+:data:`SCREEN_Q`, set from the gain a / q_refit (a = the refined field's drop / D) measured on both
+generators (docs/DECISIONS.md, the field screen): at most 2.47 on the FE generator, 1.17 on the
+harmonic one, so a field at the threshold 0.3 would need a gain of 3.3. With the depth alone the
+gain reached 4.7 (an FE hub mass: the field and the baseline's stiffnesses trade off), which is why
+the decision is on ``q_refit``. It is never applied when the model is unexplained (there a field on
+top of T may be needed, and the search is the only way to name a defect no term names), nor when T's
+held-out drop is not positive.
 """
 
 from __future__ import annotations
@@ -36,9 +45,11 @@ from mew.diagnose.fields import WIDTHS, FieldGrid, _spec_with
 from mew.diagnose.fit import _one_blas_thread, residuals
 from mew.errors import MewInputError, MewPhysicsError
 
-#: the refinement is skipped when the grid's linearised held-out drop is below SCREEN_Q x the accepted
-#: term's held-out drop (both from the recalibrated baseline); 0 turns the screen off (the numbers are
-#: still computed and reported)
+#: the refinement is skipped when the grid's linearised held-out drop (q_refit: the baseline's REFIT
+#: parameters in the step) is below SCREEN_Q x the accepted terms' held-out drop (both from the
+#: recalibrated baseline); 0 turns the screen off (the numbers are still computed and reported).
+#: Calibrated in docs/DECISIONS.md (the field screen): the refinement's gain over q_refit measured <= 2.47
+#: on both generators, so a field at 0.3 would need 3.3 to beat the terms
 SCREEN_Q = 0.3
 
 
