@@ -26,7 +26,7 @@ F can win only if its refined drop exceeds D, i.e. only if the refinement gains 
 1 / q_refit over the linearisation. The fits do gain over it (the centre and width move, the depth
 leaves the linear regime), so the screen skips the refinement only when ``q_refit`` is below
 :data:`SCREEN_Q`, set from the gain a / q_refit (a = the refined field's drop / D) measured on both
-generators (docs/DECISIONS.md, the field screen): at most 2.47 on the FE generator, 1.17 on the
+generators (docs/DECISIONS.md, the field screen): at most 2.5 on the FE generator, 1.17 on the
 harmonic one, so a field at the threshold 0.3 would need a gain of 3.3. With the depth alone the
 gain reached 4.7 (an FE hub mass: the field and the baseline's stiffnesses trade off), which is why
 the decision is on ``q_refit``. It is never applied when the model is unexplained (there a field on
@@ -48,7 +48,7 @@ from mew.errors import MewInputError, MewPhysicsError
 #: the refinement is skipped when the grid's linearised held-out drop (q_refit: the baseline's REFIT
 #: parameters in the step) is below SCREEN_Q x the accepted terms' held-out drop (both from the
 #: recalibrated baseline); 0 turns the screen off (the numbers are still computed and reported).
-#: Calibrated in docs/DECISIONS.md (the field screen): the refinement's gain over q_refit measured <= 2.47
+#: Calibrated in docs/DECISIONS.md (the field screen): the refinement's gain over q_refit measured <= 2.5
 #: on both generators, so a field at 0.3 would need 3.3 to beat the terms
 SCREEN_Q = 0.3
 
