@@ -15,7 +15,9 @@
   to 1e-9 relative and the same numerical rank, also on a rank-deficient matrix, and (its columns
   scaled by their norms) does not depend on the columns' units;
 * the one-call harmonic diagonal of :func:`mew.terms.base.harmonic_diag` is bitwise the per-n one,
-  and falls back to per n for a function that branches on n.
+  and falls back to per n for a function that branches on n;
+* the mode list of a run without contact (:func:`mew.diagnose.fit._dense_eigen`) is bitwise the
+  constrained route's and shares the modal prefit Jacobian's eigen-solution (solved once).
 
 The end-to-end check (verdicts and final parameters of 10 recordings identical to the code before the
 speed work, to 1e-6) is ``benchmarks/diagnose_speed.py --equality --check`` (minutes, not a test).
@@ -172,3 +174,28 @@ def test_nuisance_lstsq_does_not_depend_on_the_columns_units():
     assert np.allclose(x1 * scales, x0, rtol=1e-10, atol=0)
     # what the scaling prevents: numpy's unscaled rank test drops the small columns
     assert np.linalg.lstsq(B * scales, b, rcond=None)[2] < 20
+
+
+@pytest.mark.parametrize("case", range(5))
+def test_mode_list_shares_the_prefit_eigen_solution_bitwise(case):
+    """fit._dense_eigen (the mode list of tables and the modal prefit) of a run without contact takes the
+    prefit Jacobian's full eigen-solution (N = I: N^T X N = X and N V = V exactly) and must equal the
+    constrained route N^T M N, N^T C N, N^T K N bit for bit; with contact (the loaded case) it keeps the
+    null-space reduction, whose eigenvalues are those of one dense eig of the reduced matrices (1e-10)."""
+    from mew.diagnose import fit as F
+    from mew.modes import null_basis
+
+    spec, cond = _specs()[case]
+    system = E.run_system(spec, cond)
+    N = null_basis(system)
+    M, C, K = (N.T @ X @ N for X in (system.M, system.C, system.K))
+    lam, V = MC.block_eig(M, C, K)
+    s, Vs = F._dense_eigen(system)
+    if system.contact is None:
+        assert np.array_equal(s, lam) and np.array_equal(Vs, N @ V[: N.shape[1]])
+        # solved once: the prefit Jacobian's lookup finds this very solution (a second solve would fail here)
+        shared = MC.per_system(system, "modes_full", lambda sy: pytest.fail("the eigen-solution was not shared"))
+        assert shared[0] is s
+    else:
+        ref = _sorted(_dense_eigenvalues(M, C, K))
+        assert np.max(np.abs(_sorted(s) - ref) / np.abs(ref)) < 1e-10

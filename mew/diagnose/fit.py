@@ -23,7 +23,15 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import least_squares
 
-from mew.diagnose.evaluate import ModelSpec, get_value, pair_rows, predict_frf, run_system, with_values
+from mew.diagnose.evaluate import (
+    ModelSpec,
+    _spec_key,
+    get_value,
+    pair_rows,
+    predict_frf,
+    run_system,
+    with_values,
+)
 from mew.diagnose.nuisance import GainTie, n_prior_rows, whitened_residual
 from mew.errors import MewInputError, MewPhysicsError
 
@@ -210,13 +218,26 @@ def fast_modes(spec: ModelSpec, condition: dict, f_max: float = 300.0) -> list[_
 def _dense_eigen(system) -> tuple[np.ndarray, np.ndarray]:
     """:func:`mew.modes.eigenvalues` (``dense``: the constraints eliminated, q = N z) with the
     eigen-solution block by block (:func:`mew.diagnose.evaluate.block_eig`)."""
-    from mew.diagnose.evaluate import block_eig
+    from mew.diagnose.evaluate import block_eig, per_system
     from mew.modes import null_basis
 
+    if system.contact is None:
+        # no constraints: N = I, so N^T X N = X and N V = V exactly; the modal prefit's Jacobian takes the
+        # same eigen-solution of the same system (its full eigenvectors): solved once for both
+        s, V = per_system(system, "modes_full", _full_eigen)
+        return s, V[: system.size]
     N = null_basis(system)
     M, C, K = (N.T @ X @ N for X in (system.M, system.C, system.K))
     s, V = block_eig(M, C, K)
     return s, N @ V[: N.shape[1]]
+
+
+def _full_eigen(system) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues and full first-order eigenvectors (2n, 2n) of the assembled M, C, K (no hub suspension,
+    no constraints): what the modal prefit's Jacobian perturbs (``per_system`` tag ``"modes_full"``)."""
+    from mew.diagnose.modal_cache import block_eig
+
+    return block_eig(system.M, system.C, system.K)
 
 
 def _predict_modal(spec: ModelSpec, o) -> list:
@@ -506,7 +527,6 @@ def _prefit_jacobian_for(free, ref, lo, hi, model, fun_m, obs, measured: dict, s
     2-point differences where a run is loaded (its contact constraints move) or anything fails."""
     from mew.diagnose import jacobian as JA
     from mew.diagnose.evaluate import per_system
-    from mew.diagnose.modal_cache import block_eig
 
     if not ANALYTIC_JACOBIAN:
         return "2-point"
@@ -521,6 +541,7 @@ def _prefit_jacobian_for(free, ref, lo, hi, model, fun_m, obs, measured: dict, s
             spec_x = model(x)
             vals = {p.name: _from_x(p, xi, ref[p.name]) for p, xi in zip(free, x)}
             rows = []
+            dmats: dict[tuple, list | None] = {}  # per condition key: the runs of one condition share them
             for o in obs.frf:
                 fs = measured.get(o.run_id) or []
                 if not fs:
@@ -528,7 +549,7 @@ def _prefit_jacobian_for(free, ref, lo, hi, model, fun_m, obs, measured: dict, s
                 system = run_system(spec_x, o.condition)
                 if system.contact is not None:
                     return fd(x, r0)
-                s_, V = per_system(system, "modes_full", lambda sy: block_eig(sy.M, sy.C, sy.K))
+                s_, V = per_system(system, "modes_full", _full_eigen)
                 idx, _n, hub = _kept_modes(system, s_, V[: system.size], max(fs) * 1.3)
                 ring = idx[~hub]
                 if ring.size == 0:
@@ -536,17 +557,9 @@ def _prefit_jacobian_for(free, ref, lo, hi, model, fun_m, obs, measured: dict, s
                     continue
                 fm = s_[ring].imag / (2 * np.pi)
                 near = [int(np.argmin(np.abs(fm - f))) for f in fs]
-                base = (system.M, system.C, system.K)
-                dm = []
-                for p in free:
-                    v = vals[p.name]
-                    dp_dx = v if p.is_log() else _scale(p, ref[p.name])
-                    d = JA.matrix_derivatives(lambda pv, p=p: with_values(spec, {**vals, p.name: pv}, sensor_angles),
-                                              v, dp_dx, o.condition, "ring", JA.ASSEMBLY_STEP * abs(dp_dx),
-                                              base=base, linear=p.name in JA.LINEAR, raw=True)
-                    if d is None:
-                        return fd(x, r0)
-                    dm.append(d)
+                dm = _raw_matrix_derivatives(dmats, free, vals, ref, spec, sensor_angles, o.condition, system)
+                if dm is None:
+                    return fd(x, r0)
                 modes = ring[np.unique(near)]
                 dl = JA.eigenvalue_derivatives(system.M, system.C, system.K, s_, V, modes, dm)
                 if dl is None:
@@ -566,6 +579,35 @@ def _prefit_jacobian_for(free, ref, lo, hi, model, fun_m, obs, measured: dict, s
             return fd(x, r0)
 
     return jac
+
+
+def _raw_matrix_derivatives(cache: dict, free, vals: dict, ref: dict, spec: ModelSpec, sensor_angles,
+                            condition: dict, system) -> list | None:
+    """(dM, dC, dK) per free parameter of the assembled (raw: no hub suspension) matrices of ``system``
+    (``spec`` at ``vals``, at ``condition``), what the modal prefit's Jacobian perturbs the eigenvalues
+    by; kept in ``cache`` under the condition's key of :func:`mew.diagnose.evaluate.run_system` (the
+    hinges, speed, load and support it assembles from): the soft and hard runs of a hammer test share
+    one set, the same numbers (it was computed per run, half of the prefit's Jacobian). None when a
+    derivative cannot be taken from the assembly (then 2-point differences)."""
+    from mew.diagnose import jacobian as JA
+
+    key = _spec_key(spec, condition, "ring")[-2]
+    if key in cache:
+        return cache[key]
+    base = (system.M, system.C, system.K)
+    dm: list | None = []
+    for p in free:
+        v = vals[p.name]
+        dp_dx = v if p.is_log() else _scale(p, ref[p.name])
+        d = JA.matrix_derivatives(lambda pv, p=p: with_values(spec, {**vals, p.name: pv}, sensor_angles),
+                                  v, dp_dx, condition, "ring", JA.ASSEMBLY_STEP * abs(dp_dx),
+                                  base=base, linear=p.name in JA.LINEAR, raw=True)
+        if d is None:
+            dm = None
+            break
+        dm.append(d)
+    cache[key] = dm
+    return dm
 
 
 def _problem(spec: ModelSpec, free: list[FreeParam], obs, part: str, sensor_angles):
@@ -618,6 +660,27 @@ def _problem(spec: ModelSpec, free: list[FreeParam], obs, part: str, sensor_angl
     return ref, lo, hi, model, evaluate, fun, kept
 
 
+#: the modal prefit stops once every measured frequency is within this many of its units (1 % of f) of its
+#: nearest model mode, i.e. 0.25 % of f: a quarter of the half-power half-width of a mode at the 1 %
+#: damping the line selection assumes at least (data.py), so nearer does not change which FRF basin the
+#: fit starts in. It reached that in 2-5 evaluations on the benchmark recordings and then spent the rest
+#: of its 30 on refining the frequencies to 0.02-0.27 % (the model-form floor), after which its point
+#: was taken (a lower FRF cost than the start) in 1 of 11 fits (docs/DECISIONS.md 88). 0: the full 30.
+PREFIT_CLOSE = 0.25
+
+
+def _prefit_close(r: np.ndarray) -> bool:
+    """Whether the modal prefit's residual ``r`` (measured frequencies' distances to the nearest model mode,
+    in 1 % of f) is within :data:`PREFIT_CLOSE` everywhere."""
+    return bool(PREFIT_CLOSE > 0 and r.size and np.all(np.isfinite(r)) and np.max(np.abs(r)) < PREFIT_CLOSE)
+
+
+def _prefit_stop(intermediate_result) -> None:
+    """``least_squares``' callback of the modal prefit: stop (StopIteration) once :func:`_prefit_close`."""
+    if _prefit_close(np.asarray(intermediate_result.fun)):
+        raise StopIteration
+
+
 def fit(spec: ModelSpec, free: list[FreeParam], obs, *, part: str = "all", sensor_angles=None,
         max_nfev: int = 20, starts: list[dict[str, float]] | None = None,
         prefit: dict | None = None, start_grid: int = 0, analytic: bool = True) -> FitResult:
@@ -646,12 +709,13 @@ def fit(spec: ModelSpec, free: list[FreeParam], obs, *, part: str = "all", senso
                     return np.full(sum(len(v) for v in prefit.values()), 100.0)
             try:
                 c0 = float(np.sum(fun(x0) ** 2))
-                jac_m = (_prefit_jacobian_for(free, ref, lo, hi, model, fun_m, obs, prefit, sensor_angles, spec)
-                         if analytic else "2-point")
-                pre = least_squares(fun_m, x0, jac=jac_m, bounds=(lo, hi), method="trf", max_nfev=30,
-                                    diff_step=DIFF_STEP)
-                if float(np.sum(fun(pre.x) ** 2)) < c0:
-                    x0 = np.clip(pre.x, lo + 1e-9, hi - 1e-9)
+                if not _prefit_close(fun_m(x0)):
+                    jac_m = (_prefit_jacobian_for(free, ref, lo, hi, model, fun_m, obs, prefit, sensor_angles, spec)
+                             if analytic else "2-point")
+                    pre = least_squares(fun_m, x0, jac=jac_m, bounds=(lo, hi), method="trf", max_nfev=30,
+                                        diff_step=DIFF_STEP, callback=_prefit_stop)
+                    if float(np.sum(fun(pre.x) ** 2)) < c0:
+                        x0 = np.clip(pre.x, lo + 1e-9, hi - 1e-9)
             except ValueError:
                 pass
         if free:

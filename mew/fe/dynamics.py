@@ -130,21 +130,26 @@ def modal_model(fe: FeSystem, f_modes: float) -> ModalModel:
     return ModalModel(fe, Phi, w, D, lam, X, np.linalg.inv(X))
 
 
-def _exp_grid(lam: np.ndarray, s: np.ndarray, block: int = 64) -> np.ndarray:
-    """exp(lam s) (modes, samples) for the times ``s`` [s]; on a uniform grid s_0 + k ds as
-    exp(lam s_0) exp(lam ds block i) exp(lam ds j) (k = block i + j: three short exponentials and two
-    products, a few ulp from the direct exponential, ~10x cheaper for 16 x fs records), else directly."""
+#: columns per chunk of the evaluated record (even: OpenBLAS's zgemm takes an odd chunk's last column
+#: by another kernel, so only even chunks reproduce the whole-record product bit for bit)
+CHUNK = 2048
+
+
+def _exp_factors(lam: np.ndarray, s: np.ndarray, block: int = 64
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(hi, lo, e0) with exp(lam s_k) = hi[:, k // block] lo[:, k % block] e0 on a uniform grid
+    s_k = s_0 + k ds (as :func:`mew.fe.reference._exp_grid` forms it), or None where it takes the direct
+    exponential (short or uneven grids)."""
     n = s.size
     if n < 4 * block:
-        return np.exp(np.outer(lam, s))
+        return None
     ds = (s[-1] - s[0]) / (n - 1)
     k = np.arange(n)
     if not np.allclose(s, s[0] + k * ds, rtol=0.0, atol=1e-9 * abs(ds)):
-        return np.exp(np.outer(lam, s))
+        return None
     hi = np.exp(np.outer(lam, ds * block * np.arange((n + block - 1) // block)))
     lo = np.exp(np.outer(lam, ds * np.arange(block)))
-    out = (hi[:, :, None] * lo[:, None, :]).reshape(lam.size, -1)[:, :n]
-    return out * np.exp(lam * s[0])[:, None]
+    return hi, lo, np.exp(lam * s[0])[:, None]
 
 
 def half_sine_response(mm: ModalModel, t: np.ndarray, amplitude: float, tau: float, t0: float,
@@ -155,10 +160,14 @@ def half_sine_response(mm: ModalModel, t: np.ndarray, amplitude: float, tau: flo
 
     Per complex mode (lam, input b): during the pulse (a e^(lam s) - lam sin(a s) - a cos(a s)) /
     (lam^2 + a^2), after it e^(lam (s - tau)) a (e^(lam tau) + 1) / (lam^2 + a^2), s = t - t0,
-    a = pi / tau; each evaluated only on its own samples, and the outputs taken as one
-    (outputs x 2 modes) product with the modal samples (the output rows folded into the modal
-    matrices first): the numbers of :func:`_half_sine_response_plain` to round-off, ~5x cheaper
-    (profiled: this was most of an FE recording's synthesis at 16 x fs)."""
+    a = pi / tau; on a uniform grid the free response's e^(lam s_k) is the exact discrete-time
+    propagation z^k (z = e^(lam ds)) formed as e^(lam s_0) e^(lam ds 64 i) e^(lam ds j), k = 64 i + j.
+    The outputs are one (outputs x 2 modes) product with the modal samples (the output rows folded
+    into the modal matrices first), taken over chunks of :data:`CHUNK` samples so that no (modes x
+    record) array is formed: every element is computed by the same operations in the same order as
+    :func:`mew.fe.reference._half_sine_response_whole` (the route before, which formed the whole
+    record's modal samples, ~80 MB per hit at 16 x fs, and spent most of its time in memory traffic),
+    so the numbers are its numbers bit for bit on this machine's OpenBLAS (tests/test_fe_time.py), ~5x cheaper."""
     m = mm.omega.size
     if quantity not in ("displacement", "velocity", "acceleration"):
         raise MewInputError(f"quantity must be displacement, velocity or acceleration, got {quantity!r}")
@@ -167,14 +176,18 @@ def half_sine_response(mm: ModalModel, t: np.ndarray, amplitude: float, tau: flo
     a = np.pi / tau
     lam = mm.lam[:, None]
     tt = (t - t0)[None, :]
+    n_t = tt.shape[1]
     den = lam**2 + a * a
     on = (tt[0] >= 0) & (tt[0] <= tau)
     after = tt[0] > tau
-    y = np.zeros((lam.size, tt.shape[1]), dtype=complex)
     s_on = tt[:, on]
-    y[:, on] = (a * np.exp(lam * s_on) - lam * np.sin(a * s_on) - a * np.cos(a * s_on)) / den
-    y[:, after] = _exp_grid(lam[:, 0], tt[0, after] - tau) * (a * (np.exp(lam * tau) + 1.0) / den)
-    y *= b[:, None] * amplitude
+    y_on = (a * np.exp(lam * s_on) - lam * np.sin(a * s_on) - a * np.cos(a * s_on)) / den
+    i_on, i_after = np.flatnonzero(on), np.flatnonzero(after)
+    s_after = tt[0, after] - tau
+    fac = _exp_factors(lam[:, 0], s_after) if i_after.size else None
+    e_direct = np.exp(np.outer(lam[:, 0], s_after)) if fac is None else None
+    coef = a * (np.exp(lam * tau) + 1.0) / den
+    ba = b[:, None] * amplitude
     W = out_rows @ mm.Phi  # (outputs, m)
     if quantity == "displacement":
         G = W @ mm.X[:m]
@@ -182,40 +195,32 @@ def half_sine_response(mm: ModalModel, t: np.ndarray, amplitude: float, tau: flo
         G = W @ mm.X[m:]
     else:  # q = -omega^2 eta - D eta' + Phi^T f(t)
         G = W @ (-(mm.omega**2)[:, None] * mm.X[:m] - mm.D @ mm.X[m:])
-    out = np.real(G @ y)
+    out = np.zeros((W.shape[0], n_t))
+    first = min(i_on[0] if i_on.size else n_t, i_after[0] if i_after.size else n_t)
+    for c0 in range(first - first % CHUNK, n_t, CHUNK):  # chunk edges at multiples of CHUNK
+        c1 = min(c0 + CHUNK, n_t)
+        y = np.zeros((lam.size, c1 - c0), dtype=complex)
+        if i_on.size:  # the pulse's samples in this chunk (contiguous: slices)
+            j0, j1 = max(i_on[0], c0), min(i_on[-1] + 1, c1)
+            if j0 < j1:
+                y[:, j0 - c0: j1 - c0] = y_on[:, j0 - i_on[0]: j1 - i_on[0]]
+        if i_after.size:
+            j0, j1 = max(i_after[0], c0), c1
+            if j0 < j1:
+                k0, k1 = j0 - i_after[0], j1 - i_after[0]  # on the free response's own grid
+                if fac is None:
+                    e = e_direct[:, k0:k1]
+                else:  # whole 64-blocks of hi x lo, trimmed: the products reference._exp_grid forms
+                    hi, lo, e0 = fac
+                    b0 = k0 // 64
+                    blk = (hi[:, b0: -(-k1 // 64), None] * lo[:, None, :]).reshape(lam.size, -1)
+                    e = blk[:, k0 - 64 * b0: k1 - 64 * b0] * e0
+                y[:, j0 - c0: j1 - c0] = e * coef
+        y *= ba
+        out[:, c0:c1] = np.real(G @ y)
     if quantity == "acceleration":
-        f = np.zeros(tt.shape[1])
-        f[on] = amplitude * np.sin(a * s_on[0])
-        out += np.real(W @ pf)[:, None] * f[None, :]
+        out[:, on] += np.real(W @ pf)[:, None] * (amplitude * np.sin(a * s_on[0]))[None, :]
     return out
-
-
-def _half_sine_response_plain(mm: ModalModel, t: np.ndarray, amplitude: float, tau: float, t0: float,
-                       force_row: np.ndarray, out_rows: np.ndarray, quantity: str = "acceleration") -> np.ndarray:
-    """:func:`half_sine_response` as first written (every mode's pulse and free response at every
-    sample, then the modal coordinates, then the outputs): the reference of its test."""
-    m = mm.omega.size
-    b = mm.Xinv @ np.r_[np.zeros(m), mm.Phi.T @ force_row]
-    a = np.pi / tau
-    lam = mm.lam[:, None]
-    tt = (t - t0)[None, :]
-    den = lam**2 + a * a
-    during = (a * np.exp(lam * np.clip(tt, 0, tau)) - lam * np.sin(a * np.clip(tt, 0, tau))
-              - a * np.cos(a * np.clip(tt, 0, tau))) / den
-    after = np.exp(lam * np.clip(tt - tau, 0, None)) * a * (np.exp(lam * tau) + 1.0) / den
-    y = np.where(tt < 0, 0.0, np.where(tt <= tau, during, after)) * (b[:, None] * amplitude)
-    x = mm.X @ y  # [eta; eta_dot]
-    eta, etad = x[:m], x[m:]
-    if quantity == "displacement":
-        q = eta
-    elif quantity == "velocity":
-        q = etad
-    elif quantity == "acceleration":
-        f = np.where((tt >= 0) & (tt <= tau), amplitude * np.sin(a * np.clip(tt, 0, tau)), 0.0)
-        q = -(mm.omega**2)[:, None] * eta - mm.D @ etad + (mm.Phi.T @ force_row)[:, None] * f
-    else:
-        raise MewInputError(f"quantity must be displacement, velocity or acceleration, got {quantity!r}")
-    return np.real(out_rows @ mm.Phi @ q)
 
 
 def tension_only_response(mm: ModalModel, t: np.ndarray, amplitude: float, tau: float, t0: float,
@@ -231,7 +236,18 @@ def tension_only_response(mm: ModalModel, t: np.ndarray, amplitude: float, tau: 
     clasp points carries T < 0, times the sample step; the FE's own time history).
 
     Integrated up to ``t_switch`` [s] (doubled until no hinge goes slack afterwards), then continued
-    as the exact free response of the linear (all taut) modal model."""
+    as the exact free response of the linear (all taut) modal model.
+
+    The same integrator, equations and arithmetic as
+    :func:`mew.fe.reference._tension_only_response_plain` (the numbers are its numbers bit for bit,
+    tests/test_fe_time.py), with less work around them: the right-hand side builds no index-trick
+    arrays, allocates no zero correction while every hinge is taut and is zero at once while the wheel
+    is at rest before the hit (the same values: only a zero's sign may differ, which no later sum and
+    no written value keeps); the free continuation, the tensions and the outputs run over chunks of
+    :data:`CHUNK` samples; the continuation's slack check runs through BLAS and falls back to the exact
+    expression only where a tension lies within round-off of zero (so it decides as before); the clasp
+    correction of the recorded samples is evaluated only where a clasp point is slack or within
+    round-off of it (elsewhere it is exactly zero), and the force only on the pulse's samples."""
     from scipy.integrate import solve_ivp
 
     fe = mm.fe
@@ -246,7 +262,9 @@ def tension_only_response(mm: ModalModel, t: np.ndarray, amplitude: float, tau: 
     gate_v = bool(np.any(sv))
     pf = mm.Phi.T @ force_row
     Om2 = mm.omega**2
+    D = mm.D
     a = np.pi / tau
+    zero = np.zeros(m)  # the correction while every point is taut (read only)
 
     def force(tt: float) -> float:
         return amplitude * np.sin(a * (tt - t0)) if t0 <= tt <= t0 + tau else 0.0
@@ -256,16 +274,26 @@ def tension_only_response(mm: ModalModel, t: np.ndarray, amplitude: float, tau: 
         T = pretension + kappa_r * wr
         slack = T < 0
         if not slack.any():
-            return np.zeros(m)
+            return zero
         out = Wr[slack].T @ (wts[slack] * T[slack])
         if gate_v:  # the tangential share the slack points no longer carry (module docstring)
             out += Vr[slack].T @ (sv[slack] * (Vr[slack] @ eta))
         return out
 
+    neg_om2 = -Om2
+
     def rhs(tt: float, x: np.ndarray) -> np.ndarray:
-        eta, etad = x[:m], x[m:]
-        acc = -Om2 * eta - mm.D @ etad + pf * force(tt) + corr(eta)
-        return np.r_[etad, acc]
+        if tt < t0 and not x.any():  # at rest before the hit: the derivative is zero (to its sign)
+            return np.zeros(2 * m)
+        # -Om2 eta - D eta' + pf f(t) + corr(eta), left to right, in place in one output array
+        out = np.empty(2 * m)
+        out[:m] = x[m:]
+        acc = out[m:]
+        np.multiply(neg_om2, x[:m], out=acc)
+        acc -= D @ x[m:]
+        acc += pf * force(tt)
+        acc += corr(x[:m])
+        return out
 
     # integrate the nonlinear phase, then continue in closed form (free linear response) once every
     # hinge stays taut for the rest of the record; the switch time doubles until that holds
@@ -290,25 +318,68 @@ def tension_only_response(mm: ModalModel, t: np.ndarray, amplitude: float, tau: 
                                   "(too many hinges slack at once; lower the hit or raise the pre-tension)")
         if not sol.success:
             raise MewPhysicsError(f"tension-only integration failed: {sol.message}")
-        x_nl = sol.y[:, : int(ins.sum())]
+        n_ins = int(ins.sum())
         rest = t[~ins]
         if rest.size:
             y0 = mm.Xinv @ sol.y[:, -1]
-            x_lin = np.real(mm.X @ (np.exp(mm.lam[:, None] * (rest - t_sw)[None, :]) * y0[:, None]))
-            if np.min(pretension + kappa_r * (Wr @ x_lin[:m])) < 0 and t_sw < t[-1]:
+            x = np.empty((2 * m, t.size))
+            x[:, :n_ins] = sol.y[:, :n_ins]
+            slack_later = False
+            # the free continuation in chunks of the rest's columns (its own grid: the whole-record
+            # product's per-column arithmetic, see CHUNK)
+            for c0 in range(0, rest.size, CHUNK):
+                c1 = min(c0 + CHUNK, rest.size)
+                xl = np.real(mm.X @ (np.exp(mm.lam[:, None] * (rest[c0:c1] - t_sw)[None, :]) * y0[:, None]))
+                x[:, n_ins + c0: n_ins + c1] = xl
+                if t_sw < t[-1] and _goes_slack(Wr, xl[:m], pretension, kappa_r):
+                    slack_later = True
+                    break
+            if slack_later:
                 t_sw = min(2 * t_sw, float(t[-1]))
                 continue
-            x = np.hstack([x_nl, x_lin])
         else:
-            x = x_nl
+            x = sol.y[:, :n_ins]
         break
-    eta, etad = x[:m], x[m:]
-    f = np.array([force(tt) for tt in t])
-    acc = -Om2[:, None] * eta - mm.D @ etad + pf[:, None] * f[None, :] + np.array([corr(e) for e in eta.T]).T
-    T = pretension + kappa_r * (Wr @ eta)
-    tmin = np.array([T[owner == j].min() for j in range(len(fe.hinge_points))])
+    pulse = np.flatnonzero((t >= t0) & (t <= t0 + tau))
+    f = np.zeros(t.size)
+    f[pulse] = [force(tt) for tt in t[pulse]]
+    G = out_rows @ mm.Phi
+    out = np.empty((G.shape[0], t.size))
+    tmin = np.full(len(fe.hinge_points), np.inf)
+    n_slack = np.zeros(len(fe.hinge_points), dtype=np.int64)
+    starts = np.r_[0, np.flatnonzero(np.diff(owner)) + 1]
+    for c0 in range(0, t.size, CHUNK):  # chunks of the record (no (points x record) array)
+        c1 = min(c0 + CHUNK, t.size)
+        eta, etad = x[:m, c0:c1], x[m:, c0:c1]
+        T = pretension + kappa_r * (Wr @ eta)
+        tmin = np.minimum(tmin, np.minimum.reduceat(T.min(axis=1), starts))
+        if slack_time:
+            n_slack += np.logical_or.reduceat(T < 0, starts, axis=0).sum(axis=1)
+        C = np.zeros((m, c1 - c0))
+        # corr at the samples where a point is slack or within round-off of it (T here is a matrix
+        # product, corr's a vector one: they may differ in the last bits); elsewhere it is exactly 0
+        near = T.min(axis=0) < _MARGIN * (abs(pretension) + float(np.abs(T - pretension).max()))
+        for j in np.flatnonzero(near):
+            C[:, j] = corr(x[:m, c0 + j])
+        acc = -Om2[:, None] * eta - D @ etad + pf[:, None] * f[None, c0:c1] + C
+        out[:, c0:c1] = G @ acc
     if slack_time:
         dt = float(np.mean(np.diff(t))) if t.size > 1 else 0.0
-        t_slack = np.array([dt * np.count_nonzero((T[owner == j] < 0).any(axis=0)) for j in range(len(fe.hinge_points))])
-        return out_rows @ mm.Phi @ acc, tmin, t_slack
-    return out_rows @ mm.Phi @ acc, tmin
+        return out, tmin, dt * n_slack
+    return out, tmin
+
+
+#: relative to the tensions' scale, a band around zero far wider than two evaluation orders' round-off
+#: (~ m eps = 1e-14 of the terms' sum) in which the exact expression decides
+_MARGIN = 1e-9
+
+
+def _goes_slack(Wr: np.ndarray, eta: np.ndarray, pretension: float, kappa_r: float) -> bool:
+    """Whether min(pretension + kappa_r Wr eta) < 0 as the plain route evaluates it (numpy's loop over a
+    strided operand): decided by BLAS on a contiguous copy unless the minimum lies within
+    :data:`_MARGIN` of the tensions' scale of zero, then by the plain expression itself."""
+    T = pretension + kappa_r * (Wr @ np.ascontiguousarray(eta))
+    low = float(T.min())
+    if abs(low) > _MARGIN * (abs(pretension) + float(np.abs(T - pretension).max())):
+        return low < 0
+    return bool(np.min(pretension + kappa_r * (Wr @ eta)) < 0)
