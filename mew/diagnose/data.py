@@ -295,7 +295,7 @@ def load_observations(recording: Recording, band: tuple[float, float],
                 w = window or ImpactWindow(exp_tau_s=T / 4)
                 level = float(np.median(np.max(np.abs(data.force), axis=1)))
                 resp = np.stack([np.asarray(data.responses[n], dtype=float) for n in data.responses], axis=1)
-                hits = HitForces(data.force, data.fs, pretrigger_variance(data.force, resp))
+                hits = HitForces(data.force, data.fs, pretrigger_variance(data.force, resp), window=w)
                 data = estimate_frf(data, w, f_max=min(data.fs / 2, 2 * band[1]))
             from_file = False
         else:

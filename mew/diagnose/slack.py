@@ -115,14 +115,35 @@ def pretension_deflection(system: System) -> float:
 
 class HitForces:
     """The recorded force of every hit of a run: ``force`` (hits, samples) [N] at ``fs`` [Hz]; its
-    spectrum on a zero-padded grid (for the hinge deflections) and at given lines (for the H1
-    weights), both cached; ``pre_var`` (hits,) the responses' pre-trigger noise variance summed over
-    the channels (:func:`mew.diagnose.level_noise.pretrigger_variance`), or None."""
+    spectrum on a zero-padded grid (for the hinge deflections and the clipped-force marching) and at
+    given lines, both cached; ``weights_force`` the force the FRF estimate's H1 average weighs the hits
+    by: ``force`` under the estimate's own force window (``window``, a :class:`mew.io.frf.ImpactWindow`
+    whose force window is on: :func:`mew.io.frf.force_window` per hit), else ``force`` itself
+    (``window`` None: a noise-free force, as the synthetic truths pass);
+    :func:`mew.diagnose.slack_march.windowed_force_dft` takes it. ``pre_var`` (hits,) the responses'
+    pre-trigger noise variance summed over the channels
+    (:func:`mew.diagnose.level_noise.pretrigger_variance`), or None.
 
-    def __init__(self, force: np.ndarray, fs: float, pre_var: np.ndarray | None = None) -> None:
+    Why the window (docs/DECISIONS.md 88): the estimate is H1 = sum_k conj(F_w,k) X_w,k / sum_k
+    |F_w,k|^2 with F_w the force-windowed (and exponentially windowed) record, so the term's
+    clipped-force response through the same average must weigh by the same F_w. Weighed by the raw
+    record, the weights carried the transducer noise outside the pulse (~2.4 % per line on the synth
+    benchmark's 0.2 % force noise, 1.5 s records) and the term's own generator's recording was
+    `unexplained` at its true parameters (hard-run held-out chi2/dof 1.41; 1.14 with the window). The
+    marching keeps the record as it is: windowing it moved that chi2 by 0.01 (the filter's ringing
+    outside the window is part of the force, its noise there hardly moves the clipped forces)."""
+
+    def __init__(self, force: np.ndarray, fs: float, pre_var: np.ndarray | None = None,
+                 window=None) -> None:
         self.force = np.atleast_2d(np.asarray(force, dtype=float))
         self.fs = float(fs)
         self.pre_var = None if pre_var is None else np.asarray(pre_var, dtype=float)
+        self.weights_force = self.force
+        if window is not None and getattr(window, "use_force_window", False):
+            from mew.io.frf import force_window
+
+            self.weights_force = np.stack([f * force_window(f, self.fs, window.force_width_s, window.force_taper_s)
+                                           for f in self.force])
         n = self.force.shape[1]
         self.n_fft = 1 << int(np.ceil(np.log2(2 * n)))
         self.grid = np.fft.rfftfreq(self.n_fft, 1.0 / self.fs)

@@ -78,8 +78,10 @@ def _per_hits(hits) -> dict:
 
 
 def windowed_force_dft(hits, freq: np.ndarray, tau: float | None) -> np.ndarray:
-    """DFT (hits, lines) at ``freq`` [Hz] of every hit's force under the exponential window
-    exp(-(t - t_k) / tau) from its peak t_k (none when ``tau`` is None), as
+    """DFT (hits, lines) at ``freq`` [Hz] of every hit's force as the FRF estimate weighs it
+    (``hits.weights_force``: under the estimate's force window, :class:`mew.diagnose.slack.HitForces`)
+    and the exponential
+    window exp(-(t - t_k) / tau) from its peak t_k (none when ``tau`` is None), as
     :func:`mew.diagnose.slack.clipped_correction` weighs the hits; cached per HitForces object, lines
     and window (it does not depend on the model)."""
     key = ("Fw", freq.tobytes(), tau)
@@ -93,7 +95,7 @@ def windowed_force_dft(hits, freq: np.ndarray, tau: float | None) -> np.ndarray:
         for k in range(hits.force.shape[0]):
             tk = np.argmax(np.abs(hits.force[k])) / fs
             w = np.exp(-(t - tk) / tau) if tau else np.ones(n)
-            Fw[k] = (hits.force[k] * w) @ E
+            Fw[k] = (getattr(hits, "weights_force", hits.force)[k] * w) @ E  # the estimate's force window too
         per[key] = Fw
     return Fw
 
