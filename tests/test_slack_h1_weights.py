@@ -2,7 +2,7 @@
 
 The estimate (mew.io.frf.estimate_frf) is H1 = sum_k conj(F_w,k) X_w,k / sum_k |F_w,k|^2 with F_w the
 recorded force under the force window and the exponential window; the term's correction
-(mew.diagnose.slack.clipped_correction) must weigh the hits by the same F_w (docs/DECISIONS.md 88).
+(mew.diagnose.slack.clipped_correction) must weigh the hits by the same F_w (docs/DECISIONS.md 91).
 Here the responses are only the clipped forces' response, made by the synthetic truth's own route
 (mew.diagnose.synth.slack_extra_response) from the same noisy record that the term marches, so the two
 sides compute the same sums: they agree to round-off and to the response's tail beyond the record
@@ -79,7 +79,7 @@ def test_raw_weights_miss_it(case):
 
 
 def test_truth_at_step_starts_misses_it(case):
-    """The truth's clipped forces placed at the fine steps' starts (i dt, before docs/DECISIONS.md 88)
+    """The truth's clipped forces placed at the fine steps' starts (i dt, before docs/DECISIONS.md 91)
     instead of the midpoints the marching's rule implies: a half step early, the check fails."""
     src = textwrap.dedent(inspect.getsource(S.slack_extra_response))
     mid = "tf = (np.arange(sl.start, sl.stop) + 0.5) * dt"

@@ -124,7 +124,7 @@ class HitForces:
     pre-trigger noise variance summed over the channels
     (:func:`mew.diagnose.level_noise.pretrigger_variance`), or None.
 
-    Why the window (docs/DECISIONS.md 88): the estimate is H1 = sum_k conj(F_w,k) X_w,k / sum_k
+    Why the window (docs/DECISIONS.md 91): the estimate is H1 = sum_k conj(F_w,k) X_w,k / sum_k
     |F_w,k|^2 with F_w the force-windowed (and exponentially windowed) record, so the term's
     clipped-force response through the same average must weigh by the same F_w. Weighed by the raw
     record, the weights carried the transducer noise outside the pulse (~2.4 % per line on the synth

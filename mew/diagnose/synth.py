@@ -319,7 +319,7 @@ def slack_extra_response(system: System, force: np.ndarray, fs: float, exc_deg: 
     sl = slice(on[0], on[-1] + 1)
     # step i's forces act at its midpoint (i + 1/2) dt (the exponential midpoint rule of the marching,
     # as mew.diagnose.slack.clipped_correction places them; at i dt the truth was a half fine step early:
-    # 1.6 % of the correction's H1 at 250 Hz, docs/DECISIONS.md 88)
+    # 1.6 % of the correction's H1 at 250 Hz, docs/DECISIONS.md 91)
     tf = (np.arange(sl.start, sl.stop) + 0.5) * dt
     C = (c[0][:, sl] @ np.exp(-2j * np.pi * np.outer(tf, f))) * (dt * fs)  # (points, lines): DFT at fs
     pts = [Channel(f"p{j}", float(a), d, "displacement", "ring") for j, (a, d) in enumerate(zip(ang, dirs))]
