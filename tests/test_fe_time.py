@@ -27,6 +27,16 @@ AMP, TAU, T0 = -500.0, 1.0e-3, 2.0e-3
 T = np.linspace(0.0, 0.05, 801)
 
 
+def _hinged_wheel(angles: tuple[float, ...]):
+    """The tension-only tests' wheel: 18 elements, clasp hinges 0.9 of the pitch wide, modes to 1500 Hz;
+    (modal model, hammer row at 0 deg, radial output rows at ``angles`` [deg], k_r per hinge [N/m])."""
+    p = replace(P, hinge_width_deg=0.9 * 30.0)
+    fe = assemble_fe(FeModel(p, 18, "hinges"))
+    mm = modal_model(fe, f_modes=1500.0)
+    out = np.array([fe.rows(a, "radial") for a in angles])
+    return mm, fe.rows(0.0, "radial"), out, p.k_r * 2 * np.pi * p.R / p.hinges
+
+
 def _direct(fe, force_row, out_rows):
     n = fe.size
     Minv = np.linalg.inv(fe.M)
@@ -74,12 +84,7 @@ def test_tension_only_all_taut_is_linear_and_slack_changes_it():
 
 def test_tension_only_switch_to_closed_form_changes_nothing():
     """Integrating the whole record, or only until the hinges stay taut then continuing in closed form."""
-    p = replace(P, hinge_width_deg=0.9 * 30.0)
-    fe = assemble_fe(FeModel(p, 18, "hinges"))
-    mm = modal_model(fe, f_modes=1500.0)
-    frow = fe.rows(0.0, "radial")
-    out = np.array([fe.rows(a, "radial") for a in (0.0, 118.0)])
-    kr = p.k_r * 2 * np.pi * p.R / p.hinges
+    mm, frow, out, kr = _hinged_wheel((0.0, 118.0))
     t = np.linspace(0.0, 0.12, 481)
     args = (mm, t, 2 * AMP, TAU, T0, frow, out)
     full, tm = tension_only_response(*args, pretension=250.0, kappa_r=kr, t_switch=1.0)
@@ -124,12 +129,7 @@ def test_chunked_routes_equal_the_whole_record_routes(monkeypatch):
     from mew.fe import reference as RF
 
     monkeypatch.setattr(DY, "CHUNK", 96)
-    p = replace(P, hinge_width_deg=0.9 * 30.0)
-    fe = assemble_fe(FeModel(p, 18, "hinges"))
-    mm = modal_model(fe, f_modes=1500.0)
-    frow = fe.rows(0.0, "radial")
-    out = np.array([fe.rows(a, "radial") for a in (0.0, 118.0, 240.0)])
-    kr = p.k_r * 2 * np.pi * p.R / p.hinges
+    mm, frow, out, kr = _hinged_wheel((0.0, 118.0, 240.0))
     calls: list[bool] = []
     check = DY._goes_slack
     monkeypatch.setattr(DY, "_goes_slack", lambda *a: calls.append(check(*a)) or calls[-1])
@@ -154,12 +154,7 @@ def test_tension_only_slack_time_per_hinge():
     its least tension is below zero; the time counted on the record grid agrees with the one on a 4x
     finer grid within 2 steps of the coarse grid (a sampled interval's count is off by < 1 step at each
     end), and a slack spell of a hit lasts a fraction of a ring period, far below the record."""
-    p = replace(P, hinge_width_deg=0.9 * 30.0)
-    fe = assemble_fe(FeModel(p, 18, "hinges"))
-    mm = modal_model(fe, f_modes=1500.0)
-    frow = fe.rows(0.0, "radial")
-    out = np.array([fe.rows(a, "radial") for a in (0.0, 118.0)])
-    kr = p.k_r * 2 * np.pi * p.R / p.hinges
+    mm, frow, out, kr = _hinged_wheel((0.0, 118.0))
     t = np.linspace(0.0, 0.06, 1201)
     args = (mm, t, 2 * AMP, TAU, T0, frow, out)
     y0, tm0 = tension_only_response(*args, pretension=250.0, kappa_r=kr)
