@@ -47,8 +47,8 @@ NUIS = [0.0]
 FITS: list[dict[str, Any]] = []
 
 
-def _timed(mod, name: str, key: str) -> None:
-    """Wrap ``mod.name`` so that its CPU seconds add to STAGE[key]."""
+def _timed(mod, name: str, key: str | None) -> None:
+    """Wrap ``mod.name`` so that its CPU seconds add to STAGE[key] (None: to the nuisance total NUIS)."""
     f = getattr(mod, name)
 
     @functools.wraps(f)
@@ -57,7 +57,10 @@ def _timed(mod, name: str, key: str) -> None:
         try:
             return f(*a, **k)
         finally:
-            STAGE[key] = STAGE.get(key, 0.0) + time.process_time() - c0
+            if key is None:
+                NUIS[0] += time.process_time() - c0
+            else:
+                STAGE[key] = STAGE.get(key, 0.0) + time.process_time() - c0
 
     setattr(mod, name, g)
 
@@ -67,17 +70,7 @@ def _install() -> None:
     _timed(EN, "_locate_or_note", "locate")
     _timed(EN, "_round_one", "round 1")
     _timed(EN, "_field_competition", "fields")
-    solve = NU._solve
-
-    @functools.wraps(solve)
-    def nuis(*a, **k):
-        c0 = time.process_time()
-        try:
-            return solve(*a, **k)
-        finally:
-            NUIS[0] += time.process_time() - c0
-
-    NU._solve = nuis
+    _timed(NU, "_solve", None)
     fit_hyp = EN._fit_hyp
 
     @functools.wraps(fit_hyp)
