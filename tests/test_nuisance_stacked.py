@@ -104,3 +104,57 @@ def test_factored_qr_projects_as_the_dense_qr():
     sol, sol_f = np.linalg.solve(R, Q.T @ V), np.linalg.solve(F.R, F.qt(V))
     assert np.linalg.norm(sol_f - sol) < 1e-10 * np.linalg.norm(sol)
     assert np.linalg.norm(F.R.T @ F.R - R.T @ R) < 1e-10 * np.linalg.norm(R.T @ R)
+
+
+@pytest.mark.parametrize("n_ch, quantities, tau", [(10, ["acceleration"] * 10, None),
+                                                   (6, ["displacement", "velocity", "acceleration"] * 2, 0.4)])
+def test_gram_route_equals_the_dense_solve(n_ch, quantities, tau):
+    """The normal-equation route (_solve_gram, what the diagnosis takes) against the dense column-scaled
+    QR least squares, tied (dense prior rows) and untied, and its covariance against the dense pinv:
+    residual 1e-10 relative, coefficients 1e-9 of the largest, covariance 1e-9 of its largest entry,
+    the same rank. Measured 1e-15..1e-14 (residual, coefficients) and ~4e-13 (covariance: an inverse of
+    a cond ~1e6 matrix). Checked while written that it fails (3 of the file's tests each) with a wrong
+    sign in the right-hand side's Im pattern, a dropped prior term in the refinement's gradient, or a
+    wrong sign in the common/channel coupling of the normal matrix. Not seen by it: the refinement step
+    itself (on this cond ~1e2-1e3 problem the first solve is already within 1e-14)."""
+    rng = np.random.default_rng(13)
+    o, freq, Hm, sigma, d = _case(rng, n_ch, quantities, tau)
+    prior = N._prior_weights(n_ch, N.channel_gain_prior(o))
+    q = prior.size
+    A = rng.normal(size=(q, q))
+    cov = 2e-5 * (A @ A.T) / q + 1e-5 * np.eye(q)
+    W = np.linalg.cholesky(np.linalg.inv(cov)).T
+    mu = 0.01 * rng.normal(size=q)
+    for args in ((W, W @ mu), ()):
+        r1, b1, k1 = N._solve_dense(o, freq, Hm, sigma, d, prior, *args)
+        r2, b2, k2, c2 = N._solve_gram(o, freq, Hm, sigma, d, prior, *args, covariance=not args)
+        assert k1 == k2 == 2 * (N.GAIN_DEGREE + 1) + 2 * n_ch
+        assert np.linalg.norm(r2 - r1) < 1e-10 * np.linalg.norm(r1)
+        assert np.max(np.abs(b2 - b1)) < 1e-9 * np.max(np.abs(b1))
+    c1 = N._gain_covariance(o, freq, Hm, sigma, prior)
+    assert np.max(np.abs(c2 - c1)) < 1e-9 * np.max(np.abs(c1))
+
+
+def test_gram_route_refuses_an_ill_conditioned_design_and_the_qr_route_decides():
+    """A displacement channel (upper residual s^0 / sigma: flat) whose model FRF is a large real
+    constant makes its gain column Z_c and its upper residual column collinear on the data rows; only the
+    gain's prior row (1 / 2 %) tells them apart, at 1 - rho ~ (50 / |Z_c|)^2 ~ 1e-13. The normal
+    equations would square that (cond(A)^2 ~ 1e13 > 1 / GRAM_COND): the Gram route must refuse (None) and
+    _solve must return the QR route's solution; with a moderate constant (1 - rho ~ 1e-5) it is taken."""
+    rng = np.random.default_rng(14)
+    o, freq, Hm, sigma, d = _case(rng, 4, ["acceleration"] * 4, None)
+    o.channels[1] = Channel("d1", 30.0, "radial", "displacement", "ring")
+    prior = N._prior_weights(4, N.channel_gain_prior(o))
+    m = np.ones(freq.size, dtype=bool)
+    for scale, taken in ((1e7, False), (1e3, True)):
+        Hm = Hm.copy()
+        Hm[1] = scale * sigma[1]
+        dd = (o.H - Hm) / sigma
+        gram = N._solve_gram(o, freq, Hm, sigma, dd, prior)
+        assert (gram is not None) == taken
+        sol = N._solve(o, Hm, m)
+        r_qr, b_qr, k_qr = N._solve_blocks(o, freq, Hm, sigma, dd, prior) or N._solve_dense(o, freq, Hm, sigma, dd, prior)
+        assert sol[4] == k_qr
+        assert np.linalg.norm(sol[1] - r_qr) < 1e-8 * np.linalg.norm(r_qr)
+        if not taken:
+            assert np.array_equal(sol[1], r_qr)  # the QR route itself, not an approximation of it

@@ -98,6 +98,14 @@ _ORDER = {"displacement": 0, "velocity": 1, "acceleration": 2}
 TIE_PRIOR = 0.005
 #: whether the diagnosis ties the common gains of a hammer's runs (GainTie); False: every run alone
 GAIN_TIE = True
+#: the nuisance MAP fit's route: "gram" (:func:`_solve_gram`: the normal equations from the per-channel
+#: complex inner products, one refinement step; ~3x cheaper) or "qr" (the column-scaled QR routes
+#: :func:`_solve_blocks` / :func:`_solve_stacked`, the route before; also taken when the Gram matrix is
+#: ill-conditioned, :data:`GRAM_COND`)
+ROUTE = "gram"
+#: the smallest eigenvalue ratio of the column-scaled normal matrix the Gram route accepts (cond(A) < 1e5);
+#: below it the QR route decides (its rank test; the normal equations square the condition number)
+GRAM_COND = 1e-10
 
 
 class GainTie:
@@ -364,14 +372,21 @@ def _solve(o, Hm: np.ndarray, m: np.ndarray, tie: GainTie | None = None
     if tp is not None:  # tied: the prior rows of the gains (common and channel) are W (x - mu), dense
         mu, cov = tp
         W = np.linalg.cholesky(np.linalg.inv(cov)).T  # W^T W = cov^-1
-        r, beta, rank = _solve_stacked(o, f, Hm, sig, d, prior, W, W @ mu)
+        gram = _solve_gram(o, f, Hm, sig, d, prior, W, W @ mu) if ROUTE == "gram" else None
+        r, beta, rank = gram[:3] if gram is not None else _solve_stacked(o, f, Hm, sig, d, prior, W, W @ mu)
         return d, r, beta, prior, rank, W @ (beta[:prior.size] - mu)
-    sol = _solve_blocks(o, f, Hm, sig, d, prior)
-    if sol is None:
-        sol = _solve_dense(o, f, Hm, sig, d, prior)
-    r, beta, rank = sol
-    if tie is not None and tie.wants(o):
-        tie.record(o, f, beta[:prior.size], _gain_covariance_blocks(o, f, Hm, sig, prior))
+    wants = tie is not None and tie.wants(o)
+    gram = _solve_gram(o, f, Hm, sig, d, prior, covariance=wants) if ROUTE == "gram" else None
+    if gram is not None:
+        r, beta, rank, cov = gram
+    else:
+        sol = _solve_blocks(o, f, Hm, sig, d, prior)
+        if sol is None:
+            sol = _solve_dense(o, f, Hm, sig, d, prior)
+        r, beta, rank = sol
+        cov = _gain_covariance_blocks(o, f, Hm, sig, prior) if wants else None
+    if wants:
+        tie.record(o, f, beta[:prior.size], cov)
     return d, r, beta, prior, rank, beta[:prior.size] * prior
 
 
@@ -561,6 +576,116 @@ def _solve_stacked(o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray, d: np.ndar
     g = (_unit(f)[:, None] ** np.arange(D)[None, :]) @ (beta[0:ng:2] + 1j * beta[1:ng:2])
     r = d - Z * (g[None, :] + beta[ng:ng + n_ch, None]) - beta[ng + n_ch:, None] * U
     return r, beta, rank
+
+
+def _normal_blocks(Y: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per channel c, the complex inner products of the whitened design's complex columns
+    ``Y`` (channels, lines, deg + 3: Z x^j, then Z, then U; :func:`_design_blocks`) with themselves and
+    with ``v`` (channels, lines): (G (channels, deg + 3, deg + 3) = Y_c^H Y_c, h (channels, deg + 3) = Y_c^H v_c)."""
+    Yh = np.conj(np.swapaxes(Y, 1, 2))
+    return Yh @ Y, (Yh @ v[:, :, None])[:, :, 0]
+
+
+def _real_normal(G: np.ndarray, n_ch: int) -> np.ndarray:
+    """The real normal matrix A^T A (p, p) of :func:`_columns` (common gain Re, Im by degree, channel
+    gains, upper residuals) from the per-channel complex Gram blocks ``G`` of :func:`_normal_blocks`.
+    The stacked [Re; Im] rows' inner product of complex columns u, v is Re(u^H v): for u = Z x^j, v =
+    Z x^k and their i-multiples, [[Re G, -Im G], [Im G, Re G]] (as :func:`_gram`); a channel's own
+    columns (real coefficients) touch its own rows only."""
+    D = G.shape[1] - 2
+    ng = 2 * D
+    p = ng + 2 * n_ch
+    N = np.zeros((p, p))
+    Gc = G[:, :D, :D].sum(axis=0)
+    N[0:ng:2, 0:ng:2] = N[1:ng:2, 1:ng:2] = Gc.real
+    N[0:ng:2, 1:ng:2] = -Gc.imag
+    N[1:ng:2, 0:ng:2] = Gc.imag
+    idx = np.arange(n_ch)
+    for k, cols in ((D, ng + idx), (D + 1, ng + n_ch + idx)):  # common rows x channel columns
+        blk = G[:, :D, k].T  # (D, channels): sum over lines of conj(Z x^j) Y_k
+        N[0:ng:2, cols] = blk.real
+        N[1:ng:2, cols] = blk.imag  # Re((i u)^H v) = Im(u^H v)
+        N[cols, 0:ng:2] = blk.real.T
+        N[cols, 1:ng:2] = blk.imag.T
+    ia, iu = ng + idx, ng + n_ch + idx
+    N[ia, ia] = G[:, D, D].real
+    N[iu, iu] = G[:, D + 1, D + 1].real
+    N[ia, iu] = N[iu, ia] = G[:, D, D + 1].real
+    return N
+
+
+def _real_rhs(h: np.ndarray) -> np.ndarray:
+    """A^T v (p,) for the whitened data v (real [Re; Im] rows) from the per-channel complex products
+    ``h`` = Y_c^H v_c of :func:`_normal_blocks`: Re for a column u, Im for its i-multiple
+    (Re((i u)^H v) = Im(u^H v)), Re for the channels' real coefficients."""
+    D = h.shape[1] - 2
+    hc = h[:, :D].sum(axis=0)
+    out = np.empty(2 * D + 2 * h.shape[0])
+    out[0:2 * D:2], out[1:2 * D:2] = hc.real, hc.imag
+    out[2 * D:2 * D + h.shape[0]] = h[:, D].real
+    out[2 * D + h.shape[0]:] = h[:, D + 1].real
+    return out
+
+
+def _solve_gram(o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray, d: np.ndarray, prior: np.ndarray,
+                W: np.ndarray | None = None, w0: np.ndarray | None = None, *, covariance: bool = False
+                ) -> tuple[np.ndarray, np.ndarray, int, np.ndarray | None] | None:
+    """The MAP fit of :func:`_solve_dense` (the same least squares of :func:`_columns` with the prior
+    rows: diag(``prior``), or ``W`` x - ``w0`` on the prior'd coefficients) by its normal equations:
+    (r profiled residual (channels, lines), beta, rank, the prior'd coefficients' posterior covariance
+    when ``covariance``, else None), or None when the column-scaled normal matrix's eigenvalue ratio is
+    below :data:`GRAM_COND` (then the QR route decides, rank included).
+
+    Why (written here: no library solves a block-angular least squares with dense prior rows): every
+    data row of channel c touches the common gain's 2 (deg + 1) columns and that channel's two, so
+    A^T A and A^T d are sums of per-channel complex inner products of deg + 3 columns over the lines
+    (one batched complex product, :func:`_normal_blocks`), a p x p matrix (p = 2 (deg + 1) + 2 channels)
+    instead of the QR of (2 channels lines) rows that was 60-75 % of a residual evaluation (profiled,
+    docs/DECISIONS.md). The normal equations square the condition number: the matrix is column-scaled
+    (the augmented columns' 2-norms, as :func:`_lstsq` scales: cond(A) ~1e2-1e3 on the benchmark's
+    recordings), solved through its eigen-decomposition, and the solution refined by one step on the
+    residual formed in complex arithmetic (the gradient A^T r - P^T (P x - w0) from the same products;
+    a Newton step on the quadratic, which removes what the squared conditioning cost the first solve).
+    The covariance (the reference run's, :func:`_gain_covariance_blocks`) is the same inverse,
+    (A^T A + P^T P)^-1, from the same decomposition. Full rank whenever taken (the eigenvalue floor is far above the QR route's rank
+    cut eps max(m, p))."""
+    n_ch, L = d.shape
+    D = GAIN_DEGREE + 1
+    ng = 2 * D
+    q = prior.size
+    Zx, Z, U = _design_blocks(o, f, Hm, sig)
+    Y = np.concatenate([Zx, Z[:, :, None], U[:, :, None]], axis=2)  # (ch, L, D + 2)
+    G, h = _normal_blocks(Y, d)
+    N = _real_normal(G, n_ch)
+    b = _real_rhs(h)
+    if W is None:
+        N[np.arange(q), np.arange(q)] += prior ** 2
+    else:
+        N[:q, :q] += W.T @ W
+        b[:q] += W.T @ w0
+    dn = np.sqrt(np.diag(N).copy())
+    dn[~(dn > 0.0)] = 1.0
+    ev, V = np.linalg.eigh(N / np.outer(dn, dn))
+    if not (ev[0] > GRAM_COND * ev[-1]) or not np.all(np.isfinite(ev)):
+        return None
+
+    def solve(rhs: np.ndarray) -> np.ndarray:
+        return (V @ ((V.T @ (rhs / dn)) / ev)) / dn
+
+    xpow = _unit(f)[:, None] ** np.arange(D)[None, :]
+
+    def residual(beta: np.ndarray) -> np.ndarray:
+        g = xpow @ (beta[0:ng:2] + 1j * beta[1:ng:2])
+        return d - Z * (g[None, :] + beta[ng:ng + n_ch, None]) - beta[ng + n_ch:, None] * U
+
+    beta = solve(b)
+    r = residual(beta)
+    grad = _real_rhs(_normal_blocks(Y, r)[1])
+    grad[:q] -= prior ** 2 * beta[:q] if W is None else W.T @ (W @ beta[:q] - w0)
+    beta = beta + solve(grad)
+    r = residual(beta)
+    cov = ((V / ev) @ V.T / np.outer(dn, dn))[:q, :q] if covariance else None
+    return r, beta, ng + 2 * n_ch, cov
 
 
 class StackedQR:
