@@ -531,12 +531,15 @@ def _prefit_jacobian_for(free, ref, lo, hi, model, fun_m, obs, measured: dict, s
     if not ANALYTIC_JACOBIAN:
         return "2-point"
 
-    def fd(x, r0):
-        return _forward_differences(fun_m, x, r0, lo, hi)
+    def fd(x):
+        # the residual at x only where differences need it (least_squares has evaluated it already; the
+        # analytic route needs only its length, the measured frequencies' count)
+        return _forward_differences(fun_m, x, fun_m(x), lo, hi)
+
+    n_rows = sum(len(measured.get(o.run_id) or []) for o in obs.frf)  # len(fun_m(x)) at every x
 
     def jac(x, *_args):
         x = np.asarray(x, dtype=float)
-        r0 = fun_m(x)
         try:
             spec_x = model(x)
             vals = {p.name: _from_x(p, xi, ref[p.name]) for p, xi in zip(free, x)}
@@ -548,7 +551,7 @@ def _prefit_jacobian_for(free, ref, lo, hi, model, fun_m, obs, measured: dict, s
                     continue
                 system = run_system(spec_x, o.condition)
                 if system.contact is not None:
-                    return fd(x, r0)
+                    return fd(x)
                 s_, V = per_system(system, "modes_full", _full_eigen)
                 idx, _n, hub = _kept_modes(system, s_, V[: system.size], max(fs) * 1.3)
                 ring = idx[~hub]
@@ -559,11 +562,11 @@ def _prefit_jacobian_for(free, ref, lo, hi, model, fun_m, obs, measured: dict, s
                 near = [int(np.argmin(np.abs(fm - f))) for f in fs]
                 dm = _raw_matrix_derivatives(dmats, free, vals, ref, spec, sensor_angles, o.condition, system)
                 if dm is None:
-                    return fd(x, r0)
+                    return fd(x)
                 modes = ring[np.unique(near)]
                 dl = JA.eigenvalue_derivatives(system.M, system.C, system.K, s_, V, modes, dm)
                 if dl is None:
-                    return fd(x, r0)
+                    return fd(x)
                 where = {int(m): k for k, m in enumerate(modes)}
                 block = np.empty((len(fs), len(x)))
                 for i, (f, j) in enumerate(zip(fs, near)):
@@ -571,12 +574,12 @@ def _prefit_jacobian_for(free, ref, lo, hi, model, fun_m, obs, measured: dict, s
                     block[i] = np.sign(fm[j] - f) * df / (0.01 * f)
                 rows.append(block)
             J = np.vstack(rows) if rows else np.zeros((0, len(x)))
-            if J.shape != (len(r0), len(x)) or not np.all(np.isfinite(J)):
-                return fd(x, r0)
+            if J.shape != (n_rows, len(x)) or not np.all(np.isfinite(J)):
+                return fd(x)
             JA.BLOCKS["prefit analytic"] += 1
             return J
         except (MewInputError, MewPhysicsError, np.linalg.LinAlgError, ValueError):
-            return fd(x, r0)
+            return fd(x)
 
     return jac
 
