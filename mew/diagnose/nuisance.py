@@ -578,12 +578,13 @@ def _solve_stacked(o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray, d: np.ndar
     return r, beta, rank
 
 
-def _normal_blocks(Y: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per channel c, the complex inner products of the whitened design's complex columns
-    ``Y`` (channels, lines, deg + 3: Z x^j, then Z, then U; :func:`_design_blocks`) with themselves and
-    with ``v`` (channels, lines): (G (channels, deg + 3, deg + 3) = Y_c^H Y_c, h (channels, deg + 3) = Y_c^H v_c)."""
-    Yh = np.conj(np.swapaxes(Y, 1, 2))
-    return Yh @ Y, (Yh @ v[:, :, None])[:, :, 0]
+def _normal_blocks(Yh: np.ndarray, Y: np.ndarray | None, v: np.ndarray) -> tuple[np.ndarray | None, np.ndarray]:
+    """Per channel c, the complex inner products of the whitened design's complex columns ``Y``
+    (channels, lines, deg + 3: Z x^j, then Z, then U; :func:`_design_blocks`; ``Yh`` its conjugate
+    transpose per channel) with themselves and with ``v`` (channels, lines): (G (channels, deg + 3,
+    deg + 3) = Y_c^H Y_c, None when ``Y`` is None (the refinement needs only h); h (channels, deg + 3)
+    = Y_c^H v_c)."""
+    return (None if Y is None else Yh @ Y), (Yh @ v[:, :, None])[:, :, 0]
 
 
 def _real_normal(G: np.ndarray, n_ch: int) -> np.ndarray:
@@ -655,7 +656,8 @@ def _solve_gram(o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray, d: np.ndarray
     q = prior.size
     Zx, Z, U = _design_blocks(o, f, Hm, sig)
     Y = np.concatenate([Zx, Z[:, :, None], U[:, :, None]], axis=2)  # (ch, L, D + 2)
-    G, h = _normal_blocks(Y, d)
+    Yh = np.conj(np.swapaxes(Y, 1, 2))
+    G, h = _normal_blocks(Yh, Y, d)
     N = _real_normal(G, n_ch)
     b = _real_rhs(h)
     if W is None:
@@ -680,7 +682,7 @@ def _solve_gram(o, f: np.ndarray, Hm: np.ndarray, sig: np.ndarray, d: np.ndarray
 
     beta = solve(b)
     r = residual(beta)
-    grad = _real_rhs(_normal_blocks(Y, r)[1])
+    grad = _real_rhs(_normal_blocks(Yh, None, r)[1])  # the Gram is the same: only Y^H r
     grad[:q] -= prior ** 2 * beta[:q] if W is None else W.T @ (W @ beta[:q] - w0)
     beta = beta + solve(grad)
     r = residual(beta)
