@@ -356,8 +356,10 @@ def _solve(o, Hm: np.ndarray, m: np.ndarray, tie: GainTie | None = None
     """MAP fit of the nuisance terms at the lines ``m``: (d whitened raw residual (channels, lines),
     r the profiled residual (channels, lines), beta in the column order of :func:`_columns`, prior
     weights, rank, the prior rows' residuals), or None when the run is too small to profile. Solved by
-    :func:`_solve_blocks` (the per-channel columns eliminated channel by channel); the dense route
-    :func:`_solve_dense` when a channel's own columns are (numerically) dependent. With ``tie`` the
+    :func:`_solve_gram` (``ROUTE`` "gram": the normal equations, tied or not) unless its matrix is
+    ill-conditioned; then (and with ``ROUTE`` "qr") by :func:`_solve_blocks` (the per-channel columns
+    eliminated channel by channel), the dense route :func:`_solve_dense` when a channel's own columns
+    are (numerically) dependent. With ``tie`` the
     common gain's prior rows are the tie's (module doc) when it has one for this run (solved by
     :func:`_solve_stacked`: the dense prior rows couple the channel gains with the common gain, so the
     channels cannot be eliminated one by one as :func:`_solve_blocks` does), and the run's posterior is
