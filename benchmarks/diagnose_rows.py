@@ -75,6 +75,7 @@ def run_cell(cell: str, seed: int) -> dict[str, Any]:
                     "baseline_uncertainty": (doc.get("baseline") or {}).get("uncertainty", {}),
                     "heldout_chi2_per_dof": v.get("heldout_chi2_per_dof"), "timings_s": doc.get("timings_s"),
                     "not_refitted": v.get("not_refitted", []), "not_fitted": v.get("not_fitted", []),
+                    "near_runaway": v.get("near_runaway"),
                     "field_kind": (v.get("field_competition") or {}).get("winner"),
                     "field_competition": v.get("field_competition"),
                     "field_search_s": _field_search_s(doc),

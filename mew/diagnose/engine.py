@@ -84,6 +84,7 @@ from mew.diagnose.evaluate import (
     with_values,
 )
 from mew.diagnose.fit import FitResult, fit, residuals, score
+from mew.diagnose.force_noise import near_runaway
 from mew.diagnose.hypotheses import Hypothesis, baseline_free, combine, library
 from mew.diagnose.locate import locate
 from mew.diagnose.noise import ERROR_MEASURE
@@ -531,6 +532,7 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
         pool = list(cands)
         rounds: list[dict] = []
         not_refitted: list[dict] = []  # the selection screen's (_hopeless) per accepted term
+        near: dict | None = None  # the force-noise check of an accepted slack term (mew.diagnose.force_noise)
         while pool and len(accepted) < MAX_TERMS:
             trial = {c.hyp.name: _test(current_held, current_fit, c, n_cands, rule) for c in pool}
             if ROUND_LOG is not None:
@@ -559,6 +561,15 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
             if dtype == "modal_table":  # the null of the next round: the model accepted so far
                 rule["null"] = TableNull(best.res.spec, best.free, obs, refit=best.refit)
             pool = [c for c in pool if c is not best and c.hyp.name != best.hyp.name]
+            # a tension-only model the recorded force's own noise moves beyond the noise band: named,
+            # unexplained, nothing fitted on top of it (mew.diagnose.force_noise, DECISIONS 93)
+            adq_best = None
+            if obs.frf and "slack_hinges" in best.hyp.name.split("+"):
+                adq_best = adequacy(best.res.spec, obs, "heldout", scale=rule["frf"].adequacy_scale)
+                near = near_runaway(best.res.spec, obs, adq_best)
+                near["after"] = best.hyp.name
+                if near["refused"]:
+                    break
             if not (pool or _pending(unfitted)) or len(accepted) >= MAX_TERMS:
                 break
             combo = combine(*[a.hyp for a in accepted])
@@ -568,8 +579,8 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
             pool = [c for c in pool if not (set(c.hyp.replaces) & set(combo.replaces))]
             # screened only when the accepted model already holds out within the noise: where it does not
             # (a defect the library lacks, taken up term by term) a weak candidate can grow on top of it
-            adequate = bool(SCREEN_SHARE and obs.frf and not adequacy(best.res.spec, obs, "heldout",
-                                                                   scale=rule["frf"].adequacy_scale)["unexplained"])
+            adequate = bool(SCREEN_SHARE and obs.frf and not (adq_best or adequacy(
+                best.res.spec, obs, "heldout", scale=rule["frf"].adequacy_scale))["unexplained"])
             screened = [c.hyp.name for c in pool if _hopeless(trial.get(c.hyp.name), rule["frf"])] if adequate else []
             if ROUND_LOG is not None:
                 ROUND_LOG.append({"after": best.hyp.name, "adequate": adequate, "not_refitted": screened})
@@ -619,7 +630,12 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
         replaced: list[str] = []
         field_winner, field_why = "library", "not searched (the library's model is adequate and accepted no term)"
         field_screen_rec = None
-        if (unexplained or accepted) and obs.frf:
+        refused = bool(near and near["refused"])
+        if refused:
+            field_why = ("not searched: the tension-only model is limited by the recorded force's noise "
+                         "(verdict.near_runaway), so a field fitted on top of it or beside it cannot be trusted")
+            obs.notes.append(_near_runaway_note(near))
+        if (unexplained or accepted) and obs.frf and not refused:
             comp = _field_competition(base, base_held, final, obs, max_nfev, {"frf": rule["frf"]}, unexplained)
             field_findings = comp["findings"]
             field_winner, field_why = comp["winner"], comp["why"]
@@ -741,6 +757,7 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
                                               "drop): not refitted on top of it")
                                      for e in not_refitted],
                     "not_fitted": [_not_fitted_entry(u) for u in unfitted],
+                    "near_runaway": near,
                     "level_screen": None if lscreen is None else lscreen.to_dict(),
                     "final_parameters": {k: _fmt(v) for k, v in final_fit.values.items()},
                     "rests_on": obs.rests_on()},
@@ -783,6 +800,16 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
 SECONDS_PER_DATA_RUN = 15.0
 SECONDS_PER_MODAL_RUN = 2.0
 MAX_MODE_ROWS = 5000
+
+
+def _near_runaway_note(near: dict) -> str:
+    """The report's sentence for a slack model refused by :func:`mew.diagnose.force_noise.near_runaway`."""
+    return (f"{near['after']}: the recorded force's own noise, marched through the tension-only clip, moves the "
+            f"held-out prediction by chi2/dof {near['force_noise_chi2_per_dof']:.3g} per draw, beyond the noise "
+            f"band's allowance {near['allowance']:.3g} (held-out chi2/dof {near['heldout_chi2_per_dof']:.3g}, band "
+            f"edge {near['band_upper']:.3g}; the slack points lose up to {near['largest_clipped_impulse_share']:.3g} "
+            "x a hit's impulse): the term is named and stays unexplained, its parameters and uncertainties "
+            "cannot be trusted, and no further term and no spatial field were fitted on top of it")
 
 
 def _lin_numbers(u: dict) -> dict:

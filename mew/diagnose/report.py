@@ -50,11 +50,24 @@ def _quality_section(q: list[dict] | None) -> list[str]:
     return L + [""]
 
 
+def _near_runaway(nr: dict | None) -> list[str]:
+    """The verdict's warning when the tension-only model was refused (mew.diagnose.force_noise)."""
+    if not nr or not nr.get("refused"):
+        return []
+    return ["", f"**The {nr.get('after', 'slack_hinges')} model cannot be trusted:** the recorded force's own noise, "
+            f"marched through the tension-only clip, moves its held-out prediction by chi2/dof "
+            f"{nr['force_noise_chi2_per_dof']:.3g}, beyond the noise band's room {nr['allowance']:.3g} (the slack "
+            f"points lose up to {nr['largest_clipped_impulse_share']:.3g} x a hit's impulse: near runaway). The "
+            "term is named and the residual stays unexplained; its parameters and uncertainties are not "
+            "reliable, and no further term and no spatial field were fitted on top of it."]
+
+
 def report_md(doc: dict, figs: list[str]) -> str:
     b, v = doc["baseline"], doc["verdict"]
     L = ["# MEW model-vs-test diagnosis", "", f"Recording: `{doc.get('recording', '')}`", "",
          f"**Verdict: {', '.join(v['physics'])}** (confidence {v['confidence']:.3g}; "
          f"{'a residual above the noise remains unexplained' if v['unexplained'] else 'the remaining residual is consistent with the noise'}).",
+         *_near_runaway(v.get("near_runaway")),
          "", *_rests_on(v.get("rests_on")),
          "", f"Error measure: {doc['error_measure']}.", f"Held-out data: {doc['heldout']}.",
          f"Acceptance rule: {doc['acceptance']}.", "",

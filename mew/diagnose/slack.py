@@ -138,6 +138,7 @@ class HitForces:
         self.force = np.atleast_2d(np.asarray(force, dtype=float))
         self.fs = float(fs)
         self.pre_var = None if pre_var is None else np.asarray(pre_var, dtype=float)
+        self.window = window
         self.weights_force = self.force
         if window is not None and getattr(window, "use_force_window", False):
             from mew.io.frf import force_window
@@ -152,6 +153,18 @@ class HitForces:
         #: mew.diagnose.nuisance.force_window_error per line set (a handful per run: fit, held-out, all);
         #: its own dict, never cleared: it shared ``_lines``, which :meth:`at` clears above 16 entries
         self._window_errors: dict = {}
+
+    def with_marched(self, force: np.ndarray) -> HitForces:
+        """A copy whose marched record is ``force`` (hits, samples) [N] while the H1 weights stay this
+        record's (``weights_force``, ``pre_var`` kept): what the term predicts had the force transducer's
+        noise been another draw, the measured FRFs unchanged (mew.diagnose.force_noise). The nuisance's
+        force-window error statistics (mew.diagnose.nuisance.force_window_error) are the record's: its
+        cache is shared, so lines already seen on this record are read from it."""
+        out = HitForces(force, self.fs, self.pre_var, None)
+        out.window = self.window
+        out.weights_force = self.weights_force
+        out._window_errors = self._window_errors
+        return out
 
     @property
     def peak_n(self) -> np.ndarray:
