@@ -547,11 +547,21 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
                     break
             if best is None:
                 break
+            # a tension-only model the recorded force's own noise moves beyond the noise band: named,
+            # unexplained, nothing fitted on top of it, not polished (mew.diagnose.force_noise, DECISIONS 93)
+            pre = _slack_check(best, obs, rule["frf"], "the term's fit")
+            if pre is not None and pre["refused"]:
+                pre.pop("_adequacy")
+                near = pre
+                accepted.append(best)
+                rounds.append({"added": best.hyp.name, **trial[best.hyp.name]})
+                break
             # polish the accepted model before trying more terms on top of it
             acc_free = [p for a in [*accepted, best] for p in a.hyp.free]
             pol = fit(best.res.spec, [*baseline_free(spec0), *{p.name: replace(p, x0=None) for p in acc_free}.values()],
                       obs, part="fit", max_nfev=max_nfev * 3)
-            if pol.chi2 < best.res.chi2:
+            polished = bool(pol.chi2 < best.res.chi2)
+            if polished:
                 refit = best.refit
                 best = _Candidate(best.hyp, pol, score(pol.spec, obs, "heldout", correlation=True), best.free)
                 best.refit = refit  # the replicate null of the next round: the term's fit (polish not repeated)
@@ -561,13 +571,12 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
             if dtype == "modal_table":  # the null of the next round: the model accepted so far
                 rule["null"] = TableNull(best.res.spec, best.free, obs, refit=best.refit)
             pool = [c for c in pool if c is not best and c.hyp.name != best.hyp.name]
-            # a tension-only model the recorded force's own noise moves beyond the noise band: named,
-            # unexplained, nothing fitted on top of it (mew.diagnose.force_noise, DECISIONS 93)
+            # and after the polish (which moved it: checked again)
+            post = _slack_check(best, obs, rule["frf"], "the polished fit") if polished else pre
             adq_best = None
-            if obs.frf and "slack_hinges" in best.hyp.name.split("+"):
-                adq_best = adequacy(best.res.spec, obs, "heldout", scale=rule["frf"].adequacy_scale)
-                near = near_runaway(best.res.spec, obs, adq_best)
-                near["after"] = best.hyp.name
+            if post is not None:
+                adq_best = post.pop("_adequacy")
+                near = post
                 if near["refused"]:
                     break
             if not (pool or _pending(unfitted)) or len(accepted) >= MAX_TERMS:
@@ -800,6 +809,16 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
 SECONDS_PER_DATA_RUN = 15.0
 SECONDS_PER_MODAL_RUN = 2.0
 MAX_MODE_ROWS = 5000
+
+
+def _slack_check(best: _Candidate, obs: Observations, frf_rule, stage: str) -> dict | None:
+    """:func:`mew.diagnose.force_noise.near_runaway` of an accepted model with the ``slack_hinges`` term
+    (None for any other), with its held-out adequacy under ``"_adequacy"`` and ``stage`` (which fit)."""
+    if not obs.frf or "slack_hinges" not in best.hyp.name.split("+"):
+        return None
+    adq = adequacy(best.res.spec, obs, "heldout", scale=frf_rule.adequacy_scale)
+    near = near_runaway(best.res.spec, obs, adq)
+    return {**near, "after": best.hyp.name, "checked_on": stage, "_adequacy": adq}
 
 
 def _near_runaway_note(near: dict) -> str:
