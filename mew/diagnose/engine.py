@@ -547,15 +547,6 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
                     break
             if best is None:
                 break
-            # a tension-only model the recorded force's own noise moves beyond the noise band: named,
-            # unexplained, nothing fitted on top of it, not polished (mew.diagnose.force_noise, DECISIONS 93)
-            pre = _slack_check(best, obs, rule["frf"], "the term's fit")
-            if pre is not None and pre["refused"]:
-                pre.pop("_adequacy")
-                near = pre
-                accepted.append(best)
-                rounds.append({"added": best.hyp.name, **trial[best.hyp.name]})
-                break
             # polish the accepted model before trying more terms on top of it
             acc_free = [p for a in [*accepted, best] for p in a.hyp.free]
             pol = fit(best.res.spec, [*baseline_free(spec0), *{p.name: replace(p, x0=None) for p in acc_free}.values()],
@@ -571,8 +562,11 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
             if dtype == "modal_table":  # the null of the next round: the model accepted so far
                 rule["null"] = TableNull(best.res.spec, best.free, obs, refit=best.refit)
             pool = [c for c in pool if c is not best and c.hyp.name != best.hyp.name]
-            # and after the polish (which moved it: checked again)
-            post = _slack_check(best, obs, rule["frf"], "the polished fit") if polished else pre
+            # a tension-only model the recorded force's own noise moves beyond the noise band: named,
+            # unexplained, nothing fitted on top of it (mew.diagnose.force_noise, DECISIONS 93). Checked
+            # after the polish: refused before it, synth concealed seed 1004 (adequate once polished,
+            # held-out chi2/dof 1.17 -> 1.08) was flagged; the polish is ~half of a refused recording's CPU
+            post = _slack_check(best, obs, rule["frf"], "the polished fit" if polished else "the term's fit")
             adq_best = None
             if post is not None:
                 adq_best = post.pop("_adequacy")
