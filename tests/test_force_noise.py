@@ -126,3 +126,15 @@ def test_deeper_slackening_spreads_more_and_is_refused(case):
     assert not FN.near_runaway(mild, obs, adq, draws=2)["refused"]
     no = FN.near_runaway(deep, obs, dict(adq, unexplained=False))
     assert not no["refused"] and no["force_noise_chi2_per_dof"] is None  # not even computed
+
+
+def test_report_warns_only_when_refused():
+    """report.md's verdict warning: present for a refused model (an infinite spread, written as null in
+    diagnosis.json, read as a runaway), absent otherwise."""
+    from mew.diagnose.report import _near_runaway
+
+    nr = {"refused": True, "after": "slack_hinges", "force_noise_chi2_per_dof": None, "allowance": 0.11,
+          "largest_clipped_impulse_share": 14.3}
+    text = " ".join(_near_runaway(nr))
+    assert "cannot be trusted" in text and "ran away" in text and "14.3" in text
+    assert _near_runaway(dict(nr, refused=False)) == [] and _near_runaway(None) == []

@@ -54,10 +54,13 @@ def _near_runaway(nr: dict | None) -> list[str]:
     """The verdict's warning when the tension-only model was refused (mew.diagnose.force_noise)."""
     if not nr or not nr.get("refused"):
         return []
+    def big(v) -> str:  # inf is written as null in diagnosis.json: a draw or the marching ran away
+        return "inf (a marching ran away)" if v is None else format(v, ".3g")
+
     return ["", f"**The {nr.get('after', 'slack_hinges')} model cannot be trusted:** the recorded force's own noise, "
             f"marched through the tension-only clip, moves its held-out prediction by chi2/dof "
-            f"{nr['force_noise_chi2_per_dof']:.3g}, beyond the noise band's room {nr['allowance']:.3g} (the slack "
-            f"points lose up to {nr['largest_clipped_impulse_share']:.3g} x a hit's impulse: near runaway). The "
+            f"{big(nr['force_noise_chi2_per_dof'])}, beyond the noise band's room {_num(nr['allowance'], '.3g')} (the "
+            f"slack points lose up to {big(nr['largest_clipped_impulse_share'])} x a hit's impulse: near runaway). The "
             "term is named and the residual stays unexplained; its parameters and uncertainties are not "
             "reliable, and no further term and no spatial field were fitted on top of it."]
 
