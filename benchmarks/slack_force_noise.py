@@ -31,19 +31,6 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-import numpy as np  # noqa: E402
-
-
-def noise_free_forces(truth: dict, run_id: str, fs: float, n: int, duration: float) -> np.ndarray:
-    """The run's hits as the generator made them before the transducer noise (mew.diagnose.synth)."""
-    from mew.diagnose import synth as S
-    from mew.simulate import HalfSine
-
-    run = next(r for r in truth["runs"] if r["id"] == run_id)
-    n_fft = S._n_fft(fs, duration)
-    f = np.fft.rfftfreq(n_fft, 1.0 / fs)
-    return np.stack([np.fft.irfft(S.antialias(f, fs) * HalfSine(-h["peak_n"], h["pulse_s"], 0.05).spectrum(f) * fs,
-                                  n=n_fft)[:n] for h in run["hits"]])
 
 
 def one(level: str, seed: int, duration: float = 1.5) -> dict:
@@ -73,7 +60,7 @@ def one(level: str, seed: int, duration: float = 1.5) -> dict:
                          spec0.hub_dofs)
         rec_adq = adequacy(spec, obs, "heldout")
         clean = replace(obs, frf=[o if o.hits is None else replace(o, hits=o.hits.with_marched(
-            noise_free_forces(truth, o.run_id, o.hits.fs, o.hits.force.shape[1], duration))) for o in obs.frf])
+            S.noise_free_forces(truth, o.run_id, o.hits.fs, o.hits.force.shape[1], duration))) for o in obs.frf])
         clean_adq = adequacy(spec, clean, "heldout")
         spread = marched_noise_spread(spec, obs)
         shares = clipped_impulse_shares(spec, obs)

@@ -27,12 +27,6 @@ DUR = 1.0
 def case():
     """(obs, truth spec, truth, noise-free forces per run id): a small synth slack-hinges recording
     (6 sensors, 1 s, 3 hits per run, milder level: 1 % response noise, 0.2 % force noise)."""
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-    from slack_force_noise import noise_free_forces
-
     from mew.diagnose import synth as S
     from mew.diagnose.data import load_observations, read_recording_tolerant
     from mew.diagnose.engine import _band, _spec_from
@@ -53,7 +47,7 @@ def case():
 
         obs = load_observations(rec, band, peaks_for)
     spec = ModelSpec(WheelParams.from_dict(truth["params"]), tuple(truth["physics"]), spec0.options, spec0.hub_dofs)
-    clean = {o.run_id: noise_free_forces(truth, o.run_id, o.hits.fs, o.hits.force.shape[1], DUR) for o in obs.frf}
+    clean = {o.run_id: S.noise_free_forces(truth, o.run_id, o.hits.fs, o.hits.force.shape[1], DUR) for o in obs.frf}
     return obs, spec, truth, clean
 
 

@@ -513,6 +513,19 @@ def antialias(freqs_hz: np.ndarray, fs: float) -> np.ndarray:
     return np.maximum(g, 1e-6)
 
 
+def noise_free_forces(truth: dict[str, Any], run_id: str, fs: float, n_samples: int, duration: float,
+                      pretrig: float = 0.05) -> np.ndarray:
+    """The hits (hits, samples) [N] of the impact run ``run_id`` of a :func:`make_recording` truth as the
+    generator made them before the transducer noise: each half-sine of the truth's hit list
+    (``peak_n``, ``pulse_s``) through the anti-alias filter, as :func:`synth_hit` records the force (the
+    force the slack truth marched; mew.diagnose.force_noise compares the record's marching with it)."""
+    run = next(r for r in truth["runs"] if r["id"] == run_id)
+    n_fft = _n_fft(fs, duration)
+    f = np.fft.rfftfreq(n_fft, 1.0 / fs)
+    return np.stack([np.fft.irfft(antialias(f, fs) * HalfSine(-h["peak_n"], h["pulse_s"], pretrig).spectrum(f) * fs,
+                                  n=n_fft)[:n_samples] for h in run["hits"]])
+
+
 def synth_hit(system: System, hit: HalfSine, angles: tuple[float, ...], fs: float, n_samples: int,
               n_fft: int, *, quantity: str = "acceleration", decay_tol: float = 1e-4,
               H: np.ndarray | None = None, filtered: bool = True) -> tuple[np.ndarray, np.ndarray]:
@@ -794,7 +807,7 @@ def write_truth(path: str | Path, truth: dict[str, Any]) -> Path:
     return p
 
 
-__all__ = ["EFFECTS", "LEVELS", "METRIC", "TEST_KINDS", "SHAKER_KINDS", "MULTI_POINT_DEG", "excitation_layout",
+__all__ = ["noise_free_forces", "EFFECTS", "LEVELS", "METRIC", "TEST_KINDS", "SHAKER_KINDS", "MULTI_POINT_DEG", "excitation_layout",
            "position_run_id", "shaker_force", "synth_long", "make_recording", "calibrate", "effect_size", "synth_hit",
            "grid_frf", "sensor_angles", "baseline_params", "perturbed_params", "truth_system",
            "slack_system", "describing_gain", "hinge_gain_system", "hinge_contributions", "antialias", "run_plans", "write_truth"]
