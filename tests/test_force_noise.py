@@ -10,7 +10,6 @@ exceeds the noise band's room (docs/DECISIONS.md 93).
 
 from __future__ import annotations
 
-import tempfile
 import warnings
 from dataclasses import replace
 
@@ -24,7 +23,7 @@ DUR = 1.0
 
 
 @pytest.fixture(scope="module")
-def case():
+def case(tmp_path_factory):
     """(obs, truth spec, truth, noise-free forces per run id): a small synth slack-hinges recording
     (6 sensors, 1 s, 3 hits per run, milder level: 1 % response noise, 0.2 % force noise)."""
     from mew.diagnose import synth as S
@@ -35,7 +34,7 @@ def case():
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        path, truth = S.make_recording(tempfile.mkdtemp(), "slack_hinges", "milder", 1000, duration=DUR, hits=3,
+        path, truth = S.make_recording(tmp_path_factory.mktemp("rec"), "slack_hinges", "milder", 1000, duration=DUR, hits=3,
                                        n_sensors=6)
         rec = read_recording_tolerant(path)
         spec0 = _spec_from(None)

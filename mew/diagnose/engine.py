@@ -31,7 +31,9 @@ Steps (DESIGN.md section 8):
    Greedy forward selection: the best accepted
    term is added and the remaining candidates are tried again on top of it (pairs, triples), except
    those whose test of that round was below ``SCREEN_SHARE`` of a floor when the model with the term is
-   already adequate (``verdict.not_refitted``);
+   already adequate (``verdict.not_refitted``); and none on top of an accepted ``slack_hinges`` model that
+   is unexplained while the recorded force's own noise, marched through its clip, moves it beyond the
+   noise band (:mod:`mew.diagnose.force_noise`, ``verdict.near_runaway``: named, flagged, no field search);
 5. adequacy (:mod:`mew.diagnose.adequacy`): chi2/dof of the best model on the held-out data,
    whitened by the channel noise, against its 99 % sampling band (times the data type's calibrated
    allowance, ``FRF_RULES``; modal tables: against the 99 % quantile of the final model's bootstrap
