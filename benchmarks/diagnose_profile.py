@@ -10,7 +10,11 @@ the share of its CPU spent in the nuisance solve (:func:`mew.diagnose.nuisance._
 seconds. One process, one BLAS thread; the first recording of a process also pays the imports
 (run a warm-up cell first with ``--warm``). Usage:
 ``python benchmarks/diagnose_profile.py --cells synth:none:concealed fe:pretension:concealed --warm``
-(``--json X``: the rows as JSON).
+(``--json X``: the rows as JSON). ``--fields``: the field competition's own table as well (issue 11 point 7):
+its grid, the field screen, the stage-A fits (the field's 2-3 parameters) and stage-B fits (with the
+baseline's k_r, k_v, EI, c_r, c_v), each with its residual evaluations (those of the 2-point Jacobians
+apart: evaluations - the fit's nfev) and CPU, and what every evaluation inside the competition spends
+its CPU on (assembly, eigen-solution, the rest of the modal FRF, the nuisance solve).
 """
 
 from __future__ import annotations
@@ -45,6 +49,10 @@ from mew.diagnose import nuisance as NU  # noqa: E402
 STAGE: dict[str, float] = {}
 NUIS = [0.0]
 FITS: list[dict[str, Any]] = []
+#: the field competition's counters (``--fields``): per stage [CPU s, evaluations, calls, Jacobian evaluations]
+#: and, inside the competition, the CPU of every evaluation's parts
+FIELD: dict[str, list[float]] = {}
+IN_FIELDS = [False]
 
 
 def _timed(mod, name: str, key: str | None) -> None:
@@ -91,10 +99,75 @@ def _install() -> None:
     EN._fit_hyp = counted
 
 
+def _field_timed(mod, name: str, key) -> None:
+    """Wrap ``mod.name``: inside the field competition its CPU s, evaluations and calls add to FIELD[key]
+    (``key(args, result)`` when callable: the stage named from the call)."""
+    f = getattr(mod, name)
+
+    @functools.wraps(f)
+    def g(*a, **k):
+        if not IN_FIELDS[0]:
+            return f(*a, **k)
+        c0, e0 = time.process_time(), F.EVALUATIONS
+        out = f(*a, **k)
+        name_k = key(a, out) if callable(key) else key
+        s = FIELD.setdefault(name_k, [0.0, 0, 0, 0])
+        s[0] += time.process_time() - c0
+        s[1] += F.EVALUATIONS - e0
+        s[2] += 1
+        if name_k.startswith("stage"):  # evaluations beyond least_squares' own nfev: its 2-point Jacobians
+            s[3] += F.EVALUATIONS - e0 - 1 - int(getattr(out[0], "nfev", 0))
+        return out
+
+    setattr(mod, name, g)
+
+
+def _install_fields() -> None:
+    """The field competition's counters (``--fields``)."""
+    from mew.diagnose import evaluate as EV
+    from mew.diagnose import field_screen as FSC
+    from mew.diagnose import fields as FI
+    from mew.diagnose import modal_cache as MC
+
+    comp = EN._field_competition
+
+    @functools.wraps(comp)
+    def inside(*a, **k):
+        IN_FIELDS[0] = True
+        try:
+            return comp(*a, **k)
+        finally:
+            IN_FIELDS[0] = False
+
+    EN._field_competition = inside
+    _field_timed(FI, "_grid_search", "grid")
+    _field_timed(FSC, "field_screen", "screen")
+    _field_timed(FI, "_fit_scored", lambda a, out: "stage B" if len(a[1]) > 3 else "stage A")
+    _field_timed(FI, "_held_chi2", "scores, kinds")
+    _field_timed(FI, "_n_max", "scores, kinds")
+    _field_timed(EV, "run_system", "eval: assembly")
+    _field_timed(MC, "_modal_solution", "eval: eigen-solution")
+    _field_timed(F, "predict_frf", "eval: modal FRF (incl. assembly, eigen)")
+    _field_timed(F, "whitened_residual", "eval: nuisance")
+
+
+def field_table(row: dict[str, Any]) -> str:
+    """The field competition's counters as markdown."""
+    fs = row.get("field_stages") or {}
+    lines = ["", "| field competition | CPU s | evaluations | of them 2-point Jacobian | calls | ms per evaluation |",
+             "|---|---|---|---|---|---|"]
+    for k, (cpu, ev, calls, jev) in fs.items():
+        per = f"{1e3 * cpu / ev:.1f}" if ev and not k.startswith("eval") else (f"{1e3 * cpu / calls:.2f} per call"
+                                                                               if k.startswith("eval") else "")
+        lines.append(f"| {k} | {cpu:.2f} | {ev} | {jev if k.startswith('stage') else ''} | {calls} | {per} |")
+    return "\n".join(lines)
+
+
 def profile_cell(cell: str, seed: int) -> dict[str, Any]:
     """Synthesise and diagnose one cell with the counters on; its stages and candidate fits."""
     STAGE.clear()
     FITS.clear()
+    FIELD.clear()
     NUIS[0] = 0.0
     with tempfile.TemporaryDirectory(prefix="mewprof_") as tmp, warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -109,7 +182,8 @@ def profile_cell(cell: str, seed: int) -> dict[str, Any]:
     return {"cell": cell, "seed": seed, "synth_cpu_s": c1 - c0, "diagnosis_cpu_s": total,
             "stages_cpu_s": {**STAGE, "recalibrate and the rest": total - named},
             "nuisance_share": NUIS[0] / total if total > 0 else 0.0, "fits": list(FITS),
-            "physics": v["physics"], "unexplained": v["unexplained"]}
+            "physics": v["physics"], "unexplained": v["unexplained"],
+            "field_stages": {k: list(x) for k, x in FIELD.items()}}
 
 
 def table(row: dict[str, Any]) -> str:
@@ -135,14 +209,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=1000)
     ap.add_argument("--warm", action="store_true", help="diagnose synth:none:concealed first, unreported (imports)")
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--fields", action="store_true", help="the field competition's stages and evaluations too")
     args = ap.parse_args(argv)
     _install()
+    if args.fields:
+        _install_fields()
     if args.warm:
         profile_cell("synth:none:concealed", args.seed)
     rows = []
     for cell in args.cells:
         rows.append(profile_cell(cell, args.seed))
-        print(table(rows[-1]) + "\n", flush=True)
+        print(table(rows[-1]) + (field_table(rows[-1]) if args.fields else "") + "\n", flush=True)
         if args.json:
             args.json.write_text(json.dumps({"schema": "mew.benchmark.diagnose_profile/1", "rows": rows}, indent=1,
                                             default=float) + "\n", encoding="utf-8")
