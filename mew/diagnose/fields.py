@@ -361,34 +361,102 @@ def _resid(spec: ModelSpec, obs) -> np.ndarray | None:
     return r
 
 
+#: True: the grid's secants are evaluated only where the first-order profile (:mod:`mew.diagnose.field_linear`)
+#: puts its minima, walked downhill to minima of the exact profile (:func:`_walked_minima`); False: at
+#: every angle (the grid before; also where the first-order columns cannot be had)
+FIRST_ORDER_GRID = True
+#: the first-order profile's local minima walked: those whose first-order drop is at least this share of
+#: the kind's best, at most WALK_MAX of them per kind, best first (a start the fits refine is the best of
+#: its kind or the best alias of the best kind; an alias is reported at ALIAS_SHARE = 0.8 of the best)
+WALK_SHARE = 0.25
+WALK_MAX = 6
+
+
 def _grid_search(spec: ModelSpec, obs, kinds: tuple[FieldKind, ...]):
     """Step 1 of the search (module docstring): (chi2 of ``spec`` on the fit blocks, the grid's local
     minima below it as (predicted chi2, kind, centre [deg], profiled depth) best first, the profile
-    [(centre, predicted chi2)] per kind), or None when ``spec`` cannot be evaluated."""
+    [(centre, predicted chi2)] per kind, the angles whose secant was evaluated per kind), or None when
+    ``spec`` cannot be evaluated."""
     angles = obs.sensor_angles
     r0 = _resid(spec, obs)
     if r0 is None:
         return None
     chi0 = float(r0 @ r0)
     grid = np.arange(0.0, 360.0, GRID_STEP_DEG)
+    first = _first_order(spec, obs, kinds, grid) if FIRST_ORDER_GRID else None
     starts: list[tuple[float, FieldKind, float, float]] = []  # (chi2, kind, centre, depth)
     profiles: dict[str, list[tuple[float, float]]] = {}
+    evaluated: dict[str, list[float]] = {}
     for kind in kinds:
-        prof = []
-        for c in grid:
-            base = {kind.center: float(c), kind.depth: kind.trial}
-            if kind.width is not None:
-                base[kind.width] = WIDTHS[kind.name][0]
-            r1 = _resid(_spec_with(spec, kind, base, angles), obs)
-            d_best, c_best = _profile_depth(r0, r1, kind.trial, kind.depth_bounds)
-            prof.append((float(c), c_best, d_best))
-        profiles[kind.name] = [(a, c) for a, c, _ in prof]
-        for i in _local_minima([(a, c) for a, c, _ in prof]):
-            a, c, d = prof[i]
+        exact: dict[int, tuple[float, float]] = {}  # grid index -> (profiled depth, predicted chi2)
+
+        def secant(i: int, kind: FieldKind = kind, exact: dict = exact) -> tuple[float, float]:
+            i %= len(grid)
+            if i not in exact:
+                base = {kind.center: float(grid[i]), kind.depth: kind.trial}
+                if kind.width is not None:
+                    base[kind.width] = WIDTHS[kind.name][0]
+                r1 = _resid(_spec_with(spec, kind, base, angles), obs)
+                exact[i] = _profile_depth(r0, r1, kind.trial, kind.depth_bounds)
+            return exact[i]
+
+        if first is None:
+            for i in range(len(grid)):
+                secant(i)
+            minima = _local_minima([(float(grid[i]), exact[i][1]) for i in range(len(grid))])
+            prof = [(float(grid[i]), exact[i][1]) for i in range(len(grid))]
+        else:
+            lin = first[kind.name]
+            minima = _walked_minima(lin, secant, chi0)
+            prof = [(float(grid[i]), exact[i][1] if i in exact else float(lin[i])) for i in range(len(grid))]
+        profiles[kind.name] = prof
+        evaluated[kind.name] = sorted(float(grid[i]) for i in exact)
+        for i in minima:
+            d, c = exact[i]
             if c < chi0:
-                starts.append((c, kind, a, d))
+                starts.append((c, kind, float(grid[i]), d))
     starts.sort(key=lambda t: t[0])
-    return chi0, starts, profiles
+    return chi0, starts, profiles, evaluated
+
+
+def _first_order(spec: ModelSpec, obs, kinds: tuple[FieldKind, ...], grid: np.ndarray) -> dict | None:
+    """The first-order profile (predicted chi2 per grid angle) of every kind on top of ``spec``
+    (:mod:`mew.diagnose.field_linear`), None when its columns cannot be had analytically."""
+    from mew.diagnose.field_linear import depth_columns, first_order_profile
+
+    cols = [(k, float(c), WIDTHS[k.name][0] if k.width is not None else None) for k in kinds for c in grid]
+    out = depth_columns(spec, obs, cols)
+    if out is None:
+        return None
+    r0, G = out
+    n = len(grid)
+    return {k.name: first_order_profile(r0, G[:, j * n:(j + 1) * n], k.depth_bounds)[1] for j, k in enumerate(kinds)}
+
+
+def _walked_minima(lin: np.ndarray, secant, chi0: float) -> list[int]:
+    """Minima of the exact (secant) profile found from the first-order profile ``lin`` (per grid angle;
+    ``chi0`` the current model's chi2, from which the drops count): from each of its local minima worth
+    walking (:data:`WALK_SHARE`, :data:`WALK_MAX`), the secant
+    (``secant(i)`` -> (depth, chi2), periodic index) is evaluated at the angle and its two neighbours and
+    the walk moves to the lower neighbour until the angle is a local minimum of the secants (as the
+    full grid's :func:`_local_minima`: not above either neighbour). Grid indices, each once."""
+    n = len(lin)
+    lmin = sorted(_local_minima([(float(i), float(c)) for i, c in enumerate(lin)]), key=lambda i: lin[i])
+    if not lmin:
+        return []
+    best = chi0 - float(lin[lmin[0]])
+    walk = [i for i in lmin if chi0 - float(lin[i]) >= WALK_SHARE * best][:WALK_MAX] or lmin[:1]
+    found: list[int] = []
+    for i in walk:
+        j = i
+        for _ in range(n):
+            c, lo, hi = secant(j)[1], secant(j - 1)[1], secant(j + 1)[1]
+            if c <= lo and c <= hi:
+                break
+            j = (j - 1) % n if lo < hi else (j + 1) % n
+        if j not in found:
+            found.append(j)
+    return found
 
 
 def _profile_depth(r0: np.ndarray, r1: np.ndarray | None, d1: float, bounds) -> tuple[float, float]:
@@ -436,6 +504,9 @@ class FieldGrid:
     starts: list
     profiles: dict
     seconds: float
+    #: per kind the angles [deg] whose secant was evaluated (every angle without the first-order grid);
+    #: elsewhere the profile holds the first-order prediction (:mod:`mew.diagnose.field_linear`)
+    evaluated: dict = field(default_factory=dict)
 
     def chosen(self) -> list[tuple[float, FieldKind, float, float]]:
         """The starts stage A refines: the best of every kind, and the best alias (more than
@@ -461,8 +532,8 @@ def field_grid(spec: ModelSpec, obs, kinds: tuple[FieldKind, ...] = KINDS) -> Fi
         grid_out = _grid_search(spec, obs, kinds)
     if grid_out is None:
         return None
-    chi0, starts, profiles = grid_out
-    return FieldGrid(chi0, starts, profiles, time.perf_counter() - t0)
+    chi0, starts, profiles, evaluated = grid_out
+    return FieldGrid(chi0, starts, profiles, time.perf_counter() - t0, evaluated)
 
 
 def search_fields(spec: ModelSpec, obs, *, max_nfev: int = 8, kinds: tuple[FieldKind, ...] = KINDS,
@@ -493,8 +564,9 @@ def search_fields(spec: ModelSpec, obs, *, max_nfev: int = 8, kinds: tuple[Field
         res, held = _fit_scored(s0, list(free), obs, max_nfev)
         prof = profiles[kind.name]
         drop_best = chi0 - chi_grid
-        aliases = [a for i in _local_minima(prof) for a, c in [prof[i]]
-                   if _sep(a, centre) > ALIAS_SEP_DEG and chi0 - c >= ALIAS_SHARE * drop_best]
+        # the other minima of the kind (every one below chi0 is a start), by angle
+        aliases = sorted(st[2] for st in grid.starts if st[1].name == kind.name
+                         and _sep(st[2], centre) > ALIAS_SEP_DEG and chi0 - st[0] >= ALIAS_SHARE * drop_best)
         out.append(FieldCandidate(kind, hyp, res, held, prof, aliases))
     out.sort(key=lambda c: c.held["chi2"])
     t_a = time.perf_counter() - t0
