@@ -387,6 +387,7 @@ def _grid_search(spec: ModelSpec, obs, kinds: tuple[FieldKind, ...]):
     starts: list[tuple[float, FieldKind, float, float]] = []  # (chi2, kind, centre, depth)
     profiles: dict[str, list[tuple[float, float]]] = {}
     evaluated: dict[str, list[float]] = {}
+    walks: dict[str, tuple] = {}
     for kind in kinds:
         exact: dict[int, tuple[float, float]] = {}  # grid index -> (profiled depth, predicted chi2)
 
@@ -404,12 +405,21 @@ def _grid_search(spec: ModelSpec, obs, kinds: tuple[FieldKind, ...]):
             for i in range(len(grid)):
                 secant(i)
             minima = _local_minima([(float(grid[i]), exact[i][1]) for i in range(len(grid))])
-            prof = [(float(grid[i]), exact[i][1]) for i in range(len(grid))]
         else:
-            lin = first[kind.name]
-            minima = _walked_minima(lin, secant, chi0)
-            prof = [(float(grid[i]), exact[i][1] if i in exact else float(lin[i])) for i in range(len(grid))]
-        profiles[kind.name] = prof
+            minima = _walked_minima(first[kind.name], secant, chi0)
+        walks[kind.name] = (exact, secant, minima)
+    if first is not None:
+        # the best kind's other minima: the fits refine its best alias (FieldGrid.chosen) however weak, so
+        # every first-order minimum of that kind with a drop is walked
+        best = min(kinds, key=lambda k: min((walks[k.name][0][i][1] for i in walks[k.name][2]), default=chi0))
+        exact, secant, minima = walks[best.name]
+        for i in _walked_minima(first[best.name], secant, chi0, share=0.0, most=len(grid)):
+            if i not in minima:
+                minima.append(i)
+    for kind in kinds:
+        exact, _secant, minima = walks[kind.name]
+        lin = first[kind.name] if first is not None else None
+        profiles[kind.name] = [(float(grid[i]), exact[i][1] if i in exact else float(lin[i])) for i in range(len(grid))]
         evaluated[kind.name] = sorted(float(grid[i]) for i in exact)
         for i in minima:
             d, c = exact[i]
@@ -433,10 +443,11 @@ def _first_order(spec: ModelSpec, obs, kinds: tuple[FieldKind, ...], grid: np.nd
     return {k.name: first_order_profile(r0, G[:, j * n:(j + 1) * n], k.depth_bounds)[1] for j, k in enumerate(kinds)}
 
 
-def _walked_minima(lin: np.ndarray, secant, chi0: float) -> list[int]:
+def _walked_minima(lin: np.ndarray, secant, chi0: float, share: float = WALK_SHARE, most: int = WALK_MAX) -> list[int]:
     """Minima of the exact (secant) profile found from the first-order profile ``lin`` (per grid angle;
     ``chi0`` the current model's chi2, from which the drops count): from each of its local minima worth
-    walking (:data:`WALK_SHARE`, :data:`WALK_MAX`), the secant
+    walking (``share`` of the best drop, :data:`WALK_SHARE`, at most ``most``, :data:`WALK_MAX`; ``share``
+    0: every one with a drop), the secant
     (``secant(i)`` -> (depth, chi2), periodic index) is evaluated at the angle and its two neighbours and
     the walk moves to the lower neighbour until the angle is a local minimum of the secants (as the
     full grid's :func:`_local_minima`: not above either neighbour). Grid indices, each once."""
@@ -445,7 +456,10 @@ def _walked_minima(lin: np.ndarray, secant, chi0: float) -> list[int]:
     if not lmin:
         return []
     best = chi0 - float(lin[lmin[0]])
-    walk = [i for i in lmin if chi0 - float(lin[i]) >= WALK_SHARE * best][:WALK_MAX] or lmin[:1]
+    if share > 0:
+        walk = [i for i in lmin if chi0 - float(lin[i]) >= share * best][:most] or lmin[:1]
+    else:  # every minimum with a drop
+        walk = [i for i in lmin if chi0 - float(lin[i]) > 0][:most]
     found: list[int] = []
     for i in walk:
         j = i
