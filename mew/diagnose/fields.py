@@ -24,7 +24,13 @@ terms), on the FIT blocks only:
    mirror-symmetric about the hammer does not alias c and -c: the channels are named, and the FRFs
    come back permuted, not equal); at each grid angle the misfit is profiled over the
    depth by one Gauss-Newton step from depth 0 (the current model) with the residual's derivative
-   from one trial depth: 1 evaluation per angle;
+   from one trial depth (the secant: 1 evaluation per angle). The secants are evaluated only where
+   they can matter (:data:`FIRST_ORDER_GRID`): the same profile with the derivative at depth 0 for
+   every angle and kind at once (:mod:`mew.diagnose.field_linear`, analytic, ~1/3 of the 144
+   evaluations' CPU) locates the minima, and from each (those within :data:`WALK_SHARE` of the kind's
+   best drop, every one of the best kind's) the secants are walked downhill on the grid to a minimum
+   of the secant profile: the starts below are the full grid's (benchmarks/field_grid_walk.py:
+   identical on every benchmark recording compared, docs/DECISIONS.md), from 21-56 secants of 144;
 2. the best grid minimum of every kind, and the best other minimum (more than ``ALIAS_SEP_DEG`` away)
    of the best kind, are refined by the engine's least-squares fit over the field's parameters (the
    centre bounded to +- ``CENTRE_WINDOW_DEG`` around its grid start, so each start stays in its
@@ -37,7 +43,8 @@ terms), on the FIT blocks only:
    ``unexplained`` when even that fails. Other grid minima whose misfit drop is at least
    ``ALIAS_SHARE`` of the best's are reported as aliases (angles the layout cannot tell apart).
 
-Budget: 3 kinds x 360 / GRID_STEP_DEG angles x 1 evaluation on the fit lines, plus four fits of
+Budget: 3 kinds x 360 / GRID_STEP_DEG angles x 1 evaluation on the fit lines (the walked grid: the
+first-order columns and ~20-60 of them), plus four fits of
 at most ``max_nfev`` iterations over 2-3 parameters and two over 5-6. (A crack's or a mass's effect
 turns with the angle on the scale of the highest harmonic in band, 360 / 2n ~ 26 deg at n = 7: a
 15 deg grid missed their minima.)
@@ -180,6 +187,9 @@ class FieldCandidate:
     #: covariance, and so the statistical sigma, is then profiled over them; empty when the field-only
     #: fit (stage A) held out better and was kept
     profiled: list = field(default_factory=list)
+    #: the grid angles [deg] whose profile value is the secant's (the others: the first-order prediction,
+    #: :mod:`mew.diagnose.field_linear`)
+    profile_secant_deg: list = field(default_factory=list)
 
     def covariance(self) -> tuple[list[str], np.ndarray]:
         """(names, covariance) of the field's own parameters in their units ([-], [deg], [kg]): the fit's
@@ -209,6 +219,7 @@ class FieldCandidate:
         out: dict = {"kind": k.name.split(":", 1)[1], "term": k.term, "center_deg": centre, "center_sigma_deg": sc,
                      "aliases_deg": [float(a) % 360.0 for a in self.aliases],
                      "profile_deg_chi2": [[float(a), float(c)] for a, c in self.profile],
+                     "profile_secant_deg": [float(a) for a in self.profile_secant_deg],
                      "search_timings_s": {k: round(v, 2) for k, v in self.timings_s.items()},
                      "sigma_statistical": stat, "sigma_model_form": model_form_sigma(k.name, quantity_values(k, v),
                                                                          self.resolution_deg),
@@ -581,7 +592,8 @@ def search_fields(spec: ModelSpec, obs, *, max_nfev: int = 8, kinds: tuple[Field
         # the other minima of the kind (every one below chi0 is a start), by angle
         aliases = sorted(st[2] for st in grid.starts if st[1].name == kind.name
                          and _sep(st[2], centre) > ALIAS_SEP_DEG and chi0 - st[0] >= ALIAS_SHARE * drop_best)
-        out.append(FieldCandidate(kind, hyp, res, held, prof, aliases))
+        out.append(FieldCandidate(kind, hyp, res, held, prof, aliases,
+                                  profile_secant_deg=list(grid.evaluated.get(kind.name, []))))
     out.sort(key=lambda c: c.held["chi2"])
     t_a = time.perf_counter() - t0
     # stage B: the best of the STAGE_B_KINDS best kinds refined with the baseline's stiffnesses, from
