@@ -28,7 +28,7 @@ terms), on the FIT blocks only:
    they can matter (:data:`FIRST_ORDER_GRID`): the same profile with the derivative at depth 0 for
    every angle and kind at once (:mod:`mew.diagnose.field_linear`, analytic, ~1/3 of the 144
    evaluations' CPU) locates the minima, and from each (those within :data:`WALK_SHARE` of the kind's
-   best drop, every one of the best kind's) the secants are walked downhill on the grid to a minimum
+   best drop, and the best kind's :data:`ALIAS_WALK` best more than ``ALIAS_SEP_DEG`` from its best) the secants are walked downhill on the grid to a minimum
    of the secant profile: the starts below are the full grid's (benchmarks/field_grid_walk.py:
    identical on every benchmark recording compared, docs/DECISIONS.md), from 21-56 secants of 144;
 2. the best grid minimum of every kind, and the best other minimum (more than ``ALIAS_SEP_DEG`` away)
@@ -381,6 +381,9 @@ FIRST_ORDER_GRID = True
 #: its kind or the best alias of the best kind; an alias is reported at ALIAS_SHARE = 0.8 of the best)
 WALK_SHARE = 0.25
 WALK_MAX = 6
+#: the best kind's first-order minima more than ALIAS_SEP_DEG from its best also walked, best first (its
+#: alias is refined however weak: on an FE foundation defect it was below WALK_SHARE)
+ALIAS_WALK = 3
 
 
 def _grid_search(spec: ModelSpec, obs, kinds: tuple[FieldKind, ...]):
@@ -420,13 +423,20 @@ def _grid_search(spec: ModelSpec, obs, kinds: tuple[FieldKind, ...]):
             minima = _walked_minima(first[kind.name], secant, chi0)
         walks[kind.name] = (exact, secant, minima)
     if first is not None:
-        # the best kind's other minima: the fits refine its best alias (FieldGrid.chosen) however weak, so
-        # every first-order minimum of that kind with a drop is walked
+        # the best kind's alias: the fits refine its best minimum more than ALIAS_SEP_DEG from its best
+        # (FieldGrid.chosen) however weak, so its first-order minima that far away are walked too, the
+        # ALIAS_WALK best of them
         best = min(kinds, key=lambda k: min((walks[k.name][0][i][1] for i in walks[k.name][2]), default=chi0))
         exact, secant, minima = walks[best.name]
-        for i in _walked_minima(first[best.name], secant, chi0, share=0.0, most=len(grid)):
-            if i not in minima:
-                minima.append(i)
+        if minima:
+            top = float(grid[min(minima, key=lambda i: exact[i][1])])
+            lin = first[best.name]
+            far = [i for i in sorted(_local_minima([(float(j), float(c)) for j, c in enumerate(lin)]),
+                                     key=lambda j: lin[j])
+                   if chi0 - float(lin[i]) > 0 and _sep(float(grid[i]), top) > ALIAS_SEP_DEG]
+            for i in _walk(far[:ALIAS_WALK], secant, len(grid)):
+                if i not in minima:
+                    minima.append(i)
     for kind in kinds:
         exact, _secant, minima = walks[kind.name]
         lin = first[kind.name] if first is not None else None
@@ -454,11 +464,10 @@ def _first_order(spec: ModelSpec, obs, kinds: tuple[FieldKind, ...], grid: np.nd
     return {k.name: first_order_profile(r0, G[:, j * n:(j + 1) * n], k.depth_bounds)[1] for j, k in enumerate(kinds)}
 
 
-def _walked_minima(lin: np.ndarray, secant, chi0: float, share: float = WALK_SHARE, most: int = WALK_MAX) -> list[int]:
+def _walked_minima(lin: np.ndarray, secant, chi0: float) -> list[int]:
     """Minima of the exact (secant) profile found from the first-order profile ``lin`` (per grid angle;
     ``chi0`` the current model's chi2, from which the drops count): from each of its local minima worth
-    walking (``share`` of the best drop, :data:`WALK_SHARE`, at most ``most``, :data:`WALK_MAX`; ``share``
-    0: every one with a drop), the secant
+    walking (:data:`WALK_SHARE` of the best drop, at most :data:`WALK_MAX`), the secant
     (``secant(i)`` -> (depth, chi2), periodic index) is evaluated at the angle and its two neighbours and
     the walk moves to the lower neighbour until the angle is a local minimum of the secants (as the
     full grid's :func:`_local_minima`: not above either neighbour). Grid indices, each once."""
@@ -467,10 +476,13 @@ def _walked_minima(lin: np.ndarray, secant, chi0: float, share: float = WALK_SHA
     if not lmin:
         return []
     best = chi0 - float(lin[lmin[0]])
-    if share > 0:
-        walk = [i for i in lmin if chi0 - float(lin[i]) >= share * best][:most] or lmin[:1]
-    else:  # every minimum with a drop
-        walk = [i for i in lmin if chi0 - float(lin[i]) > 0][:most]
+    walk = [i for i in lmin if chi0 - float(lin[i]) >= WALK_SHARE * best][:WALK_MAX] or lmin[:1]
+    return _walk(walk, secant, n)
+
+
+def _walk(walk: list[int], secant, n: int) -> list[int]:
+    """From each grid index of ``walk`` downhill on the secants (periodic, ``n`` angles) to a local
+    minimum of them (not above either neighbour); the minima, each once."""
     found: list[int] = []
     for i in walk:
         j = i
