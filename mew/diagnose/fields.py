@@ -381,9 +381,11 @@ FIRST_ORDER_GRID = True
 #: its kind or the best alias of the best kind; an alias is reported at ALIAS_SHARE = 0.8 of the best)
 WALK_SHARE = 0.25
 WALK_MAX = 6
-#: the best kind's first-order minima more than ALIAS_SEP_DEG from its best also walked, best first (its
-#: alias is refined however weak: on an FE foundation defect it was below WALK_SHARE)
-ALIAS_WALK = 3
+#: of the best kind's first-order minima more than ALIAS_SEP_DEG from its best, the secant is evaluated at
+#: every one with a drop and the ALIAS_WALK lowest are walked (its alias is refined however weak: on FE
+#: foundation defects it was below WALK_SHARE, and the first-order order of such weak minima is not the
+#: secants')
+ALIAS_WALK = 2
 
 
 def _grid_search(spec: ModelSpec, obs, kinds: tuple[FieldKind, ...]):
@@ -424,8 +426,8 @@ def _grid_search(spec: ModelSpec, obs, kinds: tuple[FieldKind, ...]):
         walks[kind.name] = (exact, secant, minima)
     if first is not None:
         # the best kind's alias: the fits refine its best minimum more than ALIAS_SEP_DEG from its best
-        # (FieldGrid.chosen) however weak, so its first-order minima that far away are walked too, the
-        # ALIAS_WALK best of them
+        # (FieldGrid.chosen) however weak, so its first-order minima that far away (with a drop) have their
+        # secant evaluated, and the ALIAS_WALK lowest of those are walked
         best = min(kinds, key=lambda k: min((walks[k.name][0][i][1] for i in walks[k.name][2]), default=chi0))
         exact, secant, minima = walks[best.name]
         if minima:
@@ -434,6 +436,8 @@ def _grid_search(spec: ModelSpec, obs, kinds: tuple[FieldKind, ...]):
             far = [i for i in sorted(_local_minima([(float(j), float(c)) for j, c in enumerate(lin)]),
                                      key=lambda j: lin[j])
                    if chi0 - float(lin[i]) > 0 and _sep(float(grid[i]), top) > ALIAS_SEP_DEG]
+            # each one's secant first (one evaluation), then the walks from the ALIAS_WALK lowest of those
+            far = sorted(far, key=lambda j: secant(j)[1])
             for i in _walk(far[:ALIAS_WALK], secant, len(grid)):
                 if i not in minima:
                     minima.append(i)
