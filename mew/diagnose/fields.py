@@ -30,7 +30,8 @@ terms), on the FIT blocks only:
    evaluations' CPU) locates the minima, and from each (those within :data:`WALK_SHARE` of the kind's
    best drop, and the best kind's :data:`ALIAS_WALK` best more than ``ALIAS_SEP_DEG`` from its best) the secants are walked downhill on the grid to a minimum
    of the secant profile: the starts below are the full grid's (benchmarks/field_grid_walk.py:
-   identical on every benchmark recording compared, docs/DECISIONS.md), from 21-56 secants of 144;
+   identical on 40 of 45 benchmark models compared, the 5 others their weakest start, an alias or a
+   kind at the noise or <= 2 % of the best's drop; docs/DECISIONS.md), from 18-62 secants of 144;
 2. the best grid minimum of every kind, and the best other minimum (more than ``ALIAS_SEP_DEG`` away)
    of the best kind, are refined by the engine's least-squares fit over the field's parameters (the
    centre bounded to +- ``CENTRE_WINDOW_DEG`` around its grid start, so each start stays in its
