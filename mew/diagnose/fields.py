@@ -24,7 +24,14 @@ terms), on the FIT blocks only:
    mirror-symmetric about the hammer does not alias c and -c: the channels are named, and the FRFs
    come back permuted, not equal); at each grid angle the misfit is profiled over the
    depth by one Gauss-Newton step from depth 0 (the current model) with the residual's derivative
-   from one trial depth: 1 evaluation per angle;
+   from one trial depth (the secant: 1 evaluation per angle). The secants are evaluated only where
+   they can matter (:data:`FIRST_ORDER_GRID`): the same profile with the derivative at depth 0 for
+   every angle and kind at once (:mod:`mew.diagnose.field_linear`, analytic, ~1/3 of the 144
+   evaluations' CPU) locates the minima, and from each (those within :data:`WALK_SHARE` of the kind's
+   best drop, and the best kind's :data:`ALIAS_WALK` best more than ``ALIAS_SEP_DEG`` from its best) the secants are walked downhill on the grid to a minimum
+   of the secant profile: the starts below are the full grid's (benchmarks/field_grid_walk.py:
+   identical on 40 of 45 benchmark models compared, the 5 others their weakest start, an alias or a
+   kind at the noise or <= 2 % of the best's drop; docs/DECISIONS.md), from 18-62 secants of 144;
 2. the best grid minimum of every kind, and the best other minimum (more than ``ALIAS_SEP_DEG`` away)
    of the best kind, are refined by the engine's least-squares fit over the field's parameters (the
    centre bounded to +- ``CENTRE_WINDOW_DEG`` around its grid start, so each start stays in its
@@ -37,7 +44,8 @@ terms), on the FIT blocks only:
    ``unexplained`` when even that fails. Other grid minima whose misfit drop is at least
    ``ALIAS_SHARE`` of the best's are reported as aliases (angles the layout cannot tell apart).
 
-Budget: 3 kinds x 360 / GRID_STEP_DEG angles x 1 evaluation on the fit lines, plus four fits of
+Budget: 3 kinds x 360 / GRID_STEP_DEG angles x 1 evaluation on the fit lines (the walked grid: the
+first-order columns and ~20-60 of them), plus four fits of
 at most ``max_nfev`` iterations over 2-3 parameters and two over 5-6. (A crack's or a mass's effect
 turns with the angle on the scale of the highest harmonic in band, 360 / 2n ~ 26 deg at n = 7: a
 15 deg grid missed their minima.)
@@ -81,7 +89,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from mew.diagnose.evaluate import ModelSpec, with_values
+from mew.diagnose.evaluate import ModelSpec
+from mew.diagnose.field_spec import spec_with as _spec_with
 from mew.diagnose.fit import FitResult, FreeParam, _one_blas_thread, fit, residuals, score
 from mew.diagnose.hypotheses import Hypothesis, baseline_free
 from mew.errors import MewInputError, MewPhysicsError
@@ -180,6 +189,9 @@ class FieldCandidate:
     #: covariance, and so the statistical sigma, is then profiled over them; empty when the field-only
     #: fit (stage A) held out better and was kept
     profiled: list = field(default_factory=list)
+    #: the grid angles [deg] whose profile value is the secant's (the others: the first-order prediction,
+    #: :mod:`mew.diagnose.field_linear`)
+    profile_secant_deg: list = field(default_factory=list)
 
     def covariance(self) -> tuple[list[str], np.ndarray]:
         """(names, covariance) of the field's own parameters in their units ([-], [deg], [kg]): the fit's
@@ -209,6 +221,7 @@ class FieldCandidate:
         out: dict = {"kind": k.name.split(":", 1)[1], "term": k.term, "center_deg": centre, "center_sigma_deg": sc,
                      "aliases_deg": [float(a) % 360.0 for a in self.aliases],
                      "profile_deg_chi2": [[float(a), float(c)] for a, c in self.profile],
+                     "profile_secant_deg": [float(a) for a in self.profile_secant_deg],
                      "search_timings_s": {k: round(v, 2) for k, v in self.timings_s.items()},
                      "sigma_statistical": stat, "sigma_model_form": model_form_sigma(k.name, quantity_values(k, v),
                                                                          self.resolution_deg),
@@ -345,11 +358,6 @@ def resolution_deg(n_max: int) -> float:
     return float(np.rad2deg(RESOLUTION_SINC_ARG / max(int(n_max), 1)))
 
 
-def _spec_with(spec: ModelSpec, kind: FieldKind, values: dict, angles: dict) -> ModelSpec:
-    s = spec.with_physics(add=(kind.term,))
-    return with_values(s, values, angles)
-
-
 def _resid(spec: ModelSpec, obs) -> np.ndarray | None:
     """The whitened residual on the fit blocks, None when the model cannot be evaluated. The caller
     limits BLAS to one thread (entering threadpoolctl's limit costs ~1-4 ms, as much as a third of an
@@ -361,34 +369,132 @@ def _resid(spec: ModelSpec, obs) -> np.ndarray | None:
     return r
 
 
+#: True: the grid's secants are evaluated only where the first-order profile (:mod:`mew.diagnose.field_linear`)
+#: puts its minima, walked downhill to minima of the exact profile (:func:`_walked_minima`); False: at
+#: every angle (the grid before; also where the first-order columns cannot be had)
+FIRST_ORDER_GRID = True
+#: the first-order profile's local minima walked: those whose first-order drop is at least this share of
+#: the kind's best, at most WALK_MAX of them per kind, best first (a start the fits refine is the best of
+#: its kind or the best alias of the best kind; an alias is reported at ALIAS_SHARE = 0.8 of the best)
+WALK_SHARE = 0.25
+WALK_MAX = 6
+#: of the best kind's first-order minima more than ALIAS_SEP_DEG from its best, the secant is evaluated at
+#: every one with a drop and the ALIAS_WALK lowest are walked (its alias is refined however weak: on FE
+#: foundation defects it was below WALK_SHARE, and the first-order order of such weak minima is not the
+#: secants')
+ALIAS_WALK = 2
+
+
 def _grid_search(spec: ModelSpec, obs, kinds: tuple[FieldKind, ...]):
     """Step 1 of the search (module docstring): (chi2 of ``spec`` on the fit blocks, the grid's local
     minima below it as (predicted chi2, kind, centre [deg], profiled depth) best first, the profile
-    [(centre, predicted chi2)] per kind), or None when ``spec`` cannot be evaluated."""
+    [(centre, predicted chi2)] per kind, the angles whose secant was evaluated per kind), or None when
+    ``spec`` cannot be evaluated."""
     angles = obs.sensor_angles
     r0 = _resid(spec, obs)
     if r0 is None:
         return None
     chi0 = float(r0 @ r0)
     grid = np.arange(0.0, 360.0, GRID_STEP_DEG)
+    first = _first_order(spec, obs, kinds, grid) if FIRST_ORDER_GRID else None
     starts: list[tuple[float, FieldKind, float, float]] = []  # (chi2, kind, centre, depth)
     profiles: dict[str, list[tuple[float, float]]] = {}
+    evaluated: dict[str, list[float]] = {}
+    walks: dict[str, tuple] = {}
     for kind in kinds:
-        prof = []
-        for c in grid:
-            base = {kind.center: float(c), kind.depth: kind.trial}
-            if kind.width is not None:
-                base[kind.width] = WIDTHS[kind.name][0]
-            r1 = _resid(_spec_with(spec, kind, base, angles), obs)
-            d_best, c_best = _profile_depth(r0, r1, kind.trial, kind.depth_bounds)
-            prof.append((float(c), c_best, d_best))
-        profiles[kind.name] = [(a, c) for a, c, _ in prof]
-        for i in _local_minima([(a, c) for a, c, _ in prof]):
-            a, c, d = prof[i]
+        exact: dict[int, tuple[float, float]] = {}  # grid index -> (profiled depth, predicted chi2)
+
+        def secant(i: int, kind: FieldKind = kind, exact: dict = exact) -> tuple[float, float]:
+            i %= len(grid)
+            if i not in exact:
+                base = {kind.center: float(grid[i]), kind.depth: kind.trial}
+                if kind.width is not None:
+                    base[kind.width] = WIDTHS[kind.name][0]
+                r1 = _resid(_spec_with(spec, kind, base, angles), obs)
+                exact[i] = _profile_depth(r0, r1, kind.trial, kind.depth_bounds)
+            return exact[i]
+
+        if first is None:
+            for i in range(len(grid)):
+                secant(i)
+            minima = _local_minima([(float(grid[i]), exact[i][1]) for i in range(len(grid))])
+        else:
+            minima = _walked_minima(first[kind.name], secant, chi0)
+        walks[kind.name] = (exact, secant, minima)
+    if first is not None:
+        # the best kind's alias: the fits refine its best minimum more than ALIAS_SEP_DEG from its best
+        # (FieldGrid.chosen) however weak, so its first-order minima that far away (with a drop) have their
+        # secant evaluated, and the ALIAS_WALK lowest of those are walked
+        best = min(kinds, key=lambda k: min((walks[k.name][0][i][1] for i in walks[k.name][2]), default=chi0))
+        exact, secant, minima = walks[best.name]
+        if minima:
+            top = float(grid[min(minima, key=lambda i: exact[i][1])])
+            lin = first[best.name]
+            far = [i for i in sorted(_local_minima([(float(j), float(c)) for j, c in enumerate(lin)]),
+                                     key=lambda j: lin[j])
+                   if chi0 - float(lin[i]) > 0 and _sep(float(grid[i]), top) > ALIAS_SEP_DEG]
+            # each one's secant first (one evaluation), then the walks from the ALIAS_WALK lowest of those
+            far = sorted(far, key=lambda j: secant(j)[1])
+            for i in _walk(far[:ALIAS_WALK], secant, len(grid)):
+                if i not in minima:
+                    minima.append(i)
+    for kind in kinds:
+        exact, _secant, minima = walks[kind.name]
+        lin = first[kind.name] if first is not None else None
+        profiles[kind.name] = [(float(grid[i]), exact[i][1] if i in exact else float(lin[i])) for i in range(len(grid))]
+        evaluated[kind.name] = sorted(float(grid[i]) for i in exact)
+        for i in minima:
+            d, c = exact[i]
             if c < chi0:
-                starts.append((c, kind, a, d))
+                starts.append((c, kind, float(grid[i]), d))
     starts.sort(key=lambda t: t[0])
-    return chi0, starts, profiles
+    return chi0, starts, profiles, evaluated
+
+
+def _first_order(spec: ModelSpec, obs, kinds: tuple[FieldKind, ...], grid: np.ndarray) -> dict | None:
+    """The first-order profile (predicted chi2 per grid angle) of every kind on top of ``spec``
+    (:mod:`mew.diagnose.field_linear`), None when its columns cannot be had analytically."""
+    from mew.diagnose.field_linear import depth_columns, first_order_profile
+
+    cols = [(k, float(c), WIDTHS[k.name][0] if k.width is not None else None) for k in kinds for c in grid]
+    out = depth_columns(spec, obs, cols)
+    if out is None:
+        return None
+    r0, G = out
+    n = len(grid)
+    return {k.name: first_order_profile(r0, G[:, j * n:(j + 1) * n], k.depth_bounds)[1] for j, k in enumerate(kinds)}
+
+
+def _walked_minima(lin: np.ndarray, secant, chi0: float) -> list[int]:
+    """Minima of the exact (secant) profile found from the first-order profile ``lin`` (per grid angle;
+    ``chi0`` the current model's chi2, from which the drops count): from each of its local minima worth
+    walking (:data:`WALK_SHARE` of the best drop, at most :data:`WALK_MAX`), the secant
+    (``secant(i)`` -> (depth, chi2), periodic index) is evaluated at the angle and its two neighbours and
+    the walk moves to the lower neighbour until the angle is a local minimum of the secants (as the
+    full grid's :func:`_local_minima`: not above either neighbour). Grid indices, each once."""
+    n = len(lin)
+    lmin = sorted(_local_minima([(float(i), float(c)) for i, c in enumerate(lin)]), key=lambda i: lin[i])
+    if not lmin:
+        return []
+    best = chi0 - float(lin[lmin[0]])
+    walk = [i for i in lmin if chi0 - float(lin[i]) >= WALK_SHARE * best][:WALK_MAX] or lmin[:1]
+    return _walk(walk, secant, n)
+
+
+def _walk(walk: list[int], secant, n: int) -> list[int]:
+    """From each grid index of ``walk`` downhill on the secants (periodic, ``n`` angles) to a local
+    minimum of them (not above either neighbour); the minima, each once."""
+    found: list[int] = []
+    for i in walk:
+        j = i
+        for _ in range(n):
+            c, lo, hi = secant(j)[1], secant(j - 1)[1], secant(j + 1)[1]
+            if c <= lo and c <= hi:
+                break
+            j = (j - 1) % n if lo < hi else (j + 1) % n
+        if j not in found:
+            found.append(j)
+    return found
 
 
 def _profile_depth(r0: np.ndarray, r1: np.ndarray | None, d1: float, bounds) -> tuple[float, float]:
@@ -436,6 +542,9 @@ class FieldGrid:
     starts: list
     profiles: dict
     seconds: float
+    #: per kind the angles [deg] whose secant was evaluated (every angle without the first-order grid);
+    #: elsewhere the profile holds the first-order prediction (:mod:`mew.diagnose.field_linear`)
+    evaluated: dict = field(default_factory=dict)
 
     def chosen(self) -> list[tuple[float, FieldKind, float, float]]:
         """The starts stage A refines: the best of every kind, and the best alias (more than
@@ -461,8 +570,8 @@ def field_grid(spec: ModelSpec, obs, kinds: tuple[FieldKind, ...] = KINDS) -> Fi
         grid_out = _grid_search(spec, obs, kinds)
     if grid_out is None:
         return None
-    chi0, starts, profiles = grid_out
-    return FieldGrid(chi0, starts, profiles, time.perf_counter() - t0)
+    chi0, starts, profiles, evaluated = grid_out
+    return FieldGrid(chi0, starts, profiles, time.perf_counter() - t0, evaluated)
 
 
 def search_fields(spec: ModelSpec, obs, *, max_nfev: int = 8, kinds: tuple[FieldKind, ...] = KINDS,
@@ -493,9 +602,11 @@ def search_fields(spec: ModelSpec, obs, *, max_nfev: int = 8, kinds: tuple[Field
         res, held = _fit_scored(s0, list(free), obs, max_nfev)
         prof = profiles[kind.name]
         drop_best = chi0 - chi_grid
-        aliases = [a for i in _local_minima(prof) for a, c in [prof[i]]
-                   if _sep(a, centre) > ALIAS_SEP_DEG and chi0 - c >= ALIAS_SHARE * drop_best]
-        out.append(FieldCandidate(kind, hyp, res, held, prof, aliases))
+        # the other minima of the kind (every one below chi0 is a start), by angle
+        aliases = sorted(st[2] for st in grid.starts if st[1].name == kind.name
+                         and _sep(st[2], centre) > ALIAS_SEP_DEG and chi0 - st[0] >= ALIAS_SHARE * drop_best)
+        out.append(FieldCandidate(kind, hyp, res, held, prof, aliases,
+                                  profile_secant_deg=list(grid.evaluated.get(kind.name, []))))
     out.sort(key=lambda c: c.held["chi2"])
     t_a = time.perf_counter() - t0
     # stage B: the best of the STAGE_B_KINDS best kinds refined with the baseline's stiffnesses, from
