@@ -85,6 +85,7 @@ def _install() -> None:
                      "jacobian_analytic": sum(v for key, v in blocks.items() if key == "analytic"),
                      "jacobian_prefit": blocks.get("prefit analytic", 0),
                      "jacobian_fd": sum(v for key, v in blocks.items() if key.startswith("finite")),
+                     "jacobian_slack": blocks.get("slack frozen-set", 0),
                      "nuisance_share": (NUIS[0] - n0) / cpu if cpu > 0 else 0.0, "cpu_s": cpu})
         return out
 
@@ -121,10 +122,11 @@ def table(row: dict[str, Any]) -> str:
                f"nuisance {100 * row['nuisance_share']:.0f} %",
              "", "| stage | CPU s |", "|---|---|"]
     lines += [f"| {k} | {v:.2f} |" for k, v in st.items()]
-    lines += ["", "| candidate fit | starts x basins | evaluations | Jacobian analytic / prefit / FD | nuisance | CPU s |",
-              "|---|---|---|---|---|---|"]
+    lines += ["", "| candidate fit | starts x basins | evaluations | Jacobian analytic / prefit / slack frozen-set / FD "
+              "| nuisance | CPU s |", "|---|---|---|---|---|---|"]
     lines += [f"| {f['candidate']} | {f['starts']} x {f['basins']} | {f['evaluations']} | {f['jacobian_analytic']} / "
-              f"{f['jacobian_prefit']} / {f['jacobian_fd']} | {100 * f['nuisance_share']:.0f} % | {f['cpu_s']:.2f} |"
+              f"{f['jacobian_prefit']} / {f.get('jacobian_slack', 0)} / {f['jacobian_fd']} | "
+              f"{100 * f['nuisance_share']:.0f} % | {f['cpu_s']:.2f} |"
               for f in row["fits"]]
     return "\n".join(lines)
 
@@ -135,7 +137,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=1000)
     ap.add_argument("--warm", action="store_true", help="diagnose synth:none:concealed first, unreported (imports)")
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--slack-fd", action="store_true",
+                    help="the slack run's Jacobian by 2-point differences (mew.diagnose.slack_jacobian off)")
     args = ap.parse_args(argv)
+    if args.slack_fd:
+        from mew.diagnose import slack_jacobian as SJ
+
+        SJ.SLACK_TANGENT = False
     _install()
     if args.warm:
         profile_cell("synth:none:concealed", args.seed)

@@ -345,12 +345,14 @@ def _jacobian_for(free, ref, lo, hi, model, evaluate, fun, obs, part, sensor_ang
     analytic (loaded runs, the tension-only hinges' hit response, tables: nothing changes there)."""
     from mew.diagnose import jacobian as JA
     from mew.diagnose import modal_cache as MC
+    from mew.diagnose import slack_jacobian as SJ
 
     if not ANALYTIC_JACOBIAN:
         return "2-point"
     try:
         s0 = model(x0)
-        if not any(JA.analytic_run(s0, o) for o in obs.frf if np.any(_select(o, part))):
+        if not any(JA.analytic_run(s0, o) or (SJ.SLACK_TANGENT and SJ.slack_run(s0, o))
+                   for o in obs.frf if np.any(_select(o, part))):
             return "2-point"
     except (MewInputError, MewPhysicsError, np.linalg.LinAlgError, ValueError):
         return "2-point"
@@ -410,6 +412,23 @@ def _jacobian_for(free, ref, lo, hi, model, evaluate, fun, obs, part, sensor_ang
                     why = "rank-deficient nuisance or non-finite derivative"
                     block = JA.frf_block_jacobian(spec_x, o, _select(o, part), dmats[key], here.get(o.run_id),
                                                      ties)
+            elif is_frf and SJ.SLACK_TANGENT and SJ.slack_run(spec_x, o):
+                # the tension-only hit response: every column from one frozen-set marching (slack_jacobian)
+                why = "slack frozen-set marching not applicable"
+                members = []
+                for p in free:
+                    v = vals[p.name]
+                    dp_dx = v if p.is_log() else _scale(p, ref[p.name])
+                    h = SJ.STEP * abs(dp_dx) * (1.0 if v + SJ.STEP * abs(dp_dx) <= p.hi else -1.0)
+                    members.append((with_values(spec, {**vals, p.name: v + h}, sensor_angles), dp_dx / h))
+                try:
+                    block = SJ.slack_block(spec_x, o, _select(o, part), members, here.get(o.run_id), ties)
+                except (MewInputError, MewPhysicsError, np.linalg.LinAlgError, ValueError):
+                    block = None
+                if block is not None and block.shape == (sl.stop - sl.start, len(x)):
+                    J[sl] = block
+                    JA.BLOCKS["slack frozen-set"] += 1
+                    continue
             if block is not None and block.shape == (sl.stop - sl.start, len(x)):
                 J[sl] = block
                 JA.BLOCKS["analytic"] += 1

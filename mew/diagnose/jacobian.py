@@ -402,7 +402,15 @@ def frf_block_jacobian(spec, o, m: np.ndarray, blocks: list, kept=None, ties: di
     frame = o.channels[0].frame if o.channels else "ring"
     system = run_system(spec, o.condition, sensor_frame=frame)
     Hm = kept[0] if kept is not None else predict_frf(spec, o, o.freq[m])
-    dH = frf_derivative(system, o, o.freq[m], blocks)
+    return derivative_block(o, m, Hm, frf_derivative(system, o, o.freq[m], blocks), kept, ties)
+
+
+def derivative_block(o, m: np.ndarray, Hm: np.ndarray, dH: np.ndarray, kept=None, ties: dict | None = None
+                     ) -> np.ndarray | None:
+    """The Jacobian block (rows, params) of FrfObs ``o``'s profiled residual from its model FRF ``Hm``
+    and model FRF derivatives ``dH`` (params, channels, lines) at the lines ``m`` (``kept``, ``ties``:
+    as :func:`frf_block_jacobian`, which takes dH from the modal blocks; the slack run's Jacobian,
+    mew.diagnose.slack_jacobian, from its frozen-set marching). None: take finite differences."""
     if not np.all(np.isfinite(dH)):
         return None
     fitted = None if kept is None or not profiles(*Hm.shape) else kept[1:4]
@@ -422,5 +430,5 @@ def frf_block_jacobian(spec, o, m: np.ndarray, blocks: list, kept=None, ties: di
     return J.T
 
 
-__all__ = ["ASSEMBLY_STEP", "analytic_run", "eigenvalue_derivatives", "frf_block_jacobian", "frf_derivative",
+__all__ = ["ASSEMBLY_STEP", "analytic_run", "derivative_block", "eigenvalue_derivatives", "frf_block_jacobian", "frf_derivative",
            "matrix_derivatives", "modal_blocks", "profiled_derivative", "tie_reference"]

@@ -425,10 +425,19 @@ def clipped_correction(system: System, obs, freq: np.ndarray, frf_fn) -> np.ndar
     and the H1 average over hits gives H_tau + sum_k conj(F_w,k) sum_p H_tau,cp C_w,pk / sum_k |F_w,k|^2.
     H_cp from the point to the channel by reciprocity (symmetric M, C, K: a free wheel at rest): the
     channel's excitation, the points' displacements, times s^order of the channel's quantity."""
-    hits: HitForces = obs.hits
-    ang, c_r, c_v, dt = clipped_forces(system, hits, obs.exc_angle_deg, obs.exc_direction, frf_fn)
+    ang, c_r, c_v, dt = clipped_forces(system, obs.hits, obs.exc_angle_deg, obs.exc_direction, frf_fn)
     if ang.size == 0:
         return None
+    return forces_correction(system, obs, freq, frf_fn, ang, c_r, c_v, dt)
+
+
+def forces_correction(system: System, obs, freq: np.ndarray, frf_fn, ang: np.ndarray, c_r: np.ndarray,
+                      c_v: np.ndarray, dt: float) -> np.ndarray:
+    """The FRF change (channels, lines) of :func:`clipped_correction` for given clipped forces (as
+    :func:`clipped_forces` returns them: point angles [deg], radial and tangential forces (hits,
+    points, fine steps) [N], fine step [s]); linear in the forces (what the slack run's Jacobian,
+    mew.diagnose.slack_jacobian, applies to the forces of its perturbed systems)."""
+    hits: HitForces = obs.hits
     # the radial and (when the tangential share is gated) tangential forces as one set of point forces
     dirs = ["radial"] * ang.size
     if np.any(c_v):
@@ -490,5 +499,5 @@ def fit_poles(freq: np.ndarray, H: np.ndarray, f0: np.ndarray, zeta0: np.ndarray
     return x[:m], x[m:]
 
 
-__all__ = ["SLACK_WIDTH_SHARE", "LINEAR_PULL", "linear_run", "clasp_points", "tangential_shares", "clipped_forces", "clipped_correction", "fit_poles", "describing_gain", "hinge_contributions", "hinge_gain_system",
+__all__ = ["SLACK_WIDTH_SHARE", "LINEAR_PULL", "linear_run", "clasp_points", "tangential_shares", "clipped_forces", "clipped_correction", "forces_correction", "fit_poles", "describing_gain", "hinge_contributions", "hinge_gain_system",
            "pretension_deflection", "HitForces", "peak_deflections", "hit_gains", "predict_slack_frf"]

@@ -50,6 +50,9 @@ DIRECT_MAX = 128
 #: stepped taut step is the reference loop's own
 STEP_STAY = 16
 
+#: force arrays whose last marching's frozen active set a Marcher keeps (:class:`Schedule`)
+SCHEDULES_KEPT = 4
+
 _RUNAWAY = "slack hinges: the hit response runs away (too many hinges slack at once)"
 
 
@@ -207,6 +210,8 @@ class Marcher:
             lam, Vq, Bp, bF = lam[keep], Vq[:, keep] * w[None, :], Bp[keep], bF[keep]
             Bv = Bv[keep] if self.gate_v else Bv
         self.halved = half is not None
+        #: the last marching's frozen active set per force array (id(Fu) -> :class:`Schedule`)
+        self.schedules: dict[int, Schedule] = {}
         self.last_pull = np.inf  # set by every marching (_lockstep)
         self.Cv = pv @ Vq if self.gate_v else None
         self.Bv, self.sv = (Bv, sv) if self.gate_v else (None, None)
@@ -217,7 +222,7 @@ class Marcher:
         self.Cp = pw @ Vq
         self.a = np.max(np.abs(pw), axis=0)  # (nq,): the largest |radial row| of every dof over the points
         self.Vq, self.pw, self.Bp, self.bF, self.wts = Vq, pw, Bp, bF, wts
-        self.t0, self.kr = float(t0), float(kr)
+        self.t0, self.kr, self.dt = float(t0), float(kr), float(dt)
         self.g = self.Gam * bF
         self.block_max = int(block_max)
         # E^b, b = 0..block_max, as E^(32 i) E^j (two short exponentials and a product: 2 ulp)
@@ -309,9 +314,14 @@ class Marcher:
         replaced on the class (tests/test_slack_march.py's stepwise reference) is called hit by hit."""
         if type(self).march is not _MARCH_ONE:
             self.last_pull = np.inf  # not measured: never taken for linear
+            self.schedules.pop(id(Fu), None)
             return [self.march(Fu[k], *specs[k], outs[k]) for k in range(len(specs))]
-        return self._lockstep([_Hit(Fu[k], *specs[k], outs[k], self.E.size, self.block_max)
-                               for k in range(len(specs))])
+        hits = [_Hit(Fu[k], *specs[k], outs[k], self.E.size, self.block_max) for k in range(len(specs))]
+        spans = self._lockstep(hits)
+        if len(self.schedules) >= SCHEDULES_KEPT:  # the oldest out (a system marches a hammer test's 2 runs)
+            self.schedules.pop(next(iter(self.schedules)))
+        self.schedules[id(Fu)] = Schedule(Fu, [s[0] for s in specs], [h.masks for h in hits])
+        return spans
 
     def _lockstep(self, hits: list) -> list[tuple[int, int]]:
         """Every hit's taut blocks (:meth:`_blocks`), then one step of all the hits that step
@@ -351,6 +361,7 @@ class Marcher:
                 ci = wts * np.minimum(0.0, t0 + kr * x)
                 slack = ci.any(axis=1)
                 F = np.array([h.Fu[i] for h, i in zip(hs, idx)])
+                m0 = ci != 0.0  # the step's start mask (the frozen active set of mew.diagnose.slack_jacobian)
                 if slack.any():  # the exponential midpoint rule (slack_step), per row
                     if gate:
                         di = np.where(ci != 0.0, sv * xv[:, npt:], 0.0)
@@ -377,6 +388,7 @@ class Marcher:
                         h.last = i
                         h.first = i if h.first < 0 else h.first
                         h.out.append((i, ci[k], di[k] if di is not None else None))
+                        h.masks.append((i, m0[k], ci[k] != 0.0))
                     elif i - h.last > h.quiet:
                         h.done = leave = True
                     elif i - h.last >= STEP_STAY:
@@ -460,6 +472,116 @@ class Marcher:
 _MARCH_ONE = Marcher.march
 
 
+class Schedule:
+    """The frozen active set of one marching of a run's hits (:meth:`Marcher.march_many`): ``Fu`` the
+    fine force array (hits, steps) [N] it marched (held, so that its id is not reused), ``starts``
+    every hit's first step and ``masks`` per hit, per slack step, (index, start mask, midpoint mask):
+    the clasp points that the step's start state and its predicted midpoint state found slack
+    (``(points,)`` bool; :meth:`Marcher.slack_step`)."""
+
+    def __init__(self, Fu: np.ndarray, starts: list[int], masks: list[list]) -> None:
+        self.Fu, self.starts, self.masks = Fu, [int(s) for s in starts], masks
+
+
+#: the spell-boundary impulse's clip rate |dg/dt| is floored at this share of the largest rate of the
+#: step's boundaries (a grazing point, |dg/dt| -> 0, has an unbounded boundary sensitivity)
+BOUNDARY_RATE_FLOOR = 1e-3
+
+
+def _boundaries(idx: np.ndarray, mh: np.ndarray) -> np.ndarray:
+    """(steps, points) how many ends of a point's slack run (midpoint mask ``mh`` over consecutive
+    slack steps ``idx``) fall at each step: 1 at a run's first and at its last step, 2 for a run of
+    one step."""
+    contig = np.r_[False, np.diff(idx) == 1]  # step j follows step j - 1 directly
+    prev = np.zeros_like(mh)
+    prev[1:] = mh[:-1] & contig[1:, None]
+    nxt = np.zeros_like(mh)
+    nxt[:-1] = mh[1:] & contig[1:, None]
+    return (mh & ~prev).astype(float) + (mh & ~nxt).astype(float)
+
+
+def replay_frozen(marchers: list[Marcher], t0s: np.ndarray, sched: Schedule, boundary: bool = True
+                  ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray | None]]:
+    """The clipped forces of the systems ``marchers`` (S of them: the same clasp points, mode count
+    and tangential gate) with pre-tensions ``t0s`` (S,) [N] under the active set of ``sched`` held
+    FROZEN: at every slack step of the schedule the recursion of :meth:`Marcher.slack_step` with
+    w_p min(0, T0 + kappa_r x_p) replaced by w_p m_p (T0 + kappa_r x_p) (m the schedule's start or
+    midpoint mask, and the tangential share s_p v_p on the same points), every other step taut. With
+    the masks fixed the recursion is linear in the state and affine in T0 (and in the hammer force);
+    for the marcher that made ``sched`` it is the marching itself (the same slack steps and points;
+    the forces equal to round-off: the taut gaps are advanced as one product, :meth:`_advance`,
+    where the marching stepped up to ``STEP_STAY`` of them). All S systems are stepped together, one
+    batched product per step (the per-step cost is the products' fixed cost, not their size), so the
+    S - 1 perturbed systems of a Jacobian (mew.diagnose.slack_jacobian) cost about one marching.
+    Returns per hit (slack step indices (steps,), radial forces (S, steps, points) [N], tangential
+    forces (S, steps, points) [N] or None without the gate)."""
+    m0 = marchers[0]
+    S, modes, npt, gate = len(marchers), m0.E.size, m0._np, m0.gate_v
+    if any(m.E.size != modes or m._np != npt or m.gate_v != gate for m in marchers):
+        raise ValueError("replay_frozen: the systems' modes or clasp points differ")
+    E = np.stack([m.E for m in marchers])
+    Gam = np.stack([m.Gam for m in marchers])
+    Eh = np.stack([m.Eh for m in marchers])
+    Gh = np.stack([m.Gh for m in marchers])
+    bF = np.stack([m.bF for m in marchers])
+    CxT = np.stack([m._Cx.T for m in marchers])  # (S, 2 modes, rows)
+    BxT = np.stack([m._Bx.T for m in marchers])  # (S, inputs, 2 modes)
+    kr = np.array([m.kr for m in marchers])[:, None]
+    t0 = np.asarray(t0s, dtype=float)[:, None]
+    wts = m0.wts
+    sv = np.stack([m.sv for m in marchers]) if gate else None
+
+    def rows(Yc: np.ndarray) -> np.ndarray:  # Re(C y) per system: (S, rows)
+        return np.matmul(Yc.view(np.float64)[:, None, :], CxT)[:, 0, :]
+
+    def inputs(c: np.ndarray, d: np.ndarray | None) -> np.ndarray:  # B [c; d] per system: (S, modes)
+        f = c if d is None else np.concatenate([c, d], axis=1)
+        return np.ascontiguousarray(np.matmul(f[:, None, :], BxT)[:, 0, :]).view(np.complex128)
+
+    out = []
+    for k, steps in enumerate(sched.masks):
+        Fu = sched.Fu[k]
+        Y = np.zeros((S, modes), dtype=complex)
+        i = sched.starts[k]
+        idx = np.fromiter((s[0] for s in steps), dtype=np.intp, count=len(steps))
+        C = np.zeros((S, len(steps), npt))
+        D = np.zeros_like(C) if gate else None
+        nb = _boundaries(idx, np.array([s[2] for s in steps], dtype=bool).reshape(len(steps), npt)) if gate and boundary else None
+        for j, (i_s, ms, mh) in enumerate(steps):
+            e = i_s - i
+            if e == 1:
+                Y = E * Y + Gam * (bF * Fu[i])
+            elif e > 1:  # a taut gap: each system's exact block advance (chunks of its table)
+                for s, m in enumerate(marchers):
+                    y, a = Y[s], i
+                    while a < i_s:
+                        b = min(a + m.block_max, i_s)
+                        y = m._advance(y, Fu[a:b])
+                        a = b
+                    Y[s] = y
+            xv = rows(Y)
+            ci = wts * ms * (t0 + kr * xv[:, :npt])
+            di = ms * sv * xv[:, npt:] if gate else None
+            F = Fu[i_s]
+            Yh = Eh * Y + Gh * (bF * F + inputs(ci, di))
+            xh = rows(Yh)
+            gh = t0 + kr * xh[:, :npt]
+            ch = wts * mh * gh
+            dh = mh * sv * xh[:, npt:] if gate else None
+            if nb is not None and nb[j].any():  # the gate's moving spell boundaries (docstring)
+                g0 = t0[0] + kr[0] * xv[0, :npt]
+                rate = np.abs(gh[0] - g0) / (0.5 * m0.dt)
+                rate = np.maximum(rate, BOUNDARY_RATE_FLOOR * max(float(np.max(rate[nb[j] > 0])), 1e-300))
+                dh = dh - nb[j] * sv[0] * xh[0, npt:] * (gh - gh[0]) / (rate * m0.dt)
+            Y = E * Y + Gam * (bF * F + inputs(ch, dh))
+            C[:, j] = ch
+            if gate:
+                D[:, j] = dh
+            i = i_s + 1
+        out.append((idx, C, D))
+    return out
+
+
 class _Hit:
     """One hit's marching state (:meth:`Marcher.march_many`): its force, range and limits, the state
     ``y`` at step ``i``, block length ``B``, the last / first slack step, the runaway scale."""
@@ -471,6 +593,7 @@ class _Hit:
         self.stepping = False
         self.done = self.i >= self.stop
         self.pull = 0.0  # the largest -kr x / T0 of any point while none has been slack (bounded above)
+        self.masks: list = []  # per slack step (index, start mask, midpoint mask) (points,) bool
 
 
 def march_hit_stepwise(m: Marcher, Fu: np.ndarray, start: int, stop: int, ipk: int, quiet: int, m1: int,
@@ -499,5 +622,5 @@ def march_hit_stepwise(m: Marcher, Fu: np.ndarray, start: int, stop: int, ipk: i
     return (first, last + 1) if first >= 0 else (0, 0)
 
 
-__all__ = ["BLOCK_MAX", "BLOCK_MIN", "Marcher", "conjugate_half", "fine_dft", "fine_dft_rows", "fine_forces", "march_hit_stepwise",
+__all__ = ["BLOCK_MAX", "BLOCK_MIN", "Marcher", "Schedule", "conjugate_half", "replay_frozen", "fine_dft", "fine_dft_rows", "fine_forces", "march_hit_stepwise",
            "windowed_force_dft"]
