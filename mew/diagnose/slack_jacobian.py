@@ -39,15 +39,24 @@ eigen-solutions and corrections, against p nonlinear marchings (block searches, 
 gaps) plus p nuisance solves: the projection onto the profiled residual is the analytic one of
 :func:`mew.diagnose.jacobian.derivative_block` (variable projection, gain ties).
 
-The kink. c is continuous in p (min(0, .) is continuous) but its derivative is not: at a step where a
-point crosses the clip, the exact derivative of the nonlinear marching jumps by w kappa_r d x_p. The
-frozen-set derivative is the one-sided derivative on the nominal's side. A difference quotient with
-step h differs from it where the perturbed marching's active set differs: each (step, point) whose
-mask flips contributes at most w kappa_r |d x_p| of force per unit step at that step (its clip value
-is O(h) there, so its share of the quotient is O(1) at that step only), hence the difference is first
-order in the share of flipped (step, point) pairs, |J_fd - J_frozen| <~ (flips / active pairs) |J|, and
-it vanishes as h -> 0 (flips ~ h). The 2-point columns (h = 1e-3 in x) carried exactly that error
-besides their truncation.
+The kink, and the gate's jumps. The radial clipped force w min(0, T0 + kappa_r x) is continuous in
+p (its derivative jumps where a point crosses the clip within a step): the frozen-set derivative is the
+one-sided derivative on the nominal's side, and a difference quotient of step h differs from it by
+the (step, point) pairs whose mask flips, each at most w kappa_r |d x_p| of force for one step (its clip
+value is O(h) there): first order in the share of flipped pairs, vanishing as h -> 0 (flips ~ h).
+Measured on the small wheel without the gate: 1e-3 of the column at h = 1e-3, 1e-10 at 1e-5. The
+tangential gate is binary (a slack point loses its whole taut share s_p, mew.diagnose.slack), so its
+force s_p v_p chi_p (chi: 1 while slack) JUMPS by s_p v_p where a point's spell begins or ends: the
+full marching is a staircase in p, and its slope on any scale a fit's step sees (the 2-point columns'
+h = 1e-3 straddles tens of flips) is the smooth part plus the mean of the jumps, which the frozen set
+alone misses (measured: 27 % of T0's column at 0.65 of the all-taut peak load, x 1.7-7 at 0.5). In
+continuous time that mean is the boundary term of d/dp of the integral of s v chi: chi = H(-g),
+g = T0 + kappa_r x, so d chi / dp = -sum_b delta(t - t_b) (dg/dp) / |dg/dt| (t_b the spell's ends),
+an impulse -s_p v_p (dg_p/dp) / |dg_p/dt| at each end; :func:`mew.diagnose.slack_march.replay_frozen`
+adds it at the run's first and last slack step (``boundary``). With it the column is within 2 % of the
+regression slope of the full marching over +-3e-3 of T0 (0.65; 20 % at 0.5, where the staircase is as
+rough as the slope: tests/test_slack_jacobian.py). The grazing points (|dg/dt| -> 0, an unbounded
+boundary sensitivity) are floored (``BOUNDARY_RATE_FLOOR``).
 """
 
 from __future__ import annotations

@@ -513,7 +513,12 @@ def replay_frozen(marchers: list[Marcher], t0s: np.ndarray, sched: Schedule, bou
     where the marching stepped up to ``STEP_STAY`` of them). All S systems are stepped together, one
     batched product per step (the per-step cost is the products' fixed cost, not their size), so the
     S - 1 perturbed systems of a Jacobian (mew.diagnose.slack_jacobian) cost about one marching.
-    Returns per hit (slack step indices (steps,), radial forces (S, steps, points) [N], tangential
+    ``boundary`` (with the tangential gate): at each end of a point's slack run (its first and last
+    step in the midpoint masks) the perturbed members get the spell-boundary impulse of the binary
+    gate, -s_p v_p (g_p' - g_p) / |dg_p / dt| over the step (g = T0 + kappa_r x at the midpoint, ' the
+    member, the rate from the nominal's start and midpoint; mew.diagnose.slack_jacobian, "The kink"):
+    to first order the tangential share a moved boundary switches on or off; False: the frozen set
+    alone (the exact derivative where no point crosses the clip). Returns per hit (slack step indices (steps,), radial forces (S, steps, points) [N], tangential
     forces (S, steps, points) [N] or None without the gate)."""
     m0 = marchers[0]
     S, modes, npt, gate = len(marchers), m0.E.size, m0._np, m0.gate_v
@@ -531,13 +536,6 @@ def replay_frozen(marchers: list[Marcher], t0s: np.ndarray, sched: Schedule, bou
     wts = m0.wts
     sv = np.stack([m.sv for m in marchers]) if gate else None
 
-    def rows(Yc: np.ndarray) -> np.ndarray:  # Re(C y) per system: (S, rows)
-        return np.matmul(Yc.view(np.float64)[:, None, :], CxT)[:, 0, :]
-
-    def inputs(c: np.ndarray, d: np.ndarray | None) -> np.ndarray:  # B [c; d] per system: (S, modes)
-        f = c if d is None else np.concatenate([c, d], axis=1)
-        return np.ascontiguousarray(np.matmul(f[:, None, :], BxT)[:, 0, :]).view(np.complex128)
-
     out = []
     for k, steps in enumerate(sched.masks):
         Fu = sched.Fu[k]
@@ -546,8 +544,30 @@ def replay_frozen(marchers: list[Marcher], t0s: np.ndarray, sched: Schedule, bou
         idx = np.fromiter((s[0] for s in steps), dtype=np.intp, count=len(steps))
         C = np.zeros((S, len(steps), npt))
         D = np.zeros_like(C) if gate else None
-        nb = _boundaries(idx, np.array([s[2] for s in steps], dtype=bool).reshape(len(steps), npt)) if gate and boundary else None
-        for j, (i_s, ms, mh) in enumerate(steps):
+        if not steps:
+            out.append((idx, C, D))
+            continue
+        MS = np.array([s[1] for s in steps], dtype=bool).reshape(len(steps), npt)
+        MH = np.array([s[2] for s in steps], dtype=bool).reshape(len(steps), npt)
+        # only the points this hit ever finds slack are formed (the others' masks are zero throughout)
+        act = np.flatnonzero(MS.any(axis=0) | MH.any(axis=0))
+        na = act.size
+        sel = np.r_[act, npt + act] if gate else act
+        CxT_a = np.ascontiguousarray(CxT[:, :, sel])
+        BxT_a = np.ascontiguousarray(BxT[:, sel, :])
+        w_a, sv_a = wts[act], (sv[:, act] if gate else None)
+        MS, MH = MS[:, act], MH[:, act]
+        nb = _boundaries(idx, MH) if gate and boundary else None
+
+        def rows(Yc: np.ndarray, CxT_a=CxT_a) -> np.ndarray:  # Re(C y) per system at the hit's points
+            return np.matmul(Yc.view(np.float64)[:, None, :], CxT_a)[:, 0, :]
+
+        def inputs(c: np.ndarray, d: np.ndarray | None, BxT_a=BxT_a) -> np.ndarray:  # B [c; d] per system
+            f = c if d is None else np.concatenate([c, d], axis=1)
+            return np.ascontiguousarray(np.matmul(f[:, None, :], BxT_a)[:, 0, :]).view(np.complex128)
+
+        for j, i_s in enumerate(idx):
+            ms, mh = MS[j], MH[j]
             e = i_s - i
             if e == 1:
                 Y = E * Y + Gam * (bF * Fu[i])
@@ -560,23 +580,23 @@ def replay_frozen(marchers: list[Marcher], t0s: np.ndarray, sched: Schedule, bou
                         a = b
                     Y[s] = y
             xv = rows(Y)
-            ci = wts * ms * (t0 + kr * xv[:, :npt])
-            di = ms * sv * xv[:, npt:] if gate else None
+            ci = w_a * ms * (t0 + kr * xv[:, :na])
+            di = ms * sv_a * xv[:, na:] if gate else None
             F = Fu[i_s]
             Yh = Eh * Y + Gh * (bF * F + inputs(ci, di))
             xh = rows(Yh)
-            gh = t0 + kr * xh[:, :npt]
-            ch = wts * mh * gh
-            dh = mh * sv * xh[:, npt:] if gate else None
+            gh = t0 + kr * xh[:, :na]
+            ch = w_a * mh * gh
+            dh = mh * sv_a * xh[:, na:] if gate else None
             if nb is not None and nb[j].any():  # the gate's moving spell boundaries (docstring)
-                g0 = t0[0] + kr[0] * xv[0, :npt]
+                g0 = t0[0] + kr[0] * xv[0, :na]
                 rate = np.abs(gh[0] - g0) / (0.5 * m0.dt)
                 rate = np.maximum(rate, BOUNDARY_RATE_FLOOR * max(float(np.max(rate[nb[j] > 0])), 1e-300))
-                dh = dh - nb[j] * sv[0] * xh[0, npt:] * (gh - gh[0]) / (rate * m0.dt)
+                dh = dh - nb[j] * sv_a[0] * xh[0, na:] * (gh - gh[0]) / (rate * m0.dt)
             Y = E * Y + Gam * (bF * F + inputs(ch, dh))
-            C[:, j] = ch
+            C[:, j, act] = ch
             if gate:
-                D[:, j] = dh
+                D[:, j, act] = dh
             i = i_s + 1
         out.append((idx, C, D))
     return out
