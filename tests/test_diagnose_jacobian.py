@@ -174,11 +174,18 @@ def test_kaufman_approximation_is_outside_the_tolerance(obs, monkeypatch):
     assert np.min(err) > 100 * TOL
 
 
-def test_tension_only_hit_response_keeps_finite_differences_where_it_slackens(obs):
+def test_tension_only_hit_response_takes_the_frozen_set_marching_where_it_slackens(obs, monkeypatch):
     """slack_hinges' time-stepped response of recorded hits is not matrix-based where a hit slackens a
-    hinge: that run takes 2-point differences; the soft run, whose hits pull no clasp point beyond 25 %
-    of the 300 N pre-tension, is its linear model and analytic (changed with DECISIONS 80: before,
-    every run of the term took differences)."""
+    hinge: that run's block comes from one frozen-set marching (mew.diagnose.slack_jacobian; changed
+    with DECISIONS 93: before, it took 2-point differences); the soft run, whose hits pull no clasp
+    point beyond 25 % of the 300 N pre-tension, is its linear model and analytic (DECISIONS 80); with
+    ``SLACK_TANGENT`` off the hard run takes the 2-point differences as before. No column comparison
+    here: this null recording fitted at 300 N slackens deeply, and its 2-point columns are no derivative
+    (central differences at 3e-3, 3e-4 and 1e-4 differ from those at 1e-3 by 50-110 % of their norm,
+    measured for k_r and T0), so the frozen-set route's accuracy is tested where a derivative exists,
+    tests/test_slack_jacobian.py."""
+    from mew.diagnose import slack_jacobian as SJ
+
     s0 = _spec_from(None)
     free = [*baseline_free(s0), FreeParam("hinge_pretension", 1.0, 1e4, x0=300.0)]
     ref, lo, hi, model, evaluate, fun, kept = _objective(_slack_spec(300.0), free, obs)
@@ -190,9 +197,17 @@ def test_tension_only_hit_response_keeps_finite_differences_where_it_slackens(ob
     assert callable(jac)
     before = dict(JA.BLOCKS)
     fun(x)
-    jac(x)
+    J = jac(x)
     assert JA.BLOCKS["analytic"] - before.get("analytic", 0) == 1
+    assert JA.BLOCKS["slack frozen-set"] - before.get("slack frozen-set", 0) == 1
+    monkeypatch.setattr(SJ, "SLACK_TANGENT", False)
+    before = dict(JA.BLOCKS)
+    J_fd = jac(x)
     assert JA.BLOCKS["finite differences: not matrix-based"] - before.get("finite differences: not matrix-based", 0) == 1
+    hard = next(sl for o, sl, _f in F._run_rows(obs, "fit") if o.run_id == "hard")
+    soft = next(sl for o, sl, _f in F._run_rows(obs, "fit") if o.run_id == "soft")
+    assert np.all(np.isfinite(J[hard])) and np.all(np.linalg.norm(J[hard], axis=0) > 0)
+    np.testing.assert_array_equal(J[soft], J_fd[soft])  # the soft run's analytic block is untouched
 
 
 @pytest.mark.parametrize("name", ["smeared", "hysteretic", "hub_mass", "discrete_hinges", "rotation"])
