@@ -137,13 +137,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=1000)
     ap.add_argument("--warm", action="store_true", help="diagnose synth:none:concealed first, unreported (imports)")
     ap.add_argument("--json", type=Path, default=None)
-    ap.add_argument("--slack-fd", action="store_true",
-                    help="the slack run's Jacobian by 2-point differences (mew.diagnose.slack_jacobian off)")
+    ap.add_argument("--slack-tangent", action="store_true",
+                    help="the slack run's Jacobian from one frozen-set marching (mew.diagnose.slack_jacobian."
+                         "SLACK_TANGENT; default off: 2-point differences of the full marching)")
     args = ap.parse_args(argv)
-    if args.slack_fd:
+    if args.slack_tangent:
         from mew.diagnose import slack_jacobian as SJ
 
-        SJ.SLACK_TANGENT = False
+        SJ.SLACK_TANGENT = True
     _install()
     if args.warm:
         profile_cell("synth:none:concealed", args.seed)

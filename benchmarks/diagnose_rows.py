@@ -194,14 +194,14 @@ def main(argv: list[str] | None = None) -> int:
                          "nested candidates' linearised tests are still logged)")
     ap.add_argument("--full-prefit", action="store_true",
                     help="the modal prefit runs its 30 evaluations, not stopped once close (fit.PREFIT_CLOSE = 0)")
-    ap.add_argument("--slack-fd", action="store_true",
-                    help="the slack run's Jacobian by 2-point differences of the full marching "
-                         "(mew.diagnose.slack_jacobian.SLACK_TANGENT = False: the route before)")
+    ap.add_argument("--slack-tangent", action="store_true",
+                    help="the slack run's Jacobian from one frozen-set marching (mew.diagnose.slack_jacobian."
+                         "SLACK_TANGENT; default off: 2-point differences of the full marching)")
     args = ap.parse_args(argv)
-    if args.slack_fd:
+    if args.slack_tangent:
         from mew.diagnose import slack_jacobian as SJ
 
-        SJ.SLACK_TANGENT = False
+        SJ.SLACK_TANGENT = True
     if args.full_prefit:
         from mew.diagnose import fit as F
 

@@ -176,8 +176,9 @@ def test_kaufman_approximation_is_outside_the_tolerance(obs, monkeypatch):
 
 def test_tension_only_hit_response_takes_the_frozen_set_marching_where_it_slackens(obs, monkeypatch):
     """slack_hinges' time-stepped response of recorded hits is not matrix-based where a hit slackens a
-    hinge: that run's block comes from one frozen-set marching (mew.diagnose.slack_jacobian; changed
-    with DECISIONS 93: before, it took 2-point differences); the soft run, whose hits pull no clasp
+    hinge: with ``SLACK_TANGENT`` on (DECISIONS 93; off by default) that run's block comes from one
+    frozen-set marching (mew.diagnose.slack_jacobian; before, this test asserted the 2-point route,
+    which is again the default); the soft run, whose hits pull no clasp
     point beyond 25 % of the 300 N pre-tension, is its linear model and analytic (DECISIONS 80); with
     ``SLACK_TANGENT`` off the hard run takes the 2-point differences as before. No column comparison
     here: this null recording fitted at 300 N slackens deeply, and its 2-point columns are no derivative
@@ -186,6 +187,7 @@ def test_tension_only_hit_response_takes_the_frozen_set_marching_where_it_slacke
     tests/test_slack_jacobian.py."""
     from mew.diagnose import slack_jacobian as SJ
 
+    monkeypatch.setattr(SJ, "SLACK_TANGENT", True)  # off by default (DECISIONS 93)
     s0 = _spec_from(None)
     free = [*baseline_free(s0), FreeParam("hinge_pretension", 1.0, 1e4, x0=300.0)]
     ref, lo, hi, model, evaluate, fun, kept = _objective(_slack_spec(300.0), free, obs)

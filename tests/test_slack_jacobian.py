@@ -69,10 +69,11 @@ def _frozen(truth, obs, at, boundary: bool = True):
 
 def _masks(system, obs):
     """The marching's (hit, step, point) slack set (midpoint masks) of ``obs``'s hits on ``system``."""
-    L.clipped_forces(system, obs.hits, 0.0, "radial")
     up = L._SUBSTEPS[0]
     dt = 1.0 / (obs.hits.fs * up)
     _ang, m = per_system(system, ("slack_marcher", 0.0, "radial", dt), lambda s: L._marcher(s, 0.0, "radial", dt))
+    m.record = True
+    L.clipped_forces(system, obs.hits, 0.0, "radial")
     sched = m.schedules[id(SM.fine_forces(obs.hits, up, half_step=True))]
     return {(k, i, p) for k, steps in enumerate(sched.masks) for i, _ms, mh in steps for p in np.flatnonzero(mh)}
 

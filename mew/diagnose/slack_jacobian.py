@@ -69,9 +69,12 @@ from mew.diagnose.jacobian import derivative_block
 from mew.diagnose.modal_cache import per_system
 from mew.diagnose.slack_march import Schedule, fine_forces, replay_frozen
 
-#: True: a slack run's Jacobian block from the frozen-set marching (module doc); False: the 2-point
-#: differences of the full marching (benchmarks/diagnose_rows.py --slack-fd)
-SLACK_TANGENT = True
+#: True: a slack run's Jacobian block from the frozen-set marching (module doc); False (the default):
+#: the 2-point differences of the full marching. Off by default because on the deep-slackening
+#: recording it was measured on (synth slack hinges concealed seed 1001, `unexplained`) it changed the
+#: fit's path (81 blocks against 42, ring_loss added to the verdict) and cost 669 s CPU against 247 s
+#: (docs/DECISIONS.md 93); on: benchmarks/diagnose_rows.py --slack-tangent
+SLACK_TANGENT = False
 #: relative step (of the parameter's scale dp/dx) of the perturbed members (module doc: truncation and
 #: round-off both ~1e-6 relative)
 STEP = 1e-6
@@ -93,7 +96,8 @@ def _schedule(system, o, dt: float, up: int):
     _ang, marcher = per_system(system, key, build)
     fine = fine_forces(o.hits, up, half_step=True)
     sch = marcher.schedules.get(id(fine))
-    if sch is None or sch.Fu is not fine:
+    if sch is None or sch.Fu is not fine:  # marched again, keeping its masks (Marcher.record)
+        marcher.record = True
         L.clipped_forces(system, o.hits, o.exc_angle_deg, o.exc_direction)
         _ang, marcher = per_system(system, key, build)
         sch = marcher.schedules.get(id(fine))

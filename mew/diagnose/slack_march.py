@@ -210,8 +210,13 @@ class Marcher:
             lam, Vq, Bp, bF = lam[keep], Vq[:, keep] * w[None, :], Bp[keep], bF[keep]
             Bv = Bv[keep] if self.gate_v else Bv
         self.halved = half is not None
-        #: the last marching's frozen active set per force array (id(Fu) -> :class:`Schedule`)
+        #: the last marching's frozen active set per force array (id(Fu) -> :class:`Schedule`), kept once
+        #: ``record`` is set (mew.diagnose.slack_jacobian sets it; off, the marching keeps no masks: a
+        #: deep-slackening start ranking marches ~2e5 slack steps, two mask arrays each; with masks
+        #: always kept the FE slack recordings, whose fits take no slack Jacobian, measured 11.6 -> 14.1
+        #: and 21.9 -> 26.6 s CPU on the same path, suspected to be this, not measured apart)
         self.schedules: dict[int, Schedule] = {}
+        self.record = False
         self.last_pull = np.inf  # set by every marching (_lockstep)
         self.Cv = pv @ Vq if self.gate_v else None
         self.Bv, self.sv = (Bv, sv) if self.gate_v else (None, None)
@@ -318,9 +323,10 @@ class Marcher:
             return [self.march(Fu[k], *specs[k], outs[k]) for k in range(len(specs))]
         hits = [_Hit(Fu[k], *specs[k], outs[k], self.E.size, self.block_max) for k in range(len(specs))]
         spans = self._lockstep(hits)
-        if len(self.schedules) >= SCHEDULES_KEPT:  # the oldest out (a system marches a hammer test's 2 runs)
-            self.schedules.pop(next(iter(self.schedules)))
-        self.schedules[id(Fu)] = Schedule(Fu, [s[0] for s in specs], [h.masks for h in hits])
+        if self.record:
+            if len(self.schedules) >= SCHEDULES_KEPT:  # the oldest out (a system marches a hammer test's 2 runs)
+                self.schedules.pop(next(iter(self.schedules)))
+            self.schedules[id(Fu)] = Schedule(Fu, [s[0] for s in specs], [h.masks for h in hits])
         return spans
 
     def _lockstep(self, hits: list) -> list[tuple[int, int]]:
@@ -345,6 +351,7 @@ class Marcher:
         (re, im) pairs (_Cx, _Bx), one row per hit."""
         E, Gam, bF, wts, t0, kr = self.E, self.Gam, self.bF, self.wts, self.t0, self.kr
         CxT, BxT, npt, gate, sv = self._Cx.T, self._Bx.T, self._np, self.gate_v, self.sv
+        rec = self.record
         Y = np.array([h.y for h in hs])  # (hits, modes)
         idx = np.array([h.i for h in hs])
         early_to = np.array([h.ipk + h.m1 for h in hs])
@@ -361,7 +368,7 @@ class Marcher:
                 ci = wts * np.minimum(0.0, t0 + kr * x)
                 slack = ci.any(axis=1)
                 F = np.array([h.Fu[i] for h, i in zip(hs, idx)])
-                m0 = ci != 0.0  # the step's start mask (the frozen active set of mew.diagnose.slack_jacobian)
+                m0 = ci != 0.0 if rec else None  # the step's start mask (mew.diagnose.slack_jacobian's frozen set)
                 if slack.any():  # the exponential midpoint rule (slack_step), per row
                     if gate:
                         di = np.where(ci != 0.0, sv * xv[:, npt:], 0.0)
@@ -388,7 +395,8 @@ class Marcher:
                         h.last = i
                         h.first = i if h.first < 0 else h.first
                         h.out.append((i, ci[k], di[k] if di is not None else None))
-                        h.masks.append((i, m0[k], ci[k] != 0.0))
+                        if rec:
+                            h.masks.append((i, m0[k], ci[k] != 0.0))
                     elif i - h.last > h.quiet:
                         h.done = leave = True
                     elif i - h.last >= STEP_STAY:
