@@ -93,6 +93,7 @@ def _install() -> None:
                      "jacobian_analytic": sum(v for key, v in blocks.items() if key == "analytic"),
                      "jacobian_prefit": blocks.get("prefit analytic", 0),
                      "jacobian_fd": sum(v for key, v in blocks.items() if key.startswith("finite")),
+                     "jacobian_slack": blocks.get("slack frozen-set", 0),
                      "nuisance_share": (NUIS[0] - n0) / cpu if cpu > 0 else 0.0, "cpu_s": cpu})
         return out
 
@@ -195,10 +196,11 @@ def table(row: dict[str, Any]) -> str:
                f"nuisance {100 * row['nuisance_share']:.0f} %",
              "", "| stage | CPU s |", "|---|---|"]
     lines += [f"| {k} | {v:.2f} |" for k, v in st.items()]
-    lines += ["", "| candidate fit | starts x basins | evaluations | Jacobian analytic / prefit / FD | nuisance | CPU s |",
-              "|---|---|---|---|---|---|"]
+    lines += ["", "| candidate fit | starts x basins | evaluations | Jacobian analytic / prefit / slack frozen-set / FD "
+              "| nuisance | CPU s |", "|---|---|---|---|---|---|"]
     lines += [f"| {f['candidate']} | {f['starts']} x {f['basins']} | {f['evaluations']} | {f['jacobian_analytic']} / "
-              f"{f['jacobian_prefit']} / {f['jacobian_fd']} | {100 * f['nuisance_share']:.0f} % | {f['cpu_s']:.2f} |"
+              f"{f['jacobian_prefit']} / {f.get('jacobian_slack', 0)} / {f['jacobian_fd']} | "
+              f"{100 * f['nuisance_share']:.0f} % | {f['cpu_s']:.2f} |"
               for f in row["fits"]]
     return "\n".join(lines)
 
@@ -210,7 +212,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--warm", action="store_true", help="diagnose synth:none:concealed first, unreported (imports)")
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--fields", action="store_true", help="the field competition's stages and evaluations too")
+    ap.add_argument("--slack-tangent", action="store_true",
+                    help="the slack run's Jacobian from one frozen-set marching (mew.diagnose.slack_jacobian."
+                         "SLACK_TANGENT; default off: 2-point differences of the full marching)")
     args = ap.parse_args(argv)
+    if args.slack_tangent:
+        from mew.diagnose import slack_jacobian as SJ
+
+        SJ.SLACK_TANGENT = True
     _install()
     if args.fields:
         _install_fields()

@@ -50,6 +50,9 @@ DIRECT_MAX = 128
 #: stepped taut step is the reference loop's own
 STEP_STAY = 16
 
+#: force arrays whose last marching's frozen active set a Marcher keeps (:class:`Schedule`)
+SCHEDULES_KEPT = 4
+
 _RUNAWAY = "slack hinges: the hit response runs away (too many hinges slack at once)"
 
 
@@ -207,6 +210,13 @@ class Marcher:
             lam, Vq, Bp, bF = lam[keep], Vq[:, keep] * w[None, :], Bp[keep], bF[keep]
             Bv = Bv[keep] if self.gate_v else Bv
         self.halved = half is not None
+        #: the last marching's frozen active set per force array (id(Fu) -> :class:`Schedule`), kept once
+        #: ``record`` is set (mew.diagnose.slack_jacobian sets it; off, the marching keeps no masks: a
+        #: deep-slackening start ranking marches ~2e5 slack steps, two mask arrays each; with masks
+        #: always kept the FE slack recordings, whose fits take no slack Jacobian, measured 11.6 -> 14.1
+        #: and 21.9 -> 26.6 s CPU on the same path, suspected to be this, not measured apart)
+        self.schedules: dict[int, Schedule] = {}
+        self.record = False
         self.last_pull = np.inf  # set by every marching (_lockstep)
         self.Cv = pv @ Vq if self.gate_v else None
         self.Bv, self.sv = (Bv, sv) if self.gate_v else (None, None)
@@ -217,7 +227,7 @@ class Marcher:
         self.Cp = pw @ Vq
         self.a = np.max(np.abs(pw), axis=0)  # (nq,): the largest |radial row| of every dof over the points
         self.Vq, self.pw, self.Bp, self.bF, self.wts = Vq, pw, Bp, bF, wts
-        self.t0, self.kr = float(t0), float(kr)
+        self.t0, self.kr, self.dt = float(t0), float(kr), float(dt)
         self.g = self.Gam * bF
         self.block_max = int(block_max)
         # E^b, b = 0..block_max, as E^(32 i) E^j (two short exponentials and a product: 2 ulp)
@@ -309,9 +319,15 @@ class Marcher:
         replaced on the class (tests/test_slack_march.py's stepwise reference) is called hit by hit."""
         if type(self).march is not _MARCH_ONE:
             self.last_pull = np.inf  # not measured: never taken for linear
+            self.schedules.pop(id(Fu), None)
             return [self.march(Fu[k], *specs[k], outs[k]) for k in range(len(specs))]
-        return self._lockstep([_Hit(Fu[k], *specs[k], outs[k], self.E.size, self.block_max)
-                               for k in range(len(specs))])
+        hits = [_Hit(Fu[k], *specs[k], outs[k], self.E.size, self.block_max) for k in range(len(specs))]
+        spans = self._lockstep(hits)
+        if self.record:
+            if len(self.schedules) >= SCHEDULES_KEPT:  # the oldest out (a system marches a hammer test's 2 runs)
+                self.schedules.pop(next(iter(self.schedules)))
+            self.schedules[id(Fu)] = Schedule(Fu, [s[0] for s in specs], [h.masks for h in hits])
+        return spans
 
     def _lockstep(self, hits: list) -> list[tuple[int, int]]:
         """Every hit's taut blocks (:meth:`_blocks`), then one step of all the hits that step
@@ -335,6 +351,7 @@ class Marcher:
         (re, im) pairs (_Cx, _Bx), one row per hit."""
         E, Gam, bF, wts, t0, kr = self.E, self.Gam, self.bF, self.wts, self.t0, self.kr
         CxT, BxT, npt, gate, sv = self._Cx.T, self._Bx.T, self._np, self.gate_v, self.sv
+        rec = self.record
         Y = np.array([h.y for h in hs])  # (hits, modes)
         idx = np.array([h.i for h in hs])
         early_to = np.array([h.ipk + h.m1 for h in hs])
@@ -351,6 +368,7 @@ class Marcher:
                 ci = wts * np.minimum(0.0, t0 + kr * x)
                 slack = ci.any(axis=1)
                 F = np.array([h.Fu[i] for h, i in zip(hs, idx)])
+                m0 = ci != 0.0 if rec else None  # the step's start mask (mew.diagnose.slack_jacobian's frozen set)
                 if slack.any():  # the exponential midpoint rule (slack_step), per row
                     if gate:
                         di = np.where(ci != 0.0, sv * xv[:, npt:], 0.0)
@@ -377,6 +395,8 @@ class Marcher:
                         h.last = i
                         h.first = i if h.first < 0 else h.first
                         h.out.append((i, ci[k], di[k] if di is not None else None))
+                        if rec:
+                            h.masks.append((i, m0[k], ci[k] != 0.0))
                     elif i - h.last > h.quiet:
                         h.done = leave = True
                     elif i - h.last >= STEP_STAY:
@@ -460,6 +480,136 @@ class Marcher:
 _MARCH_ONE = Marcher.march
 
 
+class Schedule:
+    """The frozen active set of one marching of a run's hits (:meth:`Marcher.march_many`): ``Fu`` the
+    fine force array (hits, steps) [N] it marched (held, so that its id is not reused), ``starts``
+    every hit's first step and ``masks`` per hit, per slack step, (index, start mask, midpoint mask):
+    the clasp points that the step's start state and its predicted midpoint state found slack
+    (``(points,)`` bool; :meth:`Marcher.slack_step`)."""
+
+    def __init__(self, Fu: np.ndarray, starts: list[int], masks: list[list]) -> None:
+        self.Fu, self.starts, self.masks = Fu, [int(s) for s in starts], masks
+
+
+#: the spell-boundary impulse's clip rate |dg/dt| is floored at this share of the largest rate of the
+#: step's boundaries (a grazing point, |dg/dt| -> 0, has an unbounded boundary sensitivity)
+BOUNDARY_RATE_FLOOR = 1e-3
+
+
+def _boundaries(idx: np.ndarray, mh: np.ndarray) -> np.ndarray:
+    """(steps, points) how many ends of a point's slack run (midpoint mask ``mh`` over consecutive
+    slack steps ``idx``) fall at each step: 1 at a run's first and at its last step, 2 for a run of
+    one step."""
+    contig = np.r_[False, np.diff(idx) == 1]  # step j follows step j - 1 directly
+    prev = np.zeros_like(mh)
+    prev[1:] = mh[:-1] & contig[1:, None]
+    nxt = np.zeros_like(mh)
+    nxt[:-1] = mh[1:] & contig[1:, None]
+    return (mh & ~prev).astype(float) + (mh & ~nxt).astype(float)
+
+
+def replay_frozen(marchers: list[Marcher], t0s: np.ndarray, sched: Schedule, boundary: bool = True
+                  ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray | None]]:
+    """The clipped forces of the systems ``marchers`` (S of them: the same clasp points, mode count
+    and tangential gate) with pre-tensions ``t0s`` (S,) [N] under the active set of ``sched`` held
+    FROZEN: at every slack step of the schedule the recursion of :meth:`Marcher.slack_step` with
+    w_p min(0, T0 + kappa_r x_p) replaced by w_p m_p (T0 + kappa_r x_p) (m the schedule's start or
+    midpoint mask, and the tangential share s_p v_p on the same points), every other step taut. With
+    the masks fixed the recursion is linear in the state and affine in T0 (and in the hammer force);
+    for the marcher that made ``sched`` it is the marching itself (the same slack steps and points;
+    the forces equal to round-off: the taut gaps are advanced as one product, :meth:`_advance`,
+    where the marching stepped up to ``STEP_STAY`` of them). All S systems are stepped together, one
+    batched product per step (the per-step cost is the products' fixed cost, not their size), so the
+    S - 1 perturbed systems of a Jacobian (mew.diagnose.slack_jacobian) cost about one marching.
+    ``boundary`` (with the tangential gate): at each end of a point's slack run (its first and last
+    step in the midpoint masks) the perturbed members get the spell-boundary impulse of the binary
+    gate, -s_p v_p (g_p' - g_p) / |dg_p / dt| over the step (g = T0 + kappa_r x at the midpoint, ' the
+    member, the rate from the nominal's start and midpoint; mew.diagnose.slack_jacobian, "The kink"):
+    to first order the tangential share a moved boundary switches on or off; False: the frozen set
+    alone (the exact derivative where no point crosses the clip). Returns per hit (slack step indices (steps,), radial forces (S, steps, points) [N], tangential
+    forces (S, steps, points) [N] or None without the gate)."""
+    m0 = marchers[0]
+    S, modes, npt, gate = len(marchers), m0.E.size, m0._np, m0.gate_v
+    if any(m.E.size != modes or m._np != npt or m.gate_v != gate for m in marchers):
+        raise ValueError("replay_frozen: the systems' modes or clasp points differ")
+    E = np.stack([m.E for m in marchers])
+    Gam = np.stack([m.Gam for m in marchers])
+    Eh = np.stack([m.Eh for m in marchers])
+    Gh = np.stack([m.Gh for m in marchers])
+    bF = np.stack([m.bF for m in marchers])
+    CxT = np.stack([m._Cx.T for m in marchers])  # (S, 2 modes, rows)
+    BxT = np.stack([m._Bx.T for m in marchers])  # (S, inputs, 2 modes)
+    kr = np.array([m.kr for m in marchers])[:, None]
+    t0 = np.asarray(t0s, dtype=float)[:, None]
+    wts = m0.wts
+    sv = np.stack([m.sv for m in marchers]) if gate else None
+
+    out = []
+    for k, steps in enumerate(sched.masks):
+        Fu = sched.Fu[k]
+        Y = np.zeros((S, modes), dtype=complex)
+        i = sched.starts[k]
+        idx = np.fromiter((s[0] for s in steps), dtype=np.intp, count=len(steps))
+        C = np.zeros((S, len(steps), npt))
+        D = np.zeros_like(C) if gate else None
+        if not steps:
+            out.append((idx, C, D))
+            continue
+        MS = np.array([s[1] for s in steps], dtype=bool).reshape(len(steps), npt)
+        MH = np.array([s[2] for s in steps], dtype=bool).reshape(len(steps), npt)
+        # only the points this hit ever finds slack are formed (the others' masks are zero throughout)
+        act = np.flatnonzero(MS.any(axis=0) | MH.any(axis=0))
+        na = act.size
+        sel = np.r_[act, npt + act] if gate else act
+        CxT_a = np.ascontiguousarray(CxT[:, :, sel])
+        BxT_a = np.ascontiguousarray(BxT[:, sel, :])
+        w_a, sv_a = wts[act], (sv[:, act] if gate else None)
+        MS, MH = MS[:, act], MH[:, act]
+        nb = _boundaries(idx, MH) if gate and boundary else None
+
+        def rows(Yc: np.ndarray, CxT_a=CxT_a) -> np.ndarray:  # Re(C y) per system at the hit's points
+            return np.matmul(Yc.view(np.float64)[:, None, :], CxT_a)[:, 0, :]
+
+        def inputs(c: np.ndarray, d: np.ndarray | None, BxT_a=BxT_a) -> np.ndarray:  # B [c; d] per system
+            f = c if d is None else np.concatenate([c, d], axis=1)
+            return np.ascontiguousarray(np.matmul(f[:, None, :], BxT_a)[:, 0, :]).view(np.complex128)
+
+        for j, i_s in enumerate(idx):
+            ms, mh = MS[j], MH[j]
+            e = i_s - i
+            if e == 1:
+                Y = E * Y + Gam * (bF * Fu[i])
+            elif e > 1:  # a taut gap: each system's exact block advance (chunks of its table)
+                for s, m in enumerate(marchers):
+                    y, a = Y[s], i
+                    while a < i_s:
+                        b = min(a + m.block_max, i_s)
+                        y = m._advance(y, Fu[a:b])
+                        a = b
+                    Y[s] = y
+            xv = rows(Y)
+            ci = w_a * ms * (t0 + kr * xv[:, :na])
+            di = ms * sv_a * xv[:, na:] if gate else None
+            F = Fu[i_s]
+            Yh = Eh * Y + Gh * (bF * F + inputs(ci, di))
+            xh = rows(Yh)
+            gh = t0 + kr * xh[:, :na]
+            ch = w_a * mh * gh
+            dh = mh * sv_a * xh[:, na:] if gate else None
+            if nb is not None and nb[j].any():  # the gate's moving spell boundaries (docstring)
+                g0 = t0[0] + kr[0] * xv[0, :na]
+                rate = np.abs(gh[0] - g0) / (0.5 * m0.dt)
+                rate = np.maximum(rate, BOUNDARY_RATE_FLOOR * max(float(np.max(rate[nb[j] > 0])), 1e-300))
+                dh = dh - nb[j] * sv_a[0] * xh[0, na:] * (gh - gh[0]) / (rate * m0.dt)
+            Y = E * Y + Gam * (bF * F + inputs(ch, dh))
+            C[:, j, act] = ch
+            if gate:
+                D[:, j, act] = dh
+            i = i_s + 1
+        out.append((idx, C, D))
+    return out
+
+
 class _Hit:
     """One hit's marching state (:meth:`Marcher.march_many`): its force, range and limits, the state
     ``y`` at step ``i``, block length ``B``, the last / first slack step, the runaway scale."""
@@ -471,6 +621,7 @@ class _Hit:
         self.stepping = False
         self.done = self.i >= self.stop
         self.pull = 0.0  # the largest -kr x / T0 of any point while none has been slack (bounded above)
+        self.masks: list = []  # per slack step (index, start mask, midpoint mask) (points,) bool
 
 
 def march_hit_stepwise(m: Marcher, Fu: np.ndarray, start: int, stop: int, ipk: int, quiet: int, m1: int,
@@ -499,5 +650,5 @@ def march_hit_stepwise(m: Marcher, Fu: np.ndarray, start: int, stop: int, ipk: i
     return (first, last + 1) if first >= 0 else (0, 0)
 
 
-__all__ = ["BLOCK_MAX", "BLOCK_MIN", "Marcher", "conjugate_half", "fine_dft", "fine_dft_rows", "fine_forces", "march_hit_stepwise",
+__all__ = ["BLOCK_MAX", "BLOCK_MIN", "Marcher", "Schedule", "conjugate_half", "replay_frozen", "fine_dft", "fine_dft_rows", "fine_forces", "march_hit_stepwise",
            "windowed_force_dft"]
