@@ -36,9 +36,9 @@ if str(ROOT) not in sys.path:
 def one(level: str, seed: int, duration: float = 1.5) -> dict:
     from mew.diagnose import synth as S
     from mew.diagnose.adequacy import adequacy
-    from mew.diagnose.data import load_observations, read_recording_tolerant
-    from mew.diagnose.engine import _band, _spec_from
-    from mew.diagnose.evaluate import ModelSpec, model_modes
+    from mew.diagnose.data import read_recording_tolerant
+    from mew.diagnose.engine import _band, _spec_from, observations_for_fit
+    from mew.diagnose.evaluate import ModelSpec
     from mew.diagnose.force_noise import clipped_impulse_shares, marched_noise_spread
     from mew.params import WheelParams
 
@@ -51,11 +51,7 @@ def one(level: str, seed: int, duration: float = 1.5) -> dict:
         spec0 = _spec_from(None)
         band = _band(rec, spec0, None)
 
-        def peaks_for(run):
-            return [(m.f_hz, max(m.zeta, 0.01) * m.f_hz) for m in model_modes(spec0, run.condition, f_max=band[1] * 1.1)
-                    if m.kind != "hub"]
-
-        obs = load_observations(rec, band, peaks_for)
+        obs = observations_for_fit(rec, spec0, band)  # the observations the diagnosis fits
         spec = ModelSpec(WheelParams.from_dict(truth["params"]), tuple(truth["physics"]), spec0.options,
                          spec0.hub_dofs)
         rec_adq = adequacy(spec, obs, "heldout")

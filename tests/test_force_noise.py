@@ -27,9 +27,9 @@ def case(tmp_path_factory):
     """(obs, truth spec, truth, noise-free forces per run id): a small synth slack-hinges recording
     (6 sensors, 1 s, 3 hits per run, milder level: 1 % response noise, 0.2 % force noise)."""
     from mew.diagnose import synth as S
-    from mew.diagnose.data import load_observations, read_recording_tolerant
-    from mew.diagnose.engine import _band, _spec_from
-    from mew.diagnose.evaluate import ModelSpec, model_modes
+    from mew.diagnose.data import read_recording_tolerant
+    from mew.diagnose.engine import _band, _spec_from, observations_for_fit
+    from mew.diagnose.evaluate import ModelSpec
     from mew.params import WheelParams
 
     with warnings.catch_warnings():
@@ -40,11 +40,7 @@ def case(tmp_path_factory):
         spec0 = _spec_from(None)
         band = _band(rec, spec0, None)
 
-        def peaks_for(run):
-            return [(m.f_hz, max(m.zeta, 0.01) * m.f_hz) for m in model_modes(spec0, run.condition, f_max=band[1] * 1.1)
-                    if m.kind != "hub"]
-
-        obs = load_observations(rec, band, peaks_for)
+        obs = observations_for_fit(rec, spec0, band)  # the observations the diagnosis fits
     spec = ModelSpec(WheelParams.from_dict(truth["params"]), tuple(truth["physics"]), spec0.options, spec0.hub_dofs)
     clean = {o.run_id: S.noise_free_forces(truth, o.run_id, o.hits.fs, o.hits.force.shape[1], DUR) for o in obs.frf}
     return obs, spec, truth, clean

@@ -41,20 +41,11 @@ def _frf_depth_derivative(system, o, freq: np.ndarray, dmats: list) -> np.ndarra
     ones: a field's derivative couples every block, and jacobian.py's dense route of 2n x 2n modal
     matrices per column cost ~4x the flops here, 0.4 s for 144 columns). A matrix that is zero in every
     column (a crack's dM and dC, a mass's dK) is skipped."""
-    from mew.diagnose.evaluate import _rows
-    from mew.diagnose.jacobian import _ORDER, _left_rows
-    from mew.diagnose.modal_cache import _modal, _pole_factors
+    from mew.diagnose.jacobian import _left_rows, run_frame
 
-    md = _modal(system)
+    md, f, R, order, s, P = run_frame(system, o, freq)
     n = md.n
     X, Y = md.V[:n], _left_rows(md)
-    f = _rows(system, o.exc_angle_deg, o.exc_direction)
-    R = np.array([_rows(system, c.angle_deg, c.direction) for c in o.channels])
-    order = np.array([_ORDER[c.quantity] for c in o.channels])
-    s = 2j * np.pi * np.asarray(freq, dtype=float)
-    if o.exp_tau_s:
-        s = s + 1.0 / o.exp_tau_s
-    P = _pole_factors(md, s)
     b = X @ (P * (Y @ f)[:, None])  # (n, lines): Z^-1 f
     A = np.einsum("cm,ml,mn->lcn", R @ X, P, Y, optimize=True)  # (lines, channels, n): R Z^-1
     Zb = np.zeros((len(dmats), n, len(s)), dtype=complex)

@@ -201,18 +201,26 @@ def modal_blocks(system, dmats: list) -> tuple[list, dict] | None:
     return out, dense
 
 
-def frf_derivative(system, o, freq: np.ndarray, blocks: tuple[list, dict]) -> np.ndarray:
-    """dH/dx (params, channels, lines) of the run's model FRF (module doc) from the modal-coordinate
-    matrices of :func:`modal_blocks`."""
+def run_frame(system, o, freq: np.ndarray):
+    """What an FRF derivative of run ``o`` needs at ``freq`` [Hz]: (modal solution, excitation row f,
+    channel rows R, each channel's derivative order, the Laplace variable s [rad/s] at the lines (shifted
+    by 1 / tau of the run's exponential window), the pole factors 1 / (s - lam)). Shared by
+    :func:`frf_derivative` and :mod:`mew.diagnose.field_linear`."""
     md = _modal(system)
-    n = md.n
     f = _rows(system, o.exc_angle_deg, o.exc_direction)
     R = np.array([_rows(system, c.angle_deg, c.direction) for c in o.channels])
     order = np.array([_ORDER[c.quantity] for c in o.channels])
     s = 2j * np.pi * np.asarray(freq, dtype=float)
     if o.exp_tau_s:
         s = s + 1.0 / o.exp_tau_s
-    P = _pole_factors(md, s)
+    return md, f, R, order, s, _pole_factors(md, s)
+
+
+def frf_derivative(system, o, freq: np.ndarray, blocks: tuple[list, dict]) -> np.ndarray:
+    """dH/dx (params, channels, lines) of the run's model FRF (module doc) from the modal-coordinate
+    matrices of :func:`modal_blocks`."""
+    md, f, R, order, s, P = run_frame(system, o, freq)
+    n = md.n
     u = P * (_left_rows(md) @ f)[:, None]  # (2n, lines): Z^-1 f in modal coordinates
     spow = np.stack([np.ones_like(s), s, s * s])  # (3, lines): dK, s dC, s^2 dM
     parts, dense = blocks
