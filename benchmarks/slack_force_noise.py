@@ -32,7 +32,6 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 
-
 def one(level: str, seed: int, duration: float = 1.5) -> dict:
     from mew.diagnose import synth as S
     from mew.diagnose.adequacy import adequacy
@@ -43,9 +42,9 @@ def one(level: str, seed: int, duration: float = 1.5) -> dict:
     from mew.params import WheelParams
 
     c0 = time.process_time()
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), tempfile.TemporaryDirectory(prefix="sdfn_") as tmp:  # its own directory, removed
         warnings.simplefilter("ignore")
-        path, truth = S.make_recording(tempfile.mkdtemp(prefix="sdfn_"), "slack_hinges", level, seed,
+        path, truth = S.make_recording(tmp, "slack_hinges", level, seed,
                                        duration=duration, hits=3)
         rec = read_recording_tolerant(path)
         spec0 = _spec_from(None)
