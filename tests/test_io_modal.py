@@ -137,3 +137,39 @@ def test_refinement_same_modes_either_jacobian():
         assert _mac(a.shape, b.shape) > 0.99999
     with pytest.raises(MewInputError, match="jacobian"):
         extract_modes(frf, 30.0, 230.0, max_order=25, jacobian="3-point")
+
+
+def _weighted_cost(frf, f_hz, zeta):
+    """The refinement's objective (its residual norm squared, unit-RMS weights as in refine_modes)."""
+    from mew.io.modal import _fit_residues, _poles
+
+    m = (frf.freq >= 30.0) & (frf.freq <= 230.0)
+    H = frf.H[:, m]
+    W = np.ones(H.shape) / np.sqrt(np.mean(np.abs(H) ** 2))
+    return float(np.sum(_fit_residues(frf.freq[m], H, W, _poles(np.asarray(f_hz), np.asarray(zeta)), 0)[1] ** 2))
+
+
+def test_refinement_limit_stops_only_what_does_not_converge():
+    """DECISIONS 97. A converging polish is bit-for-bit the unlimited one (the limit is never reached);
+    one started with 7 poles where no mode is (as the selection returns on a run that is not a linear
+    modal model) and given 20 evaluations stops at exactly 20, says so, and still fits better than its
+    start (trust-region steps only lower the cost)."""
+    from mew.io.modal import REFINE_MAX_NFEV, refine_modes
+
+    frf, _ = _frf(0.01, seed=3)
+    info: dict = {}
+    lim = refine_modes(frf, 30.0, 230.0, F_HZ * 1.01, ZETA, info=info)
+    free = refine_modes(frf, 30.0, 230.0, F_HZ * 1.01, ZETA, max_nfev=None)
+    assert info["converged"] and info["nfev"] < REFINE_MAX_NFEV
+    for a, b in zip(lim, free):
+        np.testing.assert_array_equal(a, b)
+    f0 = np.concatenate([F_HZ * 1.01, [60.0, 75.0, 90.0, 135.0, 165.0, 210.0, 220.0]])
+    z0 = np.concatenate([ZETA, np.full(7, 0.02)])
+    info = {}
+    f, z, _ = refine_modes(frf, 30.0, 230.0, f0, z0, max_nfev=20, info=info)
+    assert info == {"nfev": 20, "converged": False}
+    assert _weighted_cost(frf, f, z) < _weighted_cost(frf, f0, z0)
+    modes = extract_modes(frf, 30.0, 230.0, max_order=25)
+    assert all(m.extra["refine_converged"] for m in modes)
+    with pytest.raises(MewInputError, match="max_nfev"):
+        refine_modes(frf, 30.0, 230.0, F_HZ, ZETA, max_nfev=0)

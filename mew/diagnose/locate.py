@@ -58,7 +58,8 @@ def _extract(o, f_hi: float) -> list[dict]:
     out = []
     for m in ms:
         f, z = remove_window_damping(m.f_hz, m.zeta, o.exp_tau_s)
-        out.append({"f_hz": float(f), "zeta": float(z), "shape": m.shape})
+        out.append({"f_hz": float(f), "zeta": float(z), "shape": m.shape,
+                    "converged": bool(m.extra.get("refine_converged", True))})
     return out
 
 
@@ -200,6 +201,14 @@ def locate(spec: ModelSpec, obs, *, f_hi: float = 250.0, tables: dict | None = N
             meas = measured_modes(o, f_hi * 1.05)
             if measured_out is not None:
                 measured_out[o.run_id] = [m["f_hz"] for m in meas]
+            if meas and not all(m["converged"] for m in meas) and hasattr(obs, "notes"):
+                from mew.io.modal import REFINE_MAX_NFEV
+
+                note = (f"run {o.run_id}: the measured modes' polish stopped at its limit of {REFINE_MAX_NFEV} "
+                        "evaluations: the run is not well described by a linear modal model (a "
+                        "nonlinearity such as slackening hinges, or a pole cluster); its measured modes are approximate")
+                if note not in obs.notes:
+                    obs.notes.append(note)
             tables[o.run_id] = mode_table(spec, o, meas, f_hi)
         fm = np.array([m.f_hz for m in ms]) if ms else np.zeros(1)
         bw = np.array([max(m.zeta, 0.01) * m.f_hz for m in ms]) if ms else np.ones(1)

@@ -295,15 +295,31 @@ class _VarPro:
         return -J.reshape(-1, 2 * n)
 
 
+#: evaluations the refinement may spend before it stops where it is (see :func:`refine_modes`)
+REFINE_MAX_NFEV = 500
+
+
 def refine_modes(frf: FrfData, f_lower: float, f_upper: float, f_hz: np.ndarray, zeta: np.ndarray, *,
-                 jacobian: str = "analytic") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                 jacobian: str = "analytic", max_nfev: int | None = REFINE_MAX_NFEV,
+                 info: dict | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Nonlinear least-squares polish of poles (f_hz [Hz], zeta [-]) on [f_lower, f_upper] Hz, all
     rows at once, residues by variable projection; weights 1/sqrt(noise_var) if the FRFs have it.
     ``jacobian``: "analytic" (the variable-projection derivative, :class:`_VarPro`) or "2-point"
     (scipy's differences, step 1e-7: the former rule, kept to compare against). Returns (f_hz, zeta,
-    residues (rows, modes))."""
+    residues (rows, modes)).
+
+    ``max_nfev``: the refinement stops after this many residual evaluations and returns its last
+    iterate (trust-region steps only ever lower the cost, so that iterate fits better than the start);
+    None is scipy's own limit (100 x parameters). Why a limit: on the hard-hit run of a recording with
+    slackening hinges, the run is not a linear modal model, the selection returns 15 poles and the
+    polish crawled through scipy's 3000 evaluations at the tolerances below, 52 s of a 78 s diagnosis
+    (DECISIONS 97). Runs that converge need 5 to ~400 evaluations (the slowest seen: 385, a
+    pretension recording with 6 modes), so 500 leaves every converging run's arithmetic unchanged.
+    ``info`` (optional dict) receives ``nfev`` and ``converged`` (False when the limit stopped it)."""
     if jacobian not in ("analytic", "2-point"):
         raise MewInputError(f"jacobian must be 'analytic' or '2-point', got {jacobian!r}", where="jacobian")
+    if max_nfev is not None and (not isinstance(max_nfev, (int, np.integer)) or max_nfev < 1):
+        raise MewInputError(f"max_nfev must be a positive integer or None, got {max_nfev!r}", where="max_nfev")
     m = (frf.freq >= f_lower) & (frf.freq <= f_upper)
     freq = np.asarray(frf.freq[m], dtype=float)
     H = np.asarray(frf.H[:, m], dtype=complex)
@@ -333,10 +349,12 @@ def refine_modes(frf: FrfData, f_lower: float, f_upper: float, f_hz: np.ndarray,
         if jacobian == "analytic":
             vp = _VarPro(freq, H, W, k, f0)
             sol = least_squares(vp.residual, np.clip(x0, lo, hi), jac=vp.jacobian, bounds=(lo, hi), method="trf",
-                                x_scale=1.0, xtol=1e-10, ftol=1e-12, gtol=1e-12)
+                                x_scale=1.0, xtol=1e-10, ftol=1e-12, gtol=1e-12, max_nfev=max_nfev)
         else:
             sol = least_squares(fun, np.clip(x0, lo, hi), bounds=(lo, hi), method="trf", x_scale=1.0,
-                                diff_step=1e-7, xtol=1e-10, ftol=1e-12, gtol=1e-12)
+                                diff_step=1e-7, xtol=1e-10, ftol=1e-12, gtol=1e-12, max_nfev=max_nfev)
+    if info is not None:
+        info["nfev"], info["converged"] = int(sol.nfev), bool(sol.status > 0)
     f, z = unpack(sol.x)
     A, _ = _fit_residues(freq, H, W, _poles(f, z), k)
     return f, z, A
@@ -360,14 +378,16 @@ def extract_modes(frf: FrfData, f_lower: float, f_upper: float, max_order: int =
     if sel:
         f = np.array([s[0] for s in sel])
         z = np.array([s[1] for s in sel])
+        refined: dict = {}
         if refine:
-            f, z, A = refine_modes(frf, f_lower, f_upper, f, z, jacobian=jacobian)
+            f, z, A = refine_modes(frf, f_lower, f_upper, f, z, jacobian=jacobian, info=refined)
         else:
             _, A = model.get_constants(method="lsfd", whose_poles=_Poles(_poles(f, z)), f_lower=f_lower,
                                        f_upper=f_upper, upper_r=True, lower_r=True)
         for k, (fk, zk, nk) in enumerate(zip(f, z, [s[2] for s in sel])):
             modes.append(Mode(f_hz=float(fk), zeta=float(zk), shape=np.asarray(A[:, k]),
-                              extra={"n_orders": nk, "f_lscf_hz": sel[k][0], "zeta_lscf": sel[k][1]}))
+                              extra={"n_orders": nk, "f_lscf_hz": sel[k][0], "zeta_lscf": sel[k][1],
+                                     **{f"refine_{key}": v for key, v in refined.items()}}))
     return (modes, diag) if return_diagram else modes
 
 
