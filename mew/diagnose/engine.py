@@ -552,7 +552,7 @@ def diagnose(recording, model=None, *, out_dir=None, f_max: float | None = None,
             # polish the accepted model before trying more terms on top of it
             acc_free = [p for a in [*accepted, best] for p in a.hyp.free]
             pol = fit(best.res.spec, [*baseline_free(spec0), *{p.name: replace(p, x0=None) for p in acc_free}.values()],
-                      obs, part="fit", max_nfev=max_nfev * 3)
+                      obs, part="fit", max_nfev=max_nfev * 3, stall=True)
             polished = bool(pol.chi2 < best.res.chi2)
             if polished:
                 refit = best.refit

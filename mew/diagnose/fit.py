@@ -703,16 +703,55 @@ def _prefit_stop(intermediate_result) -> None:
         raise StopIteration
 
 
+#: the polish of an accepted tension-only (slack-hinge) model (``fit(..., stall=True)``) stops once
+#: STALL_ITERATIONS iterations in a row each lowered chi2 by less than STALL_CHI2 (DECISIONS 98); 0: off
+STALL_CHI2, STALL_ITERATIONS = 0.1, 2
+
+
+class _Stall:
+    """``least_squares``' callback: StopIteration once ``n`` iterations in a row each lowered chi2 (2 x
+    the cost) by less than ``dchi2``. Why: the clip makes a tension-only model's misfit a staircase in
+    its parameters, and the trust region ends crawling along a step edge, every iteration a full
+    2-point Jacobian of the marching (7 marchings) for a chi2 gain of 1e-3 to 1e-1 (synth slack
+    concealed 1016: the polish's last 12 of 35 evaluations lowered chi2 by 0.06 of 32456)."""
+
+    def __init__(self, dchi2: float, n: int) -> None:
+        self.dchi2, self.n, self.last, self.flat = float(dchi2), int(n), None, 0
+        self.stopped = False
+
+    def __call__(self, intermediate_result) -> None:
+        chi2 = 2.0 * float(intermediate_result.cost)
+        if self.last is not None:
+            self.flat = self.flat + 1 if self.last - chi2 < self.dchi2 else 0
+        self.last = chi2
+        if self.flat >= self.n:
+            self.stopped = True
+            raise StopIteration
+
+
+def _tension_only(model, x0, obs) -> bool:
+    """Whether the start model has a free run of tension-only hinges under recorded hits."""
+    from mew.diagnose import slack_jacobian as SJ
+
+    try:
+        s0 = model(x0)
+        return any(SJ.slack_run(s0, o) for o in obs.frf)
+    except (MewInputError, MewPhysicsError, np.linalg.LinAlgError, ValueError):
+        return False
+
+
 def fit(spec: ModelSpec, free: list[FreeParam], obs, *, part: str = "all", sensor_angles=None,
         max_nfev: int = 20, starts: list[dict[str, float]] | None = None,
-        prefit: dict | None = None, start_grid: int = 0, analytic: bool = True) -> FitResult:
+        prefit: dict | None = None, start_grid: int = 0, analytic: bool = True, stall: bool = False) -> FitResult:
     """Fit ``free`` parameters of ``spec`` to ``obs`` (Observations) on ``part`` of the data.
 
     ``starts``: optional list of alternative starting points (name -> value); the best by cost after
     one evaluation each is used (``start_grid``: they come in groups of that size, see
     :func:`_choose_start`). ``analytic`` False: scipy's 2-point Jacobian throughout (the field search:
     its stated uncertainties were calibrated on that Jacobian's covariance, DECISIONS 73). ``prefit``: {run id: measured mode frequencies}: first fit the
-    stiffness-like parameters to those (:func:`modal_prefit_residuals`), then the FRFs."""
+    stiffness-like parameters to those (:func:`modal_prefit_residuals`), then the FRFs. ``stall``: on a
+    tension-only model, stop once the fit crawls (:class:`_Stall`; the engine's polish of an accepted
+    slack model)."""
     sensor_angles = sensor_angles if sensor_angles is not None else obs.sensor_angles
     names = [p.name for p in free]
     ref, lo, hi, model, evaluate, fun, kept = _problem(spec, free, obs, part, sensor_angles)
@@ -743,8 +782,10 @@ def fit(spec: ModelSpec, free: list[FreeParam], obs, *, part: str = "all", senso
         if free:
             jac = (_jacobian_for(free, ref, lo, hi, model, evaluate, fun, obs, part, sensor_angles, spec, x0, kept)
                    if analytic else "2-point")
+            crawl = (_Stall(STALL_CHI2, STALL_ITERATIONS)
+                     if stall and STALL_CHI2 > 0 and _tension_only(model, x0, obs) else None)
             sol = least_squares(fun, x0, jac=jac, bounds=(lo, hi), method="trf", max_nfev=max_nfev, x_scale=1.0,
-                                diff_step=DIFF_STEP)
+                                diff_step=DIFF_STEP, callback=crawl)
             x, J, nfev, ok, msg = sol.x, sol.jac, sol.nfev, sol.success, sol.message
         else:
             x, J, nfev, ok, msg = x0, np.zeros((0, 0)), 1, True, "no free parameters"
