@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 from scipy.optimize import OptimizeResult, least_squares
 
 from mew.diagnose.fit import STALL_CHI2, STALL_ITERATIONS, _Stall
